@@ -1,0 +1,1 @@
+//! Linear robust analysis with exact delays (placeholder).

@@ -1,0 +1,291 @@
+//! Controller-side plug-in traits: [`Estimator`], [`ForceController`], [`OuterLoop`] and
+//! [`VelocityFilter`], and the plain data they exchange.
+//!
+//! The control step runs once per sample (Ts = 4 ms in the paper). Its methods write into
+//! caller-owned values and never allocate; every table and buffer is built in `prepare`.
+
+use std::fmt::Debug;
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{DhError, Result};
+use crate::flow::FlowClass;
+use crate::geometry::{Chamber, ChamberModel, CylinderGeometry};
+use crate::trajectory::Reference;
+use crate::valve::{DfcuTable, FourWayValve, ValveCommand};
+
+/// The largest number of candidate openings one chamber side may tabulate (2^22).
+pub const MAX_SIDE_CANDIDATES: usize = 1 << 22;
+
+/// What the controller sees at one sample. SI units.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Measurements {
+    /// Sample time (s).
+    pub time: f64,
+    /// Measured (quantised) piston position (m).
+    pub position: f64,
+    /// Estimated piston velocity from the velocity filter (m/s).
+    pub velocity: f64,
+    /// Chamber A pressure (Pa).
+    pub pressure_a: f64,
+    /// Chamber B pressure (Pa).
+    pub pressure_b: f64,
+    /// Supply pressure (Pa).
+    pub supply_pressure: f64,
+    /// Tank pressure (Pa).
+    pub tank_pressure: f64,
+}
+
+/// What a controller is built against: the shared geometry and valve description.
+#[derive(Debug, Clone, Copy)]
+pub struct ControlContext<'a> {
+    /// The cylinder (the controller's model uses the same geometry as the plant).
+    pub geometry: &'a CylinderGeometry,
+    /// The four-way valve description.
+    pub valve: &'a FourWayValve,
+    /// Controller sampling period (s). Paper: 4e-3.
+    pub sample_time: f64,
+}
+
+/// The candidate openings of one chamber side: every pair (inlet opening, outlet opening)
+/// of the side's two DFCUs, as flat tables.
+///
+/// Candidate `j` pairs inlet opening `j / n_outlet` with outlet opening `j % n_outlet`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SideCandidates {
+    /// Which chamber.
+    pub chamber: Chamber,
+    /// Inlet (P to chamber) DFCU table.
+    pub inlet: DfcuTable,
+    /// Outlet (chamber to T) DFCU table.
+    pub outlet: DfcuTable,
+    /// Inlet coefficients per candidate and inlet class, `[candidate][class]`.
+    pub inlet_coefficients: Vec<f64>,
+    /// Outlet coefficients per candidate and outlet class, `[candidate][class]`.
+    pub outlet_coefficients: Vec<f64>,
+    /// Size `b^T (u_in + u_out)` per candidate.
+    pub sizes: Vec<f64>,
+}
+
+impl SideCandidates {
+    /// Builds the side's candidate tables from its two DFCU tables.
+    pub fn build(chamber: Chamber, inlet: DfcuTable, outlet: DfcuTable) -> Result<Self> {
+        let n = inlet.len().saturating_mul(outlet.len());
+        if n > MAX_SIDE_CANDIDATES {
+            return Err(DhError::TooLarge {
+                field: format!("valve.{chamber:?} side candidates"),
+                count: n as u128,
+                limit: MAX_SIDE_CANDIDATES as u128,
+            });
+        }
+        let (ni, no) = (inlet.classes.len(), outlet.classes.len());
+        let mut inlet_coefficients = Vec::with_capacity(n * ni);
+        let mut outlet_coefficients = Vec::with_capacity(n * no);
+        let mut sizes = Vec::with_capacity(n);
+        for i in 0..inlet.len() {
+            for o in 0..outlet.len() {
+                inlet_coefficients.extend_from_slice(&inlet.coefficients[i * ni..(i + 1) * ni]);
+                outlet_coefficients.extend_from_slice(&outlet.coefficients[o * no..(o + 1) * no]);
+                sizes.push(inlet.sizes[i] + outlet.sizes[o]);
+            }
+        }
+        Ok(Self {
+            chamber,
+            inlet,
+            outlet,
+            inlet_coefficients,
+            outlet_coefficients,
+            sizes,
+        })
+    }
+
+    /// Number of candidates.
+    pub fn len(&self) -> usize {
+        self.sizes.len()
+    }
+
+    /// Whether there are no candidates (never true for a built table).
+    pub fn is_empty(&self) -> bool {
+        self.sizes.is_empty()
+    }
+
+    /// The inlet and outlet opening codes of candidate `j`.
+    pub fn codes(&self, j: usize) -> (u64, u64) {
+        let no = self.outlet.len();
+        (self.inlet.codes[j / no], self.outlet.codes[j % no])
+    }
+
+    /// Net inflow (m^3/s) of candidate `j` into a chamber at `pressure`: inlet flow from
+    /// supply minus outlet flow to tank.
+    #[inline]
+    pub fn net_flow(&self, j: usize, pressure: f64, supply: f64, tank: f64) -> f64 {
+        let q_in = class_flow(
+            &self.inlet.classes,
+            &self.inlet_coefficients,
+            j,
+            supply,
+            pressure,
+        );
+        let q_out = class_flow(
+            &self.outlet.classes,
+            &self.outlet_coefficients,
+            j,
+            pressure,
+            tank,
+        );
+        q_in - q_out
+    }
+}
+
+#[inline]
+fn class_flow(classes: &[FlowClass], coefficients: &[f64], j: usize, p_x: f64, p_y: f64) -> f64 {
+    let nc = classes.len();
+    if nc == 1 {
+        return coefficients[j] * classes[0].unit_flow(p_x, p_y);
+    }
+    coefficients[j * nc..(j + 1) * nc]
+        .iter()
+        .zip(classes)
+        .map(|(k, c)| k * c.unit_flow(p_x, p_y))
+        .sum()
+}
+
+/// The state of one chamber at the start of a control sample, for a one-step prediction.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ChamberStep {
+    /// The chamber's volume model.
+    pub model: ChamberModel,
+    /// Measured chamber pressure (Pa).
+    pub pressure: f64,
+    /// Measured supply pressure (Pa).
+    pub supply_pressure: f64,
+    /// Measured tank pressure (Pa).
+    pub tank_pressure: f64,
+    /// Measured position (m).
+    pub position: f64,
+    /// Estimated velocity (m/s), assumed constant over the sample.
+    pub velocity: f64,
+    /// Prediction horizon, normally the sampling period (s).
+    pub sample_time: f64,
+    /// The controller's bulk modulus estimate `B_hat` (Pa).
+    pub bulk_modulus: f64,
+}
+
+impl ChamberStep {
+    /// Pressure rate (Pa/s) of candidate `j` at pressure `p` and position `x` (eq 1a/1b with
+    /// the controller's bulk modulus).
+    #[inline]
+    pub fn rate(&self, candidates: &SideCandidates, j: usize, p: f64, x: f64) -> f64 {
+        let q = candidates.net_flow(j, p, self.supply_pressure, self.tank_pressure);
+        self.model
+            .pressure_rate(self.bulk_modulus, q, x, self.velocity)
+    }
+
+    /// Pressure rate (Pa/s) of every candidate at the same pressure `p` and position `x`,
+    /// written into `out` (`out.len() == candidates.len()`). Bitwise equal to calling
+    /// [`rate`](Self::rate) for each candidate, but when each DFCU has a single flow class
+    /// the flow law is evaluated once for the whole batch instead of once per candidate
+    /// (the first stage of every one-step estimator). Does not allocate.
+    pub fn rates(&self, candidates: &SideCandidates, p: f64, x: f64, out: &mut [f64]) {
+        debug_assert_eq!(out.len(), candidates.len());
+        if let ([inlet], [outlet]) = (
+            candidates.inlet.classes.as_slice(),
+            candidates.outlet.classes.as_slice(),
+        ) {
+            let u_in = inlet.unit_flow(self.supply_pressure, p);
+            let u_out = outlet.unit_flow(p, self.tank_pressure);
+            for ((r, k_in), k_out) in out
+                .iter_mut()
+                .zip(&candidates.inlet_coefficients)
+                .zip(&candidates.outlet_coefficients)
+            {
+                let q = k_in * u_in - k_out * u_out;
+                *r = self
+                    .model
+                    .pressure_rate(self.bulk_modulus, q, x, self.velocity);
+            }
+        } else {
+            for (j, r) in out.iter_mut().enumerate() {
+                *r = self.rate(candidates, j, p, x);
+            }
+        }
+    }
+}
+
+/// One-step-ahead prediction of a chamber pressure for a batch of candidate openings.
+#[typetag::serde(tag = "type")]
+pub trait Estimator: dyn_clone::DynClone + Send + Sync + Debug {
+    /// Writes the predicted pressure p(k+1) of every candidate into `out`
+    /// (`out.len() == candidates.len()`). Must not allocate.
+    fn predict(&self, step: &ChamberStep, candidates: &SideCandidates, out: &mut [f64]);
+
+    /// The order of accuracy in the step (1 for Euler, 2 for Heun, 4 for RK4).
+    fn order(&self) -> u32;
+}
+
+dyn_clone::clone_trait_object!(Estimator);
+
+/// The predicted state after the applied command, for traces.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Prediction {
+    /// Predicted pressure of A at the next sample (Pa).
+    pub pressure_a: f64,
+    /// Predicted pressure of B at the next sample (Pa).
+    pub pressure_b: f64,
+    /// Pressure reference of A (Pa).
+    pub pressure_a_ref: f64,
+    /// Pressure reference of B (Pa).
+    pub pressure_b_ref: f64,
+    /// Predicted force at the next sample (N).
+    pub force: f64,
+}
+
+/// Chooses the four opening codes that best realise a force reference.
+#[typetag::serde(tag = "type")]
+pub trait ForceController: dyn_clone::DynClone + Send + Sync + Debug {
+    /// Validates the configuration and builds every table and buffer. Must be called before
+    /// [`step`](Self::step); calling it again resets the controller.
+    fn prepare(&mut self, ctx: &ControlContext<'_>) -> Result<()>;
+
+    /// Chooses the command for one sample and writes it into `command`. Must not allocate.
+    /// Before `prepare` it closes every valve.
+    fn step(
+        &mut self,
+        measurements: &Measurements,
+        force_reference: f64,
+        command: &mut ValveCommand,
+    );
+
+    /// The prediction behind the last command.
+    fn prediction(&self) -> Prediction {
+        Prediction::default()
+    }
+}
+
+dyn_clone::clone_trait_object!(ForceController);
+
+/// Computes the force reference from measurements and a motion reference.
+#[typetag::serde(tag = "type")]
+pub trait OuterLoop: dyn_clone::DynClone + Send + Sync + Debug {
+    /// Validates and resets the loop.
+    fn prepare(&mut self, ctx: &ControlContext<'_>) -> Result<()>;
+
+    /// The force reference (N) for this sample. `reference` is the motion reference
+    /// (position, velocity, acceleration). Must not allocate.
+    fn force_reference(&mut self, measurements: &Measurements, reference: &Reference) -> f64;
+}
+
+dyn_clone::clone_trait_object!(OuterLoop);
+
+/// Estimates the piston velocity from sampled (quantised) positions.
+#[typetag::serde(tag = "type")]
+pub trait VelocityFilter: dyn_clone::DynClone + Send + Sync + Debug {
+    /// Validates and resets the filter for samples `sample_time` apart, all past samples
+    /// equal to `initial_position`.
+    fn prepare(&mut self, sample_time: f64, initial_position: f64) -> Result<()>;
+
+    /// Takes the next position sample (m) and returns the velocity estimate (m/s).
+    fn update(&mut self, position: f64) -> f64;
+}
+
+dyn_clone::clone_trait_object!(VelocityFilter);

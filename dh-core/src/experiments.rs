@@ -1,0 +1,295 @@
+//! The paper's experiments as library functions: position tracking and the force-control
+//! frequency response with its -90 degree bandwidth.
+//!
+//! ## Frequency response
+//! The outer loop is removed and the force reference is `amplitude cos(w t)` (a cosine, so
+//! the piston does not drift). After a settling time the simulated hydraulic force is fitted
+//! by least squares with `a sin(w t + pi/2) + b cos(w t + pi/2) + c` over whole periods;
+//! gain = sqrt(a^2 + b^2) / amplitude, phase = atan2(b, a). The -90 degree bandwidth is the
+//! first frequency where the unwrapped phase crosses -90 degrees: bracketed on the grid,
+//! then refined by bisection in log w with further simulations.
+//!
+//! ## Reference
+//! Linjama, Huova, Huhtala (2016), Fig. 9 and section 4.
+
+use nalgebra::{Matrix3, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{check_positive, DhError, Result};
+use crate::metrics::Metrics;
+use crate::sim::{Scenario, Trace};
+use crate::trajectory::Sine;
+
+/// The result of a tracking run.
+#[derive(Debug, Clone)]
+pub struct TrackingResult {
+    /// The full trace.
+    pub trace: Trace,
+    /// Its metrics.
+    pub metrics: Metrics,
+}
+
+/// Runs `scenario` as it is and computes its metrics.
+pub fn tracking(scenario: &Scenario) -> Result<TrackingResult> {
+    let trace = scenario.simulate()?;
+    let metrics = Metrics::of(&trace);
+    Ok(TrackingResult { trace, metrics })
+}
+
+/// Settings of a force-control frequency response.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FrequencyResponseConfig {
+    /// Force reference amplitude (N). Paper: 2000.
+    pub amplitude: f64,
+    /// Angular frequencies (rad/s).
+    pub omegas: Vec<f64>,
+    /// Least settling time before the fit (s); at least two periods are skipped.
+    pub settle_time: f64,
+    /// Least number of whole periods in the fit.
+    pub fit_periods: usize,
+    /// Least fitted time (s); more whole periods are taken until it is reached.
+    pub fit_time: f64,
+    /// Bisection steps refining the -90 degree crossing (0: interpolate on the grid only).
+    pub bisection_steps: usize,
+}
+
+impl Default for FrequencyResponseConfig {
+    fn default() -> Self {
+        Self {
+            amplitude: 2000.0,
+            omegas: log_space(10.0, 600.0, 25),
+            settle_time: 0.1,
+            fit_periods: 4,
+            fit_time: 0.2,
+            bisection_steps: 8,
+        }
+    }
+}
+
+/// `n` logarithmically spaced values from `lo` to `hi` (both included).
+pub fn log_space(lo: f64, hi: f64, n: usize) -> Vec<f64> {
+    if n < 2 {
+        return vec![lo];
+    }
+    let (a, b) = (lo.ln(), hi.ln());
+    (0..n)
+        .map(|i| (a + (b - a) * i as f64 / (n - 1) as f64).exp())
+        .collect()
+}
+
+/// One point of a frequency response.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct BodePoint {
+    /// Angular frequency (rad/s).
+    pub omega_rad_per_s: f64,
+    /// |F / F_ref|.
+    pub gain: f64,
+    /// Phase of F relative to F_ref (degrees), unwrapped along the frequency axis.
+    pub phase_deg: f64,
+}
+
+/// A force-control frequency response.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FrequencyResponse {
+    /// The grid points, by increasing frequency.
+    pub points: Vec<BodePoint>,
+    /// The -90 degree bandwidth (rad/s), if the phase crosses -90 degrees in the grid.
+    pub bandwidth_minus90_rad_per_s: Option<f64>,
+}
+
+impl FrequencyResponseConfig {
+    /// Checks the settings.
+    pub fn validate(&self) -> Result<()> {
+        check_positive("bode.amplitude", self.amplitude)?;
+        check_positive("bode.settle_time", self.settle_time)?;
+        check_positive("bode.fit_time", self.fit_time)?;
+        if self.fit_periods == 0 {
+            return Err(DhError::InvalidParameter {
+                field: "bode.fit_periods".to_owned(),
+                value: 0.0,
+                reason: "must be at least 1".to_owned(),
+            });
+        }
+        if self.omegas.is_empty() {
+            return Err(DhError::InvalidConfig {
+                field: "bode.omegas".to_owned(),
+                reason: "no frequencies".to_owned(),
+            });
+        }
+        for &w in &self.omegas {
+            check_positive("bode.omegas", w)?;
+        }
+        Ok(())
+    }
+}
+
+/// Simulates one frequency: the gain and (wrapped, in (-180, 180]) phase of the hydraulic
+/// force relative to the reference `amplitude cos(omega t)`.
+pub fn frequency_point(
+    base: &Scenario,
+    cfg: &FrequencyResponseConfig,
+    omega: f64,
+) -> Result<BodePoint> {
+    check_positive("bode.omega", omega)?;
+    let period = std::f64::consts::TAU / omega;
+    let settle = cfg.settle_time.max(2.0 * period);
+    let n_fit = (cfg.fit_periods as f64).max((cfg.fit_time / period).ceil());
+    let fit_len = n_fit * period;
+    let mut s = base.clone();
+    s.outer_loop = None;
+    s.trajectory = Box::new(Sine {
+        amplitude: cfg.amplitude,
+        angular_frequency: omega,
+        offset: 0.0,
+        phase: std::f64::consts::FRAC_PI_2,
+        start_time: 0.0,
+        length: settle + fit_len,
+    });
+    s.run.duration = Some(settle + fit_len);
+    s.run.trace_every = 1;
+    let trace = s.simulate()?;
+    let mut ata = Matrix3::<f64>::zeros();
+    let mut atb = Vector3::<f64>::zeros();
+    for r in trace
+        .rows
+        .iter()
+        .filter(|r| r.time >= settle - 1e-12 && r.time <= settle + fit_len + 1e-12)
+    {
+        let (sn, cs) = (omega * r.time + std::f64::consts::FRAC_PI_2).sin_cos();
+        let row = Vector3::new(sn, cs, 1.0);
+        ata += row * row.transpose();
+        atb += row * r.state.force;
+    }
+    let sol = ata.lu().solve(&atb).ok_or_else(|| DhError::InvalidConfig {
+        field: "bode".to_owned(),
+        reason: format!("the sine fit at {omega} rad/s is singular (too few samples per period)"),
+    })?;
+    Ok(BodePoint {
+        omega_rad_per_s: omega,
+        gain: sol[0].hypot(sol[1]) / cfg.amplitude,
+        phase_deg: sol[1].atan2(sol[0]).to_degrees(),
+    })
+}
+
+/// Unwraps the phases of `points` (sorted by frequency) so neighbours differ by < 180 deg,
+/// starting from the wrapped value of the lowest frequency.
+pub fn unwrap_phases(points: &mut [BodePoint]) {
+    for i in 1..points.len() {
+        let prev = points[i - 1].phase_deg;
+        let mut p = points[i].phase_deg;
+        while p - prev > 180.0 {
+            p -= 360.0;
+        }
+        while p - prev < -180.0 {
+            p += 360.0;
+        }
+        points[i].phase_deg = p;
+    }
+}
+
+/// The first -90 degree crossing of unwrapped `points`, by linear interpolation of the
+/// phase in log frequency; and the index of the bracketing pair.
+pub fn minus90_crossing(points: &[BodePoint]) -> Option<(f64, usize)> {
+    points.windows(2).enumerate().find_map(|(i, w)| {
+        let (a, b) = (w[0], w[1]);
+        if a.phase_deg > -90.0 && b.phase_deg <= -90.0 {
+            let f = (a.phase_deg + 90.0) / (a.phase_deg - b.phase_deg);
+            let lw = a.omega_rad_per_s.ln() + f * (b.omega_rad_per_s.ln() - a.omega_rad_per_s.ln());
+            Some((lw.exp(), i))
+        } else {
+            None
+        }
+    })
+}
+
+/// Runs the frequency response over `cfg.omegas` with `map` evaluating the points (pass a
+/// serial or parallel map), then refines the -90 degree crossing by bisection.
+pub fn frequency_response_with<M>(
+    base: &Scenario,
+    cfg: &FrequencyResponseConfig,
+    map: M,
+) -> Result<FrequencyResponse>
+where
+    M: Fn(&[f64], &(dyn Fn(f64) -> Result<BodePoint> + Sync)) -> Vec<Result<BodePoint>>,
+{
+    cfg.validate()?;
+    let mut omegas = cfg.omegas.clone();
+    omegas.sort_by(f64::total_cmp);
+    omegas.dedup();
+    let eval = |w: f64| frequency_point(base, cfg, w);
+    let mut points = map(&omegas, &eval)
+        .into_iter()
+        .collect::<Result<Vec<_>>>()?;
+    unwrap_phases(&mut points);
+    let mut bandwidth = minus90_crossing(&points).map(|(w, _)| w);
+    if let Some((_, i)) = minus90_crossing(&points) {
+        let (mut lo, mut hi) = (points[i], points[i + 1]);
+        for _ in 0..cfg.bisection_steps {
+            let mid = (lo.omega_rad_per_s * hi.omega_rad_per_s).sqrt();
+            let mut p = frequency_point(base, cfg, mid)?;
+            // Unwrap against the bracket.
+            while p.phase_deg - lo.phase_deg > 180.0 {
+                p.phase_deg -= 360.0;
+            }
+            while p.phase_deg - lo.phase_deg < -180.0 {
+                p.phase_deg += 360.0;
+            }
+            if p.phase_deg > -90.0 {
+                lo = p;
+            } else {
+                hi = p;
+            }
+        }
+        bandwidth = minus90_crossing(&[lo, hi]).map(|(w, _)| w);
+    }
+    Ok(FrequencyResponse {
+        points,
+        bandwidth_minus90_rad_per_s: bandwidth,
+    })
+}
+
+/// [`frequency_response_with`] evaluating the grid serially.
+pub fn frequency_response(
+    base: &Scenario,
+    cfg: &FrequencyResponseConfig,
+) -> Result<FrequencyResponse> {
+    frequency_response_with(base, cfg, |ws, f| ws.iter().map(|&w| f(w)).collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn crossing_interpolates_in_log_frequency() {
+        let pts = [
+            BodePoint {
+                omega_rad_per_s: 100.0,
+                gain: 1.0,
+                phase_deg: -80.0,
+            },
+            BodePoint {
+                omega_rad_per_s: 400.0,
+                gain: 1.0,
+                phase_deg: -100.0,
+            },
+        ];
+        let (w, i) = minus90_crossing(&pts).unwrap();
+        assert_eq!(i, 0);
+        assert!((w - 200.0).abs() < 1e-9);
+        let mut wrapped = [
+            pts[0],
+            BodePoint {
+                phase_deg: 170.0,
+                ..pts[1]
+            },
+        ];
+        unwrap_phases(&mut wrapped);
+        assert!((wrapped[1].phase_deg + 190.0).abs() < 1e-12);
+        assert_eq!(
+            log_space(1.0, 100.0, 3),
+            vec![1.0, 10.000000000000002, 100.00000000000004]
+        );
+    }
+}

@@ -1,0 +1,196 @@
+//! Cylinder geometry and the chamber pressure equation shared by plants and controllers.
+//!
+//! The asymmetric cylinder of the reference paper (eq 1): chamber A on the piston side,
+//! chamber B on the rod side, position `x` measured from the A-side end (x = 0: chamber A
+//! smallest). Chamber volumes are `A_A x + V0A` and `A_B (x_max - x) + V0B`.
+//!
+//! ## Reference
+//! M. Linjama, M. Huova, K. Huhtala (2016), Model-based force and position tracking control
+//! of an asymmetric cylinder with a digital hydraulic valve, Int. J. Fluid Power 17(3).
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{check_positive, DhError, Result};
+
+/// One of the two cylinder chambers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Chamber {
+    /// Piston-side chamber (area `A_A`), fed by path PA, drained by AT.
+    A,
+    /// Rod-side chamber (area `A_B`), fed by path PB, drained by BT.
+    B,
+}
+
+/// Geometry of an asymmetric (single-rod) cylinder. SI units (m, m^3).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CylinderGeometry {
+    /// Piston diameter (m). Paper: 0.040.
+    pub piston_diameter: f64,
+    /// Rod diameter (m). Paper: 0.020.
+    pub rod_diameter: f64,
+    /// Stroke `x_max` (m). Paper: 0.5.
+    pub stroke: f64,
+    /// Dead volume of chamber A at x = 0, `V0A` (m^3). Paper: 0.001.
+    pub dead_volume_a: f64,
+    /// Dead volume of chamber B at x = x_max, `V0B` (m^3). Paper: 0.001.
+    pub dead_volume_b: f64,
+}
+
+impl CylinderGeometry {
+    /// The paper's cylinder: 40/20 mm, 0.5 m stroke, 1 l dead volumes.
+    pub fn paper() -> Self {
+        Self {
+            piston_diameter: 0.040,
+            rod_diameter: 0.020,
+            stroke: 0.5,
+            dead_volume_a: 0.001,
+            dead_volume_b: 0.001,
+        }
+    }
+
+    /// Checks every dimension; `prefix` is the dotted path used in error messages.
+    pub fn validate(&self, prefix: &str) -> Result<()> {
+        check_positive(&format!("{prefix}.piston_diameter"), self.piston_diameter)?;
+        check_positive(&format!("{prefix}.rod_diameter"), self.rod_diameter)?;
+        check_positive(&format!("{prefix}.stroke"), self.stroke)?;
+        check_positive(&format!("{prefix}.dead_volume_a"), self.dead_volume_a)?;
+        check_positive(&format!("{prefix}.dead_volume_b"), self.dead_volume_b)?;
+        if self.rod_diameter >= self.piston_diameter {
+            return Err(DhError::InvalidParameter {
+                field: format!("{prefix}.rod_diameter"),
+                value: self.rod_diameter,
+                reason: format!(
+                    "must be smaller than the piston diameter {}",
+                    self.piston_diameter
+                ),
+            });
+        }
+        Ok(())
+    }
+
+    /// Piston area `A_A` (m^2).
+    pub fn area_a(&self) -> f64 {
+        std::f64::consts::PI * 0.25 * self.piston_diameter * self.piston_diameter
+    }
+
+    /// Annulus area `A_B` (m^2).
+    pub fn area_b(&self) -> f64 {
+        std::f64::consts::PI
+            * 0.25
+            * (self.piston_diameter * self.piston_diameter - self.rod_diameter * self.rod_diameter)
+    }
+
+    /// Area of `chamber` (m^2).
+    pub fn area(&self, chamber: Chamber) -> f64 {
+        match chamber {
+            Chamber::A => self.area_a(),
+            Chamber::B => self.area_b(),
+        }
+    }
+
+    /// Volume of `chamber` at position `x` (m^3).
+    pub fn volume(&self, chamber: Chamber, x: f64) -> f64 {
+        match chamber {
+            Chamber::A => self.area_a() * x + self.dead_volume_a,
+            Chamber::B => self.area_b() * (self.stroke - x) + self.dead_volume_b,
+        }
+    }
+
+    /// Rate of change of the volume of `chamber` at velocity `v` (m^3/s): `A_A v` or `-A_B v`.
+    pub fn volume_rate(&self, chamber: Chamber, v: f64) -> f64 {
+        match chamber {
+            Chamber::A => self.area_a() * v,
+            Chamber::B => -self.area_b() * v,
+        }
+    }
+
+    /// Hydraulic force `pA A_A - pB A_B` (N).
+    pub fn force(&self, pressure_a: f64, pressure_b: f64) -> f64 {
+        pressure_a * self.area_a() - pressure_b * self.area_b()
+    }
+
+    /// The chamber model of `chamber`, with areas computed once.
+    pub fn chamber(&self, chamber: Chamber) -> ChamberModel {
+        let area = self.area(chamber);
+        match chamber {
+            Chamber::A => ChamberModel {
+                chamber,
+                volume_at_zero: self.dead_volume_a,
+                volume_slope: area,
+            },
+            Chamber::B => ChamberModel {
+                chamber,
+                volume_at_zero: self.dead_volume_b + area * self.stroke,
+                volume_slope: -area,
+            },
+        }
+    }
+}
+
+impl Default for CylinderGeometry {
+    fn default() -> Self {
+        Self::paper()
+    }
+}
+
+/// One chamber as a linear volume `V(x) = V_0 + s x`, precomputed for hot loops.
+///
+/// The chamber pressure obeys eq 1: `dp/dt = B / V(x) * (Q_in - Q_out - s v)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ChamberModel {
+    /// Which chamber.
+    pub chamber: Chamber,
+    /// Volume at x = 0 (m^3).
+    pub volume_at_zero: f64,
+    /// dV/dx (m^2): `A_A` for A, `-A_B` for B.
+    pub volume_slope: f64,
+}
+
+impl ChamberModel {
+    /// Volume at position `x` (m^3).
+    #[inline]
+    pub fn volume(&self, x: f64) -> f64 {
+        self.volume_at_zero + self.volume_slope * x
+    }
+
+    /// Pressure rate (Pa/s) for bulk modulus `bulk_modulus`, net inflow `net_flow` (m^3/s),
+    /// position `x` and velocity `v`: eq 1a/1b.
+    #[inline]
+    pub fn pressure_rate(&self, bulk_modulus: f64, net_flow: f64, x: f64, v: f64) -> f64 {
+        bulk_modulus / self.volume(x) * (net_flow - self.volume_slope * v)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_areas() {
+        let g = CylinderGeometry::paper();
+        assert!((g.area_a() - 1.2566e-3).abs() < 1e-7);
+        assert!((g.area_b() - 9.4248e-4).abs() < 1e-7);
+        assert!((g.volume(Chamber::A, 0.2) - (1.2566e-3 * 0.2 + 1e-3)).abs() < 1e-7);
+        assert!((g.volume(Chamber::B, 0.2) - (9.4248e-4 * 0.3 + 1e-3)).abs() < 1e-7);
+        for ch in [Chamber::A, Chamber::B] {
+            let m = g.chamber(ch);
+            assert!((m.volume(0.3) - g.volume(ch, 0.3)).abs() < 1e-15);
+            assert!((m.volume_slope * 0.7 - g.volume_rate(ch, 0.7)).abs() < 1e-15);
+        }
+    }
+
+    #[test]
+    fn rejects_bad_geometry() {
+        let mut g = CylinderGeometry::paper();
+        g.rod_diameter = 0.05;
+        assert!(g
+            .validate("cylinder")
+            .unwrap_err()
+            .to_string()
+            .contains("cylinder.rod_diameter"));
+        g = CylinderGeometry::paper();
+        g.stroke = 0.0;
+        assert!(g.validate("cylinder").is_err());
+    }
+}

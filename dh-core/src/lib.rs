@@ -1,0 +1,46 @@
+//! Core of the dh digital hydraulics framework: the plug-in traits, the physical models
+//! shared by plants and controllers (cylinder geometry, the valve flow law), valve tables,
+//! errors and unit conversions.
+//!
+//! Implementations live in the sibling crates: valve codings in `dh-valves`, the cylinder
+//! plant in `dh-plants`, estimators, force controllers and outer loops in `dh-controllers`.
+//!
+//! ```
+//! use dh_core::{units, CylinderGeometry, FlowClass};
+//!
+//! let cylinder = CylinderGeometry::paper();
+//! assert!((cylinder.area_a() - 1.2566e-3).abs() < 1e-7);
+//!
+//! // The paper's miniature valve: 1.3 l/min at 3.5 MPa, exponent 0.53, choking at 0.3.
+//! let class = FlowClass::PAPER;
+//! let k = class.coefficient_for(units::lpm(1.3), units::mpa(3.5));
+//! let q = k * class.unit_flow(units::mpa(10.0), units::mpa(6.5));
+//! assert!((units::to_lpm(q) - 1.3).abs() < 1e-9);
+//! ```
+
+pub mod control;
+pub mod error;
+pub mod experiments;
+pub mod flow;
+pub mod geometry;
+pub mod metrics;
+pub mod plant;
+pub mod sim;
+pub mod trajectory;
+pub mod units;
+pub mod valve;
+
+pub use control::{
+    ChamberStep, ControlContext, Estimator, ForceController, Measurements, OuterLoop, Prediction,
+    SideCandidates, VelocityFilter,
+};
+pub use error::{DhError, Result};
+pub use flow::{orifice_flow, FlowClass};
+pub use geometry::{Chamber, ChamberModel, CylinderGeometry};
+pub use metrics::Metrics;
+pub use plant::{FrictionModel, LoadModel, Plant, PlantContext, PlantState};
+pub use sim::{RunSettings, Scenario, Simulation, Trace, TraceRow};
+pub use trajectory::{QuinticSequence, Reference, Sine, Step, Trajectory};
+pub use valve::{
+    build_tables, DfcuTable, FourWayValve, Path, PerPath, Valve, ValveCommand, ValveElement,
+};

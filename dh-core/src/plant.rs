@@ -1,0 +1,88 @@
+//! Plant-side plug-in traits: [`Plant`], [`FrictionModel`], [`LoadModel`].
+
+use std::fmt::Debug;
+
+use serde::{Deserialize, Serialize};
+
+use crate::control::Measurements;
+use crate::error::Result;
+use crate::geometry::CylinderGeometry;
+use crate::valve::{FourWayValve, PerPath, ValveCommand};
+
+/// What a plant is built against: the geometry and valves it shares with the controller.
+#[derive(Debug, Clone, Copy)]
+pub struct PlantContext<'a> {
+    /// The cylinder.
+    pub geometry: &'a CylinderGeometry,
+    /// The four-way valve description.
+    pub valve: &'a FourWayValve,
+}
+
+/// The true physical state of a plant, for traces and metrics. SI units.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct PlantState {
+    /// Simulated time (s).
+    pub time: f64,
+    /// Piston position (m), in [0, stroke].
+    pub position: f64,
+    /// Piston velocity (m/s).
+    pub velocity: f64,
+    /// Chamber A pressure (Pa).
+    pub pressure_a: f64,
+    /// Chamber B pressure (Pa).
+    pub pressure_b: f64,
+    /// Hydraulic force `pA A_A - pB A_B` (N).
+    pub force: f64,
+    /// Opening of each DFCU as a fraction of its full flow coefficient (0 ... 1).
+    pub opening: PerPath<f64>,
+}
+
+/// A physical system driven by valve commands.
+#[typetag::serde(tag = "type")]
+pub trait Plant: dyn_clone::DynClone + Send + Sync + Debug {
+    /// Validates the configuration, builds internal tables and resets to the initial state
+    /// at t = 0 with every valve closed.
+    fn prepare(&mut self, ctx: &PlantContext<'_>) -> Result<()>;
+
+    /// Issues a new valve command at the current time; the valves follow it through their
+    /// own dynamics (delay, then a ramp).
+    fn command(&mut self, command: &ValveCommand);
+
+    /// Integrates the plant over `duration` seconds. A non-finite state stops it with an
+    /// error saying when and which state.
+    fn advance(&mut self, duration: f64) -> Result<()>;
+
+    /// The true state now.
+    fn state(&self) -> PlantState;
+
+    /// The sensors' readings now (quantised position, pressures). The velocity field is
+    /// left at zero: velocity comes from a [`crate::VelocityFilter`].
+    fn sense(&self) -> Measurements;
+}
+
+dyn_clone::clone_trait_object!(Plant);
+
+/// Friction force of the piston and its seals as a function of velocity.
+#[typetag::serde(tag = "type")]
+pub trait FrictionModel: dyn_clone::DynClone + Send + Sync + Debug {
+    /// Validates the parameters; `field` is the dotted path used in errors.
+    fn validate(&self, field: &str) -> Result<()>;
+
+    /// Friction force (N) at velocity `v` (m/s), opposing the motion.
+    fn force(&self, v: f64) -> f64;
+}
+
+dyn_clone::clone_trait_object!(FrictionModel);
+
+/// External load force on the piston rod.
+#[typetag::serde(tag = "type")]
+pub trait LoadModel: dyn_clone::DynClone + Send + Sync + Debug {
+    /// Validates the parameters; `field` is the dotted path used in errors.
+    fn validate(&self, field: &str) -> Result<()>;
+
+    /// Load force (N) at time `t`, position `x` and velocity `v`; positive opposes
+    /// extension (it enters eq 1c as `- F_load`).
+    fn force(&self, t: f64, x: f64, v: f64) -> f64;
+}
+
+dyn_clone::clone_trait_object!(LoadModel);

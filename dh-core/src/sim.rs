@@ -1,0 +1,358 @@
+//! The closed-loop simulator: a [`Scenario`] (plant, valve, controllers, reference, run
+//! settings) and its multi-rate simulation into a [`Trace`].
+//!
+//! Rates: the plant integrates in its own fine steps (the cylinder's RK4 at 25 us by
+//! default); the sensors are sampled every `run.sensor_period` (1 ms: encoder position, the
+//! velocity filter, pressures); the controller runs every `run.sample_time` (4 ms): the outer
+//! loop turns the motion reference into a force reference, the force controller picks the
+//! valve command, and the plant's valves follow it through their delay and ramp.
+//!
+//! Without an outer loop the trajectory's value is the force reference (N); this is how the
+//! force-control experiments run. The simulation is deterministic: the same scenario gives
+//! bitwise-identical traces.
+
+use serde::{Deserialize, Serialize};
+
+use crate::control::{
+    ControlContext, ForceController, Measurements, OuterLoop, Prediction, VelocityFilter,
+};
+use crate::error::{check_positive, DhError, Result};
+use crate::geometry::CylinderGeometry;
+use crate::plant::{Plant, PlantContext, PlantState};
+use crate::trajectory::Trajectory;
+use crate::valve::{FourWayValve, Path, PerPath, ValveCommand};
+
+/// Run settings of a scenario. SI units.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RunSettings {
+    /// Simulated time (s); `None`: the trajectory's duration.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub duration: Option<f64>,
+    /// Controller sampling period Ts (s). Paper: 4e-3.
+    pub sample_time: f64,
+    /// Sensor sampling period (s), a whole fraction of `sample_time`. Paper: 1e-3.
+    pub sensor_period: f64,
+    /// Record every n-th sensor sample in the trace (1: all).
+    pub trace_every: usize,
+}
+
+impl Default for RunSettings {
+    fn default() -> Self {
+        Self {
+            duration: None,
+            sample_time: 4e-3,
+            sensor_period: 1e-3,
+            trace_every: 1,
+        }
+    }
+}
+
+/// A complete, serialisable description of one closed-loop simulation.
+///
+/// Every plug-in is named by its `type` tag in a scenario file; see `docs/scenarios.md`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Short name, used in reports.
+    #[serde(default)]
+    pub name: String,
+    /// One line describing the scenario.
+    #[serde(default)]
+    pub description: String,
+    /// The cylinder, shared by plant and controller.
+    #[serde(default)]
+    pub cylinder: CylinderGeometry,
+    /// The four-way valve, shared by plant and controller.
+    pub valve: FourWayValve,
+    /// The physical plant.
+    pub plant: Box<dyn Plant>,
+    /// The velocity estimate from sampled positions.
+    pub velocity_filter: Box<dyn VelocityFilter>,
+    /// The force controller.
+    pub controller: Box<dyn ForceController>,
+    /// The outer (position/velocity) loop; absent: the trajectory is the force reference.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub outer_loop: Option<Box<dyn OuterLoop>>,
+    /// The reference signal.
+    pub trajectory: Box<dyn Trajectory>,
+    /// Rates and duration.
+    #[serde(default)]
+    pub run: RunSettings,
+}
+
+/// One recorded sample of a simulation. SI units.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct TraceRow {
+    /// Time (s).
+    pub time: f64,
+    /// Reference sampled at this time (m, or N without an outer loop).
+    pub reference: f64,
+    /// Reference rate (m/s, or N/s).
+    pub reference_rate: f64,
+    /// True plant state.
+    pub state: PlantState,
+    /// Measured (quantised) position (m).
+    pub measured_position: f64,
+    /// Filtered velocity estimate (m/s).
+    pub estimated_velocity: f64,
+    /// Force reference of the last control sample (N).
+    pub force_reference: f64,
+    /// Prediction of the last control sample.
+    pub prediction: Prediction,
+    /// Command of the last control sample.
+    pub command: ValveCommand,
+}
+
+/// The time series of a simulation.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Trace {
+    /// Whether the reference is a motion (position) reference, i.e. an outer loop ran.
+    pub motion_reference: bool,
+    /// The recorded samples.
+    pub rows: Vec<TraceRow>,
+}
+
+/// Column names (with units) of [`Trace::csv_row`], in order.
+pub const TRACE_COLUMNS: [&str; 26] = [
+    "time_s",
+    "reference",
+    "reference_rate",
+    "position_m",
+    "velocity_m_per_s",
+    "pressure_a_pa",
+    "pressure_b_pa",
+    "force_n",
+    "measured_position_m",
+    "estimated_velocity_m_per_s",
+    "force_reference_n",
+    "pressure_a_ref_pa",
+    "pressure_b_ref_pa",
+    "pressure_a_predicted_pa",
+    "pressure_b_predicted_pa",
+    "force_predicted_n",
+    "code_pa",
+    "code_at",
+    "code_pb",
+    "code_bt",
+    "opening_pa",
+    "opening_at",
+    "opening_pb",
+    "opening_bt",
+    "position_error_m",
+    "force_error_n",
+];
+
+impl Trace {
+    /// Column names with units; the reference columns are named by the reference's kind.
+    pub fn columns(&self) -> Vec<String> {
+        TRACE_COLUMNS
+            .iter()
+            .map(|c| match (*c, self.motion_reference) {
+                ("reference", true) => "position_ref_m".to_owned(),
+                ("reference", false) => "force_ref_signal_n".to_owned(),
+                ("reference_rate", true) => "velocity_ref_m_per_s".to_owned(),
+                ("reference_rate", false) => "force_ref_rate_n_per_s".to_owned(),
+                (c, _) => c.to_owned(),
+            })
+            .collect()
+    }
+
+    /// The values of row `i` in the order of [`Trace::columns`]. The position error is
+    /// zero without a motion reference.
+    pub fn csv_row(&self, i: usize) -> [f64; 26] {
+        let r = &self.rows[i];
+        let s = &r.state;
+        let err = if self.motion_reference {
+            r.reference - s.position
+        } else {
+            0.0
+        };
+        [
+            r.time,
+            r.reference,
+            r.reference_rate,
+            s.position,
+            s.velocity,
+            s.pressure_a,
+            s.pressure_b,
+            s.force,
+            r.measured_position,
+            r.estimated_velocity,
+            r.force_reference,
+            r.prediction.pressure_a_ref,
+            r.prediction.pressure_b_ref,
+            r.prediction.pressure_a,
+            r.prediction.pressure_b,
+            r.prediction.force,
+            r.command.pa as f64,
+            r.command.at as f64,
+            r.command.pb as f64,
+            r.command.bt as f64,
+            s.opening.pa,
+            s.opening.at,
+            s.opening.pb,
+            s.opening.bt,
+            err,
+            r.force_reference - s.force,
+        ]
+    }
+}
+
+/// A scenario made ready to run: every plug-in prepared and validated.
+#[derive(Debug, Clone)]
+pub struct Simulation {
+    scenario: Scenario,
+    duration: f64,
+    sensor_steps: usize,
+    control_every: usize,
+}
+
+impl Scenario {
+    /// Validates the scenario and prepares every plug-in.
+    pub fn build(&self) -> Result<Simulation> {
+        let mut s = self.clone();
+        s.cylinder.validate("cylinder")?;
+        let run = &s.run;
+        check_positive("run.sample_time", run.sample_time)?;
+        check_positive("run.sensor_period", run.sensor_period)?;
+        if run.trace_every == 0 {
+            return Err(DhError::InvalidParameter {
+                field: "run.trace_every".to_owned(),
+                value: 0.0,
+                reason: "must be at least 1".to_owned(),
+            });
+        }
+        let ratio = run.sample_time / run.sensor_period;
+        let control_every = ratio.round() as usize;
+        if control_every == 0 || (ratio - control_every as f64).abs() > 1e-9 * ratio {
+            return Err(DhError::InvalidParameter {
+                field: "run.sensor_period".to_owned(),
+                value: run.sensor_period,
+                reason: format!(
+                    "must divide run.sample_time = {} s into a whole number of samples",
+                    run.sample_time
+                ),
+            });
+        }
+        s.trajectory.validate("trajectory")?;
+        let duration = run.duration.unwrap_or_else(|| s.trajectory.duration());
+        check_positive("run.duration", duration)?;
+        let steps = (duration / run.sensor_period).round();
+        if steps > 1e9 {
+            return Err(DhError::TooLarge {
+                field: "run.duration".to_owned(),
+                count: steps as u128,
+                limit: 1_000_000_000,
+            });
+        }
+        let sensor_steps = steps as usize;
+        let plant_ctx = PlantContext {
+            geometry: &s.cylinder,
+            valve: &s.valve,
+        };
+        s.plant.prepare(&plant_ctx)?;
+        let ctx = ControlContext {
+            geometry: &s.cylinder,
+            valve: &s.valve,
+            sample_time: s.run.sample_time,
+        };
+        s.controller.prepare(&ctx)?;
+        if let Some(o) = s.outer_loop.as_mut() {
+            o.prepare(&ctx)?;
+        }
+        let x0 = s.plant.sense().position;
+        s.velocity_filter.prepare(s.run.sensor_period, x0)?;
+        Ok(Simulation {
+            scenario: s,
+            duration,
+            sensor_steps,
+            control_every,
+        })
+    }
+
+    /// Builds and runs the scenario.
+    pub fn simulate(&self) -> Result<Trace> {
+        self.build()?.run()
+    }
+}
+
+impl Simulation {
+    /// Simulated duration (s).
+    pub fn duration(&self) -> f64 {
+        self.duration
+    }
+
+    /// The prepared scenario.
+    pub fn scenario(&self) -> &Scenario {
+        &self.scenario
+    }
+
+    /// Runs the simulation to the end and returns the trace. The simulation itself is left
+    /// in its final state; clone it first to run it again from the start.
+    pub fn run(mut self) -> Result<Trace> {
+        let s = &mut self.scenario;
+        let trace_every = s.run.trace_every;
+        let dt = s.run.sensor_period;
+        let motion = s.outer_loop.is_some();
+        let mut trace = Trace {
+            motion_reference: motion,
+            rows: Vec::with_capacity(self.sensor_steps / trace_every + 1),
+        };
+        let mut command = ValveCommand::default();
+        let mut force_reference = 0.0;
+        let mut prediction = Prediction::default();
+        for i in 0..=self.sensor_steps {
+            let t = i as f64 * dt;
+            let mut meas: Measurements = s.plant.sense();
+            meas.time = t;
+            meas.velocity = s.velocity_filter.update(meas.position);
+            let reference = s.trajectory.sample(t);
+            if i % self.control_every == 0 {
+                force_reference = match s.outer_loop.as_mut() {
+                    Some(o) => o.force_reference(&meas, &reference),
+                    None => reference.value,
+                };
+                if !force_reference.is_finite() {
+                    return Err(DhError::NonFiniteState {
+                        time: t,
+                        state: "force reference",
+                    });
+                }
+                s.controller.step(&meas, force_reference, &mut command);
+                s.plant.command(&command);
+                prediction = s.controller.prediction();
+            }
+            if i % trace_every == 0 {
+                let mut state = s.plant.state();
+                state.time = t;
+                trace.rows.push(TraceRow {
+                    time: t,
+                    reference: reference.value,
+                    reference_rate: reference.rate,
+                    state,
+                    measured_position: meas.position,
+                    estimated_velocity: meas.velocity,
+                    force_reference,
+                    prediction,
+                    command,
+                });
+            }
+            if i < self.sensor_steps {
+                s.plant.advance(dt)?;
+            }
+        }
+        Ok(trace)
+    }
+}
+
+/// Counts individual valve switchings (a valve opening or closing) per path over a trace.
+pub fn valve_switches(trace: &Trace) -> PerPath<u64> {
+    let mut n = PerPath::<u64>::default();
+    for w in trace.rows.windows(2) {
+        for p in Path::ALL {
+            *n.get_mut(p) += u64::from((w[0].command.get(p) ^ w[1].command.get(p)).count_ones());
+        }
+    }
+    n
+}

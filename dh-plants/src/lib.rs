@@ -1,0 +1,1 @@
+//! Cylinder plants (placeholder).

@@ -1,0 +1,6 @@
+#![doc = include_str!("../README.md")]
+
+pub use dh_controllers as controllers;
+pub use dh_core as core;
+pub use dh_plants as plants;
+pub use dh_valves as valves;

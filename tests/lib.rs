@@ -1,0 +1,3 @@
+//! Whole-system and property tests of the dh framework, one crate with a module per area.
+
+mod robust;
