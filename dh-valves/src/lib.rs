@@ -17,7 +17,9 @@
 //! ```
 
 pub mod codings;
+pub mod dynamics;
 pub mod four_way;
 
 pub use codings::{Binary, Custom, CustomValve, EqualSize, ValveSpec};
+pub use dynamics::ValveDynamics;
 pub use four_way::{binary_4x4, paper_equal_4x16};
