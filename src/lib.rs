@@ -1,5 +1,7 @@
 #![doc = include_str!("../README.md")]
 
+pub mod presets;
+
 pub use dh_controllers as controllers;
 pub use dh_core as core;
 pub use dh_plants as plants;

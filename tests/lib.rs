@@ -1,5 +1,7 @@
 //! Whole-system and property tests of the dh framework, one crate with a module per area.
 
+mod closed_loop;
+mod controllers;
 mod plant;
 mod robust;
 mod valves;

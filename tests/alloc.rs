@@ -1,0 +1,121 @@
+//! The per-sample methods of the controllers do not allocate: a counting global allocator
+//! wraps the system allocator, and many control steps with varying measurements must leave
+//! its counter unchanged.
+//!
+//! A separate test binary (its own global allocator) with a single test, so that no other
+//! test thread allocates while the steps run.
+
+#![allow(unsafe_code)] // a global allocator is an `unsafe impl`; this is the only one
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use dh::controllers::{
+    ExhaustiveSearch, ForceController, LeastSquares6, NCandSearch, OuterLoop, PositionPid,
+    VelocityFilter,
+};
+use dh::core::{ControlContext, CylinderGeometry, Measurements, Reference, ValveCommand};
+use dh::valves::{binary_4x4, paper_equal_4x16};
+
+/// The system allocator, counting allocations and reallocations.
+struct Counting;
+
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+// SAFETY: every method forwards to `System` with the caller's arguments unchanged, so the
+// `GlobalAlloc` contract holds exactly as it does for `System`.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        // SAFETY: forwarded contract.
+        unsafe { System.alloc(layout) }
+    }
+
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        // SAFETY: forwarded contract.
+        unsafe { System.alloc_zeroed(layout) }
+    }
+
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        // SAFETY: forwarded contract.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: forwarded contract.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn allocations() -> usize {
+    ALLOCATIONS.load(Ordering::SeqCst)
+}
+
+#[test]
+fn control_steps_do_not_allocate() {
+    let geometry = CylinderGeometry::paper();
+    let equal = paper_equal_4x16();
+    let binary = binary_4x4();
+    let ctx = |valve| ControlContext {
+        geometry: &geometry,
+        valve,
+        sample_time: 4e-3,
+    };
+
+    let mut n_cand = NCandSearch::new(6);
+    n_cand.prepare(&ctx(&equal)).unwrap();
+    let mut exhaustive = ExhaustiveSearch::paper();
+    exhaustive.prepare(&ctx(&binary)).unwrap();
+    let mut pid = PositionPid::paper();
+    pid.prepare(&ctx(&equal)).unwrap();
+    let mut filter = LeastSquares6::default();
+    filter.prepare(1e-3, 0.2).unwrap();
+    // The same through the trait objects a simulator holds.
+    let mut boxed: Box<dyn ForceController> = Box::new(NCandSearch::paper());
+    boxed.prepare(&ctx(&equal)).unwrap();
+
+    let mut command = ValveCommand::default();
+    let mut checksum = 0u64;
+    let before = allocations();
+    for k in 0..2000 {
+        let t = k as f64 * 4e-3;
+        let s = (7.0 * t).sin();
+        let x_true = 0.2 + 0.05 * s;
+        for sub in 0..4 {
+            // 1 ms sensor samples, quantised to 10 um.
+            let x = ((x_true + 1e-4 * sub as f64) / 1e-5).round() * 1e-5;
+            filter.update(x);
+        }
+        let m = Measurements {
+            time: t,
+            position: (x_true / 1e-5).round() * 1e-5,
+            velocity: filter.update(x_true),
+            pressure_a: 5e6 + 4e6 * s,
+            pressure_b: 5e6 - 3e6 * (3.0 * t).cos(),
+            supply_pressure: 10e6 - 1e5 * s,
+            tank_pressure: 1e4 * (k % 3) as f64,
+        };
+        let r = Reference {
+            value: 0.2 + 0.05 * (7.0 * (t + 0.01)).sin(),
+            rate: 0.35 * (7.0 * t).cos(),
+            acceleration: -2.45 * s,
+        };
+        let f = pid.force_reference(&m, &r);
+        n_cand.step(&m, f, &mut command);
+        checksum = checksum.wrapping_add(command.pa ^ command.bt << 8);
+        exhaustive.step(&m, -f, &mut command);
+        checksum = checksum.wrapping_add(command.pb ^ command.at << 8);
+        boxed.step(&m, f, &mut command);
+        checksum = checksum.wrapping_add(command.pa);
+        checksum = checksum.wrapping_add(n_cand.prediction().force.to_bits() >> 40);
+    }
+    let during = allocations() - before;
+    assert_eq!(during, 0, "{during} allocations during the control steps");
+    // The loop did real work (and the optimiser could not drop it).
+    assert_ne!(std::hint::black_box(checksum), 0);
+}

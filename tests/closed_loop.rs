@@ -1,0 +1,217 @@
+//! Acceptance of the closed loop against the paper (PAPER.md section 4) and eq 11-12.
+
+use dh::controllers::NCandSearch;
+use dh::core::experiments::{frequency_response, log_space, tracking, FrequencyResponseConfig};
+use dh::core::{PerPath, Scenario, Step, Valve};
+use dh::plants::Cylinder;
+use dh::presets;
+use dh::valves::EqualSize;
+
+fn within(measured: f64, paper: f64, tolerance: f64) -> bool {
+    (measured - paper).abs() <= tolerance * paper
+}
+
+#[test]
+fn tracking_reproduces_the_paper_errors() {
+    let light = tracking(&presets::paper_tracking(250.0)).unwrap().metrics;
+    let heavy = tracking(&presets::paper_tracking(500.0)).unwrap().metrics;
+    let e250 = light.max_position_error_m.unwrap();
+    let e500 = heavy.max_position_error_m.unwrap();
+    eprintln!(
+        "max error 250 kg: {:.4} mm, 500 kg: {:.4} mm",
+        e250 * 1e3,
+        e500 * 1e3
+    );
+    eprintln!(
+        "peak velocity {:.4} / {:.4} m/s, index {:.5} / {:.5} s",
+        light.peak_velocity_m_per_s,
+        heavy.peak_velocity_m_per_s,
+        light.performance_index_s.unwrap(),
+        heavy.performance_index_s.unwrap()
+    );
+    assert!(within(e250, 0.52e-3, 0.30), "250 kg: {e250}");
+    assert!(within(e500, 0.73e-3, 0.30), "500 kg: {e500}");
+    assert!(e500 > e250);
+    for m in [&light, &heavy] {
+        assert!(within(m.peak_velocity_m_per_s, 0.225, 0.05));
+    }
+}
+
+fn bandwidth(bulk_modulus: f64) -> f64 {
+    let s = presets::paper_force(bulk_modulus, 100.0, 1.0);
+    let cfg = FrequencyResponseConfig {
+        omegas: log_space(80.0, 400.0, 8),
+        bisection_steps: 6,
+        ..FrequencyResponseConfig::default()
+    };
+    let r = frequency_response(&s, &cfg).unwrap();
+    r.bandwidth_minus90_rad_per_s
+        .expect("the phase crosses -90 degrees")
+}
+
+#[test]
+fn force_bandwidth_reproduces_the_paper() {
+    let soft = bandwidth(700e6);
+    let stiff = bandwidth(1200e6);
+    eprintln!("-90 deg bandwidth: {soft:.1} rad/s (700 MPa), {stiff:.1} rad/s (1200 MPa)");
+    assert!(within(soft, 180.0, 0.15), "{soft}");
+    assert!(within(stiff, 228.0, 0.15), "{stiff}");
+}
+
+/// A blocked piston and a step of the force reference: the chamber pressure's response to
+/// its reference step, sampled every 1 ms. `instant_valves` removes the valves' delay and
+/// ramp, the assumption under which eq 11 is derived (the command acts for the whole sample).
+fn pressure_step(bulk_modulus: f64, estimate: f64, instant_valves: bool) -> (Vec<f64>, f64) {
+    let mut valve = EqualSize::paper();
+    if instant_valves {
+        valve.unit.delay = 0.0;
+        valve.unit.ramp = 0.0;
+    }
+    let mut plant = Cylinder::paper(250.0);
+    plant.bulk_modulus = bulk_modulus;
+    plant.blocked = true;
+    let mut controller = NCandSearch::paper();
+    controller.bulk_modulus_estimate = estimate;
+    let step_time = 0.1;
+    let s = Scenario {
+        valve: PerPath::from_fn(|_| Box::new(valve.clone()) as Box<dyn Valve>),
+        plant: Box::new(plant),
+        controller: Box::new(controller),
+        outer_loop: None,
+        trajectory: Box::new(Step {
+            initial: 0.0,
+            final_value: 3000.0,
+            time: step_time,
+            length: 0.2,
+        }),
+        ..presets::paper_tracking(250.0)
+    };
+    let trace = s.simulate().unwrap();
+    let i0 = trace.rows.iter().position(|r| r.time >= step_time).unwrap();
+    let p: Vec<f64> = trace.rows[i0..]
+        .iter()
+        .map(|r| r.state.pressure_a)
+        .collect();
+    (p, trace.rows.last().unwrap().prediction.pressure_a_ref)
+}
+
+/// The time constant of the pressure response, from a regression of ln|error| on time over
+/// the part of the response between 80 % and 20 % of the step.
+fn time_constant(p: &[f64], target: f64) -> f64 {
+    let step = target - p[0];
+    let pts: Vec<(f64, f64)> = p
+        .iter()
+        .enumerate()
+        .map(|(k, &pk)| (k as f64 * 1e-3, (target - pk) / step))
+        .skip_while(|&(_, e)| e > 0.8)
+        .take_while(|&(_, e)| e > 0.2)
+        .map(|(t, e)| (t, e.ln()))
+        .collect();
+    assert!(pts.len() >= 3, "{pts:?}");
+    let n = pts.len() as f64;
+    let (st, se) = pts.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
+    let (mt, me) = (st / n, se / n);
+    let slope = pts.iter().map(|p| (p.0 - mt) * (p.1 - me)).sum::<f64>()
+        / pts.iter().map(|p| (p.0 - mt).powi(2)).sum::<f64>();
+    -1.0 / slope
+}
+
+#[test]
+fn pressure_time_constant_matches_eq_12() {
+    let (p, target) = pressure_step(700e6, 1500e6, true);
+    let step = target - p[0];
+    assert!(
+        step > 1e6,
+        "a 3 kN step raises the A reference by over 1 MPa"
+    );
+    let tau = time_constant(&p, target);
+    let predicted = -4e-3 / (1.0f64 - 700.0 / 1500.0).ln();
+    let (q, q_target) = pressure_step(700e6, 1500e6, false);
+    eprintln!(
+        "tau measured {:.2} ms (instant valves), {:.2} ms (paper valves: 2.5 ms delay, 1 ms ramp); \
+         eq 12 {:.2} ms",
+        tau * 1e3,
+        time_constant(&q, q_target) * 1e3,
+        predicted * 1e3
+    );
+    assert!(within(tau, 6.4e-3, 0.25), "tau = {tau}");
+    // It settles at the reference.
+    let last = *p.last().unwrap();
+    assert!(((last - target) / step).abs() < 0.1);
+}
+
+#[test]
+fn too_small_bulk_modulus_estimate_oscillates_with_growing_amplitude() {
+    // B_hat well below B / 2: the factor 1 - B / B_hat of eq 11 is below -1.
+    let (p, target) = pressure_step(1200e6, 400e6, true);
+    let errors: Vec<f64> = p.iter().step_by(4).map(|pk| pk - target).collect();
+    eprintln!("errors every 4 ms: {:?}", &errors[..12.min(errors.len())]);
+    // The error changes sign every sample ...
+    assert!(
+        errors[..12].windows(2).all(|w| w[0] * w[1] < 0.0),
+        "{errors:?}"
+    );
+    // ... and grows from sample to sample after the first, until the valves saturate.
+    assert!(
+        errors[1..5].windows(2).all(|w| w[1].abs() > w[0].abs()),
+        "{errors:?}"
+    );
+    // It never settles.
+    assert!(errors[8..12].iter().all(|e| e.abs() > 3e5), "{errors:?}");
+}
+
+#[test]
+fn the_same_scenario_gives_bitwise_identical_traces() {
+    let mut s = presets::paper_tracking(250.0);
+    s.run.duration = Some(1.2);
+    let a = s.simulate().unwrap();
+    let b = s.clone().simulate().unwrap();
+    assert_eq!(a.rows.len(), b.rows.len());
+    for (x, y) in a.rows.iter().zip(&b.rows) {
+        assert_eq!(x.state.position.to_bits(), y.state.position.to_bits());
+        assert_eq!(x.state.pressure_a.to_bits(), y.state.pressure_a.to_bits());
+        assert_eq!(x.command, y.command);
+    }
+}
+
+#[test]
+fn scenarios_round_trip_through_toml_and_json() {
+    for s in [
+        presets::paper_tracking(250.0),
+        presets::paper_force(700e6, 100.0, 0.5),
+        presets::binary_4x4(true),
+        presets::binary_4x4(false),
+    ] {
+        let text = toml::to_string(&s).unwrap();
+        let back: Scenario = toml::from_str(&text).unwrap();
+        assert_eq!(toml::to_string(&back).unwrap(), text);
+        let json = serde_json::to_string(&s).unwrap();
+        let back: Scenario = serde_json::from_str(&json).unwrap();
+        assert_eq!(serde_json::to_string(&back).unwrap(), json);
+    }
+}
+
+#[test]
+fn every_command_is_a_tabulated_opening() {
+    let mut s = presets::binary_4x4(false);
+    s.run.duration = Some(1.5);
+    let trace = s.simulate().unwrap();
+    for r in &trace.rows {
+        for code in [r.command.pa, r.command.at, r.command.pb, r.command.bt] {
+            assert!(code < 16);
+        }
+    }
+    let mut s = presets::paper_tracking(500.0);
+    s.run.duration = Some(1.5);
+    let trace = s.simulate().unwrap();
+    for r in &trace.rows {
+        for code in [r.command.pa, r.command.at, r.command.pb, r.command.bt] {
+            assert_eq!(
+                code & (code + 1),
+                0,
+                "equal-size codes open the first k valves"
+            );
+            assert!(code < 1 << 16);
+        }
+    }
+}

@@ -1,0 +1,582 @@
+//! Force controllers against oracles, the validity of their commands, and the registry and
+//! round trips of every controller-side plug-in.
+
+use dh::controllers::{
+    BackwardDifference, Estimator, Euler, ExhaustiveSearch, ForceController, Heun, LeastSquares6,
+    NCandSearch, OuterLoop, PositionPid, Rk4, VelocityFilter, VelocityLoop,
+};
+use dh::core::{
+    build_tables, ControlContext, CylinderGeometry, DfcuTable, FourWayValve, Measurements, PerPath,
+    ValveCommand,
+};
+use dh::valves::{binary_4x4, paper_equal_4x16};
+use proptest::prelude::*;
+
+const SAMPLE_TIME: f64 = 4e-3;
+
+fn prepared<C: ForceController>(mut c: C, valve: &FourWayValve) -> C {
+    let geometry = CylinderGeometry::paper();
+    c.prepare(&ControlContext {
+        geometry: &geometry,
+        valve,
+        sample_time: SAMPLE_TIME,
+    })
+    .unwrap();
+    c
+}
+
+fn estimator(k: usize) -> Box<dyn Estimator> {
+    match k % 3 {
+        0 => Box::new(Heun {}),
+        1 => Box::new(Euler {}),
+        _ => Box::new(Rk4 {}),
+    }
+}
+
+/// A random sample: chamber pressures 0 ... 10 MPa, position in the stroke, velocity
+/// +-0.3 m/s, force reference +-10 kN.
+fn sample() -> impl Strategy<Value = (Measurements, f64)> {
+    (
+        0.0..10e6f64,
+        0.0..10e6f64,
+        0.0..0.5f64,
+        -0.3..0.3f64,
+        -10e3..10e3f64,
+    )
+        .prop_map(|(pa, pb, x, v, f)| {
+            (
+                Measurements {
+                    time: 0.0,
+                    position: x,
+                    velocity: v,
+                    pressure_a: pa,
+                    pressure_b: pb,
+                    supply_pressure: 10e6,
+                    tank_pressure: 0.0,
+                },
+                f,
+            )
+        })
+}
+
+/// Every code of `command` is a tabulated opening of its DFCU.
+fn assert_valid(command: &ValveCommand, tables: &PerPath<DfcuTable>) {
+    for path in dh::core::Path::ALL {
+        let code = *command.get(path);
+        assert!(
+            tables.get(path).index_of(code).is_some(),
+            "{path:?}: code {code:#b} is not an opening"
+        );
+    }
+}
+
+/// The plain reference: eq 4 (Heun) for one chamber from scratch, with the DFCU flow law.
+#[allow(clippy::too_many_arguments)]
+fn heun_from_scratch(
+    g: &CylinderGeometry,
+    chamber: dh::core::Chamber,
+    inlet: (&DfcuTable, usize),
+    outlet: (&DfcuTable, usize),
+    p: f64,
+    m: &Measurements,
+    b_hat: f64,
+    ts: f64,
+) -> f64 {
+    let f = |p: f64, x: f64| {
+        let q = inlet.0.flow(inlet.1, m.supply_pressure, p)
+            - outlet.0.flow(outlet.1, p, m.tank_pressure);
+        match chamber {
+            dh::core::Chamber::A => {
+                b_hat / (g.area_a() * x + g.dead_volume_a) * (q - g.area_a() * m.velocity)
+            }
+            dh::core::Chamber::B => {
+                b_hat / (g.area_b() * (g.stroke - x) + g.dead_volume_b)
+                    * (q + g.area_b() * m.velocity)
+            }
+        }
+    };
+    let x = m.position;
+    let f0 = f(p, x);
+    let p_tilde = p + ts * f0;
+    p + ts / 2.0 * (f0 + f(p_tilde, x + ts * m.velocity))
+}
+
+/// Brute force over every four codes of eq 8 with the paper's weights (W_uF = 2 N,
+/// B_hat = 1500 MPa), each J computed from scratch: the least J, its command, and the J of
+/// every command (indexed like the searches' (A candidate, B candidate) pairs).
+struct BruteForce {
+    best: f64,
+    command: ValveCommand,
+    costs: Vec<f64>,
+    tables: PerPath<DfcuTable>,
+}
+
+impl BruteForce {
+    fn run(valve: &FourWayValve, m: &Measurements, f_ref: f64) -> Self {
+        use dh::core::Chamber::{A, B};
+        let g = CylinderGeometry::paper();
+        let t = build_tables(valve, "valve").unwrap();
+        let (b_hat, w_f, ts) = (1.5e9, 2.0, SAMPLE_TIME);
+        let mut costs = Vec::new();
+        let (mut best, mut command) = (f64::INFINITY, ValveCommand::default());
+        // Nested in the order pa, at, pb, bt: the visiting order is lexicographic in
+        // (A candidate, B candidate), so strict `<` keeps the lowest index on ties.
+        for pa in 0..t.pa.len() {
+            for at in 0..t.at.len() {
+                for pb in 0..t.pb.len() {
+                    for bt in 0..t.bt.len() {
+                        let p_a = heun_from_scratch(
+                            &g,
+                            A,
+                            (&t.pa, pa),
+                            (&t.at, at),
+                            m.pressure_a,
+                            m,
+                            b_hat,
+                            ts,
+                        );
+                        let p_b = heun_from_scratch(
+                            &g,
+                            B,
+                            (&t.pb, pb),
+                            (&t.bt, bt),
+                            m.pressure_b,
+                            m,
+                            b_hat,
+                            ts,
+                        );
+                        let size =
+                            t.pa.sizes[pa] + t.at.sizes[at] + t.pb.sizes[pb] + t.bt.sizes[bt];
+                        let j = (f_ref - (p_a * g.area_a() - p_b * g.area_b())).abs() + w_f * size;
+                        costs.push(j);
+                        if j < best {
+                            best = j;
+                            command = ValveCommand {
+                                pa: t.pa.codes[pa],
+                                at: t.at.codes[at],
+                                pb: t.pb.codes[pb],
+                                bt: t.bt.codes[bt],
+                            };
+                        }
+                    }
+                }
+            }
+        }
+        Self {
+            best,
+            command,
+            costs,
+            tables: t,
+        }
+    }
+
+    /// J of an arbitrary command, from the table.
+    fn cost_of(&self, c: &ValveCommand) -> f64 {
+        let t = &self.tables;
+        let ia = t.pa.index_of(c.pa).unwrap() * t.at.len() + t.at.index_of(c.at).unwrap();
+        let ib = t.pb.index_of(c.pb).unwrap() * t.bt.len() + t.bt.index_of(c.bt).unwrap();
+        self.costs[ia * t.pb.len() * t.bt.len() + ib]
+    }
+
+    /// The search chose the brute-force optimum: the same command, or (only when two
+    /// commands tie to rounding) one whose J is the least J to 1e-9 relative.
+    fn assert_optimal(&self, chosen: &ValveCommand) {
+        let j = self.cost_of(chosen);
+        let tol = 1e-9 * self.best.abs().max(1.0);
+        assert!(
+            *chosen == self.command || (j - self.best).abs() <= tol,
+            "chose {chosen:?} (J = {j}), brute force {:?} (J = {})",
+            self.command,
+            self.best
+        );
+    }
+}
+
+fn equal_valve() -> FourWayValve {
+    paper_equal_4x16()
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+
+    #[test]
+    fn n_cand_all_equals_exhaustive_equal_4x16((m, f) in sample(), k in 0usize..3) {
+        let valve = equal_valve();
+        let tables = build_tables(&valve, "valve").unwrap();
+        let mut all = NCandSearch::new(289);
+        all.estimator = estimator(k);
+        let mut ex = ExhaustiveSearch::paper();
+        ex.estimator = estimator(k);
+        let (mut all, mut ex) = (prepared(all, &valve), prepared(ex, &valve));
+        let (mut c1, mut c2) = (ValveCommand::default(), ValveCommand::default());
+        all.step(&m, f, &mut c1);
+        ex.step(&m, f, &mut c2);
+        prop_assert_eq!(c1, c2);
+        prop_assert_eq!(all.prediction(), ex.prediction());
+        assert_valid(&c1, &tables);
+        // Clamping: any n_cand above the side count is the same search.
+        let mut huge = NCandSearch::new(usize::MAX);
+        huge.estimator = estimator(k);
+        let mut huge = prepared(huge, &valve);
+        let mut c3 = ValveCommand::default();
+        huge.step(&m, f, &mut c3);
+        prop_assert_eq!(c1, c3);
+    }
+
+    #[test]
+    fn n_cand_all_equals_exhaustive_binary_4x4((m, f) in sample(), k in 0usize..3) {
+        let valve = binary_4x4();
+        let tables = build_tables(&valve, "valve").unwrap();
+        let mut all = NCandSearch::new(256);
+        all.estimator = estimator(k);
+        let mut ex = ExhaustiveSearch::paper();
+        ex.estimator = estimator(k);
+        let (mut all, mut ex) = (prepared(all, &valve), prepared(ex, &valve));
+        let (mut c1, mut c2) = (ValveCommand::default(), ValveCommand::default());
+        all.step(&m, f, &mut c1);
+        ex.step(&m, f, &mut c2);
+        prop_assert_eq!(c1, c2);
+        prop_assert_eq!(all.prediction(), ex.prediction());
+        assert_valid(&c1, &tables);
+    }
+
+    #[test]
+    fn every_command_is_a_valid_opening((m, f) in sample(), n in 1usize..12) {
+        for valve in [equal_valve(), binary_4x4()] {
+            let tables = build_tables(&valve, "valve").unwrap();
+            let mut c = prepared(NCandSearch::new(n), &valve);
+            let mut cmd = ValveCommand::default();
+            c.step(&m, f, &mut cmd);
+            assert_valid(&cmd, &tables);
+            let p = c.prediction();
+            prop_assert!(p.force.is_finite() && p.pressure_a.is_finite());
+        }
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
+
+    #[test]
+    fn exhaustive_equals_brute_force((m, f) in sample()) {
+        for valve in [equal_valve(), binary_4x4()] {
+            let bf = BruteForce::run(&valve, &m, f);
+            let mut ex = prepared(ExhaustiveSearch::paper(), &valve);
+            let mut cmd = ValveCommand::default();
+            ex.step(&m, f, &mut cmd);
+            bf.assert_optimal(&cmd);
+        }
+    }
+
+    #[test]
+    fn n_cand_equals_brute_force_of_eq_7_and_8((m, f) in sample(), n in 1usize..10) {
+        // The reference: every side candidate's J_side from scratch, the n best by
+        // (cost, index), then J over their pairs.
+        use dh::core::Chamber::{A, B};
+        let g = CylinderGeometry::paper();
+        for valve in [equal_valve(), binary_4x4()] {
+            let t = build_tables(&valve, "valve").unwrap();
+            let (pa_ref, pb_ref) = dh::controllers::pressure_references(
+                f, m.supply_pressure, m.tank_pressure, g.area_a(), g.area_b());
+            let side = |ch, inlet: &DfcuTable, outlet: &DfcuTable, p, p_ref: f64| {
+                let mut v = Vec::new();
+                for i in 0..inlet.len() {
+                    for o in 0..outlet.len() {
+                        let p_hat = heun_from_scratch(
+                            &g, ch, (inlet, i), (outlet, o), p, &m, 1.5e9, SAMPLE_TIME);
+                        let size = inlet.sizes[i] + outlet.sizes[o];
+                        let cost = (p_ref - p_hat).abs() + 1e4 * size;
+                        v.push((cost, v.len(), p_hat, size, inlet.codes[i], outlet.codes[o]));
+                    }
+                }
+                v.sort_by(|a, b| a.0.partial_cmp(&b.0).unwrap().then(a.1.cmp(&b.1)));
+                v
+            };
+            let a = side(A, &t.pa, &t.at, m.pressure_a, pa_ref);
+            let b = side(B, &t.pb, &t.bt, m.pressure_b, pb_ref);
+            let n_eff = n.min(a.len());
+            // Near ties at the selection boundary make the kept set ambiguous to rounding.
+            let tol = |x: f64| 1e-9 * x.abs().max(1.0);
+            let ambiguous = |v: &[(f64, usize, f64, f64, u64, u64)]| {
+                n_eff < v.len() && (v[n_eff].0 - v[n_eff - 1].0).abs() <= tol(v[n_eff].0)
+            };
+            if ambiguous(&a) || ambiguous(&b) {
+                continue;
+            }
+            let mut pairs = Vec::new();
+            for ca in &a[..n_eff] {
+                for cb in &b[..n_eff] {
+                    let j = (f - (ca.2 * g.area_a() - cb.2 * g.area_b())).abs()
+                        + 2.0 * (ca.3 + cb.3);
+                    pairs.push((j, ca.1, cb.1, ValveCommand { pa: ca.4, at: ca.5, pb: cb.4, bt: cb.5 }));
+                }
+            }
+            pairs.sort_by(|x, y| x.0.partial_cmp(&y.0).unwrap().then((x.1, x.2).cmp(&(y.1, y.2))));
+            let mut c = prepared(NCandSearch::new(n), &valve);
+            let mut cmd = ValveCommand::default();
+            c.step(&m, f, &mut cmd);
+            let best = pairs[0];
+            let near_tie = pairs.len() > 1 && (pairs[1].0 - best.0).abs() <= tol(best.0);
+            if near_tie {
+                prop_assert!(pairs.iter().any(|p| p.3 == cmd && (p.0 - best.0).abs() <= tol(best.0)));
+            } else {
+                prop_assert_eq!(cmd, best.3);
+            }
+            let p = c.prediction();
+            prop_assert!((p.pressure_a_ref - pa_ref).abs() <= tol(pa_ref));
+        }
+    }
+}
+
+#[test]
+fn brute_force_reference_agrees_on_fixed_states() {
+    // A few hand-picked states, deterministic, for both valves.
+    let states = [
+        (4e6, 5e6, 0.2, 0.0, 2e3),
+        (1e6, 9e6, 0.01, 0.3, -8e3),
+        (9.5e6, 0.2e6, 0.49, -0.3, 9e3),
+        (5e6, 5e6, 0.25, 0.05, 0.0),
+    ];
+    for valve in [equal_valve(), binary_4x4()] {
+        let tables = build_tables(&valve, "valve").unwrap();
+        for (pa, pb, x, v, f) in states {
+            let m = Measurements {
+                time: 0.0,
+                position: x,
+                velocity: v,
+                pressure_a: pa,
+                pressure_b: pb,
+                supply_pressure: 10e6,
+                tank_pressure: 0.0,
+            };
+            let bf = BruteForce::run(&valve, &m, f);
+            for mut c in [
+                Box::new(ExhaustiveSearch::paper()) as Box<dyn ForceController>,
+                Box::new(NCandSearch::new(1000)),
+            ] {
+                let g = CylinderGeometry::paper();
+                c.prepare(&ControlContext {
+                    geometry: &g,
+                    valve: &valve,
+                    sample_time: SAMPLE_TIME,
+                })
+                .unwrap();
+                let mut cmd = ValveCommand::default();
+                c.step(&m, f, &mut cmd);
+                assert_valid(&cmd, &tables);
+                bf.assert_optimal(&cmd);
+            }
+        }
+    }
+}
+
+#[test]
+fn prepare_rejects_bad_configuration_naming_the_field() {
+    let valve = equal_valve();
+    let g = CylinderGeometry::paper();
+    let ctx = ControlContext {
+        geometry: &g,
+        valve: &valve,
+        sample_time: SAMPLE_TIME,
+    };
+    let mut c = NCandSearch::new(0);
+    assert!(c
+        .prepare(&ctx)
+        .unwrap_err()
+        .to_string()
+        .contains("controller.n_cand"));
+    let mut e = ExhaustiveSearch::paper();
+    e.bulk_modulus_estimate = 0.0;
+    assert!(e
+        .prepare(&ctx)
+        .unwrap_err()
+        .to_string()
+        .contains("controller.bulk_modulus_estimate"));
+    let mut p = PositionPid::paper();
+    p.tau_p = 0.0;
+    assert!(p
+        .prepare(&ctx)
+        .unwrap_err()
+        .to_string()
+        .contains("outer_loop.tau_p"));
+}
+
+// ---- registry and round trips -------------------------------------------------------------
+
+/// One TOML document per force controller tag.
+const FORCE_DOCS: [(&str, &str); 4] = [
+    (
+        "n_cand_search",
+        r#"
+type = "n_cand_search"
+n_cand = 6
+bulk_modulus_estimate = 1.5e9
+pressure_weight = 1e4
+force_weight = 2.0
+[estimator]
+type = "heun"
+"#,
+    ),
+    ("n_cand_search", "type = \"n_cand_search\"\n"),
+    (
+        "exhaustive_search",
+        r#"
+type = "exhaustive_search"
+bulk_modulus_estimate = 1.5e9
+force_weight = 2.0
+[estimator]
+type = "rk4"
+"#,
+    ),
+    (
+        "exhaustive_search",
+        "type = \"exhaustive_search\"\nestimator = { type = \"euler\" }\n",
+    ),
+];
+
+const ESTIMATOR_DOCS: [&str; 3] = [
+    "type = \"euler\"\n",
+    "type = \"heun\"\n",
+    "type = \"rk4\"\n",
+];
+
+const OUTER_DOCS: [&str; 3] = [
+    r#"
+type = "velocity_p"
+gain = 19000.0
+friction_compensation = 250.0
+friction_compensation_gain = 20000.0
+"#,
+    r#"
+type = "position_pid"
+kp = 32.0
+tau_p = 0.015
+ki = 120.0
+kd = 0.4
+tau_d = 0.002
+integrator_dead_zone = 0.0003
+entry = "velocity_feed_forward"
+mass_estimate = 250.0
+[velocity]
+gain = 19000.0
+friction_compensation = 250.0
+friction_compensation_gain = 20000.0
+"#,
+    r#"
+type = "position_pid"
+entry = "velocity_acceleration_feed_forward"
+discretisation = "tustin"
+derivative = "velocity_estimate"
+"#,
+];
+
+const FILTER_DOCS: [&str; 2] = [
+    "type = \"least_squares\"\n",
+    "type = \"backward_difference\"\n",
+];
+
+/// Deserialise, serialise to TOML and JSON, deserialise both again: the serialised forms
+/// are unchanged.
+macro_rules! round_trip {
+    ($trait:ty, $doc:expr) => {{
+        let parsed: Box<$trait> = toml::from_str($doc).unwrap_or_else(|e| panic!("{e}\n{}", $doc));
+        let toml_text = toml::to_string(&parsed).unwrap();
+        let again: Box<$trait> = toml::from_str(&toml_text).unwrap();
+        assert_eq!(toml::to_string(&again).unwrap(), toml_text);
+        let json = serde_json::to_string(&parsed).unwrap();
+        let from_json: Box<$trait> = serde_json::from_str(&json).unwrap();
+        assert_eq!(serde_json::to_string(&from_json).unwrap(), json);
+        assert_eq!(toml::to_string(&from_json).unwrap(), toml_text);
+        (parsed, toml_text)
+    }};
+}
+
+#[test]
+fn every_force_controller_tag_round_trips() {
+    for (tag, doc) in FORCE_DOCS {
+        let (parsed, text) = round_trip!(dyn ForceController, doc);
+        assert!(text.contains(&format!("type = \"{tag}\"")), "{text}");
+        // A parsed controller prepares and steps.
+        let mut c = parsed;
+        let valve = binary_4x4();
+        let g = CylinderGeometry::paper();
+        c.prepare(&ControlContext {
+            geometry: &g,
+            valve: &valve,
+            sample_time: SAMPLE_TIME,
+        })
+        .unwrap();
+        let mut cmd = ValveCommand::default();
+        c.step(
+            &Measurements {
+                position: 0.2,
+                pressure_a: 4e6,
+                pressure_b: 5e6,
+                supply_pressure: 10e6,
+                ..Default::default()
+            },
+            1e3,
+            &mut cmd,
+        );
+    }
+    // Defaults are the paper's.
+    let c: Box<dyn ForceController> = toml::from_str(FORCE_DOCS[1].1).unwrap();
+    let paper =
+        toml::to_string(&(Box::new(NCandSearch::paper()) as Box<dyn ForceController>)).unwrap();
+    assert_eq!(toml::to_string(&c).unwrap(), paper);
+}
+
+#[test]
+fn every_estimator_outer_loop_and_filter_tag_round_trips() {
+    for doc in ESTIMATOR_DOCS {
+        let (e, _) = round_trip!(dyn Estimator, doc);
+        assert!(e.order() >= 1);
+    }
+    for doc in OUTER_DOCS {
+        round_trip!(dyn OuterLoop, doc);
+    }
+    for doc in FILTER_DOCS {
+        let (mut f, _) = round_trip!(dyn VelocityFilter, doc);
+        f.prepare(1e-3, 0.0).unwrap();
+        f.update(0.0);
+    }
+    // The values round-trip, not only the tags.
+    let mut pid = PositionPid::paper();
+    pid.kp = 31.5;
+    pid.velocity.gain = 18000.0;
+    let text = toml::to_string(&(Box::new(pid) as Box<dyn OuterLoop>)).unwrap();
+    assert!(
+        text.contains("kp = 31.5") && text.contains("gain = 18000.0"),
+        "{text}"
+    );
+    let v = VelocityLoop {
+        friction_compensation: 0.0,
+        ..VelocityLoop::paper()
+    };
+    let json = serde_json::to_string(&(Box::new(v) as Box<dyn OuterLoop>)).unwrap();
+    assert!(json.contains("\"type\":\"velocity_p\""), "{json}");
+    let boxed: Box<dyn VelocityFilter> = Box::new(LeastSquares6::default());
+    assert_eq!(
+        toml::to_string(&boxed).unwrap().trim(),
+        "type = \"least_squares\""
+    );
+    let boxed: Box<dyn VelocityFilter> = Box::new(BackwardDifference::default());
+    assert!(serde_json::to_string(&boxed)
+        .unwrap()
+        .contains("backward_difference"));
+}
+
+#[test]
+fn unknown_fields_and_tags_are_refused() {
+    let bad = "type = \"n_cand_search\"\nn_candidates = 6\n";
+    assert!(toml::from_str::<Box<dyn ForceController>>(bad).is_err());
+    let bad = "type = \"position_pid\"\nkp = 32.0\n[velocity]\nkp = 1.0\n";
+    assert!(toml::from_str::<Box<dyn OuterLoop>>(bad).is_err());
+    let bad = "type = \"position_pid\"\nentry = \"feedforward\"\n";
+    assert!(toml::from_str::<Box<dyn OuterLoop>>(bad).is_err());
+    assert!(toml::from_str::<Box<dyn Estimator>>("type = \"heun\"\norder = 2\n").is_err());
+    assert!(toml::from_str::<Box<dyn Estimator>>("type = \"rk5\"\n").is_err());
+    assert!(
+        toml::from_str::<Box<dyn VelocityFilter>>("type = \"least_squares\"\nn = 6\n").is_err()
+    );
+}
