@@ -215,3 +215,91 @@ fn every_command_is_a_tabulated_opening() {
         }
     }
 }
+
+#[test]
+fn velocity_feed_forward_is_the_entry_that_reproduces_the_paper() {
+    use dh::controllers::{PositionPid, TrajectoryEntry};
+    let error = |entry| {
+        let mut s = presets::paper_tracking(250.0);
+        let mut pid = PositionPid::paper();
+        pid.entry = entry;
+        s.outer_loop = Some(Box::new(pid));
+        tracking(&s).unwrap().metrics.max_position_error_m.unwrap()
+    };
+    let feedback = error(TrajectoryEntry::Feedback);
+    let velocity = error(TrajectoryEntry::VelocityFeedForward);
+    let acceleration = error(TrajectoryEntry::VelocityAccelerationFeedForward);
+    eprintln!(
+        "max error 250 kg: feedback {:.3} mm, velocity ff {:.3} mm, + acceleration ff {:.3} mm",
+        feedback * 1e3,
+        velocity * 1e3,
+        acceleration * 1e3
+    );
+    assert!(within(velocity, 0.52e-3, 0.30));
+    assert!(!within(feedback, 0.52e-3, 0.30) && feedback > 3.0 * velocity);
+    assert!(acceleration < velocity);
+}
+
+#[test]
+fn trajectories_round_trip_and_every_tag_deserialises() {
+    use dh::core::{QuinticSequence, Sine, Trajectory};
+    let all: Vec<Box<dyn Trajectory>> = vec![
+        Box::new(QuinticSequence::default()),
+        Box::new(Sine {
+            amplitude: 2000.0,
+            angular_frequency: 150.0,
+            offset: 10.0,
+            phase: 0.5,
+            start_time: 0.1,
+            length: 0.8,
+        }),
+        Box::new(Step {
+            initial: 0.2,
+            final_value: 0.21,
+            time: 0.1,
+            length: 1.0,
+        }),
+    ];
+    for t in &all {
+        let text = toml::to_string(t).unwrap();
+        let back: Box<dyn Trajectory> = toml::from_str(&text).unwrap();
+        assert_eq!(toml::to_string(&back).unwrap(), text);
+        let json = serde_json::to_string(t).unwrap();
+        let back: Box<dyn Trajectory> = serde_json::from_str(&json).unwrap();
+        assert_eq!(serde_json::to_string(&back).unwrap(), json);
+        assert_eq!(back.sample(0.55), t.sample(0.55));
+    }
+    for doc in [
+        "type = \"quintic_sequence\"",
+        "type = \"quintic_sequence\"\namplitude = -0.05\nmove_time = 0.5",
+        "type = \"sine\"\namplitude = 1.0\nangular_frequency = 10.0",
+        "type = \"step\"\ninitial = 0.0\nfinal_value = 1.0\ntime = 0.1",
+    ] {
+        let t: Box<dyn Trajectory> = toml::from_str(doc).unwrap_or_else(|e| panic!("{doc}: {e}"));
+        t.validate("trajectory").unwrap();
+    }
+    let err = toml::from_str::<Box<dyn Trajectory>>("type = \"quintic_sequence\"\nampltude = 1.0")
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("ampltude"), "{err}");
+}
+
+#[test]
+fn building_a_bad_scenario_names_the_field() {
+    let message = |s: Scenario| s.build().unwrap_err().to_string();
+    let mut s = presets::paper_tracking(250.0);
+    s.run.sensor_period = 3e-3;
+    assert!(message(s).contains("run.sensor_period"));
+    let mut s = presets::paper_tracking(250.0);
+    s.plant = Box::new(Cylinder::paper(-1.0));
+    assert!(message(s).contains("plant.mass"));
+    let mut s = presets::paper_tracking(250.0);
+    s.controller = Box::new(NCandSearch::new(0));
+    assert!(message(s).contains("controller.n_cand"));
+    let mut s = presets::paper_tracking(250.0);
+    s.cylinder.dead_volume_a = f64::NAN;
+    assert!(message(s).contains("cylinder.dead_volume_a"));
+    let mut s = presets::paper_tracking(250.0);
+    s.run.duration = Some(0.0);
+    assert!(message(s).contains("run.duration"));
+}
