@@ -2,12 +2,14 @@
 //! wraps the system allocator, and many control steps with varying measurements must leave
 //! its counter unchanged.
 //!
-//! A separate test binary (its own global allocator) with a single test, so that no other
-//! test thread allocates while the steps run.
+//! A separate test binary (its own global allocator). Only allocations made by the thread
+//! that runs the steps are counted: the test harness's own threads (output capture, the
+//! slow-test timer) may allocate at any time, as seen on CI.
 
 #![allow(unsafe_code)] // a global allocator is an `unsafe impl`; this is the only one
 
 use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use dh::controllers::{
@@ -22,23 +24,35 @@ struct Counting;
 
 static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
 
+thread_local! {
+    /// Whether allocations of this thread are counted (const-initialised: reading it never
+    /// allocates).
+    static COUNTING: Cell<bool> = const { Cell::new(false) };
+}
+
+fn count() {
+    if COUNTING.try_with(Cell::get).unwrap_or(false) {
+        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+    }
+}
+
 // SAFETY: every method forwards to `System` with the caller's arguments unchanged, so the
 // `GlobalAlloc` contract holds exactly as it does for `System`.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        count();
         // SAFETY: forwarded contract.
         unsafe { System.alloc(layout) }
     }
 
     unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        count();
         // SAFETY: forwarded contract.
         unsafe { System.alloc_zeroed(layout) }
     }
 
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        count();
         // SAFETY: forwarded contract.
         unsafe { System.realloc(ptr, layout, new_size) }
     }
@@ -81,6 +95,7 @@ fn control_steps_do_not_allocate() {
 
     let mut command = ValveCommand::default();
     let mut checksum = 0u64;
+    COUNTING.with(|c| c.set(true));
     let before = allocations();
     for k in 0..2000 {
         let t = k as f64 * 4e-3;
@@ -115,6 +130,7 @@ fn control_steps_do_not_allocate() {
         checksum = checksum.wrapping_add(n_cand.prediction().force.to_bits() >> 40);
     }
     let during = allocations() - before;
+    COUNTING.with(|c| c.set(false));
     assert_eq!(during, 0, "{during} allocations during the control steps");
     // The loop did real work (and the optimiser could not drop it).
     assert_ne!(std::hint::black_box(checksum), 0);

@@ -1,0 +1,278 @@
+//! The command line, as clap derive types.
+
+use std::num::NonZeroUsize;
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand};
+
+const ABOUT: &str = "Simulate, analyse and benchmark digital hydraulic control";
+
+const LONG_ABOUT: &str = "\
+Simulate, analyse and benchmark the control of a hydraulic cylinder driven by a digital \
+hydraulic valve (Linjama, Huova, Huhtala 2016).
+
+A scenario (a TOML or JSON file, or a built-in name) describes the plant, the valve, the \
+controllers, the trajectory and the run settings; `--set KEY=VALUE` overrides any field \
+by its dotted key. All values are SI units (kg, m, s, Pa, N). Results go to an output \
+directory as JSON, CSV and SVG files.";
+
+const EXAMPLES: &str = "\
+Examples:
+  dh reproduce                                   every experiment of the paper, with a report
+  dh simulate                                    paper-250kg: tracking with the paper's controller
+  dh simulate paper-500kg --set plant.bulk_modulus=7e8 --out out/soft-oil
+  dh bode paper-force-700mpa --omega 20:600:30   force frequency response and -90 deg bandwidth
+  dh robust --set mass_max=600                   linear robust analysis, heavier load range
+  dh sweep paper-250kg --vary plant.mass=250,375,500 --vary controller.n_cand=2,6 -j 2
+  dh scenario list                               the built-in scenarios
+  dh scenario show paper-250kg > my.toml         a scenario to copy and edit
+  dh scenario keys paper-250kg                   every settable key with its value
+
+Exit status: 0 success, 1 a run failed (simulation diverged, cannot write), 2 bad input.
+Documentation: docs/cli.md and docs/scenarios.md.";
+
+/// The `dh` command line.
+#[derive(Debug, Parser)]
+#[command(
+    name = "dh",
+    version,
+    about = ABOUT,
+    long_about = LONG_ABOUT,
+    after_help = EXAMPLES,
+    propagate_version = true
+)]
+pub struct Cli {
+    /// Print nothing but errors: no tables, no progress bars.
+    #[arg(short, long, global = true)]
+    pub quiet: bool,
+
+    /// Never show progress bars (they are shown only when stderr is a terminal).
+    #[arg(long, global = true)]
+    pub no_progress: bool,
+
+    /// Worker threads for the parallel commands (bode, sweep, robust, reproduce).
+    /// Default: every core.
+    #[arg(short, long, global = true, value_name = "N")]
+    pub jobs: Option<NonZeroUsize>,
+
+    /// The command.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The commands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run one closed-loop simulation; write summary.json, trace.csv and plots.
+    #[command(after_help = "\
+Examples:
+  dh simulate
+  dh simulate paper-500kg --out out/500kg
+  dh simulate my-scenario.toml --set run.duration=2 --set controller.n_cand=10
+
+Writes to DIR: summary.json (metrics, SI units), trace.csv (every signal, units in the
+header), position.svg, error.svg, pressures.svg, force.svg, valves.svg, scenario.toml
+(the scenario as run, every default included).")]
+    Simulate(SimulateArgs),
+
+    /// Force-control frequency response (sine fits) and its -90 degree bandwidth.
+    #[command(after_help = "\
+Examples:
+  dh bode
+  dh bode paper-force-700mpa
+  dh bode paper-force-1200mpa --omega 50:400:15 --bisection-steps 4 -j 2
+
+The outer loop is removed and the force reference is a cosine of the scenario's sine
+amplitude (2 kN in the paper scenarios) at each frequency of the grid; the simulated
+force is fitted by least squares. Writes bode.json, bode.csv, bode.svg.")]
+    Bode(BodeArgs),
+
+    /// Linear robust analysis of the velocity and position loops (paper section 2.5-2.6).
+    #[command(after_help = "\
+Examples:
+  dh robust
+  dh robust --set mass_max=600 --set velocity_gain=15000
+  dh robust --set uncertainty.delay.points=4 --set frequency.points=200
+
+Short keys: mass_min, mass_max, mass_points, tau_min, tau_max (both chambers), tau_points,
+delay_min, delay_max, delay_points, m_min, d_min, k_pvel, delta_k, delta_tau, kp, tau_p,
+ki, kd, tau_d. Every key of the configuration is settable by its dotted path; see
+docs/cli.md. Writes robust.json, robust_config.toml and the plots of Fig. 3, 4, 5, 7, 8.")]
+    Robust(RobustArgs),
+
+    /// Run a scenario over the full grid of the varied values, in parallel.
+    #[command(after_help = "\
+Examples:
+  dh sweep paper-250kg --vary plant.mass=250,375,500
+  dh sweep paper-250kg --vary plant.mass=250:500:6 --vary controller.n_cand=1,2,6 -j 2
+  dh sweep paper-500kg --vary controller.bulk_modulus_estimate=1e9,1.5e9,2e9 --set run.duration=2
+
+A value list is V1,V2,... (TOML values) or START:STOP:N (N evenly spaced numbers).
+Every combination is validated before the first run. Writes sweep.csv and sweep.json
+(one row per run: the varied values and the metrics).")]
+    Sweep(SweepArgs),
+
+    /// Reproduce every experiment of the paper (section 4) and write a report.
+    #[command(after_help = "\
+Examples:
+  dh reproduce
+  dh reproduce --out out/paper --jobs 2
+  dh reproduce --quick
+
+Runs position tracking at 250 and 500 kg, the force-control frequency responses at
+B = 700 and 1200 MPa and the robust analysis, then writes report.html (self-contained,
+figures inline), report.md, results.json and each experiment's files in a subdirectory.")]
+    Reproduce(ReproduceArgs),
+
+    /// List, show and inspect scenarios.
+    #[command(subcommand)]
+    Scenario(ScenarioCommand),
+}
+
+/// A scenario and its overrides.
+#[derive(Debug, Clone, Args)]
+pub struct ScenarioArgs {
+    /// Override a field by its dotted key (repeatable), e.g. `--set plant.mass=500`. VALUE
+    /// is a TOML value (number, boolean, string; a bare word is a string). SI units.
+    #[arg(short, long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+}
+
+/// `dh simulate`.
+#[derive(Debug, Clone, Args)]
+pub struct SimulateArgs {
+    /// A built-in scenario name (`dh scenario list`) or a .toml / .json file.
+    #[arg(default_value = "paper-250kg")]
+    pub scenario: String,
+    /// Overrides.
+    #[command(flatten)]
+    pub overrides: ScenarioArgs,
+    /// Output directory.
+    #[arg(short, long, value_name = "DIR", default_value = "out/simulate")]
+    pub out: PathBuf,
+    /// Do not write the SVG plots.
+    #[arg(long)]
+    pub no_plots: bool,
+}
+
+/// `dh bode`.
+#[derive(Debug, Clone, Args)]
+pub struct BodeArgs {
+    /// A built-in scenario name or a .toml / .json file (its outer loop is ignored).
+    #[arg(default_value = "paper-force-1200mpa")]
+    pub scenario: String,
+    /// Overrides.
+    #[command(flatten)]
+    pub overrides: ScenarioArgs,
+    /// Frequency grid MIN:MAX:N in rad/s, N points evenly spaced in log frequency.
+    #[arg(long, value_name = "MIN:MAX:N", default_value = "10:600:25")]
+    pub omega: String,
+    /// Force reference amplitude (N). Default: the scenario's sine amplitude, else 2000.
+    #[arg(long, value_name = "N")]
+    pub amplitude: Option<f64>,
+    /// Bisection steps refining the -90 degree crossing (0: interpolate on the grid).
+    #[arg(long, value_name = "N", default_value_t = 8)]
+    pub bisection_steps: usize,
+    /// Least settling time before each fit (s); at least two periods are skipped.
+    #[arg(long, value_name = "S", default_value_t = 0.1)]
+    pub settle_time: f64,
+    /// Least fitted time (s), in whole periods (at least 4).
+    #[arg(long, value_name = "S", default_value_t = 0.2)]
+    pub fit_time: f64,
+    /// Output directory.
+    #[arg(short, long, value_name = "DIR", default_value = "out/bode")]
+    pub out: PathBuf,
+}
+
+/// `dh robust`.
+#[derive(Debug, Clone, Args)]
+pub struct RobustArgs {
+    /// A robust-analysis configuration (TOML) to start from instead of the paper's.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Overrides of the configuration, e.g. `--set mass_max=600` (repeatable).
+    #[arg(short, long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Output directory.
+    #[arg(short, long, value_name = "DIR", default_value = "out/robust")]
+    pub out: PathBuf,
+}
+
+/// `dh sweep`.
+#[derive(Debug, Clone, Args)]
+pub struct SweepArgs {
+    /// A built-in scenario name or a .toml / .json file.
+    pub scenario: String,
+    /// A varied key and its values: KEY=V1,V2,... or KEY=START:STOP:N (repeatable; the
+    /// sweep runs every combination).
+    #[arg(long, value_name = "KEY=VALUES", required = true)]
+    pub vary: Vec<String>,
+    /// Overrides applied to every run.
+    #[command(flatten)]
+    pub overrides: ScenarioArgs,
+    /// Output directory.
+    #[arg(short, long, value_name = "DIR", default_value = "out/sweep")]
+    pub out: PathBuf,
+}
+
+/// `dh reproduce`.
+#[derive(Debug, Clone, Args)]
+pub struct ReproduceArgs {
+    /// Output directory.
+    #[arg(short, long, value_name = "DIR", default_value = "out/reproduce")]
+    pub out: PathBuf,
+    /// Coarse grids and short horizons (seconds instead of minutes, for tests); the report
+    /// says so and its numbers are not the paper comparison.
+    #[arg(long)]
+    pub quick: bool,
+}
+
+/// `dh scenario ...`.
+#[derive(Debug, Clone, Subcommand)]
+pub enum ScenarioCommand {
+    /// List the built-in scenarios.
+    List,
+    /// Print a scenario as TOML (a built-in's file as shipped, to copy and edit).
+    #[command(after_help = "\
+Examples:
+  dh scenario show paper-250kg > my.toml
+  dh scenario show paper-250kg --resolved --set plant.mass=300")]
+    Show {
+        /// A built-in scenario name or a .toml / .json file.
+        scenario: String,
+        /// Print the resolved scenario instead: every default filled in, overrides applied.
+        #[arg(long)]
+        resolved: bool,
+        /// Overrides (imply --resolved).
+        #[command(flatten)]
+        overrides: ScenarioArgs,
+    },
+    /// List every key of a scenario (every default included) with its value.
+    Keys {
+        /// A built-in scenario name or a .toml / .json file.
+        #[arg(default_value = "paper-250kg")]
+        scenario: String,
+        /// Overrides.
+        #[command(flatten)]
+        overrides: ScenarioArgs,
+    },
+    /// Check a scenario: parse it, apply the overrides and validate every plug-in.
+    Check {
+        /// A built-in scenario name or a .toml / .json file.
+        scenario: String,
+        /// Overrides.
+        #[command(flatten)]
+        overrides: ScenarioArgs,
+    },
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::CommandFactory;
+
+    #[test]
+    fn the_command_line_is_consistent() {
+        Cli::command().debug_assert();
+    }
+}

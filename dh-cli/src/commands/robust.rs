@@ -1,0 +1,466 @@
+//! `dh robust`: the linear robust analysis of the velocity and position loops.
+
+use std::path::Path;
+use std::time::Instant;
+
+use serde::Serialize;
+
+use dh_controllers::linear::{
+    analyse, BoundCheck, CriterionResult, LoopSummary, RobustConfig, RobustReport, StepAnalysis,
+};
+
+use crate::cli::RobustArgs;
+use crate::error::{bad, dh_error};
+use crate::keys::{apply_sets, Alias, Assignment};
+use crate::output::{csv_number, Outputs};
+use crate::plot::{Figure, Legend, Panel, Series, COLORS, GREY};
+use crate::scenario::{parse_sets, toml_error};
+use crate::ui::{sig, Ui};
+
+/// Short keys of the robust configuration and the dotted keys they stand for.
+pub const ALIASES: &[Alias] = &[
+    ("mass_min", &["uncertainty.mass.min"]),
+    ("mass_max", &["uncertainty.mass.max"]),
+    ("mass_points", &["uncertainty.mass.points"]),
+    (
+        "tau_min",
+        &["uncertainty.tau_a.min", "uncertainty.tau_b.min"],
+    ),
+    (
+        "tau_max",
+        &["uncertainty.tau_a.max", "uncertainty.tau_b.max"],
+    ),
+    (
+        "tau_points",
+        &["uncertainty.tau_a.points", "uncertainty.tau_b.points"],
+    ),
+    ("delay_min", &["uncertainty.delay.min"]),
+    ("delay_max", &["uncertainty.delay.max"]),
+    ("delay_points", &["uncertainty.delay.points"]),
+    ("m_min", &["nominal.mass"]),
+    ("d_min", &["nominal.delay"]),
+    ("k_pvel", &["velocity_gain"]),
+    ("delta_k", &["delta_bound.k"]),
+    ("delta_tau", &["delta_bound.tau"]),
+    ("kp", &["position_pid.kp"]),
+    ("tau_p", &["position_pid.tau_p"]),
+    ("ki", &["position_pid.ki"]),
+    ("kd", &["position_pid.kd"]),
+    ("tau_d", &["position_pid.tau_d"]),
+];
+
+/// The configuration: the paper's (or `file`), with the overrides, validated.
+pub fn config(
+    file: Option<&Path>,
+    sets: &[Assignment],
+    threads: usize,
+) -> anyhow::Result<RobustConfig> {
+    let base = match file {
+        None => RobustConfig::paper(),
+        Some(path) => {
+            let label = path.display().to_string();
+            if !path.exists() {
+                return Err(bad(format!(
+                    "robust configuration `{label}` does not exist"
+                )));
+            }
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| bad(format!("cannot read `{label}`: {e}")))?;
+            toml::from_str::<RobustConfig>(&text).map_err(|e| bad(toml_error(&label, &text, &e)))?
+        }
+    };
+    let (mut cfg, _) = apply_sets(&base, "robust configuration", sets, ALIASES)?;
+    cfg.threads = threads;
+    cfg.validate()
+        .map_err(|e| dh_error("robust configuration", e))?;
+    Ok(cfg)
+}
+
+/// The content of `robust.json`: the headline numbers of both loops, then details.
+#[derive(Debug, Clone, Serialize)]
+pub struct RobustFile<'a> {
+    /// Velocity loop: eq 19 against Delta_M, velocity steps.
+    pub velocity_loop: &'a LoopSummary,
+    /// Position loop: eq 17 against the envelope of |Delta_pos|, position steps.
+    pub position_loop: &'a LoopSummary,
+    /// max over w of envelope(|Delta|) / Delta_M (< 1: Delta_M bounds the grid).
+    pub delta_envelope_over_bound_max: f64,
+    /// The bound check in full.
+    pub delta_bound_check: &'a BoundCheck,
+    /// Eq 17 for the velocity loop (against the grid's envelope rather than Delta_M).
+    pub velocity_loop_eq17: &'a CriterionResult,
+    /// The largest factor on (Kp, KI, KD) that passes.
+    pub position_max_scale_passing: Option<f64>,
+    /// Number of plants of the grid.
+    pub plant_count: usize,
+    /// Wall-clock time (s).
+    pub wall_s: f64,
+    /// The configuration analysed.
+    pub config: &'a RobustConfig,
+}
+
+/// A finished analysis.
+#[derive(Debug, Clone)]
+pub struct Robust {
+    /// The configuration.
+    pub config: RobustConfig,
+    /// The report.
+    pub report: RobustReport,
+    /// Wall-clock time (s).
+    pub wall_s: f64,
+}
+
+/// Runs the analysis.
+pub fn robust(config: RobustConfig) -> anyhow::Result<Robust> {
+    let t0 = Instant::now();
+    let report = analyse(&config).map_err(|e| dh_error("robust analysis", e))?;
+    Ok(Robust {
+        config,
+        report,
+        wall_s: t0.elapsed().as_secs_f64(),
+    })
+}
+
+impl Robust {
+    /// robust.json, robust_config.toml, robust_curves.csv, the step metrics and the plots.
+    pub fn outputs(&self) -> anyhow::Result<Outputs> {
+        let r = &self.report;
+        let mut o = Outputs::new();
+        o.add_json(
+            "robust.json",
+            &RobustFile {
+                velocity_loop: &r.velocity_loop,
+                position_loop: &r.position_loop,
+                delta_envelope_over_bound_max: r.delta_envelope_over_bound_max,
+                delta_bound_check: &r.delta_bound_check,
+                velocity_loop_eq17: &r.velocity.eq17,
+                position_max_scale_passing: r.position.max_scale_passing,
+                plant_count: r.plant_count,
+                wall_s: self.wall_s,
+                config: &self.config,
+            },
+        )?;
+        let mut cfg = self.config.clone();
+        cfg.threads = 0;
+        o.add(
+            "robust_config.toml",
+            format!(
+                "# The robust analysis configuration as run (`dh robust --config FILE`).\n{}",
+                toml::to_string_pretty(&cfg)?
+            ),
+        );
+        let c = &r.curves;
+        let mut csv = String::from(
+            "omega_rad_per_s,delta_envelope,delta_bound,velocity_inverse_complementary,\
+             delta_pos_envelope,position_inverse_complementary\n",
+        );
+        for i in 0..c.omega_rad_per_s.len() {
+            let cols = [
+                c.omega_rad_per_s[i],
+                c.delta_envelope[i],
+                c.delta_bound[i],
+                c.velocity_inverse_complementary[i],
+                c.delta_pos_envelope[i],
+                c.position_inverse_complementary[i],
+            ];
+            csv.push_str(&cols.map(csv_number).join(","));
+            csv.push('\n');
+        }
+        o.add("robust_curves.csv", csv);
+        o.add(
+            "robust_steps.csv",
+            steps_csv(&r.velocity.steps, &r.position.steps),
+        );
+        for (name, fig) in self.figures() {
+            o.add(name, fig.to_svg()?);
+        }
+        Ok(o)
+    }
+
+    /// The plots of Fig. 3, 4, 5, 7 and 8.
+    pub fn figures(&self) -> Vec<(&'static str, Figure)> {
+        let r = &self.report;
+        let c = &r.curves;
+        let w = &c.omega_rad_per_s;
+        let zip =
+            |y: &[f64]| -> Vec<(f64, f64)> { w.iter().copied().zip(y.iter().copied()).collect() };
+        let b = &self.config.delta_bound;
+        let mut delta = Vec::new();
+        for (i, p) in c.plants.iter().enumerate() {
+            delta.push(
+                Series::line(
+                    if i == 0 {
+                        "|Delta| of corner and worst plants"
+                    } else {
+                        ""
+                    },
+                    zip(&p.delta_abs),
+                    7,
+                )
+                .width(1),
+            );
+        }
+        delta.push(Series::line(
+            format!("envelope of |Delta| over {} plants", r.plant_count),
+            zip(&c.delta_envelope),
+            0,
+        ));
+        delta.push(
+            Series::line(
+                format!("Delta_M = {} |{} s jw + 1|", sig(b.k, 3), sig(b.tau, 3)),
+                zip(&c.delta_bound),
+                3,
+            )
+            .dashed(),
+        );
+        let fig3 = Panel {
+            title: format!(
+                "Multiplicative error (Fig. 3): max |Delta| / Delta_M = {}",
+                sig(r.delta_envelope_over_bound_max, 4)
+            ),
+            x_label: "angular frequency (rad/s)".into(),
+            y_label: "magnitude".into(),
+            series: delta,
+            log_x: true,
+            log_y: true,
+            legend: Legend::UpperLeft,
+            ..Panel::default()
+        };
+        let v = &r.velocity_loop;
+        let fig4 = Panel {
+            title: format!(
+                "Velocity loop robustness (Fig. 4, eq 19), K_Pvel = {} N s/m: margin {}",
+                sig(self.config.velocity_gain, 5),
+                sig(v.criterion_margin, 4)
+            ),
+            x_label: "angular frequency (rad/s)".into(),
+            y_label: "magnitude".into(),
+            series: vec![
+                Series::line(
+                    "|(1 + G_N G_V) / (G_N G_V)|",
+                    zip(&c.velocity_inverse_complementary),
+                    2,
+                ),
+                Series::line("Delta_M", zip(&c.delta_bound), 3).dashed(),
+                Series::line("envelope of |Delta|", zip(&c.delta_envelope), 0),
+            ],
+            log_x: true,
+            log_y: true,
+            legend: Legend::UpperLeft,
+            ..Panel::default()
+        };
+        let p = &r.position_loop;
+        let fig7 = Panel {
+            title: format!(
+                "Position loop robustness (Fig. 7, eq 17, 23): margin {}",
+                sig(p.criterion_margin, 4)
+            ),
+            x_label: "angular frequency (rad/s)".into(),
+            y_label: "magnitude".into(),
+            series: vec![
+                Series::line(
+                    "|(1 + G_N,pos G_p) / (G_N,pos G_p)|",
+                    zip(&c.position_inverse_complementary),
+                    2,
+                ),
+                Series::line("envelope of |Delta_pos|", zip(&c.delta_pos_envelope), 0),
+            ],
+            log_x: true,
+            log_y: true,
+            legend: Legend::UpperLeft,
+            ..Panel::default()
+        };
+        vec![
+            ("robust_delta.svg", Figure::single(fig3)),
+            ("robust_velocity.svg", Figure::single(fig4)),
+            ("robust_position.svg", Figure::single(fig7)),
+            (
+                "steps_velocity.svg",
+                Figure::single(step_panel(
+                    &r.velocity.steps,
+                    "Velocity step responses (Fig. 5)",
+                    "velocity (m/s per m/s)",
+                    v,
+                )),
+            ),
+            (
+                "steps_position.svg",
+                Figure::single(step_panel(
+                    &r.position.steps,
+                    "Position step responses (Fig. 8)",
+                    "position (m per m)",
+                    p,
+                )),
+            ),
+        ]
+    }
+
+    /// The human summary.
+    pub fn table(&self) -> String {
+        let r = &self.report;
+        let (v, p) = (&r.velocity_loop, &r.position_loop);
+        let yes = |b: bool| if b { "yes" } else { "NO" }.to_owned();
+        let settle =
+            |s: Option<f64>| s.map_or("not settled".to_owned(), |s| format!("{} s", sig(s, 3)));
+        let gain = |g: Option<f64>, unit: &str| {
+            g.map_or("-".to_owned(), |g| format!("{} {unit}", sig(g, 5)))
+        };
+        let rows = [
+            (
+                "criterion holds",
+                yes(v.criterion_holds),
+                yes(p.criterion_holds),
+            ),
+            (
+                "criterion margin",
+                sig(v.criterion_margin, 4),
+                sig(p.criterion_margin, 4),
+            ),
+            (
+                "at omega",
+                format!("{} rad/s", sig(v.margin_omega_rad_per_s, 4)),
+                format!("{} rad/s", sig(p.margin_omega_rad_per_s, 4)),
+            ),
+            (
+                "max gain passing",
+                gain(v.max_gain_passing, "N s/m"),
+                gain(p.max_gain_passing, "1/s (Kp)"),
+            ),
+            (
+                "max overshoot",
+                format!("{} %", sig(v.max_overshoot_percent, 3)),
+                format!("{} %", sig(p.max_overshoot_percent, 3)),
+            ),
+            (
+                "worst settling (2 %)",
+                settle(v.worst_settling_time_s),
+                settle(p.worst_settling_time_s),
+            ),
+        ];
+        let mut s = format!(
+            "robust analysis: {} plants, {} frequencies, {} s\n  {:<22}{:<20}{}\n",
+            r.plant_count,
+            r.curves.omega_rad_per_s.len(),
+            sig(self.wall_s, 3),
+            "",
+            "velocity loop",
+            "position loop"
+        );
+        for (a, b, c) in rows {
+            s.push_str(&format!("  {a:<22}{b:<20}{c}\n"));
+        }
+        s.push_str(&format!(
+            "  max |Delta| / Delta_M  {} ({})",
+            sig(r.delta_envelope_over_bound_max, 4),
+            if r.delta_bound_check.covers {
+                "Delta_M bounds the grid"
+            } else {
+                "Delta_M does NOT bound the grid"
+            }
+        ));
+        s
+    }
+}
+
+fn steps_csv(v: &StepAnalysis, p: &StepAnalysis) -> String {
+    let mut s = String::from(
+        "loop,mass_kg,tau_a_s,tau_b_s,delay_s,overshoot_percent,peak_time_s,\
+         settling_time_2pct_s,settling_time_5pct_s,final_value\n",
+    );
+    for (name, a) in [("velocity", v), ("position", p)] {
+        for m in &a.metrics {
+            let opt = |x: Option<f64>| x.map(csv_number).unwrap_or_default();
+            s.push_str(&format!(
+                "{name},{},{},{},{},{},{},{},{},{}\n",
+                csv_number(m.plant.mass),
+                csv_number(m.plant.tau_a),
+                csv_number(m.plant.tau_b),
+                csv_number(m.plant.delay),
+                csv_number(m.overshoot_percent),
+                csv_number(m.peak_time_s),
+                opt(m.settling_time_2pct_s),
+                opt(m.settling_time_5pct_s),
+                csv_number(m.final_value)
+            ));
+        }
+    }
+    s
+}
+
+fn step_panel(a: &StepAnalysis, title: &str, y: &str, summary: &LoopSummary) -> Panel {
+    let dt = a.output_step_s;
+    let mut series = Vec::new();
+    let mut t_end: f64 = 0.0;
+    for (i, s) in a.series.iter().enumerate() {
+        let worst = s.plant == a.max_overshoot_plant || s.plant == a.worst_settling_2pct_plant;
+        let pts: Vec<(f64, f64)> = s
+            .output
+            .iter()
+            .enumerate()
+            .map(|(k, &v)| (k as f64 * dt, v))
+            .collect();
+        t_end = t_end.max(pts.last().map_or(0.0, |q| q.0));
+        let label = if worst {
+            format!(
+                "m = {} kg, tau = {}/{} ms, d = {} ms",
+                sig(s.plant.mass, 3),
+                sig(s.plant.tau_a * 1e3, 2),
+                sig(s.plant.tau_b * 1e3, 2),
+                sig(s.plant.delay * 1e3, 2)
+            )
+        } else if i == 0 {
+            "grid corners".to_owned()
+        } else {
+            String::new()
+        };
+        let mut line = Series::line(label, pts, if worst { 3 } else { 0 });
+        if !worst {
+            line = line.width(1).color(COLORS[0]);
+        }
+        series.push(line);
+    }
+    series.push(
+        Series::line("", vec![(0.0, 1.02), (t_end, 1.02)], 0)
+            .color(GREY)
+            .dashed()
+            .width(1),
+    );
+    series.push(
+        Series::line("2 % band", vec![(0.0, 0.98), (t_end, 0.98)], 0)
+            .color(GREY)
+            .dashed()
+            .width(1),
+    );
+    let settle = summary
+        .worst_settling_time_s
+        .map_or("not settled".to_owned(), |s| format!("{} s", sig(s, 3)));
+    Panel {
+        title: format!(
+            "{title}: max overshoot {} %, worst 2 % settling {settle}",
+            sig(summary.max_overshoot_percent, 3)
+        ),
+        x_label: "time (s)".into(),
+        y_label: y.into(),
+        series,
+        legend: Legend::LowerRight,
+        ..Panel::default()
+    }
+}
+
+/// Runs `dh robust`.
+pub fn run(args: RobustArgs, ui: &Ui) -> anyhow::Result<()> {
+    let sets = parse_sets(&args.set)?;
+    let cfg = config(args.config.as_deref(), &sets, ui.jobs)?;
+    let bar = ui.bar(1, "robust analysis");
+    let done = robust(cfg)?;
+    bar.finish_and_clear();
+    let outputs = done.outputs()?;
+    outputs.write(&args.out)?;
+    ui.say(done.table());
+    ui.say(format!(
+        "wrote {} files to {}",
+        outputs.len(),
+        args.out.display()
+    ));
+    Ok(())
+}

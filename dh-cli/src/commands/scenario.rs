@@ -1,0 +1,64 @@
+//! `dh scenario list | show | keys | check`.
+
+use crate::cli::ScenarioCommand;
+use crate::keys::leaves;
+use crate::scenario::{builtin_description, parse_sets, Resolved, Source, BUILTINS};
+use crate::ui::{print_line, print_text, Ui};
+
+/// Runs a `dh scenario` command. These print to stdout even with `--quiet` (their output
+/// is the point), except `check`, which then prints nothing on success.
+pub fn run(cmd: ScenarioCommand, ui: &Ui) -> anyhow::Result<()> {
+    match cmd {
+        ScenarioCommand::List => {
+            let w = BUILTINS.iter().map(|b| b.name.len()).max().unwrap_or(0);
+            for b in BUILTINS {
+                print_line(&format!("{:<w$}  {}", b.name, builtin_description(b)));
+            }
+        }
+        ScenarioCommand::Show {
+            scenario,
+            resolved,
+            overrides,
+        } => {
+            let sets = parse_sets(&overrides.set)?;
+            let src = Source::load(&scenario)?;
+            if resolved || !sets.is_empty() {
+                let r = Resolved::from_source(&src, &sets)?;
+                print_text(&r.to_toml()?);
+            } else {
+                // Parse it so that a broken file is reported, then print it as written.
+                src.parse()?;
+                print_text(&src.text);
+                if !src.text.ends_with('\n') {
+                    print_line("");
+                }
+            }
+        }
+        ScenarioCommand::Keys {
+            scenario,
+            overrides,
+        } => {
+            let sets = parse_sets(&overrides.set)?;
+            let r = Resolved::unchecked(&Source::load(&scenario)?, &sets)?;
+            let all = leaves(&r.document);
+            let w = all.iter().map(|(k, _)| k.len()).max().unwrap_or(0);
+            for (k, v) in all {
+                print_line(&format!("{k:<w$}  {v}"));
+            }
+        }
+        ScenarioCommand::Check {
+            scenario,
+            overrides,
+        } => {
+            let sets = parse_sets(&overrides.set)?;
+            let r = Resolved::load(&scenario, &sets)?;
+            let sim = r.build()?;
+            ui.say(format!(
+                "scenario {} is valid: {} s to simulate",
+                r.name,
+                sim.duration()
+            ));
+        }
+    }
+    Ok(())
+}

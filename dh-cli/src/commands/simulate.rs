@@ -1,0 +1,296 @@
+//! `dh simulate`: one closed-loop simulation, its metrics, trace and plots.
+
+use std::time::Instant;
+
+use serde::Serialize;
+
+use dh_core::experiments::TrackingResult;
+use dh_core::{Metrics, Trace};
+
+use crate::cli::SimulateArgs;
+use crate::error::dh_error;
+use crate::output::{trace_csv, Outputs};
+use crate::plot::{decimate, Figure, Panel, Series};
+use crate::scenario::{parse_sets, Resolved};
+use crate::ui::{sig, table, Ui};
+
+/// How long a run took.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct RunInfo {
+    /// Simulated time (s).
+    pub simulated_s: f64,
+    /// Wall-clock time of the simulation (s).
+    pub wall_s: f64,
+}
+
+/// The content of `summary.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    /// The scenario's name.
+    pub scenario: String,
+    /// The metrics (SI units; the field names carry them).
+    pub metrics: Metrics,
+    /// Simulated and wall-clock time.
+    pub run: RunInfo,
+    /// The `--set` overrides applied, as `KEY=VALUE`.
+    pub overrides: Vec<String>,
+}
+
+/// A finished simulation.
+#[derive(Debug, Clone)]
+pub struct Simulated {
+    /// The scenario as run.
+    pub resolved: Resolved,
+    /// The trace and metrics.
+    pub result: TrackingResult,
+    /// Timing.
+    pub run: RunInfo,
+}
+
+/// Builds and runs `resolved`.
+pub fn simulate(resolved: Resolved) -> anyhow::Result<Simulated> {
+    let sim = resolved.build()?;
+    let simulated_s = sim.duration();
+    let t0 = Instant::now();
+    let trace = sim
+        .run()
+        .map_err(|e| dh_error(&format!("scenario `{}`", resolved.name), e))?;
+    let wall_s = t0.elapsed().as_secs_f64();
+    let metrics = Metrics::of(&trace);
+    Ok(Simulated {
+        resolved,
+        result: TrackingResult { trace, metrics },
+        run: RunInfo {
+            simulated_s,
+            wall_s,
+        },
+    })
+}
+
+impl Simulated {
+    /// The content of `summary.json`.
+    pub fn summary(&self) -> Summary {
+        Summary {
+            scenario: self.resolved.name.clone(),
+            metrics: self.result.metrics.clone(),
+            run: self.run,
+            overrides: self.resolved.sets.iter().map(|s| s.display()).collect(),
+        }
+    }
+
+    /// Every output file: summary.json, trace.csv, scenario.toml and (with `plots`) the
+    /// SVG plots.
+    pub fn outputs(&self, plots: bool) -> anyhow::Result<Outputs> {
+        let mut o = Outputs::new();
+        o.add_json("summary.json", &self.summary())?;
+        o.add("trace.csv", trace_csv(&self.result.trace));
+        o.add(
+            "scenario.toml",
+            format!(
+                "# The scenario as run: every default filled in, overrides applied.\n{}",
+                self.resolved.to_toml()?
+            ),
+        );
+        if plots {
+            for (name, fig) in trace_figures(&self.result.trace, &self.resolved.name) {
+                o.add(name, fig.to_svg()?);
+            }
+        }
+        Ok(o)
+    }
+
+    /// The human summary: metrics in mm, mm/s, kN and MPa.
+    pub fn table(&self) -> String {
+        let m = &self.result.metrics;
+        let mut rows = Vec::new();
+        let mm = |x: f64| format!("{} mm", sig(x * 1e3, 3));
+        if let Some(e) = m.max_position_error_m {
+            rows.push(("max position error".to_owned(), mm(e)));
+        }
+        if let Some(e) = m.rms_position_error_m {
+            rows.push(("rms position error".to_owned(), mm(e)));
+        }
+        rows.push((
+            "peak velocity".to_owned(),
+            format!("{} mm/s", sig(m.peak_velocity_m_per_s * 1e3, 4)),
+        ));
+        if let Some(p) = m.performance_index_s {
+            rows.push(("performance index".to_owned(), format!("{} s", sig(p, 3))));
+        }
+        rows.push((
+            "max force error".to_owned(),
+            format!("{} kN", sig(m.max_force_error_n * 1e-3, 3)),
+        ));
+        let (a, b) = pressure_ranges(&self.result.trace);
+        rows.push((
+            "pressure A".to_owned(),
+            format!("{} ... {} MPa", sig(a.0 * 1e-6, 3), sig(a.1 * 1e-6, 3)),
+        ));
+        rows.push((
+            "pressure B".to_owned(),
+            format!("{} ... {} MPa", sig(b.0 * 1e-6, 3), sig(b.1 * 1e-6, 3)),
+        ));
+        let s = &m.valve_switches;
+        rows.push((
+            "valve switches".to_owned(),
+            format!(
+                "{} (PA {}, AT {}, PB {}, BT {})",
+                m.total_switches(),
+                s.pa,
+                s.at,
+                s.pb,
+                s.bt
+            ),
+        ));
+        format!(
+            "scenario {}: {} s simulated in {} s\n{}",
+            self.resolved.name,
+            sig(self.run.simulated_s, 4),
+            sig(self.run.wall_s, 3),
+            table(&rows)
+        )
+    }
+}
+
+fn pressure_ranges(trace: &Trace) -> ((f64, f64), (f64, f64)) {
+    let mut a = (f64::INFINITY, f64::NEG_INFINITY);
+    let mut b = a;
+    for r in &trace.rows {
+        a = (a.0.min(r.state.pressure_a), a.1.max(r.state.pressure_a));
+        b = (b.0.min(r.state.pressure_b), b.1.max(r.state.pressure_b));
+    }
+    (a, b)
+}
+
+const MAX_POINTS: usize = 2400;
+
+fn series_of(trace: &Trace, f: impl Fn(&dh_core::TraceRow) -> f64) -> Vec<(f64, f64)> {
+    let pts: Vec<(f64, f64)> = trace.rows.iter().map(|r| (r.time, f(r))).collect();
+    decimate(&pts, MAX_POINTS)
+}
+
+/// The plots of a trace: position and reference, tracking error (motion references
+/// only), pressures with their references, force reference vs force, valve openings.
+pub fn trace_figures(trace: &Trace, name: &str) -> Vec<(&'static str, Figure)> {
+    let t = "time (s)".to_owned();
+    let mut figs = Vec::new();
+    let mut pos = vec![Series::line(
+        "position x",
+        series_of(trace, |r| r.state.position * 1e3),
+        0,
+    )];
+    if trace.motion_reference {
+        pos.push(
+            Series::line(
+                "reference x_ref",
+                series_of(trace, |r| r.reference * 1e3),
+                1,
+            )
+            .dashed(),
+        );
+    }
+    figs.push((
+        "position.svg",
+        Figure::single(Panel {
+            title: format!("{name}: piston position"),
+            x_label: t.clone(),
+            y_label: "position (mm)".into(),
+            series: pos,
+            ..Panel::default()
+        }),
+    ));
+    if trace.motion_reference {
+        figs.push((
+            "error.svg",
+            Figure::single(Panel {
+                title: format!("{name}: tracking error x_ref - x"),
+                x_label: t.clone(),
+                y_label: "error (mm)".into(),
+                series: vec![Series::line(
+                    "x_ref - x",
+                    series_of(trace, |r| (r.reference - r.state.position) * 1e3),
+                    3,
+                )],
+                ..Panel::default()
+            }),
+        ));
+    }
+    let mpa = 1e-6;
+    figs.push((
+        "pressures.svg",
+        Figure::single(Panel {
+            title: format!("{name}: chamber pressures and their references (eq 6)"),
+            x_label: t.clone(),
+            y_label: "pressure (MPa)".into(),
+            series: vec![
+                Series::line("p_A", series_of(trace, |r| r.state.pressure_a * mpa), 0),
+                Series::line(
+                    "p_A,ref",
+                    series_of(trace, |r| r.prediction.pressure_a_ref * mpa),
+                    0,
+                )
+                .dashed()
+                .width(1),
+                Series::line("p_B", series_of(trace, |r| r.state.pressure_b * mpa), 1),
+                Series::line(
+                    "p_B,ref",
+                    series_of(trace, |r| r.prediction.pressure_b_ref * mpa),
+                    1,
+                )
+                .dashed()
+                .width(1),
+            ],
+            ..Panel::default()
+        }),
+    ));
+    figs.push((
+        "force.svg",
+        Figure::single(Panel {
+            title: format!("{name}: force reference and hydraulic force"),
+            x_label: t.clone(),
+            y_label: "force (kN)".into(),
+            series: vec![
+                Series::line("F", series_of(trace, |r| r.state.force * 1e-3), 0),
+                Series::line("F_ref", series_of(trace, |r| r.force_reference * 1e-3), 1).dashed(),
+            ],
+            ..Panel::default()
+        }),
+    ));
+    type Signal = fn(&dh_core::TraceRow) -> f64;
+    let paths: [(&str, Signal); 4] = [
+        ("PA", |r| r.state.opening.pa),
+        ("AT", |r| r.state.opening.at),
+        ("PB", |r| r.state.opening.pb),
+        ("BT", |r| r.state.opening.bt),
+    ];
+    let panels = paths
+        .iter()
+        .enumerate()
+        .map(|(i, (p, f))| Panel {
+            title: format!("{name}: DFCU {p} opening"),
+            x_label: t.clone(),
+            y_label: "opening (fraction)".into(),
+            series: vec![Series::line("", series_of(trace, f), i).width(1)],
+            y_range: Some((-0.02, 1.02)),
+            ..Panel::default()
+        })
+        .collect();
+    figs.push(("valves.svg", Figure::stacked(panels, 210)));
+    figs
+}
+
+/// Runs `dh simulate`.
+pub fn run(args: SimulateArgs, ui: &Ui) -> anyhow::Result<()> {
+    let sets = parse_sets(&args.overrides.set)?;
+    let resolved = Resolved::load(&args.scenario, &sets)?;
+    let done = simulate(resolved)?;
+    let outputs = done.outputs(!args.no_plots)?;
+    outputs.write(&args.out)?;
+    ui.say(done.table());
+    ui.say(format!(
+        "wrote {} files to {}",
+        outputs.len(),
+        args.out.display()
+    ));
+    Ok(())
+}

@@ -1,0 +1,669 @@
+//! Dotted keys and `--set KEY=VALUE` overrides on [`toml::Value`] documents.
+//!
+//! A key is a dotted path into the document: `plant.mass`, `valve.pa.unit.delay`,
+//! `valve.pa.valves[0].size` (or `valve.pa.valves.0.size`). A `*` segment matches every key
+//! of a table, so `valve.*.count=8` sets the count of all four DFCUs.
+//!
+//! [`apply_sets`] applies the overrides to any serde type: the value is serialised to a
+//! TOML document (which includes every default), each override is applied and checked by
+//! deserialising the document again, so a wrong key or a wrong type is reported with the
+//! override that caused it; a key the document does not show (an optional field left out,
+//! such as `run.duration`) is accepted if the type accepts it.
+
+use serde::de::DeserializeOwned;
+use serde::Serialize;
+use toml::Value;
+
+use crate::error::bad;
+
+/// One segment of a dotted key.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Segment {
+    /// A table key.
+    Key(String),
+    /// An array index.
+    Index(usize),
+    /// Every key of a table (`*`).
+    Any,
+}
+
+/// A parsed `KEY=VALUE` override.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Assignment {
+    /// The key as written.
+    pub key: String,
+    /// The value as written.
+    pub raw: String,
+    /// The value parsed as a TOML value (a bare word that is not TOML is a string).
+    pub value: Value,
+}
+
+impl Assignment {
+    /// Parses `KEY=VALUE`. The value is a TOML value (`500`, `1.2e9`, `true`, `"text"`,
+    /// `[1, 2]`); anything that does not parse as one is taken as a string, so
+    /// `type=rk4` works without quotes. NaN and infinite numbers are refused.
+    pub fn parse(text: &str) -> anyhow::Result<Self> {
+        let Some((key, raw)) = text.split_once('=') else {
+            return Err(bad(format!(
+                "--set `{text}`: expected KEY=VALUE, e.g. `plant.mass=500`"
+            )));
+        };
+        let (key, raw) = (key.trim(), raw.trim());
+        parse_key(key).map_err(|e| bad(format!("--set `{text}`: {e}")))?;
+        let value = parse_value(raw);
+        if !is_finite(&value) {
+            return Err(bad(format!(
+                "--set {key}={raw}: the value must be a finite number (NaN and infinity are \
+                 refused)"
+            )));
+        }
+        Ok(Self {
+            key: key.to_owned(),
+            raw: raw.to_owned(),
+            value,
+        })
+    }
+
+    /// `KEY=VALUE` as written.
+    pub fn display(&self) -> String {
+        format!("{}={}", self.key, self.raw)
+    }
+}
+
+/// Parses a TOML value, falling back to a plain string.
+pub fn parse_value(raw: &str) -> Value {
+    toml::from_str::<toml::Table>(&format!("v = {raw}"))
+        .ok()
+        .and_then(|mut t| t.remove("v"))
+        .unwrap_or_else(|| Value::String(raw.to_owned()))
+}
+
+/// Whether every number in `v` is finite.
+pub fn is_finite(v: &Value) -> bool {
+    match v {
+        Value::Float(f) => f.is_finite(),
+        Value::Array(a) => a.iter().all(is_finite),
+        Value::Table(t) => t.values().all(is_finite),
+        _ => true,
+    }
+}
+
+/// Parses a dotted key into segments.
+pub fn parse_key(key: &str) -> Result<Vec<Segment>, String> {
+    if key.is_empty() {
+        return Err("empty key".to_owned());
+    }
+    let mut out = Vec::new();
+    for part in key.split('.') {
+        let (name, mut rest) = match part.find('[') {
+            Some(i) => (&part[..i], &part[i..]),
+            None => (part, ""),
+        };
+        if name.is_empty() && rest.is_empty() {
+            return Err(format!("empty segment in key `{key}`"));
+        }
+        if !name.is_empty() {
+            out.push(match name {
+                "*" => Segment::Any,
+                n if n.bytes().all(|b| b.is_ascii_digit()) => {
+                    Segment::Index(n.parse().map_err(|_| format!("bad index `{n}`"))?)
+                }
+                n => Segment::Key(n.to_owned()),
+            });
+        }
+        while !rest.is_empty() {
+            let close = rest
+                .find(']')
+                .ok_or_else(|| format!("unclosed `[` in key `{key}`"))?;
+            let idx = &rest[1..close];
+            out.push(Segment::Index(
+                idx.parse()
+                    .map_err(|_| format!("bad index `[{idx}]` in key `{key}`"))?,
+            ));
+            rest = &rest[close + 1..];
+            if !rest.is_empty() && !rest.starts_with('[') {
+                return Err(format!("unexpected `{rest}` after `]` in key `{key}`"));
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Joins a dotted path and a child key.
+fn join(prefix: &str, key: &str) -> String {
+    if prefix.is_empty() {
+        key.to_owned()
+    } else {
+        format!("{prefix}.{key}")
+    }
+}
+
+/// Every leaf of `v` as (dotted key, value), in document order.
+pub fn leaves(v: &Value) -> Vec<(String, Value)> {
+    fn walk(v: &Value, prefix: &str, out: &mut Vec<(String, Value)>) {
+        match v {
+            Value::Table(t) => {
+                for (k, x) in t {
+                    walk(x, &join(prefix, k), out);
+                }
+            }
+            Value::Array(a) if a.iter().any(|x| x.is_table()) => {
+                for (i, x) in a.iter().enumerate() {
+                    walk(x, &format!("{prefix}[{i}]"), out);
+                }
+            }
+            _ => out.push((prefix.to_owned(), v.clone())),
+        }
+    }
+    let mut out = Vec::new();
+    walk(v, "", &mut out);
+    out
+}
+
+/// Every table of `v` (dotted keys), for suggestions.
+fn tables(v: &Value) -> Vec<String> {
+    fn walk(v: &Value, prefix: &str, out: &mut Vec<String>) {
+        match v {
+            Value::Table(t) => {
+                if !prefix.is_empty() {
+                    out.push(prefix.to_owned());
+                }
+                for (k, x) in t {
+                    walk(x, &join(prefix, k), out);
+                }
+            }
+            Value::Array(a) => {
+                for (i, x) in a.iter().enumerate() {
+                    walk(x, &format!("{prefix}[{i}]"), out);
+                }
+            }
+            _ => {}
+        }
+    }
+    let mut out = Vec::new();
+    walk(v, "", &mut out);
+    out
+}
+
+/// Levenshtein distance between two strings (by characters).
+pub fn edit_distance(a: &str, b: &str) -> usize {
+    let b: Vec<char> = b.chars().collect();
+    let mut prev: Vec<usize> = (0..=b.len()).collect();
+    let mut cur = vec![0; b.len() + 1];
+    for (i, ca) in a.chars().enumerate() {
+        cur[0] = i + 1;
+        for (j, &cb) in b.iter().enumerate() {
+            let sub = prev[j] + usize::from(ca != cb);
+            cur[j + 1] = sub.min(prev[j + 1] + 1).min(cur[j] + 1);
+        }
+        std::mem::swap(&mut prev, &mut cur);
+    }
+    prev[b.len()]
+}
+
+/// The candidate closest to `target`, if it is close enough to be a likely typo (or shares
+/// the last segment).
+pub fn closest<'a>(target: &str, candidates: impl IntoIterator<Item = &'a str>) -> Option<String> {
+    let last = target.rsplit('.').next().unwrap_or(target);
+    let mut best: Option<(usize, &str)> = None;
+    for c in candidates {
+        let mut d = edit_distance(target, c);
+        if c.rsplit('.').next() == Some(last) {
+            d = d.min(2);
+        }
+        if best.map_or(true, |(bd, bc)| d < bd || (d == bd && c < bc)) {
+            best = Some((d, c));
+        }
+    }
+    let (d, c) = best?;
+    let limit = (target.chars().count() / 3).max(2);
+    (d <= limit).then(|| c.to_owned())
+}
+
+/// A short key and the dotted keys it stands for.
+pub type Alias = (&'static str, &'static [&'static str]);
+
+/// What went wrong while applying one override to a document.
+#[derive(Debug, Clone, PartialEq)]
+enum SetError {
+    /// `path` (the part walked so far) has no key `key`.
+    Missing { path: String, key: String },
+    /// `path` is not a table or array, so it has no children.
+    NotContainer { path: String, kind: &'static str },
+    /// An index past the end of an array.
+    Index {
+        path: String,
+        index: usize,
+        len: usize,
+    },
+}
+
+fn kind(v: &Value) -> &'static str {
+    match v {
+        Value::String(_) => "a string",
+        Value::Integer(_) => "an integer",
+        Value::Float(_) => "a number",
+        Value::Boolean(_) => "a boolean",
+        Value::Datetime(_) => "a date",
+        Value::Array(_) => "an array",
+        Value::Table(_) => "a table",
+    }
+}
+
+/// Converts `new` to the type of the value it replaces where that is lossless: an integer
+/// replacing a float becomes a float, an integral float replacing an integer an integer.
+fn coerce(old: Option<&Value>, new: Value) -> Value {
+    match (old, new) {
+        (Some(Value::Float(_)), Value::Integer(i)) => Value::Float(i as f64),
+        (Some(Value::Integer(_)), Value::Float(f)) if f.fract() == 0.0 && f.abs() < 9e15 => {
+            Value::Integer(f as i64)
+        }
+        (_, new) => new,
+    }
+}
+
+/// Sets `path` in `root` to `value`; returns the concrete keys it set. The last key may be
+/// absent from its table (it is inserted); every earlier one must exist.
+fn set_path(root: &mut Value, path: &[Segment], value: &Value) -> Result<Vec<String>, SetError> {
+    fn walk(
+        v: &mut Value,
+        path: &[Segment],
+        here: &str,
+        value: &Value,
+        done: &mut Vec<String>,
+    ) -> Result<(), SetError> {
+        let Some((first, rest)) = path.split_first() else {
+            let old = std::mem::replace(v, Value::Boolean(false));
+            *v = coerce(Some(&old), value.clone());
+            done.push(here.to_owned());
+            return Ok(());
+        };
+        match (first, v) {
+            (Segment::Key(k), Value::Table(t)) => {
+                let p = join(here, k);
+                if let Some(child) = t.get_mut(k) {
+                    walk(child, rest, &p, value, done)
+                } else if rest.is_empty() {
+                    t.insert(k.clone(), value.clone());
+                    done.push(p);
+                    Ok(())
+                } else {
+                    Err(SetError::Missing {
+                        path: here.to_owned(),
+                        key: k.clone(),
+                    })
+                }
+            }
+            (Segment::Any, Value::Table(t)) => {
+                for (k, child) in t.iter_mut() {
+                    if rest.is_empty() || child.is_table() || child.is_array() {
+                        walk(child, rest, &join(here, k), value, done)?;
+                    }
+                }
+                Ok(())
+            }
+            (Segment::Index(i), Value::Array(a)) => {
+                let len = a.len();
+                let p = format!("{here}[{i}]");
+                match a.get_mut(*i) {
+                    Some(child) => walk(child, rest, &p, value, done),
+                    None => Err(SetError::Index {
+                        path: here.to_owned(),
+                        index: *i,
+                        len,
+                    }),
+                }
+            }
+            (Segment::Any, Value::Array(a)) => {
+                for (i, child) in a.iter_mut().enumerate() {
+                    walk(child, rest, &format!("{here}[{i}]"), value, done)?;
+                }
+                Ok(())
+            }
+            (Segment::Key(k), v) => Err(if v.is_array() {
+                SetError::Missing {
+                    path: here.to_owned(),
+                    key: k.clone(),
+                }
+            } else {
+                SetError::NotContainer {
+                    path: here.to_owned(),
+                    kind: kind(v),
+                }
+            }),
+            (_, v) => Err(SetError::NotContainer {
+                path: here.to_owned(),
+                kind: kind(v),
+            }),
+        }
+    }
+    let mut done = Vec::new();
+    walk(root, path, "", value, &mut done)?;
+    Ok(done)
+}
+
+/// Cleans a serde message: drops toml's "in `key`" context lines and blank lines.
+pub fn clean_message(msg: &str) -> (String, Vec<String>) {
+    let mut main = Vec::new();
+    let mut context = Vec::new();
+    for line in msg.lines().map(str::trim).filter(|l| !l.is_empty()) {
+        if let Some(k) = line.strip_prefix("in `").and_then(|l| l.strip_suffix('`')) {
+            context.push(k.to_owned());
+        } else {
+            main.push(line);
+        }
+    }
+    context.reverse();
+    (main.join(" "), context)
+}
+
+/// The field names listed in a serde "unknown field `x`, expected one of `a`, `b`" message.
+pub fn expected_fields(msg: &str) -> Vec<String> {
+    let Some(i) = msg.find("expected") else {
+        return Vec::new();
+    };
+    msg[i..]
+        .split('`')
+        .skip(1)
+        .step_by(2)
+        .map(str::to_owned)
+        .collect()
+}
+
+/// The unknown field named by a serde "unknown field `x`" message.
+fn unknown_field(msg: &str) -> Option<String> {
+    let rest = msg.split("unknown field `").nth(1)?;
+    Some(rest.split('`').next()?.to_owned())
+}
+
+/// Applies `sets` to `base` (serialised to a TOML document that holds every default) and
+/// deserialises the result. `aliases` maps short keys to the keys they stand for. `what`
+/// names the document in messages ("scenario `paper-250kg`").
+///
+/// Returns the value and the document (with the overrides, for `--set` display and
+/// reports).
+pub fn apply_sets<T>(
+    base: &T,
+    what: &str,
+    sets: &[Assignment],
+    aliases: &[Alias],
+) -> anyhow::Result<(T, Value)>
+where
+    T: Serialize + DeserializeOwned,
+{
+    let mut doc = Value::try_from(base)
+        .map_err(|e| anyhow::anyhow!("{what}: cannot be written as TOML: {e}"))?;
+    let mut out: Option<T> = None;
+    for a in sets {
+        let keys: Vec<String> = match aliases.iter().find(|(short, _)| *short == a.key) {
+            Some((_, long)) => long.iter().map(|k| (*k).to_owned()).collect(),
+            None => vec![a.key.clone()],
+        };
+        let short: Vec<String> = aliases.iter().map(|(s, _)| (*s).to_owned()).collect();
+        for key in &keys {
+            let path = parse_key(key).map_err(|e| bad(format!("--set {}: {e}", a.display())))?;
+            let before = doc.clone();
+            if let Err(e) = set_path(&mut doc, &path, &a.value) {
+                return Err(bad(describe_set_error(a, key, &e, &before, &short)));
+            }
+            match T::deserialize(doc.clone()) {
+                Ok(t) => out = Some(t),
+                Err(e) => {
+                    return Err(bad(describe_type_error(
+                        a,
+                        key,
+                        &e.to_string(),
+                        &before,
+                        &short,
+                    )))
+                }
+            }
+        }
+    }
+    let value = match out {
+        Some(t) => t,
+        None => T::deserialize(doc.clone())
+            .map_err(|e| anyhow::anyhow!("{what}: does not read back: {e}"))?,
+    };
+    Ok((value, doc))
+}
+
+fn suggestion(target: &str, doc: &Value, extra: &[String]) -> String {
+    let leaves: Vec<String> = leaves(doc).into_iter().map(|(k, _)| k).collect();
+    let tables = tables(doc);
+    let candidates = leaves
+        .iter()
+        .chain(&tables)
+        .chain(extra)
+        .map(String::as_str);
+    match closest(target, candidates) {
+        Some(c) => format!("; did you mean `{c}`?"),
+        None => "; `dh scenario keys` lists the keys".to_owned(),
+    }
+}
+
+fn describe_set_error(
+    a: &Assignment,
+    key: &str,
+    e: &SetError,
+    doc: &Value,
+    short: &[String],
+) -> String {
+    let alias = if key != a.key {
+        format!(" (`{}` stands for `{key}`)", a.key)
+    } else {
+        String::new()
+    };
+    match e {
+        SetError::Missing { path, key: k } => {
+            let full = join(path, k);
+            let hint = suggestion(key, doc, short);
+            if full != key && !hint.contains("did you mean") {
+                // A whole table is missing, e.g. `outer_loop` of a force-control scenario.
+                format!(
+                    "--set {}: there is no `{full}` here, so `{key}` cannot be set{alias} (an \
+                     optional part that this document leaves out can only be added by editing \
+                     a copy of it){hint}",
+                    a.display()
+                )
+            } else {
+                format!("--set {}: unknown key `{full}`{alias}{hint}", a.display())
+            }
+        }
+        SetError::NotContainer { path, kind } => format!(
+            "--set {}: `{path}` is {kind}, it has no field `{}`{alias}",
+            a.display(),
+            key.strip_prefix(path.as_str())
+                .unwrap_or(key)
+                .trim_start_matches('.')
+        ),
+        SetError::Index { path, index, len } => format!(
+            "--set {}: `{path}` has {len} entries, there is no index {index}{alias}",
+            a.display()
+        ),
+    }
+}
+
+fn describe_type_error(
+    a: &Assignment,
+    key: &str,
+    msg: &str,
+    doc: &Value,
+    short: &[String],
+) -> String {
+    let (main, _) = clean_message(msg);
+    if let Some(field) = unknown_field(&main) {
+        // The key was absent and the type does not know it: an unknown key.
+        let parent = key.rsplit_once('.').map(|(p, _)| p).unwrap_or("");
+        let mut extra: Vec<String> = expected_fields(&main)
+            .iter()
+            .map(|f| join(parent, f))
+            .collect();
+        extra.extend_from_slice(short);
+        if !key.ends_with(&field) {
+            // Another field no longer fits: typically a plug-in `type` changed.
+            let accepted = expected_fields(&main)
+                .iter()
+                .map(|f| format!("`{f}`"))
+                .collect::<Vec<_>>()
+                .join(", ");
+            return format!(
+                "--set {}: after this change `{}` has an unknown field `{field}` (it accepts \
+                 {accepted}); set the plug-in's other fields too, or edit a copy of the \
+                 scenario (`dh scenario show NAME > my.toml`)",
+                a.display(),
+                if parent.is_empty() {
+                    "the document"
+                } else {
+                    parent
+                }
+            );
+        }
+        let shown = key.to_owned();
+        return format!(
+            "--set {}: unknown key `{shown}`{}",
+            a.display(),
+            suggestion(key, doc, &extra)
+        );
+    }
+    format!("--set {}: {main} (`{key}` = {})", a.display(), a.value)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde::Deserialize;
+
+    /// A small typed document for the tests.
+    #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+    #[serde(deny_unknown_fields)]
+    struct Example {
+        mass: f64,
+        count: usize,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        duration: Option<f64>,
+        inner: ExampleInner,
+    }
+
+    #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+    #[serde(deny_unknown_fields)]
+    struct ExampleInner {
+        gain: f64,
+        list: Vec<ExampleItem>,
+    }
+
+    #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+    #[serde(deny_unknown_fields)]
+    struct ExampleItem {
+        size: f64,
+    }
+
+    fn example() -> Example {
+        Example {
+            mass: 250.0,
+            count: 6,
+            duration: None,
+            inner: ExampleInner {
+                gain: 1.0,
+                list: vec![ExampleItem { size: 1.0 }, ExampleItem { size: 2.0 }],
+            },
+        }
+    }
+
+    fn set(sets: &[&str]) -> anyhow::Result<Example> {
+        let sets: Vec<Assignment> = sets
+            .iter()
+            .map(|s| Assignment::parse(s))
+            .collect::<anyhow::Result<_>>()?;
+        apply_sets(&example(), "example", &sets, &[("m", &["mass"])]).map(|(e, _)| e)
+    }
+
+    #[test]
+    fn keys_parse() {
+        assert_eq!(
+            parse_key("a.b[2].c").unwrap(),
+            vec![
+                Segment::Key("a".into()),
+                Segment::Key("b".into()),
+                Segment::Index(2),
+                Segment::Key("c".into())
+            ]
+        );
+        assert_eq!(parse_key("valve.*.count").unwrap()[1], Segment::Any);
+        assert_eq!(parse_key("l.0").unwrap()[1], Segment::Index(0));
+        assert!(parse_key("a..b").is_err());
+        assert!(parse_key("a[x]").is_err());
+        assert!(parse_key("").is_err());
+    }
+
+    #[test]
+    fn values_parse() {
+        assert_eq!(parse_value("500"), Value::Integer(500));
+        assert_eq!(parse_value("1.2e9"), Value::Float(1.2e9));
+        assert_eq!(parse_value("true"), Value::Boolean(true));
+        assert_eq!(parse_value("rk4"), Value::String("rk4".into()));
+        assert_eq!(parse_value("\"a b\""), Value::String("a b".into()));
+        assert!(Assignment::parse("x=nan").is_err());
+        assert!(Assignment::parse("x=-inf").is_err());
+        assert!(Assignment::parse("x").is_err());
+    }
+
+    #[test]
+    fn sets_apply_with_coercion_and_defaults() {
+        let e = set(&[
+            "mass=500",
+            "count=8.0",
+            "inner.list[1].size=3",
+            "duration=2",
+        ])
+        .unwrap();
+        assert_eq!(e.mass, 500.0);
+        assert_eq!(e.count, 8);
+        assert_eq!(e.inner.list[1].size, 3.0);
+        assert_eq!(e.duration, Some(2.0));
+        assert_eq!(set(&["m=7"]).unwrap().mass, 7.0);
+        let e = set(&["inner.list.*.size=5"]).unwrap();
+        assert!(e.inner.list.iter().all(|i| i.size == 5.0));
+    }
+
+    #[test]
+    fn bad_sets_are_named() {
+        let m = set(&["mas=1"]).unwrap_err().to_string();
+        assert!(
+            m.contains("unknown key `mas`") && m.contains("did you mean `mass`"),
+            "{m}"
+        );
+        let m = set(&["inner.gian=1"]).unwrap_err().to_string();
+        assert!(m.contains("did you mean `inner.gain`"), "{m}");
+        let m = set(&["innr.gain=1"]).unwrap_err().to_string();
+        assert!(m.contains("unknown key `innr`"), "{m}");
+        let m = set(&["mass=heavy"]).unwrap_err().to_string();
+        assert!(
+            m.contains("mass=heavy") && m.contains("invalid type"),
+            "{m}"
+        );
+        let m = set(&["count=6.5"]).unwrap_err().to_string();
+        assert!(m.contains("count=6.5"), "{m}");
+        let m = set(&["mass.x=1"]).unwrap_err().to_string();
+        assert!(m.contains("`mass` is a number"), "{m}");
+        let m = set(&["inner.list[5].size=1"]).unwrap_err().to_string();
+        assert!(m.contains("has 2 entries"), "{m}");
+    }
+
+    #[test]
+    fn suggestions() {
+        assert_eq!(edit_distance("kitten", "sitting"), 3);
+        assert_eq!(
+            closest("plant.mas", ["plant.mass", "plant.bulk_modulus"]),
+            Some("plant.mass".into())
+        );
+        assert_eq!(closest("zzzzzz", ["plant.mass"]), None);
+        assert_eq!(
+            expected_fields("unknown field `x`, expected one of `a`, `b`"),
+            vec!["a".to_string(), "b".to_string()]
+        );
+        let (m, c) = clean_message("bad\n\nin `mass`\n\nin `plant`\n");
+        assert_eq!(m, "bad");
+        assert_eq!(c, vec!["plant".to_string(), "mass".to_string()]);
+    }
+}

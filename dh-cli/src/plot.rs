@@ -1,0 +1,507 @@
+//! SVG line charts (plotters' SVG backend).
+//!
+//! Text is written as SVG `<text>` elements with a generic `sans-serif` family and laid out
+//! by plotters' built-in estimate (no `ttf` feature), so rendering a chart needs no fonts
+//! on the machine that makes it; the viewer (a browser) draws the text.
+
+use plotters::coord::ranged1d::{AsRangedCoord, Ranged, ValueFormatter};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+/// Line colours, in order (matplotlib's tab10).
+pub const COLORS: [RGBColor; 8] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+];
+
+/// Grey for reference lines.
+pub const GREY: RGBColor = RGBColor(110, 110, 110);
+
+/// How a series is drawn.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Style {
+    /// A solid line.
+    Solid,
+    /// A dashed line.
+    Dashed,
+    /// Markers only.
+    Points,
+}
+
+/// One line of a panel.
+#[derive(Debug, Clone)]
+pub struct Series {
+    /// Legend text; empty: not in the legend.
+    pub label: String,
+    /// The points (x, y); non-finite points are skipped.
+    pub points: Vec<(f64, f64)>,
+    /// Colour.
+    pub color: RGBColor,
+    /// Line style.
+    pub style: Style,
+    /// Line width (px).
+    pub width: u32,
+}
+
+impl Series {
+    /// A solid line of width 2 in colour `i` of [`COLORS`].
+    pub fn line(label: impl Into<String>, points: Vec<(f64, f64)>, i: usize) -> Self {
+        Self {
+            label: label.into(),
+            points,
+            color: COLORS[i % COLORS.len()],
+            style: Style::Solid,
+            width: 2,
+        }
+    }
+
+    /// The same series dashed.
+    pub fn dashed(mut self) -> Self {
+        self.style = Style::Dashed;
+        self
+    }
+
+    /// The same series as markers.
+    pub fn points(mut self) -> Self {
+        self.style = Style::Points;
+        self
+    }
+
+    /// The same series with width `w`.
+    pub fn width(mut self, w: u32) -> Self {
+        self.width = w;
+        self
+    }
+
+    /// The same series in colour `c`.
+    pub fn color(mut self, c: RGBColor) -> Self {
+        self.color = c;
+        self
+    }
+}
+
+/// One chart: axes, labels and series.
+#[derive(Debug, Clone, Default)]
+pub struct Panel {
+    /// Caption above the chart.
+    pub title: String,
+    /// X axis label (with unit).
+    pub x_label: String,
+    /// Y axis label (with unit).
+    pub y_label: String,
+    /// The series, drawn in order.
+    pub series: Vec<Series>,
+    /// Logarithmic x axis.
+    pub log_x: bool,
+    /// Logarithmic y axis.
+    pub log_y: bool,
+    /// Fixed y range; default: the data's, padded.
+    pub y_range: Option<(f64, f64)>,
+    /// Fixed x range; default: the data's.
+    pub x_range: Option<(f64, f64)>,
+    /// Where the legend goes.
+    pub legend: Legend,
+}
+
+/// Where a panel's legend goes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Legend {
+    /// Upper right corner.
+    #[default]
+    UpperRight,
+    /// Lower left corner.
+    LowerLeft,
+    /// Lower right corner.
+    LowerRight,
+    /// Upper left corner.
+    UpperLeft,
+}
+
+/// A figure: panels stacked vertically.
+#[derive(Debug, Clone)]
+pub struct Figure {
+    /// Width (px).
+    pub width: u32,
+    /// Height of each panel (px).
+    pub panel_height: u32,
+    /// The panels.
+    pub panels: Vec<Panel>,
+}
+
+impl Figure {
+    /// A figure of one panel, 900 x 420 px.
+    pub fn single(panel: Panel) -> Self {
+        Self {
+            width: 900,
+            panel_height: 420,
+            panels: vec![panel],
+        }
+    }
+
+    /// A figure of several panels, 900 px wide, `panel_height` each.
+    pub fn stacked(panels: Vec<Panel>, panel_height: u32) -> Self {
+        Self {
+            width: 900,
+            panel_height,
+            panels,
+        }
+    }
+
+    /// Renders the figure as an SVG document.
+    pub fn to_svg(&self) -> anyhow::Result<String> {
+        let mut svg = String::new();
+        {
+            let height = self.panel_height * self.panels.len().max(1) as u32;
+            let root = SVGBackend::with_string(&mut svg, (self.width, height)).into_drawing_area();
+            root.fill(&WHITE).map_err(plot_error)?;
+            let areas = root.split_evenly((self.panels.len().max(1), 1));
+            for (area, panel) in areas.iter().zip(&self.panels) {
+                draw_panel(area, panel)?;
+            }
+            root.present().map_err(plot_error)?;
+        }
+        Ok(svg)
+    }
+}
+
+fn plot_error<E: std::fmt::Display>(e: E) -> anyhow::Error {
+    anyhow::anyhow!("cannot draw the plot: {e}")
+}
+
+/// The range of the finite (and, for a log axis, positive) values, padded.
+fn data_range(values: impl Iterator<Item = f64>, log: bool, pad: bool) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for v in values.filter(|v| v.is_finite() && (!log || *v > 0.0)) {
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    if !lo.is_finite() {
+        return if log { (1.0, 10.0) } else { (0.0, 1.0) };
+    }
+    if log {
+        let (a, b) = (lo.log10(), hi.log10());
+        let (a, b) = if b - a < 1e-9 {
+            (a - 0.5, b + 0.5)
+        } else {
+            (a, b)
+        };
+        let p = if pad { 0.04 * (b - a) } else { 0.0 };
+        (10f64.powf(a - p), 10f64.powf(b + p))
+    } else {
+        let span = hi - lo;
+        let span = if span <= 1e-12 * hi.abs().max(lo.abs()).max(1e-300) {
+            hi.abs().max(1.0) * 0.1
+        } else {
+            span
+        };
+        if span == hi - lo {
+            let p = if pad { 0.05 * span } else { 0.0 };
+            (lo - p, hi + p)
+        } else {
+            (lo - span, hi + span)
+        }
+    }
+}
+
+fn draw_panel(area: &DrawingArea<SVGBackend<'_>, Shift>, p: &Panel) -> anyhow::Result<()> {
+    let points = || p.series.iter().flat_map(|s| s.points.iter().copied());
+    let (x0, x1) = p
+        .x_range
+        .unwrap_or_else(|| data_range(points().map(|q| q.0), p.log_x, false));
+    let (y0, y1) = p
+        .y_range
+        .unwrap_or_else(|| data_range(points().map(|q| q.1), p.log_y, true));
+    let (xb, xl) = log_ticks(x0, x1);
+    let (yb, yl) = log_ticks(y0, y1);
+    let log_x = || {
+        (x0..x1)
+            .log_scale()
+            .with_key_points(xb.clone())
+            .with_light_points(xl.clone())
+    };
+    let log_y = || {
+        (y0..y1)
+            .log_scale()
+            .with_key_points(yb.clone())
+            .with_light_points(yl.clone())
+    };
+    match (p.log_x, p.log_y) {
+        (false, false) => draw_in(area, p, x0..x1, y0..y1),
+        (true, false) => draw_in(area, p, log_x(), y0..y1),
+        (false, true) => draw_in(area, p, x0..x1, log_y()),
+        (true, true) => draw_in(area, p, log_x(), log_y()),
+    }
+}
+
+/// Tick marks of a log axis from `lo` to `hi`: labelled ones (1, 2, 5 per decade, or only
+/// the decades over a wide range) and grid-only ones (1 ... 9 per decade).
+fn log_ticks(lo: f64, hi: f64) -> (Vec<f64>, Vec<f64>) {
+    if !(lo > 0.0 && hi > lo && lo.is_finite() && hi.is_finite()) {
+        return (Vec::new(), Vec::new());
+    }
+    let (d0, d1) = (lo.log10().floor() as i32, hi.log10().ceil() as i32);
+    let wide = d1 - d0 > 3;
+    let (mut bold, mut light) = (Vec::new(), Vec::new());
+    for d in d0..=d1 {
+        let base = 10f64.powi(d);
+        for m in 1..10 {
+            let v = m as f64 * base;
+            if v < lo * (1.0 - 1e-9) || v > hi * (1.0 + 1e-9) {
+                continue;
+            }
+            if m == 1 || (!wide && (m == 2 || m == 5)) {
+                bold.push(v);
+            } else {
+                light.push(v);
+            }
+        }
+    }
+    (bold, light)
+}
+
+/// A tick label: the shortest plain text (no `-0`, no float noise such as `0.30000000000000004`).
+pub fn tick_label(v: f64) -> String {
+    if v == 0.0 || !v.is_finite() {
+        return if v.is_finite() {
+            "0".to_owned()
+        } else {
+            format!("{v}")
+        };
+    }
+    let a = v.abs();
+    if !(1e-4..1e6).contains(&a) {
+        let s = format!("{v:.2e}");
+        let (m, e) = s.split_once('e').unwrap_or((&s, "0"));
+        let m = m.trim_end_matches('0').trim_end_matches('.');
+        return format!("{m}e{e}");
+    }
+    let mag = a.log10().floor() as i32;
+    let decimals = (5 - mag).clamp(0, 9) as usize;
+    let s = format!("{v:.decimals$}");
+    let s = if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_owned()
+    } else {
+        s
+    };
+    if s == "-0" {
+        "0".to_owned()
+    } else {
+        s
+    }
+}
+
+fn draw_in<X, Y>(
+    area: &DrawingArea<SVGBackend<'_>, Shift>,
+    p: &Panel,
+    x: X,
+    y: Y,
+) -> anyhow::Result<()>
+where
+    X: AsRangedCoord<Value = f64>,
+    Y: AsRangedCoord<Value = f64>,
+    X::CoordDescType: Ranged<ValueType = f64> + ValueFormatter<f64>,
+    Y::CoordDescType: Ranged<ValueType = f64> + ValueFormatter<f64>,
+{
+    let mut chart = ChartBuilder::on(area)
+        .caption(&p.title, ("sans-serif", 17))
+        .margin(10)
+        .margin_right(28)
+        .x_label_area_size(42)
+        .y_label_area_size(72)
+        .build_cartesian_2d(x, y)
+        .map_err(plot_error)?;
+    chart
+        .configure_mesh()
+        .x_desc(p.x_label.as_str())
+        .y_desc(p.y_label.as_str())
+        .label_style(("sans-serif", 13))
+        .axis_desc_style(("sans-serif", 14))
+        .light_line_style(RGBColor(238, 238, 238))
+        .bold_line_style(RGBColor(215, 215, 215))
+        .x_labels(8)
+        .y_labels(7)
+        .x_label_formatter(&|v: &f64| tick_label(*v))
+        .y_label_formatter(&|v: &f64| tick_label(*v))
+        .draw()
+        .map_err(plot_error)?;
+    let mut any_label = false;
+    for s in &p.series {
+        let style = ShapeStyle::from(&s.color).stroke_width(s.width);
+        let pts = s
+            .points
+            .iter()
+            .copied()
+            .filter(|(a, b)| a.is_finite() && b.is_finite())
+            .filter(|(a, b)| (!p.log_x || *a > 0.0) && (!p.log_y || *b > 0.0));
+        let ann = match s.style {
+            Style::Solid => chart
+                .draw_series(LineSeries::new(pts, style))
+                .map_err(plot_error)?,
+            Style::Dashed => chart
+                .draw_series(DashedLineSeries::new(pts, 7, 5, style))
+                .map_err(plot_error)?,
+            Style::Points => chart
+                .draw_series(pts.map(|q| Circle::new(q, 3 + s.width, style.filled())))
+                .map_err(plot_error)?,
+        };
+        if !s.label.is_empty() {
+            any_label = true;
+            let style = s.color.stroke_width(s.width.max(1));
+            let kind = s.style;
+            ann.label(s.label.as_str())
+                .legend(move |(x, y)| match kind {
+                    Style::Solid => {
+                        EmptyElement::at((x, y))
+                            + PathElement::new(vec![(0, 0), (10, 0)], style)
+                            + PathElement::new(vec![(10, 0), (20, 0)], style)
+                    }
+                    Style::Dashed => {
+                        EmptyElement::at((x, y))
+                            + PathElement::new(vec![(0, 0), (7, 0)], style)
+                            + PathElement::new(vec![(12, 0), (20, 0)], style)
+                    }
+                    Style::Points => {
+                        EmptyElement::at((x, y))
+                            + PathElement::new(vec![(7, 0), (10, 0)], style)
+                            + PathElement::new(vec![(10, 0), (13, 0)], style)
+                    }
+                });
+        }
+    }
+    if any_label {
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(RGBColor(190, 190, 190))
+            .label_font(("sans-serif", 13))
+            .position(match p.legend {
+                Legend::UpperRight => SeriesLabelPosition::UpperRight,
+                Legend::UpperLeft => SeriesLabelPosition::UpperLeft,
+                Legend::LowerLeft => SeriesLabelPosition::LowerLeft,
+                Legend::LowerRight => SeriesLabelPosition::LowerRight,
+            })
+            .draw()
+            .map_err(plot_error)?;
+    }
+    Ok(())
+}
+
+/// Reduces `points` (sorted by x) to at most about `max` points, keeping each bucket's
+/// minimum and maximum so that peaks survive.
+pub fn decimate(points: &[(f64, f64)], max: usize) -> Vec<(f64, f64)> {
+    if points.len() <= max || max < 4 {
+        return points.to_vec();
+    }
+    let buckets = max / 2;
+    let per = points.len().div_ceil(buckets);
+    let mut out = Vec::with_capacity(buckets * 2 + 1);
+    for chunk in points.chunks(per) {
+        let (mut lo, mut hi) = (0, 0);
+        for (i, q) in chunk.iter().enumerate() {
+            if q.1 < chunk[lo].1 {
+                lo = i;
+            }
+            if q.1 > chunk[hi].1 {
+                hi = i;
+            }
+        }
+        let (a, b) = (lo.min(hi), lo.max(hi));
+        out.push(chunk[a]);
+        if b != a {
+            out.push(chunk[b]);
+        }
+    }
+    if let (Some(last), Some(kept)) = (points.last(), out.last()) {
+        if kept != last {
+            out.push(*last);
+        }
+    }
+    out
+}
+
+/// Removes the XML prolog so that the SVG can be inlined in HTML.
+pub fn inline_svg(svg: &str) -> &str {
+    match svg.find("<svg") {
+        Some(i) => &svg[i..],
+        None => svg,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn renders_text_without_fonts() {
+        let p = Panel {
+            title: "Position".into(),
+            x_label: "time (s)".into(),
+            y_label: "x (mm)".into(),
+            series: vec![
+                Series::line(
+                    "x",
+                    (0..100).map(|i| (i as f64, (i as f64).sin())).collect(),
+                    0,
+                ),
+                Series::line("ref", vec![(0.0, 0.0), (99.0, 0.5)], 1).dashed(),
+                Series::line("mark", vec![(50.0, 0.2)], 2).points(),
+            ],
+            ..Panel::default()
+        };
+        let svg = Figure::single(p.clone()).to_svg().unwrap();
+        assert!(svg.contains("<svg") && svg.contains("Position") && svg.contains("time (s)"));
+        let log = Panel {
+            log_x: true,
+            log_y: true,
+            series: vec![Series::line("g", vec![(1.0, 1.0), (100.0, 0.01)], 0)],
+            ..p
+        };
+        let svg = Figure::stacked(vec![log.clone(), log], 300)
+            .to_svg()
+            .unwrap();
+        assert!(svg.contains("polyline") || svg.contains("path"));
+        assert!(inline_svg(&svg).starts_with("<svg"));
+        // Empty and degenerate data still render.
+        Figure::single(Panel::default()).to_svg().unwrap();
+        Figure::single(Panel {
+            series: vec![Series::line("c", vec![(0.0, 1.0), (1.0, 1.0)], 0)],
+            ..Panel::default()
+        })
+        .to_svg()
+        .unwrap();
+    }
+
+    #[test]
+    fn ticks() {
+        assert_eq!(tick_label(0.30000000000000004), "0.3");
+        assert_eq!(tick_label(-0.0), "0");
+        assert_eq!(tick_label(-1e-17), "-1e-17");
+        assert_eq!(tick_label(100.0), "100");
+        assert_eq!(tick_label(-50.0), "-50");
+        assert_eq!(tick_label(0.0001), "0.0001");
+        assert_eq!(tick_label(1e4), "10000");
+        assert_eq!(tick_label(1.2e9), "1.2e9");
+        let (b, l) = log_ticks(10.0, 600.0);
+        assert_eq!(b, vec![10.0, 20.0, 50.0, 100.0, 200.0, 500.0]);
+        assert!(l.contains(&300.0) && !l.contains(&700.0));
+        let (b, _) = log_ticks(0.1, 1e4);
+        assert_eq!(b.len(), 6);
+    }
+
+    #[test]
+    fn decimation_keeps_peaks() {
+        let pts: Vec<(f64, f64)> = (0..10_000)
+            .map(|i| (i as f64, if i == 5_001 { 9.0 } else { 0.0 }))
+            .collect();
+        let d = decimate(&pts, 500);
+        assert!(d.len() <= 502);
+        assert!(d.iter().any(|q| q.1 == 9.0));
+        assert_eq!(d.last(), pts.last());
+    }
+}

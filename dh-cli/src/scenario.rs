@@ -1,0 +1,515 @@
+//! Scenarios: the built-in files, loading a scenario by name or path, and resolving it
+//! with `--set` overrides into a validated [`dh_core::Scenario`].
+
+use std::path::Path;
+
+use dh_core::{Scenario, Simulation};
+use toml::Value;
+
+use crate::error::{bad, dh_error};
+use crate::keys::{apply_sets, clean_message, Assignment};
+
+/// A scenario file shipped inside the binary.
+#[derive(Debug, Clone, Copy)]
+pub struct Builtin {
+    /// The name it is called by (`dh simulate NAME`).
+    pub name: &'static str,
+    /// The TOML text.
+    pub text: &'static str,
+}
+
+/// The built-in scenarios, from `dh-cli/scenarios/`.
+pub const BUILTINS: &[Builtin] = &[
+    Builtin {
+        name: "paper-250kg",
+        text: include_str!("../scenarios/paper-250kg.toml"),
+    },
+    Builtin {
+        name: "paper-500kg",
+        text: include_str!("../scenarios/paper-500kg.toml"),
+    },
+    Builtin {
+        name: "paper-force-700mpa",
+        text: include_str!("../scenarios/paper-force-700mpa.toml"),
+    },
+    Builtin {
+        name: "paper-force-1200mpa",
+        text: include_str!("../scenarios/paper-force-1200mpa.toml"),
+    },
+    Builtin {
+        name: "binary-4x4-ncand",
+        text: include_str!("../scenarios/binary-4x4-ncand.toml"),
+    },
+    Builtin {
+        name: "binary-4x4-exhaustive",
+        text: include_str!("../scenarios/binary-4x4-exhaustive.toml"),
+    },
+];
+
+/// The built-in scenario called `name`.
+pub fn builtin(name: &str) -> Option<&'static Builtin> {
+    BUILTINS.iter().find(|b| b.name == name)
+}
+
+/// The `description` line of a built-in scenario.
+pub fn builtin_description(b: &Builtin) -> String {
+    toml::from_str::<toml::Table>(b.text)
+        .ok()
+        .and_then(|t| {
+            t.get("description")
+                .and_then(|d| d.as_str().map(str::to_owned))
+        })
+        .unwrap_or_default()
+}
+
+/// The syntax of a scenario document.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    /// TOML (built-ins, `.toml` and any other extension).
+    Toml,
+    /// JSON (`.json`).
+    Json,
+}
+
+/// A scenario document before it is parsed.
+#[derive(Debug, Clone)]
+pub struct Source {
+    /// How messages name it: the built-in name or the path.
+    pub label: String,
+    /// The name used when the document has none: the built-in name or the file stem.
+    pub default_name: String,
+    /// The text.
+    pub text: String,
+    /// Its syntax.
+    pub format: Format,
+    /// Whether it is a built-in.
+    pub builtin: bool,
+}
+
+fn builtin_names() -> String {
+    BUILTINS
+        .iter()
+        .map(|b| b.name)
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+impl Source {
+    /// A built-in name, else a path to a `.toml` or `.json` file.
+    pub fn load(arg: &str) -> anyhow::Result<Self> {
+        if let Some(b) = builtin(arg) {
+            return Ok(Self {
+                label: b.name.to_owned(),
+                default_name: b.name.to_owned(),
+                text: b.text.to_owned(),
+                format: Format::Toml,
+                builtin: true,
+            });
+        }
+        let path = Path::new(arg);
+        let looks_like_path = arg.contains(std::path::MAIN_SEPARATOR)
+            || arg.contains('/')
+            || path.extension().is_some();
+        if !path.exists() {
+            return Err(bad(if looks_like_path {
+                format!("scenario file `{arg}` does not exist")
+            } else {
+                let hint = crate::keys::closest(arg, BUILTINS.iter().map(|b| b.name))
+                    .map(|c| format!("did you mean `{c}`? "))
+                    .unwrap_or_default();
+                format!(
+                    "no scenario `{arg}`: it is neither a built-in nor a file; {hint}built-ins: \
+                     {} (`dh scenario list`)",
+                    builtin_names()
+                )
+            }));
+        }
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| bad(format!("cannot read scenario file `{arg}`: {e}")))?;
+        let format = match path.extension().and_then(|e| e.to_str()) {
+            Some(e) if e.eq_ignore_ascii_case("json") => Format::Json,
+            _ => Format::Toml,
+        };
+        Ok(Self {
+            label: arg.to_owned(),
+            default_name: path
+                .file_stem()
+                .and_then(|s| s.to_str())
+                .unwrap_or("scenario")
+                .to_owned(),
+            text,
+            format,
+            builtin: false,
+        })
+    }
+
+    /// Parses the document into a scenario (plug-ins by their `type` tags), with the file
+    /// and line of any error.
+    pub fn parse(&self) -> anyhow::Result<Scenario> {
+        match self.format {
+            Format::Toml => {
+                // Syntax first, so that a syntax error is reported as one.
+                toml::from_str::<toml::Table>(&self.text)
+                    .map_err(|e| bad(toml_error(&self.label, &self.text, &e)))?;
+                toml::from_str::<Scenario>(&self.text)
+                    .map_err(|e| bad(toml_error(&self.label, &self.text, &e)))
+            }
+            Format::Json => serde_json::from_str::<Scenario>(&self.text).map_err(|e| {
+                bad(format!(
+                    "{}:{}:{}: {}",
+                    self.label,
+                    e.line(),
+                    e.column(),
+                    json_message(&e)
+                ))
+            }),
+        }
+    }
+}
+
+fn json_message(e: &serde_json::Error) -> String {
+    let s = e.to_string();
+    let s = match s.rfind(" at line ") {
+        Some(i) => s[..i].to_owned(),
+        None => s,
+    };
+    clean_message(&s).0
+}
+
+/// Line and column (1-based) of byte `offset` in `text`.
+pub fn line_col(text: &str, offset: usize) -> (usize, usize) {
+    let before = &text[..offset.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let col = before
+        .rfind('\n')
+        .map_or(before.len(), |i| before.len() - i - 1)
+        + 1;
+    (line, col)
+}
+
+/// A TOML error as `FILE:LINE:COL: message (at `key`)`.
+pub fn toml_error(label: &str, text: &str, e: &toml::de::Error) -> String {
+    let (main, context) = clean_message(e.message());
+    let mut path: Vec<String> = Vec::new();
+    let mut location = String::new();
+    if let Some(span) = e.span() {
+        let (start, end) = (span.start.min(text.len()), span.end.min(text.len()));
+        let mut offset = start;
+        // A table header: the context is inside that table; point at the key's own line
+        // when it is written in the table itself.
+        let at = &text[start..];
+        if let Some(rest) = at.strip_prefix('[') {
+            let header = rest
+                .trim_start_matches('[')
+                .split(']')
+                .next()
+                .unwrap_or("")
+                .trim();
+            if !header.is_empty() && !context.is_empty() {
+                path.push(header.to_owned());
+                if let Some(i) = key_line(&text[start..end], &context[0]) {
+                    offset = start + i;
+                }
+            }
+        }
+        let (line, col) = line_col(text, offset);
+        location = format!(":{line}:{col}");
+    }
+    path.extend(context);
+    let at = if path.is_empty() {
+        String::new()
+    } else {
+        format!(" (at `{}`)", path.join("."))
+    };
+    format!("{label}{location}: {main}{at}")
+}
+
+/// Byte offset of the line of `table_text` that assigns `key` (`key = ...`).
+fn key_line(table_text: &str, key: &str) -> Option<usize> {
+    let mut offset = 0;
+    for line in table_text.split_inclusive('\n') {
+        let t = line.trim_start();
+        if let Some(rest) = t.strip_prefix(key) {
+            if rest.trim_start().starts_with('=') {
+                return Some(offset + line.len() - t.len());
+            }
+        }
+        offset += line.len();
+    }
+    None
+}
+
+/// A scenario with its overrides applied and validated.
+#[derive(Debug, Clone)]
+pub struct Resolved {
+    /// The scenario's name (its `name`, else the built-in name or file stem).
+    pub name: String,
+    /// The scenario.
+    pub scenario: Scenario,
+    /// The whole document, every default included, with the overrides applied.
+    pub document: Value,
+    /// The overrides applied.
+    pub sets: Vec<Assignment>,
+}
+
+impl Resolved {
+    /// Loads `arg` (a built-in name or a path), applies `sets` and validates.
+    pub fn load(arg: &str, sets: &[Assignment]) -> anyhow::Result<Self> {
+        Self::from_source(&Source::load(arg)?, sets)
+    }
+
+    /// Parses `src`, applies `sets` and validates by building the scenario once.
+    pub fn from_source(src: &Source, sets: &[Assignment]) -> anyhow::Result<Self> {
+        let r = Self::unchecked(src, sets)?;
+        r.build()?;
+        Ok(r)
+    }
+
+    /// Parses `src` and applies `sets` without building it.
+    pub fn unchecked(src: &Source, sets: &[Assignment]) -> anyhow::Result<Self> {
+        let parsed = src.parse()?;
+        let what = format!("scenario `{}`", src.label);
+        let (mut scenario, document) = apply_sets(&parsed, &what, sets, &[])?;
+        if scenario.name.is_empty() {
+            scenario.name = src.default_name.clone();
+        }
+        Ok(Self {
+            name: scenario.name.clone(),
+            scenario,
+            document,
+            sets: sets.to_vec(),
+        })
+    }
+
+    /// Validates and prepares every plug-in.
+    pub fn build(&self) -> anyhow::Result<Simulation> {
+        self.scenario
+            .build()
+            .map_err(|e| dh_error(&format!("scenario `{}`", self.name), e))
+    }
+
+    /// The document as TOML text, each table's `type` first.
+    pub fn to_toml(&self) -> anyhow::Result<String> {
+        Ok(type_first(&toml::to_string_pretty(&self.document)?))
+    }
+
+    /// A value of the document by dotted key (no wildcards), if present.
+    pub fn get(&self, key: &str) -> Option<&Value> {
+        let mut v = &self.document;
+        for seg in crate::keys::parse_key(key).ok()? {
+            v = match seg {
+                crate::keys::Segment::Key(k) => v.get(k.as_str())?,
+                crate::keys::Segment::Index(i) => v.get(i)?,
+                crate::keys::Segment::Any => return None,
+            };
+        }
+        Some(v)
+    }
+
+    /// A number of the document by dotted key.
+    pub fn number(&self, key: &str) -> Option<f64> {
+        match self.get(key)? {
+            Value::Float(f) => Some(*f),
+            Value::Integer(i) => Some(*i as f64),
+            _ => None,
+        }
+    }
+}
+
+/// Moves each table's `type = ...` line to the top of its table, so that a plug-in's tag
+/// reads before its parameters.
+pub fn type_first(text: &str) -> String {
+    let mut out: Vec<&str> = Vec::new();
+    let mut start = 0; // index in `out` of the current table's first key line
+    for line in text.lines() {
+        if line.starts_with('[') {
+            out.push(line);
+            start = out.len();
+        } else if line.starts_with("type = ") {
+            out.insert(start, line);
+        } else {
+            out.push(line);
+        }
+    }
+    let mut s = out.join("\n");
+    s.push('\n');
+    s
+}
+
+/// Parses every `KEY=VALUE` of a command line.
+pub fn parse_sets(sets: &[String]) -> anyhow::Result<Vec<Assignment>> {
+    sets.iter().map(|s| Assignment::parse(s)).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_builtin_resolves_and_builds() {
+        for b in BUILTINS {
+            let r = Resolved::load(b.name, &[]).unwrap_or_else(|e| panic!("{}: {e:#}", b.name));
+            assert_eq!(r.name, b.name, "the file's name field matches");
+            assert!(!builtin_description(b).is_empty());
+            // The document round-trips into the same scenario.
+            let again: Scenario = r.document.clone().try_into().unwrap();
+            assert_eq!(
+                toml::to_string(&again).unwrap(),
+                toml::to_string(&r.scenario).unwrap()
+            );
+        }
+    }
+
+    /// Every registered plug-in tag, in three documents (with the built-ins' tags): an empty
+    /// typetag registry (a plug-in crate not linked) would fail here.
+    const EVERY_TAG: [&str; 2] = [
+        r#"
+name = "tags-a"
+[valve.pa]
+type = "custom"
+[[valve.pa.valves]]
+flow_coefficient = 7.4e-9
+exponent = 0.53
+choke_ratio = 0.3
+delay = 0.0025
+ramp = 0.001
+[[valve.pa.valves]]
+nominal_flow_l_per_min = 2.6
+nominal_pressure_drop_mpa = 3.5
+exponent = 0.53
+choke_ratio = 0.3
+delay = 0.0025
+ramp = 0.001
+size = 2.0
+[valve.at]
+type = "binary"
+bits = 2
+unit = { nominal_flow_l_per_min = 1.3, nominal_pressure_drop_mpa = 3.5, exponent = 0.53, choke_ratio = 0.3, delay = 0.0025, ramp = 0.001 }
+[valve.pb]
+type = "equal_size"
+count = 3
+unit = { nominal_flow_l_per_min = 1.3, nominal_pressure_drop_mpa = 3.5, exponent = 0.53, choke_ratio = 0.3, delay = 0.0025, ramp = 0.001 }
+[valve.bt]
+type = "custom"
+openings = [0, 1]
+[[valve.bt.valves]]
+flow_coefficient = 7.4e-9
+exponent = 0.53
+choke_ratio = 0.3
+delay = 0.0025
+ramp = 0.001
+[plant]
+type = "cylinder"
+mass = 250.0
+friction = { type = "viscous", coefficient = 100.0 }
+load = { type = "spring", stiffness = 1e4, rest_position = 0.2 }
+[velocity_filter]
+type = "backward_difference"
+[controller]
+type = "exhaustive_search"
+estimator = { type = "euler" }
+[outer_loop]
+type = "velocity_p"
+gain = 19000.0
+[trajectory]
+type = "step"
+initial = 0.0
+final_value = 0.01
+time = 0.01
+length = 0.05
+"#,
+        r#"
+name = "tags-b"
+[valve.pa]
+type = "equal_size"
+count = 4
+unit = { flow_coefficient = 7.4e-9, exponent = 0.53, choke_ratio = 0.3, delay = 0.0025, ramp = 0.001 }
+[valve.at]
+type = "equal_size"
+count = 4
+unit = { flow_coefficient = 7.4e-9, exponent = 0.53, choke_ratio = 0.3, delay = 0.0025, ramp = 0.001 }
+[valve.pb]
+type = "equal_size"
+count = 4
+unit = { flow_coefficient = 7.4e-9, exponent = 0.53, choke_ratio = 0.3, delay = 0.0025, ramp = 0.001 }
+[valve.bt]
+type = "equal_size"
+count = 4
+unit = { flow_coefficient = 7.4e-9, exponent = 0.53, choke_ratio = 0.3, delay = 0.0025, ramp = 0.001 }
+[plant]
+type = "cylinder"
+friction = { type = "none" }
+[velocity_filter]
+type = "least_squares"
+[controller]
+type = "n_cand_search"
+estimator = { type = "rk4" }
+[trajectory]
+type = "sine"
+amplitude = 500.0
+angular_frequency = 50.0
+length = 0.05
+"#,
+    ];
+
+    #[test]
+    fn every_plugin_tag_deserialises_builds_and_runs() {
+        for doc in EVERY_TAG {
+            let src = Source {
+                label: "doc".into(),
+                default_name: "doc".into(),
+                text: doc.to_owned(),
+                format: Format::Toml,
+                builtin: false,
+            };
+            let r = Resolved::from_source(&src, &[]).unwrap_or_else(|e| panic!("{e:#}"));
+            let trace = r.scenario.simulate().unwrap();
+            assert!(trace.rows.len() > 10);
+        }
+        // The built-ins carry the remaining tags.
+        let text: String = BUILTINS.iter().map(|b| b.text).collect();
+        for tag in [
+            "\"paper\"",
+            "\"constant\"",
+            "\"heun\"",
+            "\"position_pid\"",
+            "\"quintic_sequence\"",
+            "\"binary\"",
+            "\"exhaustive_search\"",
+        ] {
+            assert!(text.contains(tag), "{tag}");
+        }
+    }
+
+    #[test]
+    fn type_lines_come_first() {
+        assert_eq!(
+            type_first("a = 1\n\n[p]\nm = 1\ntype = \"x\"\n"),
+            "a = 1\n\n[p]\ntype = \"x\"\nm = 1\n"
+        );
+    }
+
+    #[test]
+    fn line_and_column() {
+        assert_eq!(line_col("ab\ncd", 0), (1, 1));
+        assert_eq!(line_col("ab\ncd", 4), (2, 2));
+    }
+
+    #[test]
+    fn toml_errors_name_the_line_and_key() {
+        let text = builtin("paper-250kg")
+            .unwrap()
+            .text
+            .replace("mass = 250.0", "mass = \"heavy\"");
+        let src = Source {
+            label: "x.toml".into(),
+            default_name: "x".into(),
+            text,
+            format: Format::Toml,
+            builtin: false,
+        };
+        let e = src.parse().unwrap_err().to_string();
+        assert!(e.starts_with("x.toml:"), "{e}");
+        assert!(e.contains("plant.mass") && e.contains("heavy"), "{e}");
+    }
+}

@@ -1,0 +1,122 @@
+//! Terminal output: quiet mode, progress bars and the worker pool.
+
+use std::io::IsTerminal;
+use std::time::Duration;
+
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+
+/// How a command talks to the terminal and how many workers it uses.
+#[derive(Debug, Clone, Copy)]
+pub struct Ui {
+    /// Print nothing but errors.
+    pub quiet: bool,
+    /// Draw progress bars (not quiet, not disabled, stderr is a terminal).
+    pub progress: bool,
+    /// Worker threads.
+    pub jobs: usize,
+}
+
+impl Ui {
+    /// The settings for the command-line flags; progress bars only on a terminal.
+    pub fn new(quiet: bool, no_progress: bool, jobs: Option<usize>) -> Self {
+        let jobs = jobs.unwrap_or_else(|| {
+            std::thread::available_parallelism()
+                .map(|n| n.get())
+                .unwrap_or(1)
+        });
+        Self {
+            quiet,
+            progress: !quiet && !no_progress && std::io::stderr().is_terminal(),
+            jobs,
+        }
+    }
+
+    /// A progress bar of `len` steps with `message`, hidden unless progress is on.
+    pub fn bar(&self, len: u64, message: &str) -> ProgressBar {
+        if !self.progress {
+            return ProgressBar::hidden();
+        }
+        let bar = ProgressBar::with_draw_target(Some(len), ProgressDrawTarget::stderr());
+        let style = ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {bar:32} {pos}/{len} {msg} (eta {eta})",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> ");
+        bar.set_style(style);
+        bar.set_message(message.to_owned());
+        bar.enable_steady_tick(Duration::from_millis(200));
+        bar
+    }
+
+    /// Prints a line to stdout unless quiet.
+    pub fn say(&self, line: impl AsRef<str>) {
+        if !self.quiet {
+            print_line(line.as_ref());
+        }
+    }
+
+    /// A worker pool of `jobs` threads.
+    pub fn pool(&self) -> anyhow::Result<rayon::ThreadPool> {
+        Ok(rayon::ThreadPoolBuilder::new()
+            .num_threads(self.jobs)
+            .build()?)
+    }
+}
+
+/// Prints `text` and a newline to stdout. A closed pipe (`dh ... | head`) is not an error:
+/// the rest of the output is dropped silently.
+pub fn print_line(text: &str) {
+    print_text(&format!("{text}\n"));
+}
+
+/// Prints `text` to stdout as it is; a closed pipe is not an error.
+pub fn print_text(text: &str) {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    let _ = out.write_all(text.as_bytes()).and_then(|()| out.flush());
+}
+
+/// A two-column table: label and value, aligned.
+pub fn table(rows: &[(String, String)]) -> String {
+    let w = rows
+        .iter()
+        .map(|(a, _)| a.chars().count())
+        .max()
+        .unwrap_or(0);
+    rows.iter()
+        .map(|(a, b)| format!("  {a:<w$}  {b}"))
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+/// A number with `sig` significant digits, in plain notation when reasonable.
+pub fn sig(x: f64, digits: usize) -> String {
+    if !x.is_finite() {
+        return format!("{x}");
+    }
+    if x == 0.0 {
+        return "0".to_owned();
+    }
+    let mag = x.abs().log10().floor() as i32;
+    if !(-4..=6).contains(&mag) {
+        return format!("{:.*e}", digits.saturating_sub(1), x);
+    }
+    let decimals = (digits as i32 - 1 - mag).max(0) as usize;
+    format!("{x:.decimals$}")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn formatting() {
+        assert_eq!(sig(0.000512, 3), "0.000512");
+        assert_eq!(sig(228.345, 4), "228.3");
+        assert_eq!(sig(19006.1, 3), "19006");
+        assert_eq!(sig(1.2e9, 3), "1.20e9");
+        assert_eq!(sig(0.0, 3), "0");
+        let t = table(&[("a".into(), "1".into()), ("long".into(), "2".into())]);
+        assert_eq!(t, "  a     1\n  long  2");
+    }
+}

@@ -1,0 +1,726 @@
+//! Integration tests of the `dh` binary: every command on a built-in scenario, the JSON and
+//! CSV interfaces, every kind of bad input (exit code 2, a message naming the problem, no
+//! files written) and `dh reproduce --quick`.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use serde_json::Value;
+
+/// A scratch directory that the binary runs in.
+struct Dir(tempfile::TempDir);
+
+impl Dir {
+    fn new() -> Self {
+        Self(tempfile::tempdir().expect("a temporary directory"))
+    }
+
+    fn path(&self) -> &Path {
+        self.0.path()
+    }
+
+    fn join(&self, p: &str) -> PathBuf {
+        self.0.path().join(p)
+    }
+
+    fn write(&self, name: &str, text: &str) -> PathBuf {
+        let p = self.join(name);
+        std::fs::write(&p, text).unwrap();
+        p
+    }
+
+    /// Runs `dh ARGS` here.
+    fn dh(&self, args: &[&str]) -> Output {
+        Command::new(env!("CARGO_BIN_EXE_dh"))
+            .args(args)
+            .current_dir(self.path())
+            .env_remove("RUST_BACKTRACE")
+            .output()
+            .expect("the dh binary runs")
+    }
+
+    /// Runs `dh ARGS` and expects success.
+    fn ok(&self, args: &[&str]) -> String {
+        let out = self.dh(args);
+        assert!(
+            out.status.success(),
+            "dh {args:?} failed with {:?}:\n{}",
+            out.status.code(),
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8(out.stdout).unwrap()
+    }
+
+    /// Runs `dh ARGS`, expects exit code 2 and no output directory `out`, and returns
+    /// stderr.
+    fn bad(&self, args: &[&str]) -> String {
+        let out = self.dh(args);
+        let err = String::from_utf8_lossy(&out.stderr).into_owned();
+        assert_eq!(out.status.code(), Some(2), "dh {args:?}: {err}");
+        assert!(!err.contains("panicked"), "dh {args:?} panicked: {err}");
+        assert!(
+            !self.join("out").exists(),
+            "dh {args:?} wrote output although it failed"
+        );
+        assert!(err.starts_with("error: "), "{err}");
+        err
+    }
+
+    fn json(&self, p: &str) -> Value {
+        let text = std::fs::read_to_string(self.join(p)).unwrap_or_else(|e| panic!("{p}: {e}"));
+        serde_json::from_str(&text).unwrap_or_else(|e| panic!("{p}: {e}"))
+    }
+
+    fn text(&self, p: &str) -> String {
+        std::fs::read_to_string(self.join(p)).unwrap_or_else(|e| panic!("{p}: {e}"))
+    }
+}
+
+fn keys(v: &Value) -> Vec<&str> {
+    v.as_object()
+        .unwrap_or_else(|| panic!("not an object: {v}"))
+        .keys()
+        .map(String::as_str)
+        .collect()
+}
+
+fn has_keys(v: &Value, expected: &[&str]) {
+    let k = keys(v);
+    for e in expected {
+        assert!(k.contains(e), "missing key `{e}` in {k:?}");
+    }
+}
+
+const BUILTINS: [&str; 6] = [
+    "paper-250kg",
+    "paper-500kg",
+    "paper-force-700mpa",
+    "paper-force-1200mpa",
+    "binary-4x4-ncand",
+    "binary-4x4-exhaustive",
+];
+
+const METRIC_KEYS: [&str; 6] = [
+    "max_position_error_m",
+    "rms_position_error_m",
+    "peak_velocity_m_per_s",
+    "performance_index_s",
+    "max_force_error_n",
+    "valve_switches",
+];
+
+const LOOP_KEYS: [&str; 6] = [
+    "criterion_holds",
+    "criterion_margin",
+    "margin_omega_rad_per_s",
+    "max_gain_passing",
+    "max_overshoot_percent",
+    "worst_settling_time_s",
+];
+
+#[test]
+fn help_and_version() {
+    let d = Dir::new();
+    let help = d.ok(&["--help"]);
+    for cmd in [
+        "simulate",
+        "bode",
+        "robust",
+        "sweep",
+        "reproduce",
+        "scenario",
+        "Examples:",
+    ] {
+        assert!(help.contains(cmd), "{cmd} in --help");
+    }
+    for cmd in ["simulate", "bode", "robust", "sweep", "reproduce"] {
+        let h = d.ok(&[cmd, "--help"]);
+        assert!(
+            h.contains("Examples:") && h.contains("--out"),
+            "{cmd} --help"
+        );
+    }
+    assert!(d.ok(&["--version"]).starts_with("dh "));
+    // A usage error is bad input too.
+    let e = d.bad(&["simulate", "--bogus"]);
+    assert!(e.contains("--bogus"));
+    let e = d.bad(&["sweep", "paper-250kg"]);
+    assert!(e.contains("--vary"));
+}
+
+#[test]
+fn every_builtin_file_is_listed_shown_and_valid() {
+    let d = Dir::new();
+    let list = d.ok(&["scenario", "list"]);
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
+    files.sort();
+    assert_eq!(
+        files.len(),
+        BUILTINS.len(),
+        "one built-in per file of {dir:?}"
+    );
+    for f in &files {
+        let name = f.file_stem().unwrap().to_str().unwrap();
+        assert!(BUILTINS.contains(&name), "{name} is a built-in");
+        assert!(list.contains(name), "{name} listed");
+        // The shipped text, verbatim.
+        let shown = d.ok(&["scenario", "show", name]);
+        assert_eq!(shown, std::fs::read_to_string(f).unwrap());
+        // The file deserialises (every plug-in tag registered) and validates, by name and
+        // by path.
+        assert!(d.ok(&["scenario", "check", name]).contains("is valid"));
+        d.ok(&["scenario", "check", f.to_str().unwrap()]);
+    }
+    let resolved = d.ok(&[
+        "scenario",
+        "show",
+        "paper-250kg",
+        "--set",
+        "plant.mass=300",
+        "--set",
+        "plant.integration_step=2e-5",
+    ]);
+    let doc: toml::Table = toml::from_str(&resolved).unwrap();
+    assert_eq!(doc["plant"]["mass"].as_float(), Some(300.0));
+    assert_eq!(doc["plant"]["integration_step"].as_float(), Some(2e-5));
+    let keys = d.ok(&["scenario", "keys", "paper-250kg"]);
+    for k in [
+        "plant.mass",
+        "plant.bulk_modulus",
+        "controller.bulk_modulus_estimate",
+        "controller.n_cand",
+        "trajectory.amplitude",
+        "trajectory.move_time",
+        "plant.integration_step",
+    ] {
+        assert!(keys.contains(k), "{k} in `dh scenario keys`");
+    }
+}
+
+#[test]
+fn simulate_writes_summary_trace_and_plots() {
+    let d = Dir::new();
+    let stdout = d.ok(&[
+        "simulate",
+        "--set",
+        "run.duration=0.3",
+        "--set",
+        "plant.mass=300",
+        "--set",
+        "controller.n_cand=4",
+        "--set",
+        "trajectory.move_time=0.8",
+        "--out",
+        "out/s",
+    ]);
+    assert!(stdout.contains("max position error") && stdout.contains("mm"));
+    assert!(stdout.contains("MPa") && stdout.contains("mm/s"));
+    let s = d.json("out/s/summary.json");
+    assert_eq!(s["scenario"], "paper-250kg");
+    has_keys(&s["metrics"], &METRIC_KEYS);
+    has_keys(&s["run"], &["simulated_s", "wall_s"]);
+    assert_eq!(s["run"]["simulated_s"].as_f64(), Some(0.3));
+    assert!(s["metrics"]["max_position_error_m"].as_f64().unwrap() >= 0.0);
+    let trace = d.text("out/s/trace.csv");
+    let mut lines = trace.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    for c in [
+        "time_s",
+        "position_ref_m",
+        "position_m",
+        "velocity_m_per_s",
+        "pressure_a_pa",
+        "pressure_b_pa",
+        "force_n",
+        "force_reference_n",
+        "opening_pa",
+        "position_error_m",
+    ] {
+        assert!(header.contains(&c), "{c} in the trace header");
+    }
+    let rows: Vec<&str> = lines.collect();
+    assert_eq!(rows.len(), 301, "one row per 1 ms sensor sample");
+    assert!(rows
+        .iter()
+        .all(|r| r.split(',').count() == header.len()
+            && r.split(',').all(|x| x.parse::<f64>().is_ok())));
+    for svg in ["position", "error", "pressures", "force", "valves"] {
+        let text = d.text(&format!("out/s/{svg}.svg"));
+        assert!(
+            text.starts_with("<svg") && text.contains("</svg>"),
+            "{svg}.svg"
+        );
+    }
+    let toml_text = d.text("out/s/scenario.toml");
+    let doc: toml::Table = toml::from_str(&toml_text).unwrap();
+    assert_eq!(doc["plant"]["mass"].as_float(), Some(300.0));
+    assert_eq!(doc["trajectory"]["move_time"].as_float(), Some(0.8));
+    // No temporary files are left behind.
+    assert!(std::fs::read_dir(d.join("out/s")).unwrap().all(|e| !e
+        .unwrap()
+        .file_name()
+        .to_string_lossy()
+        .ends_with(".tmp")));
+}
+
+#[test]
+fn simulate_paper_250kg_reproduces_the_paper() {
+    // The full 4 s run: the result is what is checked (paper: 0.52 mm, 0.0023 s).
+    let d = Dir::new();
+    d.ok(&["simulate", "-q", "--no-plots", "--out", "out"]);
+    let m = &d.json("out/summary.json")["metrics"];
+    let err_mm = m["max_position_error_m"].as_f64().unwrap() * 1e3;
+    let pi = m["performance_index_s"].as_f64().unwrap();
+    assert!((err_mm - 0.52).abs() < 0.1 * 0.52, "max error {err_mm} mm");
+    assert!(
+        (pi - 0.0023).abs() < 0.1 * 0.0023,
+        "performance index {pi} s"
+    );
+}
+
+#[test]
+fn simulate_every_builtin_briefly_and_a_json_scenario() {
+    let d = Dir::new();
+    for name in BUILTINS {
+        let out = format!("out/{name}");
+        d.ok(&[
+            "simulate",
+            name,
+            "-q",
+            "--set",
+            "run.duration=0.05",
+            "--out",
+            &out,
+        ]);
+        let s = d.json(&format!("{out}/summary.json"));
+        assert_eq!(s["scenario"], name);
+    }
+    // The same scenario as JSON.
+    let text = d.ok(&["scenario", "show", "paper-500kg", "--resolved"]);
+    let value: serde_json::Value = toml::from_str(&text).unwrap();
+    let json = d.write("mine.json", &serde_json::to_string_pretty(&value).unwrap());
+    d.ok(&[
+        "simulate",
+        json.to_str().unwrap(),
+        "-q",
+        "--set",
+        "run.duration=0.05",
+        "--out",
+        "out/json",
+    ]);
+    assert_eq!(d.json("out/json/summary.json")["scenario"], "paper-500kg");
+}
+
+#[test]
+fn bode_writes_the_response_and_bandwidth() {
+    let d = Dir::new();
+    let stdout = d.ok(&[
+        "bode",
+        "--omega",
+        "150:320:3",
+        "--bisection-steps",
+        "2",
+        "-j",
+        "2",
+        "--out",
+        "out/b",
+    ]);
+    assert!(stdout.contains("-90 deg bandwidth"));
+    let b = d.json("out/b/bode.json");
+    has_keys(&b, &["points", "bandwidth_minus90_rad_per_s", "scenario"]);
+    assert_eq!(b["scenario"], "paper-force-1200mpa");
+    let points = b["points"].as_array().unwrap();
+    assert_eq!(points.len(), 3);
+    for p in points {
+        has_keys(p, &["omega_rad_per_s", "gain", "phase_deg"]);
+    }
+    let bw = b["bandwidth_minus90_rad_per_s"].as_f64().unwrap();
+    assert!((150.0..320.0).contains(&bw), "bandwidth {bw}");
+    assert!(d.text("out/b/bode.svg").starts_with("<svg"));
+    assert_eq!(d.text("out/b/bode.csv").lines().count(), 4);
+}
+
+#[test]
+fn robust_writes_both_loops() {
+    let d = Dir::new();
+    let stdout = d.ok(&[
+        "robust",
+        "--set",
+        "mass_max=600",
+        "--set",
+        "mass_points=2",
+        "--set",
+        "tau_points=2",
+        "--set",
+        "delay_points=2",
+        "--set",
+        "frequency.points=120",
+        "--set",
+        "velocity_step.duration_s=0.3",
+        "--set",
+        "position_step.duration_s=1.0",
+        "--out",
+        "out/r",
+    ]);
+    assert!(stdout.contains("velocity loop") && stdout.contains("position loop"));
+    let r = d.json("out/r/robust.json");
+    has_keys(
+        &r,
+        &[
+            "velocity_loop",
+            "position_loop",
+            "delta_envelope_over_bound_max",
+        ],
+    );
+    has_keys(&r["velocity_loop"], &LOOP_KEYS);
+    has_keys(&r["position_loop"], &LOOP_KEYS);
+    assert_eq!(r["plant_count"], 16);
+    assert_eq!(
+        r["config"]["uncertainty"]["mass"]["max"].as_f64(),
+        Some(600.0)
+    );
+    for svg in [
+        "robust_delta",
+        "robust_velocity",
+        "robust_position",
+        "steps_velocity",
+        "steps_position",
+    ] {
+        assert!(
+            d.text(&format!("out/r/{svg}.svg")).starts_with("<svg"),
+            "{svg}"
+        );
+    }
+}
+
+#[test]
+fn sweep_runs_the_whole_grid() {
+    let d = Dir::new();
+    let stdout = d.ok(&[
+        "sweep",
+        "paper-250kg",
+        "--vary",
+        "plant.mass=250,500",
+        "--vary",
+        "controller.n_cand=2:6:2",
+        "--set",
+        "run.duration=0.2",
+        "-j",
+        "2",
+        "--out",
+        "out/w",
+    ]);
+    assert!(stdout.contains("4 runs"));
+    let csv = d.text("out/w/sweep.csv");
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines.len(), 5);
+    let header: Vec<&str> = lines[0].split(',').collect();
+    for c in [
+        "plant.mass",
+        "controller.n_cand",
+        "max_position_error_m",
+        "performance_index_s",
+    ] {
+        assert!(header.contains(&c), "{c}");
+    }
+    assert!(lines[1].starts_with("0,250,2,"), "{}", lines[1]);
+    assert!(lines[4].starts_with("3,500,6,"), "{}", lines[4]);
+    let j = d.json("out/w/sweep.json");
+    let runs = j["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 4);
+    for r in runs {
+        has_keys(&r["metrics"], &METRIC_KEYS);
+        has_keys(&r["values"], &["plant.mass", "controller.n_cand"]);
+        assert!(r["error"].is_null());
+    }
+    assert_eq!(runs[3]["values"]["plant.mass"], 500);
+}
+
+#[test]
+fn reproduce_quick_writes_the_report() {
+    let d = Dir::new();
+    let stdout = d.ok(&["reproduce", "--quick", "--out", "out/p"]);
+    assert!(stdout.contains("QUICK"));
+    let html = d.text("out/p/report.html");
+    assert!(html.contains("QUICK MODE"));
+    assert!(html.matches("<svg").count() >= 10, "figures inline");
+    assert!(
+        !html.contains("<img") && !html.contains("<?xml"),
+        "self-contained"
+    );
+    let md = d.text("out/p/report.md");
+    assert!(md.contains("| experiment | quantity | paper | measured | deviation | agreement |"));
+    let r = d.json("out/p/results.json");
+    assert_eq!(r["mode"], "quick");
+    let rows = r["rows"].as_array().unwrap();
+    assert!(rows.len() >= 12);
+    for row in rows {
+        has_keys(
+            row,
+            &[
+                "experiment",
+                "quantity",
+                "paper",
+                "measured",
+                "deviation_percent",
+            ],
+        );
+        assert!(row["measured"].is_number(), "{row}");
+    }
+    for needle in [
+        "180 rad/s",
+        "228 rad/s",
+        "0.52 mm",
+        "0.73 mm",
+        "0.0023 s",
+        "0.0032 s",
+        "35 %",
+    ] {
+        assert!(md.contains(needle), "{needle} in the report");
+    }
+    for f in [
+        "tracking-250kg/summary.json",
+        "tracking-500kg/trace.csv",
+        "bode-700mpa/bode.json",
+        "bode-1200mpa/bode.svg",
+        "robust/robust.json",
+        "bode.svg",
+    ] {
+        assert!(d.join(&format!("out/p/{f}")).exists(), "{f}");
+    }
+}
+
+#[test]
+fn missing_scenarios_are_named() {
+    let d = Dir::new();
+    let e = d.bad(&["simulate", "paper-250k", "--out", "out"]);
+    assert!(
+        e.contains("paper-250k") && e.contains("did you mean `paper-250kg`"),
+        "{e}"
+    );
+    assert!(e.contains("paper-force-700mpa"), "lists the built-ins: {e}");
+    let e = d.bad(&["simulate", "nowhere/mine.toml", "--out", "out"]);
+    assert!(
+        e.contains("nowhere/mine.toml") && e.contains("does not exist"),
+        "{e}"
+    );
+    let e = d.bad(&["bode", "missing.json", "--out", "out"]);
+    assert!(e.contains("missing.json"), "{e}");
+}
+
+#[test]
+fn malformed_files_name_file_and_line() {
+    let d = Dir::new();
+    let good = d.ok(&["scenario", "show", "paper-250kg"]);
+    let p = d.write("broken.toml", &good.replace("[plant]", "[plant"));
+    let e = d.bad(&["simulate", p.to_str().unwrap(), "--out", "out"]);
+    let line = good.lines().position(|l| l == "[plant]").unwrap() + 1;
+    assert!(e.contains(&format!("broken.toml:{line}:")), "{e}");
+    // A value of the wrong type in the file: the line of the key.
+    let p = d.write(
+        "typed.toml",
+        &good.replace("mass = 250.0", "mass = \"heavy\""),
+    );
+    let e = d.bad(&["simulate", p.to_str().unwrap(), "--out", "out"]);
+    let line = good.lines().position(|l| l == "mass = 250.0").unwrap() + 1;
+    assert!(e.contains(&format!("typed.toml:{line}:")), "{e}");
+    assert!(e.contains("plant.mass") && e.contains("heavy"), "{e}");
+    // An unknown field in the file.
+    let p = d.write("field.toml", &good.replace("mass = 250.0", "masss = 250.0"));
+    let e = d.bad(&["simulate", p.to_str().unwrap(), "--out", "out"]);
+    assert!(
+        e.contains("unknown field `masss`") && e.contains("`mass`"),
+        "{e}"
+    );
+    // Malformed JSON.
+    let p = d.write("broken.json", "{\"name\": \"x\",\n \"plant\": }");
+    let e = d.bad(&["simulate", p.to_str().unwrap(), "--out", "out"]);
+    assert!(e.contains("broken.json:2:"), "{e}");
+}
+
+#[test]
+fn unknown_plugin_types_list_the_known_ones() {
+    let d = Dir::new();
+    let good = d.ok(&["scenario", "show", "paper-250kg"]);
+    let p = d.write(
+        "t.toml",
+        &good.replace("type = \"n_cand_search\"", "type = \"ncand\""),
+    );
+    let e = d.bad(&["simulate", p.to_str().unwrap(), "--out", "out"]);
+    assert!(e.contains("unknown variant `ncand`"), "{e}");
+    assert!(
+        e.contains("n_cand_search") && e.contains("exhaustive_search"),
+        "{e}"
+    );
+    let e = d.bad(&[
+        "simulate",
+        "--set",
+        "plant.friction.type=coulomb",
+        "--out",
+        "out",
+    ]);
+    for tag in ["paper", "viscous", "none"] {
+        assert!(e.contains(&format!("`{tag}`")), "{tag}: {e}");
+    }
+    let e = d.bad(&[
+        "simulate",
+        "--set",
+        "velocity_filter.type=kalman",
+        "--out",
+        "out",
+    ]);
+    assert!(
+        e.contains("least_squares") && e.contains("backward_difference"),
+        "{e}"
+    );
+}
+
+#[test]
+fn bad_set_keys_and_values() {
+    let d = Dir::new();
+    let e = d.bad(&["simulate", "--set", "plant.mas=300", "--out", "out"]);
+    assert!(
+        e.contains("unknown key `plant.mas`") && e.contains("did you mean `plant.mass`"),
+        "{e}"
+    );
+    let e = d.bad(&["simulate", "--set", "controller.ncand=3", "--out", "out"]);
+    assert!(e.contains("did you mean `controller.n_cand`"), "{e}");
+    let e = d.bad(&["simulate", "--set", "plant.mass=heavy", "--out", "out"]);
+    assert!(
+        e.contains("plant.mass=heavy") && e.contains("invalid type"),
+        "{e}"
+    );
+    let e = d.bad(&["simulate", "--set", "controller.n_cand=2.5", "--out", "out"]);
+    assert!(e.contains("controller.n_cand") && e.contains("2.5"), "{e}");
+    let e = d.bad(&["simulate", "--set", "plant.mass", "--out", "out"]);
+    assert!(e.contains("KEY=VALUE"), "{e}");
+    for v in ["nan", "inf", "-inf"] {
+        let arg = format!("plant.bulk_modulus={v}");
+        let e = d.bad(&["simulate", "--set", &arg, "--out", "out"]);
+        assert!(e.contains(&arg) && e.contains("finite"), "{e}");
+    }
+    let e = d.bad(&["robust", "--set", "mass_maxx=600", "--out", "out"]);
+    assert!(e.contains("did you mean `mass_max`"), "{e}");
+    let e = d.bad(&["robust", "--set", "uncertainty.mass.min=-5", "--out", "out"]);
+    assert!(
+        e.contains("uncertainty.mass.min") && e.contains("-5"),
+        "{e}"
+    );
+}
+
+#[test]
+fn non_physical_values_name_the_field() {
+    let d = Dir::new();
+    for (set, field) in [
+        ("plant.mass=-250", "plant.mass"),
+        ("plant.mass=0", "plant.mass"),
+        ("plant.bulk_modulus=0", "plant.bulk_modulus"),
+        ("plant.bulk_modulus=-7", "plant.bulk_modulus"),
+        (
+            "controller.bulk_modulus_estimate=0",
+            "controller.bulk_modulus_estimate",
+        ),
+        ("cylinder.dead_volume_a=0", "cylinder.dead_volume_a"),
+        ("cylinder.dead_volume_b=-0.001", "cylinder.dead_volume_b"),
+        ("plant.supply_pressure=0", "plant.supply_pressure"),
+        ("controller.n_cand=0", "controller.n_cand"),
+        ("trajectory.move_time=0", "trajectory.move_time"),
+    ] {
+        let e = d.bad(&["simulate", "--set", set, "--out", "out"]);
+        let value = set.split('=').nth(1).unwrap();
+        assert!(e.contains(field), "{set}: {e}");
+        assert!(
+            e.contains(value.trim_start_matches('-').trim_end_matches(".0")),
+            "{set}: the value in {e}"
+        );
+    }
+}
+
+#[test]
+fn valve_layouts_too_large_to_search_are_refused() {
+    let d = Dir::new();
+    let e = d.bad(&[
+        "simulate",
+        "binary-4x4-exhaustive",
+        "--set",
+        "valve.*.bits=8",
+        "--out",
+        "out",
+    ]);
+    assert!(e.contains("would need") && e.contains("limit"), "{e}");
+    let e = d.bad(&[
+        "simulate",
+        "binary-4x4-ncand",
+        "--set",
+        "valve.pa.bits=24",
+        "--out",
+        "out",
+    ]);
+    assert!(e.contains("valve.pa") && e.contains("limit"), "{e}");
+}
+
+#[test]
+fn bad_command_options() {
+    let d = Dir::new();
+    for omega in ["0:100:3", "100:10:3", "10:100", "10:100:x"] {
+        let e = d.bad(&["bode", "--omega", omega, "--out", "out"]);
+        assert!(e.contains("--omega"), "{e}");
+    }
+    let e = d.bad(&[
+        "sweep",
+        "paper-250kg",
+        "--vary",
+        "plant.mass=250,-1",
+        "--out",
+        "out",
+    ]);
+    assert!(
+        e.contains("plant.mass=-1") && e.contains("plant.mass"),
+        "{e}"
+    );
+    let e = d.bad(&[
+        "sweep",
+        "paper-250kg",
+        "--vary",
+        "plant.mas=1,2",
+        "--out",
+        "out",
+    ]);
+    assert!(e.contains("did you mean `plant.mass`"), "{e}");
+    let e = d.bad(&[
+        "sweep",
+        "paper-250kg",
+        "--vary",
+        "plant.mass=1,nan",
+        "--out",
+        "out",
+    ]);
+    assert!(e.contains("finite"), "{e}");
+    let e = d.bad(&["robust", "--config", "nope.toml", "--out", "out"]);
+    assert!(e.contains("nope.toml"), "{e}");
+}
+
+#[test]
+fn an_unwritable_output_directory_fails_with_exit_code_1() {
+    let d = Dir::new();
+    d.write("file", "not a directory");
+    let out = d.dh(&[
+        "simulate",
+        "-q",
+        "--set",
+        "run.duration=0.01",
+        "--out",
+        "file/sub",
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("file/sub") && !err.contains("panicked"),
+        "{err}"
+    );
+}
