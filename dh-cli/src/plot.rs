@@ -483,7 +483,8 @@ mod tests {
     fn ticks() {
         assert_eq!(tick_label(0.30000000000000004), "0.3");
         assert_eq!(tick_label(-0.0), "0");
-        assert_eq!(tick_label(-1e-17), "-1e-17");
+        assert_eq!(tick_label(-5.551115123125783e-17), "0");
+        assert_eq!(tick_label(-1e-9), "-1e-9");
         assert_eq!(tick_label(100.0), "100");
         assert_eq!(tick_label(-50.0), "-50");
         assert_eq!(tick_label(0.0001), "0.0001");
