@@ -88,6 +88,20 @@ impl Outputs {
         }
         Ok(written)
     }
+
+    /// Writes every file under `dir` (as [`write`](Self::write)), then prints `summary` and
+    /// where the files went, unless `ui` is quiet.
+    pub fn write_and_report(
+        &self,
+        dir: &Path,
+        ui: &crate::ui::Ui,
+        summary: impl AsRef<str>,
+    ) -> anyhow::Result<()> {
+        self.write(dir)?;
+        ui.say(summary);
+        ui.say(format!("wrote {} files to {}", self.len(), dir.display()));
+        Ok(())
+    }
 }
 
 /// Writes `bytes` to `path` through a temporary file in the same directory and a rename, so

@@ -293,13 +293,7 @@ pub fn run(args: BodeArgs, ui: &Ui) -> anyhow::Result<()> {
     let done = bode(resolved, config, ui, &bar)?;
     bar.finish_and_clear();
     let outputs = done.outputs()?;
-    outputs.write(&args.out)?;
-    ui.say(done.table());
-    ui.say(format!(
-        "wrote {} files to {}",
-        outputs.len(),
-        args.out.display()
-    ));
+    outputs.write_and_report(&args.out, ui, done.table())?;
     Ok(())
 }
 

@@ -455,12 +455,6 @@ pub fn run(args: RobustArgs, ui: &Ui) -> anyhow::Result<()> {
     let done = robust(cfg)?;
     bar.finish_and_clear();
     let outputs = done.outputs()?;
-    outputs.write(&args.out)?;
-    ui.say(done.table());
-    ui.say(format!(
-        "wrote {} files to {}",
-        outputs.len(),
-        args.out.display()
-    ));
+    outputs.write_and_report(&args.out, ui, done.table())?;
     Ok(())
 }

@@ -285,12 +285,6 @@ pub fn run(args: SimulateArgs, ui: &Ui) -> anyhow::Result<()> {
     let resolved = Resolved::load(&args.scenario, &sets)?;
     let done = simulate(resolved)?;
     let outputs = done.outputs(!args.no_plots)?;
-    outputs.write(&args.out)?;
-    ui.say(done.table());
-    ui.say(format!(
-        "wrote {} files to {}",
-        outputs.len(),
-        args.out.display()
-    ));
+    outputs.write_and_report(&args.out, ui, done.table())?;
     Ok(())
 }

@@ -296,13 +296,11 @@ pub fn run(args: SweepArgs, ui: &Ui) -> anyhow::Result<()> {
     if let Some(fig) = sweep_figure(&base.name, &vary, &runs, &grid) {
         outputs.add("sweep.svg", fig.to_svg()?);
     }
-    outputs.write(&args.out)?;
-    ui.say(table(&base.name, &vary, &runs, &grid, wall_s, ui.jobs));
-    ui.say(format!(
-        "wrote {} files to {}",
-        outputs.len(),
-        args.out.display()
-    ));
+    outputs.write_and_report(
+        &args.out,
+        ui,
+        table(&base.name, &vary, &runs, &grid, wall_s, ui.jobs),
+    )?;
     let failed = runs.iter().filter(|r| r.error.is_some()).count();
     if failed > 0 {
         let first = runs
