@@ -21,6 +21,14 @@
 //! every method, which is evaluated at the same (p, x) for every candidate, uses the
 //! batched [`ChamberStep::rates`]. No method allocates.
 //!
+//! [`Heun`] also gives guaranteed bounds on its predictions cheaply
+//! ([`Estimator::predict_bounds`]): the first stage exactly, the second stage's flow law at
+//! only 17 pressures spanning all candidates' predictors `p~`, each candidate's flows at
+//! `p~` bracketed by the values at the ends of its grid cell (the flow law is monotone in
+//! the chamber pressure). The searches then predict exactly
+//! ([`Estimator::predict_subset`], bit for bit as [`Estimator::predict`]) only the few
+//! candidates the bounds cannot rule out.
+//!
 //! ```
 //! use dh_controllers::{Estimator, Heun};
 //! use dh_core::{build_tables, Chamber, ChamberStep, CylinderGeometry, SideCandidates};
@@ -106,6 +114,182 @@ impl Estimator for Heun {
     fn order(&self) -> u32 {
         2
     }
+
+    /// Bounds from a pressure grid. The first stage is exact (batched); the second stage's
+    /// flow law is evaluated only at `BOUND_CELLS + 1` pressures spanning the predictors
+    /// `p~` of all candidates, and each candidate's inlet and outlet flows at `p~` are
+    /// bracketed by their values at the ends of its grid cell (the flow law is monotone in
+    /// the chamber pressure, and every later operation is monotone in the flows). The
+    /// bounds are widened by 1e-9 of the magnitudes involved, far above any rounding of
+    /// the exact evaluation. Only for sides whose two DFCUs each have one flow class.
+    fn predict_bounds(
+        &self,
+        step: &ChamberStep,
+        candidates: &SideCandidates,
+        lower: &mut [f64],
+        upper: &mut [f64],
+    ) -> bool {
+        heun_bounds(step, candidates, lower, upper)
+    }
+
+    fn predict_subset(
+        &self,
+        step: &ChamberStep,
+        candidates: &SideCandidates,
+        indices: &[usize],
+        out: &mut [f64],
+    ) -> bool {
+        let (p, ts) = (step.pressure, step.sample_time);
+        let x_end = step.position + ts * step.velocity;
+        let half = 0.5 * ts;
+        let first = FirstStage::new(step, candidates);
+        for &j in indices {
+            let f1 = first.rate(step, candidates, j);
+            let f2 = step.rate(candidates, j, p + ts * f1, x_end);
+            out[j] = p + half * (f1 + f2);
+        }
+        true
+    }
+}
+
+/// The first Heun stage of single candidates, bitwise equal to [`ChamberStep::rates`]:
+/// with one flow class per DFCU the two unit flows at the measured pressure are shared.
+struct FirstStage {
+    units: Option<(f64, f64)>,
+}
+
+impl FirstStage {
+    fn new(step: &ChamberStep, candidates: &SideCandidates) -> Self {
+        let units = match (
+            candidates.inlet.classes.as_slice(),
+            candidates.outlet.classes.as_slice(),
+        ) {
+            ([inlet], [outlet]) => Some((
+                inlet.unit_flow(step.supply_pressure, step.pressure),
+                outlet.unit_flow(step.pressure, step.tank_pressure),
+            )),
+            _ => None,
+        };
+        Self { units }
+    }
+
+    #[inline]
+    fn rate(&self, step: &ChamberStep, candidates: &SideCandidates, j: usize) -> f64 {
+        match self.units {
+            Some((u_in, u_out)) => {
+                let q = candidates.inlet_coefficients[j] * u_in
+                    - candidates.outlet_coefficients[j] * u_out;
+                step.model
+                    .pressure_rate(step.bulk_modulus, q, step.position, step.velocity)
+            }
+            None => step.rate(candidates, j, step.pressure, step.position),
+        }
+    }
+}
+
+/// Cells of the pressure grid of [`Heun`]'s bounds.
+const BOUND_CELLS: usize = 16;
+
+/// Relative widening of [`Heun`]'s bounds.
+const BOUND_MARGIN: f64 = 1e-9;
+
+fn heun_bounds(
+    step: &ChamberStep,
+    candidates: &SideCandidates,
+    lower: &mut [f64],
+    upper: &mut [f64],
+) -> bool {
+    let ([inlet], [outlet]) = (
+        candidates.inlet.classes.as_slice(),
+        candidates.outlet.classes.as_slice(),
+    ) else {
+        return false;
+    };
+    let (p, ts, v) = (step.pressure, step.sample_time, step.velocity);
+    let x_end = step.position + ts * v;
+    let half = 0.5 * ts;
+    // `ChamberModel::pressure_rate` at `x_end` is `gain * (q - volume_flow)`, bit for bit;
+    // it is monotone in the flow `q` only if the chamber's volume is positive.
+    let gain = step.bulk_modulus / step.model.volume(x_end);
+    let volume_flow = step.model.volume_slope * v;
+    if !(p.is_finite() && half > 0.0 && gain > 0.0 && gain.is_finite() && volume_flow.is_finite()) {
+        return false;
+    }
+    // The exact first stage, as `predict` computes it, into `lower`; the predictors p~
+    // into `upper`, with their range and the magnitudes that set the margin.
+    step.rates(candidates, p, step.position, lower);
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    let (mut f1_max, mut k_in_max, mut k_out_max) = (0.0f64, 0.0f64, 0.0f64);
+    let mut finite = true;
+    for (((&f1, pt), &k_in), &k_out) in lower
+        .iter()
+        .zip(upper.iter_mut())
+        .zip(&candidates.inlet_coefficients)
+        .zip(&candidates.outlet_coefficients)
+    {
+        let p_tilde = p + ts * f1;
+        *pt = p_tilde;
+        finite &= p_tilde.is_finite();
+        lo = lo.min(p_tilde);
+        hi = hi.max(p_tilde);
+        f1_max = f1_max.max(f1.abs());
+        k_in_max = k_in_max.max(k_in);
+        k_out_max = k_out_max.max(k_out);
+    }
+    if !finite || lower.is_empty() {
+        return false;
+    }
+    // The grid `g[k] = lo + k delta`, ending exactly at `hi`, and the unit flows there.
+    let delta = (hi - lo) / BOUND_CELLS as f64;
+    let scale = if delta > 0.0 { 1.0 / delta } else { 0.0 };
+    let mut grid = [0.0; BOUND_CELLS + 1];
+    let mut u_in = [0.0; BOUND_CELLS + 1];
+    let mut u_out = [0.0; BOUND_CELLS + 1];
+    let (mut u_in_max, mut u_out_max) = (0.0f64, 0.0f64);
+    for k in 0..=BOUND_CELLS {
+        let g = if k == BOUND_CELLS {
+            hi
+        } else {
+            lo + k as f64 * delta
+        };
+        grid[k] = g;
+        u_in[k] = inlet.unit_flow(step.supply_pressure, g);
+        u_out[k] = outlet.unit_flow(g, step.tank_pressure);
+        u_in_max = u_in_max.max(u_in[k].abs());
+        u_out_max = u_out_max.max(u_out[k].abs());
+    }
+    // One margin for the side, from the largest magnitude of every term of the
+    // prediction: it covers any rounding of the exact evaluation (of the order of 1e-16 of
+    // these magnitudes) with a wide reserve.
+    let flows = k_in_max * u_in_max + k_out_max * u_out_max + volume_flow.abs();
+    let margin = BOUND_MARGIN * (p.abs() + half * (f1_max + gain * flows));
+    if !margin.is_finite() {
+        return false;
+    }
+    for (((l, u), &k_in), &k_out) in lower
+        .iter_mut()
+        .zip(upper.iter_mut())
+        .zip(&candidates.inlet_coefficients)
+        .zip(&candidates.outlet_coefficients)
+    {
+        let (f1, p_tilde) = (*l, *u);
+        // The cell [g[k], g[k + 1]] holding p~.
+        let mut k = (((p_tilde - lo) * scale) as usize).min(BOUND_CELLS - 1);
+        while k > 0 && p_tilde < grid[k] {
+            k -= 1;
+        }
+        while k + 1 < BOUND_CELLS && p_tilde > grid[k + 1] {
+            k += 1;
+        }
+        // Inflow falls and outflow rises with the chamber pressure.
+        let q_hi = k_in * u_in[k] - k_out * u_out[k];
+        let q_lo = k_in * u_in[k + 1] - k_out * u_out[k + 1];
+        let f2_hi = gain * (q_hi - volume_flow);
+        let f2_lo = gain * (q_lo - volume_flow);
+        *l = p + half * (f1 + f2_lo) - margin;
+        *u = p + half * (f1 + f2_hi) + margin;
+    }
+    true
 }
 
 /// The classical fourth-order Runge-Kutta step over one sample, with the position advancing
@@ -279,5 +463,112 @@ mod tests {
         for (j, &r) in out.iter().enumerate() {
             assert_eq!(r.to_bits(), s.rate(&c, j, 5.5e6, 0.21).to_bits());
         }
+    }
+
+    /// A small deterministic generator (64-bit LCG) of values in [lo, hi).
+    struct Lcg(u64);
+
+    impl Lcg {
+        fn range(&mut self, lo: f64, hi: f64) -> f64 {
+            self.0 = self
+                .0
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            lo + (hi - lo) * ((self.0 >> 11) as f64 / (1u64 << 53) as f64)
+        }
+    }
+
+    #[test]
+    fn heun_bounds_hold_and_subsets_are_bitwise_equal() {
+        let mut r = Lcg(11);
+        let binary = build_tables(&dh_valves::binary_4x4(), "valve").unwrap();
+        let binary_b = SideCandidates::build(Chamber::B, binary.pb, binary.bt).unwrap();
+        let (mut widths, mut count) = (0.0, 0);
+        for case in 0..400 {
+            let chamber = if case % 2 == 0 {
+                Chamber::A
+            } else {
+                Chamber::B
+            };
+            let c = if case % 3 == 0 && chamber == Chamber::B {
+                binary_b.clone()
+            } else {
+                side(chamber)
+            };
+            let mut s = step(chamber, r.range(0.0, 10e6), r.range(-0.3, 0.3), 4e-3);
+            s.position = r.range(0.0, 0.5);
+            s.supply_pressure = r.range(9e6, 21e6);
+            s.tank_pressure = if case % 5 == 0 {
+                r.range(0.0, 5e5)
+            } else {
+                0.0
+            };
+            // Now and then extreme pressures: chokes, reverse flow, the floor.
+            if case % 7 == 0 {
+                s.pressure = [0.0, s.supply_pressure, 1.5 * s.supply_pressure][case % 3];
+            }
+            let n = c.len();
+            let (mut exact, mut lower, mut upper) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+            Heun {}.predict(&s, &c, &mut exact);
+            assert!(
+                Heun {}.predict_bounds(&s, &c, &mut lower, &mut upper),
+                "case {case}"
+            );
+            for j in 0..n {
+                assert!(
+                    lower[j] <= exact[j] && exact[j] <= upper[j],
+                    "case {case}, candidate {j}: {} <= {} <= {}",
+                    lower[j],
+                    exact[j],
+                    upper[j]
+                );
+                widths += upper[j] - lower[j];
+                count += 1;
+            }
+            let subset: Vec<usize> = (0..n).filter(|j| (j * 7 + case) % 5 == 0).collect();
+            let mut some = vec![f64::NAN; n];
+            assert!(Heun {}.predict_subset(&s, &c, &subset, &mut some));
+            for &j in &subset {
+                assert_eq!(some[j].to_bits(), exact[j].to_bits(), "case {case}, {j}");
+            }
+        }
+        // The bounds are useful: on average far narrower than the spread of predictions.
+        let mean = widths / count as f64;
+        assert!(mean < 1e5, "mean width {mean} Pa");
+    }
+
+    #[test]
+    fn heun_bounds_refuse_what_they_cannot_bound() {
+        let c = side(Chamber::A);
+        let n = c.len();
+        let (mut lower, mut upper) = (vec![0.0; n], vec![0.0; n]);
+        let mut s = step(Chamber::A, f64::NAN, 0.0, 4e-3);
+        assert!(!Heun {}.predict_bounds(&s, &c, &mut lower, &mut upper));
+        s.pressure = 5e6;
+        // The chamber volume at the end of the step is not positive.
+        s.position = -1.0;
+        assert!(!Heun {}.predict_bounds(&s, &c, &mut lower, &mut upper));
+        // Euler and RK4 have no bounds and predict no subsets.
+        s.position = 0.2;
+        assert!(!Euler {}.predict_bounds(&s, &c, &mut lower, &mut upper));
+        assert!(!Rk4 {}.predict_subset(&s, &c, &[0], &mut lower));
+        // Two flow classes in a DFCU: no bounds either.
+        let mut valve = dh_valves::Custom::paper_with_faulty(3, &[]);
+        valve.valves[0].spec.exponent = 0.5;
+        let mixed = build_tables(
+            &dh_core::PerPath::from_fn(|_| Box::new(valve.clone()) as Box<dyn dh_core::Valve>),
+            "valve",
+        )
+        .unwrap();
+        let c = SideCandidates::build(Chamber::A, mixed.pa, mixed.at).unwrap();
+        let n = c.len();
+        let (mut lower, mut upper, mut out) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+        assert!(!Heun {}.predict_bounds(&s, &c, &mut lower, &mut upper));
+        // Its subsets are still exact.
+        Heun {}.predict(&s, &c, &mut out);
+        let mut some = vec![0.0; n];
+        assert!(Heun {}.predict_subset(&s, &c, &[1, n - 1], &mut some));
+        assert_eq!(some[1].to_bits(), out[1].to_bits());
+        assert_eq!(some[n - 1].to_bits(), out[n - 1].to_bits());
     }
 }

@@ -43,6 +43,7 @@
 //! assert!(controller.prediction().force > geometry.force(4e6, 5e6));
 //! ```
 
+mod bounds;
 pub mod estimators;
 pub mod filter;
 pub mod force;

@@ -221,6 +221,40 @@ pub trait Estimator: dyn_clone::DynClone + Send + Sync + Debug {
 
     /// The order of accuracy in the step (1 for Euler, 2 for Heun, 4 for RK4).
     fn order(&self) -> u32;
+
+    /// Cheap guaranteed bounds on the predictions, for searches that need only a few of
+    /// them exactly: writes `lower[j] <= p(k+1) <= upper[j]` for every candidate `j`, where
+    /// `p(k+1)` is what [`predict`](Self::predict) writes into `out[j]`, and returns `true`.
+    /// An estimator that does so also implements [`predict_subset`](Self::predict_subset),
+    /// for the few candidates the bounds cannot settle. Returns `false` (the default) when
+    /// it has no bounds cheaper than the predictions themselves, or when the inputs are not
+    /// finite. `lower.len() == upper.len() == candidates.len()`. Must not allocate.
+    fn predict_bounds(
+        &self,
+        step: &ChamberStep,
+        candidates: &SideCandidates,
+        lower: &mut [f64],
+        upper: &mut [f64],
+    ) -> bool {
+        let _ = (step, candidates, lower, upper);
+        false
+    }
+
+    /// The predictions of the candidates `indices` only (ascending, each below
+    /// `candidates.len()`), each written into `out[j]` bitwise equal to what
+    /// [`predict`](Self::predict) writes there; the other entries of `out` are left alone.
+    /// Returns `false` (the default), leaving `out` unspecified, if the estimator cannot
+    /// predict a subset on its own. `out.len() == candidates.len()`. Must not allocate.
+    fn predict_subset(
+        &self,
+        step: &ChamberStep,
+        candidates: &SideCandidates,
+        indices: &[usize],
+        out: &mut [f64],
+    ) -> bool {
+        let _ = (step, candidates, indices, out);
+        false
+    }
 }
 
 dyn_clone::clone_trait_object!(Estimator);

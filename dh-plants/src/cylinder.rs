@@ -324,7 +324,7 @@ impl Default for Cylinder {
 
 /// The right-hand side of eq 1 with the end-stop and cavitation rules. The hot path:
 /// no allocation, one flow-law evaluation per class per open path.
-#[inline]
+#[inline(always)]
 fn rhs(
     m: &Model,
     valves: &ValveDynamics,
@@ -368,7 +368,7 @@ fn rhs(
 }
 
 /// One classic RK4 step of length `h` from `(t, y)`.
-#[inline]
+#[inline(always)]
 fn rk4(
     m: &Model,
     valves: &ValveDynamics,

@@ -162,6 +162,9 @@ struct PathDynamics {
     base: Vec<f64>,
     /// Its rate of change per class over the segment (1/s).
     slope: Vec<f64>,
+    /// No valve moving and no command pending: `base` holds the constant coefficients and
+    /// `slope` is zero, so settling changes nothing.
+    at_rest: bool,
 }
 
 impl PathDynamics {
@@ -189,6 +192,7 @@ impl PathDynamics {
             last_code: 0,
             base: vec![0.0; nc],
             slope: vec![0.0; nc],
+            at_rest: true,
         }
     }
 
@@ -204,12 +208,14 @@ impl PathDynamics {
         self.last_code = 0;
         self.base.fill(0.0);
         self.slope.fill(0.0);
+        self.at_rest = true;
     }
 
     fn command(&mut self, time: f64, code: u64) {
         if code == self.last_code {
             return;
         }
+        self.at_rest = false;
         self.last_code = code;
         self.queue.push_back(Pending {
             seq: self.next_seq,
@@ -222,6 +228,10 @@ impl PathDynamics {
     /// Applies everything due by `t`, fills the segment's base and slope, and returns the
     /// path's next break point.
     fn settle(&mut self, t: f64) -> f64 {
+        if self.at_rest {
+            // Nothing moves and nothing is due: the same openings, no break point.
+            return f64::INFINITY;
+        }
         let mut min_applied = u64::MAX;
         for (i, track) in self.tracks.iter_mut().enumerate() {
             let applied = track.applied;
@@ -248,6 +258,7 @@ impl PathDynamics {
             self.base[track.class] += track.opening(t) * track.coefficient;
             self.slope[track.class] += track.rate() * track.coefficient;
         }
+        self.at_rest = self.queue.is_empty() && !self.tracks.iter().any(Track::moving);
         self.next_break(t)
     }
 

@@ -1,0 +1,45 @@
+//! Benchmark of a whole closed-loop run: the paper's 4-s position tracking with 250 kg
+//! (`dh::presets::paper_tracking(250.0)`: N_cand = 6 with Heun, the 4 x 16 equal valve,
+//! the cylinder plant with RK4 at 25 us and valve dynamics, the PID position loop), built
+//! and simulated once per iteration.
+//!
+//! Before timing, the bench checks that the run reproduces the paper's tracking error
+//! (0.52 mm, within 30 %, the acceptance test's tolerance).
+//!
+//! Run with `cargo bench --bench simulation` (add `-- --quick` for a fast look).
+//! Budget: real time, 4 s.
+
+use std::hint::black_box;
+use std::time::Duration;
+
+use criterion::Criterion;
+use dh::core::Metrics;
+use dh::presets;
+
+fn simulation(c: &mut Criterion) {
+    let scenario = presets::paper_tracking(250.0);
+    let trace = scenario.simulate().unwrap();
+    let metrics = Metrics::of(&trace);
+    let error = metrics.max_position_error_m.unwrap();
+    eprintln!(
+        "paper_tracking(250): max position error {:.4} mm (paper 0.52 mm), {} rows",
+        error * 1e3,
+        trace.rows.len()
+    );
+    assert!((error - 0.52e-3).abs() <= 0.3 * 0.52e-3, "{error}");
+    let mut group = c.benchmark_group("simulation");
+    group.sample_size(10);
+    group.measurement_time(Duration::from_secs(10));
+    group.bench_function("paper_tracking_250kg_4s", |b| {
+        b.iter(|| black_box(black_box(&scenario).simulate().unwrap()))
+    });
+    group.finish();
+}
+
+// What `criterion_group!` and `criterion_main!` expand to, without their undocumented
+// public function.
+fn main() {
+    let mut c = Criterion::default().configure_from_args();
+    simulation(&mut c);
+    c.final_summary();
+}

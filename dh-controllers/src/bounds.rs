@@ -1,0 +1,392 @@
+//! Lower bounds for the pair search of eq 8, used to rule out rows and columns of the
+//! exhaustive search before their predictions or pair costs are computed exactly.
+//!
+//! Eq 8 for the pair (A candidate `a`, B candidate `b`) is `|d_a + f_b| + c_a + c_b` with
+//! `d_a = F_ref - p_hatA A_A`, `f_b = p_hatB A_B` and the weighted sizes `c`. With
+//! `y_a = -d_a` the force term is the distance `|f_b - y_a|` between two points on a line.
+//! When the predictions are only known to lie in intervals, `y_a` lies in an interval `Q_a`
+//! and `f_b` in an interval `S_b`, and the least cost of row `a` over all columns is at
+//! least `c_a + min_b (dist(Q_a, S_b) + c_b)`. [`least_pair_costs`] bounds that minimum for
+//! every query interval at once, in about linear time, by bucketing the site intervals.
+
+/// The most buckets [`least_pair_costs`] uses.
+const BUCKETS: usize = 256;
+
+/// The scratch of [`least_pair_costs`] for up to `n` sites, allocated once.
+#[derive(Debug, Clone)]
+pub(crate) struct Buckets {
+    geometry: Geometry,
+    order: Vec<usize>,
+    start: Vec<usize>,
+    fill: Vec<usize>,
+    below: Vec<(f64, usize)>,
+    above: Vec<(f64, usize)>,
+    inside: Vec<(f64, usize)>,
+}
+
+/// The layout of the last [`Buckets::build`].
+#[derive(Debug, Clone, Copy, Default)]
+struct Geometry {
+    lo: f64,
+    scale: f64,
+    buckets: usize,
+    /// The widest site.
+    widest: f64,
+    /// Largest magnitude of a site's end plus largest site cost.
+    magnitude: f64,
+}
+
+impl Buckets {
+    pub(crate) fn new(n: usize) -> Self {
+        Self {
+            geometry: Geometry::default(),
+            order: Vec::with_capacity(n),
+            start: Vec::with_capacity(BUCKETS + 1),
+            fill: Vec::with_capacity(BUCKETS + 1),
+            below: Vec::with_capacity(BUCKETS + 1),
+            above: Vec::with_capacity(BUCKETS + 1),
+            inside: Vec::with_capacity(BUCKETS),
+        }
+    }
+}
+
+/// Relative margin of [`least_pair_costs`]: far above the rounding of the handful of
+/// floating-point operations that separate it from the exact evaluation of eq 8.
+const MARGIN: f64 = 1e-9;
+
+/// The lesser of two (value, site) pairs, the first on ties; branch-free.
+#[inline(always)]
+fn least_of(a: (f64, usize), b: (f64, usize)) -> (f64, usize) {
+    if b.0 < a.0 {
+        b
+    } else {
+        a
+    }
+}
+
+/// Intervals `[lo[i], hi[i]]` on the force line, each with a cost `cost[i] >= 0`.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Intervals<'a> {
+    pub lo: &'a [f64],
+    pub hi: &'a [f64],
+    pub cost: &'a [f64],
+}
+
+impl Intervals<'_> {
+    /// Whether every value is finite, every interval in order and every cost >= 0, and the
+    /// largest magnitude of an end and of a cost.
+    fn check(&self) -> Option<(f64, f64)> {
+        let n = self.lo.len();
+        if self.hi.len() != n || self.cost.len() != n {
+            return None;
+        }
+        let mut valid = true;
+        let (mut end, mut cost) = (0.0f64, 0.0f64);
+        for ((&l, &h), &c) in self.lo.iter().zip(self.hi).zip(self.cost) {
+            valid &= l.is_finite() && h.is_finite() && c.is_finite() && l <= h && c >= 0.0;
+            end = end.max(l.abs()).max(h.abs());
+            cost = cost.max(c);
+        }
+        valid.then_some((end, cost))
+    }
+}
+
+/// For every query interval `j` writes into `out[j]` a lower bound of
+///
+/// ```text
+/// q.cost[j] + min_i (dist([q.lo[j], q.hi[j]], [s.lo[i], s.hi[i]]) + s.cost[i])
+/// ```
+///
+/// over the site intervals `i`, lowered by a margin that covers the rounding both of this
+/// bound and of the pair costs `|d + f| + (c_a + c_b)` it bounds, and into `arg[j]` the site
+/// that gave it (a good partner for the query). Returns `false` (leaving the outputs
+/// unspecified) when an input is not finite, an interval is reversed, a cost is negative,
+/// there are no sites, or every site lies at one point. Intervals of zero width are points.
+///
+/// The sites are sorted into equal buckets by their lower ends (at most `BUCKETS`; the
+/// bucket of a point is a monotone function of it). With `W` the widest site, a query
+/// `[lo, hi]` splits them into those in buckets before the bucket of `lo - W` (wholly below
+/// the query), those in buckets after the bucket of `hi` (wholly above it) and the few in
+/// between. The distance to any site is at least `lo - s_hi` and at least `s_lo - hi`, so
+/// the first group costs at least `lo + min (c - s_hi)` and the second at least
+/// `min (c + s_lo) - hi` (a prefix and a suffix minimum over the buckets, exact for sites
+/// wholly below or above); the sites in between are measured exactly. The grouping only
+/// decides how tight the bound is, never whether it holds; with the sites as points the
+/// bound is the exact minimum less the margin. Queries whose bound is sure to exceed
+/// `cutoff` get a cheaper (still valid) bound above it. `scratch` must have been made for
+/// at least the number of sites (else `false`); nothing allocates.
+pub(crate) fn least_pair_costs(
+    s: Intervals<'_>,
+    q: Intervals<'_>,
+    cutoff: f64,
+    scratch: &mut Buckets,
+    out: &mut [f64],
+    arg: &mut [usize],
+) -> bool {
+    if q.check().is_none() || out.len() != q.lo.len() || arg.len() != q.lo.len() {
+        return false;
+    }
+    if !scratch.build(s) {
+        return false;
+    }
+    for (j, (o, a)) in out.iter_mut().zip(arg.iter_mut()).enumerate() {
+        (*o, *a) = scratch.bound(s, q.lo[j], q.hi[j], q.cost[j], cutoff);
+    }
+    true
+}
+
+impl Buckets {
+    /// Sorts the sites `s` into the buckets. Returns `false` when an input is not finite,
+    /// an interval is reversed, a cost is negative, there are no sites or more than this
+    /// scratch was made for, or every site lies at one point.
+    pub(crate) fn build(&mut self, s: Intervals<'_>) -> bool {
+        let n = s.lo.len();
+        let Some((s_end, s_cost)) = s.check() else {
+            return false;
+        };
+        let lo = s.lo.iter().fold(f64::INFINITY, |a, &b| a.min(b));
+        let hi = s.hi.iter().fold(f64::NEG_INFINITY, |a, &b| a.max(b));
+        let widest =
+            s.lo.iter()
+                .zip(s.hi)
+                .fold(0.0f64, |w, (&l, &h)| w.max(h - l));
+        // About two sites per bucket.
+        let buckets = (n / 2).next_power_of_two().clamp(8, BUCKETS);
+        let width = (hi - lo) / buckets as f64;
+        if n == 0 || !(width > 0.0 && width.is_finite()) || self.order.capacity() < n {
+            return false;
+        }
+        let scale = 1.0 / width;
+        let bucket = |z: f64| (((z - lo) * scale) as usize).min(buckets - 1);
+        let none = (f64::INFINITY, 0usize);
+        let Self {
+            order,
+            start,
+            fill,
+            below,
+            above,
+            inside,
+            ..
+        } = self;
+        start.clear();
+        start.resize(buckets + 1, 0);
+        below.clear();
+        below.resize(buckets + 1, none);
+        above.clear();
+        above.resize(buckets + 1, none);
+        inside.clear();
+        inside.resize(buckets, none);
+        // Counting sort of the sites by the bucket of their lower end.
+        for &l in s.lo {
+            start[bucket(l) + 1] += 1;
+        }
+        for k in 0..buckets {
+            start[k + 1] += start[k];
+        }
+        order.clear();
+        order.resize(n, 0);
+        fill.clear();
+        fill.extend_from_slice(start);
+        // Per bucket, with the site: least (c - s_hi) over the buckets before k
+        // (`below[k]`), least (c + s_lo) over the buckets from k on (`above[k]`), least c
+        // in bucket k (`inside[k]`).
+        for (i, ((&l, &h), &c)) in s.lo.iter().zip(s.hi).zip(s.cost).enumerate() {
+            let k = bucket(l);
+            order[fill[k]] = i;
+            fill[k] += 1;
+            below[k + 1] = least_of(below[k + 1], (c - h, i));
+            above[k] = least_of(above[k], (c + l, i));
+            inside[k] = least_of(inside[k], (c, i));
+        }
+        for k in 0..buckets {
+            below[k + 1] = least_of(below[k + 1], below[k]);
+        }
+        for k in (0..buckets).rev() {
+            above[k] = least_of(above[k], above[k + 1]);
+        }
+        self.geometry = Geometry {
+            lo,
+            scale,
+            buckets,
+            widest,
+            magnitude: s_end + s_cost + widest,
+        };
+        true
+    }
+
+    /// The bound of one query `[ql, qh]` with cost `qc` against the sites of the last
+    /// successful [`build`](Self::build) (the same `s`), and the site that gave it. When
+    /// the cheap part of the bound (the measured sites counted at their least cost) already
+    /// exceeds `cutoff`, the sites are not measured and that bound is returned. The query
+    /// must be finite with `ql <= qh` and `qc >= 0`.
+    #[inline]
+    pub(crate) fn bound(
+        &self,
+        s: Intervals<'_>,
+        ql: f64,
+        qh: f64,
+        qc: f64,
+        cutoff: f64,
+    ) -> (f64, usize) {
+        let g = &self.geometry;
+        let bucket = |z: f64| (((z - g.lo) * g.scale) as usize).min(g.buckets - 1);
+        let margin = MARGIN * (g.magnitude + ql.abs() + qh.abs() + qc);
+        // Buckets before kb: wholly below the query (a site there ends before ql, as no
+        // site is wider than `widest`); after kh: wholly above it; kb ..= kh: measured.
+        let (kb, kh) = (bucket(ql - g.widest), bucket(qh));
+        let (vb, ib) = self.below[kb];
+        let (va, ia) = self.above[kh + 1];
+        let (mut least, mut site) = if ql + vb <= va - qh {
+            (ql + vb, ib)
+        } else {
+            (va - qh, ia)
+        };
+        let measured = &self.order[self.start[kb]..self.start[kh + 1]];
+        if cutoff < f64::INFINITY {
+            // A measured site costs at least its c.
+            let cheapest = self.inside[kb..=kh]
+                .iter()
+                .fold(f64::INFINITY, |m, &(c, _)| m.min(c));
+            let cheap = least.min(cheapest) + qc - margin;
+            if cheap > cutoff {
+                return (cheap, site);
+            }
+        }
+        for &i in measured {
+            let gap = (s.lo[i] - qh).max(ql - s.hi[i]).max(0.0);
+            let v = gap + s.cost[i];
+            if v < least {
+                (least, site) = (v, i);
+            }
+        }
+        (least + qc - margin, site)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A small deterministic generator (64-bit LCG).
+    struct Lcg(u64);
+
+    impl Lcg {
+        fn unit(&mut self) -> f64 {
+            self.0 = self
+                .0
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (self.0 >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+
+    fn dist(a: (f64, f64), b: (f64, f64)) -> f64 {
+        (b.0 - a.1).max(a.0 - b.1).max(0.0)
+    }
+
+    #[test]
+    fn bounds_the_least_pair_cost_tightly() {
+        let mut r = Lcg(7);
+        let mut order = Buckets::new(64);
+        for case in 0..300 {
+            let (n, m) = (1 + case % 40, 1 + (case * 7) % 50);
+            let spread = [1.0, 1e3, 1e-3][case % 3];
+            let width = if case % 4 == 0 { 0.0 } else { 0.05 * spread };
+            let interval = |r: &mut Lcg| {
+                let a = spread * (r.unit() - 0.5);
+                (a, a + width * r.unit())
+            };
+            let sites: Vec<(f64, f64)> = (0..n).map(|_| interval(&mut r)).collect();
+            let s_c: Vec<f64> = (0..n).map(|_| (r.unit() * 4.0).floor()).collect();
+            let queries: Vec<(f64, f64)> = (0..m)
+                .map(|_| {
+                    let (a, b) = interval(&mut r);
+                    (2.0 * a, 2.0 * b)
+                })
+                .collect();
+            let q_c: Vec<f64> = (0..m).map(|_| r.unit()).collect();
+            let (s_lo, s_hi): (Vec<f64>, Vec<f64>) = sites.iter().copied().unzip();
+            let (q_lo, q_hi): (Vec<f64>, Vec<f64>) = queries.iter().copied().unzip();
+            let mut out = vec![0.0; m];
+            let mut arg = vec![0; m];
+            let ok = least_pair_costs(
+                Intervals {
+                    lo: &s_lo,
+                    hi: &s_hi,
+                    cost: &s_c,
+                },
+                Intervals {
+                    lo: &q_lo,
+                    hi: &q_hi,
+                    cost: &q_c,
+                },
+                f64::INFINITY,
+                &mut order,
+                &mut out,
+                &mut arg,
+            );
+            if n == 1 && width == 0.0 {
+                assert!(!ok, "a single point site has no range");
+                continue;
+            }
+            assert!(ok, "case {case}");
+            for (j, &q) in queries.iter().enumerate() {
+                let exact = sites
+                    .iter()
+                    .zip(&s_c)
+                    .map(|(&s, &c)| dist(q, s) + c)
+                    .fold(f64::INFINITY, f64::min)
+                    + q_c[j];
+                let tol = 1e-6 * (spread + 4.0);
+                assert!(
+                    out[j] <= exact,
+                    "case {case}, query {j}: {} > {exact}",
+                    out[j]
+                );
+                // Tight: the exact minimum up to the margin, and attained by `arg`.
+                assert!(
+                    out[j] >= exact - tol,
+                    "case {case}, query {j}: {} vs {exact}",
+                    out[j]
+                );
+                let via = dist(q, sites[arg[j]]) + s_c[arg[j]] + q_c[j];
+                assert!((via - exact).abs() <= tol, "case {case}, query {j}");
+            }
+        }
+    }
+
+    #[test]
+    fn refuses_unusable_inputs() {
+        let mut order = Buckets::new(2);
+        let mut run = |s_lo: &[f64], s_hi: &[f64], c: &[f64], q: (f64, f64)| {
+            let (mut out, mut arg) = ([0.0; 1], [0; 1]);
+            least_pair_costs(
+                Intervals {
+                    lo: s_lo,
+                    hi: s_hi,
+                    cost: c,
+                },
+                Intervals {
+                    lo: &[q.0],
+                    hi: &[q.1],
+                    cost: &[0.0],
+                },
+                f64::INFINITY,
+                &mut order,
+                &mut out,
+                &mut arg,
+            )
+        };
+        assert!(run(&[0.0, 1.0], &[0.0, 1.0], &[0.0, 0.0], (0.5, 0.5)));
+        assert!(!run(&[0.0, f64::NAN], &[0.0, 1.0], &[0.0, 0.0], (0.5, 0.5)));
+        assert!(!run(&[0.0, 1.0], &[0.0, 0.5], &[0.0, 0.0], (0.5, 0.5)));
+        assert!(!run(&[0.0, 1.0], &[0.0, 1.0], &[0.0, -1.0], (0.5, 0.5)));
+        assert!(!run(
+            &[0.0, 1.0],
+            &[0.0, 1.0],
+            &[0.0, 0.0],
+            (0.5, f64::INFINITY)
+        ));
+        assert!(!run(&[2.0, 2.0], &[2.0, 2.0], &[0.0, 0.0], (0.5, 0.5)));
+    }
+}
