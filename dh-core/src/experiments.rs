@@ -176,16 +176,19 @@ pub fn frequency_point(
 /// starting from the wrapped value of the lowest frequency.
 pub fn unwrap_phases(points: &mut [BodePoint]) {
     for i in 1..points.len() {
-        let prev = points[i - 1].phase_deg;
-        let mut p = points[i].phase_deg;
-        while p - prev > 180.0 {
-            p -= 360.0;
-        }
-        while p - prev < -180.0 {
-            p += 360.0;
-        }
-        points[i].phase_deg = p;
+        points[i].phase_deg = unwrap_near(points[i].phase_deg, points[i - 1].phase_deg);
     }
+}
+
+/// `phase` (degrees) shifted by whole turns to lie within 180 degrees of `reference`.
+fn unwrap_near(mut phase: f64, reference: f64) -> f64 {
+    while phase - reference > 180.0 {
+        phase -= 360.0;
+    }
+    while phase - reference < -180.0 {
+        phase += 360.0;
+    }
+    phase
 }
 
 /// The first -90 degree crossing of unwrapped `points`, by linear interpolation of the
@@ -222,19 +225,14 @@ where
         .into_iter()
         .collect::<Result<Vec<_>>>()?;
     unwrap_phases(&mut points);
-    let mut bandwidth = minus90_crossing(&points).map(|(w, _)| w);
+    // Bisect the bracketing pair; with no steps this is the interpolation on the grid.
+    let mut bandwidth = None;
     if let Some((_, i)) = minus90_crossing(&points) {
         let (mut lo, mut hi) = (points[i], points[i + 1]);
         for _ in 0..cfg.bisection_steps {
             let mid = (lo.omega_rad_per_s * hi.omega_rad_per_s).sqrt();
             let mut p = frequency_point(base, cfg, mid)?;
-            // Unwrap against the bracket.
-            while p.phase_deg - lo.phase_deg > 180.0 {
-                p.phase_deg -= 360.0;
-            }
-            while p.phase_deg - lo.phase_deg < -180.0 {
-                p.phase_deg += 360.0;
-            }
+            p.phase_deg = unwrap_near(p.phase_deg, lo.phase_deg);
             if p.phase_deg > -90.0 {
                 lo = p;
             } else {

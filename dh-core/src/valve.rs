@@ -292,8 +292,8 @@ impl DfcuTable {
         self.codes.iter().position(|&c| c == code)
     }
 
-    /// Total coefficient of the open valves of `code` per class, and the flow of an arbitrary
-    /// (possibly untabulated) code from X to Y (m^3/s).
+    /// Flow (m^3/s) from X to Y of any code, tabulated or not, summed valve by valve: the
+    /// plain reference that the tables are tested against.
     pub fn code_flow(&self, code: u64, p_x: f64, p_y: f64) -> f64 {
         self.elements
             .iter()
