@@ -37,7 +37,7 @@ fn chamber_step(g: &CylinderGeometry, chamber: Chamber, m: &Measurements) -> Cha
 
 fn estimator(c: &mut Criterion) {
     let g = CylinderGeometry::paper();
-    let t = build_tables(&dh::valves::paper_equal_4x16(), "valve").unwrap();
+    let t = build_tables(&dh::valves::paper_equal_4x16()).unwrap();
     let side_a = SideCandidates::build(Chamber::A, t.pa.clone(), t.at.clone()).unwrap();
     let side_b = SideCandidates::build(Chamber::B, t.pb.clone(), t.bt.clone()).unwrap();
     let samples = control_samples(&presets::paper_tracking(250.0));

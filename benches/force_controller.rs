@@ -18,10 +18,10 @@ use std::hint::black_box;
 
 use common::{control_samples, side_predictions, Sample};
 use criterion::Criterion;
-use dh::controllers::{pressure_references, ExhaustiveSearch, NCandSearch};
+use dh::controllers::{ExhaustiveSearchConfig, NCandSearchConfig};
 use dh::core::{
-    build_tables, Chamber, ControlContext, CylinderGeometry, ForceController, FourWayValve,
-    Measurements, ValveCommand,
+    build_tables, pressure_references, Chamber, ControlContext, CylinderGeometry, ForceController,
+    ForceControllerConfig, FourWayValve, Measurements, ValveCommand,
 };
 use dh::presets;
 
@@ -39,7 +39,7 @@ struct Sides {
 
 fn sides(valve: &FourWayValve, m: &Measurements) -> Sides {
     let g = CylinderGeometry::paper();
-    let t = build_tables(valve, "valve").unwrap();
+    let t = build_tables(valve).unwrap();
     let pairs = |inlet: &dh::core::DfcuTable, outlet: &dh::core::DfcuTable| {
         let mut v = Vec::new();
         for &i in &inlet.codes {
@@ -127,23 +127,22 @@ fn brute_force_n_cand(
     command(&s, arg.0, arg.1)
 }
 
-fn prepared<C: ForceController>(mut c: C, valve: &FourWayValve) -> C {
+fn prepared(c: &dyn ForceControllerConfig, valve: &FourWayValve) -> Box<dyn ForceController> {
     let g = CylinderGeometry::paper();
-    c.prepare(&ControlContext {
+    c.build(&ControlContext {
         geometry: &g,
         valve,
         sample_time: 4e-3,
     })
-    .unwrap();
-    c
+    .unwrap()
 }
 
 /// Checks, outside the timed loop, that `controller` chooses the reference's command (and
 /// the run's) for every sample, then times one step per iteration, cycling through them.
-fn bench_step<C: ForceController>(
+fn bench_step(
     c: &mut Criterion,
     name: &str,
-    mut controller: C,
+    mut controller: Box<dyn ForceController>,
     samples: &[Sample],
     reference: impl Fn(&Measurements, f64) -> ValveCommand,
 ) {
@@ -183,7 +182,7 @@ fn force_controller(c: &mut Criterion) {
     bench_step(
         c,
         "ncand6_equal_4x16",
-        prepared(NCandSearch::paper(), &equal),
+        prepared(&NCandSearchConfig::paper(), &equal),
         &samples,
         |m, f| brute_force_n_cand(&equal, m, f, 6),
     );
@@ -192,7 +191,7 @@ fn force_controller(c: &mut Criterion) {
     bench_step(
         c,
         "exhaustive_binary_4x4",
-        prepared(ExhaustiveSearch::paper(), &binary),
+        prepared(&ExhaustiveSearchConfig::paper(), &binary),
         &samples,
         |m, f| brute_force_exhaustive(&binary, m, f),
     );
@@ -201,7 +200,7 @@ fn force_controller(c: &mut Criterion) {
     bench_step(
         c,
         "ncand6_binary_4x4",
-        prepared(NCandSearch::paper(), &binary),
+        prepared(&NCandSearchConfig::paper(), &binary),
         &samples,
         |m, f| brute_force_n_cand(&binary, m, f, 6),
     );

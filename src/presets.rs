@@ -2,9 +2,11 @@
 //! scenario files `paper-250kg`, `paper-500kg`, `paper-force-700mpa`, `paper-force-1200mpa`,
 //! `binary-4x4-ncand` and `binary-4x4-exhaustive`).
 
-use dh_controllers::{ExhaustiveSearch, LeastSquares6, NCandSearch, PositionPid};
+use dh_controllers::{
+    ExhaustiveSearchConfig, LeastSquares6Config, NCandSearchConfig, PositionPidConfig,
+};
 use dh_core::{CylinderGeometry, QuinticSequence, RunSettings, Scenario, Sine};
-use dh_plants::Cylinder;
+use dh_plants::CylinderConfig;
 
 /// Position tracking with the paper's controller (N_cand = 6, Heun, B_hat = 1500 MPa,
 /// modified PID with velocity feed-forward around the P velocity loop) and the 4 x 16
@@ -16,10 +18,10 @@ pub fn paper_tracking(mass: f64) -> Scenario {
         description: "Position tracking of PAPER.md section 4".to_owned(),
         cylinder: CylinderGeometry::paper(),
         valve: dh_valves::paper_equal_4x16(),
-        plant: Box::new(Cylinder::paper(mass)),
-        velocity_filter: Box::new(LeastSquares6::default()),
-        controller: Box::new(NCandSearch::paper()),
-        outer_loop: Some(Box::new(PositionPid::paper())),
+        plant: Box::new(CylinderConfig::paper(mass)),
+        velocity_filter: Box::new(LeastSquares6Config::default()),
+        controller: Box::new(NCandSearchConfig::paper()),
+        outer_loop: Some(Box::new(PositionPidConfig::paper())),
         trajectory: Box::new(QuinticSequence::default()),
         run: RunSettings::default(),
     }
@@ -29,7 +31,7 @@ pub fn paper_tracking(mass: f64) -> Scenario {
 /// `bulk_modulus` (Pa; the paper uses 700e6 and 1200e6), a 2 kN force sinusoid at
 /// `omega` rad/s as the force reference, `duration` seconds.
 pub fn paper_force(bulk_modulus: f64, omega: f64, duration: f64) -> Scenario {
-    let mut plant = Cylinder::paper(500.0);
+    let mut plant = CylinderConfig::paper(500.0);
     plant.bulk_modulus = bulk_modulus;
     Scenario {
         name: format!("paper-force-{}mpa", bulk_modulus / 1e6),
@@ -55,7 +57,7 @@ pub fn binary_4x4(exhaustive: bool) -> Scenario {
     s.valve = dh_valves::binary_4x4();
     if exhaustive {
         s.name = "binary-4x4-exhaustive".to_owned();
-        s.controller = Box::new(ExhaustiveSearch::paper());
+        s.controller = Box::new(ExhaustiveSearchConfig::paper());
     } else {
         s.name = "binary-4x4-ncand".to_owned();
     }

@@ -13,10 +13,12 @@ use std::cell::Cell;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use dh::controllers::{
-    ExhaustiveSearch, ForceController, LeastSquares6, NCandSearch, OuterLoop, PositionPid,
-    VelocityFilter,
+    ExhaustiveSearchConfig, ForceController, ForceControllerConfig, LeastSquares6Config,
+    NCandSearchConfig, OuterLoopConfig, PositionPidConfig, VelocityFilterConfig,
 };
-use dh::core::{ControlContext, CylinderGeometry, Measurements, Reference, ValveCommand};
+use dh::core::{
+    ControlContext, CylinderGeometry, FilterContext, Measurements, Reference, ValveCommand,
+};
 use dh::valves::{binary_4x4, paper_equal_4x16};
 
 /// The system allocator, counting allocations and reallocations.
@@ -81,17 +83,22 @@ fn control_steps_do_not_allocate() {
         sample_time: 4e-3,
     };
 
-    let mut n_cand = NCandSearch::new(6);
-    n_cand.prepare(&ctx(&equal)).unwrap();
-    let mut exhaustive = ExhaustiveSearch::paper();
-    exhaustive.prepare(&ctx(&binary)).unwrap();
-    let mut pid = PositionPid::paper();
-    pid.prepare(&ctx(&equal)).unwrap();
-    let mut filter = LeastSquares6::default();
-    filter.prepare(1e-3, 0.2).unwrap();
+    let mut n_cand = NCandSearchConfig::new(6)
+        .build_search(&ctx(&equal))
+        .unwrap();
+    let mut exhaustive = ExhaustiveSearchConfig::paper()
+        .build_search(&ctx(&binary))
+        .unwrap();
+    let mut pid = PositionPidConfig::paper().build(&ctx(&equal)).unwrap();
+    let mut filter = LeastSquares6Config::default()
+        .build(&FilterContext {
+            sample_time: 1e-3,
+            initial_position: 0.2,
+        })
+        .unwrap();
     // The same through the trait objects a simulator holds.
-    let mut boxed: Box<dyn ForceController> = Box::new(NCandSearch::paper());
-    boxed.prepare(&ctx(&equal)).unwrap();
+    let mut boxed: Box<dyn ForceController> =
+        NCandSearchConfig::paper().build(&ctx(&equal)).unwrap();
 
     let mut command = ValveCommand::default();
     let mut checksum = 0u64;

@@ -1,9 +1,9 @@
 //! Acceptance of the closed loop against the paper (PAPER.md section 4) and eq 11-12.
 
-use dh::controllers::NCandSearch;
+use dh::controllers::NCandSearchConfig;
 use dh::core::experiments::{frequency_response, log_space, tracking, FrequencyResponseConfig};
 use dh::core::{PerPath, Scenario, Step, Valve};
-use dh::plants::Cylinder;
+use dh::plants::CylinderConfig;
 use dh::presets;
 use dh::valves::EqualSize;
 
@@ -67,11 +67,11 @@ fn pressure_step(bulk_modulus: f64, estimate: f64, instant_valves: bool) -> (Vec
         valve.unit.delay = 0.0;
         valve.unit.ramp = 0.0;
     }
-    let mut plant = Cylinder::paper(250.0);
+    let mut plant = CylinderConfig::paper(250.0);
     plant.bulk_modulus = bulk_modulus;
     plant.blocked = true;
-    let mut controller = NCandSearch::paper();
-    controller.bulk_modulus_estimate = estimate;
+    let mut controller = NCandSearchConfig::paper();
+    controller.settings.bulk_modulus_estimate = estimate;
     let step_time = 0.1;
     let s = Scenario {
         valve: PerPath::from_fn(|_| Box::new(valve.clone()) as Box<dyn Valve>),
@@ -218,10 +218,10 @@ fn every_command_is_a_tabulated_opening() {
 
 #[test]
 fn velocity_feed_forward_is_the_entry_that_reproduces_the_paper() {
-    use dh::controllers::{PositionPid, TrajectoryEntry};
+    use dh::controllers::{PositionPidConfig, TrajectoryEntry};
     let error = |entry| {
         let mut s = presets::paper_tracking(250.0);
-        let mut pid = PositionPid::paper();
+        let mut pid = PositionPidConfig::paper();
         pid.entry = entry;
         s.outer_loop = Some(Box::new(pid));
         tracking(&s).unwrap().metrics.max_position_error_m.unwrap()
@@ -276,7 +276,7 @@ fn trajectories_round_trip_and_every_tag_deserialises() {
         "type = \"step\"\ninitial = 0.0\nfinal_value = 1.0\ntime = 0.1",
     ] {
         let t: Box<dyn Trajectory> = toml::from_str(doc).unwrap_or_else(|e| panic!("{doc}: {e}"));
-        t.validate("trajectory").unwrap();
+        t.validate().unwrap();
     }
     let err = toml::from_str::<Box<dyn Trajectory>>("type = \"quintic_sequence\"\nampltude = 1.0")
         .unwrap_err()
@@ -291,10 +291,10 @@ fn building_a_bad_scenario_names_the_field() {
     s.run.sensor_period = 3e-3;
     assert!(message(s).contains("run.sensor_period"));
     let mut s = presets::paper_tracking(250.0);
-    s.plant = Box::new(Cylinder::paper(-1.0));
+    s.plant = Box::new(CylinderConfig::paper(-1.0));
     assert!(message(s).contains("plant.mass"));
     let mut s = presets::paper_tracking(250.0);
-    s.controller = Box::new(NCandSearch::new(0));
+    s.controller = Box::new(NCandSearchConfig::new(0));
     assert!(message(s).contains("controller.n_cand"));
     let mut s = presets::paper_tracking(250.0);
     s.cylinder.dead_volume_a = f64::NAN;

@@ -2,8 +2,9 @@
 //! round trips of every controller-side plug-in.
 
 use dh::controllers::{
-    BackwardDifference, Estimator, Euler, ExhaustiveSearch, ForceController, Heun, LeastSquares6,
-    NCandSearch, OuterLoop, PositionPid, Rk4, VelocityFilter, VelocityLoop,
+    BackwardDifferenceConfig, EstimatorConfig, EulerConfig, ExhaustiveSearchConfig,
+    ForceController, ForceControllerConfig, HeunConfig, LeastSquares6Config, NCandSearchConfig,
+    OuterLoopConfig, PositionPidConfig, Rk4Config, VelocityFilterConfig, VelocityLoopConfig,
 };
 use dh::core::{
     build_tables, ControlContext, CylinderGeometry, DfcuTable, FourWayValve, Measurements, PerPath,
@@ -14,22 +15,21 @@ use proptest::prelude::*;
 
 const SAMPLE_TIME: f64 = 4e-3;
 
-fn prepared<C: ForceController>(mut c: C, valve: &FourWayValve) -> C {
+fn prepared(c: &dyn ForceControllerConfig, valve: &FourWayValve) -> Box<dyn ForceController> {
     let geometry = CylinderGeometry::paper();
-    c.prepare(&ControlContext {
+    c.build(&ControlContext {
         geometry: &geometry,
         valve,
         sample_time: SAMPLE_TIME,
     })
-    .unwrap();
-    c
+    .unwrap()
 }
 
-fn estimator(k: usize) -> Box<dyn Estimator> {
+fn estimator(k: usize) -> Box<dyn EstimatorConfig> {
     match k % 3 {
-        0 => Box::new(Heun {}),
-        1 => Box::new(Euler {}),
-        _ => Box::new(Rk4 {}),
+        0 => Box::new(HeunConfig {}),
+        1 => Box::new(EulerConfig {}),
+        _ => Box::new(Rk4Config {}),
     }
 }
 
@@ -115,7 +115,7 @@ impl BruteForce {
     fn run(valve: &FourWayValve, m: &Measurements, f_ref: f64) -> Self {
         use dh::core::Chamber::{A, B};
         let g = CylinderGeometry::paper();
-        let t = build_tables(valve, "valve").unwrap();
+        let t = build_tables(valve).unwrap();
         let (b_hat, w_f, ts) = (1.5e9, 2.0, SAMPLE_TIME);
         let mut costs = Vec::new();
         let (mut best, mut command) = (f64::INFINITY, ValveCommand::default());
@@ -202,12 +202,12 @@ proptest! {
     #[test]
     fn n_cand_all_equals_exhaustive_equal_4x16((m, f) in sample(), k in 0usize..3) {
         let valve = equal_valve();
-        let tables = build_tables(&valve, "valve").unwrap();
-        let mut all = NCandSearch::new(289);
-        all.estimator = estimator(k);
-        let mut ex = ExhaustiveSearch::paper();
-        ex.estimator = estimator(k);
-        let (mut all, mut ex) = (prepared(all, &valve), prepared(ex, &valve));
+        let tables = build_tables(&valve).unwrap();
+        let mut all = NCandSearchConfig::new(289);
+        all.settings.estimator = estimator(k);
+        let mut ex = ExhaustiveSearchConfig::paper();
+        ex.settings.estimator = estimator(k);
+        let (mut all, mut ex) = (prepared(&all, &valve), prepared(&ex, &valve));
         let (mut c1, mut c2) = (ValveCommand::default(), ValveCommand::default());
         all.step(&m, f, &mut c1);
         ex.step(&m, f, &mut c2);
@@ -215,9 +215,9 @@ proptest! {
         prop_assert_eq!(all.prediction(), ex.prediction());
         assert_valid(&c1, &tables);
         // Clamping: any n_cand above the side count is the same search.
-        let mut huge = NCandSearch::new(usize::MAX);
-        huge.estimator = estimator(k);
-        let mut huge = prepared(huge, &valve);
+        let mut huge = NCandSearchConfig::new(usize::MAX);
+        huge.settings.estimator = estimator(k);
+        let mut huge = prepared(&huge, &valve);
         let mut c3 = ValveCommand::default();
         huge.step(&m, f, &mut c3);
         prop_assert_eq!(c1, c3);
@@ -226,12 +226,12 @@ proptest! {
     #[test]
     fn n_cand_all_equals_exhaustive_binary_4x4((m, f) in sample(), k in 0usize..3) {
         let valve = binary_4x4();
-        let tables = build_tables(&valve, "valve").unwrap();
-        let mut all = NCandSearch::new(256);
-        all.estimator = estimator(k);
-        let mut ex = ExhaustiveSearch::paper();
-        ex.estimator = estimator(k);
-        let (mut all, mut ex) = (prepared(all, &valve), prepared(ex, &valve));
+        let tables = build_tables(&valve).unwrap();
+        let mut all = NCandSearchConfig::new(256);
+        all.settings.estimator = estimator(k);
+        let mut ex = ExhaustiveSearchConfig::paper();
+        ex.settings.estimator = estimator(k);
+        let (mut all, mut ex) = (prepared(&all, &valve), prepared(&ex, &valve));
         let (mut c1, mut c2) = (ValveCommand::default(), ValveCommand::default());
         all.step(&m, f, &mut c1);
         ex.step(&m, f, &mut c2);
@@ -243,8 +243,8 @@ proptest! {
     #[test]
     fn every_command_is_a_valid_opening((m, f) in sample(), n in 1usize..12) {
         for valve in [equal_valve(), binary_4x4()] {
-            let tables = build_tables(&valve, "valve").unwrap();
-            let mut c = prepared(NCandSearch::new(n), &valve);
+            let tables = build_tables(&valve).unwrap();
+            let mut c = prepared(&NCandSearchConfig::new(n), &valve);
             let mut cmd = ValveCommand::default();
             c.step(&m, f, &mut cmd);
             assert_valid(&cmd, &tables);
@@ -261,7 +261,7 @@ proptest! {
     fn exhaustive_equals_brute_force((m, f) in sample()) {
         for valve in [equal_valve(), binary_4x4()] {
             let bf = BruteForce::run(&valve, &m, f);
-            let mut ex = prepared(ExhaustiveSearch::paper(), &valve);
+            let mut ex = prepared(&ExhaustiveSearchConfig::paper(), &valve);
             let mut cmd = ValveCommand::default();
             ex.step(&m, f, &mut cmd);
             bf.assert_optimal(&cmd);
@@ -275,8 +275,8 @@ proptest! {
         use dh::core::Chamber::{A, B};
         let g = CylinderGeometry::paper();
         for valve in [equal_valve(), binary_4x4()] {
-            let t = build_tables(&valve, "valve").unwrap();
-            let (pa_ref, pb_ref) = dh::controllers::pressure_references(
+            let t = build_tables(&valve).unwrap();
+            let (pa_ref, pb_ref) = dh::core::pressure_references(
                 f, m.supply_pressure, m.tank_pressure, g.area_a(), g.area_b());
             let side = |ch, inlet: &DfcuTable, outlet: &DfcuTable, p, p_ref: f64| {
                 let mut v = Vec::new();
@@ -312,7 +312,7 @@ proptest! {
                 }
             }
             pairs.sort_by(|x, y| x.0.partial_cmp(&y.0).unwrap().then((x.1, x.2).cmp(&(y.1, y.2))));
-            let mut c = prepared(NCandSearch::new(n), &valve);
+            let mut c = prepared(&NCandSearchConfig::new(n), &valve);
             let mut cmd = ValveCommand::default();
             c.step(&m, f, &mut cmd);
             let best = pairs[0];
@@ -338,7 +338,7 @@ fn brute_force_reference_agrees_on_fixed_states() {
         (5e6, 5e6, 0.25, 0.05, 0.0),
     ];
     for valve in [equal_valve(), binary_4x4()] {
-        let tables = build_tables(&valve, "valve").unwrap();
+        let tables = build_tables(&valve).unwrap();
         for (pa, pb, x, v, f) in states {
             let m = Measurements {
                 time: 0.0,
@@ -350,17 +350,11 @@ fn brute_force_reference_agrees_on_fixed_states() {
                 tank_pressure: 0.0,
             };
             let bf = BruteForce::run(&valve, &m, f);
-            for mut c in [
-                Box::new(ExhaustiveSearch::paper()) as Box<dyn ForceController>,
-                Box::new(NCandSearch::new(1000)),
+            for config in [
+                Box::new(ExhaustiveSearchConfig::paper()) as Box<dyn ForceControllerConfig>,
+                Box::new(NCandSearchConfig::new(1000)),
             ] {
-                let g = CylinderGeometry::paper();
-                c.prepare(&ControlContext {
-                    geometry: &g,
-                    valve: &valve,
-                    sample_time: SAMPLE_TIME,
-                })
-                .unwrap();
+                let mut c = prepared(config.as_ref(), &valve);
                 let mut cmd = ValveCommand::default();
                 c.step(&m, f, &mut cmd);
                 assert_valid(&cmd, &tables);
@@ -371,7 +365,7 @@ fn brute_force_reference_agrees_on_fixed_states() {
 }
 
 #[test]
-fn prepare_rejects_bad_configuration_naming_the_field() {
+fn build_rejects_bad_configuration_naming_the_field() {
     let valve = equal_valve();
     let g = CylinderGeometry::paper();
     let ctx = ControlContext {
@@ -379,26 +373,23 @@ fn prepare_rejects_bad_configuration_naming_the_field() {
         valve: &valve,
         sample_time: SAMPLE_TIME,
     };
-    let mut c = NCandSearch::new(0);
-    assert!(c
-        .prepare(&ctx)
-        .unwrap_err()
-        .to_string()
-        .contains("controller.n_cand"));
-    let mut e = ExhaustiveSearch::paper();
-    e.bulk_modulus_estimate = 0.0;
+    // A plug-in names its own field; the scenario adds the place (`controller.n_cand`).
+    let c = NCandSearchConfig::new(0);
+    let e = c.build(&ctx).unwrap_err();
+    assert_eq!(e.field(), Some("n_cand"));
     assert!(e
-        .prepare(&ctx)
-        .unwrap_err()
+        .within("controller")
         .to_string()
-        .contains("controller.bulk_modulus_estimate"));
-    let mut p = PositionPid::paper();
-    p.tau_p = 0.0;
-    assert!(p
-        .prepare(&ctx)
-        .unwrap_err()
-        .to_string()
-        .contains("outer_loop.tau_p"));
+        .contains("`controller.n_cand`"));
+    let mut e = ExhaustiveSearchConfig::paper();
+    e.settings.bulk_modulus_estimate = 0.0;
+    assert_eq!(
+        e.build(&ctx).unwrap_err().field(),
+        Some("bulk_modulus_estimate")
+    );
+    let mut p = PositionPidConfig::paper();
+    p.pid.tau_p = -1.0;
+    assert_eq!(p.build(&ctx).unwrap_err().field(), Some("tau_p"));
 }
 
 // ---- registry and round trips -------------------------------------------------------------
@@ -494,18 +485,10 @@ macro_rules! round_trip {
 #[test]
 fn every_force_controller_tag_round_trips() {
     for (tag, doc) in FORCE_DOCS {
-        let (parsed, text) = round_trip!(dyn ForceController, doc);
+        let (parsed, text) = round_trip!(dyn ForceControllerConfig, doc);
         assert!(text.contains(&format!("type = \"{tag}\"")), "{text}");
-        // A parsed controller prepares and steps.
-        let mut c = parsed;
-        let valve = binary_4x4();
-        let g = CylinderGeometry::paper();
-        c.prepare(&ControlContext {
-            geometry: &g,
-            valve: &valve,
-            sample_time: SAMPLE_TIME,
-        })
-        .unwrap();
+        // A parsed controller builds and steps.
+        let mut c = prepared(parsed.as_ref(), &binary_4x4());
         let mut cmd = ValveCommand::default();
         c.step(
             &Measurements {
@@ -520,47 +503,57 @@ fn every_force_controller_tag_round_trips() {
         );
     }
     // Defaults are the paper's.
-    let c: Box<dyn ForceController> = toml::from_str(FORCE_DOCS[1].1).unwrap();
+    let c: Box<dyn ForceControllerConfig> = toml::from_str(FORCE_DOCS[1].1).unwrap();
     let paper =
-        toml::to_string(&(Box::new(NCandSearch::paper()) as Box<dyn ForceController>)).unwrap();
+        toml::to_string(&(Box::new(NCandSearchConfig::paper()) as Box<dyn ForceControllerConfig>))
+            .unwrap();
     assert_eq!(toml::to_string(&c).unwrap(), paper);
 }
 
 #[test]
 fn every_estimator_outer_loop_and_filter_tag_round_trips() {
     for doc in ESTIMATOR_DOCS {
-        let (e, _) = round_trip!(dyn Estimator, doc);
-        assert!(e.order() >= 1);
+        let (e, _) = round_trip!(dyn EstimatorConfig, doc);
+        let (g, v) = (CylinderGeometry::paper(), paper_equal_4x16());
+        let ctx = ControlContext {
+            geometry: &g,
+            valve: &v,
+            sample_time: SAMPLE_TIME,
+        };
+        assert!(e.build(&ctx).unwrap().order() >= 1);
     }
     for doc in OUTER_DOCS {
-        round_trip!(dyn OuterLoop, doc);
+        round_trip!(dyn OuterLoopConfig, doc);
     }
     for doc in FILTER_DOCS {
-        let (mut f, _) = round_trip!(dyn VelocityFilter, doc);
-        f.prepare(1e-3, 0.0).unwrap();
-        f.update(0.0);
+        let (f, _) = round_trip!(dyn VelocityFilterConfig, doc);
+        let ctx = dh::core::FilterContext {
+            sample_time: 1e-3,
+            initial_position: 0.0,
+        };
+        f.build(&ctx).unwrap().update(0.0);
     }
     // The values round-trip, not only the tags.
-    let mut pid = PositionPid::paper();
-    pid.kp = 31.5;
+    let mut pid = PositionPidConfig::paper();
+    pid.pid.kp = 31.5;
     pid.velocity.gain = 18000.0;
-    let text = toml::to_string(&(Box::new(pid) as Box<dyn OuterLoop>)).unwrap();
+    let text = toml::to_string(&(Box::new(pid) as Box<dyn OuterLoopConfig>)).unwrap();
     assert!(
         text.contains("kp = 31.5") && text.contains("gain = 18000.0"),
         "{text}"
     );
-    let v = VelocityLoop {
+    let v = VelocityLoopConfig {
         friction_compensation: 0.0,
-        ..VelocityLoop::paper()
+        ..VelocityLoopConfig::paper()
     };
-    let json = serde_json::to_string(&(Box::new(v) as Box<dyn OuterLoop>)).unwrap();
+    let json = serde_json::to_string(&(Box::new(v) as Box<dyn OuterLoopConfig>)).unwrap();
     assert!(json.contains("\"type\":\"velocity_p\""), "{json}");
-    let boxed: Box<dyn VelocityFilter> = Box::new(LeastSquares6::default());
+    let boxed: Box<dyn VelocityFilterConfig> = Box::new(LeastSquares6Config::default());
     assert_eq!(
         toml::to_string(&boxed).unwrap().trim(),
         "type = \"least_squares\""
     );
-    let boxed: Box<dyn VelocityFilter> = Box::new(BackwardDifference::default());
+    let boxed: Box<dyn VelocityFilterConfig> = Box::new(BackwardDifferenceConfig::default());
     assert!(serde_json::to_string(&boxed)
         .unwrap()
         .contains("backward_difference"));
@@ -569,14 +562,15 @@ fn every_estimator_outer_loop_and_filter_tag_round_trips() {
 #[test]
 fn unknown_fields_and_tags_are_refused() {
     let bad = "type = \"n_cand_search\"\nn_candidates = 6\n";
-    assert!(toml::from_str::<Box<dyn ForceController>>(bad).is_err());
+    assert!(toml::from_str::<Box<dyn ForceControllerConfig>>(bad).is_err());
     let bad = "type = \"position_pid\"\nkp = 32.0\n[velocity]\nkp = 1.0\n";
-    assert!(toml::from_str::<Box<dyn OuterLoop>>(bad).is_err());
+    assert!(toml::from_str::<Box<dyn OuterLoopConfig>>(bad).is_err());
     let bad = "type = \"position_pid\"\nentry = \"feedforward\"\n";
-    assert!(toml::from_str::<Box<dyn OuterLoop>>(bad).is_err());
-    assert!(toml::from_str::<Box<dyn Estimator>>("type = \"heun\"\norder = 2\n").is_err());
-    assert!(toml::from_str::<Box<dyn Estimator>>("type = \"rk5\"\n").is_err());
+    assert!(toml::from_str::<Box<dyn OuterLoopConfig>>(bad).is_err());
+    assert!(toml::from_str::<Box<dyn EstimatorConfig>>("type = \"heun\"\norder = 2\n").is_err());
+    assert!(toml::from_str::<Box<dyn EstimatorConfig>>("type = \"rk5\"\n").is_err());
     assert!(
-        toml::from_str::<Box<dyn VelocityFilter>>("type = \"least_squares\"\nn = 6\n").is_err()
+        toml::from_str::<Box<dyn VelocityFilterConfig>>("type = \"least_squares\"\nn = 6\n")
+            .is_err()
     );
 }

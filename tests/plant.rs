@@ -3,7 +3,7 @@
 
 use dh::core::error::DhError;
 use dh::core::{Chamber, CylinderGeometry, FourWayValve, PerPath, Plant, PlantContext, PlantState};
-use dh::plants::{ConstantLoad, Cylinder, ViscousFriction};
+use dh::plants::{ConstantLoad, Cylinder, CylinderConfig, ViscousFriction};
 use dh::valves::paper_equal_4x16;
 
 const ALL: u64 = 0xffff;
@@ -12,14 +12,13 @@ fn closed() -> PerPath<u64> {
     PerPath::default()
 }
 
-fn prepare(mut plant: Cylinder) -> Cylinder {
-    prepare_with(&mut plant, &paper_equal_4x16()).unwrap();
-    plant
+fn prepare(plant: CylinderConfig) -> Cylinder {
+    prepare_with(&plant, &paper_equal_4x16()).unwrap()
 }
 
-fn prepare_with(plant: &mut Cylinder, valve: &FourWayValve) -> dh::core::Result<()> {
+fn prepare_with(plant: &CylinderConfig, valve: &FourWayValve) -> dh::core::Result<Cylinder> {
     let geometry = CylinderGeometry::paper();
-    plant.prepare(&PlantContext {
+    plant.build_plant(&PlantContext {
         geometry: &geometry,
         valve,
     })
@@ -33,7 +32,7 @@ fn closed_chamber_pressure(p0: f64, bulk: f64, v0: f64, v: f64) -> f64 {
 
 #[test]
 fn closed_valves_and_rest_stay_at_rest() {
-    let mut plant = prepare(Cylinder::paper(250.0));
+    let mut plant = prepare(CylinderConfig::paper(250.0));
     let s0 = plant.state();
     for _ in 0..1000 {
         plant.advance(1e-3).unwrap();
@@ -52,14 +51,14 @@ fn closed_valves_and_rest_stay_at_rest() {
 fn external_force_compresses_chamber_a_as_eq_1_predicts() {
     let g = CylinderGeometry::paper();
     let load = 2000.0; // N, pushing the piston toward x = 0
-    let mut c = Cylinder::paper(250.0);
+    let mut c = CylinderConfig::paper(250.0);
     c.load = Box::new(ConstantLoad { force: load });
     let mut plant = prepare(c);
     let s0 = plant.state();
     let bulk = 1.2e9;
 
     // At t = 0 only the acceleration is non-zero: -F / m.
-    let d = plant.derivative().unwrap();
+    let d = plant.derivative();
     assert_eq!(d[0], 0.0);
     assert!((d[1] + load / 250.0).abs() < 1e-9);
     assert_eq!((d[2], d[3]), (0.0, 0.0));
@@ -70,7 +69,7 @@ fn external_force_compresses_chamber_a_as_eq_1_predicts() {
         plant.advance(1e-3).unwrap();
         let s = plant.state();
         // Eq 1a/1b with no valve flow: dpA/dt = -B A_A v / V_A, dpB/dt = B A_B v / V_B.
-        let d = plant.derivative().unwrap();
+        let d = plant.derivative();
         let dpa = -bulk * g.area_a() * s.velocity / g.volume(Chamber::A, s.position);
         let dpb = bulk * g.area_b() * s.velocity / g.volume(Chamber::B, s.position);
         assert!(
@@ -108,7 +107,7 @@ fn external_force_settles_at_the_quasi_static_equilibrium() {
     let g = CylinderGeometry::paper();
     let load = 5000.0;
     let bulk = 1.2e9;
-    let mut c = Cylinder::paper(250.0);
+    let mut c = CylinderConfig::paper(250.0);
     c.load = Box::new(ConstantLoad { force: load });
     // Near-critical viscous damping, so the piston settles well within the second.
     c.friction = Box::new(ViscousFriction { coefficient: 5e4 });
@@ -200,7 +199,7 @@ fn end_stops_hold_against_a_huge_force() {
             0.0,
         ),
     ] {
-        let mut c = Cylinder::paper(250.0);
+        let mut c = CylinderConfig::paper(250.0);
         c.load = Box::new(ConstantLoad { force: load });
         let mut plant = prepare(c);
         plant.command(&command);
@@ -220,7 +219,7 @@ fn end_stops_hold_against_a_huge_force() {
         assert_eq!(s.position, stop);
         assert_eq!(s.velocity, 0.0);
         // Release: the valves alone pull the piston off the stop again (after a delay).
-        plant.load = Box::new(ConstantLoad::default());
+        plant.set_load(Box::new(ConstantLoad::default())).unwrap();
         let away = if stop == 0.0 {
             PerPath {
                 pa: ALL,
@@ -266,7 +265,7 @@ impl Pattern {
 /// Runs the switching pattern for `seconds` with RK4 step `step`, returning the state
 /// every millisecond.
 fn switching_run(step: f64, seconds: f64) -> Vec<PlantState> {
-    let mut c = Cylinder::paper(250.0);
+    let mut c = CylinderConfig::paper(250.0);
     c.integration_step = step;
     let mut plant = prepare(c);
     let mut pattern = Pattern(12345);
@@ -330,7 +329,7 @@ fn runs_are_deterministic() {
 
 #[test]
 fn non_finite_load_stops_with_time_and_state() {
-    let mut plant = prepare(Cylinder::paper(250.0));
+    let mut plant = prepare(CylinderConfig::paper(250.0));
     plant.command(&PerPath {
         pa: 0xff,
         at: 0,
@@ -341,7 +340,10 @@ fn non_finite_load_stops_with_time_and_state() {
         plant.advance(1e-3).unwrap();
     }
     let before = plant.state();
-    plant.load = Box::new(ConstantLoad { force: f64::NAN });
+    assert!(plant
+        .set_load(Box::new(ConstantLoad { force: f64::NAN }))
+        .is_err());
+    plant.set_load_unchecked(Box::new(ConstantLoad { force: f64::NAN }));
     let e = plant.advance(1e-3).unwrap_err();
     match &e {
         DhError::NonFiniteState { time, state } => {
@@ -358,9 +360,9 @@ fn non_finite_load_stops_with_time_and_state() {
     // The plant keeps its last finite state.
     assert_eq!(plant.state(), before);
 
-    plant.load = Box::new(ConstantLoad {
+    plant.set_load_unchecked(Box::new(ConstantLoad {
         force: f64::INFINITY,
-    });
+    }));
     assert!(matches!(
         plant.advance(1e-3),
         Err(DhError::NonFiniteState { .. })
@@ -370,7 +372,7 @@ fn non_finite_load_stops_with_time_and_state() {
 #[test]
 fn blocked_piston_pressure_responds_position_stays() {
     let g = CylinderGeometry::paper();
-    let mut c = Cylinder::paper(250.0);
+    let mut c = CylinderConfig::paper(250.0);
     c.blocked = true;
     let mut plant = prepare(c);
     let s0 = plant.state();
@@ -380,7 +382,7 @@ fn blocked_piston_pressure_responds_position_stays() {
         pb: 0,
         bt: ALL,
     });
-    let tables = dh::core::build_tables(&paper_equal_4x16(), "valve").unwrap();
+    let tables = dh::core::build_tables(&paper_equal_4x16()).unwrap();
     let mut last_pa = s0.pressure_a;
     for k in 0..200 {
         plant.advance(1e-3).unwrap();
@@ -392,7 +394,7 @@ fn blocked_piston_pressure_responds_position_stays() {
         last_pa = s.pressure_a;
         if k == 5 {
             // Valves fully open: eq 1a with v = 0 is B / V_A Q_PA.
-            let d = plant.derivative().unwrap();
+            let d = plant.derivative();
             let q = tables.pa.flow(16, 1e7, s.pressure_a);
             let expect = 1.2e9 / g.volume(Chamber::A, s0.position) * q;
             assert!(
@@ -412,7 +414,7 @@ fn blocked_piston_pressure_responds_position_stays() {
 #[test]
 fn cavitation_floor_holds() {
     // Drain both chambers and pull the piston out: the pressures stop at the floor.
-    let mut c = Cylinder::paper(250.0);
+    let mut c = CylinderConfig::paper(250.0);
     c.cavitation_pressure = -5e4;
     c.load = Box::new(ConstantLoad { force: -3e4 });
     let mut plant = prepare(c);
@@ -434,22 +436,22 @@ fn cavitation_floor_holds() {
 
 #[test]
 fn invalid_configuration_is_refused_by_field() {
-    let mut c = Cylinder::paper(250.0);
+    let mut c = CylinderConfig::paper(250.0);
     c.initial_position = 0.51;
-    let e = prepare_with(&mut c, &paper_equal_4x16()).unwrap_err();
-    assert!(e.to_string().contains("plant.initial_position"), "{e}");
+    let e = prepare_with(&c, &paper_equal_4x16()).unwrap_err();
+    assert_eq!(e.field(), Some("initial_position"), "{e}");
     let mut valve = paper_equal_4x16();
     valve.bt = Box::new(dh::valves::EqualSize {
         count: 0,
         unit: dh::valves::ValveSpec::paper(),
     });
-    let e = prepare_with(&mut Cylinder::default(), &valve).unwrap_err();
+    let e = prepare_with(&CylinderConfig::default(), &valve).unwrap_err();
     assert!(e.to_string().contains("valve.bt"), "{e}");
 }
 
 #[test]
 fn a_command_before_the_first_advance_is_honoured() {
-    let mut plant = prepare(Cylinder::paper(250.0));
+    let mut plant = prepare(CylinderConfig::paper(250.0));
     plant.command(&PerPath {
         pa: ALL,
         at: 0,

@@ -5,9 +5,11 @@
 use dh::core::error::DhError;
 use dh::core::units::{lpm, mpa};
 use dh::core::{
-    build_tables, DfcuTable, FlowClass, FrictionModel, LoadModel, Path, PerPath, Plant, Valve,
+    build_tables, DfcuTable, FlowClass, FrictionModel, LoadModel, Path, PerPath, PlantConfig, Valve,
 };
-use dh::plants::{ConstantLoad, Cylinder, NoFriction, PaperFriction, SpringLoad, ViscousFriction};
+use dh::plants::{
+    ConstantLoad, CylinderConfig, NoFriction, PaperFriction, SpringLoad, ViscousFriction,
+};
 use dh::valves::dynamics::ValveDynamics;
 use dh::valves::{binary_4x4, paper_equal_4x16, Binary, Custom, CustomValve, EqualSize, ValveSpec};
 use proptest::prelude::*;
@@ -24,7 +26,7 @@ fn pressure() -> impl Strategy<Value = f64> {
 }
 
 fn table(valve: &dyn Valve) -> DfcuTable {
-    DfcuTable::build(valve, "valve.pa").unwrap()
+    DfcuTable::build(valve).unwrap()
 }
 
 fn close(a: f64, b: f64, rel: f64) -> bool {
@@ -76,7 +78,7 @@ proptest! {
     #[test]
     fn paper_valve_passes_1_3_lpm_at_3_5_mpa(px in 5e6f64..3e7) {
         // Unchoked for every upstream pressure above 5 MPa (3.5 MPa drop > 0.3 pX).
-        let k = ValveSpec::paper().coefficient("unit").unwrap();
+        let k = ValveSpec::paper().coefficient().unwrap();
         let q = k * FlowClass::PAPER.unit_flow(px, px - mpa(3.5));
         prop_assert!(close(q, lpm(1.3), 1e-12), "{}", q);
         let t = table(&EqualSize::paper());
@@ -87,7 +89,7 @@ proptest! {
 
 #[test]
 fn paper_valve_flow_to_tank_is_choked() {
-    let k = ValveSpec::paper().coefficient("unit").unwrap();
+    let k = ValveSpec::paper().coefficient().unwrap();
     let q = k * FlowClass::PAPER.unit_flow(mpa(5.0), 0.0);
     assert!(close(q, k * (0.7 * mpa(5.0)).powf(0.53), 1e-12));
 }
@@ -150,9 +152,9 @@ proptest! {
 
 #[test]
 fn presets_have_the_papers_sizes() {
-    let t = build_tables(&paper_equal_4x16(), "valve").unwrap();
+    let t = build_tables(&paper_equal_4x16()).unwrap();
     assert_eq!(t.pa.len(), 17);
-    let b = build_tables(&binary_4x4(), "valve").unwrap();
+    let b = build_tables(&binary_4x4()).unwrap();
     let combos: usize = Path::ALL.iter().map(|&p| b.get(p).len()).product();
     assert_eq!(combos, 65536);
     // About the capacity of 16 equal valves: 15 units.
@@ -168,7 +170,7 @@ fn presets_have_the_papers_sizes() {
 // ---------------------------------------------------------------------------------------
 
 fn err_of(valve: &dyn Valve) -> DhError {
-    DfcuTable::build(valve, "valve.pa").unwrap_err()
+    DfcuTable::build(valve).unwrap_err().within("valve.pa")
 }
 
 fn field(e: &DhError) -> &str {
@@ -270,7 +272,7 @@ fn bad_valve_parameters_are_refused_by_name() {
         s.exponent = 1.0;
         s.choke_ratio = 0.0;
     });
-    assert!(DfcuTable::build(&EqualSize { count: 2, unit: ok }, "v").is_ok());
+    assert!(DfcuTable::build(&EqualSize { count: 2, unit: ok }).is_ok());
 }
 
 #[test]
@@ -325,7 +327,7 @@ fn sample(
 
 #[test]
 fn command_change_waits_the_delay_then_ramps_linearly() {
-    let tables = build_tables(&paper_equal_4x16(), "valve").unwrap();
+    let tables = build_tables(&paper_equal_4x16()).unwrap();
     let mut d = ValveDynamics::new(&tables);
     let t0 = 0.010;
     d.settle(t0);
@@ -352,7 +354,7 @@ fn command_change_waits_the_delay_then_ramps_linearly() {
 
 #[test]
 fn reversal_mid_ramp() {
-    let tables = build_tables(&paper_equal_4x16(), "valve").unwrap();
+    let tables = build_tables(&paper_equal_4x16()).unwrap();
     let mut d = ValveDynamics::new(&tables);
     // Open at 0 and close at 0.6 ms: the close reaches the valves at 3.1 ms, 0.6 ms into
     // their opening ramp (2.5 ... 3.5 ms), and closes them from 60 % in 0.6 ms.
@@ -387,7 +389,7 @@ fn mixed_timings_per_valve() {
     };
     let mut valve = paper_equal_4x16();
     valve.pa = Box::new(custom);
-    let tables = build_tables(&valve, "valve").unwrap();
+    let tables = build_tables(&valve).unwrap();
     let mut d = ValveDynamics::new(&tables);
     d.command(0.0, &only_pa(0b111));
     // Closing the slow valve only, at 2 ms, reverses it at 50 % from 2 ms on.
@@ -424,7 +426,7 @@ fn mixed_timings_per_valve() {
 
 #[test]
 fn commands_faster_than_the_delay_are_queued() {
-    let tables = build_tables(&paper_equal_4x16(), "valve").unwrap();
+    let tables = build_tables(&paper_equal_4x16()).unwrap();
     let mut d = ValveDynamics::new(&tables);
     // Codes 1, 3, 7 at 0, 1, 2 ms reach the valves at 2.5, 3.5, 4.5 ms.
     d.command(0.0, &only_pa(0b1));
@@ -501,8 +503,8 @@ fn computed_coefficients_round_trip_exactly_through_toml() {
     let custom = Custom::scaled_paper(&[1.0, 2.0, 3.0, 5.0]);
     let boxed: Box<dyn Valve> = Box::new(custom.clone());
     let back: Box<dyn Valve> = toml::from_str(&toml::to_string(&boxed).unwrap()).unwrap();
-    let a = DfcuTable::build(boxed.as_ref(), "v").unwrap();
-    let b = DfcuTable::build(back.as_ref(), "v").unwrap();
+    let a = DfcuTable::build(boxed.as_ref()).unwrap();
+    let b = DfcuTable::build(back.as_ref()).unwrap();
     assert_eq!(a, b);
 }
 
@@ -528,8 +530,8 @@ fn friction_and_load_models_round_trip() {
 
 #[test]
 fn cylinder_plant_round_trips() {
-    round_trip!(dyn Plant, Cylinder::paper(250.0), "cylinder");
-    let mut c = Cylinder::paper(500.0);
+    round_trip!(dyn PlantConfig, CylinderConfig::paper(250.0), "cylinder");
+    let mut c = CylinderConfig::paper(500.0);
     c.bulk_modulus = 7e8;
     c.initial_pressure_a = Some(3e6);
     c.initial_pressure_b = Some(4e6);
@@ -541,7 +543,7 @@ fn cylinder_plant_round_trips() {
         stiffness: 2e4,
         rest_position: 0.3,
     });
-    round_trip!(dyn Plant, c, "cylinder");
+    round_trip!(dyn PlantConfig, c, "cylinder");
 }
 
 #[test]
@@ -588,7 +590,7 @@ size = 2.0
     ];
     for doc in valves {
         let v: Box<dyn Valve> = toml::from_str(doc).unwrap_or_else(|e| panic!("{doc}: {e}"));
-        DfcuTable::build(v.as_ref(), "valve.pa").unwrap();
+        DfcuTable::build(v.as_ref()).unwrap();
     }
     for doc in [
         "type = \"paper\"",
@@ -598,7 +600,7 @@ size = 2.0
     ] {
         let f: Box<dyn FrictionModel> =
             toml::from_str(doc).unwrap_or_else(|e| panic!("{doc}: {e}"));
-        f.validate("plant.friction").unwrap();
+        f.validate().unwrap();
     }
     assert_eq!(
         toml::from_str::<Box<dyn FrictionModel>>("type = \"paper\"")
@@ -612,7 +614,7 @@ size = 2.0
         "type = \"spring\"\nstiffness = 1e5\nrest_position = 0.2",
     ] {
         let l: Box<dyn LoadModel> = toml::from_str(doc).unwrap_or_else(|e| panic!("{doc}: {e}"));
-        l.validate("plant.load").unwrap();
+        l.validate().unwrap();
     }
     let plant = r#"
 type = "cylinder"
@@ -632,24 +634,25 @@ type = "paper"
 type = "constant"
 force = 0.0
 "#;
-    let mut p: Box<dyn Plant> = toml::from_str(plant).unwrap();
+    let p: Box<dyn PlantConfig> = toml::from_str(plant).unwrap();
     let geometry = dh::core::CylinderGeometry::paper();
     let valve = paper_equal_4x16();
-    p.prepare(&dh::core::PlantContext {
+    p.build(&dh::core::PlantContext {
         geometry: &geometry,
         valve: &valve,
     })
     .unwrap();
-    let minimal: Box<dyn Plant> = toml::from_str("type = \"cylinder\"").unwrap();
+    let minimal: Box<dyn PlantConfig> = toml::from_str("type = \"cylinder\"").unwrap();
     assert_eq!(
         serde_json::to_string(&minimal).unwrap(),
-        serde_json::to_string(&(Box::new(Cylinder::default()) as Box<dyn Plant>)).unwrap()
+        serde_json::to_string(&(Box::new(CylinderConfig::default()) as Box<dyn PlantConfig>))
+            .unwrap()
     );
 }
 
 #[test]
 fn unknown_fields_and_tags_are_refused() {
-    assert!(toml::from_str::<Box<dyn Plant>>("type = \"cylinder\"\nmas = 250.0").is_err());
+    assert!(toml::from_str::<Box<dyn PlantConfig>>("type = \"cylinder\"\nmas = 250.0").is_err());
     assert!(toml::from_str::<Box<dyn FrictionModel>>("type = \"viscous\"\nk = 1.0").is_err());
     assert!(toml::from_str::<Box<dyn LoadModel>>("type = \"constant\"\nforse = 1.0").is_err());
     assert!(toml::from_str::<Box<dyn LoadModel>>("type = \"gravity\"").is_err());

@@ -34,7 +34,7 @@
 //! use dh_core::{build_tables, Chamber, ChamberStep, CylinderGeometry, SideCandidates};
 //!
 //! let geometry = CylinderGeometry::paper();
-//! let tables = build_tables(&dh_valves::paper_equal_4x16(), "valve").unwrap();
+//! let tables = build_tables(&dh_valves::paper_equal_4x16()).unwrap();
 //! let side = SideCandidates::build(Chamber::A, tables.pa, tables.at).unwrap();
 //! let step = ChamberStep {
 //!     model: geometry.chamber(Chamber::A),
@@ -59,7 +59,44 @@
 
 use serde::{Deserialize, Serialize};
 
-use dh_core::{ChamberStep, Estimator, SideCandidates};
+use dh_core::{ChamberStep, ControlContext, Estimator, EstimatorConfig, Result, SideCandidates};
+
+/// The description of a parameterless estimator: the scenario file's
+/// `[controller.estimator] type = "..."`, building the estimator of the same name.
+macro_rules! estimator_config {
+    ($(#[$meta:meta])* $config:ident, $tag:literal, $runtime:ident) => {
+        $(#[$meta])*
+        #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+        #[serde(deny_unknown_fields)]
+        pub struct $config {}
+
+        #[typetag::serde(name = $tag)]
+        impl EstimatorConfig for $config {
+            fn build(&self, _ctx: &ControlContext<'_>) -> Result<Box<dyn Estimator>> {
+                Ok(Box::new($runtime {}))
+            }
+        }
+    };
+}
+
+estimator_config!(
+    /// Builds [`Euler`] (`type = "euler"`).
+    EulerConfig,
+    "euler",
+    Euler
+);
+estimator_config!(
+    /// Builds [`Heun`] (`type = "heun"`), the paper's estimator.
+    HeunConfig,
+    "heun",
+    Heun
+);
+estimator_config!(
+    /// Builds [`Rk4`] (`type = "rk4"`).
+    Rk4Config,
+    "rk4",
+    Rk4
+);
 
 /// Forward Euler: `p(k+1) = p + Ts f(p, x)`. First order, one evaluation of the flow law per
 /// DFCU for the whole batch.
@@ -67,11 +104,11 @@ use dh_core::{ChamberStep, Estimator, SideCandidates};
 /// ```toml
 /// type = "euler"
 /// ```
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+///
+/// Built by [`EulerConfig`]; it has no parameters, so it may also be constructed directly.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Euler {}
 
-#[typetag::serde(name = "euler")]
 impl Estimator for Euler {
     fn predict(&self, step: &ChamberStep, candidates: &SideCandidates, out: &mut [f64]) {
         let (p, ts) = (step.pressure, step.sample_time);
@@ -93,11 +130,11 @@ impl Estimator for Euler {
 /// ```toml
 /// type = "heun"
 /// ```
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+///
+/// Built by [`HeunConfig`]; it has no parameters, so it may also be constructed directly.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Heun {}
 
-#[typetag::serde(name = "heun")]
 impl Estimator for Heun {
     fn predict(&self, step: &ChamberStep, candidates: &SideCandidates, out: &mut [f64]) {
         let (p, ts) = (step.pressure, step.sample_time);
@@ -299,11 +336,11 @@ fn heun_bounds(
 /// ```toml
 /// type = "rk4"
 /// ```
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+///
+/// Built by [`Rk4Config`]; it has no parameters, so it may also be constructed directly.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Rk4 {}
 
-#[typetag::serde(name = "rk4")]
 impl Estimator for Rk4 {
     fn predict(&self, step: &ChamberStep, candidates: &SideCandidates, out: &mut [f64]) {
         let (p, ts) = (step.pressure, step.sample_time);
@@ -331,7 +368,7 @@ mod tests {
     use dh_core::{build_tables, Chamber, CylinderGeometry};
 
     fn side(chamber: Chamber) -> SideCandidates {
-        let t = build_tables(&dh_valves::paper_equal_4x16(), "valve").unwrap();
+        let t = build_tables(&dh_valves::paper_equal_4x16()).unwrap();
         match chamber {
             Chamber::A => SideCandidates::build(Chamber::A, t.pa, t.at).unwrap(),
             Chamber::B => SideCandidates::build(Chamber::B, t.pb, t.bt).unwrap(),
@@ -481,7 +518,7 @@ mod tests {
     #[test]
     fn heun_bounds_hold_and_subsets_are_bitwise_equal() {
         let mut r = Lcg(11);
-        let binary = build_tables(&dh_valves::binary_4x4(), "valve").unwrap();
+        let binary = build_tables(&dh_valves::binary_4x4()).unwrap();
         let binary_b = SideCandidates::build(Chamber::B, binary.pb, binary.bt).unwrap();
         let (mut widths, mut count) = (0.0, 0);
         for case in 0..400 {
@@ -555,10 +592,9 @@ mod tests {
         // Two flow classes in a DFCU: no bounds either.
         let mut valve = dh_valves::Custom::paper_with_faulty(3, &[]);
         valve.valves[0].spec.exponent = 0.5;
-        let mixed = build_tables(
-            &dh_core::PerPath::from_fn(|_| Box::new(valve.clone()) as Box<dyn dh_core::Valve>),
-            "valve",
-        )
+        let mixed = build_tables(&dh_core::PerPath::from_fn(|_| {
+            Box::new(valve.clone()) as Box<dyn dh_core::Valve>
+        }))
         .unwrap();
         let c = SideCandidates::build(Chamber::A, mixed.pa, mixed.at).unwrap();
         let n = c.len();

@@ -2,29 +2,31 @@
 //! controllers (N_cand and exhaustive searches), outer velocity and position loops, the
 //! velocity filter, reference trajectories and linear robust analysis with exact delays.
 //!
-//! Every plug-in is a serialisable description (`#[typetag::serde]`, registered by its
-//! `type` tag) whose runtime tables and buffers are built by an explicit `prepare` step;
-//! the per-sample methods never allocate.
+//! Every plug-in has a serialisable description (`...Config`, `#[typetag::serde]`, registered
+//! by its `type` tag) whose `build` validates it and returns the runtime that runs per
+//! sample; the per-sample methods never allocate.
 //!
-//! | module | trait | implementations (tag) |
+//! | module | description (tag) -> runtime | paper |
 //! |---|---|---|
-//! | [`estimators`] | [`Estimator`] | [`Euler`] (`euler`), [`Heun`] (`heun`, eq 4), [`Rk4`] (`rk4`) |
-//! | [`force`] | [`ForceController`] | [`NCandSearch`] (`n_cand_search`, eq 7-8), [`ExhaustiveSearch`] (`exhaustive_search`) |
-//! | [`outer`] | [`OuterLoop`] | [`VelocityLoop`] (`velocity_p`, eq 20), [`PositionPid`] (`position_pid`, eq 24) |
-//! | [`filter`] | [`VelocityFilter`] | [`LeastSquares6`] (`least_squares`, eq 27), [`BackwardDifference`] (`backward_difference`) |
+//! | [`estimators`] | [`EulerConfig`] (`euler`) -> [`Euler`], [`HeunConfig`] (`heun`) -> [`Heun`], [`Rk4Config`] (`rk4`) -> [`Rk4`] | eq 4: Heun |
+//! | [`force`] | [`NCandSearchConfig`] (`n_cand_search`) -> [`NCandSearch`], [`ExhaustiveSearchConfig`] (`exhaustive_search`) -> [`ExhaustiveSearch`] | eq 6-8 |
+//! | [`outer`] | [`VelocityLoopConfig`] (`velocity_p`) -> [`VelocityLoop`], [`PositionPidConfig`] (`position_pid`) -> [`PositionPid`] | eq 20, 24, 28, 29 |
+//! | [`filter`] | [`LeastSquares6Config`] (`least_squares`) -> [`LeastSquares6`], [`BackwardDifferenceConfig`] (`backward_difference`) -> [`BackwardDifference`] | eq 27 |
+//!
+//! [`ModifiedPid`] (eq 24) holds the position loop's gains, shared with [`linear`].
 //!
 //! Building the paper's force controller and stepping it once:
 //!
 //! ```
-//! use dh_controllers::{ForceController, NCandSearch};
-//! use dh_core::{ControlContext, CylinderGeometry, Measurements, ValveCommand};
+//! use dh_controllers::NCandSearchConfig;
+//! use dh_core::{ControlContext, CylinderGeometry, ForceControllerConfig, Measurements, ValveCommand};
 //!
 //! let geometry = CylinderGeometry::paper();
 //! let valve = dh_valves::paper_equal_4x16();
 //! let ctx = ControlContext { geometry: &geometry, valve: &valve, sample_time: 4e-3 };
 //!
-//! let mut controller = NCandSearch::paper(); // N_cand = 6, B_hat = 1500 MPa, Heun
-//! controller.prepare(&ctx).unwrap();
+//! // N_cand = 6, B_hat = 1500 MPa, Heun; `build` validates and returns the runtime.
+//! let mut controller = NCandSearchConfig::paper().build(&ctx).unwrap();
 //!
 //! let measurements = Measurements {
 //!     time: 0.0,
@@ -43,15 +45,27 @@
 //! assert!(controller.prediction().force > geometry.force(4e6, 5e6));
 //! ```
 
-mod bounds;
 pub mod estimators;
 pub mod filter;
 pub mod force;
 pub mod linear;
 pub mod outer;
+pub mod pid;
 
-pub use dh_core::{Estimator, ForceController, OuterLoop, VelocityFilter};
-pub use estimators::{Euler, Heun, Rk4};
-pub use filter::{BackwardDifference, LeastSquares6};
-pub use force::{pressure_references, ExhaustiveSearch, NCandSearch, MAX_EXHAUSTIVE_COMBINATIONS};
-pub use outer::{DerivativeInput, Discretisation, PositionPid, TrajectoryEntry, VelocityLoop};
+pub use dh_core::{
+    Estimator, EstimatorConfig, ForceController, ForceControllerConfig, OuterLoop, OuterLoopConfig,
+    VelocityFilter, VelocityFilterConfig,
+};
+pub use estimators::{Euler, EulerConfig, Heun, HeunConfig, Rk4, Rk4Config};
+pub use filter::{
+    BackwardDifference, BackwardDifferenceConfig, LeastSquares6, LeastSquares6Config,
+};
+pub use force::{
+    ExhaustiveSearch, ExhaustiveSearchConfig, NCandSearch, NCandSearchConfig, SearchSettings,
+    MAX_EXHAUSTIVE_COMBINATIONS,
+};
+pub use outer::{
+    DerivativeInput, Discretisation, PositionPid, PositionPidConfig, TrajectoryEntry, VelocityLoop,
+    VelocityLoopConfig,
+};
+pub use pid::ModifiedPid;

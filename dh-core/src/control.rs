@@ -1,8 +1,16 @@
-//! Controller-side plug-in traits: [`Estimator`], [`ForceController`], [`OuterLoop`] and
-//! [`VelocityFilter`], and the plain data they exchange.
+//! Controller-side plug-in traits and the plain data they exchange.
+//!
+//! Each plug-in has two sides. Its *description* ([`EstimatorConfig`],
+//! [`ForceControllerConfig`], [`OuterLoopConfig`], [`VelocityFilterConfig`]) is what a
+//! scenario file holds: serde + typetag, cloneable, with the field names users see. Its one
+//! method `build` validates it and returns the *runtime* ([`Estimator`], [`ForceController`],
+//! [`OuterLoop`], [`VelocityFilter`]): the tables, buffers and state that run per sample. A
+//! runtime that exists is ready; there is no "not prepared" state.
 //!
 //! The control step runs once per sample (Ts = 4 ms in the paper). Its methods write into
-//! caller-owned values and never allocate; every table and buffer is built in `prepare`.
+//! caller-owned values and never allocate; every table and buffer is built in `build`.
+//! Errors of `build` name the description's own fields (`n_cand`); the caller adds the
+//! place ([`DhError::within`], e.g. `controller.n_cand`).
 
 use std::fmt::Debug;
 
@@ -70,14 +78,8 @@ pub struct SideCandidates {
 impl SideCandidates {
     /// Builds the side's candidate tables from its two DFCU tables.
     pub fn build(chamber: Chamber, inlet: DfcuTable, outlet: DfcuTable) -> Result<Self> {
-        let n = inlet.len().saturating_mul(outlet.len());
-        if n > MAX_SIDE_CANDIDATES {
-            return Err(DhError::TooLarge {
-                field: format!("valve.{chamber:?} side candidates"),
-                count: n as u128,
-                limit: MAX_SIDE_CANDIDATES as u128,
-            });
-        }
+        Self::check_size(chamber, &inlet, &outlet)?;
+        let n = inlet.len() * outlet.len();
         let (ni, no) = (inlet.classes.len(), outlet.classes.len());
         let mut inlet_coefficients = Vec::with_capacity(n * ni);
         let mut outlet_coefficients = Vec::with_capacity(n * no);
@@ -97,6 +99,26 @@ impl SideCandidates {
             outlet_coefficients,
             sizes,
         })
+    }
+
+    /// Checks that the side of `chamber` with these inlet and outlet tables has at most
+    /// [`MAX_SIDE_CANDIDATES`] candidates.
+    pub fn check_size(chamber: Chamber, inlet: &DfcuTable, outlet: &DfcuTable) -> Result<()> {
+        let n = inlet.len().saturating_mul(outlet.len());
+        if n > MAX_SIDE_CANDIDATES {
+            let (inlet_path, outlet_path) = match chamber {
+                Chamber::A => ("pa", "at"),
+                Chamber::B => ("pb", "bt"),
+            };
+            return Err(DhError::TooLarge {
+                field: format!(
+                    "valve.{inlet_path} x valve.{outlet_path} (the candidates of chamber {chamber:?})"
+                ),
+                count: n as u128,
+                limit: MAX_SIDE_CANDIDATES as u128,
+            });
+        }
+        Ok(())
     }
 
     /// Number of candidates.
@@ -212,8 +234,18 @@ impl ChamberStep {
     }
 }
 
-/// One-step-ahead prediction of a chamber pressure for a batch of candidate openings.
+/// The description of a one-step pressure estimator, as a scenario file holds it
+/// (`[controller.estimator] type = "heun"`).
 #[typetag::serde(tag = "type")]
+pub trait EstimatorConfig: dyn_clone::DynClone + Send + Sync + Debug {
+    /// Validates the description and builds the estimator for the controller of `ctx`.
+    fn build(&self, ctx: &ControlContext<'_>) -> Result<Box<dyn Estimator>>;
+}
+
+dyn_clone::clone_trait_object!(EstimatorConfig);
+
+/// One-step-ahead prediction of a chamber pressure for a batch of candidate openings (the
+/// runtime built by an [`EstimatorConfig`]).
 pub trait Estimator: dyn_clone::DynClone + Send + Sync + Debug {
     /// Writes the predicted pressure p(k+1) of every candidate into `out`
     /// (`out.len() == candidates.len()`). Must not allocate.
@@ -274,15 +306,20 @@ pub struct Prediction {
     pub force: f64,
 }
 
-/// Chooses the four opening codes that best realise a force reference.
+/// The description of a force controller, as a scenario file holds it
+/// (`[controller] type = "n_cand_search"`).
 #[typetag::serde(tag = "type")]
-pub trait ForceController: dyn_clone::DynClone + Send + Sync + Debug {
-    /// Validates the configuration and builds every table and buffer. Must be called before
-    /// [`step`](Self::step); calling it again resets the controller.
-    fn prepare(&mut self, ctx: &ControlContext<'_>) -> Result<()>;
+pub trait ForceControllerConfig: dyn_clone::DynClone + Send + Sync + Debug {
+    /// Validates the description and builds every table and buffer of the controller.
+    fn build(&self, ctx: &ControlContext<'_>) -> Result<Box<dyn ForceController>>;
+}
 
+dyn_clone::clone_trait_object!(ForceControllerConfig);
+
+/// Chooses the four opening codes that best realise a force reference (the runtime built
+/// by a [`ForceControllerConfig`]).
+pub trait ForceController: dyn_clone::DynClone + Send + Sync + Debug {
     /// Chooses the command for one sample and writes it into `command`. Must not allocate.
-    /// Before `prepare` it closes every valve.
     fn step(
         &mut self,
         measurements: &Measurements,
@@ -298,12 +335,19 @@ pub trait ForceController: dyn_clone::DynClone + Send + Sync + Debug {
 
 dyn_clone::clone_trait_object!(ForceController);
 
-/// Computes the force reference from measurements and a motion reference.
+/// The description of an outer loop, as a scenario file holds it
+/// (`[outer_loop] type = "position_pid"`).
 #[typetag::serde(tag = "type")]
-pub trait OuterLoop: dyn_clone::DynClone + Send + Sync + Debug {
-    /// Validates and resets the loop.
-    fn prepare(&mut self, ctx: &ControlContext<'_>) -> Result<()>;
+pub trait OuterLoopConfig: dyn_clone::DynClone + Send + Sync + Debug {
+    /// Validates the description and builds the loop, at rest.
+    fn build(&self, ctx: &ControlContext<'_>) -> Result<Box<dyn OuterLoop>>;
+}
 
+dyn_clone::clone_trait_object!(OuterLoopConfig);
+
+/// Computes the force reference from measurements and a motion reference (the runtime
+/// built by an [`OuterLoopConfig`]).
+pub trait OuterLoop: dyn_clone::DynClone + Send + Sync + Debug {
     /// The force reference (N) for this sample. `reference` is the motion reference
     /// (position, velocity, acceleration). Must not allocate.
     fn force_reference(&mut self, measurements: &Measurements, reference: &Reference) -> f64;
@@ -311,13 +355,29 @@ pub trait OuterLoop: dyn_clone::DynClone + Send + Sync + Debug {
 
 dyn_clone::clone_trait_object!(OuterLoop);
 
-/// Estimates the piston velocity from sampled (quantised) positions.
-#[typetag::serde(tag = "type")]
-pub trait VelocityFilter: dyn_clone::DynClone + Send + Sync + Debug {
-    /// Validates and resets the filter for samples `sample_time` apart, all past samples
-    /// equal to `initial_position`.
-    fn prepare(&mut self, sample_time: f64, initial_position: f64) -> Result<()>;
+/// What a velocity filter is built against.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FilterContext {
+    /// Period of the position samples (s). Paper: 1e-3.
+    pub sample_time: f64,
+    /// The first position reading (m): the filter starts as if every past sample equalled
+    /// it (at rest).
+    pub initial_position: f64,
+}
 
+/// The description of a velocity filter, as a scenario file holds it
+/// (`[velocity_filter] type = "least_squares"`).
+#[typetag::serde(tag = "type")]
+pub trait VelocityFilterConfig: dyn_clone::DynClone + Send + Sync + Debug {
+    /// Validates the description and builds the filter, at rest at the initial position.
+    fn build(&self, ctx: &FilterContext) -> Result<Box<dyn VelocityFilter>>;
+}
+
+dyn_clone::clone_trait_object!(VelocityFilterConfig);
+
+/// Estimates the piston velocity from sampled (quantised) positions (the runtime built by
+/// a [`VelocityFilterConfig`]).
+pub trait VelocityFilter: dyn_clone::DynClone + Send + Sync + Debug {
     /// Takes the next position sample (m) and returns the velocity estimate (m/s).
     fn update(&mut self, position: f64) -> f64;
 }

@@ -50,9 +50,73 @@ pub enum DhError {
         /// The chamber.
         chamber: Chamber,
     },
-    /// A plug-in was used before its `prepare` step.
-    #[error("`{0}` was used before it was prepared")]
-    NotPrepared(&'static str),
+}
+
+impl DhError {
+    /// Adds the place of the failing field: `prefix` becomes the first component of its
+    /// dotted path, so each layer names only its own part (`n_cand` inside a controller
+    /// becomes `controller.n_cand` once the scenario adds its prefix). An empty field
+    /// becomes `prefix` itself. Errors that are not about a field are returned unchanged.
+    ///
+    /// ```
+    /// use dh_core::error::{check_positive, DhError};
+    /// let e = check_positive("mass", -1.0).unwrap_err().within("plant");
+    /// assert!(e.to_string().contains("`plant.mass`"));
+    /// ```
+    #[must_use]
+    pub fn within(mut self, prefix: &str) -> Self {
+        if let Some(field) = self.field_mut() {
+            *field = if field.is_empty() {
+                prefix.to_owned()
+            } else if field.starts_with('[') {
+                format!("{prefix}{field}")
+            } else {
+                format!("{prefix}.{field}")
+            };
+        }
+        self
+    }
+
+    /// The dotted path of the field the error is about, if it is about one.
+    pub fn field(&self) -> Option<&str> {
+        match self {
+            DhError::InvalidParameter { field, .. }
+            | DhError::InvalidConfig { field, .. }
+            | DhError::TooLarge { field, .. } => Some(field),
+            _ => None,
+        }
+    }
+
+    fn field_mut(&mut self) -> Option<&mut String> {
+        match self {
+            DhError::InvalidParameter { field, .. }
+            | DhError::InvalidConfig { field, .. }
+            | DhError::TooLarge { field, .. } => Some(field),
+            _ => None,
+        }
+    }
+
+    /// Whether the error is about the input (a bad or too large parameter, fixable by the
+    /// user) rather than about what happened while running (a state that became
+    /// non-finite).
+    pub fn is_input(&self) -> bool {
+        self.field().is_some()
+    }
+}
+
+/// Adds [`DhError::within`] to results, for `?` chains:
+/// `self.friction.validate().within("friction")?`.
+pub trait Within {
+    /// Adds `prefix` to the field of the error, if any.
+    #[must_use]
+    fn within(self, prefix: &str) -> Self;
+}
+
+impl<T> Within for Result<T> {
+    #[inline]
+    fn within(self, prefix: &str) -> Self {
+        self.map_err(|e| e.within(prefix))
+    }
 }
 
 /// Result with [`DhError`].
@@ -126,5 +190,31 @@ mod tests {
         assert!(check_range("b", 1.0, 0.0, 1.0, false).is_err());
         assert!(check_range("x", 1.0, 0.0, 1.0, true).is_ok());
         assert!(check_finite("x", f64::INFINITY).is_err());
+    }
+
+    #[test]
+    fn within_adds_the_place_layer_by_layer() {
+        let e = check_positive("n_cand", 0.0)
+            .within("controller")
+            .unwrap_err();
+        assert_eq!(e.field(), Some("controller.n_cand"));
+        assert!(e.is_input());
+        let e = check_positive("[3].size", 0.0)
+            .within("pa")
+            .within("valve")
+            .unwrap_err();
+        assert_eq!(e.field(), Some("valve.pa[3].size"));
+        let e = DhError::InvalidConfig {
+            field: String::new(),
+            reason: "x".to_owned(),
+        }
+        .within("valve");
+        assert_eq!(e.field(), Some("valve"));
+        let run = DhError::NonFiniteState {
+            time: 1.0,
+            state: "position",
+        };
+        assert!(!run.is_input());
+        assert_eq!(run.clone().within("plant"), run);
     }
 }

@@ -39,21 +39,15 @@ impl FlowClass {
     };
 
     /// Checks `exponent` in (0, 1] and `choke_ratio` in [0, 1).
-    pub fn validate(&self, prefix: &str) -> Result<()> {
+    pub fn validate(&self) -> Result<()> {
         if self.exponent.is_nan() || self.exponent <= 0.0 || self.exponent > 1.0 {
             return Err(crate::DhError::InvalidParameter {
-                field: format!("{prefix}.exponent"),
+                field: "exponent".to_owned(),
                 value: self.exponent,
                 reason: "must lie in (0, 1]".to_owned(),
             });
         }
-        check_range(
-            &format!("{prefix}.choke_ratio"),
-            self.choke_ratio,
-            0.0,
-            1.0,
-            false,
-        )
+        check_range("choke_ratio", self.choke_ratio, 0.0, 1.0, false)
     }
 
     /// Flow of a unit-coefficient valve (K = 1) from port X at `p_x` to port Y at `p_y`
@@ -108,6 +102,7 @@ pub fn orifice_flow(k: f64, class: &FlowClass, p_x: f64, p_y: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::error::Within;
     use crate::units::{lpm, mpa};
 
     #[test]
@@ -145,25 +140,29 @@ mod tests {
             exponent: 0.0,
             choke_ratio: 0.3
         }
-        .validate("v")
+        .validate()
+        .within("v")
         .is_err());
         assert!(FlowClass {
             exponent: 1.2,
             choke_ratio: 0.3
         }
-        .validate("v")
+        .validate()
+        .within("v")
         .is_err());
         assert!(FlowClass {
             exponent: 0.5,
             choke_ratio: 1.0
         }
-        .validate("v")
+        .validate()
+        .within("v")
         .is_err());
         assert!(FlowClass {
             exponent: 1.0,
             choke_ratio: 0.0
         }
-        .validate("v")
+        .validate()
+        .within("v")
         .is_ok());
     }
 }

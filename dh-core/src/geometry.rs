@@ -49,16 +49,16 @@ impl CylinderGeometry {
         }
     }
 
-    /// Checks every dimension; `prefix` is the dotted path used in error messages.
-    pub fn validate(&self, prefix: &str) -> Result<()> {
-        check_positive(&format!("{prefix}.piston_diameter"), self.piston_diameter)?;
-        check_positive(&format!("{prefix}.rod_diameter"), self.rod_diameter)?;
-        check_positive(&format!("{prefix}.stroke"), self.stroke)?;
-        check_positive(&format!("{prefix}.dead_volume_a"), self.dead_volume_a)?;
-        check_positive(&format!("{prefix}.dead_volume_b"), self.dead_volume_b)?;
+    /// Checks every dimension; errors name the fields (`piston_diameter`).
+    pub fn validate(&self) -> Result<()> {
+        check_positive("piston_diameter", self.piston_diameter)?;
+        check_positive("rod_diameter", self.rod_diameter)?;
+        check_positive("stroke", self.stroke)?;
+        check_positive("dead_volume_a", self.dead_volume_a)?;
+        check_positive("dead_volume_b", self.dead_volume_b)?;
         if self.rod_diameter >= self.piston_diameter {
             return Err(DhError::InvalidParameter {
-                field: format!("{prefix}.rod_diameter"),
+                field: "rod_diameter".to_owned(),
                 value: self.rod_diameter,
                 reason: format!(
                     "must be smaller than the piston diameter {}",
@@ -162,9 +162,41 @@ impl ChamberModel {
     }
 }
 
+/// Pressure references (Pa) of chambers A and B for the force reference `force` (N), eq 6:
+/// the force `pA_ref A_A - pB_ref A_B = F_ref` with equal pressure drops over the two
+/// metering DFCUs, `pP - pA_ref = pB_ref - pT`:
+///
+/// ```text
+/// pA_ref = ( F_ref + (pP + pT) A_B) / (A_A + A_B)
+/// pB_ref = (-F_ref + (pP + pT) A_A) / (A_A + A_B)
+/// ```
+///
+/// ```
+/// let (a_a, a_b) = (1.2566e-3, 9.4248e-4);
+/// let (pa, pb) = dh_core::pressure_references(1000.0, 10e6, 0.0, a_a, a_b);
+/// assert!((pa * a_a - pb * a_b - 1000.0).abs() < 1e-6);
+/// assert!(((10e6 - pa) - (pb - 0.0)).abs() < 1e-6);
+/// ```
+#[inline]
+pub fn pressure_references(
+    force: f64,
+    supply_pressure: f64,
+    tank_pressure: f64,
+    area_a: f64,
+    area_b: f64,
+) -> (f64, f64) {
+    let sum = supply_pressure + tank_pressure;
+    let total = area_a + area_b;
+    (
+        (force + sum * area_b) / total,
+        (-force + sum * area_a) / total,
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::error::Within;
 
     #[test]
     fn paper_areas() {
@@ -185,12 +217,13 @@ mod tests {
         let mut g = CylinderGeometry::paper();
         g.rod_diameter = 0.05;
         assert!(g
-            .validate("cylinder")
+            .validate()
+            .within("cylinder")
             .unwrap_err()
             .to_string()
             .contains("cylinder.rod_diameter"));
         g = CylinderGeometry::paper();
         g.stroke = 0.0;
-        assert!(g.validate("cylinder").is_err());
+        assert!(g.validate().within("cylinder").is_err());
     }
 }

@@ -24,6 +24,7 @@ pub mod experiments;
 pub mod flow;
 pub mod geometry;
 pub mod metrics;
+pub mod ode;
 pub mod plant;
 pub mod sim;
 pub mod trajectory;
@@ -31,14 +32,15 @@ pub mod units;
 pub mod valve;
 
 pub use control::{
-    ChamberStep, ControlContext, Estimator, ForceController, Measurements, OuterLoop, Prediction,
-    SideCandidates, VelocityFilter,
+    ChamberStep, ControlContext, Estimator, EstimatorConfig, FilterContext, ForceController,
+    ForceControllerConfig, Measurements, OuterLoop, OuterLoopConfig, Prediction, SideCandidates,
+    VelocityFilter, VelocityFilterConfig,
 };
-pub use error::{DhError, Result};
+pub use error::{DhError, Result, Within};
 pub use flow::{orifice_flow, FlowClass};
-pub use geometry::{Chamber, ChamberModel, CylinderGeometry};
+pub use geometry::{pressure_references, Chamber, ChamberModel, CylinderGeometry};
 pub use metrics::Metrics;
-pub use plant::{FrictionModel, LoadModel, Plant, PlantContext, PlantState};
+pub use plant::{FrictionModel, LoadModel, Plant, PlantConfig, PlantContext, PlantState};
 pub use sim::{RunSettings, Scenario, Simulation, Trace, TraceRow};
 pub use trajectory::{QuinticSequence, Reference, Sine, Step, Trajectory};
 pub use valve::{

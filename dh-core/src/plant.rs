@@ -1,4 +1,5 @@
-//! Plant-side plug-in traits: [`Plant`], [`FrictionModel`], [`LoadModel`].
+//! Plant-side plug-in traits: [`PlantConfig`] (the description) and [`Plant`] (the
+//! runtime it builds), and the stateless models [`FrictionModel`] and [`LoadModel`].
 
 use std::fmt::Debug;
 
@@ -37,13 +38,18 @@ pub struct PlantState {
     pub opening: PerPath<f64>,
 }
 
-/// A physical system driven by valve commands.
+/// The description of a plant, as a scenario file holds it (`[plant] type = "cylinder"`).
 #[typetag::serde(tag = "type")]
-pub trait Plant: dyn_clone::DynClone + Send + Sync + Debug {
-    /// Validates the configuration, builds internal tables and resets to the initial state
-    /// at t = 0 with every valve closed.
-    fn prepare(&mut self, ctx: &PlantContext<'_>) -> Result<()>;
+pub trait PlantConfig: dyn_clone::DynClone + Send + Sync + Debug {
+    /// Validates the description and builds the plant in its initial state at t = 0 with
+    /// every valve closed. Errors name the description's own fields (`mass`).
+    fn build(&self, ctx: &PlantContext<'_>) -> Result<Box<dyn Plant>>;
+}
 
+dyn_clone::clone_trait_object!(PlantConfig);
+
+/// A physical system driven by valve commands (the runtime built by a [`PlantConfig`]).
+pub trait Plant: dyn_clone::DynClone + Send + Sync + Debug {
     /// Issues a new valve command at the current time; the valves follow it through their
     /// own dynamics (delay, then a ramp).
     fn command(&mut self, command: &ValveCommand);
@@ -65,8 +71,8 @@ dyn_clone::clone_trait_object!(Plant);
 /// Friction force of the piston and its seals as a function of velocity.
 #[typetag::serde(tag = "type")]
 pub trait FrictionModel: dyn_clone::DynClone + Send + Sync + Debug {
-    /// Validates the parameters; `field` is the dotted path used in errors.
-    fn validate(&self, field: &str) -> Result<()>;
+    /// Validates the parameters; errors name the model's own fields.
+    fn validate(&self) -> Result<()>;
 
     /// Friction force (N) at velocity `v` (m/s), opposing the motion.
     fn force(&self, v: f64) -> f64;
@@ -77,8 +83,8 @@ dyn_clone::clone_trait_object!(FrictionModel);
 /// External load force on the piston rod.
 #[typetag::serde(tag = "type")]
 pub trait LoadModel: dyn_clone::DynClone + Send + Sync + Debug {
-    /// Validates the parameters; `field` is the dotted path used in errors.
-    fn validate(&self, field: &str) -> Result<()>;
+    /// Validates the parameters; errors name the model's own fields.
+    fn validate(&self) -> Result<()>;
 
     /// Load force (N) at time `t`, position `x` and velocity `v`; positive opposes
     /// extension (it enters eq 1c as `- F_load`).

@@ -14,13 +14,14 @@
 use serde::{Deserialize, Serialize};
 
 use crate::control::{
-    ControlContext, ForceController, Measurements, OuterLoop, Prediction, VelocityFilter,
+    ControlContext, FilterContext, ForceController, ForceControllerConfig, Measurements, OuterLoop,
+    OuterLoopConfig, Prediction, SideCandidates, VelocityFilter, VelocityFilterConfig,
 };
-use crate::error::{check_positive, DhError, Result};
-use crate::geometry::CylinderGeometry;
-use crate::plant::{Plant, PlantContext, PlantState};
+use crate::error::{check_positive, DhError, Result, Within};
+use crate::geometry::{Chamber, CylinderGeometry};
+use crate::plant::{Plant, PlantConfig, PlantContext, PlantState};
 use crate::trajectory::Trajectory;
-use crate::valve::{FourWayValve, Path, PerPath, ValveCommand};
+use crate::valve::{build_tables, FourWayValve, Path, PerPath, ValveCommand};
 
 /// Run settings of a scenario. SI units.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -66,14 +67,14 @@ pub struct Scenario {
     /// The four-way valve, shared by plant and controller.
     pub valve: FourWayValve,
     /// The physical plant.
-    pub plant: Box<dyn Plant>,
+    pub plant: Box<dyn PlantConfig>,
     /// The velocity estimate from sampled positions.
-    pub velocity_filter: Box<dyn VelocityFilter>,
+    pub velocity_filter: Box<dyn VelocityFilterConfig>,
     /// The force controller.
-    pub controller: Box<dyn ForceController>,
+    pub controller: Box<dyn ForceControllerConfig>,
     /// The outer (position/velocity) loop; absent: the trajectory is the force reference.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub outer_loop: Option<Box<dyn OuterLoop>>,
+    pub outer_loop: Option<Box<dyn OuterLoopConfig>>,
     /// The reference signal.
     pub trajectory: Box<dyn Trajectory>,
     /// Rates and duration.
@@ -199,23 +200,34 @@ impl Trace {
     }
 }
 
-/// A scenario made ready to run: every plug-in prepared and validated.
+/// A scenario made ready to run: every plug-in built, so every parameter validated.
 #[derive(Debug, Clone)]
 pub struct Simulation {
-    scenario: Scenario,
+    plant: Box<dyn Plant>,
+    velocity_filter: Box<dyn VelocityFilter>,
+    controller: Box<dyn ForceController>,
+    outer_loop: Option<Box<dyn OuterLoop>>,
+    trajectory: Box<dyn Trajectory>,
     duration: f64,
+    sensor_period: f64,
+    trace_every: usize,
     sensor_steps: usize,
     control_every: usize,
 }
 
 impl Scenario {
-    /// Validates the scenario and prepares every plug-in.
+    /// Validates the scenario and builds every plug-in. Errors name the full dotted key of
+    /// the field (`plant.mass`, `controller.n_cand`, `valve.pa.count`).
     pub fn build(&self) -> Result<Simulation> {
-        let mut s = self.clone();
-        s.cylinder.validate("cylinder")?;
-        let run = &s.run;
-        check_positive("run.sample_time", run.sample_time)?;
-        check_positive("run.sensor_period", run.sensor_period)?;
+        self.cylinder.validate().within("cylinder")?;
+        // The valve is shared by plant and controller: validated once here, so that its
+        // errors name `valve.*` rather than the plug-in that met them first.
+        let tables = build_tables(&self.valve).within("valve")?;
+        SideCandidates::check_size(Chamber::A, &tables.pa, &tables.at)?;
+        SideCandidates::check_size(Chamber::B, &tables.pb, &tables.bt)?;
+        let run = &self.run;
+        check_positive("sample_time", run.sample_time).within("run")?;
+        check_positive("sensor_period", run.sensor_period).within("run")?;
         if run.trace_every == 0 {
             return Err(DhError::InvalidParameter {
                 field: "run.trace_every".to_owned(),
@@ -235,9 +247,9 @@ impl Scenario {
                 ),
             });
         }
-        s.trajectory.validate("trajectory")?;
-        let duration = run.duration.unwrap_or_else(|| s.trajectory.duration());
-        check_positive("run.duration", duration)?;
+        self.trajectory.validate().within("trajectory")?;
+        let duration = run.duration.unwrap_or_else(|| self.trajectory.duration());
+        check_positive("duration", duration).within("run")?;
         let steps = (duration / run.sensor_period).round();
         if steps > 1e9 {
             return Err(DhError::TooLarge {
@@ -248,24 +260,37 @@ impl Scenario {
         }
         let sensor_steps = steps as usize;
         let plant_ctx = PlantContext {
-            geometry: &s.cylinder,
-            valve: &s.valve,
+            geometry: &self.cylinder,
+            valve: &self.valve,
         };
-        s.plant.prepare(&plant_ctx)?;
+        let plant = self.plant.build(&plant_ctx).within("plant")?;
         let ctx = ControlContext {
-            geometry: &s.cylinder,
-            valve: &s.valve,
-            sample_time: s.run.sample_time,
+            geometry: &self.cylinder,
+            valve: &self.valve,
+            sample_time: run.sample_time,
         };
-        s.controller.prepare(&ctx)?;
-        if let Some(o) = s.outer_loop.as_mut() {
-            o.prepare(&ctx)?;
-        }
-        let x0 = s.plant.sense().position;
-        s.velocity_filter.prepare(s.run.sensor_period, x0)?;
+        let controller = self.controller.build(&ctx).within("controller")?;
+        let outer_loop = match &self.outer_loop {
+            Some(o) => Some(o.build(&ctx).within("outer_loop")?),
+            None => None,
+        };
+        let filter_ctx = FilterContext {
+            sample_time: run.sensor_period,
+            initial_position: plant.sense().position,
+        };
+        let velocity_filter = self
+            .velocity_filter
+            .build(&filter_ctx)
+            .within("velocity_filter")?;
         Ok(Simulation {
-            scenario: s,
+            plant,
+            velocity_filter,
+            controller,
+            outer_loop,
+            trajectory: self.trajectory.clone(),
             duration,
+            sensor_period: run.sensor_period,
+            trace_every: run.trace_every,
             sensor_steps,
             control_every,
         })
@@ -283,18 +308,22 @@ impl Simulation {
         self.duration
     }
 
-    /// The prepared scenario.
-    pub fn scenario(&self) -> &Scenario {
-        &self.scenario
+    /// The plant, in its present state.
+    pub fn plant(&self) -> &dyn Plant {
+        self.plant.as_ref()
+    }
+
+    /// The force controller, in its present state.
+    pub fn controller(&self) -> &dyn ForceController {
+        self.controller.as_ref()
     }
 
     /// Runs the simulation to the end and returns the trace. The simulation itself is left
     /// in its final state; clone it first to run it again from the start.
     pub fn run(mut self) -> Result<Trace> {
-        let s = &mut self.scenario;
-        let trace_every = s.run.trace_every;
-        let dt = s.run.sensor_period;
-        let motion = s.outer_loop.is_some();
+        let trace_every = self.trace_every;
+        let dt = self.sensor_period;
+        let motion = self.outer_loop.is_some();
         let mut trace = Trace {
             motion_reference: motion,
             rows: Vec::with_capacity(self.sensor_steps / trace_every + 1),
@@ -304,12 +333,12 @@ impl Simulation {
         let mut prediction = Prediction::default();
         for i in 0..=self.sensor_steps {
             let t = i as f64 * dt;
-            let mut meas: Measurements = s.plant.sense();
+            let mut meas: Measurements = self.plant.sense();
             meas.time = t;
-            meas.velocity = s.velocity_filter.update(meas.position);
-            let reference = s.trajectory.sample(t);
+            meas.velocity = self.velocity_filter.update(meas.position);
+            let reference = self.trajectory.sample(t);
             if i % self.control_every == 0 {
-                force_reference = match s.outer_loop.as_mut() {
+                force_reference = match self.outer_loop.as_mut() {
                     Some(o) => o.force_reference(&meas, &reference),
                     None => reference.value,
                 };
@@ -319,12 +348,12 @@ impl Simulation {
                         state: "force reference",
                     });
                 }
-                s.controller.step(&meas, force_reference, &mut command);
-                s.plant.command(&command);
-                prediction = s.controller.prediction();
+                self.controller.step(&meas, force_reference, &mut command);
+                self.plant.command(&command);
+                prediction = self.controller.prediction();
             }
             if i % trace_every == 0 {
-                let mut state = s.plant.state();
+                let mut state = self.plant.state();
                 state.time = t;
                 trace.rows.push(TraceRow {
                     time: t,
@@ -339,7 +368,7 @@ impl Simulation {
                 });
             }
             if i < self.sensor_steps {
-                s.plant.advance(dt)?;
+                self.plant.advance(dt)?;
             }
         }
         Ok(trace)

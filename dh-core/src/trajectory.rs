@@ -23,8 +23,8 @@ pub struct Reference {
 /// A reference signal as a function of time.
 #[typetag::serde(tag = "type")]
 pub trait Trajectory: dyn_clone::DynClone + Send + Sync + Debug {
-    /// Validates the parameters; `field` is the dotted path used in errors.
-    fn validate(&self, field: &str) -> Result<()>;
+    /// Validates the parameters; errors name the trajectory's own fields.
+    fn validate(&self) -> Result<()>;
 
     /// The reference at time `t` (s).
     fn sample(&self, t: f64) -> Reference;
@@ -35,12 +35,11 @@ pub trait Trajectory: dyn_clone::DynClone + Send + Sync + Debug {
 
 dyn_clone::clone_trait_object!(Trajectory);
 
-fn check(field: &str, name: &str, value: f64, positive: bool) -> Result<()> {
-    let f = format!("{field}.{name}");
+fn check(name: &str, value: f64, positive: bool) -> Result<()> {
     if positive {
-        crate::error::check_positive(&f, value)
+        crate::error::check_positive(name, value)
     } else {
-        crate::error::check_non_negative(&f, value)
+        crate::error::check_non_negative(name, value)
     }
 }
 
@@ -110,13 +109,13 @@ impl QuinticSequence {
 
 #[typetag::serde(name = "quintic_sequence")]
 impl Trajectory for QuinticSequence {
-    fn validate(&self, field: &str) -> Result<()> {
-        crate::error::check_finite(&format!("{field}.start"), self.start)?;
-        crate::error::check_finite(&format!("{field}.amplitude"), self.amplitude)?;
-        check(field, "move_time", self.move_time, true)?;
-        check(field, "hold_start", self.hold_start, false)?;
-        check(field, "hold_between", self.hold_between, false)?;
-        check(field, "hold_end", self.hold_end, false)
+    fn validate(&self) -> Result<()> {
+        crate::error::check_finite("start", self.start)?;
+        crate::error::check_finite("amplitude", self.amplitude)?;
+        check("move_time", self.move_time, true)?;
+        check("hold_start", self.hold_start, false)?;
+        check("hold_between", self.hold_between, false)?;
+        check("hold_end", self.hold_end, false)
     }
 
     fn sample(&self, t: f64) -> Reference {
@@ -187,13 +186,13 @@ fn one() -> f64 {
 
 #[typetag::serde(name = "sine")]
 impl Trajectory for Sine {
-    fn validate(&self, field: &str) -> Result<()> {
-        crate::error::check_finite(&format!("{field}.amplitude"), self.amplitude)?;
-        check(field, "angular_frequency", self.angular_frequency, true)?;
-        crate::error::check_finite(&format!("{field}.offset"), self.offset)?;
-        crate::error::check_finite(&format!("{field}.phase"), self.phase)?;
-        check(field, "start_time", self.start_time, false)?;
-        check(field, "length", self.length, true)
+    fn validate(&self) -> Result<()> {
+        crate::error::check_finite("amplitude", self.amplitude)?;
+        check("angular_frequency", self.angular_frequency, true)?;
+        crate::error::check_finite("offset", self.offset)?;
+        crate::error::check_finite("phase", self.phase)?;
+        check("start_time", self.start_time, false)?;
+        check("length", self.length, true)
     }
 
     fn sample(&self, t: f64) -> Reference {
@@ -241,11 +240,11 @@ pub struct Step {
 
 #[typetag::serde(name = "step")]
 impl Trajectory for Step {
-    fn validate(&self, field: &str) -> Result<()> {
-        crate::error::check_finite(&format!("{field}.initial"), self.initial)?;
-        crate::error::check_finite(&format!("{field}.final_value"), self.final_value)?;
-        check(field, "time", self.time, false)?;
-        check(field, "length", self.length, true)
+    fn validate(&self) -> Result<()> {
+        crate::error::check_finite("initial", self.initial)?;
+        crate::error::check_finite("final_value", self.final_value)?;
+        check("time", self.time, false)?;
+        check("length", self.length, true)
     }
 
     fn sample(&self, t: f64) -> Reference {
@@ -267,6 +266,7 @@ impl Trajectory for Step {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::error::Within;
 
     #[test]
     fn quintic_sequence_matches_the_paper() {
@@ -309,12 +309,12 @@ mod tests {
         };
         assert_eq!(st.sample(0.49).value, 0.0);
         assert_eq!(st.sample(0.5).value, 1.0);
-        assert!(st.validate("trajectory").is_ok());
+        assert!(st.validate().within("trajectory").is_ok());
         let bad = QuinticSequence {
             move_time: 0.0,
             ..QuinticSequence::default()
         };
-        let e = bad.validate("trajectory").unwrap_err().to_string();
+        let e = bad.validate().within("trajectory").unwrap_err().to_string();
         assert!(e.contains("trajectory.move_time"), "{e}");
     }
 }

@@ -11,7 +11,7 @@ use std::fmt::Debug;
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{check_non_negative, check_positive, DhError, Result};
+use crate::error::{check_non_negative, check_positive, DhError, Result, Within};
 use crate::flow::FlowClass;
 
 /// The largest number of openings a single DFCU may tabulate (2^20).
@@ -36,13 +36,13 @@ pub struct ValveElement {
 }
 
 impl ValveElement {
-    /// Checks every field; `field` is the dotted path of this valve.
-    pub fn validate(&self, field: &str) -> Result<()> {
-        check_positive(&format!("{field}.flow_coefficient"), self.flow_coefficient)?;
-        self.class.validate(field)?;
-        check_positive(&format!("{field}.size"), self.size)?;
-        check_non_negative(&format!("{field}.delay"), self.delay)?;
-        check_non_negative(&format!("{field}.ramp"), self.ramp)
+    /// Checks every field; errors name the fields (`flow_coefficient`).
+    pub fn validate(&self) -> Result<()> {
+        check_positive("flow_coefficient", self.flow_coefficient)?;
+        self.class.validate()?;
+        check_positive("size", self.size)?;
+        check_non_negative("delay", self.delay)?;
+        check_non_negative("ramp", self.ramp)
     }
 }
 
@@ -52,27 +52,27 @@ impl ValveElement {
 /// once with [`DfcuTable::build`].
 #[typetag::serde(tag = "type")]
 pub trait Valve: dyn_clone::DynClone + Send + Sync + Debug {
-    /// The physical valves in bit order, validated. `field` is the dotted path used in
-    /// error messages (e.g. `valve.pa`).
-    fn elements(&self, field: &str) -> Result<Vec<ValveElement>>;
+    /// The physical valves in bit order, validated. Errors name the description's own
+    /// fields (`count`); the caller adds the place (`valve.pa`).
+    fn elements(&self) -> Result<Vec<ValveElement>>;
 
     /// The distinct opening codes a controller should consider, validated.
     ///
     /// The default is every code of `elements().len()` bits (2^N), refused above
     /// [`MAX_OPENINGS`].
-    fn openings(&self, field: &str) -> Result<Vec<u64>> {
-        let n = self.elements(field)?.len();
-        all_codes(field, n)
+    fn openings(&self) -> Result<Vec<u64>> {
+        let n = self.elements()?.len();
+        all_codes(n)
     }
 }
 
 dyn_clone::clone_trait_object!(Valve);
 
 /// Every opening code of `n` valves, refused with [`DhError::TooLarge`] above [`MAX_OPENINGS`].
-pub fn all_codes(field: &str, n: usize) -> Result<Vec<u64>> {
+pub fn all_codes(n: usize) -> Result<Vec<u64>> {
     if n > 20 {
         return Err(DhError::TooLarge {
-            field: format!("{field}.openings"),
+            field: "openings".to_owned(),
             count: 1u128 << n.min(127),
             limit: MAX_OPENINGS as u128,
         });
@@ -195,35 +195,36 @@ pub struct DfcuTable {
 }
 
 impl DfcuTable {
-    /// Builds the table of `valve`, validating it; `field` names it in errors.
-    pub fn build(valve: &dyn Valve, field: &str) -> Result<Self> {
-        let elements = valve.elements(field)?;
+    /// Builds the table of `valve`, validating it. Errors name the valve's fields
+    /// (`openings`); the caller adds the place (`valve.pa`).
+    pub fn build(valve: &dyn Valve) -> Result<Self> {
+        let elements = valve.elements()?;
         if elements.is_empty() {
             return Err(DhError::InvalidConfig {
-                field: field.to_owned(),
+                field: String::new(),
                 reason: "a DFCU needs at least one valve".to_owned(),
             });
         }
         if elements.len() > MAX_VALVES {
             return Err(DhError::TooLarge {
-                field: format!("{field}.valves"),
+                field: "valves".to_owned(),
                 count: elements.len() as u128,
                 limit: MAX_VALVES as u128,
             });
         }
         for (i, e) in elements.iter().enumerate() {
-            e.validate(&format!("{field}.valves[{i}]"))?;
+            e.validate().within(&format!("valves[{i}]"))?;
         }
-        let codes = valve.openings(field)?;
+        let codes = valve.openings()?;
         if codes.is_empty() {
             return Err(DhError::InvalidConfig {
-                field: format!("{field}.openings"),
+                field: "openings".to_owned(),
                 reason: "no openings".to_owned(),
             });
         }
         if codes.len() > MAX_OPENINGS {
             return Err(DhError::TooLarge {
-                field: format!("{field}.openings"),
+                field: "openings".to_owned(),
                 count: codes.len() as u128,
                 limit: MAX_OPENINGS as u128,
             });
@@ -231,7 +232,7 @@ impl DfcuTable {
         let n = elements.len();
         if let Some(bad) = codes.iter().find(|&&c| n < 64 && c >> n != 0) {
             return Err(DhError::InvalidConfig {
-                field: format!("{field}.openings"),
+                field: "openings".to_owned(),
                 reason: format!("code {bad:#b} names a valve beyond the {n} valves"),
             });
         }
@@ -305,6 +306,7 @@ impl DfcuTable {
 }
 
 /// The tables of all four paths of a four-way valve.
-pub fn build_tables(valve: &FourWayValve, prefix: &str) -> Result<PerPath<DfcuTable>> {
-    valve.try_map(|path, v| DfcuTable::build(v.as_ref(), &format!("{prefix}.{}", path.name())))
+/// Errors name the path (`pa.openings`); the caller adds the place (`valve`).
+pub fn build_tables(valve: &FourWayValve) -> Result<PerPath<DfcuTable>> {
+    valve.try_map(|path, v| DfcuTable::build(v.as_ref()).within(path.name()))
 }

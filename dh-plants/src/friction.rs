@@ -72,15 +72,12 @@ impl Default for PaperFriction {
 
 #[typetag::serde(name = "paper")]
 impl FrictionModel for PaperFriction {
-    fn validate(&self, field: &str) -> Result<()> {
-        check_non_negative(&format!("{field}.coulomb_force"), self.coulomb_force)?;
-        check_non_negative(&format!("{field}.stribeck_force"), self.stribeck_force)?;
-        check_positive(&format!("{field}.smoothing_gain"), self.smoothing_gain)?;
-        check_non_negative(&format!("{field}.stribeck_decay"), self.stribeck_decay)?;
-        check_non_negative(
-            &format!("{field}.viscous_coefficient"),
-            self.viscous_coefficient,
-        )
+    fn validate(&self) -> Result<()> {
+        check_non_negative("coulomb_force", self.coulomb_force)?;
+        check_non_negative("stribeck_force", self.stribeck_force)?;
+        check_positive("smoothing_gain", self.smoothing_gain)?;
+        check_non_negative("stribeck_decay", self.stribeck_decay)?;
+        check_non_negative("viscous_coefficient", self.viscous_coefficient)
     }
 
     #[inline]
@@ -112,8 +109,8 @@ impl Default for ViscousFriction {
 
 #[typetag::serde(name = "viscous")]
 impl FrictionModel for ViscousFriction {
-    fn validate(&self, field: &str) -> Result<()> {
-        check_non_negative(&format!("{field}.coefficient"), self.coefficient)
+    fn validate(&self) -> Result<()> {
+        check_non_negative("coefficient", self.coefficient)
     }
 
     #[inline]
@@ -133,7 +130,7 @@ pub struct NoFriction {}
 
 #[typetag::serde(name = "none")]
 impl FrictionModel for NoFriction {
-    fn validate(&self, _field: &str) -> Result<()> {
+    fn validate(&self) -> Result<()> {
         Ok(())
     }
 
@@ -146,6 +143,7 @@ impl FrictionModel for NoFriction {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use dh_core::Within;
 
     #[test]
     fn paper_values_and_shape() {
@@ -167,15 +165,23 @@ mod tests {
     fn validation_names_the_field() {
         let mut f = PaperFriction::paper();
         f.smoothing_gain = 0.0;
-        let e = f.validate("plant.friction").unwrap_err().to_string();
+        let e = f
+            .validate()
+            .within("plant.friction")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("plant.friction.smoothing_gain"), "{e}");
         f = PaperFriction::paper();
         f.coulomb_force = f64::NAN;
-        assert!(f.validate("p").is_err());
+        assert!(f.validate().within("p").is_err());
         let v = ViscousFriction { coefficient: -1.0 };
-        let e = v.validate("plant.friction").unwrap_err().to_string();
+        let e = v
+            .validate()
+            .within("plant.friction")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("plant.friction.coefficient"), "{e}");
-        assert!(NoFriction {}.validate("p").is_ok());
+        assert!(NoFriction {}.validate().within("p").is_ok());
         assert_eq!(NoFriction {}.force(3.0), 0.0);
         assert_eq!(ViscousFriction::default().force(2.0), 200.0);
     }

@@ -24,8 +24,8 @@ pub struct ConstantLoad {
 
 #[typetag::serde(name = "constant")]
 impl LoadModel for ConstantLoad {
-    fn validate(&self, field: &str) -> Result<()> {
-        check_finite(&format!("{field}.force"), self.force)
+    fn validate(&self) -> Result<()> {
+        check_finite("force", self.force)
     }
 
     #[inline]
@@ -53,9 +53,9 @@ pub struct SpringLoad {
 
 #[typetag::serde(name = "spring")]
 impl LoadModel for SpringLoad {
-    fn validate(&self, field: &str) -> Result<()> {
-        check_non_negative(&format!("{field}.stiffness"), self.stiffness)?;
-        check_finite(&format!("{field}.rest_position"), self.rest_position)
+    fn validate(&self) -> Result<()> {
+        check_non_negative("stiffness", self.stiffness)?;
+        check_finite("rest_position", self.rest_position)
     }
 
     #[inline]
@@ -67,6 +67,7 @@ impl LoadModel for SpringLoad {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use dh_core::Within;
 
     #[test]
     fn forces_and_validation() {
@@ -78,7 +79,8 @@ mod tests {
         };
         assert!((s.force(0.0, 0.3, 0.0) - 1e4).abs() < 1e-9);
         let e = ConstantLoad { force: f64::NAN }
-            .validate("plant.load")
+            .validate()
+            .within("plant.load")
             .unwrap_err()
             .to_string();
         assert!(e.contains("plant.load.force"), "{e}");
@@ -86,7 +88,8 @@ mod tests {
             stiffness: -1.0,
             rest_position: 0.0,
         }
-        .validate("plant.load")
+        .validate()
+        .within("plant.load")
         .unwrap_err()
         .to_string();
         assert!(e.contains("plant.load.stiffness"), "{e}");

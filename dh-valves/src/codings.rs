@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use dh_core::error::{check_non_negative, check_positive, DhError, Result};
+use dh_core::error::{check_non_negative, check_positive, DhError, Result, Within};
 use dh_core::units::{lpm, mpa};
 use dh_core::valve::all_codes;
 use dh_core::{FlowClass, Valve, ValveElement};
@@ -47,57 +47,57 @@ impl ValveSpec {
     }
 
     /// The flow class (exponent and choking ratio), validated.
-    pub fn class(&self, field: &str) -> Result<FlowClass> {
+    pub fn class(&self) -> Result<FlowClass> {
         let class = FlowClass {
             exponent: self.exponent,
             choke_ratio: self.choke_ratio,
         };
-        class.validate(field)?;
+        class.validate()?;
         Ok(class)
     }
 
     /// The flow coefficient `K` (m^3/s per Pa^exponent), validated.
-    pub fn coefficient(&self, field: &str) -> Result<f64> {
-        let class = self.class(field)?;
+    pub fn coefficient(&self) -> Result<f64> {
+        let class = self.class()?;
         let k = match (
             self.flow_coefficient,
             self.nominal_flow_l_per_min,
             self.nominal_pressure_drop_mpa,
         ) {
             (Some(k), None, None) => {
-                check_positive(&format!("{field}.flow_coefficient"), k)?;
+                check_positive("flow_coefficient", k)?;
                 k
             }
             (None, Some(q), Some(dp)) => {
-                check_positive(&format!("{field}.nominal_flow_l_per_min"), q)?;
-                check_positive(&format!("{field}.nominal_pressure_drop_mpa"), dp)?;
+                check_positive("nominal_flow_l_per_min", q)?;
+                check_positive("nominal_pressure_drop_mpa", dp)?;
                 class.coefficient_for(lpm(q), mpa(dp))
             }
             _ => {
                 return Err(DhError::InvalidConfig {
-                    field: field.to_owned(),
+                    field: String::new(),
                     reason: "give either `flow_coefficient` or both `nominal_flow_l_per_min` \
                              and `nominal_pressure_drop_mpa`"
                         .to_owned(),
                 })
             }
         };
-        check_positive(&format!("{field}.flow_coefficient"), k)?;
+        check_positive("flow_coefficient", k)?;
         Ok(k)
     }
 
     /// The valve element with coefficient `scale * K` and relative size `size`, validated.
-    pub fn element(&self, field: &str, scale: f64, size: f64) -> Result<ValveElement> {
-        check_non_negative(&format!("{field}.delay"), self.delay)?;
-        check_non_negative(&format!("{field}.ramp"), self.ramp)?;
+    pub fn element(&self, scale: f64, size: f64) -> Result<ValveElement> {
+        check_non_negative("delay", self.delay)?;
+        check_non_negative("ramp", self.ramp)?;
         let e = ValveElement {
-            flow_coefficient: scale * self.coefficient(field)?,
-            class: self.class(field)?,
+            flow_coefficient: scale * self.coefficient()?,
+            class: self.class()?,
             size,
             delay: self.delay,
             ramp: self.ramp,
         };
-        e.validate(field)?;
+        e.validate()?;
         Ok(e)
     }
 }
@@ -161,14 +161,14 @@ impl EqualSize {
 
 #[typetag::serde(name = "equal_size")]
 impl Valve for EqualSize {
-    fn elements(&self, field: &str) -> Result<Vec<ValveElement>> {
-        check_count(&format!("{field}.count"), self.count)?;
-        let e = self.unit.element(&format!("{field}.unit"), 1.0, 1.0)?;
+    fn elements(&self) -> Result<Vec<ValveElement>> {
+        check_count("count", self.count)?;
+        let e = self.unit.element(1.0, 1.0).within("unit")?;
         Ok(vec![e; self.count])
     }
 
-    fn openings(&self, field: &str) -> Result<Vec<u64>> {
-        check_count(&format!("{field}.count"), self.count)?;
+    fn openings(&self) -> Result<Vec<u64>> {
+        check_count("count", self.count)?;
         Ok((0..=self.count)
             .map(|k| if k == 64 { u64::MAX } else { (1u64 << k) - 1 })
             .collect())
@@ -210,12 +210,12 @@ impl Binary {
 
 #[typetag::serde(name = "binary")]
 impl Valve for Binary {
-    fn elements(&self, field: &str) -> Result<Vec<ValveElement>> {
-        check_count(&format!("{field}.bits"), self.bits)?;
+    fn elements(&self) -> Result<Vec<ValveElement>> {
+        check_count("bits", self.bits)?;
         (0..self.bits)
             .map(|i| {
                 let w = (1u64 << i) as f64;
-                self.unit.element(&format!("{field}.unit"), w, w)
+                self.unit.element(w, w).within("unit")
             })
             .collect()
     }
@@ -280,7 +280,7 @@ impl Custom {
     /// A DFCU whose valve `i` is `sizes[i]` times the paper valve.
     pub fn scaled_paper(sizes: &[f64]) -> Self {
         let k = ValveSpec::paper()
-            .coefficient("unit")
+            .coefficient()
             .expect("the paper valve is valid");
         Self {
             valves: sizes
@@ -302,13 +302,13 @@ impl Custom {
 
 #[typetag::serde(name = "custom")]
 impl Valve for Custom {
-    fn elements(&self, field: &str) -> Result<Vec<ValveElement>> {
-        check_count(&format!("{field}.valves"), self.valves.len())?;
+    fn elements(&self) -> Result<Vec<ValveElement>> {
+        check_count("valves", self.valves.len())?;
         let ks = self
             .valves
             .iter()
             .enumerate()
-            .map(|(i, v)| v.spec.coefficient(&format!("{field}.valves[{i}]")))
+            .map(|(i, v)| v.spec.coefficient().within(&format!("valves[{i}]")))
             .collect::<Result<Vec<_>>>()?;
         let k_min = ks.iter().copied().fold(f64::INFINITY, f64::min);
         self.valves
@@ -316,37 +316,37 @@ impl Valve for Custom {
             .zip(&ks)
             .enumerate()
             .map(|(i, (v, &k))| {
-                let f = format!("{field}.valves[{i}]");
                 let size = v.size.unwrap_or(k / k_min);
-                check_positive(&format!("{f}.size"), size)?;
-                v.spec.element(&f, 1.0, size)
+                check_positive("size", size)
+                    .and_then(|()| v.spec.element(1.0, size))
+                    .within(&format!("valves[{i}]"))
             })
             .collect()
     }
 
-    fn openings(&self, field: &str) -> Result<Vec<u64>> {
-        let n = self.elements(field)?.len();
+    fn openings(&self) -> Result<Vec<u64>> {
+        let n = self.elements()?.len();
         match &self.openings {
-            None => all_codes(field, n),
+            None => all_codes(n),
             Some(list) => {
                 let mut seen = std::collections::HashSet::new();
                 for &c in list {
                     if n < 64 && c >> n != 0 {
                         return Err(DhError::InvalidConfig {
-                            field: format!("{field}.openings"),
+                            field: "openings".to_owned(),
                             reason: format!("code {c} names a valve beyond the {n} valves"),
                         });
                     }
                     if !seen.insert(c) {
                         return Err(DhError::InvalidConfig {
-                            field: format!("{field}.openings"),
+                            field: "openings".to_owned(),
                             reason: format!("code {c} is listed twice"),
                         });
                     }
                 }
                 if list.is_empty() {
                     return Err(DhError::InvalidConfig {
-                        field: format!("{field}.openings"),
+                        field: "openings".to_owned(),
                         reason: "the list of openings is empty".to_owned(),
                     });
                 }

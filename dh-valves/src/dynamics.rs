@@ -29,7 +29,7 @@
 //! use dh_core::{build_tables, Path, PerPath};
 //! use dh_valves::{dynamics::ValveDynamics, paper_equal_4x16};
 //!
-//! let tables = build_tables(&paper_equal_4x16(), "valve").unwrap();
+//! let tables = build_tables(&paper_equal_4x16()).unwrap();
 //! let mut valves = ValveDynamics::new(&tables);
 //! // Open 4 valves of PA at t = 0; the paper valves wait 2.5 ms, then open in 1 ms.
 //! valves.command(0.0, &PerPath { pa: 0b1111, at: 0, pb: 0, bt: 0 });
@@ -432,7 +432,7 @@ mod tests {
     use dh_core::build_tables;
 
     fn paper() -> ValveDynamics {
-        ValveDynamics::new(&build_tables(&paper_equal_4x16(), "valve").unwrap())
+        ValveDynamics::new(&build_tables(&paper_equal_4x16()).unwrap())
     }
 
     fn cmd(pa: u64) -> ValveCommand {
@@ -511,7 +511,7 @@ mod tests {
         };
         let mut valve = paper_equal_4x16();
         valve.pa = Box::new(custom);
-        let tables = build_tables(&valve, "valve").unwrap();
+        let tables = build_tables(&valve).unwrap();
         let mut d = ValveDynamics::new(&tables);
         assert_eq!(d.classes(Path::PA).len(), 2);
         d.command(0.0, &cmd(0b11));

@@ -7,9 +7,9 @@
 //! use dh_core::DfcuTable;
 //! use dh_valves::{Binary, EqualSize};
 //!
-//! let equal = DfcuTable::build(&EqualSize::paper(), "valve.pa").unwrap();
+//! let equal = DfcuTable::build(&EqualSize::paper()).unwrap();
 //! assert_eq!(equal.len(), 17); // 0 ... 16 open valves
-//! let binary = DfcuTable::build(&Binary::paper_4bit(), "valve.pa").unwrap();
+//! let binary = DfcuTable::build(&Binary::paper_4bit()).unwrap();
 //! assert_eq!(binary.len(), 16); // codes 0 ... 15
 //! // Binary code 5 passes five unit valves' flow.
 //! let q1 = equal.flow(1, 10e6, 5e6);

@@ -18,7 +18,7 @@
 use serde::{Deserialize, Serialize};
 
 use dh_core::error::{check_non_negative, check_positive};
-use dh_core::{DhError, Result};
+use dh_core::{DhError, Result, Within};
 
 use super::config::{ModifiedPid, StepConfig};
 use super::response::PlantParams;
@@ -96,7 +96,7 @@ impl LoopSpec {
         check_positive("area_b", self.area_b)?;
         check_positive("velocity_gain", self.velocity_gain)?;
         if self.kind == LoopKind::Position {
-            self.pid.validate("position_pid")?;
+            self.pid.validate().within("position_pid")?;
         }
         Ok(())
     }

@@ -1,0 +1,212 @@
+//! The exhaustive search: eq 8 over every four-way combination, pruned exactly.
+
+use serde::{Deserialize, Serialize};
+
+use dh_core::{
+    ControlContext, DhError, ForceController, ForceControllerConfig, Measurements, Prediction,
+    Result, ValveCommand,
+};
+
+use super::prune::{PairInputs, PairPrune};
+use super::{flat_search_file, pair_cost, SearchCore, SearchSettings};
+
+/// The largest number of four-way combinations (A-side x B-side candidates) an
+/// [`ExhaustiveSearch`] may evaluate per sample: 2^26 (about 67 million, some tens of
+/// milliseconds per sample). Larger valves are refused when building with
+/// [`DhError::TooLarge`].
+pub const MAX_EXHAUSTIVE_COMBINATIONS: u128 = 1 << 26;
+
+/// Exhaustive search: minimises eq 8 over every four-way combination, every A-side
+/// candidate with every B-side candidate (2^16 for the 4 x 4 binary valve, 289^2 = 83521 for
+/// the paper's 4 x 16 equal valve). Builds an [`ExhaustiveSearch`]; refused above
+/// [`MAX_EXHAUSTIVE_COMBINATIONS`].
+///
+/// The shared `pressure_weight` (`W_up` of eq 7) does not change the exhaustive search's
+/// choice, which minimises eq 8 only; it is kept so that one configuration serves both
+/// searches (and it orders the candidates that give the pruning its first bound).
+///
+/// ```toml
+/// type = "exhaustive_search"
+/// bulk_modulus_estimate = 1.5e9
+/// force_weight = 2.0
+/// [estimator]
+/// type = "heun"
+/// ```
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(from = "ExhaustiveFile", into = "ExhaustiveFile")]
+pub struct ExhaustiveSearchConfig {
+    /// The settings shared with the N_cand search (keys of the controller table).
+    pub settings: SearchSettings,
+}
+
+flat_search_file!(
+    /// The scenario-file form of [`ExhaustiveSearchConfig`].
+    ExhaustiveFile {}
+);
+
+impl From<ExhaustiveFile> for ExhaustiveSearchConfig {
+    fn from(f: ExhaustiveFile) -> Self {
+        Self {
+            settings: f.settings(),
+        }
+    }
+}
+
+impl From<ExhaustiveSearchConfig> for ExhaustiveFile {
+    fn from(c: ExhaustiveSearchConfig) -> Self {
+        ExhaustiveFile::with_settings(c.settings)
+    }
+}
+
+impl ExhaustiveSearchConfig {
+    /// The paper's settings ([`SearchSettings::paper`]).
+    pub fn paper() -> Self {
+        Self::default()
+    }
+
+    /// Validates the description and builds the search.
+    pub fn build_search(&self, ctx: &ControlContext<'_>) -> Result<ExhaustiveSearch> {
+        let core = self.settings.build(ctx)?;
+        let (na, nb) = (core.sides.a.len(), core.sides.b.len());
+        let count = na as u128 * nb as u128;
+        if count > MAX_EXHAUSTIVE_COMBINATIONS {
+            return Err(DhError::TooLarge {
+                field: String::new(),
+                count,
+                limit: MAX_EXHAUSTIVE_COMBINATIONS,
+            });
+        }
+        Ok(ExhaustiveSearch {
+            force_a: vec![0.0; na],
+            force_b: vec![0.0; nb],
+            prune: PairPrune::new(na, nb),
+            core,
+        })
+    }
+}
+
+#[typetag::serde(name = "exhaustive_search")]
+impl ForceControllerConfig for ExhaustiveSearchConfig {
+    fn build(&self, ctx: &ControlContext<'_>) -> Result<Box<dyn ForceController>> {
+        Ok(Box::new(self.build_search(ctx)?))
+    }
+}
+
+/// The exhaustive search, built by [`ExhaustiveSearchConfig`].
+#[derive(Debug, Clone)]
+pub struct ExhaustiveSearch {
+    core: SearchCore,
+    /// `F_ref - p_hatA A_A` per A-side candidate, refreshed every step (non-finite inputs).
+    force_a: Vec<f64>,
+    /// `p_hatB A_B` per B-side candidate, refreshed every step (non-finite inputs).
+    force_b: Vec<f64>,
+    /// The buffers of the bounded search.
+    prune: PairPrune,
+}
+
+impl ForceController for ExhaustiveSearch {
+    fn step(&mut self, m: &Measurements, force_reference: f64, command: &mut ValveCommand) {
+        let core = &mut self.core;
+        let sides = &mut core.sides;
+        let estimator = core.estimator.as_ref();
+        let (step_a, step_b) = sides.steps(m);
+        let references = sides.references(m, force_reference);
+        let inputs = PairInputs {
+            estimator,
+            step_a,
+            step_b,
+            force_reference,
+            references,
+            pressure_weight: core.pressure_weight,
+            weighted_a: &core.weighted_a,
+            weighted_b: &core.weighted_b,
+        };
+        if let Some((ia, ib)) = self.prune.search(sides, &inputs) {
+            core.prediction = sides.apply(ia, ib, references, command);
+            return;
+        }
+        // Non-finite inputs: every pair, with its NaN rules.
+        sides.predict_all(estimator, &step_a, &step_b);
+        for (d, p) in self.force_a.iter_mut().zip(&sides.pred_a) {
+            *d = force_reference - p * sides.area_a;
+        }
+        for (f, p) in self.force_b.iter_mut().zip(&sides.pred_b) {
+            *f = p * sides.area_b;
+        }
+        let (_, flat) = all_pairs_min(
+            &self.force_a,
+            &core.weighted_a,
+            &self.force_b,
+            &core.weighted_b,
+        );
+        let nb = sides.b.len();
+        core.prediction = sides.apply(flat / nb, flat % nb, references, command);
+    }
+
+    fn prediction(&self) -> Prediction {
+        self.core.prediction
+    }
+}
+
+/// Independent accumulators of the vectorised pair scans.
+const LANES: usize = 8;
+
+/// The flat index `ia * n_b + ib` and the cost of the least eq 8 over every pair, lowest
+/// index on ties, where row `ia` has `d = F_ref - p_hatA A_A` (`d[ia]`) and weighted size
+/// `c_a[ia]`, and column `ib` has `f_b[ib] = p_hatB A_B` and `c_b[ib]`.
+///
+/// Two passes over flat slices, both written as `LANES` independent lanes so that they
+/// vectorise: the first finds the least cost (compare-and-select, a `NaN` cost never
+/// wins), the second the first pair in the lexicographic (row, column) order whose cost
+/// equals it, stopping there. Both evaluate the same expression, so the second pass finds
+/// the first pass's minimum bit for bit. If every cost is `NaN` the first pair is returned.
+#[inline]
+pub(super) fn all_pairs_min(d: &[f64], c_a: &[f64], f_b: &[f64], c_b: &[f64]) -> (f64, usize) {
+    let nb = f_b.len().min(c_b.len());
+    let (f_b, c_b) = (&f_b[..nb], &c_b[..nb]);
+    let tail = nb / LANES * LANES;
+    let mut lanes = [f64::INFINITY; LANES];
+    let mut least = f64::INFINITY;
+    for (&d, &c_a) in d.iter().zip(c_a) {
+        for (f, c) in f_b.chunks_exact(LANES).zip(c_b.chunks_exact(LANES)) {
+            for l in 0..LANES {
+                let j = pair_cost(d, f[l], c_a, c[l]);
+                lanes[l] = if j < lanes[l] { j } else { lanes[l] };
+            }
+        }
+        for ib in tail..nb {
+            let j = pair_cost(d, f_b[ib], c_a, c_b[ib]);
+            least = if j < least { j } else { least };
+        }
+    }
+    for v in lanes {
+        least = if v < least { v } else { least };
+    }
+    if least == f64::INFINITY {
+        return (least, 0);
+    }
+    for (ia, (&d, &c_a)) in d.iter().zip(c_a).enumerate() {
+        for (k, (f, c)) in f_b
+            .chunks_exact(LANES)
+            .zip(c_b.chunks_exact(LANES))
+            .enumerate()
+        {
+            let mut hit = false;
+            for l in 0..LANES {
+                hit |= pair_cost(d, f[l], c_a, c[l]) == least;
+            }
+            if hit {
+                let l = (0..LANES)
+                    .position(|l| pair_cost(d, f[l], c_a, c[l]) == least)
+                    .unwrap_or(0);
+                return (least, ia * nb + k * LANES + l);
+            }
+        }
+        for ib in tail..nb {
+            if pair_cost(d, f_b[ib], c_a, c_b[ib]) == least {
+                return (least, ia * nb + ib);
+            }
+        }
+    }
+    (least, 0)
+}

@@ -1,0 +1,313 @@
+//! Model-based force controllers: the paper's N_cand search ([`NCandSearchConfig`] builds
+//! [`NCandSearch`], eq 7 and 8) and the exhaustive search ([`ExhaustiveSearchConfig`] builds
+//! [`ExhaustiveSearch`]).
+//!
+//! ## The algorithm
+//!
+//! Each sample, both searches
+//!
+//! 1. compute the pressure references with equal pressure drops over the two metering DFCUs
+//!    ([`dh_core::pressure_references`], eq 6);
+//! 2. predict the next pressure `p_hat(k+1)` of every candidate opening of each chamber side
+//!    (every pair of an inlet and an outlet opening, [`SideCandidates`]) with the configured
+//!    one-step [`Estimator`] (Heun by default, eq 4), once per side candidate;
+//! 3. choose the pair of side candidates minimising eq 8,
+//!
+//!    ```text
+//!    J = |F_ref - (p_hatA A_A - p_hatB A_B)| + W_uF b^T (u_PA + u_AT + u_PB + u_BT).
+//!    ```
+//!
+//! [`NCandSearch`] first keeps the `n_cand` best candidates of each side by eq 7,
+//! `J_side = |p_ref - p_hat| + W_up b^T (u_in + u_out)`, and evaluates eq 8 over the
+//! `n_cand^2` pairs; [`ExhaustiveSearch`] evaluates eq 8 over every pair (every four-way
+//! combination). With `n_cand` at least the number of candidates of each side the two give
+//! the same command.
+//!
+//! Ties are broken deterministically: on equal cost the candidate with the lower table index
+//! wins (eq 7), and on equal `J` the pair with the lower (A index, B index) wins (eq 8), so
+//! the choice does not depend on the order in which candidates are visited.
+//!
+//! Every table and buffer is built in `build`; `step` does not allocate and makes a few
+//! virtual calls per side (the estimator), none per candidate.
+//!
+//! ## Where the code is
+//!
+//! | file | what |
+//! |---|---|
+//! | `force/mod.rs` | the settings both searches share, the per-side tables, eq 8's pair cost |
+//! | `force/ncand.rs` | the N_cand search (eq 7, then eq 8 over the kept pairs) |
+//! | `force/exhaustive.rs` | the exhaustive search (eq 8 over every pair) |
+//! | `force/select.rs` | eq 7's selection, with its exact fast path |
+//! | `force/prune.rs`, `force/bounds.rs` | the exhaustive search's exact pruning |
+//!
+//! ## Predicting only what the choice needs
+//!
+//! Most of a step's time is the flow law (a fractional power) in the predictions. When the
+//! estimator offers cheap guaranteed bounds on them ([`Estimator::predict_bounds`]; Heun's
+//! evaluate the flow law on a small pressure grid), both searches predict exactly
+//! ([`Estimator::predict_subset`]) only the candidates that the bounds cannot rule out:
+//!
+//! * eq 7 keeps a candidate only if its least possible cost is at most the `n_cand`-th
+//!   least greatest possible cost; every other candidate costs strictly more than
+//!   `n_cand` candidates that are surely kept;
+//! * the exhaustive search keeps an upper bound `U` on the least eq 8 (the exact cost of a
+//!   good pair) and drops a row (A candidate) or column (B candidate) only when a lower
+//!   bound of its least pair cost exceeds `U`, then scans the product of what remains.
+//!
+//! The rules only ever drop candidates that cannot be (or tie with) the choice, and the
+//! remaining ones are predicted and compared with the very expressions of the full search,
+//! so the commands and predictions are bit for bit those of predicting every candidate
+//! (unit tests compare the two on random and realistic samples; the benchmarks compare
+//! them with a from-scratch brute force). Without bounds, or with non-finite inputs, every
+//! candidate is predicted.
+//!
+//! ## Reference
+//! Linjama, Huova, Huhtala (2016), eq 6-8.
+
+use dh_core::error::{check_non_negative, check_positive};
+use dh_core::{
+    build_tables, pressure_references, Chamber, ChamberModel, ChamberStep, ControlContext,
+    Estimator, EstimatorConfig, Measurements, Prediction, Result, SideCandidates, ValveCommand,
+    Within,
+};
+
+use crate::estimators::HeunConfig;
+
+mod bounds;
+mod exhaustive;
+mod ncand;
+mod prune;
+mod select;
+#[cfg(test)]
+mod tests;
+
+pub use exhaustive::{ExhaustiveSearch, ExhaustiveSearchConfig, MAX_EXHAUSTIVE_COMBINATIONS};
+pub use ncand::{NCandSearch, NCandSearchConfig};
+
+/// The settings both searches share: the controller's model of the oil, the weights of
+/// eq 7 and 8 and the one-step estimator. In a scenario file they are keys of the
+/// controller table itself (`controller.bulk_modulus_estimate`, ...).
+#[derive(Debug, Clone)]
+pub struct SearchSettings {
+    /// The controller's bulk modulus estimate `B_hat` (Pa, > 0). Paper: 1.5e9.
+    pub bulk_modulus_estimate: f64,
+    /// Weight `W_up` of the opening size in eq 7 (Pa per unit of `b^T u`, >= 0). Paper: 1e4
+    /// (0.01 MPa).
+    pub pressure_weight: f64,
+    /// Weight `W_uF` of the opening size in eq 8 (N per unit of `b^T u`, >= 0). Paper: 2.
+    pub force_weight: f64,
+    /// The one-step pressure estimator. Default (and paper): [`HeunConfig`].
+    pub estimator: Box<dyn EstimatorConfig>,
+}
+
+impl SearchSettings {
+    /// The paper's settings: B_hat = 1500 MPa, W_up = 0.01 MPa, W_uF = 2 N, Heun.
+    pub fn paper() -> Self {
+        Self {
+            bulk_modulus_estimate: 1.5e9,
+            pressure_weight: 1e4,
+            force_weight: 2.0,
+            estimator: Box::new(HeunConfig {}),
+        }
+    }
+
+    /// Validates the settings and builds the estimator and the per-side tables.
+    fn build(&self, ctx: &ControlContext<'_>) -> Result<SearchCore> {
+        check_positive("bulk_modulus_estimate", self.bulk_modulus_estimate)?;
+        check_non_negative("pressure_weight", self.pressure_weight)?;
+        check_non_negative("force_weight", self.force_weight)?;
+        let estimator = self.estimator.build(ctx).within("estimator")?;
+        let sides = Sides::build(ctx, self.bulk_modulus_estimate)?;
+        let w = self.force_weight;
+        Ok(SearchCore {
+            estimator,
+            pressure_weight: self.pressure_weight,
+            weighted_a: sides.a.sizes.iter().map(|s| w * s).collect(),
+            weighted_b: sides.b.sizes.iter().map(|s| w * s).collect(),
+            sides,
+            prediction: Prediction::default(),
+        })
+    }
+}
+
+impl Default for SearchSettings {
+    fn default() -> Self {
+        Self::paper()
+    }
+}
+
+/// The flat file form of a search: `n_cand` (for the N_cand search only) beside the shared
+/// settings, so that scenario keys stay `controller.n_cand`, `controller.force_weight`, ...
+/// (`#[serde(flatten)]` would lose `deny_unknown_fields`).
+macro_rules! flat_search_file {
+    ($(#[$meta:meta])* $name:ident { $($(#[$fmeta:meta])* $field:ident: $ty:ty = $default:expr),* }) => {
+        $(#[$meta])*
+        #[derive(serde::Serialize, serde::Deserialize)]
+        #[serde(deny_unknown_fields, default)]
+        pub(crate) struct $name {
+            $($(#[$fmeta])* $field: $ty,)*
+            bulk_modulus_estimate: f64,
+            pressure_weight: f64,
+            force_weight: f64,
+            estimator: Box<dyn dh_core::EstimatorConfig>,
+        }
+
+        impl Default for $name {
+            fn default() -> Self {
+                let s = $crate::force::SearchSettings::paper();
+                Self {
+                    $($field: $default,)*
+                    bulk_modulus_estimate: s.bulk_modulus_estimate,
+                    pressure_weight: s.pressure_weight,
+                    force_weight: s.force_weight,
+                    estimator: s.estimator,
+                }
+            }
+        }
+
+        impl $name {
+            fn settings(self) -> $crate::force::SearchSettings {
+                $crate::force::SearchSettings {
+                    bulk_modulus_estimate: self.bulk_modulus_estimate,
+                    pressure_weight: self.pressure_weight,
+                    force_weight: self.force_weight,
+                    estimator: self.estimator,
+                }
+            }
+
+            fn with_settings(s: $crate::force::SearchSettings, $($field: $ty),*) -> Self {
+                Self {
+                    $($field,)*
+                    bulk_modulus_estimate: s.bulk_modulus_estimate,
+                    pressure_weight: s.pressure_weight,
+                    force_weight: s.force_weight,
+                    estimator: s.estimator,
+                }
+            }
+        }
+    };
+}
+pub(crate) use flat_search_file;
+
+/// The runtime both searches share: the estimator, the weights, the per-side tables and
+/// buffers, and the last prediction. Built once by [`SearchSettings::build`].
+#[derive(Debug, Clone)]
+struct SearchCore {
+    estimator: Box<dyn Estimator>,
+    /// `W_up` of eq 7.
+    pressure_weight: f64,
+    /// Weighted sizes `W_uF b^T u` per candidate.
+    weighted_a: Vec<f64>,
+    weighted_b: Vec<f64>,
+    sides: Sides,
+    /// The prediction behind the last command.
+    prediction: Prediction,
+}
+
+/// The candidate tables of the two sides, the chamber models and the prediction buffers.
+#[derive(Debug, Clone)]
+struct Sides {
+    a: SideCandidates,
+    b: SideCandidates,
+    model_a: ChamberModel,
+    model_b: ChamberModel,
+    area_a: f64,
+    area_b: f64,
+    sample_time: f64,
+    /// The controller's `B_hat` (Pa).
+    bulk_modulus: f64,
+    /// Predicted pressures of every A-side / B-side candidate.
+    pred_a: Vec<f64>,
+    pred_b: Vec<f64>,
+}
+
+impl Sides {
+    fn build(ctx: &ControlContext<'_>, bulk_modulus: f64) -> Result<Self> {
+        check_positive("sample_time", ctx.sample_time)?;
+        ctx.geometry.validate().within("cylinder")?;
+        let t = build_tables(ctx.valve).within("valve")?;
+        let a = SideCandidates::build(Chamber::A, t.pa, t.at)?;
+        let b = SideCandidates::build(Chamber::B, t.pb, t.bt)?;
+        Ok(Self {
+            pred_a: vec![0.0; a.len()],
+            pred_b: vec![0.0; b.len()],
+            a,
+            b,
+            model_a: ctx.geometry.chamber(Chamber::A),
+            model_b: ctx.geometry.chamber(Chamber::B),
+            area_a: ctx.geometry.area_a(),
+            area_b: ctx.geometry.area_b(),
+            sample_time: ctx.sample_time,
+            bulk_modulus,
+        })
+    }
+
+    /// The one-step prediction inputs of both chambers for the measurements `m`.
+    fn steps(&self, m: &Measurements) -> (ChamberStep, ChamberStep) {
+        let step = |model, pressure| ChamberStep {
+            model,
+            pressure,
+            supply_pressure: m.supply_pressure,
+            tank_pressure: m.tank_pressure,
+            position: m.position,
+            velocity: m.velocity,
+            sample_time: self.sample_time,
+            bulk_modulus: self.bulk_modulus,
+        };
+        (
+            step(self.model_a, m.pressure_a),
+            step(self.model_b, m.pressure_b),
+        )
+    }
+
+    /// The pressure references (eq 6) of `force_reference`.
+    fn references(&self, m: &Measurements, force_reference: f64) -> (f64, f64) {
+        pressure_references(
+            force_reference,
+            m.supply_pressure,
+            m.tank_pressure,
+            self.area_a,
+            self.area_b,
+        )
+    }
+
+    /// Predicts every candidate of both sides into `pred_a` / `pred_b`.
+    fn predict_all(
+        &mut self,
+        estimator: &dyn Estimator,
+        step_a: &ChamberStep,
+        step_b: &ChamberStep,
+    ) {
+        estimator.predict(step_a, &self.a, &mut self.pred_a);
+        estimator.predict(step_b, &self.b, &mut self.pred_b);
+    }
+
+    /// Writes the codes of the pair (`ia`, `ib`) and returns its prediction.
+    fn apply(
+        &self,
+        ia: usize,
+        ib: usize,
+        refs: (f64, f64),
+        command: &mut ValveCommand,
+    ) -> Prediction {
+        let (pa, at) = self.a.codes(ia);
+        let (pb, bt) = self.b.codes(ib);
+        *command = ValveCommand { pa, at, pb, bt };
+        let (p_a, p_b) = (self.pred_a[ia], self.pred_b[ib]);
+        Prediction {
+            pressure_a: p_a,
+            pressure_b: p_b,
+            pressure_a_ref: refs.0,
+            pressure_b_ref: refs.1,
+            force: p_a * self.area_a - p_b * self.area_b,
+        }
+    }
+}
+
+/// Eq 8 for one pair, from its per-side terms: `d = F_ref - p_hatA A_A`, `f_b = p_hatB A_B`
+/// and the weighted sizes `c_a = W_uF b^T u_A`, `c_b = W_uF b^T u_B`. Both searches use this
+/// one expression, so they agree to the bit.
+#[inline(always)]
+fn pair_cost(d: f64, f_b: f64, c_a: f64, c_b: f64) -> f64 {
+    (d + f_b).abs() + (c_a + c_b)
+}

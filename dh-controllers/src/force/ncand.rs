@@ -1,0 +1,147 @@
+//! The paper's N_cand search (eq 7, then eq 8 over the kept pairs).
+
+use serde::{Deserialize, Serialize};
+
+use dh_core::{
+    ControlContext, DhError, ForceController, ForceControllerConfig, Measurements, Prediction,
+    Result, ValveCommand,
+};
+
+use super::select::SideSelection;
+use super::{flat_search_file, pair_cost, SearchCore, SearchSettings};
+
+/// The paper's force controller (eq 7 and 8): per side keep the `n_cand` candidates of least
+/// `J_side = |p_ref - p_hat| + W_up b^T u`, then apply the pair of least
+/// `J = |F_ref - F_hat| + W_uF b^T u` among the `n_cand^2` pairs. Builds an
+/// [`NCandSearch`].
+///
+/// An `n_cand` above a side's number of candidates is clamped to it, so
+/// `n_cand = usize::MAX` (or any value at least the candidate count, 289 for the paper's
+/// 4 x 16 equal valve) is the exhaustive search.
+///
+/// ```toml
+/// type = "n_cand_search"
+/// n_cand = 6
+/// bulk_modulus_estimate = 1.5e9
+/// pressure_weight = 1e4
+/// force_weight = 2.0
+/// [estimator]
+/// type = "heun"
+/// ```
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(from = "NCandFile", into = "NCandFile")]
+pub struct NCandSearchConfig {
+    /// Candidates kept per side, `N_cand` (>= 1). Paper: 6. Clamped to each side's count.
+    pub n_cand: usize,
+    /// The settings shared with the exhaustive search (keys of the controller table).
+    pub settings: SearchSettings,
+}
+
+flat_search_file!(
+    /// The scenario-file form of [`NCandSearchConfig`].
+    NCandFile { n_cand: usize = 6 }
+);
+
+impl From<NCandFile> for NCandSearchConfig {
+    fn from(f: NCandFile) -> Self {
+        let n_cand = f.n_cand;
+        Self {
+            n_cand,
+            settings: f.settings(),
+        }
+    }
+}
+
+impl From<NCandSearchConfig> for NCandFile {
+    fn from(c: NCandSearchConfig) -> Self {
+        NCandFile::with_settings(c.settings, c.n_cand)
+    }
+}
+
+impl NCandSearchConfig {
+    /// The paper's configuration: N_cand = 6 and [`SearchSettings::paper`].
+    pub fn paper() -> Self {
+        Self::new(6)
+    }
+
+    /// The paper's settings with `n_cand` candidates per side.
+    pub fn new(n_cand: usize) -> Self {
+        Self {
+            n_cand,
+            settings: SearchSettings::paper(),
+        }
+    }
+
+    /// Validates the description and builds the search.
+    pub fn build_search(&self, ctx: &ControlContext<'_>) -> Result<NCandSearch> {
+        if self.n_cand == 0 {
+            return Err(DhError::InvalidParameter {
+                field: "n_cand".to_owned(),
+                value: 0.0,
+                reason: "must be at least 1".to_owned(),
+            });
+        }
+        let core = self.settings.build(ctx)?;
+        let (a, b) = (core.sides.a.len(), core.sides.b.len());
+        Ok(NCandSearch {
+            select_a: SideSelection::new(self.n_cand.min(a), a),
+            select_b: SideSelection::new(self.n_cand.min(b), b),
+            core,
+        })
+    }
+}
+
+impl Default for NCandSearchConfig {
+    fn default() -> Self {
+        Self::paper()
+    }
+}
+
+#[typetag::serde(name = "n_cand_search")]
+impl ForceControllerConfig for NCandSearchConfig {
+    fn build(&self, ctx: &ControlContext<'_>) -> Result<Box<dyn ForceController>> {
+        Ok(Box::new(self.build_search(ctx)?))
+    }
+}
+
+/// The N_cand search, built by [`NCandSearchConfig`]: the per-side tables, eq 7's kept
+/// candidates and the prediction buffers.
+#[derive(Debug, Clone)]
+pub struct NCandSearch {
+    core: SearchCore,
+    /// Eq 7 per side: the kept candidates and the selection's buffers.
+    select_a: SideSelection,
+    select_b: SideSelection,
+}
+
+impl ForceController for NCandSearch {
+    fn step(&mut self, m: &Measurements, force_reference: f64, command: &mut ValveCommand) {
+        let core = &mut self.core;
+        let sides = &mut core.sides;
+        let (step_a, step_b) = sides.steps(m);
+        let refs = sides.references(m, force_reference);
+        // Eq 7, predicting only what it needs.
+        let (estimator, w) = (core.estimator.as_ref(), core.pressure_weight);
+        self.select_a
+            .select(estimator, &step_a, &sides.a, refs.0, w, &mut sides.pred_a);
+        self.select_b
+            .select(estimator, &step_b, &sides.b, refs.1, w, &mut sides.pred_b);
+        // Eq 8 over the kept pairs.
+        let (mut best, mut best_a, mut best_b) = (f64::INFINITY, 0, 0);
+        for &ia in &self.select_a.keep {
+            let d = force_reference - sides.pred_a[ia] * sides.area_a;
+            let c_a = core.weighted_a[ia];
+            for &ib in &self.select_b.keep {
+                let j = pair_cost(d, sides.pred_b[ib] * sides.area_b, c_a, core.weighted_b[ib]);
+                if j < best || (j == best && (ia, ib) < (best_a, best_b)) {
+                    (best, best_a, best_b) = (j, ia, ib);
+                }
+            }
+        }
+        core.prediction = sides.apply(best_a, best_b, refs, command);
+    }
+
+    fn prediction(&self) -> Prediction {
+        self.core.prediction
+    }
+}

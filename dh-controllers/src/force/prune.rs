@@ -1,0 +1,477 @@
+//! The exhaustive search's exact pruning: rows (A candidates) and columns (B candidates)
+//! of the pair table are dropped only when a lower bound of their least eq 8 exceeds an
+//! upper bound on the optimum, so the scan of what remains chooses bit for bit what the
+//! scan of every pair chooses (see the [parent module](super) and [`super::bounds`]).
+
+use dh_core::{ChamberStep, Estimator, SideCandidates};
+
+use super::bounds::{least_pair_costs, Buckets, Intervals};
+use super::exhaustive::all_pairs_min;
+use super::select::{may_reach, select_best, SideSelection};
+use super::{pair_cost, Sides};
+
+/// Candidates kept per side by the eq 7 selection whose best pair gives the exhaustive
+/// search its first upper bound.
+pub(super) const HEURISTIC_KEEP: usize = 6;
+
+/// What [`PairPrune::search`] needs besides its buffers.
+pub(super) struct PairInputs<'a> {
+    pub(super) estimator: &'a dyn Estimator,
+    pub(super) step_a: ChamberStep,
+    pub(super) step_b: ChamberStep,
+    pub(super) force_reference: f64,
+    /// The pressure references of eq 6 and the weight `W_up` of eq 7.
+    pub(super) references: (f64, f64),
+    pub(super) pressure_weight: f64,
+    /// Weighted sizes `W_uF b^T u` per candidate.
+    pub(super) weighted_a: &'a [f64],
+    pub(super) weighted_b: &'a [f64],
+}
+
+/// The buffers of [`PairPrune::search`], sized when the search is built.
+#[derive(Debug, Clone)]
+pub(super) struct PairPrune {
+    /// Eq 7 per side, with the bounds on the predictions of every candidate.
+    select_a: SideSelection,
+    select_b: SideSelection,
+    /// Intervals of `y_a = -d_a = p_hatA A_A - F_ref` of the rows and of `f_b = p_hatB A_B`
+    /// of the columns taking part in the first bounds.
+    y_lo: Vec<f64>,
+    y_hi: Vec<f64>,
+    f_lo: Vec<f64>,
+    f_hi: Vec<f64>,
+    /// Lower bounds of the least eq 8 of those rows (A candidates) and columns (B
+    /// candidates), and the partner that gave each (an index into the other list).
+    least_a: Vec<f64>,
+    arg_a: Vec<usize>,
+    least_b: Vec<f64>,
+    arg_b: Vec<usize>,
+    /// The rows and columns that may hold the optimum, ascending.
+    rows: Vec<usize>,
+    cols: Vec<usize>,
+    /// Their exact terms: `y = -d` and weighted sizes of the rows, `f` and weighted sizes
+    /// of the columns.
+    row_y: Vec<f64>,
+    row_c: Vec<f64>,
+    col_f: Vec<f64>,
+    col_c: Vec<f64>,
+    /// Scratch: query intervals, bounds and partners, sort order, pair terms.
+    q_lo: Vec<f64>,
+    q_hi: Vec<f64>,
+    least: Vec<f64>,
+    arg: Vec<usize>,
+    order: Buckets,
+    /// The rows and the columns as sites, all of them.
+    sites_a: Buckets,
+    sites_b: Buckets,
+    d: Vec<f64>,
+}
+
+impl PairPrune {
+    pub(super) fn new(na: usize, nb: usize) -> Self {
+        let n = na.max(nb);
+        Self {
+            select_a: SideSelection::new(HEURISTIC_KEEP.min(na), na),
+            select_b: SideSelection::new(HEURISTIC_KEEP.min(nb), nb),
+            y_lo: Vec::with_capacity(na),
+            y_hi: Vec::with_capacity(na),
+            f_lo: Vec::with_capacity(nb),
+            f_hi: Vec::with_capacity(nb),
+            least_a: vec![0.0; na],
+            arg_a: vec![0; na],
+            least_b: vec![0.0; nb],
+            arg_b: vec![0; nb],
+            rows: Vec::with_capacity(na),
+            cols: Vec::with_capacity(nb),
+            row_y: Vec::with_capacity(na),
+            row_c: Vec::with_capacity(na),
+            col_f: Vec::with_capacity(nb),
+            col_c: Vec::with_capacity(nb),
+            q_lo: Vec::with_capacity(n),
+            q_hi: Vec::with_capacity(n),
+            least: Vec::with_capacity(n),
+            arg: Vec::with_capacity(n),
+            order: Buckets::new(n),
+            sites_a: Buckets::new(na),
+            sites_b: Buckets::new(nb),
+            d: Vec::with_capacity(na),
+        }
+    }
+
+    /// The exhaustive search's pair `(A index, B index)`, bit for bit the one the scan of
+    /// every pair ([`all_pairs_min`]) chooses, computing few predictions and pair costs
+    /// exactly. `None` when an input is not finite (the caller then scans every pair).
+    ///
+    /// Every step keeps a valid upper bound `U` (the exact eq 8 of some pair) and drops
+    /// only rows or columns whose lower bound exceeds it, so every pair of least eq 8 (which
+    /// costs at most `U`) survives:
+    ///
+    /// 1. Bounds on every prediction ([`Estimator::predict_bounds`]; without them, the exact
+    ///    predictions, as intervals of zero width). `U`: the best exact pair of the
+    ///    candidates an N_cand search (eq 7, `HEURISTIC_KEEP` per side) keeps.
+    /// 2. A lower bound of the least eq 8 of every row over all columns and of every column
+    ///    over all rows ([`least_pair_costs`]), with the partners that gave them, whose
+    ///    exact pairs may lower `U`. Rows and columns above `U` are dropped.
+    /// 3. The rows are predicted exactly and the columns bounded again against them alone;
+    ///    then the columns exactly, the rows against them (now nearly their exact least
+    ///    costs; each row's partner lowers `U` to about the optimum), and the columns again.
+    /// 4. The product of what remains keeps the lexicographic order of (A index, B index),
+    ///    so its scan breaks ties as the full scan does.
+    pub(super) fn search(
+        &mut self,
+        sides: &mut Sides,
+        x: &PairInputs<'_>,
+    ) -> Option<(usize, usize)> {
+        if !x.force_reference.is_finite() {
+            return None;
+        }
+        let bounded = self.bound_predictions(sides, x)?;
+        let (area_a, area_b) = (sides.area_a, sides.area_b);
+        let cost = |sides: &Sides, a: usize, b: usize| {
+            pair_cost(
+                x.force_reference - sides.pred_a[a] * area_a,
+                sides.pred_b[b] * area_b,
+                x.weighted_a[a],
+                x.weighted_b[b],
+            )
+        };
+        // U from the N_cand candidates (their predictions are exact).
+        let mut bound = f64::INFINITY;
+        for &a in &self.select_a.keep {
+            for &b in &self.select_b.keep {
+                bound = bound.min(cost(sides, a, b));
+            }
+        }
+        if !bound.is_finite() {
+            return None;
+        }
+        // Every pair costs at least c_a + c_b: only rows and columns that can reach U with
+        // the cheapest partner take part.
+        let least_c_a = x.weighted_a.iter().fold(f64::INFINITY, |m, &c| m.min(c));
+        let least_c_b = x.weighted_b.iter().fold(f64::INFINITY, |m, &c| m.min(c));
+        self.rows.clear();
+        self.rows.extend(
+            (0..x.weighted_a.len()).filter(|&a| may_reach(x.weighted_a[a] + least_c_b, bound)),
+        );
+        self.cols.clear();
+        self.cols.extend(
+            (0..x.weighted_b.len()).filter(|&b| may_reach(x.weighted_b[b] + least_c_a, bound)),
+        );
+        // Their intervals: d = F_ref - p A_A and f = p A_B are monotone in p, also as
+        // rounded; y = -d.
+        let (sa, sb) = (&self.select_a, &self.select_b);
+        self.y_lo.clear();
+        self.y_hi.clear();
+        self.row_c.clear();
+        for &a in &self.rows {
+            self.y_lo.push(-(x.force_reference - sa.lower[a] * area_a));
+            self.y_hi.push(-(x.force_reference - sa.upper[a] * area_a));
+            self.row_c.push(x.weighted_a[a]);
+        }
+        self.f_lo.clear();
+        self.f_hi.clear();
+        self.col_c.clear();
+        for &b in &self.cols {
+            self.f_lo.push(sb.lower[b] * area_b);
+            self.f_hi.push(sb.upper[b] * area_b);
+            self.col_c.push(x.weighted_b[b]);
+        }
+        let rows = Intervals {
+            lo: &self.y_lo,
+            hi: &self.y_hi,
+            cost: &self.row_c,
+        };
+        let cols = Intervals {
+            lo: &self.f_lo,
+            hi: &self.f_hi,
+            cost: &self.col_c,
+        };
+        // Bounds of every row against the columns and of every column against the rows,
+        // with their partners (measured only where they may reach U). Too few distinct
+        // sites to bucket: keep them all.
+        let (nr, nc) = (self.rows.len(), self.cols.len());
+        let bounded_pairs = least_pair_costs(
+            cols,
+            rows,
+            bound,
+            &mut self.sites_b,
+            &mut self.least_a[..nr],
+            &mut self.arg_a[..nr],
+        ) && least_pair_costs(
+            rows,
+            cols,
+            bound,
+            &mut self.sites_a,
+            &mut self.least_b[..nc],
+            &mut self.arg_b[..nc],
+        );
+        if bounded_pairs {
+            // The partners of the row and of the column of least bound may lower U.
+            let k0 = first_min(&self.least_a[..nr]);
+            let k1 = first_min(&self.least_b[..nc]);
+            let (a0, b0) = (self.rows[k0], self.cols[self.arg_a[k0]]);
+            let (a1, b1) = (self.rows[self.arg_b[k1]], self.cols[k1]);
+            if bounded
+                && !(predict_pair(
+                    x.estimator,
+                    &x.step_a,
+                    &sides.a,
+                    [a0, a1],
+                    &mut sides.pred_a,
+                ) && predict_pair(
+                    x.estimator,
+                    &x.step_b,
+                    &sides.b,
+                    [b0, b1],
+                    &mut sides.pred_b,
+                ))
+            {
+                return None;
+            }
+            bound = bound.min(cost(sides, a0, b0)).min(cost(sides, a1, b1));
+            let mut k = 0;
+            let least = &self.least_a;
+            self.rows.retain(|_| {
+                k += 1;
+                may_reach(least[k - 1], bound)
+            });
+            let mut k = 0;
+            let least = &self.least_b;
+            self.cols.retain(|_| {
+                k += 1;
+                may_reach(least[k - 1], bound)
+            });
+        }
+
+        // 3. Rows exactly; columns against them.
+        if bounded
+            && !x
+                .estimator
+                .predict_subset(&x.step_a, &sides.a, &self.rows, &mut sides.pred_a)
+        {
+            return None;
+        }
+        self.compact_rows(sides, x);
+        if self.refine_cols_against_rows(false, x.weighted_b, bound, area_b) {
+            // The column of least bound, exactly, with its partner row.
+            let k = first_min(&self.least);
+            let (b, a) = (self.cols[k], self.rows[self.arg[k]]);
+            if bounded
+                && !x.estimator.predict_subset(
+                    &x.step_b,
+                    &sides.b,
+                    std::slice::from_ref(&b),
+                    &mut sides.pred_b,
+                )
+            {
+                return None;
+            }
+            bound = bound.min(cost(sides, a, b));
+            self.keep_cols(bound);
+        }
+        // Columns exactly; rows against them, each with its partner.
+        if bounded
+            && !x
+                .estimator
+                .predict_subset(&x.step_b, &sides.b, &self.cols, &mut sides.pred_b)
+        {
+            return None;
+        }
+        self.compact_cols(sides, x);
+        if self.refine_rows_against_cols(bound) {
+            for (k, &a) in self.rows.iter().enumerate() {
+                bound = bound.min(cost(sides, a, self.cols[self.arg[k]]));
+            }
+            self.keep_rows(bound);
+            self.compact_rows(sides, x);
+            if self.refine_cols_against_rows(true, x.weighted_b, bound, area_b) {
+                self.keep_cols(bound);
+                self.compact_cols(sides, x);
+            }
+        }
+        if self.rows.is_empty()
+            || self.cols.is_empty()
+            || !self.row_y.iter().chain(&self.col_f).all(|v| v.is_finite())
+        {
+            return None;
+        }
+        self.d.clear();
+        self.d.extend(self.row_y.iter().map(|y| -y));
+        let (_, flat) = all_pairs_min(&self.d, &self.row_c, &self.col_f, &self.col_c);
+        let nc = self.cols.len();
+        Some((self.rows[flat / nc], self.cols[flat % nc]))
+    }
+
+    /// Step 1: the bounds of every prediction into `select_a` / `select_b` and the eq 7
+    /// selections there (exact predictions of the kept candidates). Returns whether the
+    /// estimator gave bounds (else every prediction is exact), `None` on failure.
+    fn bound_predictions(&mut self, sides: &mut Sides, x: &PairInputs<'_>) -> Option<bool> {
+        let (sa, sb) = (&mut self.select_a, &mut self.select_b);
+        let (est, step_a, step_b) = (x.estimator, &x.step_a, &x.step_b);
+        let bounded = est.predict_bounds(step_a, &sides.a, &mut sa.lower, &mut sa.upper)
+            && est.predict_bounds(step_b, &sides.b, &mut sb.lower, &mut sb.upper);
+        if bounded {
+            let (ra, rb) = x.references;
+            let w = x.pressure_weight;
+            let kept = sa.select_bounded(est, step_a, &sides.a, ra, w, &mut sides.pred_a)
+                && sb.select_bounded(est, step_b, &sides.b, rb, w, &mut sides.pred_b);
+            return kept.then_some(true);
+        }
+        est.predict(step_a, &sides.a, &mut sides.pred_a);
+        est.predict(step_b, &sides.b, &mut sides.pred_b);
+        for (side, sel, pred, p_ref) in [
+            (&sides.a, sa, &sides.pred_a, x.references.0),
+            (&sides.b, sb, &sides.pred_b, x.references.1),
+        ] {
+            sel.lower.copy_from_slice(pred);
+            sel.upper.copy_from_slice(pred);
+            select_best(
+                pred,
+                &side.sizes,
+                p_ref,
+                x.pressure_weight,
+                &mut sel.keep,
+                &mut sel.cost,
+            );
+        }
+        Some(false)
+    }
+
+    /// The exact `y = -d = -(F_ref - p_hatA A_A)` and weighted sizes of the kept rows.
+    fn compact_rows(&mut self, sides: &Sides, x: &PairInputs<'_>) {
+        self.row_y.clear();
+        self.row_c.clear();
+        for &a in &self.rows {
+            self.row_y
+                .push(-(x.force_reference - sides.pred_a[a] * sides.area_a));
+            self.row_c.push(x.weighted_a[a]);
+        }
+    }
+
+    /// The exact `f = p_hatB A_B` and weighted sizes of the kept columns.
+    fn compact_cols(&mut self, sides: &Sides, x: &PairInputs<'_>) {
+        self.col_f.clear();
+        self.col_c.clear();
+        for &b in &self.cols {
+            self.col_f.push(sides.pred_b[b] * sides.area_b);
+            self.col_c.push(x.weighted_b[b]);
+        }
+    }
+
+    /// Bounds every kept column against the kept rows (exact points) into `least` / `arg`
+    /// (indices into `rows`); the columns are points (`exact`, from `col_f`) or their
+    /// intervals. Returns `false` if the bounds cannot be computed.
+    fn refine_cols_against_rows(
+        &mut self,
+        exact: bool,
+        weighted_b: &[f64],
+        cutoff: f64,
+        area_b: f64,
+    ) -> bool {
+        self.q_lo.clear();
+        self.q_hi.clear();
+        if exact {
+            self.q_lo.extend_from_slice(&self.col_f);
+            self.q_hi.extend_from_slice(&self.col_f);
+        } else {
+            let sb = &self.select_b;
+            self.q_lo
+                .extend(self.cols.iter().map(|&b| sb.lower[b] * area_b));
+            self.q_hi
+                .extend(self.cols.iter().map(|&b| sb.upper[b] * area_b));
+            self.col_c.clear();
+            self.col_c.extend(self.cols.iter().map(|&b| weighted_b[b]));
+        }
+        self.least.clear();
+        self.least.resize(self.cols.len(), 0.0);
+        self.arg.clear();
+        self.arg.resize(self.cols.len(), 0);
+        least_pair_costs(
+            Intervals {
+                lo: &self.row_y,
+                hi: &self.row_y,
+                cost: &self.row_c,
+            },
+            Intervals {
+                lo: &self.q_lo,
+                hi: &self.q_hi,
+                cost: &self.col_c,
+            },
+            cutoff,
+            &mut self.order,
+            &mut self.least,
+            &mut self.arg,
+        )
+    }
+
+    /// Bounds every kept row (exact) against the kept columns (exact) into `least` / `arg`
+    /// (indices into `cols`). Returns `false` if the bounds cannot be computed.
+    fn refine_rows_against_cols(&mut self, cutoff: f64) -> bool {
+        self.least.clear();
+        self.least.resize(self.rows.len(), 0.0);
+        self.arg.clear();
+        self.arg.resize(self.rows.len(), 0);
+        least_pair_costs(
+            Intervals {
+                lo: &self.col_f,
+                hi: &self.col_f,
+                cost: &self.col_c,
+            },
+            Intervals {
+                lo: &self.row_y,
+                hi: &self.row_y,
+                cost: &self.row_c,
+            },
+            cutoff,
+            &mut self.order,
+            &mut self.least,
+            &mut self.arg,
+        )
+    }
+
+    /// Keeps the columns whose bound in `least` is at most `bound`.
+    fn keep_cols(&mut self, bound: f64) {
+        let mut k = 0;
+        let least = &self.least;
+        self.cols.retain(|_| {
+            let keep = may_reach(least[k], bound);
+            k += 1;
+            keep
+        });
+    }
+
+    /// Keeps the rows whose bound in `least` is at most `bound`.
+    fn keep_rows(&mut self, bound: f64) {
+        let mut k = 0;
+        let least = &self.least;
+        self.rows.retain(|_| {
+            let keep = may_reach(least[k], bound);
+            k += 1;
+            keep
+        });
+    }
+}
+
+/// Predicts the (one or two) candidates `pair` exactly.
+fn predict_pair(
+    estimator: &dyn Estimator,
+    step: &ChamberStep,
+    side: &SideCandidates,
+    pair: [usize; 2],
+    pred: &mut [f64],
+) -> bool {
+    let sorted = [pair[0].min(pair[1]), pair[0].max(pair[1])];
+    let n = if sorted[0] == sorted[1] { 1 } else { 2 };
+    estimator.predict_subset(step, side, &sorted[..n], pred)
+}
+
+/// Index of the first least value (NaN never least; 0 if all are NaN).
+fn first_min(v: &[f64]) -> usize {
+    let (mut best, mut arg) = (f64::INFINITY, 0);
+    for (j, &x) in v.iter().enumerate() {
+        if x < best {
+            (best, arg) = (x, j);
+        }
+    }
+    arg
+}

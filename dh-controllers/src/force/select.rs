@@ -1,0 +1,224 @@
+//! Eq 7, the per-side selection: keep the `n` candidates of least
+//! `J_side = |p_ref - p_hat| + W_up b^T u`, predicting exactly only the candidates that the
+//! estimator's bounds cannot rule out (see the [parent module](super)).
+
+use dh_core::{ChamberStep, Estimator, SideCandidates};
+
+/// Whether a candidate whose cost is at least `least` may still cost at most `bound`: a
+/// NaN bound is never ruled out.
+#[inline(always)]
+pub(super) fn may_reach(least: f64, bound: f64) -> bool {
+    least <= bound || least.is_nan()
+}
+
+/// Eq 7 for one side candidate: `|p_ref - p_hat| + W_up b^T u`.
+#[inline(always)]
+pub(super) fn side_cost(p_ref: f64, p_hat: f64, weight: f64, size: f64) -> f64 {
+    (p_ref - p_hat).abs() + weight * size
+}
+
+/// The `keep.len()` least costs offered so far, sorted by cost and, on equal cost, by
+/// offering order (candidates are offered in ascending index order). Fixed-size insertion:
+/// no allocation.
+struct Best<'a> {
+    keep: &'a mut [usize],
+    cost: &'a mut [f64],
+    count: usize,
+}
+
+impl<'a> Best<'a> {
+    fn new(keep: &'a mut [usize], cost: &'a mut [f64]) -> Self {
+        debug_assert!(!keep.is_empty() && keep.len() == cost.len());
+        Self {
+            keep,
+            cost,
+            count: 0,
+        }
+    }
+
+    #[inline]
+    fn offer(&mut self, j: usize, c: f64) {
+        let n = self.keep.len();
+        if self.count == n && (c.is_nan() || c >= self.cost[n - 1]) {
+            return;
+        }
+        // First kept entry of greater cost; equal costs stay ahead (lower index).
+        let mut pos = self.count.min(n - 1);
+        while pos > 0 && self.cost[pos - 1] > c {
+            pos -= 1;
+        }
+        let end = self.count.min(n - 1);
+        self.keep.copy_within(pos..end, pos + 1);
+        self.cost.copy_within(pos..end, pos + 1);
+        self.keep[pos] = j;
+        self.cost[pos] = c;
+        self.count = (self.count + 1).min(n);
+    }
+}
+
+/// Keeps the `keep.len()` candidates of least `J_side` in `keep` / `cost`, sorted by cost
+/// and, on equal cost, by index. Fixed-size insertion: no allocation.
+#[inline]
+pub(super) fn select_best(
+    pred: &[f64],
+    sizes: &[f64],
+    p_ref: f64,
+    weight: f64,
+    keep: &mut [usize],
+    cost: &mut [f64],
+) {
+    let mut best = Best::new(keep, cost);
+    for (j, (&p, &s)) in pred.iter().zip(sizes).enumerate() {
+        best.offer(j, side_cost(p_ref, p, weight, s));
+    }
+}
+
+/// The buffers of eq 7 for one side, sized when the search is built.
+#[derive(Debug, Clone)]
+pub(super) struct SideSelection {
+    /// Kept candidate indices (sorted by cost, then index) and their costs.
+    pub(super) keep: Vec<usize>,
+    pub(super) cost: Vec<f64>,
+    /// Bounds on every candidate's prediction, and on its cost.
+    pub(super) lower: Vec<f64>,
+    pub(super) upper: Vec<f64>,
+    pub(super) least: Vec<f64>,
+    /// The candidates the bounds could not rule out, ascending.
+    pub(super) open: Vec<usize>,
+}
+
+impl SideSelection {
+    pub(super) fn new(n_keep: usize, n: usize) -> Self {
+        Self {
+            keep: (0..n_keep).collect(),
+            cost: vec![0.0; n_keep],
+            lower: vec![0.0; n],
+            upper: vec![0.0; n],
+            least: vec![0.0; n],
+            open: Vec::with_capacity(n),
+        }
+    }
+
+    /// Eq 7: predicts what the selection needs into `pred` and keeps the `keep.len()`
+    /// candidates of least `J_side`, sorted by (cost, index). Every kept candidate's entry of
+    /// `pred` is its exact prediction; other entries may be stale.
+    ///
+    /// When the estimator has cheap bounds ([`Estimator::predict_bounds`]), only the
+    /// candidates whose least possible cost is at most the `keep.len()`-th least greatest
+    /// possible cost are predicted exactly ([`Estimator::predict_subset`]): every other
+    /// candidate costs strictly more than `keep.len()` candidates that are surely kept
+    /// before it, so the kept set, its order and its predictions are those of the full
+    /// search, bit for bit. Without bounds (or with non-finite inputs) every candidate is
+    /// predicted.
+    pub(super) fn select(
+        &mut self,
+        estimator: &dyn Estimator,
+        step: &ChamberStep,
+        side: &SideCandidates,
+        p_ref: f64,
+        weight: f64,
+        pred: &mut [f64],
+    ) {
+        let n = side.len();
+        if self.keep.len() >= n {
+            // Every candidate is kept: the selection is the identity (set in `new`).
+            estimator.predict(step, side, pred);
+            return;
+        }
+        if estimator.predict_bounds(step, side, &mut self.lower, &mut self.upper)
+            && self.select_bounded(estimator, step, side, p_ref, weight, pred)
+        {
+            return;
+        }
+        estimator.predict(step, side, pred);
+        select_best(
+            pred,
+            &side.sizes,
+            p_ref,
+            weight,
+            &mut self.keep,
+            &mut self.cost,
+        );
+    }
+
+    /// The selection from the bounds in `lower` / `upper` (left unchanged): predicts only
+    /// the candidates that may be kept, exactly, and keeps the best. Returns `false` if the
+    /// inputs or bounds are not finite or the estimator cannot predict a subset.
+    pub(super) fn select_bounded(
+        &mut self,
+        estimator: &dyn Estimator,
+        step: &ChamberStep,
+        side: &SideCandidates,
+        p_ref: f64,
+        weight: f64,
+        pred: &mut [f64],
+    ) -> bool {
+        if !(p_ref.is_finite()
+            && weight.is_finite()
+            && self.predict_open(estimator, step, side, p_ref, weight, pred))
+        {
+            return false;
+        }
+        let mut best = Best::new(&mut self.keep, &mut self.cost);
+        for &j in &self.open {
+            best.offer(j, side_cost(p_ref, pred[j], weight, side.sizes[j]));
+        }
+        true
+    }
+
+    /// From the bounds, finds the candidates that may be kept and predicts them exactly.
+    /// Returns `false` if the bounds are unusable or the estimator cannot predict a subset.
+    fn predict_open(
+        &mut self,
+        estimator: &dyn Estimator,
+        step: &ChamberStep,
+        side: &SideCandidates,
+        p_ref: f64,
+        weight: f64,
+        pred: &mut [f64],
+    ) -> bool {
+        // The cost is monotone in the prediction on each side of the reference, so its
+        // extremes over [lower, upper] are at the ends (or zero distance inside).
+        let n_keep = self.keep.len();
+        let worst = &mut self.cost;
+        worst.fill(f64::INFINITY);
+        for (((least, &lo), &hi), &size) in self
+            .least
+            .iter_mut()
+            .zip(&self.lower)
+            .zip(&self.upper)
+            .zip(&side.sizes)
+        {
+            let (c_lo, c_hi) = (
+                side_cost(p_ref, lo, weight, size),
+                side_cost(p_ref, hi, weight, size),
+            );
+            let greatest = c_lo.max(c_hi);
+            *least = if lo <= p_ref && p_ref <= hi {
+                side_cost(p_ref, p_ref, weight, size)
+            } else {
+                c_lo.min(c_hi)
+            };
+            if greatest < worst[n_keep - 1] {
+                let mut pos = n_keep - 1;
+                while pos > 0 && worst[pos - 1] > greatest {
+                    worst[pos] = worst[pos - 1];
+                    pos -= 1;
+                }
+                worst[pos] = greatest;
+            }
+        }
+        let bound = worst[n_keep - 1];
+        if !bound.is_finite() {
+            return false;
+        }
+        self.open.clear();
+        for (j, &least) in self.least.iter().enumerate() {
+            // NaN is never ruled out.
+            if may_reach(least, bound) {
+                self.open.push(j);
+            }
+        }
+        estimator.predict_subset(step, side, &self.open, pred)
+    }
+}

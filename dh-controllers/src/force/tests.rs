@@ -1,0 +1,331 @@
+use super::exhaustive::all_pairs_min;
+use super::select::select_best;
+use super::*;
+use dh_core::{CylinderGeometry, DhError, ForceController, ForceControllerConfig, Valve};
+
+use crate::estimators::Heun;
+
+fn measurements(pa: f64, pb: f64, x: f64, v: f64) -> Measurements {
+    Measurements {
+        time: 0.0,
+        position: x,
+        velocity: v,
+        pressure_a: pa,
+        pressure_b: pb,
+        supply_pressure: 10e6,
+        tank_pressure: 0.0,
+    }
+}
+
+#[test]
+fn pressure_references_reproduce_force_and_equal_drops() {
+    let g = CylinderGeometry::paper();
+    let (aa, ab) = (g.area_a(), g.area_b());
+    for f in [-10e3, -1234.5, 0.0, 2e3, 9e3] {
+        for (pp, pt) in [(10e6, 0.0), (21e6, 0.3e6)] {
+            let (pa, pb) = pressure_references(f, pp, pt, aa, ab);
+            assert!((pa * aa - pb * ab - f).abs() < 1e-8 * pp * aa, "{f}");
+            assert!(((pp - pa) - (pb - pt)).abs() < 1e-8 * pp, "{f}");
+        }
+    }
+}
+
+#[test]
+fn select_best_keeps_least_costs_with_index_tie_break() {
+    let pred = [5.0, 1.0, 3.0, 1.0, 0.0, 3.0, 9.0];
+    let sizes = [0.0; 7];
+    let mut keep = [0usize; 3];
+    let mut cost = [0.0; 3];
+    select_best(&pred, &sizes, 0.0, 1.0, &mut keep, &mut cost);
+    assert_eq!(keep, [4, 1, 3]);
+    assert_eq!(cost, [0.0, 1.0, 1.0]);
+    let mut keep = [0usize; 1];
+    let mut cost = [0.0; 1];
+    select_best(&pred, &sizes, 3.0, 1.0, &mut keep, &mut cost);
+    assert_eq!(keep, [2]);
+    // Sizes enter with their weight.
+    let sizes = [0.0, 0.0, 0.0, 0.0, 10.0, 0.0, 0.0];
+    let mut keep = [0usize; 2];
+    let mut cost = [0.0; 2];
+    select_best(&pred, &sizes, 0.0, 1.0, &mut keep, &mut cost);
+    assert_eq!(keep, [1, 3]);
+}
+
+#[test]
+fn select_best_matches_a_sort() {
+    let pred: Vec<f64> = (0..289).map(|j| ((j * 7919) % 101) as f64).collect();
+    let sizes = vec![0.0; pred.len()];
+    for n in [1, 2, 6, 17, 288] {
+        let mut keep = vec![0usize; n];
+        let mut cost = vec![0.0; n];
+        select_best(&pred, &sizes, 50.0, 0.0, &mut keep, &mut cost);
+        let mut all: Vec<usize> = (0..pred.len()).collect();
+        all.sort_by(|&a, &b| {
+            let (ca, cb) = ((50.0 - pred[a]).abs(), (50.0 - pred[b]).abs());
+            ca.partial_cmp(&cb).unwrap().then(a.cmp(&b))
+        });
+        assert_eq!(keep, all[..n], "n = {n}");
+    }
+}
+
+#[test]
+fn all_pairs_min_matches_scalar_scan() {
+    for (na, nb) in [(1, 1), (3, 7), (2, 8), (5, 9), (4, 16), (3, 17), (2, 289)] {
+        let f: Vec<f64> = (0..nb).map(|j| ((j * 37) % 11) as f64 * 100.0).collect();
+        let c: Vec<f64> = (0..nb).map(|j| (j % 3) as f64).collect();
+        let d: Vec<f64> = (0..na).map(|i| -(((i * 53) % 13) as f64) * 90.0).collect();
+        let ca: Vec<f64> = (0..na).map(|i| (i % 2) as f64).collect();
+        let got = all_pairs_min(&d, &ca, &f, &c);
+        let mut best = (f64::INFINITY, 0);
+        for i in 0..na {
+            for j in 0..nb {
+                let v = pair_cost(d[i], f[j], ca[i], c[j]);
+                if v < best.0 {
+                    best = (v, i * nb + j);
+                }
+            }
+        }
+        assert_eq!(got, best, "{na} x {nb}");
+    }
+    // NaN never wins; all-NaN falls back to the first pair.
+    assert_eq!(
+        all_pairs_min(&[f64::NAN, 0.0], &[0.0; 2], &[1.0; 9], &[0.0; 9]).1,
+        9
+    );
+    assert_eq!(
+        all_pairs_min(&[f64::NAN], &[0.0], &[1.0; 9], &[0.0; 9]).1,
+        0
+    );
+}
+
+#[test]
+fn build_rejects_bad_fields_naming_them() {
+    let g = CylinderGeometry::paper();
+    let valve = dh_valves::paper_equal_4x16();
+    let ctx = ControlContext {
+        geometry: &g,
+        valve: &valve,
+        sample_time: 4e-3,
+    };
+    let field = |r: Result<Box<dyn ForceController>>| r.unwrap_err().field().map(String::from);
+    let mut c = NCandSearchConfig::paper();
+    c.n_cand = 0;
+    assert_eq!(field(c.build(&ctx)).as_deref(), Some("n_cand"));
+    let mut c = NCandSearchConfig::paper();
+    c.settings.bulk_modulus_estimate = -1.0;
+    assert_eq!(
+        field(c.build(&ctx)).as_deref(),
+        Some("bulk_modulus_estimate")
+    );
+    let mut c = NCandSearchConfig::paper();
+    c.settings.pressure_weight = f64::NAN;
+    assert_eq!(field(c.build(&ctx)).as_deref(), Some("pressure_weight"));
+    let mut e = ExhaustiveSearchConfig::paper();
+    e.settings.force_weight = -2.0;
+    assert_eq!(field(e.build(&ctx)).as_deref(), Some("force_weight"));
+    let bad_ts = ControlContext {
+        sample_time: 0.0,
+        ..ctx
+    };
+    assert_eq!(
+        field(NCandSearchConfig::paper().build(&bad_ts)).as_deref(),
+        Some("sample_time")
+    );
+}
+
+#[test]
+fn the_file_form_is_flat_and_refuses_unknown_keys() {
+    let c: NCandSearchConfig = toml::from_str(
+        "n_cand = 3
+force_weight = 1.0
+[estimator]
+type = \"rk4\"\n",
+    )
+    .unwrap();
+    assert_eq!(c.n_cand, 3);
+    assert_eq!(c.settings.force_weight, 1.0);
+    assert_eq!(c.settings.bulk_modulus_estimate, 1.5e9);
+    let text = toml::to_string(&c).unwrap();
+    assert!(
+        text.starts_with("n_cand = 3\nbulk_modulus_estimate"),
+        "{text}"
+    );
+    for bad in ["settings = 1", "n_candidates = 6", "estimator = 1"] {
+        assert!(toml::from_str::<NCandSearchConfig>(bad).is_err(), "{bad}");
+    }
+    let e = toml::from_str::<ExhaustiveSearchConfig>("n_cand = 6").unwrap_err();
+    assert!(e.to_string().contains("n_cand"), "{e}");
+}
+
+#[test]
+fn exhaustive_refuses_too_many_combinations() {
+    let g = CylinderGeometry::paper();
+    // 7-bit binary DFCUs: 2^7 x 2^7 = 2^14 candidates per side.
+    let big = dh_valves::Binary {
+        bits: 7,
+        unit: dh_valves::ValveSpec::paper(),
+    };
+    let valve = dh_core::PerPath::from_fn(|_| Box::new(big.clone()) as Box<dyn Valve>);
+    let ctx = ControlContext {
+        geometry: &g,
+        valve: &valve,
+        sample_time: 4e-3,
+    };
+    // 2^14 x 2^14 = 2^28 four-way combinations.
+    let err = ExhaustiveSearchConfig::paper().build(&ctx).unwrap_err();
+    assert!(matches!(err, DhError::TooLarge { ref field, .. } if field.is_empty()));
+    // The N_cand search handles it.
+    let mut n = NCandSearchConfig::paper().build(&ctx).unwrap();
+    let mut cmd = ValveCommand::default();
+    n.step(&measurements(5e6, 5e6, 0.2, 0.0), 2e3, &mut cmd);
+    assert!(n.prediction().force.is_finite());
+}
+
+#[test]
+fn tracks_a_force_reference_in_the_right_direction() {
+    let g = CylinderGeometry::paper();
+    let valve = dh_valves::paper_equal_4x16();
+    let ctx = ControlContext {
+        geometry: &g,
+        valve: &valve,
+        sample_time: 4e-3,
+    };
+    let mut c = NCandSearchConfig::paper().build(&ctx).unwrap();
+    let m = measurements(4e6, 4e6, 0.2, 0.0);
+    let f_now = g.force(4e6, 4e6);
+    let mut cmd = ValveCommand::default();
+    c.step(&m, f_now + 3e3, &mut cmd);
+    assert!(cmd.pa > 0 && cmd.bt > 0, "{cmd:?}");
+    let p = c.prediction();
+    assert!(p.force > f_now);
+    let (ra, rb) = pressure_references(f_now + 3e3, 10e6, 0.0, g.area_a(), g.area_b());
+    assert_eq!((p.pressure_a_ref, p.pressure_b_ref), (ra, rb));
+    c.step(&m, f_now - 3e3, &mut cmd);
+    assert!(cmd.at > 0 && cmd.pb > 0, "{cmd:?}");
+    assert!(c.prediction().force < f_now);
+}
+
+/// Heun without bounds: the searches take their paths that predict every candidate.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+struct Unbounded;
+
+#[typetag::serde(name = "test_unbounded_heun")]
+impl EstimatorConfig for Unbounded {
+    fn build(&self, _ctx: &ControlContext<'_>) -> Result<Box<dyn Estimator>> {
+        Ok(Box::new(Unbounded))
+    }
+}
+
+impl Estimator for Unbounded {
+    fn predict(&self, step: &ChamberStep, candidates: &SideCandidates, out: &mut [f64]) {
+        Heun {}.predict(step, candidates, out);
+    }
+
+    fn order(&self) -> u32 {
+        2
+    }
+}
+
+/// Samples over the whole range (pressures 0 ... 10 MPa, the stroke, +-0.3 m/s,
+/// +-10 kN) and near the balanced pressures with small forces, as in a tracking run.
+fn samples(n: usize) -> Vec<(Measurements, f64)> {
+    let mut state = 0x5eed_u64;
+    let mut unit = move || {
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    };
+    (0..n)
+        .map(|k| {
+            if k % 2 == 0 {
+                let m = measurements(
+                    10e6 * unit(),
+                    10e6 * unit(),
+                    0.5 * unit(),
+                    0.6 * unit() - 0.3,
+                );
+                (m, 20e3 * unit() - 10e3)
+            } else {
+                let m = measurements(
+                    4.29e6 + 1e6 * (unit() - 0.5),
+                    5.71e6 + 1e6 * (unit() - 0.5),
+                    0.2 + 0.12 * unit(),
+                    0.45 * unit() - 0.225,
+                );
+                (m, 2e3 * unit() - 1e3)
+            }
+        })
+        .collect()
+}
+
+fn context_for<'a>(
+    g: &'a CylinderGeometry,
+    valve: &'a dh_core::FourWayValve,
+) -> ControlContext<'a> {
+    ControlContext {
+        geometry: g,
+        valve,
+        sample_time: 4e-3,
+    }
+}
+
+#[test]
+fn bounded_n_cand_search_equals_the_full_one() {
+    let g = CylinderGeometry::paper();
+    for valve in [dh_valves::paper_equal_4x16(), dh_valves::binary_4x4()] {
+        let ctx = context_for(&g, &valve);
+        for n in [1, 2, 6, 17] {
+            let mut full = NCandSearchConfig::new(n);
+            full.settings.estimator = Box::new(Unbounded);
+            let mut fast = NCandSearchConfig::new(n).build(&ctx).unwrap();
+            let mut full = full.build(&ctx).unwrap();
+            let (mut c1, mut c2) = (ValveCommand::default(), ValveCommand::default());
+            for (k, (m, f)) in samples(300).iter().enumerate() {
+                fast.step(m, *f, &mut c1);
+                full.step(m, *f, &mut c2);
+                assert_eq!(c1, c2, "n = {n}, sample {k}");
+                assert_eq!(fast.prediction(), full.prediction(), "n = {n}, sample {k}");
+            }
+        }
+    }
+}
+
+#[test]
+fn bounded_exhaustive_search_equals_the_scan_of_every_pair() {
+    let g = CylinderGeometry::paper();
+    for valve in [dh_valves::binary_4x4(), dh_valves::paper_equal_4x16()] {
+        let ctx = context_for(&g, &valve);
+        let mut exact = ExhaustiveSearchConfig::paper();
+        exact.settings.estimator = Box::new(Unbounded);
+        let mut fast = ExhaustiveSearchConfig::paper().build(&ctx).unwrap();
+        let mut exact = exact.build(&ctx).unwrap();
+        let mut sides = Sides::build(&ctx, 1.5e9).unwrap();
+        let w: Vec<f64> = sides.a.sizes.iter().map(|s| 2.0 * s).collect();
+        let wb: Vec<f64> = sides.b.sizes.iter().map(|s| 2.0 * s).collect();
+        let (mut c1, mut c2) = (ValveCommand::default(), ValveCommand::default());
+        let count = if valve.pa.openings().unwrap().len() == 16 {
+            300
+        } else {
+            40
+        };
+        for (k, (m, f)) in samples(count).iter().enumerate() {
+            fast.step(m, *f, &mut c1);
+            exact.step(m, *f, &mut c2);
+            // The reference: every prediction, every pair.
+            let (step_a, step_b) = sides.steps(m);
+            sides.predict_all(&Heun {}, &step_a, &step_b);
+            let refs = sides.references(m, *f);
+            let d: Vec<f64> = sides.pred_a.iter().map(|p| f - p * sides.area_a).collect();
+            let fb: Vec<f64> = sides.pred_b.iter().map(|p| p * sides.area_b).collect();
+            let (_, flat) = all_pairs_min(&d, &w, &fb, &wb);
+            let nb = sides.b.len();
+            let mut expected = ValveCommand::default();
+            let p = sides.apply(flat / nb, flat % nb, refs, &mut expected);
+            assert_eq!(c1, expected, "sample {k}");
+            assert_eq!(c2, expected, "sample {k}");
+            assert_eq!(fast.prediction(), p, "sample {k}");
+            assert_eq!(exact.prediction(), p, "sample {k}");
+        }
+    }
+}

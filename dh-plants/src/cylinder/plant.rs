@@ -1,0 +1,151 @@
+//! The running cylinder: the state, the valve dynamics and the fixed-step integration.
+
+use dh_core::error::{DhError, Result};
+use dh_core::ode::{rk4_step, RK4_STAGE_FRACTIONS};
+use dh_core::{FrictionModel, LoadModel, Measurements, PerPath, Plant, PlantState, ValveCommand};
+use dh_valves::dynamics::{ValveDynamics, TIME_EPSILON};
+
+use super::model::{check_state, quantise, rhs, Model};
+use super::{State, POSITION, PRESSURE_A, PRESSURE_B, VELOCITY};
+
+/// The running cylinder plant, built by [`CylinderConfig`](super::CylinderConfig): the
+/// precomputed constants of eq 1, the friction and load models, the valve dynamics and the
+/// state.
+#[derive(Debug, Clone)]
+pub struct Cylinder {
+    pub(super) model: Model,
+    pub(super) friction: Box<dyn FrictionModel>,
+    pub(super) load: Box<dyn LoadModel>,
+    pub(super) valves: ValveDynamics,
+    pub(super) state: State,
+    pub(super) time: f64,
+    /// RK4 steps taken since the plant was built.
+    pub(super) steps: u64,
+}
+
+impl Cylinder {
+    /// Simulated time (s).
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// The state vector `(x, v, pA, pB)`.
+    pub fn state_vector(&self) -> State {
+        self.state
+    }
+
+    /// The time derivative of the state now (eq 1 with the end-stop and cavitation rules).
+    pub fn derivative(&self) -> State {
+        rhs(
+            &self.model,
+            &self.valves,
+            self.friction.as_ref(),
+            self.load.as_ref(),
+            self.time,
+            &self.state,
+        )
+    }
+
+    /// Number of RK4 steps taken since the plant was built.
+    pub fn step_count(&self) -> u64 {
+        self.steps
+    }
+
+    /// Replaces the external load from now on (a load that changes during a run), after
+    /// validating it; errors name its fields (`force`).
+    pub fn set_load(&mut self, load: Box<dyn LoadModel>) -> Result<()> {
+        load.validate()?;
+        self.load = load;
+        Ok(())
+    }
+
+    /// Replaces the external load without validating it: for tests of the checks made
+    /// during a run (a non-finite state stops [`Plant::advance`] with an error).
+    pub fn set_load_unchecked(&mut self, load: Box<dyn LoadModel>) {
+        self.load = load;
+    }
+
+    /// The valve dynamics (present openings, pending commands).
+    pub fn valves(&self) -> &ValveDynamics {
+        &self.valves
+    }
+}
+
+impl Plant for Cylinder {
+    fn command(&mut self, command: &ValveCommand) {
+        self.valves.command(self.time, command);
+    }
+
+    fn advance(&mut self, duration: f64) -> Result<()> {
+        if !(duration.is_finite() && duration >= 0.0) {
+            return Err(DhError::InvalidParameter {
+                field: "duration".to_owned(),
+                value: duration,
+                reason: "must be finite and >= 0".to_owned(),
+            });
+        }
+        let friction = self.friction.as_ref();
+        let load = self.load.as_ref();
+        let m = self.model;
+        let x_blocked = self.state[POSITION];
+        let t_end = self.time + duration;
+        let mut t = self.time;
+        while t < t_end {
+            self.valves.settle(t);
+            let brk = self.valves.next_break();
+            let seg_end = if brk >= t_end - TIME_EPSILON {
+                t_end
+            } else {
+                brk
+            };
+            let len = seg_end - t;
+            let n = ((len / m.step) * (1.0 - 1e-9)).ceil().max(1.0);
+            let h = len / n;
+            let valves = &self.valves;
+            for k in 0..n as usize {
+                let t0 = t + k as f64 * h;
+                let mut y = rk4_step(&self.state, h, |stage, y| {
+                    let ts = t0 + RK4_STAGE_FRACTIONS[stage] * h;
+                    rhs(&m, valves, friction, load, ts, y)
+                });
+                if let Err(e) = check_state(&y, t0 + h) {
+                    self.time = t0;
+                    return Err(e);
+                }
+                m.constrain(&mut y, x_blocked);
+                self.state = y;
+            }
+            self.steps += n as u64;
+            t = seg_end;
+        }
+        self.time = t_end;
+        self.valves.settle(t_end);
+        Ok(())
+    }
+
+    fn state(&self) -> PlantState {
+        let y = self.state;
+        PlantState {
+            time: self.time,
+            position: y[POSITION],
+            velocity: y[VELOCITY],
+            pressure_a: y[PRESSURE_A],
+            pressure_b: y[PRESSURE_B],
+            force: self.model.geometry.force(y[PRESSURE_A], y[PRESSURE_B]),
+            opening: PerPath::from_fn(|p| self.valves.opening(p, self.time)),
+        }
+    }
+
+    fn sense(&self) -> Measurements {
+        let y = self.state;
+        Measurements {
+            time: self.time,
+            position: quantise(y[POSITION], self.model.encoder),
+            velocity: 0.0,
+            pressure_a: y[PRESSURE_A],
+            pressure_b: y[PRESSURE_B],
+            supply_pressure: self.model.supply,
+            tank_pressure: self.model.tank,
+        }
+    }
+}
