@@ -66,23 +66,23 @@ impl ParamRange {
     }
 
     /// Checks the range; `positive` requires `min > 0`, otherwise `min >= 0`.
-    pub fn validate(&self, field: &str, positive: bool) -> Result<()> {
+    pub fn validate(&self, positive: bool) -> Result<()> {
         if positive {
-            check_positive(&format!("{field}.min"), self.min)?;
+            check_positive("min", self.min)?;
         } else {
-            check_non_negative(&format!("{field}.min"), self.min)?;
+            check_non_negative("min", self.min)?;
         }
-        check_finite(&format!("{field}.max"), self.max)?;
+        check_finite("max", self.max)?;
         if self.max < self.min {
             return Err(DhError::InvalidParameter {
-                field: format!("{field}.max"),
+                field: "max".to_owned(),
                 value: self.max,
-                reason: format!("must be >= {field}.min = {}", self.min),
+                reason: format!("must be >= min = {}", self.min),
             });
         }
         if self.points == 0 || (self.max > self.min && self.points < 2) {
             return Err(DhError::InvalidParameter {
-                field: format!("{field}.points"),
+                field: "points".to_owned(),
                 value: self.points as f64,
                 reason: "must be >= 2 (both ends are included), or >= 1 if min == max".into(),
             });
@@ -163,15 +163,15 @@ impl UncertaintyGrid {
     }
 
     /// Checks the four ranges and the grid's size.
-    pub fn validate(&self, prefix: &str) -> Result<()> {
-        self.mass.validate(&format!("{prefix}.mass"), true)?;
-        self.tau_a.validate(&format!("{prefix}.tau_a"), false)?;
-        self.tau_b.validate(&format!("{prefix}.tau_b"), false)?;
-        self.delay.validate(&format!("{prefix}.delay"), false)?;
+    pub fn validate(&self) -> Result<()> {
+        self.mass.validate(true).within("mass")?;
+        self.tau_a.validate(false).within("tau_a")?;
+        self.tau_b.validate(false).within("tau_b")?;
+        self.delay.validate(false).within("delay")?;
         let count = self.len_u128();
         if count > MAX_GRID_PLANTS {
             return Err(DhError::TooLarge {
-                field: prefix.to_owned(),
+                field: String::new(),
                 count,
                 limit: MAX_GRID_PLANTS,
             });
@@ -198,7 +198,7 @@ impl UncertaintyGrid {
     /// Every plant of the grid (validated first). Order: mass slowest, then tau_A, tau_B,
     /// delay fastest.
     pub fn plants(&self) -> Result<Vec<PlantParams>> {
-        self.validate("uncertainty")?;
+        self.validate().within("uncertainty")?;
         let (ms, tas, tbs, ds) = (
             self.mass.values(),
             self.tau_a.values(),
@@ -263,19 +263,19 @@ impl FrequencyGrid {
     }
 
     /// Checks the limits and the number of points.
-    pub fn validate(&self, prefix: &str) -> Result<()> {
-        check_positive(&format!("{prefix}.min_rad_per_s"), self.min_rad_per_s)?;
-        check_positive(&format!("{prefix}.max_rad_per_s"), self.max_rad_per_s)?;
+    pub fn validate(&self) -> Result<()> {
+        check_positive("min_rad_per_s", self.min_rad_per_s)?;
+        check_positive("max_rad_per_s", self.max_rad_per_s)?;
         if self.max_rad_per_s <= self.min_rad_per_s {
             return Err(DhError::InvalidParameter {
-                field: format!("{prefix}.max_rad_per_s"),
+                field: "max_rad_per_s".to_owned(),
                 value: self.max_rad_per_s,
                 reason: format!("must be > min_rad_per_s = {}", self.min_rad_per_s),
             });
         }
         if self.points < 2 || self.points > MAX_FREQUENCY_POINTS {
             return Err(DhError::InvalidParameter {
-                field: format!("{prefix}.points"),
+                field: "points".to_owned(),
                 value: self.points as f64,
                 reason: format!("must lie in [2, {MAX_FREQUENCY_POINTS}]"),
             });
@@ -285,7 +285,7 @@ impl FrequencyGrid {
 
     /// The frequencies (rad/s), validated first; the first and last are exactly the limits.
     pub fn omegas(&self) -> Result<Vec<f64>> {
-        self.validate("frequency")?;
+        self.validate().within("frequency")?;
         let (a, b) = (self.min_rad_per_s.ln(), self.max_rad_per_s.ln());
         let n = self.points;
         Ok((0..n)
@@ -325,9 +325,9 @@ impl NominalModel {
     }
 
     /// Checks `mass > 0` and `delay >= 0`.
-    pub fn validate(&self, prefix: &str) -> Result<()> {
-        check_positive(&format!("{prefix}.mass"), self.mass)?;
-        check_non_negative(&format!("{prefix}.delay"), self.delay)
+    pub fn validate(&self) -> Result<()> {
+        check_positive("mass", self.mass)?;
+        check_non_negative("delay", self.delay)
     }
 }
 
@@ -354,9 +354,9 @@ impl DeltaBound {
     }
 
     /// Checks `k > 0` and `tau >= 0`.
-    pub fn validate(&self, prefix: &str) -> Result<()> {
-        check_positive(&format!("{prefix}.k"), self.k)?;
-        check_non_negative(&format!("{prefix}.tau"), self.tau)
+    pub fn validate(&self) -> Result<()> {
+        check_positive("k", self.k)?;
+        check_non_negative("tau", self.tau)
     }
 
     /// Delta_M at `omega` (rad/s).
@@ -405,13 +405,13 @@ impl StepConfig {
     }
 
     /// Checks the three times and the number of steps.
-    pub fn validate(&self, prefix: &str) -> Result<()> {
-        check_positive(&format!("{prefix}.duration_s"), self.duration_s)?;
-        check_positive(&format!("{prefix}.step_s"), self.step_s)?;
-        check_positive(&format!("{prefix}.output_step_s"), self.output_step_s)?;
+    pub fn validate(&self) -> Result<()> {
+        check_positive("duration_s", self.duration_s)?;
+        check_positive("step_s", self.step_s)?;
+        check_positive("output_step_s", self.output_step_s)?;
         if self.step_s > self.duration_s {
             return Err(DhError::InvalidParameter {
-                field: format!("{prefix}.step_s"),
+                field: "step_s".to_owned(),
                 value: self.step_s,
                 reason: format!("must be <= duration_s = {}", self.duration_s),
             });
@@ -419,7 +419,7 @@ impl StepConfig {
         let steps = self.duration_s / self.step_s;
         if steps > MAX_SIMULATION_STEPS {
             return Err(DhError::TooLarge {
-                field: prefix.to_owned(),
+                field: String::new(),
                 count: steps as u128,
                 limit: MAX_SIMULATION_STEPS as u128,
             });
@@ -427,7 +427,7 @@ impl StepConfig {
         let samples = self.duration_s / self.output_step_s.max(self.step_s);
         if samples > MAX_OUTPUT_SAMPLES {
             return Err(DhError::TooLarge {
-                field: format!("{prefix}.output_step_s"),
+                field: "output_step_s".to_owned(),
                 count: samples as u128,
                 limit: MAX_OUTPUT_SAMPLES as u128,
             });
@@ -521,14 +521,14 @@ impl RobustConfig {
     pub fn validate(&self) -> Result<()> {
         check_positive("area_a", self.area_a)?;
         check_positive("area_b", self.area_b)?;
-        self.nominal.validate("nominal")?;
-        self.uncertainty.validate("uncertainty")?;
-        self.frequency.validate("frequency")?;
+        self.nominal.validate().within("nominal")?;
+        self.uncertainty.validate().within("uncertainty")?;
+        self.frequency.validate().within("frequency")?;
         check_positive("velocity_gain", self.velocity_gain)?;
-        self.delta_bound.validate("delta_bound")?;
+        self.delta_bound.validate().within("delta_bound")?;
         self.position_pid.validate().within("position_pid")?;
-        self.velocity_step.validate("velocity_step")?;
-        self.position_step.validate("position_step")?;
+        self.velocity_step.validate().within("velocity_step")?;
+        self.position_step.validate().within("position_step")?;
         for (name, step) in [
             ("velocity_step", &self.velocity_step),
             ("position_step", &self.position_step),
@@ -585,13 +585,11 @@ mod tests {
 
     #[test]
     fn bad_ranges_are_errors() {
-        assert!(ParamRange::new(2.0, 1.0, 2).validate("r", true).is_err());
-        assert!(ParamRange::new(1.0, 2.0, 1).validate("r", true).is_err());
-        assert!(ParamRange::new(0.0, 2.0, 2).validate("r", true).is_err());
-        assert!(ParamRange::new(0.0, 2.0, 2).validate("r", false).is_ok());
-        assert!(ParamRange::new(1.0, f64::NAN, 2)
-            .validate("r", true)
-            .is_err());
+        assert!(ParamRange::new(2.0, 1.0, 2).validate(true).is_err());
+        assert!(ParamRange::new(1.0, 2.0, 1).validate(true).is_err());
+        assert!(ParamRange::new(0.0, 2.0, 2).validate(true).is_err());
+        assert!(ParamRange::new(0.0, 2.0, 2).validate(false).is_ok());
+        assert!(ParamRange::new(1.0, f64::NAN, 2).validate(true).is_err());
         let mut c = RobustConfig::paper();
         c.uncertainty.mass.min = -1.0;
         let e = c.validate().unwrap_err();

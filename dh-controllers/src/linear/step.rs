@@ -273,7 +273,7 @@ pub fn simulate_step_with(
     history: &mut Vec<f64>,
 ) -> Result<StepResponse> {
     spec.validate()?;
-    config.validate("step")?;
+    config.validate().within("step")?;
     let h = config.step_s;
     let plant = &spec.plant;
     if plant.delay > 0.0 && plant.delay < h {
