@@ -125,7 +125,7 @@ fn pressure_time_constant_matches_eq_12() {
         "a 3 kN step raises the A reference by over 1 MPa"
     );
     let tau = time_constant(&p, target);
-    let predicted = -4e-3 / (1.0f64 - 700.0 / 1500.0).ln();
+    let predicted = dh::core::pressure_time_constant(4e-3, 700e6, 1500e6).unwrap();
     let (q, q_target) = pressure_step(700e6, 1500e6, false);
     eprintln!(
         "tau measured {:.2} ms (instant valves), {:.2} ms (paper valves: 2.5 ms delay, 1 ms ramp); \
@@ -135,6 +135,7 @@ fn pressure_time_constant_matches_eq_12() {
         predicted * 1e3
     );
     assert!(within(tau, 6.4e-3, 0.25), "tau = {tau}");
+    assert!(within(tau, predicted, 0.05), "tau = {tau}, eq 12: {predicted}");
     // It settles at the reference.
     let last = *p.last().unwrap();
     assert!(((last - target) / step).abs() < 0.1);
@@ -143,6 +144,7 @@ fn pressure_time_constant_matches_eq_12() {
 #[test]
 fn too_small_bulk_modulus_estimate_oscillates_with_growing_amplitude() {
     // B_hat well below B / 2: the factor 1 - B / B_hat of eq 11 is below -1.
+    assert!(dh::core::pressure_error_factor(1200e6, 400e6) < -1.0);
     let (p, target) = pressure_step(1200e6, 400e6, true);
     let errors: Vec<f64> = p.iter().step_by(4).map(|pk| pk - target).collect();
     eprintln!("errors every 4 ms: {:?}", &errors[..12.min(errors.len())]);

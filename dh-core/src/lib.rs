@@ -25,6 +25,7 @@ pub mod flow;
 pub mod geometry;
 pub mod metrics;
 pub mod plant;
+pub mod pressure_dynamics;
 pub mod sim;
 pub mod trajectory;
 pub mod units;
@@ -39,6 +40,7 @@ pub use flow::{orifice_flow, FlowClass};
 pub use geometry::{Chamber, ChamberModel, CylinderGeometry};
 pub use metrics::Metrics;
 pub use plant::{FrictionModel, LoadModel, Plant, PlantContext, PlantState};
+pub use pressure_dynamics::{pressure_error_factor, pressure_time_constant};
 pub use sim::{RunSettings, Scenario, Simulation, Trace, TraceRow};
 pub use trajectory::{QuinticSequence, Reference, Sine, Step, Trajectory};
 pub use valve::{
