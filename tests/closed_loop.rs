@@ -23,17 +23,25 @@ fn tracking_reproduces_the_paper_errors() {
         e500 * 1e3
     );
     eprintln!(
-        "peak velocity {:.4} / {:.4} m/s, index {:.5} / {:.5} s",
+        "peak velocity {:.4} / {:.4} m/s, index {:.5} / {:.5} s (over the simulated peak \
+         {:.5} / {:.5} s)",
         light.peak_velocity_m_per_s,
         heavy.peak_velocity_m_per_s,
         light.performance_index_s.unwrap(),
-        heavy.performance_index_s.unwrap()
+        heavy.performance_index_s.unwrap(),
+        light.performance_index_simulated_peak_s.unwrap(),
+        heavy.performance_index_simulated_peak_s.unwrap()
     );
     assert!(within(e250, 0.52e-3, 0.30), "250 kg: {e250}");
     assert!(within(e500, 0.73e-3, 0.30), "500 kg: {e500}");
     assert!(e500 > e250);
     for m in [&light, &heavy] {
         assert!(within(m.peak_velocity_m_per_s, 0.225, 0.05));
+        // The paper's index: the error over the trajectory's peak velocity, 225 mm/s.
+        let peak = m.reference_peak_velocity_m_per_s.unwrap();
+        assert!((peak - 0.225).abs() < 1e-12, "{peak}");
+        let error = m.max_position_error_m.unwrap();
+        assert_eq!(m.performance_index_s, Some(error / peak));
     }
 }
 
@@ -135,7 +143,10 @@ fn pressure_time_constant_matches_eq_12() {
         predicted * 1e3
     );
     assert!(within(tau, 6.4e-3, 0.25), "tau = {tau}");
-    assert!(within(tau, predicted, 0.05), "tau = {tau}, eq 12: {predicted}");
+    assert!(
+        within(tau, predicted, 0.05),
+        "tau = {tau}, eq 12: {predicted}"
+    );
     // It settles at the reference.
     let last = *p.last().unwrap();
     assert!(((last - target) / step).abs() < 0.1);

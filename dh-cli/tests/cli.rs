@@ -100,11 +100,13 @@ const BUILTINS: [&str; 6] = [
     "binary-4x4-exhaustive",
 ];
 
-const METRIC_KEYS: [&str; 6] = [
+const METRIC_KEYS: [&str; 8] = [
     "max_position_error_m",
     "rms_position_error_m",
     "peak_velocity_m_per_s",
+    "reference_peak_velocity_m_per_s",
     "performance_index_s",
+    "performance_index_simulated_peak_s",
     "max_force_error_n",
     "valve_switches",
 ];
@@ -277,6 +279,14 @@ fn simulate_paper_250kg_reproduces_the_paper() {
     let err_mm = m["max_position_error_m"].as_f64().unwrap() * 1e3;
     let pi = m["performance_index_s"].as_f64().unwrap();
     assert!((err_mm - 0.52).abs() < 0.1 * 0.52, "max error {err_mm} mm");
+    // The paper's index divides by the trajectory's peak velocity, 225 mm/s.
+    let peak = m["reference_peak_velocity_m_per_s"].as_f64().unwrap();
+    assert!((peak - 0.225).abs() < 1e-9, "trajectory peak {peak} m/s");
+    let err = m["max_position_error_m"].as_f64().unwrap();
+    assert!(
+        (pi - err / peak).abs() <= 1e-12 * pi,
+        "{pi} != {err} / {peak}"
+    );
     assert!(
         (pi - 0.0023).abs() < 0.1 * 0.0023,
         "performance index {pi} s"
@@ -424,7 +434,9 @@ fn sweep_runs_the_whole_grid() {
         "plant.mass",
         "controller.n_cand",
         "max_position_error_m",
+        "reference_peak_velocity_m_per_s",
         "performance_index_s",
+        "performance_index_simulated_peak_s",
     ] {
         assert!(header.contains(&c), "{c}");
     }

@@ -8,17 +8,34 @@ use crate::valve::PerPath;
 /// Summary figures of a trace. SI units; the field names carry them.
 ///
 /// Position errors compare the *true* position with the reference (the controller only sees
-/// the quantised one); they are `None` for a run without a motion reference.
+/// the quantised one); they are `None` for a run without a motion reference. Every maximum
+/// is taken over the recorded rows of the trace (every sensor sample unless
+/// `run.trace_every` thins them).
+///
+/// The performance index is the paper's (Linjama, Huova, Huhtala 2016, section 3.4: "the
+/// peak velocity is 225 mm/s and the maximum position tracking error is 0.52 mm. Thus, the
+/// performance index is 0.0023 s"): the largest position error divided by the peak velocity
+/// of the *trajectory*, [`Metrics::reference_peak_velocity_m_per_s`]. The same error divided
+/// by the simulated piston's peak speed is kept as
+/// [`Metrics::performance_index_simulated_peak_s`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Metrics {
     /// Largest |x_ref - x| (m).
     pub max_position_error_m: Option<f64>,
     /// Root mean square of x_ref - x over the trace (m).
     pub rms_position_error_m: Option<f64>,
-    /// Largest |v| of the piston (m/s).
+    /// Largest |v| of the simulated piston (m/s).
     pub peak_velocity_m_per_s: f64,
-    /// Max position error / peak velocity (s): the paper's performance index.
+    /// Largest |v_ref| of the trajectory over the trace's samples (m/s): 0.225 for the
+    /// paper's quintic (1.875 x 120 mm / 1 s). `None` without a motion reference.
+    pub reference_peak_velocity_m_per_s: Option<f64>,
+    /// Max position error / the trajectory's peak velocity (s): the paper's performance
+    /// index. `None` without a motion reference, or when the reference never moves (its
+    /// peak velocity is 0, e.g. a hold or a `step` trajectory, whose rate is zero).
     pub performance_index_s: Option<f64>,
+    /// Max position error / the simulated piston's peak speed (s). `None` without a motion
+    /// reference or when the piston never moves.
+    pub performance_index_simulated_peak_s: Option<f64>,
     /// Largest |F_ref - F| of the hydraulic force (N).
     pub max_force_error_n: f64,
     /// Individual valve switchings (openings plus closings) per path.
@@ -31,12 +48,14 @@ impl Metrics {
         let mut max_err: f64 = 0.0;
         let mut sum_sq = 0.0;
         let mut peak_v: f64 = 0.0;
+        let mut peak_ref_v: f64 = 0.0;
         let mut max_f: f64 = 0.0;
         for r in &trace.rows {
             let e = r.reference - r.state.position;
             max_err = max_err.max(e.abs());
             sum_sq += e * e;
             peak_v = peak_v.max(r.state.velocity.abs());
+            peak_ref_v = peak_ref_v.max(r.reference_rate.abs());
             max_f = max_f.max((r.force_reference - r.state.force).abs());
         }
         let n = trace.rows.len().max(1) as f64;
@@ -45,7 +64,9 @@ impl Metrics {
             max_position_error_m: motion.then_some(max_err),
             rms_position_error_m: motion.then_some((sum_sq / n).sqrt()),
             peak_velocity_m_per_s: peak_v,
-            performance_index_s: (motion && peak_v > 0.0).then(|| max_err / peak_v),
+            reference_peak_velocity_m_per_s: motion.then_some(peak_ref_v),
+            performance_index_s: (motion && peak_ref_v > 0.0).then(|| max_err / peak_ref_v),
+            performance_index_simulated_peak_s: (motion && peak_v > 0.0).then(|| max_err / peak_v),
             max_force_error_n: max_f,
             valve_switches: valve_switches(trace),
         }
@@ -55,5 +76,66 @@ impl Metrics {
     pub fn total_switches(&self) -> u64 {
         let s = &self.valve_switches;
         s.pa + s.at + s.pb + s.bt
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::TraceRow;
+
+    fn row(reference: f64, reference_rate: f64, position: f64, velocity: f64) -> TraceRow {
+        let mut r = TraceRow {
+            reference,
+            reference_rate,
+            ..TraceRow::default()
+        };
+        r.state.position = position;
+        r.state.velocity = velocity;
+        r
+    }
+
+    #[test]
+    fn performance_index_divides_by_the_trajectory_peak_velocity() {
+        // Errors 1, 2 (the largest), 0.5 mm; reference rates up to |-0.2| m/s (negative:
+        // the magnitude counts); the piston peaks at 0.25 m/s.
+        let trace = Trace {
+            motion_reference: true,
+            rows: vec![
+                row(0.200, 0.1, 0.199, 0.05),
+                row(0.210, -0.2, 0.208, 0.25),
+                row(0.220, 0.15, 0.2195, -0.1),
+            ],
+        };
+        let m = Metrics::of(&trace);
+        let max_err = m.max_position_error_m.unwrap();
+        assert!((max_err - 2e-3).abs() < 1e-12);
+        assert_eq!(m.reference_peak_velocity_m_per_s, Some(0.2));
+        assert_eq!(m.peak_velocity_m_per_s, 0.25);
+        assert_eq!(m.performance_index_s, Some(max_err / 0.2));
+        assert_eq!(m.performance_index_simulated_peak_s, Some(max_err / 0.25));
+        assert!((m.performance_index_s.unwrap() - 0.01).abs() < 1e-12);
+    }
+
+    #[test]
+    fn performance_index_is_none_when_the_reference_does_not_move() {
+        // A position step: its rate is zero, the piston moves.
+        let trace = Trace {
+            motion_reference: true,
+            rows: vec![row(0.2, 0.0, 0.2, 0.0), row(0.21, 0.0, 0.2, 0.1)],
+        };
+        let m = Metrics::of(&trace);
+        assert_eq!(m.reference_peak_velocity_m_per_s, Some(0.0));
+        assert_eq!(m.performance_index_s, None);
+        assert!(m.performance_index_simulated_peak_s.is_some());
+        // Without a motion reference there are no position metrics.
+        let force = Trace {
+            motion_reference: false,
+            ..trace
+        };
+        let m = Metrics::of(&force);
+        assert_eq!(m.reference_peak_velocity_m_per_s, None);
+        assert_eq!(m.performance_index_s, None);
+        assert_eq!(m.performance_index_simulated_peak_s, None);
     }
 }

@@ -334,7 +334,10 @@ impl Reproduction {
              Deviation = (measured - paper) / paper. The velocity loop's eq 19 margin is \
              min over w of |(1 + G_N G_V)/(G_N G_V)| / Delta_M (the paper's \"almost exact fit\" \
              reads as a margin of 1); the position loop's is eq 17 with the grid's envelope of \
-             |Delta_pos| (eq 23). Performance index = max position error / peak velocity."
+             |Delta_pos| (eq 23). Performance index = max position error / the trajectory's \
+             peak velocity (225 mm/s for the quintic), the paper's definition (section 3.4: \
+             0.52 mm / 225 mm/s = 0.0023 s); the peak velocity row is the simulated piston's, \
+             and summary.json also gives the error over it (performance_index_simulated_peak_s)."
                 .to_owned(),
             "Tracking: the paper's quintic trajectory (start 0.2 m, +120 mm in 1 s, hold 1 s, back \
              in 1 s; PAPER.md section 4), position PID with velocity feed-forward (the reading of \

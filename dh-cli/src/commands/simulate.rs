@@ -114,6 +114,12 @@ impl Simulated {
             "peak velocity".to_owned(),
             format!("{} mm/s", sig(m.peak_velocity_m_per_s * 1e3, 4)),
         ));
+        if let Some(v) = m.reference_peak_velocity_m_per_s {
+            rows.push((
+                "trajectory peak velocity".to_owned(),
+                format!("{} mm/s", sig(v * 1e3, 4)),
+            ));
+        }
         if let Some(p) = m.performance_index_s {
             rows.push(("performance index".to_owned(), format!("{} s", sig(p, 3))));
         }

@@ -169,7 +169,8 @@ fn sweep_csv(vary: &[Vary], runs: &[SweepRun], grid: &[Vec<usize>]) -> String {
         s.push_str(&csv_field(&v.key));
     }
     s.push_str(
-        ",max_position_error_m,rms_position_error_m,peak_velocity_m_per_s,performance_index_s,\
+        ",max_position_error_m,rms_position_error_m,peak_velocity_m_per_s,\
+         reference_peak_velocity_m_per_s,performance_index_s,performance_index_simulated_peak_s,\
          max_force_error_n,valve_switches,valve_switches_pa,valve_switches_at,\
          valve_switches_pb,valve_switches_bt,simulated_s,wall_s,error\n",
     );
@@ -184,11 +185,13 @@ fn sweep_csv(vary: &[Vary], runs: &[SweepRun], grid: &[Vec<usize>]) -> String {
             (Some(m), Some(run)) => {
                 let w = &m.valve_switches;
                 s.push_str(&format!(
-                    ",{},{},{},{},{},{},{},{},{},{},{},{},",
+                    ",{},{},{},{},{},{},{},{},{},{},{},{},{},{},",
                     opt(m.max_position_error_m),
                     opt(m.rms_position_error_m),
                     csv_number(m.peak_velocity_m_per_s),
+                    opt(m.reference_peak_velocity_m_per_s),
                     opt(m.performance_index_s),
+                    opt(m.performance_index_simulated_peak_s),
                     csv_number(m.max_force_error_n),
                     m.total_switches(),
                     w.pa,
@@ -199,7 +202,7 @@ fn sweep_csv(vary: &[Vary], runs: &[SweepRun], grid: &[Vec<usize>]) -> String {
                     csv_number(run.wall_s)
                 ));
             }
-            _ => s.push_str(&",".repeat(12)),
+            _ => s.push_str(&",".repeat(14)),
         }
         s.push_str(&csv_field(r.error.as_deref().unwrap_or("")));
         s.push('\n');
