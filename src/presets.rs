@@ -13,7 +13,7 @@ use dh_plants::Cylinder;
 pub fn paper_tracking(mass: f64) -> Scenario {
     Scenario {
         name: format!("paper-{mass}kg"),
-        description: "Position tracking of PAPER.md section 4".to_owned(),
+        description: "Position tracking of the paper's section 3.4 (Fig. 10, 11)".to_owned(),
         cylinder: CylinderGeometry::paper(),
         valve: dh_valves::paper_equal_4x16(),
         plant: Box::new(Cylinder::paper(mass)),
@@ -33,7 +33,7 @@ pub fn paper_force(bulk_modulus: f64, omega: f64, duration: f64) -> Scenario {
     plant.bulk_modulus = bulk_modulus;
     Scenario {
         name: format!("paper-force-{}mpa", bulk_modulus / 1e6),
-        description: "Force control, outer loops off (PAPER.md Fig. 9)".to_owned(),
+        description: "Force control, outer loops off (the paper's Fig. 9)".to_owned(),
         plant: Box::new(plant),
         outer_loop: None,
         trajectory: Box::new(Sine {

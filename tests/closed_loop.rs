@@ -1,4 +1,5 @@
-//! Acceptance of the closed loop against the paper (PAPER.md section 4) and eq 11-12.
+//! Acceptance of the closed loop against the paper's results (Linjama, Huova, Huhtala 2016,
+//! section 3; our readings in `docs/model.md`) and eq 11-12.
 
 use dh::controllers::NCandSearch;
 use dh::core::experiments::{frequency_response, log_space, tracking, FrequencyResponseConfig};

@@ -112,7 +112,7 @@ Every combination is validated before the first run. Writes sweep.csv and sweep.
 (one row per run: the varied values and the metrics).")]
     Sweep(SweepArgs),
 
-    /// Reproduce every experiment of the paper (section 4) and write a report.
+    /// Reproduce every experiment of the paper (sections 2.5-2.6 and 3) and write a report.
     #[command(after_help = "\
 Examples:
   dh reproduce

@@ -56,11 +56,13 @@ fn quintic(tau: f64) -> (f64, f64, f64) {
     )
 }
 
-/// The paper's tracking trajectory: hold at `start`, quintic move by `amplitude` in
-/// `move_time`, hold, quintic move back, hold.
+/// The tracking trajectory: hold at `start`, quintic move by `amplitude` in `move_time`,
+/// hold, quintic move back, hold.
 ///
-/// Defaults (PAPER.md section 4): start 0.2 m, amplitude 0.12 m, move time 1 s, holds of
-/// 0.5 s, 1 s and 0.5 s: 4 s in all, peak velocity 1.875 amplitude / move_time = 0.225 m/s.
+/// The paper (section 3.4) gives the fifth-order polynomial's amplitude, 0.12 m, and its
+/// movement time, 1 s; the other defaults are our reading (`docs/model.md`, R30): start
+/// 0.2 m, holds of 0.5 s, 1 s and 0.5 s, a return move: 4 s in all. Peak velocity
+/// 1.875 amplitude / move_time = 0.225 m/s, the paper's 225 mm/s.
 ///
 /// ```toml
 /// type = "quintic_sequence"
@@ -71,7 +73,8 @@ fn quintic(tau: f64) -> (f64, f64, f64) {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct QuinticSequence {
-    /// Start (and end) position (m). Paper: 0.2.
+    /// Start (and end) position (m). Default 0.2, the initial position of the paper's force
+    /// experiment.
     pub start: f64,
     /// Move distance (m), may be negative. Paper: 0.12.
     pub amplitude: f64,

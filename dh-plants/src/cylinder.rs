@@ -127,7 +127,7 @@ pub struct Cylinder {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub initial_pressure_b: Option<f64>,
     /// Fixed RK4 step (s), > 0. Default 25e-6: the friction slope of 7e6 N s/m at v = 0
-    /// needs steps well under 100 us (PAPER.md, note on stiffness); 25 us is converged.
+    /// needs steps well under 100 us (our estimate, `docs/model.md`); 25 us is converged.
     pub integration_step: f64,
     /// Encoder resolution (m), >= 0; the position reading is rounded to the nearest count,
     /// 0 reads the exact position. Paper: 1e-5 (0.01 mm).

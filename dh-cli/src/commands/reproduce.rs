@@ -1,5 +1,6 @@
-//! `dh reproduce`: every experiment of the paper's section 4, and a report comparing each
-//! result with the paper's.
+//! `dh reproduce`: every experiment of the paper (the robust analysis of its sections
+//! 2.5-2.6, the simulations of its section 3), and a report comparing each result with the
+//! paper's. The readings behind each experiment are in `docs/model.md`.
 //!
 //! | experiment | scenario / configuration | paper |
 //! |---|---|---|
@@ -340,9 +341,10 @@ impl Reproduction {
              and summary.json also gives the error over it (performance_index_simulated_peak_s)."
                 .to_owned(),
             "Tracking: the paper's quintic trajectory (start 0.2 m, +120 mm in 1 s, hold 1 s, back \
-             in 1 s; PAPER.md section 4), position PID with velocity feed-forward (the reading of \
-             the unspecified Fig. 6 that reproduces the paper; pure feedback gives 5-7 times \
-             larger errors), K_Pvel = 19000 N s/m with 250 N friction compensation, LS6 velocity \
+             in 1 s; the start and the holds are our reading, docs/model.md), position PID with \
+             velocity feed-forward (our reading of Fig. 6, whose block diagram is not in the \
+             paper's text: it reproduces the paper; pure feedback gives 5-7 times larger errors \
+             in our runs), K_Pvel = 19000 N s/m with 250 N friction compensation, LS6 velocity \
              filter, N_cand = 6 with Heun, B_hat = 1500 MPa. The error uses the true position; \
              the controller sees the 0.01 mm encoder."
                 .to_owned(),
@@ -361,8 +363,9 @@ impl Reproduction {
             format!(
                 "Robust analysis: {} plants (m = {} ... {} kg, tau_A, tau_B = {} ... {} ms, d = {} \
                  ... {} ms), nominal m_min = {} kg and d_min = {} ms (the low end of the delay \
-                 range: PAPER.md calls d_min ambiguous), {} frequencies; step responses with \
-                 exact delays (RK4, {} us). A criterion holds when its margin is above 1.",
+                 range, our reading of the paper's \"minimum delay of the valves\", \
+                 docs/model.md), {} frequencies; step responses with exact delays (RK4, {} us). \
+                 A criterion holds when its margin is above 1.",
                 self.robust.report.plant_count,
                 sig(c.uncertainty.mass.min, 3),
                 sig(c.uncertainty.mass.max, 3),
@@ -473,7 +476,8 @@ impl Reproduction {
         ];
         let mode = if self.plan.quick { "quick" } else { "full" };
         let report = Report {
-            title: "dh reproduce: Linjama, Huova, Huhtala (2016), section 4".to_owned(),
+            title: "dh reproduce: Linjama, Huova, Huhtala (2016), sections 2.5-2.6 and 3"
+                .to_owned(),
             header: vec![
                 format!(
                     "Mode: {mode}. {} s on {} threads; dh {}.",
