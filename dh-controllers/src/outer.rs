@@ -44,7 +44,8 @@
 //! * the integrator `KI/s` by backward Euler on the dead-zoned error (eq 28),
 //!   `I(k) = I(k-1) + KI Ts e_I(k)`, `e_I = e` if `|e| >= 0.3 mm`, else 0.
 //!
-//! The paper notes that this choice moves the tracking error by under 1 %.
+//! The paper does not give the discretisation; in our runs Tustin raises the max tracking
+//! error by 1.6 % (250 kg) and 0.5 % (500 kg) (`docs/model.md`, R31).
 //!
 //! The D term differentiates the sampled error by default ([`DerivativeInput::Error`]). The
 //! paper forms the derivative of the error with the velocity filter (eq 27); that reading is

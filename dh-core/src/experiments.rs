@@ -10,7 +10,8 @@
 //! then refined by bisection in log w with further simulations.
 //!
 //! ## Reference
-//! Linjama, Huova, Huhtala (2016), Fig. 9 and section 4.
+//! Linjama, Huova, Huhtala (2016), section 3.3 (Fig. 9) and 3.4 (Fig. 10, 11). The fit, the
+//! cosine and the grid are our readings (`docs/model.md`, R41).
 
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};

@@ -199,7 +199,8 @@ pub struct Binary {
 }
 
 impl Binary {
-    /// The benchmark DFCU of the reference: 4 binary valves [1, 2, 4, 8] x the paper valve.
+    /// Our benchmark DFCU (not the paper's; `docs/model.md`, R13): 4 binary valves
+    /// [1, 2, 4, 8] x the paper valve.
     pub fn paper_4bit() -> Self {
         Self {
             bits: 4,

@@ -41,7 +41,9 @@
 //! ```
 //!
 //! ## Reference
-//! Linjama, Huova, Huhtala (2016), section 2: 2.5 ms delay, then a 1 ms linear motion.
+//! Linjama, Huova, Huhtala (2016), section 3.1: 2.5 ms delay, then a 1 ms linear motion. How
+//! a delay applies to overlapping commands, and that flow follows the opening linearly, are
+//! our readings (`docs/model.md`, R10, R11).
 
 use std::collections::VecDeque;
 
