@@ -7,24 +7,27 @@ pub use dh_core as core;
 pub use dh_plants as plants;
 pub use dh_valves as valves;
 
-/// The user documentation's Rust examples, compiled and run as doctests: every ```rust
-/// block in `docs/` is code a user can paste.
+/// The Markdown documents of `docs/`, compiled as doctests so that their Rust examples stay
+/// correct (`cargo test --doc -p dh`); every other block in them is marked `text`, `sh` or
+/// `toml`.
 #[cfg(doctest)]
 mod docs {
     #[doc = include_str!("../docs/ARCHITECTURE.md")]
-    mod architecture {}
-    #[doc = include_str!("../docs/cli.md")]
-    mod cli {}
-    #[doc = include_str!("../docs/controllers.md")]
-    mod controllers {}
+    struct Architecture;
     #[doc = include_str!("../docs/PERFORMANCE.md")]
-    mod performance {}
+    struct Performance;
+    #[doc = include_str!("../docs/cli.md")]
+    struct Cli;
+    #[doc = include_str!("../docs/controllers.md")]
+    struct Controllers;
+    #[doc = include_str!("../docs/model.md")]
+    struct Model;
     #[doc = include_str!("../docs/plant.md")]
-    mod plant {}
+    struct Plant;
     #[doc = include_str!("../docs/robust.md")]
-    mod robust {}
+    struct Robust;
     #[doc = include_str!("../docs/scenarios.md")]
-    mod scenarios {}
+    struct Scenarios;
     #[doc = include_str!("../docs/simulation.md")]
-    mod simulation {}
+    struct Simulation;
 }

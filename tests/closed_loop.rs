@@ -1,4 +1,5 @@
-//! Acceptance of the closed loop against the paper (PAPER.md section 4) and eq 11-12.
+//! Acceptance of the closed loop against the paper's results (Linjama, Huova, Huhtala 2016,
+//! section 3; our readings in `docs/model.md`) and eq 11-12.
 
 use dh::controllers::NCandSearchConfig;
 use dh::core::experiments::{frequency_response, log_space, tracking, FrequencyResponseConfig};
@@ -23,17 +24,25 @@ fn tracking_reproduces_the_paper_errors() {
         e500 * 1e3
     );
     eprintln!(
-        "peak velocity {:.4} / {:.4} m/s, index {:.5} / {:.5} s",
+        "peak velocity {:.4} / {:.4} m/s, index {:.5} / {:.5} s (over the simulated peak \
+         {:.5} / {:.5} s)",
         light.peak_velocity_m_per_s,
         heavy.peak_velocity_m_per_s,
         light.performance_index_s.unwrap(),
-        heavy.performance_index_s.unwrap()
+        heavy.performance_index_s.unwrap(),
+        light.performance_index_simulated_peak_s.unwrap(),
+        heavy.performance_index_simulated_peak_s.unwrap()
     );
     assert!(within(e250, 0.52e-3, 0.30), "250 kg: {e250}");
     assert!(within(e500, 0.73e-3, 0.30), "500 kg: {e500}");
     assert!(e500 > e250);
     for m in [&light, &heavy] {
         assert!(within(m.peak_velocity_m_per_s, 0.225, 0.05));
+        // The paper's index: the error over the trajectory's peak velocity, 225 mm/s.
+        let peak = m.reference_peak_velocity_m_per_s.unwrap();
+        assert!((peak - 0.225).abs() < 1e-12, "{peak}");
+        let error = m.max_position_error_m.unwrap();
+        assert_eq!(m.performance_index_s, Some(error / peak));
     }
 }
 
@@ -125,7 +134,7 @@ fn pressure_time_constant_matches_eq_12() {
         "a 3 kN step raises the A reference by over 1 MPa"
     );
     let tau = time_constant(&p, target);
-    let predicted = -4e-3 / (1.0f64 - 700.0 / 1500.0).ln();
+    let predicted = dh::core::pressure_time_constant(4e-3, 700e6, 1500e6).unwrap();
     let (q, q_target) = pressure_step(700e6, 1500e6, false);
     eprintln!(
         "tau measured {:.2} ms (instant valves), {:.2} ms (paper valves: 2.5 ms delay, 1 ms ramp); \
@@ -135,6 +144,10 @@ fn pressure_time_constant_matches_eq_12() {
         predicted * 1e3
     );
     assert!(within(tau, 6.4e-3, 0.25), "tau = {tau}");
+    assert!(
+        within(tau, predicted, 0.05),
+        "tau = {tau}, eq 12: {predicted}"
+    );
     // It settles at the reference.
     let last = *p.last().unwrap();
     assert!(((last - target) / step).abs() < 0.1);
@@ -143,6 +156,7 @@ fn pressure_time_constant_matches_eq_12() {
 #[test]
 fn too_small_bulk_modulus_estimate_oscillates_with_growing_amplitude() {
     // B_hat well below B / 2: the factor 1 - B / B_hat of eq 11 is below -1.
+    assert!(dh::core::pressure_error_factor(1200e6, 400e6) < -1.0);
     let (p, target) = pressure_step(1200e6, 400e6, true);
     let errors: Vec<f64> = p.iter().step_by(4).map(|pk| pk - target).collect();
     eprintln!("errors every 4 ms: {:?}", &errors[..12.min(errors.len())]);

@@ -26,6 +26,7 @@ pub mod geometry;
 pub mod metrics;
 pub mod ode;
 pub mod plant;
+pub mod pressure_dynamics;
 pub mod sim;
 pub mod trajectory;
 pub mod units;
@@ -41,6 +42,7 @@ pub use flow::{orifice_flow, FlowClass};
 pub use geometry::{pressure_references, Chamber, ChamberModel, CylinderGeometry};
 pub use metrics::Metrics;
 pub use plant::{FrictionModel, LoadModel, Plant, PlantConfig, PlantContext, PlantState};
+pub use pressure_dynamics::{pressure_error_factor, pressure_time_constant};
 pub use sim::{RunSettings, Scenario, Simulation, Trace, TraceRow};
 pub use trajectory::{QuinticSequence, Reference, Sine, Step, Trajectory};
 pub use valve::{

@@ -48,8 +48,8 @@
 //!   else 0: by backward Euler, `I(k) = I(k-1) + KI Ts e_I(k)`, or with Tustin by the
 //!   trapezoidal rule, `I(k) = I(k-1) + KI Ts/2 (e_I(k) + e_I(k-1))`.
 //!
-//! The discretisation is our choice (the paper does not give one); in our runs it moves the
-//! tracking error by under 1 %.
+//! The paper does not give the discretisation; in our runs Tustin raises the max tracking
+//! error by 0.2 % (250 kg) and 0.7 % (500 kg) (`docs/model.md`, R31).
 //!
 //! The D term differentiates the sampled error by default ([`DerivativeInput::Error`]). The
 //! paper forms the derivative of the error with the velocity filter (eq 27); that reading is
