@@ -83,6 +83,7 @@ mod tests;
 
 pub use exhaustive::{ExhaustiveSearch, ExhaustiveSearchConfig, MAX_EXHAUSTIVE_COMBINATIONS};
 pub use ncand::{NCandSearch, NCandSearchConfig};
+pub use select::SideSelection;
 
 /// The settings both searches share: the controller's model of the oil, the weights of
 /// eq 7 and 8 and the one-step estimator. In a scenario file they are keys of the
@@ -111,8 +112,9 @@ impl SearchSettings {
         }
     }
 
-    /// Validates the settings and builds the estimator and the per-side tables.
-    fn build(&self, ctx: &ControlContext<'_>) -> Result<SearchCore> {
+    /// Validates the settings and builds the estimator and the per-side tables: the
+    /// machinery of a search, for the built-in searches and for custom ones.
+    pub fn build(&self, ctx: &ControlContext<'_>) -> Result<SearchCore> {
         check_positive("bulk_modulus_estimate", self.bulk_modulus_estimate)?;
         check_non_negative("pressure_weight", self.pressure_weight)?;
         check_non_negative("force_weight", self.force_weight)?;
@@ -189,10 +191,50 @@ macro_rules! flat_search_file {
 }
 pub(crate) use flat_search_file;
 
-/// The runtime both searches share: the estimator, the weights, the per-side tables and
-/// buffers, and the last prediction. Built once by [`SearchSettings::build`].
+/// The machinery both searches share, and the building blocks of a custom search: the
+/// estimator, the weights, the per-side candidate tables ([`SideCandidates`]) with their
+/// prediction buffers, and the last prediction. Built once by [`SearchSettings::build`];
+/// nothing here allocates after that.
+///
+/// A search step built on it (this is [`NCandSearch`]'s whole step):
+///
+/// ```
+/// use dh_controllers::force::{pair_cost, SearchSettings, SideSelection};
+/// use dh_core::{Chamber, ControlContext, CylinderGeometry, Measurements, ValveCommand};
+///
+/// let (geometry, valve) = (CylinderGeometry::paper(), dh_valves::paper_equal_4x16());
+/// let ctx = ControlContext { geometry: &geometry, valve: &valve, sample_time: 4e-3 };
+/// let mut core = SearchSettings::paper().build(&ctx).unwrap();
+/// let (mut keep_a, mut keep_b) = (
+///     SideSelection::new(6, core.side(Chamber::A).len()),
+///     SideSelection::new(6, core.side(Chamber::B).len()),
+/// );
+/// let m = Measurements {
+///     position: 0.2, pressure_a: 4e6, pressure_b: 5e6, supply_pressure: 10e6,
+///     ..Default::default()
+/// };
+/// let f_ref = 2000.0;
+/// let refs = core.references(&m, f_ref); // eq 6
+/// let (step_a, step_b) = core.steps(&m);
+/// core.select(Chamber::A, &mut keep_a, &step_a, refs.0); // eq 7, exact fast path
+/// core.select(Chamber::B, &mut keep_b, &step_b, refs.1);
+/// let (mut best, mut pair) = (f64::INFINITY, (0, 0));
+/// for &a in keep_a.kept() {
+///     let d = f_ref - core.force_a(a);
+///     for &b in keep_b.kept() {
+///         let j = pair_cost(d, core.force_b(b), core.weighted_size(Chamber::A, a),
+///                           core.weighted_size(Chamber::B, b)); // eq 8
+///         if j < best || (j == best && (a, b) < pair) {
+///             (best, pair) = (j, (a, b));
+///         }
+///     }
+/// }
+/// let mut command = ValveCommand::default();
+/// core.apply(pair.0, pair.1, refs, &mut command);
+/// assert!(command.pa > 0 && core.prediction().force.is_finite());
+/// ```
 #[derive(Debug, Clone)]
-struct SearchCore {
+pub struct SearchCore {
     estimator: Box<dyn Estimator>,
     /// `W_up` of eq 7.
     pressure_weight: f64,
@@ -202,6 +244,110 @@ struct SearchCore {
     sides: Sides,
     /// The prediction behind the last command.
     prediction: Prediction,
+}
+
+impl SearchCore {
+    /// The estimator the searches predict with.
+    pub fn estimator(&self) -> &dyn Estimator {
+        self.estimator.as_ref()
+    }
+
+    /// The candidate tables of `chamber`'s side (candidate `j` pairs inlet opening
+    /// `j / n_outlet` with outlet opening `j % n_outlet`).
+    pub fn side(&self, chamber: Chamber) -> &SideCandidates {
+        match chamber {
+            Chamber::A => &self.sides.a,
+            Chamber::B => &self.sides.b,
+        }
+    }
+
+    /// The one-step prediction inputs of both chambers for the measurements `m` (with the
+    /// controller's `B_hat` and sample time).
+    #[inline]
+    pub fn steps(&self, m: &Measurements) -> (ChamberStep, ChamberStep) {
+        self.sides.steps(m)
+    }
+
+    /// The pressure references (Pa) of A and B for `force_reference` (eq 6).
+    #[inline]
+    pub fn references(&self, m: &Measurements, force_reference: f64) -> (f64, f64) {
+        self.sides.references(m, force_reference)
+    }
+
+    /// Eq 7 on `chamber`'s side: keeps in `selection` the candidates of least
+    /// `|p_ref - p_hat| + W_up b^T u`, sorted by (cost, index), predicting exactly only
+    /// the candidates the estimator's bounds cannot rule out. Afterwards
+    /// [`prediction_of`](Self::prediction_of) is exact for every kept candidate (other
+    /// entries may be stale). Bit for bit the selection of predicting every candidate.
+    #[inline]
+    pub fn select(
+        &mut self,
+        chamber: Chamber,
+        selection: &mut SideSelection,
+        step: &ChamberStep,
+        p_ref: f64,
+    ) {
+        let (side, pred) = match chamber {
+            Chamber::A => (&self.sides.a, &mut self.sides.pred_a),
+            Chamber::B => (&self.sides.b, &mut self.sides.pred_b),
+        };
+        selection.select(
+            self.estimator.as_ref(),
+            step,
+            side,
+            p_ref,
+            self.pressure_weight,
+            pred,
+        );
+    }
+
+    /// Predicts every candidate of both sides exactly (no bounds).
+    pub fn predict_all(&mut self, step_a: &ChamberStep, step_b: &ChamberStep) {
+        self.sides
+            .predict_all(self.estimator.as_ref(), step_a, step_b);
+    }
+
+    /// The last prediction `p_hat(k+1)` (Pa) of candidate `j` of `chamber`'s side.
+    #[inline]
+    pub fn prediction_of(&self, chamber: Chamber, j: usize) -> f64 {
+        match chamber {
+            Chamber::A => self.sides.pred_a[j],
+            Chamber::B => self.sides.pred_b[j],
+        }
+    }
+
+    /// `p_hatA A_A` (N) of A-side candidate `j`: eq 8's `d = F_ref - force_a(j)`.
+    #[inline]
+    pub fn force_a(&self, j: usize) -> f64 {
+        self.sides.pred_a[j] * self.sides.area_a
+    }
+
+    /// `p_hatB A_B` (N) of B-side candidate `j`: eq 8's `f_b`.
+    #[inline]
+    pub fn force_b(&self, j: usize) -> f64 {
+        self.sides.pred_b[j] * self.sides.area_b
+    }
+
+    /// `W_uF b^T u` (N) of candidate `j` of `chamber`'s side: eq 8's size term.
+    #[inline]
+    pub fn weighted_size(&self, chamber: Chamber, j: usize) -> f64 {
+        match chamber {
+            Chamber::A => self.weighted_a[j],
+            Chamber::B => self.weighted_b[j],
+        }
+    }
+
+    /// Writes the four codes of the pair (A candidate `ia`, B candidate `ib`) into
+    /// `command` and records its prediction (with the references `refs` of eq 6).
+    #[inline]
+    pub fn apply(&mut self, ia: usize, ib: usize, refs: (f64, f64), command: &mut ValveCommand) {
+        self.prediction = self.sides.apply(ia, ib, refs, command);
+    }
+
+    /// The prediction behind the last [`apply`](Self::apply).
+    pub fn prediction(&self) -> Prediction {
+        self.prediction
+    }
 }
 
 /// The candidate tables of the two sides, the chamber models and the prediction buffers.
@@ -306,8 +452,8 @@ impl Sides {
 
 /// Eq 8 for one pair, from its per-side terms: `d = F_ref - p_hatA A_A`, `f_b = p_hatB A_B`
 /// and the weighted sizes `c_a = W_uF b^T u_A`, `c_b = W_uF b^T u_B`. Both searches use this
-/// one expression, so they agree to the bit.
+/// one expression, so they agree to the bit; a custom search that uses it agrees with them.
 #[inline(always)]
-fn pair_cost(d: f64, f_b: f64, c_a: f64, c_b: f64) -> f64 {
+pub fn pair_cost(d: f64, f_b: f64, c_a: f64, c_b: f64) -> f64 {
     (d + f_b).abs() + (c_a + c_b)
 }

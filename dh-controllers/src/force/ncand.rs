@@ -3,8 +3,8 @@
 use serde::{Deserialize, Serialize};
 
 use dh_core::{
-    ControlContext, DhError, ForceController, ForceControllerConfig, Measurements, Prediction,
-    Result, ValveCommand,
+    Chamber, ControlContext, DhError, ForceController, ForceControllerConfig, Measurements,
+    Prediction, Result, ValveCommand,
 };
 
 use super::select::SideSelection;
@@ -117,31 +117,27 @@ pub struct NCandSearch {
 impl ForceController for NCandSearch {
     fn step(&mut self, m: &Measurements, force_reference: f64, command: &mut ValveCommand) {
         let core = &mut self.core;
-        let sides = &mut core.sides;
-        let (step_a, step_b) = sides.steps(m);
-        let refs = sides.references(m, force_reference);
+        let refs = core.references(m, force_reference);
+        let (step_a, step_b) = core.steps(m);
         // Eq 7, predicting only what it needs.
-        let (estimator, w) = (core.estimator.as_ref(), core.pressure_weight);
-        self.select_a
-            .select(estimator, &step_a, &sides.a, refs.0, w, &mut sides.pred_a);
-        self.select_b
-            .select(estimator, &step_b, &sides.b, refs.1, w, &mut sides.pred_b);
+        core.select(Chamber::A, &mut self.select_a, &step_a, refs.0);
+        core.select(Chamber::B, &mut self.select_b, &step_b, refs.1);
         // Eq 8 over the kept pairs.
         let (mut best, mut best_a, mut best_b) = (f64::INFINITY, 0, 0);
-        for &ia in &self.select_a.keep {
-            let d = force_reference - sides.pred_a[ia] * sides.area_a;
-            let c_a = core.weighted_a[ia];
-            for &ib in &self.select_b.keep {
-                let j = pair_cost(d, sides.pred_b[ib] * sides.area_b, c_a, core.weighted_b[ib]);
+        for &ia in self.select_a.kept() {
+            let d = force_reference - core.force_a(ia);
+            let c_a = core.weighted_size(Chamber::A, ia);
+            for &ib in self.select_b.kept() {
+                let j = pair_cost(d, core.force_b(ib), c_a, core.weighted_size(Chamber::B, ib));
                 if j < best || (j == best && (ia, ib) < (best_a, best_b)) {
                     (best, best_a, best_b) = (j, ia, ib);
                 }
             }
         }
-        core.prediction = sides.apply(best_a, best_b, refs, command);
+        core.apply(best_a, best_b, refs, command);
     }
 
     fn prediction(&self) -> Prediction {
-        self.core.prediction
+        self.core.prediction()
     }
 }

@@ -73,9 +73,11 @@ pub(super) fn select_best(
     }
 }
 
-/// The buffers of eq 7 for one side, sized when the search is built.
+/// Eq 7's selection for one side: the kept candidates and the buffers of the bounded
+/// selection, sized once ([`new`](Self::new)); run it with
+/// [`SearchCore::select`](super::SearchCore::select).
 #[derive(Debug, Clone)]
-pub(super) struct SideSelection {
+pub struct SideSelection {
     /// Kept candidate indices (sorted by cost, then index) and their costs.
     pub(super) keep: Vec<usize>,
     pub(super) cost: Vec<f64>,
@@ -88,7 +90,10 @@ pub(super) struct SideSelection {
 }
 
 impl SideSelection {
-    pub(super) fn new(n_keep: usize, n: usize) -> Self {
+    /// The buffers to keep the `n_keep` best of `n` candidates (`n_keep` is clamped to
+    /// `1..=n`).
+    pub fn new(n_keep: usize, n: usize) -> Self {
+        let n_keep = n_keep.clamp(1, n.max(1));
         Self {
             keep: (0..n_keep).collect(),
             cost: vec![0.0; n_keep],
@@ -97,6 +102,13 @@ impl SideSelection {
             least: vec![0.0; n],
             open: Vec::with_capacity(n),
         }
+    }
+
+    /// The kept candidates (indices into the side's tables), by ascending cost and, on
+    /// equal cost, ascending index.
+    #[inline]
+    pub fn kept(&self) -> &[usize] {
+        &self.keep
     }
 
     /// Eq 7: predicts what the selection needs into `pred` and keeps the `keep.len()`
