@@ -133,64 +133,103 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Formats a number for CSV: the shortest text that reads back to the same `f64`.
-pub fn csv_number(x: f64) -> String {
-    if x.is_finite() {
-        let plain = format!("{x}");
-        let sci = format!("{x:e}");
-        if sci.len() < plain.len() {
-            sci
-        } else {
-            plain
-        }
-    } else {
-        String::new()
+/// Renders `records` as CSV with the `csv` crate: a header of the field names of `R`, then
+/// one line per record. The numbers of a record serialise through
+/// [`dh_core::trace::number`] (`#[serde(serialize_with = "number::serialize")]`), so that
+/// every file writes them the same way (`16`, `1.2e9`; a non-finite number as an empty
+/// cell); a field that needs it is quoted. No record, no header: an empty file.
+pub fn csv_table<R: Serialize>(records: impl IntoIterator<Item = R>) -> anyhow::Result<Vec<u8>> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    for r in records {
+        w.serialize(r)?;
     }
+    w.into_inner().map_err(|e| e.into_error().into())
 }
 
-/// Quotes a CSV field when it needs it.
-pub fn csv_field(s: &str) -> String {
-    if s.contains([',', '"', '\n', '\r']) {
-        format!("\"{}\"", s.replace('"', "\"\""))
-    } else {
-        s.to_owned()
-    }
+/// The header that [`csv_table`] writes for records of type `R`: the field names the
+/// serialiser of `sample` gives, read back from the `csv` crate's own output. For a table
+/// whose first columns are not known until run time (`sweep.csv`).
+pub fn csv_header<R: Serialize>(sample: &R) -> anyhow::Result<csv::StringRecord> {
+    let bytes = csv_table([sample])?;
+    let mut r = csv::ReaderBuilder::new()
+        .has_headers(false)
+        .from_reader(bytes.as_slice());
+    Ok(r.records().next().transpose()?.unwrap_or_default())
 }
 
-/// The trace as CSV: a header of [`Trace::columns`] (each name carries its unit), then one
-/// line per recorded sample.
-pub fn trace_csv(trace: &Trace) -> String {
-    let columns = trace.columns();
-    let mut out = String::with_capacity(trace.rows.len() * 26 * 12 + 512);
-    out.push_str(&columns.join(","));
-    out.push('\n');
-    for i in 0..trace.rows.len() {
-        let row = trace.csv_row(i);
-        for (j, x) in row.iter().enumerate() {
-            if j > 0 {
-                out.push(',');
-            }
-            out.push_str(&csv_number(*x));
-        }
-        out.push('\n');
-    }
-    out
+/// The trace as CSV: a header of the [`TraceRecord`](dh_core::TraceRecord) fields (each name carries its unit,
+/// the reference columns are named by the reference's kind), then one line per recorded
+/// sample.
+pub fn trace_csv(trace: &Trace) -> anyhow::Result<Vec<u8>> {
+    csv_table(trace.records())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
+    #[derive(Serialize)]
+    struct Row<'a> {
+        #[serde(serialize_with = "dh_core::trace::number::serialize")]
+        x_m: f64,
+        #[serde(serialize_with = "dh_core::trace::number::serialize_option")]
+        y_s: Option<f64>,
+        n: Option<u64>,
+        note: &'a str,
+    }
+
     #[test]
-    fn numbers_read_back() {
-        for x in [0.0, 1.0, -2.5, 1e-5, 1.2e9, 0.1 + 0.2, 123456.789, 3.0e-12] {
-            let s = csv_number(x);
-            assert_eq!(s.parse::<f64>().unwrap(), x, "{s}");
-        }
-        assert_eq!(csv_number(16.0), "16");
-        assert_eq!(csv_number(1.2e9), "1.2e9");
-        assert_eq!(csv_number(f64::NAN), "");
-        assert_eq!(csv_field("a,b"), "\"a,b\"");
+    fn tables_format_numbers_and_quote_fields() {
+        let rows = [
+            Row {
+                x_m: 16.0,
+                y_s: Some(1.2e9),
+                n: Some(3),
+                note: "a,b",
+            },
+            Row {
+                x_m: f64::NAN,
+                y_s: None,
+                n: None,
+                note: "say \"hi\"\nthen go",
+            },
+        ];
+        let text = String::from_utf8(csv_table(&rows).unwrap()).unwrap();
+        assert_eq!(
+            text,
+            "x_m,y_s,n,note\n16,1.2e9,3,\"a,b\"\n,,,\"say \"\"hi\"\"\nthen go\"\n"
+        );
+        assert_eq!(
+            csv_header(&rows[0]).unwrap(),
+            vec!["x_m", "y_s", "n", "note"]
+        );
+    }
+
+    #[test]
+    fn trace_columns_are_named_by_the_reference() {
+        let trace = |motion_reference| Trace {
+            motion_reference,
+            rows: vec![dh_core::TraceRow::default()],
+        };
+        let header = |t: &Trace| {
+            let text = String::from_utf8(trace_csv(t).unwrap()).unwrap();
+            text.lines().next().unwrap().to_owned()
+        };
+        let motion = header(&trace(true));
+        assert!(
+            motion.starts_with("time_s,position_ref_m,velocity_ref_m_per_s,position_m,"),
+            "{motion}"
+        );
+        let force = header(&trace(false));
+        assert!(
+            force.starts_with("time_s,force_ref_signal_n,force_ref_rate_n_per_s,position_m,"),
+            "{force}"
+        );
+        assert!(
+            force.ends_with(",position_error_m,force_error_n"),
+            "{force}"
+        );
+        assert_eq!(force.split(',').count(), 26);
     }
 
     #[test]

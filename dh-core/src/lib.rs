@@ -26,6 +26,7 @@ pub mod geometry;
 pub mod metrics;
 pub mod plant;
 pub mod sim;
+pub mod trace;
 pub mod trajectory;
 pub mod units;
 pub mod valve;
@@ -39,7 +40,8 @@ pub use flow::{orifice_flow, FlowClass};
 pub use geometry::{Chamber, ChamberModel, CylinderGeometry};
 pub use metrics::Metrics;
 pub use plant::{FrictionModel, LoadModel, Plant, PlantContext, PlantState};
-pub use sim::{RunSettings, Scenario, Simulation, Trace, TraceRow};
+pub use sim::{RunSettings, Scenario, Simulation};
+pub use trace::{Trace, TraceRecord, TraceRow};
 pub use trajectory::{QuinticSequence, Reference, Sine, Step, Trajectory};
 pub use valve::{
     build_tables, DfcuTable, FourWayValve, Path, PerPath, Valve, ValveCommand, ValveElement,

@@ -18,9 +18,11 @@ use crate::control::{
 };
 use crate::error::{check_positive, DhError, Result};
 use crate::geometry::CylinderGeometry;
-use crate::plant::{Plant, PlantContext, PlantState};
+use crate::plant::{Plant, PlantContext};
 use crate::trajectory::Trajectory;
 use crate::valve::{FourWayValve, Path, PerPath, ValveCommand};
+
+pub use crate::trace::{Trace, TraceRow};
 
 /// Run settings of a scenario. SI units.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -79,124 +81,6 @@ pub struct Scenario {
     /// Rates and duration.
     #[serde(default)]
     pub run: RunSettings,
-}
-
-/// One recorded sample of a simulation. SI units.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
-pub struct TraceRow {
-    /// Time (s).
-    pub time: f64,
-    /// Reference sampled at this time (m, or N without an outer loop).
-    pub reference: f64,
-    /// Reference rate (m/s, or N/s).
-    pub reference_rate: f64,
-    /// True plant state.
-    pub state: PlantState,
-    /// Measured (quantised) position (m).
-    pub measured_position: f64,
-    /// Filtered velocity estimate (m/s).
-    pub estimated_velocity: f64,
-    /// Force reference of the last control sample (N).
-    pub force_reference: f64,
-    /// Prediction of the last control sample.
-    pub prediction: Prediction,
-    /// Command of the last control sample.
-    pub command: ValveCommand,
-}
-
-/// The time series of a simulation.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub struct Trace {
-    /// Whether the reference is a motion (position) reference, i.e. an outer loop ran.
-    pub motion_reference: bool,
-    /// The recorded samples.
-    pub rows: Vec<TraceRow>,
-}
-
-/// Column names (with units) of [`Trace::csv_row`], in order.
-pub const TRACE_COLUMNS: [&str; 26] = [
-    "time_s",
-    "reference",
-    "reference_rate",
-    "position_m",
-    "velocity_m_per_s",
-    "pressure_a_pa",
-    "pressure_b_pa",
-    "force_n",
-    "measured_position_m",
-    "estimated_velocity_m_per_s",
-    "force_reference_n",
-    "pressure_a_ref_pa",
-    "pressure_b_ref_pa",
-    "pressure_a_predicted_pa",
-    "pressure_b_predicted_pa",
-    "force_predicted_n",
-    "code_pa",
-    "code_at",
-    "code_pb",
-    "code_bt",
-    "opening_pa",
-    "opening_at",
-    "opening_pb",
-    "opening_bt",
-    "position_error_m",
-    "force_error_n",
-];
-
-impl Trace {
-    /// Column names with units; the reference columns are named by the reference's kind.
-    pub fn columns(&self) -> Vec<String> {
-        TRACE_COLUMNS
-            .iter()
-            .map(|c| match (*c, self.motion_reference) {
-                ("reference", true) => "position_ref_m".to_owned(),
-                ("reference", false) => "force_ref_signal_n".to_owned(),
-                ("reference_rate", true) => "velocity_ref_m_per_s".to_owned(),
-                ("reference_rate", false) => "force_ref_rate_n_per_s".to_owned(),
-                (c, _) => c.to_owned(),
-            })
-            .collect()
-    }
-
-    /// The values of row `i` in the order of [`Trace::columns`]. The position error is
-    /// zero without a motion reference.
-    pub fn csv_row(&self, i: usize) -> [f64; 26] {
-        let r = &self.rows[i];
-        let s = &r.state;
-        let err = if self.motion_reference {
-            r.reference - s.position
-        } else {
-            0.0
-        };
-        [
-            r.time,
-            r.reference,
-            r.reference_rate,
-            s.position,
-            s.velocity,
-            s.pressure_a,
-            s.pressure_b,
-            s.force,
-            r.measured_position,
-            r.estimated_velocity,
-            r.force_reference,
-            r.prediction.pressure_a_ref,
-            r.prediction.pressure_b_ref,
-            r.prediction.pressure_a,
-            r.prediction.pressure_b,
-            r.prediction.force,
-            r.command.pa as f64,
-            r.command.at as f64,
-            r.command.pb as f64,
-            r.command.bt as f64,
-            s.opening.pa,
-            s.opening.at,
-            s.opening.pb,
-            s.opening.bt,
-            err,
-            r.force_reference - s.force,
-        ]
-    }
 }
 
 /// A scenario made ready to run: every plug-in prepared and validated.

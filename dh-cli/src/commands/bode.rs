@@ -9,10 +9,11 @@ use serde::Serialize;
 use dh_core::experiments::{
     frequency_response_with, log_space, FrequencyResponse, FrequencyResponseConfig,
 };
+use dh_core::trace::number;
 
 use crate::cli::BodeArgs;
 use crate::error::{bad, dh_error};
-use crate::output::{csv_number, Outputs};
+use crate::output::{csv_table, Outputs};
 use crate::plot::{Figure, Legend, Panel, Series, GREY};
 use crate::scenario::{parse_sets, Resolved};
 use crate::ui::{sig, Ui};
@@ -121,6 +122,19 @@ pub fn bode(
     })
 }
 
+/// One line of `bode.csv`.
+#[derive(Serialize)]
+struct BodeRow {
+    #[serde(serialize_with = "number::serialize")]
+    omega_rad_per_s: f64,
+    #[serde(serialize_with = "number::serialize")]
+    gain: f64,
+    #[serde(serialize_with = "number::serialize")]
+    gain_db: f64,
+    #[serde(serialize_with = "number::serialize")]
+    phase_deg: f64,
+}
+
 impl Bode {
     /// bode.json, bode.csv and bode.svg.
     pub fn outputs(&self) -> anyhow::Result<Outputs> {
@@ -136,17 +150,13 @@ impl Bode {
                 overrides: self.resolved.sets.iter().map(|s| s.display()).collect(),
             },
         )?;
-        let mut csv = String::from("omega_rad_per_s,gain,gain_db,phase_deg\n");
-        for p in &self.response.points {
-            csv.push_str(&format!(
-                "{},{},{},{}\n",
-                csv_number(p.omega_rad_per_s),
-                csv_number(p.gain),
-                csv_number(20.0 * p.gain.log10()),
-                csv_number(p.phase_deg)
-            ));
-        }
-        o.add("bode.csv", csv);
+        let rows = self.response.points.iter().map(|p| BodeRow {
+            omega_rad_per_s: p.omega_rad_per_s,
+            gain: p.gain,
+            gain_db: 20.0 * p.gain.log10(),
+            phase_deg: p.phase_deg,
+        });
+        o.add("bode.csv", csv_table(rows)?);
         o.add("bode.svg", self.figure().to_svg()?);
         Ok(o)
     }

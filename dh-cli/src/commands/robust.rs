@@ -8,11 +8,12 @@ use serde::Serialize;
 use dh_controllers::linear::{
     analyse, BoundCheck, CriterionResult, LoopSummary, RobustConfig, RobustReport, StepAnalysis,
 };
+use dh_core::trace::number;
 
 use crate::cli::RobustArgs;
 use crate::error::{bad, dh_error};
 use crate::keys::{apply_sets, Alias, Assignment};
-use crate::output::{csv_number, Outputs};
+use crate::output::{csv_table, Outputs};
 use crate::plot::{Figure, Legend, Panel, Series, COLORS, GREY};
 use crate::scenario::{parse_sets, toml_error};
 use crate::ui::{sig, Ui};
@@ -150,26 +151,18 @@ impl Robust {
             ),
         );
         let c = &r.curves;
-        let mut csv = String::from(
-            "omega_rad_per_s,delta_envelope,delta_bound,velocity_inverse_complementary,\
-             delta_pos_envelope,position_inverse_complementary\n",
-        );
-        for i in 0..c.omega_rad_per_s.len() {
-            let cols = [
-                c.omega_rad_per_s[i],
-                c.delta_envelope[i],
-                c.delta_bound[i],
-                c.velocity_inverse_complementary[i],
-                c.delta_pos_envelope[i],
-                c.position_inverse_complementary[i],
-            ];
-            csv.push_str(&cols.map(csv_number).join(","));
-            csv.push('\n');
-        }
-        o.add("robust_curves.csv", csv);
+        let curves = (0..c.omega_rad_per_s.len()).map(|i| CurveRow {
+            omega_rad_per_s: c.omega_rad_per_s[i],
+            delta_envelope: c.delta_envelope[i],
+            delta_bound: c.delta_bound[i],
+            velocity_inverse_complementary: c.velocity_inverse_complementary[i],
+            delta_pos_envelope: c.delta_pos_envelope[i],
+            position_inverse_complementary: c.position_inverse_complementary[i],
+        });
+        o.add("robust_curves.csv", csv_table(curves)?);
         o.add(
             "robust_steps.csv",
-            steps_csv(&r.velocity.steps, &r.position.steps),
+            steps_csv(&r.velocity.steps, &r.position.steps)?,
         );
         for (name, fig) in self.figures() {
             o.add(name, fig.to_svg()?);
@@ -362,29 +355,66 @@ impl Robust {
     }
 }
 
-fn steps_csv(v: &StepAnalysis, p: &StepAnalysis) -> String {
-    let mut s = String::from(
-        "loop,mass_kg,tau_a_s,tau_b_s,delay_s,overshoot_percent,peak_time_s,\
-         settling_time_2pct_s,settling_time_5pct_s,final_value\n",
-    );
-    for (name, a) in [("velocity", v), ("position", p)] {
-        for m in &a.metrics {
-            let opt = |x: Option<f64>| x.map(csv_number).unwrap_or_default();
-            s.push_str(&format!(
-                "{name},{},{},{},{},{},{},{},{},{}\n",
-                csv_number(m.plant.mass),
-                csv_number(m.plant.tau_a),
-                csv_number(m.plant.tau_b),
-                csv_number(m.plant.delay),
-                csv_number(m.overshoot_percent),
-                csv_number(m.peak_time_s),
-                opt(m.settling_time_2pct_s),
-                opt(m.settling_time_5pct_s),
-                csv_number(m.final_value)
-            ));
-        }
-    }
-    s
+/// One line of `robust_curves.csv`: the curves of Fig. 3 and 7 at one frequency.
+#[derive(Serialize)]
+struct CurveRow {
+    #[serde(serialize_with = "number::serialize")]
+    omega_rad_per_s: f64,
+    #[serde(serialize_with = "number::serialize")]
+    delta_envelope: f64,
+    #[serde(serialize_with = "number::serialize")]
+    delta_bound: f64,
+    #[serde(serialize_with = "number::serialize")]
+    velocity_inverse_complementary: f64,
+    #[serde(serialize_with = "number::serialize")]
+    delta_pos_envelope: f64,
+    #[serde(serialize_with = "number::serialize")]
+    position_inverse_complementary: f64,
+}
+
+/// One line of `robust_steps.csv`: the step metrics of one loop with one plant.
+#[derive(Serialize)]
+struct StepRow {
+    #[serde(rename = "loop")]
+    loop_name: &'static str,
+    #[serde(serialize_with = "number::serialize")]
+    mass_kg: f64,
+    #[serde(serialize_with = "number::serialize")]
+    tau_a_s: f64,
+    #[serde(serialize_with = "number::serialize")]
+    tau_b_s: f64,
+    #[serde(serialize_with = "number::serialize")]
+    delay_s: f64,
+    #[serde(serialize_with = "number::serialize")]
+    overshoot_percent: f64,
+    #[serde(serialize_with = "number::serialize")]
+    peak_time_s: f64,
+    #[serde(serialize_with = "number::serialize_option")]
+    settling_time_2pct_s: Option<f64>,
+    #[serde(serialize_with = "number::serialize_option")]
+    settling_time_5pct_s: Option<f64>,
+    #[serde(serialize_with = "number::serialize")]
+    final_value: f64,
+}
+
+fn steps_csv(v: &StepAnalysis, p: &StepAnalysis) -> anyhow::Result<Vec<u8>> {
+    let rows = [("velocity", v), ("position", p)]
+        .into_iter()
+        .flat_map(|(name, a)| {
+            a.metrics.iter().map(move |m| StepRow {
+                loop_name: name,
+                mass_kg: m.plant.mass,
+                tau_a_s: m.plant.tau_a,
+                tau_b_s: m.plant.tau_b,
+                delay_s: m.plant.delay,
+                overshoot_percent: m.overshoot_percent,
+                peak_time_s: m.peak_time_s,
+                settling_time_2pct_s: m.settling_time_2pct_s,
+                settling_time_5pct_s: m.settling_time_5pct_s,
+                final_value: m.final_value,
+            })
+        });
+    csv_table(rows)
 }
 
 fn step_panel(a: &StepAnalysis, title: &str, y: &str, summary: &LoopSummary) -> Panel {

@@ -83,7 +83,7 @@ impl Simulated {
     pub fn outputs(&self, plots: bool) -> anyhow::Result<Outputs> {
         let mut o = Outputs::new();
         o.add_json("summary.json", &self.summary())?;
-        o.add("trace.csv", trace_csv(&self.result.trace));
+        o.add("trace.csv", trace_csv(&self.result.trace)?);
         o.add(
             "scenario.toml",
             format!(

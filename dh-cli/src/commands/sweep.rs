@@ -6,12 +6,13 @@ use rayon::prelude::*;
 use serde::Serialize;
 use toml::Value;
 
+use dh_core::trace::number;
 use dh_core::Metrics;
 
 use crate::cli::SweepArgs;
 use crate::error::bad;
 use crate::keys::{is_finite, parse_key, parse_value, Assignment};
-use crate::output::{csv_field, csv_number, Outputs};
+use crate::output::{csv_header, Outputs};
 use crate::plot::{Figure, Panel, Series};
 use crate::scenario::{parse_sets, Resolved, Source};
 use crate::ui::{sig, Ui};
@@ -162,49 +163,80 @@ pub struct SweepFile<'a> {
     pub runs: &'a [SweepRun],
 }
 
-fn sweep_csv(vary: &[Vary], runs: &[SweepRun], grid: &[Vec<usize>]) -> String {
-    let mut s = String::from("run");
+/// The columns of `sweep.csv` after the run index and the varied values: the metrics and
+/// times of one run (empty if it failed) and why it failed (empty if it did not).
+#[derive(Debug, Default, Serialize)]
+struct SweepColumns<'a> {
+    #[serde(serialize_with = "number::serialize_option")]
+    max_position_error_m: Option<f64>,
+    #[serde(serialize_with = "number::serialize_option")]
+    rms_position_error_m: Option<f64>,
+    #[serde(serialize_with = "number::serialize_option")]
+    peak_velocity_m_per_s: Option<f64>,
+    #[serde(serialize_with = "number::serialize_option")]
+    performance_index_s: Option<f64>,
+    #[serde(serialize_with = "number::serialize_option")]
+    max_force_error_n: Option<f64>,
+    valve_switches: Option<u64>,
+    valve_switches_pa: Option<u64>,
+    valve_switches_at: Option<u64>,
+    valve_switches_pb: Option<u64>,
+    valve_switches_bt: Option<u64>,
+    #[serde(serialize_with = "number::serialize_option")]
+    simulated_s: Option<f64>,
+    #[serde(serialize_with = "number::serialize_option")]
+    wall_s: Option<f64>,
+    error: &'a str,
+}
+
+impl<'a> SweepColumns<'a> {
+    fn of(r: &'a SweepRun) -> Self {
+        let error = r.error.as_deref().unwrap_or("");
+        let (Some(m), Some(run)) = (&r.metrics, &r.run) else {
+            return Self {
+                error,
+                ..Self::default()
+            };
+        };
+        let w = &m.valve_switches;
+        Self {
+            max_position_error_m: m.max_position_error_m,
+            rms_position_error_m: m.rms_position_error_m,
+            peak_velocity_m_per_s: Some(m.peak_velocity_m_per_s),
+            performance_index_s: m.performance_index_s,
+            max_force_error_n: Some(m.max_force_error_n),
+            valve_switches: Some(m.total_switches()),
+            valve_switches_pa: Some(w.pa),
+            valve_switches_at: Some(w.at),
+            valve_switches_pb: Some(w.pb),
+            valve_switches_bt: Some(w.bt),
+            simulated_s: Some(run.simulated_s),
+            wall_s: Some(run.wall_s),
+            error,
+        }
+    }
+}
+
+/// `sweep.csv`: the run index, one column per varied key (the value as written), then
+/// [`SweepColumns`]. The varied keys are known only at run time, so the header is written
+/// field by field: the keys, then the names of the derived columns.
+fn sweep_csv(vary: &[Vary], runs: &[SweepRun], grid: &[Vec<usize>]) -> anyhow::Result<Vec<u8>> {
+    let mut w = csv::WriterBuilder::new()
+        .has_headers(false)
+        .from_writer(Vec::new());
+    w.write_field("run")?;
     for v in vary {
-        s.push(',');
-        s.push_str(&csv_field(&v.key));
+        w.write_field(&v.key)?;
     }
-    s.push_str(
-        ",max_position_error_m,rms_position_error_m,peak_velocity_m_per_s,performance_index_s,\
-         max_force_error_n,valve_switches,valve_switches_pa,valve_switches_at,\
-         valve_switches_pb,valve_switches_bt,simulated_s,wall_s,error\n",
-    );
+    w.write_record(&csv_header(&SweepColumns::default())?)?;
     for (r, idx) in runs.iter().zip(grid) {
-        s.push_str(&r.index.to_string());
+        w.write_field(r.index.to_string())?;
         for (v, &i) in vary.iter().zip(idx) {
-            s.push(',');
-            s.push_str(&csv_field(&v.raw[i]));
+            w.write_field(&v.raw[i])?;
         }
-        let opt = |x: Option<f64>| x.map(csv_number).unwrap_or_default();
-        match (&r.metrics, &r.run) {
-            (Some(m), Some(run)) => {
-                let w = &m.valve_switches;
-                s.push_str(&format!(
-                    ",{},{},{},{},{},{},{},{},{},{},{},{},",
-                    opt(m.max_position_error_m),
-                    opt(m.rms_position_error_m),
-                    csv_number(m.peak_velocity_m_per_s),
-                    opt(m.performance_index_s),
-                    csv_number(m.max_force_error_n),
-                    m.total_switches(),
-                    w.pa,
-                    w.at,
-                    w.pb,
-                    w.bt,
-                    csv_number(run.simulated_s),
-                    csv_number(run.wall_s)
-                ));
-            }
-            _ => s.push_str(&",".repeat(12)),
-        }
-        s.push_str(&csv_field(r.error.as_deref().unwrap_or("")));
-        s.push('\n');
+        w.serialize(SweepColumns::of(r))?;
     }
-    s
+    w.into_inner().map_err(|e| e.into_error().into())
 }
 
 /// Runs `dh sweep`.
@@ -281,7 +313,7 @@ pub fn run(args: SweepArgs, ui: &Ui) -> anyhow::Result<()> {
     bar.finish_and_clear();
     let wall_s = t0.elapsed().as_secs_f64();
     let mut outputs = Outputs::new();
-    outputs.add("sweep.csv", sweep_csv(&vary, &runs, &grid));
+    outputs.add("sweep.csv", sweep_csv(&vary, &runs, &grid)?);
     outputs.add_json(
         "sweep.json",
         &SweepFile {
@@ -447,5 +479,44 @@ mod tests {
         assert_eq!(g[0], vec![0, 0]);
         assert_eq!(g[1], vec![0, 1]);
         assert_eq!(g[5], vec![1, 2]);
+    }
+
+    #[test]
+    fn failed_runs_keep_every_column() {
+        let vary = [Vary::parse("plant.mass=1,2").unwrap()];
+        let g = grid(&vary).unwrap();
+        let mut ok = SweepRun {
+            index: 0,
+            values: serde_json::Map::new(),
+            metrics: Some(Metrics::of(&dh_core::Trace::default())),
+            run: Some(RunInfo {
+                simulated_s: 16.0,
+                wall_s: 1.2e9,
+            }),
+            error: None,
+        };
+        ok.metrics.as_mut().unwrap().max_position_error_m = Some(0.5);
+        let failed = SweepRun {
+            index: 1,
+            values: serde_json::Map::new(),
+            metrics: None,
+            run: None,
+            error: Some("it failed, \"badly\"".into()),
+        };
+        let text = String::from_utf8(sweep_csv(&vary, &[ok, failed], &g).unwrap()).unwrap();
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(
+            lines[0],
+            "run,plant.mass,max_position_error_m,rms_position_error_m,peak_velocity_m_per_s,\
+             performance_index_s,max_force_error_n,valve_switches,valve_switches_pa,\
+             valve_switches_at,valve_switches_pb,valve_switches_bt,simulated_s,wall_s,error"
+        );
+        assert!(lines[1].starts_with("0,1,0.5,"), "{}", lines[1]);
+        assert!(lines[1].ends_with(",16,1.2e9,"), "{}", lines[1]);
+        // The error stays in the error column: as many fields as the header.
+        assert_eq!(lines[2], "1,2,,,,,,,,,,,,,\"it failed, \"\"badly\"\"\"");
+        let mut r = csv::Reader::from_reader(text.as_bytes());
+        let n = r.headers().unwrap().len();
+        assert!(r.records().all(|rec| rec.unwrap().len() == n));
     }
 }
