@@ -185,29 +185,13 @@ fn tables(v: &Value) -> Vec<String> {
     out
 }
 
-/// Levenshtein distance between two strings (by characters).
-pub fn edit_distance(a: &str, b: &str) -> usize {
-    let b: Vec<char> = b.chars().collect();
-    let mut prev: Vec<usize> = (0..=b.len()).collect();
-    let mut cur = vec![0; b.len() + 1];
-    for (i, ca) in a.chars().enumerate() {
-        cur[0] = i + 1;
-        for (j, &cb) in b.iter().enumerate() {
-            let sub = prev[j] + usize::from(ca != cb);
-            cur[j + 1] = sub.min(prev[j + 1] + 1).min(cur[j] + 1);
-        }
-        std::mem::swap(&mut prev, &mut cur);
-    }
-    prev[b.len()]
-}
-
-/// The candidate closest to `target`, if it is close enough to be a likely typo (or shares
-/// the last segment).
+/// The candidate closest to `target` by Levenshtein distance (in characters), if it is
+/// close enough to be a likely typo (or shares the last segment).
 pub fn closest<'a>(target: &str, candidates: impl IntoIterator<Item = &'a str>) -> Option<String> {
     let last = target.rsplit('.').next().unwrap_or(target);
     let mut best: Option<(usize, &str)> = None;
     for c in candidates {
-        let mut d = edit_distance(target, c);
+        let mut d = strsim::levenshtein(target, c);
         if c.rsplit('.').next() == Some(last) {
             d = d.min(2);
         }
@@ -652,7 +636,6 @@ mod tests {
 
     #[test]
     fn suggestions() {
-        assert_eq!(edit_distance("kitten", "sitting"), 3);
         assert_eq!(
             closest("plant.mas", ["plant.mass", "plant.bulk_modulus"]),
             Some("plant.mass".into())
