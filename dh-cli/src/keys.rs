@@ -365,7 +365,8 @@ fn unknown_field(msg: &str) -> Option<String> {
 /// names the document in messages ("scenario `paper-250kg`").
 ///
 /// Returns the value and the document (with the overrides, for `--set` display and
-/// reports).
+/// reports), serialised from the value: every default, each table in the order its fields
+/// serialise (with toml's `preserve_order`).
 pub fn apply_sets<T>(
     base: &T,
     what: &str,
@@ -405,7 +406,12 @@ where
         }
     }
     let value = match out {
-        Some(t) => t,
+        // The document as the value serialises: a key an override added (`run.duration`)
+        // takes its place among the fields and the type the field has (`2` reads `2.0`).
+        Some(t) => {
+            doc = Value::try_from(&t).unwrap_or(doc);
+            t
+        }
         None => T::deserialize(doc.clone())
             .map_err(|e| anyhow::anyhow!("{what}: does not read back: {e}"))?,
     };

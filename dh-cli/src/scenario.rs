@@ -288,9 +288,11 @@ impl Resolved {
             .map_err(|e| dh_error(&format!("scenario `{}`", self.name), e))
     }
 
-    /// The document as TOML text, each table's `type` first.
+    /// The document as TOML text. Its tables keep the order of the fields as the scenario
+    /// serialises them (toml's `preserve_order`): struct declaration order, a plug-in's
+    /// `type` first.
     pub fn to_toml(&self) -> anyhow::Result<String> {
-        Ok(type_first(&toml::to_string_pretty(&self.document)?))
+        Ok(toml::to_string_pretty(&self.document)?)
     }
 
     /// A value of the document by dotted key (no wildcards), if present.
@@ -314,26 +316,6 @@ impl Resolved {
             _ => None,
         }
     }
-}
-
-/// Moves each table's `type = ...` line to the top of its table, so that a plug-in's tag
-/// reads before its parameters.
-pub fn type_first(text: &str) -> String {
-    let mut out: Vec<&str> = Vec::new();
-    let mut start = 0; // index in `out` of the current table's first key line
-    for line in text.lines() {
-        if line.starts_with('[') {
-            out.push(line);
-            start = out.len();
-        } else if line.starts_with("type = ") {
-            out.insert(start, line);
-        } else {
-            out.push(line);
-        }
-    }
-    let mut s = out.join("\n");
-    s.push('\n');
-    s
 }
 
 /// Parses every `KEY=VALUE` of a command line.
@@ -482,10 +464,34 @@ length = 0.05
     }
 
     #[test]
-    fn type_lines_come_first() {
-        assert_eq!(
-            type_first("a = 1\n\n[p]\nm = 1\ntype = \"x\"\n"),
-            "a = 1\n\n[p]\ntype = \"x\"\nm = 1\n"
+    fn resolved_toml_keeps_the_declaration_order() {
+        let sets = parse_sets(&["run.duration=2".to_owned()]).unwrap();
+        let text = Resolved::load("paper-250kg", &sets)
+            .unwrap()
+            .to_toml()
+            .unwrap();
+        // Top-level fields, then the tables in declaration order; `type` first in each
+        // plug-in table; an added optional field in its place, with its field's type.
+        assert!(
+            text.starts_with("name = \"paper-250kg\"\ndescription = "),
+            "{text}"
+        );
+        let order = [
+            "[cylinder]",
+            "[valve.pa]",
+            "[plant]",
+            "[controller]",
+            "[outer_loop]",
+        ];
+        let at: Vec<usize> = order.iter().map(|t| text.find(t).unwrap()).collect();
+        assert!(at.windows(2).all(|w| w[0] < w[1]), "{text}");
+        assert!(
+            text.contains("[plant]\ntype = \"cylinder\"\nmass = 250.0\n"),
+            "{text}"
+        );
+        assert!(
+            text.contains("[run]\nduration = 2.0\nsample_time = "),
+            "{text}"
         );
     }
 
