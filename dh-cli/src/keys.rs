@@ -9,9 +9,14 @@
 //! deserialising the document again, so a wrong key or a wrong type is reported with the
 //! override that caused it; a key the document does not show (an optional field left out,
 //! such as `run.duration`) is accepted if the type accepts it.
+//!
+//! [`deserialize_tracked`] deserialises with `serde_path_to_error`, so that an error names
+//! the dotted key of the field at fault, in a scenario file as after an override;
+//! [`complete_key`] covers the plug-in tables whose `type` is not their first key.
 
-use serde::de::DeserializeOwned;
+use serde::de::{Deserialize, DeserializeOwned, Deserializer};
 use serde::Serialize;
+use serde_path_to_error::Segment as PathSegment;
 use toml::Value;
 
 use crate::error::bad;
@@ -326,19 +331,116 @@ fn set_path(root: &mut Value, path: &[Segment], value: &Value) -> Result<Vec<Str
     Ok(done)
 }
 
-/// Cleans a serde message: drops toml's "in `key`" context lines and blank lines.
-pub fn clean_message(msg: &str) -> (String, Vec<String>) {
-    let mut main = Vec::new();
-    let mut context = Vec::new();
-    for line in msg.lines().map(str::trim).filter(|l| !l.is_empty()) {
-        if let Some(k) = line.strip_prefix("in `").and_then(|l| l.strip_suffix('`')) {
-            context.push(k.to_owned());
-        } else {
-            main.push(line);
+/// Cleans a serde message: drops toml's "in `key`" context lines and blank lines, which
+/// typetag copies into the message of an error inside a plug-in. The key of the field at
+/// fault comes from [`deserialize_tracked`] instead.
+pub fn clean_message(msg: &str) -> String {
+    msg.lines()
+        .map(str::trim)
+        .filter(|l| {
+            let context = l.starts_with("in `") && l.ends_with('`');
+            !l.is_empty() && !context
+        })
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// A deserialisation error and the dotted key of the field at fault.
+#[derive(Debug)]
+pub struct FieldError<E> {
+    /// The deserialiser's error.
+    pub error: E,
+    /// The dotted key (`valve.pa.valves[0].size`); empty for the document itself.
+    pub key: String,
+}
+
+/// The dotted key of a tracked path, in the syntax of [`parse_key`].
+fn dotted(path: &serde_path_to_error::Path) -> String {
+    let mut key = String::new();
+    for segment in path {
+        match segment {
+            PathSegment::Seq { index } => key.push_str(&format!("[{index}]")),
+            PathSegment::Map { key: k } | PathSegment::Enum { variant: k } => {
+                key = join(&key, k);
+            }
+            PathSegment::Unknown => {}
         }
     }
-    context.reverse();
-    (main.join(" "), context)
+    key
+}
+
+/// Deserialises a `T` from `d`, tracking (with `serde_path_to_error`) the key being read,
+/// so that an error names the field at fault.
+pub fn deserialize_tracked<'de, T, D>(d: D) -> Result<T, FieldError<D::Error>>
+where
+    T: Deserialize<'de>,
+    D: Deserializer<'de>,
+{
+    serde_path_to_error::deserialize(d).map_err(|e| FieldError {
+        key: dotted(e.path()),
+        error: e.into_inner(),
+    })
+}
+
+/// The value of `doc` at a dotted key (no wildcards), if present.
+pub fn value_at<'a>(doc: &'a Value, key: &str) -> Option<&'a Value> {
+    let mut v = doc;
+    for seg in parse_key(key).ok()? {
+        v = match seg {
+            Segment::Key(k) => v.get(k.as_str())?,
+            Segment::Index(i) => v.get(i)?,
+            Segment::Any => return None,
+        };
+    }
+    Some(v)
+}
+
+/// Moves the `type` key of every table of `v` to the front.
+fn type_keys_first(v: &mut Value) {
+    match v {
+        Value::Table(t) => {
+            if t.keys().next().is_some_and(|k| k != "type") {
+                if let Some(tag) = t.remove("type") {
+                    let rest = std::mem::take(t);
+                    t.insert("type".to_owned(), tag);
+                    t.extend(rest);
+                }
+            }
+            t.iter_mut().for_each(|(_, x)| type_keys_first(x));
+        }
+        Value::Array(a) => a.iter_mut().for_each(type_keys_first),
+        _ => {}
+    }
+}
+
+/// Completes `key`, the tracked key of an error that deserialising `doc` (the same
+/// document as a [`Value`]) as a `T` gave.
+///
+/// typetag reads a plug-in table whose `type` is not its first key into a buffer before it
+/// knows the type, and deserialises the buffer past the tracking, so the tracked key stops
+/// at the table: `controller` for `[controller]` `n_cand = -1` `type = "n_cand_search"`.
+/// When `key` names such a table, the document is read once more with every `type` first,
+/// where the tracking reaches the field (`controller.n_cand`); that key is taken if it is
+/// inside `key`'s table.
+pub fn complete_key<T: DeserializeOwned>(doc: &Value, key: String) -> String {
+    let buffered = value_at(doc, &key)
+        .and_then(Value::as_table)
+        .is_some_and(|t| t.contains_key("type") && t.keys().next().is_some_and(|k| k != "type"));
+    if !buffered {
+        return key;
+    }
+    let mut doc = doc.clone();
+    type_keys_first(&mut doc);
+    match deserialize_tracked::<T, _>(doc) {
+        Err(e)
+            if e.key
+                .strip_prefix(&key)
+                .is_some_and(|rest| rest.starts_with(['.', '['])) =>
+        {
+            e.key
+        }
+        _ => key,
+    }
 }
 
 /// The field names listed in a serde "unknown field `x`, expected one of `a`, `b`" message.
@@ -388,19 +490,18 @@ where
         for key in &keys {
             let path = parse_key(key).map_err(|e| bad(format!("--set {}: {e}", a.display())))?;
             let before = doc.clone();
-            if let Err(e) = set_path(&mut doc, &path, &a.value) {
-                return Err(bad(describe_set_error(a, key, &e, &before, &short)));
-            }
-            match T::deserialize(doc.clone()) {
+            let done = set_path(&mut doc, &path, &a.value)
+                .map_err(|e| bad(describe_set_error(a, key, &e, &before, &short)))?;
+            match deserialize_tracked::<T, _>(doc.clone()) {
                 Ok(t) => out = Some(t),
                 Err(e) => {
+                    let failed = Failure {
+                        message: clean_message(&e.error.to_string()),
+                        at: complete_key::<T>(&doc, e.key),
+                    };
                     return Err(bad(describe_type_error(
-                        a,
-                        key,
-                        &e.to_string(),
-                        &before,
-                        &short,
-                    )))
+                        a, key, &done, &failed, &before, &short,
+                    )));
                 }
             }
         }
@@ -474,49 +575,66 @@ fn describe_set_error(
     }
 }
 
+/// Why a document did not deserialise after an override.
+struct Failure {
+    /// The message, cleaned.
+    message: String,
+    /// The dotted key of the field at fault.
+    at: String,
+}
+
+/// Describes a document that no longer deserialises after `--set a` (`key` is the key it
+/// stands for, `done` the concrete keys it set). The tracked key of the error tells an
+/// unknown key that was set (it is one of `done`) from another field that no longer fits;
+/// serde gives the kind of error and the fields it accepts only as message text.
 fn describe_type_error(
     a: &Assignment,
     key: &str,
-    msg: &str,
+    done: &[String],
+    failed: &Failure,
     doc: &Value,
     short: &[String],
 ) -> String {
-    let (main, _) = clean_message(msg);
-    if let Some(field) = unknown_field(&main) {
-        // The key was absent and the type does not know it: an unknown key.
-        let parent = key.rsplit_once('.').map(|(p, _)| p).unwrap_or("");
-        let mut extra: Vec<String> = expected_fields(&main)
-            .iter()
-            .map(|f| join(parent, f))
-            .collect();
-        extra.extend_from_slice(short);
-        if !key.ends_with(&field) {
+    let (main, at) = (&failed.message, failed.at.as_str());
+    let own = at.is_empty() || at == key || done.iter().any(|d| d == at);
+    if let Some(field) = unknown_field(main) {
+        if !own {
             // Another field no longer fits: typically a plug-in `type` changed.
-            let accepted = expected_fields(&main)
+            let table = at.rsplit_once('.').map_or("the document", |(t, _)| t);
+            let accepted = expected_fields(main)
                 .iter()
                 .map(|f| format!("`{f}`"))
                 .collect::<Vec<_>>()
                 .join(", ");
             return format!(
-                "--set {}: after this change `{}` has an unknown field `{field}` (it accepts \
-                 {accepted}); set the plug-in's other fields too, or edit a copy of the \
+                "--set {}: after this change `{table}` has an unknown field `{field}` (it \
+                 accepts {accepted}); set the plug-in's other fields too, or edit a copy of the \
                  scenario (`dh scenario show NAME > my.toml`)",
-                a.display(),
-                if parent.is_empty() {
-                    "the document"
-                } else {
-                    parent
-                }
+                a.display()
             );
         }
-        let shown = key.to_owned();
+        // The key was absent and the type does not know it: an unknown key.
+        let parent = key.rsplit_once('.').map(|(p, _)| p).unwrap_or("");
+        let mut extra: Vec<String> = expected_fields(main)
+            .iter()
+            .map(|f| join(parent, f))
+            .collect();
+        extra.extend_from_slice(short);
         return format!(
-            "--set {}: unknown key `{shown}`{}",
+            "--set {}: unknown key `{key}`{}",
             a.display(),
             suggestion(key, doc, &extra)
         );
     }
-    format!("--set {}: {main} (`{key}` = {})", a.display(), a.value)
+    if own {
+        format!("--set {}: {main} (`{key}` = {})", a.display(), a.value)
+    } else {
+        format!(
+            "--set {}: {main} at `{at}` (`{key}` = {})",
+            a.display(),
+            a.value
+        )
+    }
 }
 
 #[cfg(test)]
@@ -651,8 +769,6 @@ mod tests {
             expected_fields("unknown field `x`, expected one of `a`, `b`"),
             vec!["a".to_string(), "b".to_string()]
         );
-        let (m, c) = clean_message("bad\n\nin `mass`\n\nin `plant`\n");
-        assert_eq!(m, "bad");
-        assert_eq!(c, vec!["plant".to_string(), "mass".to_string()]);
+        assert_eq!(clean_message("bad\n\nin `mass`\n\nin `plant`\n"), "bad");
     }
 }

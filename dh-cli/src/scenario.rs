@@ -4,10 +4,13 @@
 use std::path::Path;
 
 use dh_core::{Scenario, Simulation};
+use serde::de::DeserializeOwned;
 use toml::Value;
 
 use crate::error::{bad, dh_error};
-use crate::keys::{apply_sets, clean_message, Assignment};
+use crate::keys::{
+    apply_sets, clean_message, complete_key, deserialize_tracked, Assignment, FieldError,
+};
 
 /// A scenario file shipped inside the binary.
 #[derive(Debug, Clone, Copy)]
@@ -143,28 +146,51 @@ impl Source {
         })
     }
 
-    /// Parses the document into a scenario (plug-ins by their `type` tags), with the file
-    /// and line of any error.
+    /// Parses the document into a scenario (plug-ins by their `type` tags), with the file,
+    /// line and dotted key of any error.
     pub fn parse(&self) -> anyhow::Result<Scenario> {
         match self.format {
-            Format::Toml => {
-                // Syntax first, so that a syntax error is reported as one.
-                toml::from_str::<toml::Table>(&self.text)
-                    .map_err(|e| bad(toml_error(&self.label, &self.text, &e)))?;
-                toml::from_str::<Scenario>(&self.text)
-                    .map_err(|e| bad(toml_error(&self.label, &self.text, &e)))
-            }
-            Format::Json => serde_json::from_str::<Scenario>(&self.text).map_err(|e| {
-                bad(format!(
-                    "{}:{}:{}: {}",
-                    self.label,
-                    e.line(),
-                    e.column(),
-                    json_message(&e)
-                ))
-            }),
+            Format::Toml => from_toml(&self.label, &self.text).map_err(bad),
+            Format::Json => from_json(&self.label, &self.text).map_err(bad),
         }
     }
+}
+
+/// Parses TOML `text` as a `T`; an error reads `LABEL:LINE:COL: message (at `key`)`.
+pub fn from_toml<T: DeserializeOwned>(label: &str, text: &str) -> Result<T, String> {
+    // Syntax first, so that a syntax error is reported as one.
+    let doc: Value = toml::from_str(text).map_err(|e| toml_error(label, text, &e, ""))?;
+    deserialize_tracked(toml::Deserializer::new(text)).map_err(|e: FieldError<_>| {
+        toml_error(label, text, &e.error, &complete_key::<T>(&doc, e.key))
+    })
+}
+
+/// Parses JSON `text` as a `T`; an error reads `LABEL:LINE:COL: message (at `key`)`.
+pub fn from_json<T: DeserializeOwned>(label: &str, text: &str) -> Result<T, String> {
+    let mut de = serde_json::Deserializer::from_str(text);
+    let located = |e: &serde_json::Error, key: &str| {
+        let at = if key.is_empty() {
+            String::new()
+        } else {
+            format!(" (at `{key}`)")
+        };
+        format!(
+            "{label}:{}:{}: {}{at}",
+            e.line(),
+            e.column(),
+            json_message(e)
+        )
+    };
+    let value = deserialize_tracked(&mut de).map_err(|e: FieldError<_>| {
+        // Completing the key needs the document as a TOML value (which has no null).
+        let key = match serde_json::from_str::<Value>(text) {
+            Ok(doc) => complete_key::<T>(&doc, e.key),
+            Err(_) => e.key,
+        };
+        located(&e.error, &key)
+    })?;
+    de.end().map_err(|e| located(&e, ""))?;
+    Ok(value)
 }
 
 fn json_message(e: &serde_json::Error) -> String {
@@ -173,7 +199,7 @@ fn json_message(e: &serde_json::Error) -> String {
         Some(i) => s[..i].to_owned(),
         None => s,
     };
-    clean_message(&s).0
+    clean_message(&s)
 }
 
 /// Line and column (1-based) of byte `offset` in `text`.
@@ -187,41 +213,78 @@ pub fn line_col(text: &str, offset: usize) -> (usize, usize) {
     (line, col)
 }
 
-/// A TOML error as `FILE:LINE:COL: message (at `key`)`.
-pub fn toml_error(label: &str, text: &str, e: &toml::de::Error) -> String {
-    let (main, context) = clean_message(e.message());
-    let mut path: Vec<String> = Vec::new();
+/// A TOML error as `FILE:LINE:COL: message (at `key`)`; `key` is the dotted key of the
+/// field at fault (empty: none).
+pub fn toml_error(label: &str, text: &str, e: &toml::de::Error, key: &str) -> String {
+    let main = clean_message(e.message());
     let mut location = String::new();
     if let Some(span) = e.span() {
         let (start, end) = (span.start.min(text.len()), span.end.min(text.len()));
         let mut offset = start;
-        // A table header: the context is inside that table; point at the key's own line
-        // when it is written in the table itself.
-        let at = &text[start..];
-        if let Some(rest) = at.strip_prefix('[') {
-            let header = rest
-                .trim_start_matches('[')
-                .split(']')
-                .next()
-                .unwrap_or("")
-                .trim();
-            if !header.is_empty() && !context.is_empty() {
-                path.push(header.to_owned());
-                if let Some(i) = key_line(&text[start..end], &context[0]) {
-                    offset = start + i;
-                }
+        // An error inside a table can span the whole table (its own lines, from its
+        // header): point at the line that writes the key, in it or in a sub-table after it.
+        if text[start..end].starts_with('[') {
+            if let Some(i) = key_offset(&text[start..], key) {
+                offset = start + i;
             }
         }
         let (line, col) = line_col(text, offset);
         location = format!(":{line}:{col}");
     }
-    path.extend(context);
-    let at = if path.is_empty() {
+    let at = if key.is_empty() {
         String::new()
     } else {
-        format!(" (at `{}`)", path.join("."))
+        format!(" (at `{key}`)")
     };
     format!("{label}{location}: {main}{at}")
+}
+
+/// Byte offset in `tables` (TOML text from a table header on, with the tables after it)
+/// of the line that writes the dotted `key`: in the deepest of these tables that holds
+/// the key, the line that assigns the key's next segment (a value or an inline table), else
+/// that table's header. Array indices of `key` are ignored (the first such table is taken).
+fn key_offset(tables: &str, key: &str) -> Option<usize> {
+    let plain: String = key
+        .split('[')
+        .enumerate()
+        .map(|(i, part)| {
+            if i == 0 {
+                part
+            } else {
+                part.split_once(']').map_or("", |(_, rest)| rest)
+            }
+        })
+        .collect();
+    let mut headers: Vec<(usize, &str)> = Vec::new();
+    let mut offset = 0;
+    for line in tables.split_inclusive('\n') {
+        let t = line.trim();
+        if t.starts_with('[') {
+            let name = t.trim_start_matches('[').split(']').next().unwrap_or("");
+            headers.push((offset, name.trim()));
+        }
+        offset += line.len();
+    }
+    let (i, &(start, name)) = headers
+        .iter()
+        .enumerate()
+        .filter(|(_, (_, n))| {
+            plain == *n
+                || plain
+                    .strip_prefix(n)
+                    .is_some_and(|rest| rest.starts_with('.'))
+        })
+        .max_by_key(|(_, (_, n))| n.len())?;
+    let end = headers.get(i + 1).map_or(tables.len(), |h| h.0);
+    let next = plain[name.len()..]
+        .trim_start_matches('.')
+        .split('.')
+        .next()
+        .unwrap_or("");
+    if next.is_empty() {
+        return Some(start);
+    }
+    Some(key_line(&tables[start..end], next).map_or(start, |i| start + i))
 }
 
 /// Byte offset of the line of `table_text` that assigns `key` (`key = ...`).
@@ -297,15 +360,7 @@ impl Resolved {
 
     /// A value of the document by dotted key (no wildcards), if present.
     pub fn get(&self, key: &str) -> Option<&Value> {
-        let mut v = &self.document;
-        for seg in crate::keys::parse_key(key).ok()? {
-            v = match seg {
-                crate::keys::Segment::Key(k) => v.get(k.as_str())?,
-                crate::keys::Segment::Index(i) => v.get(i)?,
-                crate::keys::Segment::Any => return None,
-            };
-        }
-        Some(v)
+        crate::keys::value_at(&self.document, key)
     }
 
     /// A number of the document by dotted key.
@@ -493,6 +548,59 @@ length = 0.05
             text.contains("[run]\nduration = 2.0\nsample_time = "),
             "{text}"
         );
+    }
+
+    /// typetag buffers a plug-in table whose `type` is not its first key and reads the
+    /// buffer past serde_path_to_error's tracking; the error still names the full key and
+    /// its line.
+    #[test]
+    fn errors_name_the_key_when_type_is_not_first() {
+        let base = builtin("paper-force-700mpa").unwrap().text;
+        let head = "[controller]\ntype = \"n_cand_search\"\nn_cand = 6\n";
+        assert!(base.contains(head));
+        for (table, key, line) in [
+            (
+                "[controller]\nn_cand = -1\ntype = \"n_cand_search\"\n",
+                "controller.n_cand",
+                "n_cand = -1",
+            ),
+            (
+                "[controller]\nn_cand = 6\nn_cnd = 6\ntype = \"n_cand_search\"\n",
+                "controller.n_cnd",
+                "n_cnd = 6",
+            ),
+            (
+                "[controller]\nn_cand = 6\nestimator = { type = \"heunx\" }\ntype = \"n_cand_search\"\n",
+                "controller.estimator.type",
+                "estimator = { type = \"heunx\" }",
+            ),
+        ] {
+            let text = base.replace(head, table).replace("estimator = { type = \"heun\" }\n", "");
+            let src = Source {
+                label: "x.toml".into(),
+                default_name: "x".into(),
+                text: text.clone(),
+                format: Format::Toml,
+                builtin: false,
+            };
+            let e = src.parse().unwrap_err().to_string();
+            assert!(e.ends_with(&format!("(at `{key}`)")), "{e}");
+            let n = text.lines().position(|l| l == line).unwrap() + 1;
+            assert!(e.starts_with(&format!("x.toml:{n}:1: ")), "{e}");
+        }
+        // JSON: serde_json writes the keys sorted, so `type` comes last in every table.
+        let r = Resolved::load("paper-force-700mpa", &[]).unwrap();
+        let mut doc = serde_json::to_value(&r.document).unwrap();
+        doc["controller"]["n_cand"] = (-1).into();
+        let src = Source {
+            label: "x.json".into(),
+            default_name: "x".into(),
+            text: serde_json::to_string_pretty(&doc).unwrap(),
+            format: Format::Json,
+            builtin: false,
+        };
+        let e = src.parse().unwrap_err().to_string();
+        assert!(e.ends_with("(at `controller.n_cand`)"), "{e}");
     }
 
     #[test]

@@ -15,7 +15,7 @@ use crate::error::{bad, dh_error};
 use crate::keys::{apply_sets, Alias, Assignment};
 use crate::output::{csv_table, Outputs};
 use crate::plot::{Figure, Legend, Panel, Series, COLORS, GREY};
-use crate::scenario::{parse_sets, toml_error};
+use crate::scenario::{from_toml, parse_sets};
 use crate::ui::{sig, Ui};
 
 /// Short keys of the robust configuration and the dotted keys they stand for.
@@ -67,7 +67,7 @@ pub fn config(
             }
             let text = std::fs::read_to_string(path)
                 .map_err(|e| bad(format!("cannot read `{label}`: {e}")))?;
-            toml::from_str::<RobustConfig>(&text).map_err(|e| bad(toml_error(&label, &text, &e)))?
+            from_toml::<RobustConfig>(&label, &text).map_err(bad)?
         }
     };
     let (mut cfg, _) = apply_sets(&base, "robust configuration", sets, ALIASES)?;
