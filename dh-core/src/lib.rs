@@ -28,6 +28,7 @@ pub mod ode;
 pub mod plant;
 pub mod pressure_dynamics;
 pub mod sim;
+pub mod trace;
 pub mod trajectory;
 pub mod units;
 pub mod valve;
@@ -43,7 +44,8 @@ pub use geometry::{pressure_references, Chamber, ChamberModel, CylinderGeometry}
 pub use metrics::Metrics;
 pub use plant::{FrictionModel, LoadModel, Plant, PlantConfig, PlantContext, PlantState};
 pub use pressure_dynamics::{pressure_error_factor, pressure_time_constant};
-pub use sim::{RunSettings, Scenario, Simulation, Trace, TraceRow};
+pub use sim::{RunSettings, Scenario, Simulation};
+pub use trace::{Trace, TraceRecord, TraceRow};
 pub use trajectory::{QuinticSequence, Reference, Sine, Step, Trajectory};
 pub use valve::{
     build_tables, DfcuTable, FourWayValve, Path, PerPath, Valve, ValveCommand, ValveElement,
