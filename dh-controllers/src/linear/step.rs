@@ -17,7 +17,10 @@
 
 use serde::{Deserialize, Serialize};
 
+use nalgebra::SVector;
+
 use dh_core::error::{check_non_negative, check_positive};
+use dh_core::ode::{rk4_step, RK4_STAGE_FRACTIONS};
 use dh_core::{DhError, Result, Within};
 
 use super::config::{ModifiedPid, StepConfig};
@@ -104,7 +107,7 @@ impl LoopSpec {
 
 // State: [p_a, p_b, v, x, z_p, z_i, z_d] -- the two pressure lags' outputs (N of force
 // reference), velocity, position, the PID's P lag, integrator and derivative filter.
-type State = [f64; 7];
+type State = SVector<f64, 7>;
 
 /// Branch-free coefficients of the loop's state equations. A zero time constant turns its
 /// lag into a pass-through: the lag's inverse time constant is 0 (its state stays 0) and
@@ -203,17 +206,8 @@ impl Coeffs {
             ds[5] = self.ki * e;
             ds[6] = (e - s[6]) * self.inv_tau_d;
         }
-        ds
+        State::from(ds)
     }
-}
-
-#[inline(always)]
-fn axpy(s: &State, h: f64, k: &State) -> State {
-    let mut out = *s;
-    for (o, k) in out.iter_mut().zip(k) {
-        *o += h * k;
-    }
-    out
 }
 
 /// Settling bookkeeping for one band: the time the output last entered the band, by
@@ -342,7 +336,7 @@ fn run<const POS: bool>(
     };
     let output_of = |s: &State| if POS { s[3] } else { s[2] };
 
-    let mut s: State = [0.0; 7];
+    let mut s = State::zeros();
     history[0] = co.f_ref::<POS>(&s);
     let mut output = Vec::with_capacity(steps / stride + 1);
     let y0 = output_of(&s);
@@ -352,27 +346,16 @@ fn run<const POS: bool>(
     let mut band5 = Band::new(0.05, y0);
 
     for n in 0..steps {
-        let (k1, k2, k3, k4);
-        if zero_delay {
-            k1 = co.deriv::<POS>(&s, co.f_ref::<POS>(&s));
-            let s2 = axpy(&s, 0.5 * h, &k1);
-            k2 = co.deriv::<POS>(&s2, co.f_ref::<POS>(&s2));
-            let s3 = axpy(&s, 0.5 * h, &k2);
-            k3 = co.deriv::<POS>(&s3, co.f_ref::<POS>(&s3));
-            let s4 = axpy(&s, h, &k3);
-            k4 = co.deriv::<POS>(&s4, co.f_ref::<POS>(&s4));
+        s = if zero_delay {
+            rk4_step(&s, h, |_, y| co.deriv::<POS>(y, co.f_ref::<POS>(y)))
         } else {
-            let u0 = delayed(history, n, 0.0);
-            let uh = delayed(history, n, 0.5);
-            let u1 = delayed(history, n, 1.0);
-            k1 = co.deriv::<POS>(&s, u0);
-            k2 = co.deriv::<POS>(&axpy(&s, 0.5 * h, &k1), uh);
-            k3 = co.deriv::<POS>(&axpy(&s, 0.5 * h, &k2), uh);
-            k4 = co.deriv::<POS>(&axpy(&s, h, &k3), u1);
-        }
-        for i in 0..7 {
-            s[i] += h / 6.0 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
-        }
+            // The delayed F_ref at the stage times (n + RK4_STAGE_FRACTIONS[stage]) h; the
+            // two middle stages share theirs (interpolating it twice costs `dh robust` 10 %).
+            let [t0, th, _, t1] = RK4_STAGE_FRACTIONS;
+            let uh = delayed(history, n, th);
+            let u = [delayed(history, n, t0), uh, uh, delayed(history, n, t1)];
+            rk4_step(&s, h, |stage, y| co.deriv::<POS>(y, u[stage]))
+        };
         let t = (n + 1) as f64 * h;
         let y = output_of(&s);
         if !y.is_finite() || !s.iter().all(|v| v.is_finite()) {
