@@ -93,6 +93,12 @@ Examples:
   dh robust
   dh robust --set mass_max=600 --set velocity_gain=15000
   dh robust --set uncertainty.delay.points=4 --set frequency.points=200
+  dh robust my-scenario.toml                the controller of a scenario, the paper's grid
+
+With SCENARIO the controller gains come from its outer loop (a position_pid: K_Pvel =
+outer_loop.velocity.gain and kp, tau_p, ki, kd, tau_d; a velocity_p: K_Pvel =
+outer_loop.gain); everything else comes from the configuration. --set keys address the
+robust configuration (not the scenario) and apply after the scenario's gains.
 
 Short keys: mass_min, mass_max, mass_points, tau_min, tau_max (both chambers), tau_points,
 delay_min, delay_max, delay_points, m_min, d_min, k_pvel, delta_k, delta_tau, kp, tau_p,
@@ -187,10 +193,17 @@ pub struct BodeArgs {
 /// `dh robust`.
 #[derive(Debug, Clone, Args)]
 pub struct RobustArgs {
+    /// A scenario (built-in name or .toml / .json file) whose controller to analyse: K_Pvel
+    /// from its outer loop's velocity loop and, for a `position_pid`, the PID gains. The
+    /// grid, nominal model and bounds stay the configuration's. Default: the
+    /// configuration's controller.
+    #[arg(value_name = "SCENARIO")]
+    pub scenario: Option<String>,
     /// A robust-analysis configuration (TOML) to start from instead of the paper's.
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
-    /// Overrides of the configuration, e.g. `--set mass_max=600` (repeatable).
+    /// Overrides of the robust configuration, not of the scenario, e.g. `--set mass_max=600`
+    /// (repeatable); applied after the scenario's gains.
     #[arg(short, long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
     /// Output directory.

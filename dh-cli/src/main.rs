@@ -6,7 +6,7 @@
 //! |---|---|---|
 //! | `dh simulate [SCENARIO]` | one closed-loop simulation | `summary.json`, `trace.csv`, plots |
 //! | `dh bode [SCENARIO]` | force-control frequency response, -90 degree bandwidth | `bode.json`, `bode.svg` |
-//! | `dh robust` | linear robust analysis of the outer loops | `robust.json`, plots |
+//! | `dh robust [SCENARIO]` | linear robust analysis of the outer loops | `robust.json`, plots |
 //! | `dh sweep SCENARIO --vary KEY=V1,V2` | a parameter grid, in parallel | `sweep.csv`, `sweep.json` |
 //! | `dh reproduce` | every experiment of the paper, with a report | `report.html`, `report.md`, `results.json` |
 //! | `dh scenario list/show/keys/check` | the built-in scenarios and their keys | (stdout) |

@@ -345,6 +345,133 @@ fn bode_writes_the_response_and_bandwidth() {
     assert_eq!(d.text("out/b/bode.csv").lines().count(), 4);
 }
 
+/// A coarse robust grid (16 plants, 120 frequencies, short steps) for the tests.
+const COARSE_ROBUST: [&str; 12] = [
+    "--set",
+    "mass_points=2",
+    "--set",
+    "tau_points=2",
+    "--set",
+    "delay_points=2",
+    "--set",
+    "frequency.points=120",
+    "--set",
+    "velocity_step.duration_s=0.3",
+    "--set",
+    "position_step.duration_s=1.0",
+];
+
+/// `robust.json` without its wall time.
+fn robust_json(d: &Dir, dir: &str) -> Value {
+    let mut r = d.json(&format!("{dir}/robust.json"));
+    r.as_object_mut().unwrap().remove("wall_s").unwrap();
+    r
+}
+
+#[test]
+fn robust_analyses_the_controller_of_a_scenario() {
+    let d = Dir::new();
+    let run = |args: &[&str], out: &str| {
+        let mut a = vec!["robust", "-q"];
+        a.extend_from_slice(args);
+        a.extend_from_slice(&COARSE_ROBUST);
+        a.extend_from_slice(&["--out", out]);
+        d.ok(&a);
+    };
+    run(&[], "out/paper");
+    // paper-250kg holds the paper's controller: the very same analysis.
+    run(&["paper-250kg"], "out/250");
+    assert_eq!(robust_json(&d, "out/paper"), robust_json(&d, "out/250"));
+    for f in ["robust_curves.csv", "robust_steps.csv"] {
+        assert_eq!(
+            d.text(&format!("out/paper/{f}")),
+            d.text(&format!("out/250/{f}"))
+        );
+    }
+    assert!(d
+        .text("out/250/robust_config.toml")
+        .contains("scenario paper-250kg,"));
+
+    // Other position gains change the position loop and leave the velocity loop alone.
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
+    let paper = std::fs::read_to_string(dir.join("paper-250kg.toml")).unwrap();
+    assert!(paper.contains("\nkp = 32.0\n"));
+    d.write(
+        "kp20.toml",
+        &paper.replace("\nkp = 32.0\n", "\nkp = 20.0\n"),
+    );
+    run(&["kp20.toml"], "out/kp20");
+    assert!(d
+        .text("out/kp20/robust_config.toml")
+        .contains("scenario paper-250kg (kp20.toml),"));
+    let (a, b) = (robust_json(&d, "out/paper"), robust_json(&d, "out/kp20"));
+    assert_eq!(b["config"]["position_pid"]["kp"].as_f64(), Some(20.0));
+    assert_eq!(
+        b["config"]["position_pid"]["ki"],
+        a["config"]["position_pid"]["ki"]
+    );
+    assert_eq!(b["velocity_loop"], a["velocity_loop"]);
+    assert_ne!(
+        b["position_loop"]["criterion_margin"],
+        a["position_loop"]["criterion_margin"]
+    );
+    assert_ne!(
+        d.text("out/kp20/robust_steps.csv"),
+        d.text("out/paper/robust_steps.csv")
+    );
+
+    // --set addresses the robust configuration and comes after the scenario's gains.
+    run(&["kp20.toml", "--set", "kp=25"], "out/kp25");
+    let c = robust_json(&d, "out/kp25");
+    assert_eq!(c["config"]["position_pid"]["kp"].as_f64(), Some(25.0));
+
+    // A velocity_p loop gives K_Pvel only; the position loop stays the configuration's.
+    let start = paper.find("[outer_loop]").unwrap();
+    let end = paper.find("[trajectory]").unwrap();
+    let velocity = format!(
+        "{}[outer_loop]\ntype = \"velocity_p\"\ngain = 15000.0\n\n{}",
+        &paper[..start],
+        &paper[end..]
+    );
+    d.write("velocity.toml", &velocity);
+    run(&["velocity.toml"], "out/v");
+    let v = robust_json(&d, "out/v");
+    assert_eq!(v["config"]["velocity_gain"].as_f64(), Some(15000.0));
+    assert_eq!(v["config"]["position_pid"], a["config"]["position_pid"]);
+    assert_ne!(v["velocity_loop"], a["velocity_loop"]);
+}
+
+#[test]
+fn robust_needs_an_outer_loop_it_knows() {
+    let d = Dir::new();
+    let e = d.bad(&["robust", "paper-force-700mpa", "--out", "out"]);
+    assert!(
+        e.contains("paper-force-700mpa") && e.contains("`outer_loop`"),
+        "{e}"
+    );
+    let e = d.bad(&["robust", "no-such-scenario", "--out", "out"]);
+    assert!(e.contains("no-such-scenario"), "{e}");
+    // --set keys are the robust configuration's, not the scenario's.
+    let e = d.bad(&[
+        "robust",
+        "paper-250kg",
+        "--set",
+        "plant.mass=300",
+        "--out",
+        "out",
+    ]);
+    assert!(
+        e.contains("plant.mass") && e.contains("robust configuration"),
+        "{e}"
+    );
+    // The scenario's gains are validated with the rest of the configuration.
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
+    let paper = std::fs::read_to_string(dir.join("paper-250kg.toml")).unwrap();
+    d.write("bad.toml", &paper.replace("\nkp = 32.0\n", "\nkp = -1.0\n"));
+    let e = d.bad(&["robust", "bad.toml", "--out", "out"]);
+    assert!(e.contains("kp"), "{e}");
+}
+
 #[test]
 fn robust_writes_both_loops() {
     let d = Dir::new();

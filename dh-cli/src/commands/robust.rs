@@ -1,4 +1,8 @@
 //! `dh robust`: the linear robust analysis of the velocity and position loops.
+//!
+//! `dh robust SCENARIO` analyses the controller of a scenario: the gains of its outer
+//! loop ([`ScenarioGains`]) replace the configuration's `velocity_gain` and `position_pid`;
+//! the uncertainty grid, the nominal model and the bounds stay the configuration's.
 
 use std::path::Path;
 use std::time::Instant;
@@ -6,15 +10,18 @@ use std::time::Instant;
 use serde::Serialize;
 
 use dh_controllers::linear::{
-    analyse, BoundCheck, CriterionResult, LoopSummary, RobustConfig, RobustReport, StepAnalysis,
+    analyse, BoundCheck, CriterionResult, LoopSummary, ModifiedPid, RobustConfig, RobustReport,
+    StepAnalysis,
 };
+use dh_controllers::{PositionPidConfig, VelocityLoopConfig};
+use dh_core::OuterLoopConfig;
 
 use crate::cli::RobustArgs;
 use crate::error::{bad, dh_error};
 use crate::keys::{apply_sets, Alias, Assignment};
 use crate::output::{csv_number, Outputs};
 use crate::plot::{Figure, Legend, Panel, Series, COLORS, GREY};
-use crate::scenario::{parse_sets, toml_error};
+use crate::scenario::{parse_sets, toml_error, Resolved};
 use crate::ui::{sig, Ui};
 
 /// Short keys of the robust configuration and the dotted keys they stand for.
@@ -49,13 +56,103 @@ pub const ALIASES: &[Alias] = &[
     ("tau_d", &["position_pid.tau_d"]),
 ];
 
-/// The configuration: the paper's (or `file`), with the overrides, validated.
+/// The controller gains of a scenario's outer loop, the ones the linear analysis models.
+///
+/// The analysis knows the outer loops whose linear model it has: a `position_pid` gives
+/// K_Pvel (`outer_loop.velocity.gain`) and the PID gains (`kp`, `tau_p`, `ki`, `kd`,
+/// `tau_d`), a `velocity_p` gives K_Pvel (`outer_loop.gain`) only. The rest of the loop
+/// (friction compensation, dead zone, discretisation, feed-forward) is nonlinear or
+/// sampled and not part of the linear model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ScenarioGains {
+    /// Velocity controller gain K_Pvel (N s/m).
+    pub velocity_gain: f64,
+    /// The position controller of a `position_pid`; `None` for a `velocity_p`, whose
+    /// position loop is then the configuration's.
+    pub position_pid: Option<ModifiedPid>,
+}
+
+impl ScenarioGains {
+    /// The gains of the outer loop of `resolved`. A scenario without an outer loop, or with
+    /// one the analysis has no model of, is bad input naming `outer_loop`.
+    pub fn of(resolved: &Resolved) -> anyhow::Result<Self> {
+        let what = format!("scenario `{}`", resolved.name);
+        let outer = resolved.scenario.outer_loop.as_deref().ok_or_else(|| {
+            bad(format!(
+                "{what} has no `outer_loop`: the robust analysis takes its controller gains \
+                 from a `position_pid` or `velocity_p` outer loop"
+            ))
+        })?;
+        Self::of_outer_loop(outer).map_err(|e| bad(format!("{what}: {e}")))
+    }
+
+    /// The gains of an outer-loop description.
+    ///
+    /// A typetag trait object does not downcast, so the description goes through its
+    /// serde form, the one a scenario file holds (`{type = "position_pid", kp = ...}`):
+    /// its `type` tag says which concrete description to deserialise the rest into. This
+    /// needs nothing from the [`OuterLoopConfig`] trait (an `as_any` method would be one
+    /// more thing every plug-in implements) and stays exact: the numbers are carried as
+    /// `f64`, never as text.
+    pub fn of_outer_loop(outer: &dyn OuterLoopConfig) -> Result<Self, String> {
+        let mut value = toml::Value::try_from(outer)
+            .map_err(|e| format!("`outer_loop` cannot be written as TOML: {e}"))?;
+        let tag = value
+            .as_table_mut()
+            .and_then(|t| t.remove("type"))
+            .and_then(|t| t.as_str().map(str::to_owned))
+            .ok_or("`outer_loop` has no `type` tag")?;
+        let unreadable = |e: toml::de::Error| format!("`outer_loop` of type `{tag}`: {e}");
+        match tag.as_str() {
+            "position_pid" => {
+                let c: PositionPidConfig = value.try_into().map_err(unreadable)?;
+                Ok(Self {
+                    velocity_gain: c.velocity.gain,
+                    position_pid: Some(c.pid),
+                })
+            }
+            "velocity_p" => {
+                let c: VelocityLoopConfig = value.try_into().map_err(unreadable)?;
+                Ok(Self {
+                    velocity_gain: c.gain,
+                    position_pid: None,
+                })
+            }
+            other => Err(format!(
+                "`outer_loop` is of type `{other}`, which the robust analysis has no linear \
+                 model of (it knows `position_pid` and `velocity_p`)"
+            )),
+        }
+    }
+
+    /// Puts the gains into `config`.
+    pub fn apply(&self, config: &mut RobustConfig) {
+        config.velocity_gain = self.velocity_gain;
+        if let Some(pid) = self.position_pid {
+            config.position_pid = pid;
+        }
+    }
+
+    /// The configuration keys the gains set, for messages.
+    pub fn keys(&self) -> &'static str {
+        if self.position_pid.is_some() {
+            "velocity_gain and position_pid"
+        } else {
+            "velocity_gain"
+        }
+    }
+}
+
+/// The configuration: the paper's (or `file`), with the controller gains of a scenario
+/// (if any), then the overrides, validated. `--set` addresses the robust configuration and
+/// comes last, so it can still change a gain taken from the scenario.
 pub fn config(
     file: Option<&Path>,
+    gains: Option<&ScenarioGains>,
     sets: &[Assignment],
     threads: usize,
 ) -> anyhow::Result<RobustConfig> {
-    let base = match file {
+    let mut base = match file {
         None => RobustConfig::paper(),
         Some(path) => {
             let label = path.display().to_string();
@@ -69,7 +166,17 @@ pub fn config(
             toml::from_str::<RobustConfig>(&text).map_err(|e| bad(toml_error(&label, &text, &e)))?
         }
     };
-    let (mut cfg, _) = apply_sets(&base, "robust configuration", sets, ALIASES)?;
+    if let Some(g) = gains {
+        g.apply(&mut base);
+    }
+    let (mut cfg, _) =
+        apply_sets(&base, "robust configuration", sets, ALIASES).map_err(|e| match gains {
+            // A scenario key (`plant.mass`) is the likely slip.
+            Some(_) => bad(format!(
+                "{e:#} (--set keys address the robust configuration, not the scenario)"
+            )),
+            None => e,
+        })?;
     cfg.threads = threads;
     cfg.validate()
         .map_err(|e| dh_error("robust configuration", e))?;
@@ -108,6 +215,9 @@ pub struct Robust {
     pub report: RobustReport,
     /// Wall-clock time (s).
     pub wall_s: f64,
+    /// Where the controller gains came from (`dh robust SCENARIO`): the scenario's name and
+    /// the configuration keys they set. `None`: the configuration's own.
+    pub gains_from: Option<(String, &'static str)>,
 }
 
 /// Runs the analysis.
@@ -118,6 +228,7 @@ pub fn robust(config: RobustConfig) -> anyhow::Result<Robust> {
         config,
         report,
         wall_s: t0.elapsed().as_secs_f64(),
+        gains_from: None,
     })
 }
 
@@ -142,10 +253,18 @@ impl Robust {
         )?;
         let mut cfg = self.config.clone();
         cfg.threads = 0;
+        let origin = self
+            .gains_from
+            .as_ref()
+            .map(|(name, keys)| {
+                format!("# {keys}: from the outer loop of scenario {name}, before any --set.\n")
+            })
+            .unwrap_or_default();
         o.add(
             "robust_config.toml",
             format!(
-                "# The robust analysis configuration as run (`dh robust --config FILE`).\n{}",
+                "# The robust analysis configuration as run (`dh robust --config FILE`).\n\
+                 {origin}{}",
                 toml::to_string_pretty(&cfg)?
             ),
         );
@@ -337,8 +456,13 @@ impl Robust {
                 settle(p.worst_settling_time_s),
             ),
         ];
+        let origin = self
+            .gains_from
+            .as_ref()
+            .map(|(name, _)| format!(", the controller of scenario {name}"))
+            .unwrap_or_default();
         let mut s = format!(
-            "robust analysis: {} plants, {} frequencies, {} s\n  {:<22}{:<20}{}\n",
+            "robust analysis{origin}: {} plants, {} frequencies, {} s\n  {:<22}{:<20}{}\n",
             r.plant_count,
             r.curves.omega_rad_per_s.len(),
             sig(self.wall_s, 3),
@@ -450,11 +574,90 @@ fn step_panel(a: &StepAnalysis, title: &str, y: &str, summary: &LoopSummary) -> 
 /// Runs `dh robust`.
 pub fn run(args: RobustArgs, ui: &Ui) -> anyhow::Result<()> {
     let sets = parse_sets(&args.set)?;
-    let cfg = config(args.config.as_deref(), &sets, ui.jobs)?;
+    let from = match &args.scenario {
+        Some(arg) => {
+            let resolved = Resolved::load(arg, &[])?;
+            let gains = ScenarioGains::of(&resolved)?;
+            // A copied file keeps the name inside it: say which file it was.
+            let name = if *arg == resolved.name {
+                resolved.name
+            } else {
+                format!("{} ({arg})", resolved.name)
+            };
+            Some((gains, name))
+        }
+        None => None,
+    };
+    let cfg = config(
+        args.config.as_deref(),
+        from.as_ref().map(|(g, _)| g),
+        &sets,
+        ui.jobs,
+    )?;
     let bar = ui.bar(1, "robust analysis");
-    let done = robust(cfg)?;
+    let mut done = robust(cfg)?;
+    done.gains_from = from.map(|(g, name)| (name, g.keys()));
     bar.finish_and_clear();
     let outputs = done.outputs()?;
     outputs.write_and_report(&args.out, ui, done.table())?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use dh_core::{ControlContext, DhError, OuterLoop};
+    use serde::Deserialize;
+
+    #[test]
+    fn gains_of_the_known_outer_loops() {
+        let mut pid = PositionPidConfig::paper();
+        pid.pid.kp = 20.0;
+        pid.velocity.gain = 15000.0;
+        let g = ScenarioGains::of_outer_loop(&pid).unwrap();
+        assert_eq!(g.velocity_gain, 15000.0);
+        assert_eq!(g.position_pid, Some(pid.pid));
+        let v = VelocityLoopConfig {
+            gain: 12345.0,
+            ..VelocityLoopConfig::paper()
+        };
+        let g = ScenarioGains::of_outer_loop(&v).unwrap();
+        assert_eq!(g.velocity_gain, 12345.0);
+        assert_eq!(g.position_pid, None);
+        let mut c = RobustConfig::paper();
+        g.apply(&mut c);
+        assert_eq!(c.velocity_gain, 12345.0);
+        assert_eq!(c.position_pid, ModifiedPid::paper());
+        // The paper's loop gives exactly the paper's configuration.
+        let mut c = RobustConfig::paper();
+        ScenarioGains::of_outer_loop(&PositionPidConfig::paper())
+            .unwrap()
+            .apply(&mut c);
+        assert_eq!(c, RobustConfig::paper());
+    }
+
+    /// An outer loop the analysis has no linear model of.
+    #[derive(Debug, Clone, Serialize, Deserialize)]
+    struct Bang {
+        force: f64,
+    }
+
+    #[typetag::serde(name = "test_bang_bang")]
+    impl OuterLoopConfig for Bang {
+        fn build(&self, _: &ControlContext<'_>) -> dh_core::Result<Box<dyn OuterLoop>> {
+            Err(DhError::InvalidConfig {
+                field: "force".into(),
+                reason: "a test description only".into(),
+            })
+        }
+    }
+
+    #[test]
+    fn unknown_outer_loops_are_named() {
+        let e = ScenarioGains::of_outer_loop(&Bang { force: 1.0 }).unwrap_err();
+        assert!(
+            e.contains("`outer_loop`") && e.contains("test_bang_bang"),
+            "{e}"
+        );
+    }
 }
