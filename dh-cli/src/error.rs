@@ -34,18 +34,10 @@ pub fn bad(message: impl Into<String>) -> anyhow::Error {
     anyhow::Error::new(InputError(message.into()))
 }
 
-/// Whether a [`DhError`] describes bad input (validation) rather than a failed run.
-pub fn is_input_error(e: &DhError) -> bool {
-    !matches!(
-        e,
-        DhError::NonFiniteState { .. } | DhError::NonFinitePressure { .. }
-    )
-}
-
 /// Wraps a validation error of a scenario or configuration named `what` as bad input, and
 /// any other [`DhError`] as a run failure, both with `what` as context.
 pub fn dh_error(what: &str, e: DhError) -> anyhow::Error {
-    if is_input_error(&e) {
+    if e.is_input() {
         bad(format!("{what}: {e}"))
     } else {
         anyhow::Error::new(e).context(format!("{what}: the simulation failed"))
@@ -60,7 +52,7 @@ pub fn exit_code(err: &anyhow::Error) -> u8 {
             return EXIT_BAD_INPUT;
         }
         if let Some(e) = cause.downcast_ref::<DhError>() {
-            return if is_input_error(e) {
+            return if e.is_input() {
                 EXIT_BAD_INPUT
             } else {
                 EXIT_FAILURE
