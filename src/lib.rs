@@ -1,5 +1,6 @@
 #![doc = include_str!("../README.md")]
 
+pub mod plugin;
 pub mod presets;
 
 pub use dh_controllers as controllers;

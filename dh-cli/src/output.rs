@@ -225,11 +225,15 @@ mod tests {
             force.starts_with("time_s,force_ref_signal_n,force_ref_rate_n_per_s,position_m,"),
             "{force}"
         );
+        // The measured pressures came after the errors: new columns go at the end.
         assert!(
-            force.ends_with(",position_error_m,force_error_n"),
+            force.ends_with(
+                ",position_error_m,force_error_n,measured_pressure_a_pa,measured_pressure_b_pa,\
+                 supply_pressure_pa,tank_pressure_pa"
+            ),
             "{force}"
         );
-        assert_eq!(force.split(',').count(), 26);
+        assert_eq!(force.split(',').count(), 30);
     }
 
     #[test]

@@ -61,6 +61,75 @@ use serde::{Deserialize, Serialize};
 
 use dh_core::{ChamberStep, ControlContext, Estimator, EstimatorConfig, Result, SideCandidates};
 
+/// Inside an `impl Estimator for Wrapper`, forwards the fast path (`predict_bounds` and
+/// `predict_subset`) to the estimator in field `$inner`, so a wrapper that forwards
+/// `predict` unchanged (a counter, a logger) keeps the searches' speed. Only for wrappers
+/// whose predictions are the inner estimator's, bit for bit: the bounds must bracket what
+/// the wrapper's `predict` writes (the conformance kit checks it).
+///
+/// ```
+/// use dh_controllers::{forward_estimator_fast_path, Heun};
+/// use dh_core::{ChamberStep, Estimator, SideCandidates};
+/// use std::sync::atomic::{AtomicU64, Ordering};
+///
+/// #[derive(Debug, Default)]
+/// struct Counted {
+///     inner: Heun,
+///     calls: AtomicU64,
+/// }
+/// impl Clone for Counted {
+///     fn clone(&self) -> Self {
+///         Self { inner: self.inner, calls: AtomicU64::new(self.calls.load(Ordering::Relaxed)) }
+///     }
+/// }
+/// impl Estimator for Counted {
+///     fn predict(&self, step: &ChamberStep, candidates: &SideCandidates, out: &mut [f64]) {
+///         self.calls.fetch_add(1, Ordering::Relaxed);
+///         self.inner.predict(step, candidates, out)
+///     }
+///     fn order(&self) -> u32 {
+///         self.inner.order()
+///     }
+///     forward_estimator_fast_path!(inner);
+/// }
+/// ```
+#[macro_export]
+macro_rules! forward_estimator_fast_path {
+    ($inner:ident) => {
+        fn predict_bounds(
+            &self,
+            step: &$crate::__private::ChamberStep,
+            candidates: &$crate::__private::SideCandidates,
+            lower: &mut [f64],
+            upper: &mut [f64],
+        ) -> bool {
+            $crate::__private::Estimator::predict_bounds(
+                &self.$inner,
+                step,
+                candidates,
+                lower,
+                upper,
+            )
+        }
+
+        fn predict_subset(
+            &self,
+            step: &$crate::__private::ChamberStep,
+            candidates: &$crate::__private::SideCandidates,
+            indices: &[usize],
+            out: &mut [f64],
+        ) -> bool {
+            $crate::__private::Estimator::predict_subset(
+                &self.$inner,
+                step,
+                candidates,
+                indices,
+                out,
+            )
+        }
+    };
+}
+
 /// The description of a parameterless estimator: the scenario file's
 /// `[controller.estimator] type = "..."`, building the estimator of the same name.
 macro_rules! estimator_config {

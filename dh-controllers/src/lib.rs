@@ -69,3 +69,9 @@ pub use outer::{
     VelocityLoopConfig,
 };
 pub use pid::ModifiedPid;
+
+/// Paths the exported macros use; not part of the API.
+#[doc(hidden)]
+pub mod __private {
+    pub use dh_core::{ChamberStep, Estimator, SideCandidates};
+}

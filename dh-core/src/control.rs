@@ -331,9 +331,19 @@ pub trait ForceController: dyn_clone::DynClone + Send + Sync + Debug {
     fn prediction(&self) -> Prediction {
         Prediction::default()
     }
+
+    /// Named numbers about the controller's work so far (e.g. `steps`,
+    /// `exact_predictions`), reported after a run under `diagnostics.controller`. Called
+    /// outside the per-sample loop; the default reports nothing.
+    fn diagnostics(&self) -> Diagnostics {
+        Diagnostics::new()
+    }
 }
 
 dyn_clone::clone_trait_object!(ForceController);
+
+/// Named numbers a plug-in reports about its work (counters, sizes), in report order.
+pub type Diagnostics = Vec<(String, f64)>;
 
 /// The description of an outer loop, as a scenario file holds it
 /// (`[outer_loop] type = "position_pid"`).
@@ -351,6 +361,12 @@ pub trait OuterLoop: dyn_clone::DynClone + Send + Sync + Debug {
     /// The force reference (N) for this sample. `reference` is the motion reference
     /// (position, velocity, acceleration). Must not allocate.
     fn force_reference(&mut self, measurements: &Measurements, reference: &Reference) -> f64;
+
+    /// Named numbers about the loop's work so far, reported under
+    /// `diagnostics.outer_loop`. The default reports nothing.
+    fn diagnostics(&self) -> Diagnostics {
+        Diagnostics::new()
+    }
 }
 
 dyn_clone::clone_trait_object!(OuterLoop);
@@ -380,6 +396,12 @@ dyn_clone::clone_trait_object!(VelocityFilterConfig);
 pub trait VelocityFilter: dyn_clone::DynClone + Send + Sync + Debug {
     /// Takes the next position sample (m) and returns the velocity estimate (m/s).
     fn update(&mut self, position: f64) -> f64;
+
+    /// Named numbers about the filter's work so far, reported under
+    /// `diagnostics.velocity_filter`. The default reports nothing.
+    fn diagnostics(&self) -> Diagnostics {
+        Diagnostics::new()
+    }
 }
 
 dyn_clone::clone_trait_object!(VelocityFilter);

@@ -27,6 +27,7 @@ pub mod metrics;
 pub mod ode;
 pub mod plant;
 pub mod pressure_dynamics;
+pub mod registry;
 pub mod sim;
 pub mod trace;
 pub mod trajectory;
@@ -34,9 +35,9 @@ pub mod units;
 pub mod valve;
 
 pub use control::{
-    ChamberStep, ControlContext, Estimator, EstimatorConfig, FilterContext, ForceController,
-    ForceControllerConfig, Measurements, OuterLoop, OuterLoopConfig, Prediction, SideCandidates,
-    VelocityFilter, VelocityFilterConfig,
+    ChamberStep, ControlContext, Diagnostics, Estimator, EstimatorConfig, FilterContext,
+    ForceController, ForceControllerConfig, Measurements, OuterLoop, OuterLoopConfig, Prediction,
+    SideCandidates, VelocityFilter, VelocityFilterConfig,
 };
 pub use error::{DhError, Result, Within};
 pub use flow::{orifice_flow, FlowClass};
@@ -44,7 +45,7 @@ pub use geometry::{pressure_references, Chamber, ChamberModel, CylinderGeometry}
 pub use metrics::Metrics;
 pub use plant::{FrictionModel, LoadModel, Plant, PlantConfig, PlantContext, PlantState};
 pub use pressure_dynamics::{pressure_error_factor, pressure_time_constant};
-pub use sim::{RunSettings, Scenario, Simulation};
+pub use sim::{RunDiagnostics, RunObserver, RunSettings, Scenario, Simulation};
 pub use trace::{Trace, TraceRecord, TraceRow};
 pub use trajectory::{QuinticSequence, Reference, Sine, Step, Trajectory};
 pub use valve::{

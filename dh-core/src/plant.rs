@@ -64,6 +64,12 @@ pub trait Plant: dyn_clone::DynClone + Send + Sync + Debug {
     /// The sensors' readings now (quantised position, pressures). The velocity field is
     /// left at zero: velocity comes from a [`crate::VelocityFilter`].
     fn sense(&self) -> Measurements;
+
+    /// Named numbers about the plant's work so far (e.g. `integration_steps`), reported
+    /// under `diagnostics.plant`. The default reports nothing.
+    fn diagnostics(&self) -> crate::control::Diagnostics {
+        Vec::new()
+    }
 }
 
 dyn_clone::clone_trait_object!(Plant);

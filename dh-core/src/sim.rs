@@ -186,6 +186,47 @@ impl Scenario {
     }
 }
 
+/// Watches a run from outside, at each control sample: what the force controller saw and
+/// what it chose. For timing the controller ([`dh compare`]), recording control samples
+/// (the bench kit) or logging. Both methods default to doing nothing; they are called
+/// outside the plug-ins, so what they do is not part of a plug-in's step.
+///
+/// [`dh compare`]: https://docs.rs/dh-cli
+pub trait RunObserver {
+    /// Just before the force controller's step, with its inputs.
+    fn before_step(&mut self, measurements: &Measurements, force_reference: f64) {
+        let _ = (measurements, force_reference);
+    }
+
+    /// Just after the force controller's step, with its inputs and the command it chose.
+    fn after_step(
+        &mut self,
+        measurements: &Measurements,
+        force_reference: f64,
+        command: &ValveCommand,
+    ) {
+        let _ = (measurements, force_reference, command);
+    }
+}
+
+/// The observer that watches nothing.
+struct Unobserved;
+
+impl RunObserver for Unobserved {}
+
+/// What each plug-in of a run reported (its [`Diagnostics`](crate::Diagnostics)), by slot.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct RunDiagnostics {
+    /// The plant's.
+    pub plant: Vec<(String, f64)>,
+    /// The velocity filter's.
+    pub velocity_filter: Vec<(String, f64)>,
+    /// The force controller's.
+    pub controller: Vec<(String, f64)>,
+    /// The outer loop's (empty without one).
+    pub outer_loop: Vec<(String, f64)>,
+}
+
 impl Simulation {
     /// Simulated duration (s).
     pub fn duration(&self) -> f64 {
@@ -202,9 +243,40 @@ impl Simulation {
         self.controller.as_ref()
     }
 
-    /// Runs the simulation to the end and returns the trace. The simulation itself is left
-    /// in its final state; clone it first to run it again from the start.
-    pub fn run(mut self) -> Result<Trace> {
+    /// The outer loop, in its present state, if the scenario has one.
+    pub fn outer_loop(&self) -> Option<&dyn OuterLoop> {
+        self.outer_loop.as_deref()
+    }
+
+    /// The velocity filter, in its present state.
+    pub fn velocity_filter(&self) -> &dyn VelocityFilter {
+        self.velocity_filter.as_ref()
+    }
+
+    /// What every plug-in reports about its work so far.
+    pub fn diagnostics(&self) -> RunDiagnostics {
+        RunDiagnostics {
+            plant: self.plant.diagnostics(),
+            velocity_filter: self.velocity_filter.diagnostics(),
+            controller: self.controller.diagnostics(),
+            outer_loop: self
+                .outer_loop
+                .as_ref()
+                .map(|o| o.diagnostics())
+                .unwrap_or_default(),
+        }
+    }
+
+    /// Runs the simulation to the end and returns the trace. The plug-ins are left in their
+    /// final state, readable through the accessors ([`controller`](Self::controller),
+    /// [`diagnostics`](Self::diagnostics), ...); build the scenario again (or clone the
+    /// simulation first) to run it again from the start.
+    pub fn run(&mut self) -> Result<Trace> {
+        self.run_observed(&mut Unobserved)
+    }
+
+    /// [`run`](Self::run), calling `observer` around every force-controller step.
+    pub fn run_observed(&mut self, observer: &mut dyn RunObserver) -> Result<Trace> {
         let trace_every = self.trace_every;
         let dt = self.sensor_period;
         let motion = self.outer_loop.is_some();
@@ -232,7 +304,9 @@ impl Simulation {
                         state: "force reference",
                     });
                 }
+                observer.before_step(&meas, force_reference);
                 self.controller.step(&meas, force_reference, &mut command);
+                observer.after_step(&meas, force_reference, &command);
                 self.plant.command(&command);
                 prediction = self.controller.prediction();
             }
@@ -246,6 +320,10 @@ impl Simulation {
                     state,
                     measured_position: meas.position,
                     estimated_velocity: meas.velocity,
+                    measured_pressure_a: meas.pressure_a,
+                    measured_pressure_b: meas.pressure_b,
+                    supply_pressure: meas.supply_pressure,
+                    tank_pressure: meas.tank_pressure,
                     force_reference,
                     prediction,
                     command,

@@ -27,6 +27,14 @@ pub struct TraceRow {
     pub measured_position: f64,
     /// Filtered velocity estimate (m/s).
     pub estimated_velocity: f64,
+    /// Measured chamber A pressure (Pa): what the controller saw.
+    pub measured_pressure_a: f64,
+    /// Measured chamber B pressure (Pa).
+    pub measured_pressure_b: f64,
+    /// Measured supply pressure (Pa).
+    pub supply_pressure: f64,
+    /// Measured tank pressure (Pa).
+    pub tank_pressure: f64,
     /// Force reference of the last control sample (N).
     pub force_reference: f64,
     /// Prediction of the last control sample.
@@ -59,7 +67,7 @@ impl Trace {
 /// The reference columns are named by the reference's kind: a motion reference fills
 /// `position_ref_m` and `velocity_ref_m_per_s`, a force reference `force_ref_signal_n` and
 /// `force_ref_rate_n_per_s`; the pair left `None` is skipped when serialised, so a record
-/// has 26 columns either way. Numbers serialise as the text of [`number::format`] (a
+/// has 30 columns either way (the measured pressures were added last, after the errors). Numbers serialise as the text of [`number::format`] (a
 /// non-finite one as an empty cell): the record is meant for text tables, not for JSON.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct TraceRecord {
@@ -155,6 +163,18 @@ pub struct TraceRecord {
     /// Force reference minus hydraulic force (N).
     #[serde(serialize_with = "number::serialize")]
     pub force_error_n: f64,
+    /// Measured chamber A pressure (Pa).
+    #[serde(serialize_with = "number::serialize")]
+    pub measured_pressure_a_pa: f64,
+    /// Measured chamber B pressure (Pa).
+    #[serde(serialize_with = "number::serialize")]
+    pub measured_pressure_b_pa: f64,
+    /// Measured supply pressure (Pa).
+    #[serde(serialize_with = "number::serialize")]
+    pub supply_pressure_pa: f64,
+    /// Measured tank pressure (Pa).
+    #[serde(serialize_with = "number::serialize")]
+    pub tank_pressure_pa: f64,
 }
 
 impl TraceRecord {
@@ -196,6 +216,10 @@ impl TraceRecord {
             opening_bt: s.opening.bt,
             position_error_m: motion.map_or(0.0, |r| r.reference - s.position),
             force_error_n: row.force_reference - s.force,
+            measured_pressure_a_pa: row.measured_pressure_a,
+            measured_pressure_b_pa: row.measured_pressure_b,
+            supply_pressure_pa: row.supply_pressure,
+            tank_pressure_pa: row.tank_pressure,
         }
     }
 }
@@ -264,10 +288,10 @@ mod tests {
         assert_eq!(force.force_ref_signal_n, Some(0.1));
         assert_eq!(force.position_ref_m, None);
         assert_eq!(force.position_error_m, 0.0);
-        // 26 columns either way: one pair of reference columns is skipped.
+        // 30 columns either way: one pair of reference columns is skipped.
         for r in [motion, force] {
             let v = serde_json::to_value(r).unwrap();
-            assert_eq!(v.as_object().unwrap().len(), 26);
+            assert_eq!(v.as_object().unwrap().len(), 30);
             assert_eq!(v["time_s"], "0");
         }
     }

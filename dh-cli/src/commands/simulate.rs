@@ -49,7 +49,7 @@ pub struct Simulated {
 
 /// Builds and runs `resolved`.
 pub fn simulate(resolved: Resolved) -> anyhow::Result<Simulated> {
-    let sim = resolved.build()?;
+    let mut sim = resolved.build()?;
     let simulated_s = sim.duration();
     let t0 = Instant::now();
     let trace = sim

@@ -347,14 +347,14 @@ fn run<const POS: bool>(
 
     for n in 0..steps {
         s = if zero_delay {
-            rk4_step(&s, h, |_, y| co.deriv::<POS>(y, co.f_ref::<POS>(y)))
+            rk4_step(&s, h, |_, y: &State| co.deriv::<POS>(y, co.f_ref::<POS>(y)))
         } else {
             // The delayed F_ref at the stage times (n + RK4_STAGE_FRACTIONS[stage]) h; the
             // two middle stages share theirs (interpolating it twice costs `dh robust` 10 %).
             let [t0, th, _, t1] = RK4_STAGE_FRACTIONS;
             let uh = delayed(history, n, th);
             let u = [delayed(history, n, t0), uh, uh, delayed(history, n, t1)];
-            rk4_step(&s, h, |stage, y| co.deriv::<POS>(y, u[stage]))
+            rk4_step(&s, h, |stage, y: &State| co.deriv::<POS>(y, u[stage]))
         };
         let t = (n + 1) as f64 * h;
         let y = output_of(&s);

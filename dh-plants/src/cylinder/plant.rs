@@ -1,7 +1,7 @@
 //! The running cylinder: the state, the valve dynamics and the fixed-step integration.
 
 use dh_core::error::{DhError, Result};
-use dh_core::ode::{rk4_step, RK4_STAGE_FRACTIONS};
+use dh_core::ode::{rk4_step, Derivative};
 use dh_core::{FrictionModel, LoadModel, Measurements, PerPath, Plant, PlantState, ValveCommand};
 use dh_valves::dynamics::{ValveDynamics, TIME_EPSILON};
 
@@ -71,6 +71,29 @@ impl Cylinder {
     }
 }
 
+/// Eq 1 at the four RK4 stages of one step, with the stage times precomputed.
+struct Stages<'a> {
+    model: &'a Model,
+    valves: &'a ValveDynamics,
+    friction: &'a dyn FrictionModel,
+    load: &'a dyn LoadModel,
+    times: [f64; 4],
+}
+
+impl Derivative<4> for Stages<'_> {
+    #[inline(always)]
+    fn at(&mut self, stage: usize, y: &State) -> State {
+        rhs(
+            self.model,
+            self.valves,
+            self.friction,
+            self.load,
+            self.times[stage],
+            y,
+        )
+    }
+}
+
 impl Plant for Cylinder {
     fn command(&mut self, command: &ValveCommand) {
         self.valves.command(self.time, command);
@@ -104,10 +127,14 @@ impl Plant for Cylinder {
             let valves = &self.valves;
             for k in 0..n as usize {
                 let t0 = t + k as f64 * h;
-                let mut y = rk4_step(&self.state, h, |stage, y| {
-                    let ts = t0 + RK4_STAGE_FRACTIONS[stage] * h;
-                    rhs(&m, valves, friction, load, ts, y)
-                });
+                let stages = Stages {
+                    model: &m,
+                    valves,
+                    friction,
+                    load,
+                    times: [t0, t0 + 0.5 * h, t0 + 0.5 * h, t0 + h],
+                };
+                let mut y = rk4_step(&self.state, h, stages);
                 if let Err(e) = check_state(&y, t0 + h) {
                     self.time = t0;
                     return Err(e);
