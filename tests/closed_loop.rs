@@ -317,3 +317,23 @@ fn building_a_bad_scenario_names_the_field() {
     s.run.duration = Some(0.0);
     assert!(message(s).contains("run.duration"));
 }
+
+#[test]
+fn plug_ins_report_their_work_after_a_run() {
+    let mut s = presets::paper_tracking(250.0);
+    s.run.duration = Some(0.4);
+    let mut sim = s.build().unwrap();
+    sim.run().unwrap();
+    let d = sim.diagnostics();
+    let get = |v: &[(String, f64)], k: &str| v.iter().find(|(n, _)| n == k).unwrap().1;
+    // 0.4 s at Ts = 4 ms: samples at 0, 4, ..., 400 ms.
+    assert_eq!(get(&d.controller, "steps"), 101.0);
+    let exact = get(&d.controller, "exact_predictions");
+    // The bounds settle most selections: far fewer exact predictions than 2 x 289 per step.
+    assert!(exact > 0.0 && exact < 0.25 * 101.0 * 2.0 * 289.0, "{exact}");
+    // 400 sensor periods of 40 RK4 steps at least.
+    assert!(get(&d.plant, "integration_steps") >= 16_000.0);
+    assert!(d.outer_loop.is_empty() && d.velocity_filter.is_empty());
+    // The plug-ins stay readable: the controller's last prediction is that of the run.
+    assert!(sim.controller().prediction().force.is_finite());
+}

@@ -3,8 +3,8 @@
 use serde::{Deserialize, Serialize};
 
 use dh_core::{
-    ControlContext, DhError, ForceController, ForceControllerConfig, Measurements, Prediction,
-    Result, ValveCommand,
+    Chamber, ControlContext, DhError, Diagnostics, ForceController, ForceControllerConfig,
+    Measurements, Prediction, Result, ValveCommand,
 };
 
 use super::prune::{PairInputs, PairPrune};
@@ -81,6 +81,8 @@ impl ExhaustiveSearchConfig {
             force_b: vec![0.0; nb],
             prune: PairPrune::new(na, nb),
             core,
+            steps: 0,
+            full_scans: 0,
         })
     }
 }
@@ -102,10 +104,14 @@ pub struct ExhaustiveSearch {
     force_b: Vec<f64>,
     /// The buffers of the bounded search.
     prune: PairPrune,
+    /// Steps taken, and those that scanned every pair (non-finite inputs).
+    steps: u64,
+    full_scans: u64,
 }
 
 impl ForceController for ExhaustiveSearch {
     fn step(&mut self, m: &Measurements, force_reference: f64, command: &mut ValveCommand) {
+        self.steps += 1;
         let core = &mut self.core;
         let sides = &mut core.sides;
         let estimator = core.estimator.as_ref();
@@ -126,6 +132,7 @@ impl ForceController for ExhaustiveSearch {
             return;
         }
         // Non-finite inputs: every pair, with its NaN rules.
+        self.full_scans += 1;
         sides.predict_all(estimator, &step_a, &step_b);
         for (d, p) in self.force_a.iter_mut().zip(&sides.pred_a) {
             *d = force_reference - p * sides.area_a;
@@ -145,6 +152,15 @@ impl ForceController for ExhaustiveSearch {
 
     fn prediction(&self) -> Prediction {
         self.core.prediction
+    }
+
+    fn diagnostics(&self) -> Diagnostics {
+        let n = self.core.side(Chamber::A).len() * self.core.side(Chamber::B).len();
+        vec![
+            ("steps".to_owned(), self.steps as f64),
+            ("full_scans".to_owned(), self.full_scans as f64),
+            ("combinations".to_owned(), n as f64),
+        ]
     }
 }
 

@@ -3,8 +3,8 @@
 use serde::{Deserialize, Serialize};
 
 use dh_core::{
-    Chamber, ControlContext, DhError, ForceController, ForceControllerConfig, Measurements,
-    Prediction, Result, ValveCommand,
+    Chamber, ControlContext, DhError, Diagnostics, ForceController, ForceControllerConfig,
+    Measurements, Prediction, Result, ValveCommand,
 };
 
 use super::select::SideSelection;
@@ -139,5 +139,19 @@ impl ForceController for NCandSearch {
 
     fn prediction(&self) -> Prediction {
         self.core.prediction()
+    }
+
+    fn diagnostics(&self) -> Diagnostics {
+        let (sa, ba, pa) = self.select_a.counts();
+        let (_, bb, pb) = self.select_b.counts();
+        vec![
+            ("steps".to_owned(), sa as f64),
+            ("exact_predictions".to_owned(), (pa + pb) as f64),
+            ("bounded_selections".to_owned(), (ba + bb) as f64),
+            (
+                "candidates_per_side".to_owned(),
+                (self.core.side(Chamber::A).len() + self.core.side(Chamber::B).len()) as f64 / 2.0,
+            ),
+        ]
     }
 }

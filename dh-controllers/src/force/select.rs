@@ -87,6 +87,11 @@ pub struct SideSelection {
     pub(super) least: Vec<f64>,
     /// The candidates the bounds could not rule out, ascending.
     pub(super) open: Vec<usize>,
+    /// Selections made, and those the bounds settled (the fast path).
+    selections: u64,
+    bounded: u64,
+    /// Candidates predicted exactly by the selections.
+    predicted: u64,
 }
 
 impl SideSelection {
@@ -101,7 +106,16 @@ impl SideSelection {
             upper: vec![0.0; n],
             least: vec![0.0; n],
             open: Vec::with_capacity(n),
+            selections: 0,
+            bounded: 0,
+            predicted: 0,
         }
+    }
+
+    /// Counters of the selections made so far: (selections, selections settled by the
+    /// estimator's bounds, candidates predicted exactly).
+    pub fn counts(&self) -> (u64, u64, u64) {
+        (self.selections, self.bounded, self.predicted)
     }
 
     /// The kept candidates (indices into the side's tables), by ascending cost and, on
@@ -132,17 +146,22 @@ impl SideSelection {
         pred: &mut [f64],
     ) {
         let n = side.len();
+        self.selections += 1;
         if self.keep.len() >= n {
             // Every candidate is kept: the selection is the identity (set in `new`).
             estimator.predict(step, side, pred);
+            self.predicted += n as u64;
             return;
         }
         if estimator.predict_bounds(step, side, &mut self.lower, &mut self.upper)
             && self.select_bounded(estimator, step, side, p_ref, weight, pred)
         {
+            self.bounded += 1;
+            self.predicted += self.open.len() as u64;
             return;
         }
         estimator.predict(step, side, pred);
+        self.predicted += n as u64;
         select_best(
             pred,
             &side.sizes,

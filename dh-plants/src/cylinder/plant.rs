@@ -2,7 +2,9 @@
 
 use dh_core::error::{DhError, Result};
 use dh_core::ode::{rk4_step, Derivative};
-use dh_core::{FrictionModel, LoadModel, Measurements, PerPath, Plant, PlantState, ValveCommand};
+use dh_core::{
+    Diagnostics, FrictionModel, LoadModel, Measurements, PerPath, Plant, PlantState, ValveCommand,
+};
 use dh_valves::dynamics::{ValveDynamics, TIME_EPSILON};
 
 use super::model::{check_state, quantise, rhs, Model};
@@ -161,6 +163,10 @@ impl Plant for Cylinder {
             force: self.model.geometry.force(y[PRESSURE_A], y[PRESSURE_B]),
             opening: PerPath::from_fn(|p| self.valves.opening(p, self.time)),
         }
+    }
+
+    fn diagnostics(&self) -> Diagnostics {
+        vec![("integration_steps".to_owned(), self.steps as f64)]
     }
 
     fn sense(&self) -> Measurements {
