@@ -42,11 +42,12 @@ pub use dh_controllers::force::{pair_cost, SearchCore, SearchSettings, SideSelec
 pub use dh_controllers::forward_estimator_fast_path;
 pub use dh_core::error::{check_finite, check_non_negative, check_positive, check_range};
 pub use dh_core::{
-    ChamberStep, ControlContext, CylinderGeometry, DfcuTable, DhError, Diagnostics, Estimator,
-    EstimatorConfig, FilterContext, ForceController, ForceControllerConfig, FourWayValve,
-    FrictionModel, LoadModel, Measurements, OuterLoop, OuterLoopConfig, Path, PerPath, Plant,
-    PlantConfig, PlantContext, PlantState, Prediction, Reference, Result, SideCandidates,
-    Trajectory, Valve, ValveCommand, ValveElement, VelocityFilter, VelocityFilterConfig, Within,
+    Chamber, ChamberModel, ChamberStep, ControlContext, CylinderGeometry, DfcuTable, DhError,
+    Diagnostics, Estimator, EstimatorConfig, FilterContext, ForceController, ForceControllerConfig,
+    FourWayValve, FrictionModel, LoadModel, Measurements, OuterLoop, OuterLoopConfig, Path,
+    PerPath, Plant, PlantConfig, PlantContext, PlantState, Prediction, Reference, Result,
+    SideCandidates, Trajectory, Valve, ValveCommand, ValveElement, VelocityFilter,
+    VelocityFilterConfig, Within,
 };
 
 pub use dyn_clone;

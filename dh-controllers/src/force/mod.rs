@@ -86,9 +86,12 @@ pub use ncand::{NCandSearch, NCandSearchConfig};
 pub use select::SideSelection;
 
 /// The settings both searches share: the controller's model of the oil, the weights of
-/// eq 7 and 8 and the one-step estimator. In a scenario file they are keys of the
-/// controller table itself (`controller.bulk_modulus_estimate`, ...).
-#[derive(Debug, Clone)]
+/// eq 7 and 8 and the one-step estimator. In a built-in search's scenario table they are
+/// keys of the controller table itself (`controller.bulk_modulus_estimate`, ...); a custom
+/// search may embed the struct as a sub-table (it is serde with defaults and
+/// `deny_unknown_fields`).
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct SearchSettings {
     /// The controller's bulk modulus estimate `B_hat` (Pa, > 0). Paper: 1.5e9.
     pub bulk_modulus_estimate: f64,

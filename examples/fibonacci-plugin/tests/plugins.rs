@@ -1,0 +1,118 @@
+//! The example's plug-ins through dh's public API: the switching-aware search with a zero
+//! switching weight is dh's N_cand search, bit for bit; the Fibonacci valve's openings; the
+//! scenario file runs.
+
+use dh::controllers::NCandSearchConfig;
+use dh::plugin::*;
+use dh::presets;
+use dh_example_fibonacci::{Fibonacci, SwitchingNCandConfig};
+
+/// Every control sample of a run: what the controller saw and its force reference.
+#[derive(Default)]
+struct Record(Vec<(Measurements, f64)>);
+
+impl dh::core::RunObserver for Record {
+    fn after_step(&mut self, m: &Measurements, f: f64, _command: &ValveCommand) {
+        self.0.push((*m, f));
+    }
+}
+
+fn samples(scenario: &dh::core::Scenario) -> Vec<(Measurements, f64)> {
+    let mut record = Record::default();
+    scenario.build().unwrap().run_observed(&mut record).unwrap();
+    record.0
+}
+
+#[test]
+fn zero_switch_weight_is_the_paper_search_bit_for_bit() {
+    dh_example_fibonacci::link();
+    for scenario in [presets::paper_tracking(250.0), presets::binary_4x4(false)] {
+        let samples = samples(&scenario);
+        let ctx = ControlContext {
+            geometry: &scenario.cylinder,
+            valve: &scenario.valve,
+            sample_time: scenario.run.sample_time,
+        };
+        let mut ours = SwitchingNCandConfig {
+            n_cand: 6,
+            switch_weight: 0.0,
+            search: SearchSettings::paper(),
+        }
+        .build(&ctx)
+        .unwrap();
+        let mut paper = NCandSearchConfig::paper().build(&ctx).unwrap();
+        let (mut a, mut b) = (ValveCommand::default(), ValveCommand::default());
+        for (k, (m, f)) in samples.iter().enumerate() {
+            ours.step(m, *f, &mut a);
+            paper.step(m, *f, &mut b);
+            assert_eq!(a, b, "{}: sample {k}", scenario.name);
+            assert_eq!(ours.prediction(), paper.prediction(), "sample {k}");
+        }
+    }
+}
+
+#[test]
+fn a_switching_weight_switches_less() {
+    let scenario = presets::paper_tracking(250.0);
+    let samples = samples(&scenario);
+    let ctx = ControlContext {
+        geometry: &scenario.cylinder,
+        valve: &scenario.valve,
+        sample_time: scenario.run.sample_time,
+    };
+    let switches = |w: f64| {
+        let mut c = SwitchingNCandConfig {
+            n_cand: 6,
+            switch_weight: w,
+            search: SearchSettings::paper(),
+        }
+        .build(&ctx)
+        .unwrap();
+        let (mut prev, mut cmd, mut n) = (ValveCommand::default(), ValveCommand::default(), 0);
+        for (m, f) in &samples {
+            c.step(m, *f, &mut cmd);
+            n += (cmd.pa ^ prev.pa).count_ones()
+                + (cmd.at ^ prev.at).count_ones()
+                + (cmd.pb ^ prev.pb).count_ones()
+                + (cmd.bt ^ prev.bt).count_ones();
+            prev = cmd;
+        }
+        n
+    };
+    assert!(switches(50.0) < switches(0.0));
+}
+
+#[test]
+fn every_fibonacci_capacity_is_offered_once_with_the_fewest_valves() {
+    let v = Fibonacci {
+        count: 5,
+        unit: dh::valves::ValveSpec::paper(),
+    };
+    let table = DfcuTable::build(&v).unwrap();
+    assert_eq!(table.len(), 20);
+    for (j, &code) in table.codes.iter().enumerate() {
+        assert_eq!(table.sizes[j], j as f64, "code {code:#b}");
+    }
+    // 3 is one valve of 3, not 1 + 2.
+    assert_eq!(table.codes[3], 0b100);
+    let e = DfcuTable::build(&Fibonacci { count: 0, ..v })
+        .unwrap_err()
+        .within("valve.pa");
+    assert_eq!(e.field(), Some("valve.pa.count"));
+}
+
+#[test]
+fn the_scenario_file_runs_with_the_plug_ins() {
+    dh_example_fibonacci::link();
+    let text = include_str!("../scenarios/fibonacci-250kg.toml");
+    let mut scenario: dh::core::Scenario = toml::from_str(text).unwrap();
+    scenario.run.duration = Some(1.5);
+    let trace = scenario.simulate().unwrap();
+    let max_error = trace
+        .rows
+        .iter()
+        .map(|r| (r.reference - r.state.position).abs())
+        .fold(0.0, f64::max);
+    // It tracks: the 120 mm move is followed within a few millimetres.
+    assert!(max_error < 5e-3, "{max_error}");
+}
