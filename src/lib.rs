@@ -25,6 +25,8 @@ mod docs {
     struct Model;
     #[doc = include_str!("../docs/plant.md")]
     struct Plant;
+    #[doc = include_str!("../docs/plugins.md")]
+    struct Plugins;
     #[doc = include_str!("../docs/robust.md")]
     struct Robust;
     #[doc = include_str!("../docs/scenarios.md")]
