@@ -337,3 +337,29 @@ fn plug_ins_report_their_work_after_a_run() {
     // The plug-ins stay readable: the controller's last prediction is that of the run.
     assert!(sim.controller().prediction().force.is_finite());
 }
+
+#[test]
+fn metrics_are_computed_at_the_full_rate_whatever_the_trace_keeps() {
+    let run = |every: usize| {
+        let mut s = presets::paper_tracking(250.0);
+        s.run.duration = Some(1.6);
+        s.run.trace_every = every;
+        let mut sim = s.build().unwrap();
+        let trace = sim.run().unwrap();
+        (
+            trace.rows.len(),
+            sim.metrics(),
+            dh::core::Metrics::of(&trace),
+        )
+    };
+    let (n_full, full, of_full) = run(1);
+    let (n_thin, thin, of_thin) = run(1000);
+    assert_eq!(n_full, 1601);
+    assert_eq!(n_thin, 2);
+    // The simulation's metrics do not depend on the thinning, to the bit...
+    assert_eq!(full, thin);
+    // ...and equal those of the full trace; the thinned trace's own would be wrong.
+    assert_eq!(full, of_full);
+    assert!(of_thin.max_position_error_m.unwrap() < 0.5 * full.max_position_error_m.unwrap());
+    assert!(full.total_switches() > 10 * of_thin.total_switches());
+}

@@ -26,14 +26,15 @@ use crate::trajectory::Sine;
 pub struct TrackingResult {
     /// The full trace.
     pub trace: Trace,
-    /// Its metrics.
+    /// Its metrics, computed at every sensor sample (whatever `run.trace_every` keeps).
     pub metrics: Metrics,
 }
 
 /// Runs `scenario` as it is and computes its metrics.
 pub fn tracking(scenario: &Scenario) -> Result<TrackingResult> {
-    let trace = scenario.simulate()?;
-    let metrics = Metrics::of(&trace);
+    let mut sim = scenario.build()?;
+    let trace = sim.run()?;
+    let metrics = sim.metrics();
     Ok(TrackingResult { trace, metrics })
 }
 

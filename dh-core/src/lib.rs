@@ -42,7 +42,7 @@ pub use control::{
 pub use error::{DhError, Result, Within};
 pub use flow::{orifice_flow, FlowClass};
 pub use geometry::{pressure_references, Chamber, ChamberModel, CylinderGeometry};
-pub use metrics::Metrics;
+pub use metrics::{Metrics, MetricsAccumulator};
 pub use plant::{FrictionModel, LoadModel, Plant, PlantConfig, PlantContext, PlantState};
 pub use pressure_dynamics::{pressure_error_factor, pressure_time_constant};
 pub use sim::{RunDiagnostics, RunObserver, RunSettings, Scenario, Simulation};

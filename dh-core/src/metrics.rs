@@ -2,15 +2,18 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::sim::{valve_switches, Trace};
-use crate::valve::PerPath;
+use crate::trace::{Trace, TraceRow};
+use crate::valve::{Path, PerPath, ValveCommand};
 
 /// Summary figures of a trace. SI units; the field names carry them.
 ///
 /// Position errors compare the *true* position with the reference (the controller only sees
-/// the quantised one); they are `None` for a run without a motion reference. Every maximum
-/// is taken over the recorded rows of the trace (every sensor sample unless
-/// `run.trace_every` thins them).
+/// the quantised one); they are `None` for a run without a motion reference. A simulation
+/// computes them at every sensor sample ([`MetricsAccumulator`], [`Simulation::metrics`]),
+/// whatever `run.trace_every` keeps in the trace; [`Metrics::of`] computes them over the
+/// rows of a trace.
+///
+/// [`Simulation::metrics`]: crate::Simulation::metrics
 ///
 /// The performance index is the paper's (Linjama, Huova, Huhtala 2016, section 3.4: "the
 /// peak velocity is 225 mm/s and the maximum position tracking error is 0.52 mm. Thus, the
@@ -43,39 +46,73 @@ pub struct Metrics {
 }
 
 impl Metrics {
-    /// Computes the metrics of `trace`.
+    /// Computes the metrics of `trace` (over its recorded rows).
     pub fn of(trace: &Trace) -> Self {
-        let mut max_err: f64 = 0.0;
-        let mut sum_sq = 0.0;
-        let mut peak_v: f64 = 0.0;
-        let mut peak_ref_v: f64 = 0.0;
-        let mut max_f: f64 = 0.0;
+        let mut acc = MetricsAccumulator::default();
         for r in &trace.rows {
-            let e = r.reference - r.state.position;
-            max_err = max_err.max(e.abs());
-            sum_sq += e * e;
-            peak_v = peak_v.max(r.state.velocity.abs());
-            peak_ref_v = peak_ref_v.max(r.reference_rate.abs());
-            max_f = max_f.max((r.force_reference - r.state.force).abs());
+            acc.push(r);
         }
-        let n = trace.rows.len().max(1) as f64;
-        let motion = trace.motion_reference;
-        Self {
-            max_position_error_m: motion.then_some(max_err),
-            rms_position_error_m: motion.then_some((sum_sq / n).sqrt()),
-            peak_velocity_m_per_s: peak_v,
-            reference_peak_velocity_m_per_s: motion.then_some(peak_ref_v),
-            performance_index_s: (motion && peak_ref_v > 0.0).then(|| max_err / peak_ref_v),
-            performance_index_simulated_peak_s: (motion && peak_v > 0.0).then(|| max_err / peak_v),
-            max_force_error_n: max_f,
-            valve_switches: valve_switches(trace),
-        }
+        acc.finish(trace.motion_reference)
     }
 
     /// Total switchings over the four paths.
     pub fn total_switches(&self) -> u64 {
         let s = &self.valve_switches;
         s.pa + s.at + s.pb + s.bt
+    }
+}
+
+/// The metrics of a run computed sample by sample, at the rate the rows are pushed:
+/// [`Simulation::run`](crate::Simulation::run) pushes every sensor sample, whatever
+/// `run.trace_every` keeps in the trace. No allocation.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct MetricsAccumulator {
+    max_err: f64,
+    sum_sq: f64,
+    rows: usize,
+    peak_v: f64,
+    peak_ref_v: f64,
+    max_f: f64,
+    switches: PerPath<u64>,
+    last_command: Option<ValveCommand>,
+}
+
+impl MetricsAccumulator {
+    /// Adds one sample.
+    #[inline]
+    pub fn push(&mut self, r: &TraceRow) {
+        let e = r.reference - r.state.position;
+        self.max_err = self.max_err.max(e.abs());
+        self.sum_sq += e * e;
+        self.rows += 1;
+        self.peak_v = self.peak_v.max(r.state.velocity.abs());
+        self.peak_ref_v = self.peak_ref_v.max(r.reference_rate.abs());
+        self.max_f = self.max_f.max((r.force_reference - r.state.force).abs());
+        if let Some(last) = self.last_command {
+            for p in Path::ALL {
+                *self.switches.get_mut(p) +=
+                    u64::from((last.get(p) ^ r.command.get(p)).count_ones());
+            }
+        }
+        self.last_command = Some(r.command);
+    }
+
+    /// The metrics of the samples pushed so far; `motion_reference` as
+    /// [`Trace::motion_reference`].
+    pub fn finish(&self, motion_reference: bool) -> Metrics {
+        let (max_err, peak_v, peak_ref_v) = (self.max_err, self.peak_v, self.peak_ref_v);
+        let n = self.rows.max(1) as f64;
+        let motion = motion_reference;
+        Metrics {
+            max_position_error_m: motion.then_some(max_err),
+            rms_position_error_m: motion.then_some((self.sum_sq / n).sqrt()),
+            peak_velocity_m_per_s: peak_v,
+            reference_peak_velocity_m_per_s: motion.then_some(peak_ref_v),
+            performance_index_s: (motion && peak_ref_v > 0.0).then(|| max_err / peak_ref_v),
+            performance_index_simulated_peak_s: (motion && peak_v > 0.0).then(|| max_err / peak_v),
+            max_force_error_n: self.max_f,
+            valve_switches: self.switches,
+        }
     }
 }
 

@@ -19,6 +19,7 @@ use crate::control::{
 };
 use crate::error::{check_positive, DhError, Result, Within};
 use crate::geometry::{Chamber, CylinderGeometry};
+use crate::metrics::{Metrics, MetricsAccumulator};
 use crate::plant::{Plant, PlantConfig, PlantContext};
 use crate::trajectory::Trajectory;
 use crate::valve::{build_tables, FourWayValve, Path, PerPath, ValveCommand};
@@ -97,6 +98,8 @@ pub struct Simulation {
     trace_every: usize,
     sensor_steps: usize,
     control_every: usize,
+    /// The metrics of the last run, at the full sensor rate.
+    metrics: MetricsAccumulator,
 }
 
 impl Scenario {
@@ -177,6 +180,7 @@ impl Scenario {
             trace_every: run.trace_every,
             sensor_steps,
             control_every,
+            metrics: MetricsAccumulator::default(),
         })
     }
 
@@ -253,6 +257,12 @@ impl Simulation {
         self.velocity_filter.as_ref()
     }
 
+    /// The metrics of the run so far, computed at every sensor sample (not from the thinned
+    /// trace): the same as [`Metrics::of`] the trace when `run.trace_every` is 1.
+    pub fn metrics(&self) -> Metrics {
+        self.metrics.finish(self.outer_loop.is_some())
+    }
+
     /// What every plug-in reports about its work so far.
     pub fn diagnostics(&self) -> RunDiagnostics {
         RunDiagnostics {
@@ -284,6 +294,7 @@ impl Simulation {
             motion_reference: motion,
             rows: Vec::with_capacity(self.sensor_steps / trace_every + 1),
         };
+        self.metrics = MetricsAccumulator::default();
         let mut command = ValveCommand::default();
         let mut force_reference = 0.0;
         let mut prediction = Prediction::default();
@@ -310,10 +321,10 @@ impl Simulation {
                 self.plant.command(&command);
                 prediction = self.controller.prediction();
             }
-            if i % trace_every == 0 {
+            {
                 let mut state = self.plant.state();
                 state.time = t;
-                trace.rows.push(TraceRow {
+                let row = TraceRow {
                     time: t,
                     reference: reference.value,
                     reference_rate: reference.rate,
@@ -327,7 +338,11 @@ impl Simulation {
                     force_reference,
                     prediction,
                     command,
-                });
+                };
+                self.metrics.push(&row);
+                if i % trace_every == 0 {
+                    trace.rows.push(row);
+                }
             }
             if i < self.sensor_steps {
                 self.plant.advance(dt)?;

@@ -56,7 +56,7 @@ pub fn simulate(resolved: Resolved) -> anyhow::Result<Simulated> {
         .run()
         .map_err(|e| dh_error(&format!("scenario `{}`", resolved.name), e))?;
     let wall_s = t0.elapsed().as_secs_f64();
-    let metrics = Metrics::of(&trace);
+    let metrics = sim.metrics();
     Ok(Simulated {
         resolved,
         result: TrackingResult { trace, metrics },
