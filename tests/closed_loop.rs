@@ -363,3 +363,14 @@ fn metrics_are_computed_at_the_full_rate_whatever_the_trace_keeps() {
     assert!(of_thin.max_position_error_m.unwrap() < 0.5 * full.max_position_error_m.unwrap());
     assert!(full.total_switches() > 10 * of_thin.total_switches());
 }
+
+#[test]
+fn a_non_finite_prediction_stops_the_run_naming_it() {
+    let mut s = presets::paper_tracking(250.0);
+    let mut c = dh::controllers::NCandSearchConfig::paper();
+    c.settings.bulk_modulus_estimate = 1e308;
+    s.controller = Box::new(c);
+    let e = s.simulate().unwrap_err();
+    assert!(!e.is_input());
+    assert!(e.to_string().contains("predicted pressure A"), "{e}");
+}

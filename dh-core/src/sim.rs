@@ -303,6 +303,7 @@ impl Simulation {
             let mut meas: Measurements = self.plant.sense();
             meas.time = t;
             meas.velocity = self.velocity_filter.update(meas.position);
+            check_measurements(&meas)?;
             let reference = self.trajectory.sample(t);
             if i % self.control_every == 0 {
                 force_reference = match self.outer_loop.as_mut() {
@@ -320,6 +321,7 @@ impl Simulation {
                 observer.after_step(&meas, force_reference, &command);
                 self.plant.command(&command);
                 prediction = self.controller.prediction();
+                check_prediction(&prediction, t)?;
             }
             {
                 let mut state = self.plant.state();
@@ -350,6 +352,44 @@ impl Simulation {
         }
         Ok(trace)
     }
+}
+
+/// Stops a run whose measurements are not finite (a plant or filter plug-in that produced
+/// NaN or infinity), naming the quantity and the time.
+fn check_measurements(m: &Measurements) -> Result<()> {
+    for (value, state) in [
+        (m.position, "measured position"),
+        (m.velocity, "estimated velocity"),
+        (m.pressure_a, "measured pressure A"),
+        (m.pressure_b, "measured pressure B"),
+        (m.supply_pressure, "measured supply pressure"),
+        (m.tank_pressure, "measured tank pressure"),
+    ] {
+        if !value.is_finite() {
+            return Err(DhError::NonFiniteState {
+                time: m.time,
+                state,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Stops a run whose force controller chose on a non-finite prediction (e.g. a bulk
+/// modulus estimate so large that every predicted pressure overflows).
+fn check_prediction(p: &Prediction, time: f64) -> Result<()> {
+    for (value, state) in [
+        (p.pressure_a, "predicted pressure A"),
+        (p.pressure_b, "predicted pressure B"),
+        (p.pressure_a_ref, "pressure reference A"),
+        (p.pressure_b_ref, "pressure reference B"),
+        (p.force, "predicted force"),
+    ] {
+        if !value.is_finite() {
+            return Err(DhError::NonFiniteState { time, state });
+        }
+    }
+    Ok(())
 }
 
 /// Counts individual valve switchings (a valve opening or closing) per path over a trace.
