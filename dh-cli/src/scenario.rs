@@ -1,5 +1,20 @@
 //! Scenarios: the built-in files, loading a scenario by name or path, and resolving it
 //! with `--set` overrides into a validated [`dh_core::Scenario`].
+//!
+//! [`load`] does all of it in one call, as every command does:
+//!
+//! ```
+//! let r = dh_cli::scenario::load("paper-250kg", &["plant.mass=400", "run.duration=0.1"]).unwrap();
+//! assert_eq!(r.name, "paper-250kg");
+//! assert_eq!(r.number("plant.mass"), Some(400.0));
+//! let trace = r.build().unwrap().run().unwrap();
+//! assert_eq!(trace.rows.len(), 101);
+//!
+//! // Bad input is an error that names the problem (and exits with 2 in `dh`).
+//! let e = dh_cli::scenario::load("paper-250kg", &["plant.mas=400"]).unwrap_err();
+//! assert!(e.to_string().contains("did you mean `plant.mass`"));
+//! assert_eq!(dh_cli::error::exit_code(&e), dh_cli::error::EXIT_BAD_INPUT);
+//! ```
 
 use std::path::Path;
 
@@ -374,8 +389,17 @@ impl Resolved {
 }
 
 /// Parses every `KEY=VALUE` of a command line.
-pub fn parse_sets(sets: &[String]) -> anyhow::Result<Vec<Assignment>> {
-    sets.iter().map(|s| Assignment::parse(s)).collect()
+pub fn parse_sets<S: AsRef<str>>(sets: &[S]) -> anyhow::Result<Vec<Assignment>> {
+    sets.iter().map(|s| Assignment::parse(s.as_ref())).collect()
+}
+
+/// Loads a scenario as `dh` does: `name_or_path` is a built-in name ([`BUILTINS`]) or a path
+/// to a `.toml` or `.json` file; `sets` are `--set` overrides (`KEY=VALUE`, applied in
+/// order). The scenario is validated by building it once. An error is bad input (exit code
+/// 2 in `dh`, see [`crate::error::exit_code`]) with a message that names the file, line and
+/// key, or the override.
+pub fn load<S: AsRef<str>>(name_or_path: &str, sets: &[S]) -> anyhow::Result<Resolved> {
+    Resolved::load(name_or_path, &parse_sets(sets)?)
 }
 
 #[cfg(test)]

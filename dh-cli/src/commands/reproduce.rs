@@ -388,6 +388,11 @@ impl Reproduction {
         n
     }
 
+    /// The paper-vs-measured table, as printed.
+    pub fn table(&self) -> String {
+        table(&self.rows())
+    }
+
     /// Every output file: the report, results.json and each experiment's files.
     pub fn outputs(&self) -> anyhow::Result<Outputs> {
         let rows = self.rows();
@@ -604,7 +609,7 @@ pub fn run(args: ReproduceArgs, ui: &Ui) -> anyhow::Result<()> {
         "dh reproduce{mode}: {} s on {} threads\n{}",
         sig(done.wall_s, 3),
         done.jobs,
-        table(&done.rows())
+        done.table()
     ));
     ui.say(format!(
         "wrote {} files to {}; open {}",

@@ -245,43 +245,93 @@ fn sweep_csv(vary: &[Vary], runs: &[SweepRun], grid: &[Vec<usize>]) -> anyhow::R
     w.into_inner().map_err(|e| e.into_error().into())
 }
 
-/// Runs `dh sweep`.
-pub fn run(args: SweepArgs, ui: &Ui) -> anyhow::Result<()> {
-    let sets = parse_sets(&args.overrides.set)?;
-    let vary: Vec<Vary> = args
-        .vary
-        .iter()
-        .map(|v| Vary::parse(v))
-        .collect::<anyhow::Result<_>>()?;
-    for (i, v) in vary.iter().enumerate() {
-        if vary[..i].iter().any(|w| w.key == v.key) {
-            return Err(bad(format!("--vary {}: the key is varied twice", v.key)));
+/// A sweep made ready to run: every combination resolved and validated.
+#[derive(Debug, Clone)]
+pub struct SweepPlan {
+    /// The scenario without the varied values (its name names the sweep).
+    pub base: Resolved,
+    /// The varied keys and their values.
+    pub vary: Vec<Vary>,
+    /// The overrides applied to every run.
+    pub sets: Vec<Assignment>,
+    /// The value indices of each run, in grid order ([`grid`]).
+    pub grid: Vec<Vec<usize>>,
+    /// Each run's scenario, in grid order.
+    pub runs: Vec<Resolved>,
+}
+
+impl SweepPlan {
+    /// Resolves and validates every combination of `vary` on the scenario `src` with
+    /// `sets`: bad input (a key varied twice, a value that does not fit) is an error
+    /// before anything runs.
+    pub fn new(src: &Source, sets: &[Assignment], vary: Vec<Vary>) -> anyhow::Result<Self> {
+        for (i, v) in vary.iter().enumerate() {
+            if vary[..i].iter().any(|w| w.key == v.key) {
+                return Err(bad(format!("--vary {}: the key is varied twice", v.key)));
+            }
         }
-    }
-    let src = Source::load(&args.scenario)?;
-    let base = Resolved::from_source(&src, &sets)?;
-    let grid = grid(&vary)?;
-    // Validate every combination before the first run.
-    let mut resolved = Vec::with_capacity(grid.len());
-    for idx in &grid {
-        let mut all = sets.clone();
-        for (v, &i) in vary.iter().zip(idx) {
-            all.push(Assignment {
-                key: v.key.clone(),
-                raw: v.raw[i].clone(),
-                value: v.values[i].clone(),
-            });
+        let base = Resolved::from_source(src, sets)?;
+        let grid = grid(&vary)?;
+        let mut runs = Vec::with_capacity(grid.len());
+        for idx in &grid {
+            let mut all = sets.to_vec();
+            for (v, &i) in vary.iter().zip(idx) {
+                all.push(Assignment {
+                    key: v.key.clone(),
+                    raw: v.raw[i].clone(),
+                    value: v.values[i].clone(),
+                });
+            }
+            let r = Resolved::from_source(src, &all).map_err(|e| {
+                let combo: Vec<String> = vary
+                    .iter()
+                    .zip(idx)
+                    .map(|(v, &i)| format!("{}={}", v.key, v.raw[i]))
+                    .collect();
+                e.context(format!("sweep run {}", combo.join(" ")))
+            })?;
+            runs.push(r);
         }
-        let r = Resolved::from_source(&src, &all).map_err(|e| {
-            let combo: Vec<String> = vary
-                .iter()
-                .zip(idx)
-                .map(|(v, &i)| format!("{}={}", v.key, v.raw[i]))
-                .collect();
-            e.context(format!("sweep run {}", combo.join(" ")))
-        })?;
-        resolved.push(r);
+        Ok(Self {
+            base,
+            vary,
+            sets: sets.to_vec(),
+            grid,
+            runs,
+        })
     }
+}
+
+/// A finished sweep.
+#[derive(Debug, Clone)]
+pub struct Sweep {
+    /// The scenario's name.
+    pub name: String,
+    /// The varied keys and their values.
+    pub vary: Vec<Vary>,
+    /// The overrides applied to every run.
+    pub sets: Vec<Assignment>,
+    /// The value indices of each run, in grid order.
+    pub grid: Vec<Vec<usize>>,
+    /// The runs, in grid order; a run that failed holds its error.
+    pub runs: Vec<SweepRun>,
+    /// Worker threads.
+    pub jobs: usize,
+    /// Wall-clock time of the whole sweep (s).
+    pub wall_s: f64,
+}
+
+/// Runs every run of `plan` on the worker pool of `ui` (in parallel, with a progress bar):
+/// what `dh sweep` computes before it writes its files ([`Sweep::outputs`]). A run that
+/// fails while running is recorded with its error ([`Sweep::failures`]).
+pub fn sweep(plan: SweepPlan, ui: &Ui) -> anyhow::Result<Sweep> {
+    let SweepPlan {
+        base,
+        vary,
+        sets,
+        grid,
+        runs: resolved,
+    } = plan;
     let pool = ui.pool()?;
     let bar = ui.bar(grid.len() as u64, "runs");
     let t0 = Instant::now();
@@ -317,37 +367,79 @@ pub fn run(args: SweepArgs, ui: &Ui) -> anyhow::Result<()> {
             .collect()
     });
     bar.finish_and_clear();
-    let wall_s = t0.elapsed().as_secs_f64();
-    let mut outputs = Outputs::new();
-    outputs.add("sweep.csv", sweep_csv(&vary, &runs, &grid)?);
-    outputs.add_json(
-        "sweep.json",
-        &SweepFile {
-            scenario: &base.name,
-            vary: &vary,
-            overrides: sets.iter().map(|s| s.display()).collect(),
-            jobs: ui.jobs,
-            wall_s,
-            runs: &runs,
-        },
-    )?;
-    if let Some(fig) = sweep_figure(&base.name, &vary, &runs, &grid) {
-        outputs.add("sweep.svg", fig.to_svg()?);
+    Ok(Sweep {
+        name: base.name,
+        vary,
+        sets,
+        grid,
+        runs,
+        jobs: ui.jobs,
+        wall_s: t0.elapsed().as_secs_f64(),
+    })
+}
+
+impl Sweep {
+    /// `sweep.csv`, `sweep.json` and (if the first varied key is numeric) `sweep.svg`.
+    pub fn outputs(&self) -> anyhow::Result<Outputs> {
+        let mut outputs = Outputs::new();
+        outputs.add("sweep.csv", sweep_csv(&self.vary, &self.runs, &self.grid)?);
+        outputs.add_json(
+            "sweep.json",
+            &SweepFile {
+                scenario: &self.name,
+                vary: &self.vary,
+                overrides: self.sets.iter().map(|s| s.display()).collect(),
+                jobs: self.jobs,
+                wall_s: self.wall_s,
+                runs: &self.runs,
+            },
+        )?;
+        if let Some(fig) = sweep_figure(&self.name, &self.vary, &self.runs, &self.grid) {
+            outputs.add("sweep.svg", fig.to_svg()?);
+        }
+        Ok(outputs)
     }
-    outputs.write_and_report(
-        &args.out,
-        ui,
-        table(&base.name, &vary, &runs, &grid, wall_s, ui.jobs),
-    )?;
-    let failed = runs.iter().filter(|r| r.error.is_some()).count();
+
+    /// The human summary: one line per run.
+    pub fn table(&self) -> String {
+        table(
+            &self.name,
+            &self.vary,
+            &self.runs,
+            &self.grid,
+            self.wall_s,
+            self.jobs,
+        )
+    }
+
+    /// The runs that failed while running.
+    pub fn failures(&self) -> impl Iterator<Item = &SweepRun> {
+        self.runs.iter().filter(|r| r.error.is_some())
+    }
+}
+
+/// Runs `dh sweep`.
+pub fn run(args: SweepArgs, ui: &Ui) -> anyhow::Result<()> {
+    let sets = parse_sets(&args.overrides.set)?;
+    let vary: Vec<Vary> = args
+        .vary
+        .iter()
+        .map(|v| Vary::parse(v))
+        .collect::<anyhow::Result<_>>()?;
+    let src = Source::load(&args.scenario)?;
+    let plan = SweepPlan::new(&src, &sets, vary)?;
+    let done = sweep(plan, ui)?;
+    done.outputs()?
+        .write_and_report(&args.out, ui, done.table())?;
+    let failed = done.failures().count();
     if failed > 0 {
-        let first = runs
-            .iter()
+        let first = done
+            .failures()
             .find_map(|r| r.error.clone())
             .unwrap_or_default();
         anyhow::bail!(
             "{failed} of {} runs failed (see the error column of sweep.csv); the first: {first}",
-            runs.len()
+            done.runs.len()
         );
     }
     Ok(())

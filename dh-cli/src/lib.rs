@@ -1,0 +1,111 @@
+//! `dh_cli`: the `dh` command line of the dh digital hydraulics framework, as a library.
+//!
+//! The `dh` binary is [`run()`]; a crate of one's own whose `main` calls it, and which links
+//! its own plug-in crates, is a complete `dh` (every command, the built-in scenarios) that
+//! also accepts that crate's plug-in `type` tags:
+//!
+//! ```no_run
+//! // use my_plugins as _; // link the crate, so that typetag registers its tags
+//! fn main() -> std::process::ExitCode {
+//!     dh_cli::run()
+//! }
+//! ```
+//!
+//! Nothing here knows the built-in tags: scenarios are parsed by typetag's registry, the keys
+//! of `--set` and `dh scenario keys` are those of the parsed document, and the "expected one
+//! of" list of an unknown `type` is the registry's. This crate links dh's own plug-in crates
+//! (`dh-valves`, `dh-plants`, `dh-controllers`), so their tags are always registered.
+//!
+//! | command | what it does | main outputs | library function |
+//! |---|---|---|---|
+//! | `dh simulate [SCENARIO]` | one closed-loop simulation | `summary.json`, `trace.csv`, plots | [`commands::simulate::simulate`] |
+//! | `dh bode [SCENARIO]` | force-control frequency response, -90 degree bandwidth | `bode.json`, `bode.svg` | [`commands::bode::bode`] |
+//! | `dh robust [SCENARIO]` | linear robust analysis of the outer loops | `robust.json`, plots | [`commands::robust::robust`] |
+//! | `dh sweep SCENARIO --vary KEY=V1,V2` | a parameter grid, in parallel | `sweep.csv`, `sweep.json` | [`commands::sweep::sweep`] |
+//! | `dh reproduce` | every experiment of the paper, with a report | `report.html`, `report.md`, `results.json` | [`commands::reproduce::reproduce`] |
+//! | `dh scenario list/show/keys/check` | the built-in scenarios and their keys | (stdout) | [`scenario`] |
+//!
+//! A scenario is a TOML or JSON document (built-ins are embedded from `dh-cli/scenarios/`)
+//! that names each plug-in by its typetag `type`; `--set KEY=VALUE` overrides any field by
+//! its dotted key, defaults included ([`scenario::load`], [`keys::apply_sets`]). Every
+//! number is in SI units. Each experiment's result renders its files as [`output::Outputs`],
+//! written only once everything is computed.
+//!
+//! Exit status: 0 on success, 1 when a run fails (a simulation diverges, an output cannot
+//! be written), 2 on bad input (command line, scenario, `--set`, a value that fails
+//! validation, a plug-in tag registered twice); bad input writes nothing. See `docs/cli.md`
+//! and `docs/scenarios.md`.
+//!
+//! # Example
+//!
+//! ```
+//! use std::process::ExitCode;
+//!
+//! // The command line, in-process.
+//! assert_eq!(dh_cli::run_from(["dh", "scenario", "list"]), ExitCode::SUCCESS);
+//! assert_eq!(dh_cli::run_from(["dh", "simulate", "no-such-scenario"]), ExitCode::from(2));
+//!
+//! // The same steps as library calls: load a built-in with an override, run it.
+//! let resolved = dh_cli::scenario::load("paper-250kg", &["run.duration=0.05"]).unwrap();
+//! let done = dh_cli::commands::simulate::simulate(resolved).unwrap();
+//! assert_eq!(done.run.simulated_s, 0.05);
+//! ```
+
+// Link dh's plug-in crates: their typetag registrations run only if they are linked.
+use dh_controllers as _;
+use dh_plants as _;
+use dh_valves as _;
+
+use std::ffi::OsString;
+use std::process::ExitCode;
+
+use clap::Parser;
+
+pub mod cli;
+pub mod commands;
+pub mod error;
+pub mod keys;
+pub mod output;
+pub mod plot;
+pub mod report;
+pub mod scenario;
+pub mod ui;
+
+/// Runs the `dh` command line from [`std::env::args_os`] and returns its exit status: what
+/// the `dh` binary does. See [`run_from`].
+pub fn run() -> ExitCode {
+    run_from(std::env::args_os())
+}
+
+/// Runs the `dh` command line `args` (the first is the program name, as `argv[0]`): checks
+/// the plug-in registry ([`dh_core::registry::check`]), parses the arguments, runs the
+/// command and returns its exit status (0, 1 or [`error::EXIT_BAD_INPUT`]), printing the
+/// summary to stdout and any error, as one line `error: ...`, to stderr. Never exits the
+/// process; `--help` and `--version` print and return success.
+pub fn run_from<I, T>(args: I) -> ExitCode
+where
+    I: IntoIterator<Item = T>,
+    T: Into<OsString> + Clone,
+{
+    if let Err(e) = dh_core::registry::check() {
+        eprintln!("error: {e}");
+        return ExitCode::from(error::EXIT_BAD_INPUT);
+    }
+    let cli = match cli::Cli::try_parse_from(args) {
+        Ok(cli) => cli,
+        Err(e) => {
+            // clap's own rendering and codes: help and version on stdout with 0, a usage
+            // error on stderr with 2.
+            let _ = e.print();
+            return ExitCode::from(u8::try_from(e.exit_code()).unwrap_or(error::EXIT_BAD_INPUT));
+        }
+    };
+    let ui = ui::Ui::new(cli.quiet, cli.no_progress, cli.jobs.map(|j| j.get()));
+    match commands::run(cli.command, &ui) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(error::exit_code(&e))
+        }
+    }
+}
