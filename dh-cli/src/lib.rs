@@ -49,6 +49,7 @@
 //! let resolved = dh_cli::scenario::load("paper-250kg", &["run.duration=0.05"]).unwrap();
 //! let done = dh_cli::commands::simulate::simulate(resolved).unwrap();
 //! assert_eq!(done.run.simulated_s, 0.05);
+//! assert_eq!(done.summary().diagnostics.unwrap().controller.tag, "n_cand_search");
 //! ```
 
 // Link dh's plug-in crates: their typetag registrations run only if they are linked.
@@ -63,6 +64,7 @@ use clap::Parser;
 
 pub mod cli;
 pub mod commands;
+pub mod diagnostics;
 pub mod error;
 pub mod keys;
 pub mod output;

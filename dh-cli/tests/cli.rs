@@ -581,6 +581,39 @@ fn sweep_runs_the_whole_grid() {
 }
 
 #[test]
+fn simulate_writes_the_diagnostics_of_every_slot() {
+    let d = Dir::new();
+    for (name, outer) in [("paper-250kg", true), ("paper-force-700mpa", false)] {
+        let out = format!("out/{name}");
+        d.ok(&[
+            "simulate",
+            name,
+            "-q",
+            "--no-plots",
+            "--set",
+            "run.duration=0.02",
+            "--out",
+            &out,
+        ]);
+        let s = d.json(&format!("{out}/summary.json"));
+        let diag = &s["diagnostics"];
+        has_keys(diag, &["plant", "velocity_filter", "controller"]);
+        assert_eq!(diag.get("outer_loop").is_some(), outer, "{diag}");
+        assert_eq!(diag["plant"]["type"], "cylinder");
+        assert_eq!(diag["velocity_filter"]["type"], "least_squares");
+        assert_eq!(diag["controller"]["type"], "n_cand_search");
+        if outer {
+            assert_eq!(diag["outer_loop"]["type"], "position_pid");
+        }
+        for slot in keys(diag) {
+            for (k, v) in diag[slot].as_object().unwrap() {
+                assert!(k == "type" || v.is_number() || v.is_null(), "{slot}.{k}");
+            }
+        }
+    }
+}
+
+#[test]
 fn reproduce_quick_writes_the_report() {
     let d = Dir::new();
     let stdout = d.ok(&["reproduce", "--quick", "--out", "out/p"]);

@@ -98,6 +98,13 @@ fn every_command_accepts_a_tag_of_the_linking_crate() {
         "--out",
         out,
     ]);
+    let summary: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.path().join("out/summary.json")).unwrap(),
+    )
+    .unwrap();
+    let filter = &summary["diagnostics"]["velocity_filter"];
+    assert_eq!(filter["type"], "test_scaled_difference");
+    assert_eq!(filter["updates"], 51.0, "one update per 1 ms sensor sample");
     let sweep_out = format!("{out}/sweep");
     ok(&[
         "sweep",

@@ -179,7 +179,7 @@ pub struct RobustResult<'a> {
 /// The experiments in `results.json`.
 #[derive(Debug, Clone, Serialize)]
 pub struct Experiments<'a> {
-    /// Tracking at 250 kg (as `summary.json`).
+    /// Tracking at 250 kg (as `summary.json`, without `diagnostics`).
     pub tracking_250kg: Summary,
     /// Tracking at 500 kg.
     pub tracking_500kg: Summary,
@@ -531,8 +531,8 @@ impl Reproduction {
             jobs: self.jobs,
             rows: &rows,
             experiments: Experiments {
-                tracking_250kg: self.tracking_250.summary(),
-                tracking_500kg: self.tracking_500.summary(),
+                tracking_250kg: tracking_summary(&self.tracking_250),
+                tracking_500kg: tracking_summary(&self.tracking_500),
                 bode_700mpa: BodeResult {
                     scenario: &self.bode_700.resolved.name,
                     response: &self.bode_700.response,
@@ -592,6 +592,15 @@ pub fn table(rows: &[Row]) -> String {
     s.push_str("  ");
     s.push_str(Agreement::LEGEND);
     s
+}
+
+/// A tracking run's summary in `results.json`: `summary.json` without its diagnostics,
+/// which stay in each experiment's own `summary.json`.
+fn tracking_summary(s: &Simulated) -> Summary {
+    Summary {
+        diagnostics: None,
+        ..s.summary()
+    }
 }
 
 /// Runs `dh reproduce`.

@@ -5,9 +5,10 @@ use std::time::Instant;
 use serde::Serialize;
 
 use dh_core::experiments::TrackingResult;
-use dh_core::{Metrics, Trace};
+use dh_core::{Metrics, RunDiagnostics, RunObserver, Trace};
 
 use crate::cli::SimulateArgs;
+use crate::diagnostics::Report;
 use crate::error::dh_error;
 use crate::output::{trace_csv, Outputs};
 use crate::plot::{decimate, Figure, Panel, Series};
@@ -34,6 +35,10 @@ pub struct Summary {
     pub run: RunInfo,
     /// The `--set` overrides applied, as `KEY=VALUE`.
     pub overrides: Vec<String>,
+    /// What each plug-in reported, by slot, with its `type` (see [`crate::diagnostics`]);
+    /// left out when `None` (the tracking summaries of `results.json`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub diagnostics: Option<Report>,
 }
 
 /// A finished simulation.
@@ -45,9 +50,12 @@ pub struct Simulated {
     pub result: TrackingResult,
     /// Timing.
     pub run: RunInfo,
+    /// What the plug-ins reported at the end of the run.
+    pub diagnostics: RunDiagnostics,
 }
 
-/// Builds and runs `resolved`.
+/// Builds and runs `resolved` (validated, e.g. by [`crate::scenario::load`]): what
+/// `dh simulate` computes before it writes its files ([`Simulated::outputs`]).
 pub fn simulate(resolved: Resolved) -> anyhow::Result<Simulated> {
     let mut sim = resolved.build()?;
     let simulated_s = sim.duration();
@@ -56,6 +64,32 @@ pub fn simulate(resolved: Resolved) -> anyhow::Result<Simulated> {
         .run()
         .map_err(|e| dh_error(&format!("scenario `{}`", resolved.name), e))?;
     let wall_s = t0.elapsed().as_secs_f64();
+    finish(resolved, &sim, trace, simulated_s, wall_s)
+}
+
+/// [`simulate`], calling `observer` around every force-controller step
+/// ([`dh_core::Simulation::run_observed`]); `dh compare` times the steps this way.
+pub fn simulate_observed(
+    resolved: Resolved,
+    observer: &mut dyn RunObserver,
+) -> anyhow::Result<Simulated> {
+    let mut sim = resolved.build()?;
+    let simulated_s = sim.duration();
+    let t0 = Instant::now();
+    let trace = sim
+        .run_observed(observer)
+        .map_err(|e| dh_error(&format!("scenario `{}`", resolved.name), e))?;
+    let wall_s = t0.elapsed().as_secs_f64();
+    finish(resolved, &sim, trace, simulated_s, wall_s)
+}
+
+fn finish(
+    resolved: Resolved,
+    sim: &dh_core::Simulation,
+    trace: Trace,
+    simulated_s: f64,
+    wall_s: f64,
+) -> anyhow::Result<Simulated> {
     let metrics = Metrics::of(&trace);
     Ok(Simulated {
         resolved,
@@ -64,6 +98,7 @@ pub fn simulate(resolved: Resolved) -> anyhow::Result<Simulated> {
             simulated_s,
             wall_s,
         },
+        diagnostics: sim.diagnostics(),
     })
 }
 
@@ -75,7 +110,13 @@ impl Simulated {
             metrics: self.result.metrics.clone(),
             run: self.run,
             overrides: self.resolved.sets.iter().map(|s| s.display()).collect(),
+            diagnostics: Some(self.diagnostics_report()),
         }
+    }
+
+    /// The `diagnostics` of `summary.json`: each slot's `type` and named numbers.
+    pub fn diagnostics_report(&self) -> Report {
+        Report::of(&self.resolved.scenario, &self.diagnostics)
     }
 
     /// Every output file: summary.json, trace.csv, scenario.toml and (with `plots`) the
