@@ -24,7 +24,7 @@ pub const COLORS: [RGBColor; 8] = [
 pub const GREY: RGBColor = RGBColor(110, 110, 110);
 
 /// How a series is drawn.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Style {
     /// A solid line.
     Solid,
@@ -32,6 +32,12 @@ pub enum Style {
     Dashed,
     /// Markers only.
     Points,
+    /// Vertical bars from 0 to each point's y, centred on its x, `bar_width` wide (in x
+    /// units); for charts over [`Panel::categories`].
+    Bars {
+        /// Bar width in x units (a category is 1 wide).
+        bar_width: f64,
+    },
 }
 
 /// One line of a panel.
@@ -73,6 +79,12 @@ impl Series {
         self
     }
 
+    /// The same series as bars `bar_width` wide (x units), filled.
+    pub fn bars(mut self, bar_width: f64) -> Self {
+        self.style = Style::Bars { bar_width };
+        self
+    }
+
     /// The same series with width `w`.
     pub fn width(mut self, w: u32) -> Self {
         self.width = w;
@@ -107,6 +119,9 @@ pub struct Panel {
     pub x_range: Option<(f64, f64)>,
     /// Where the legend goes.
     pub legend: Legend,
+    /// Names of categories on the x axis: when not empty, category `i` sits at x = `i`,
+    /// the axis spans -0.5 ... n - 0.5 and its ticks are the names (a bar chart).
+    pub categories: Vec<String>,
 }
 
 /// Where a panel's legend goes.
@@ -211,12 +226,25 @@ fn data_range(values: impl Iterator<Item = f64>, log: bool, pad: bool) -> (f64, 
 
 fn draw_panel(area: &DrawingArea<SVGBackend<'_>, Shift>, p: &Panel) -> anyhow::Result<()> {
     let points = || p.series.iter().flat_map(|s| s.points.iter().copied());
+    let bars = p
+        .series
+        .iter()
+        .any(|s| matches!(s.style, Style::Bars { .. }));
+    if !p.categories.is_empty() {
+        let n = p.categories.len() as f64;
+        let (y0, y1) = p.y_range.unwrap_or_else(|| bar_range(p, bars));
+        return draw_in(area, p, -0.5..n - 0.5, y0..y1);
+    }
     let (x0, x1) = p
         .x_range
         .unwrap_or_else(|| data_range(points().map(|q| q.0), p.log_x, false));
-    let (y0, y1) = p
-        .y_range
-        .unwrap_or_else(|| data_range(points().map(|q| q.1), p.log_y, true));
+    let (y0, y1) = p.y_range.unwrap_or_else(|| {
+        if bars && !p.log_y {
+            bar_range(p, bars)
+        } else {
+            data_range(points().map(|q| q.1), p.log_y, true)
+        }
+    });
     let (xb, xl) = log_ticks(x0, x1);
     let (yb, yl) = log_ticks(y0, y1);
     let log_x = || {
@@ -237,6 +265,16 @@ fn draw_panel(area: &DrawingArea<SVGBackend<'_>, Shift>, p: &Panel) -> anyhow::R
         (false, true) => draw_in(area, p, x0..x1, log_y()),
         (true, true) => draw_in(area, p, log_x(), log_y()),
     }
+}
+
+/// The y range of a panel with bars: the data's and 0, padded, starting at 0 when no value
+/// is negative.
+fn bar_range(p: &Panel, bars: bool) -> (f64, f64) {
+    let ys = || p.series.iter().flat_map(|s| s.points.iter().map(|q| q.1));
+    let with_zero = ys().chain(bars.then_some(0.0));
+    let (lo, hi) = data_range(with_zero, false, true);
+    let negative = ys().any(|y| y < 0.0);
+    (if bars && !negative { lo.max(0.0) } else { lo }, hi)
 }
 
 /// Tick marks of a log axis from `lo` to `hi`: labelled ones (1, 2, 5 per decade, or only
@@ -326,9 +364,15 @@ where
         .axis_desc_style(("sans-serif", 14))
         .light_line_style(RGBColor(238, 238, 238))
         .bold_line_style(RGBColor(215, 215, 215))
-        .x_labels(8)
+        // Over categories: a tick step of at most 1 (plotters' steps are 1, 2 or 5 times a
+        // power of ten, so every whole number gets a tick and its category's name).
+        .x_labels(if p.categories.is_empty() {
+            8
+        } else {
+            2 * p.categories.len() + 2
+        })
         .y_labels(7)
-        .x_label_formatter(&|v: &f64| tick_label(*v))
+        .x_label_formatter(&|v: &f64| category_label(&p.categories, *v))
         .y_label_formatter(&|v: &f64| tick_label(*v))
         .draw()
         .map_err(plot_error)?;
@@ -351,6 +395,15 @@ where
             Style::Points => chart
                 .draw_series(pts.map(|q| Circle::new(q, 3 + s.width, style.filled())))
                 .map_err(plot_error)?,
+            Style::Bars { bar_width } => {
+                let fill = s.color.filled();
+                let half = bar_width / 2.0;
+                chart
+                    .draw_series(
+                        pts.map(|(x, y)| Rectangle::new([(x - half, 0.0), (x + half, y)], fill)),
+                    )
+                    .map_err(plot_error)?
+            }
         };
         if !s.label.is_empty() {
             any_label = true;
@@ -373,6 +426,12 @@ where
                             + PathElement::new(vec![(7, 0), (10, 0)], style)
                             + PathElement::new(vec![(10, 0), (13, 0)], style)
                     }
+                    Style::Bars { .. } => {
+                        let bold = style.stroke_width(8);
+                        EmptyElement::at((x, y))
+                            + PathElement::new(vec![(4, 0), (10, 0)], bold)
+                            + PathElement::new(vec![(10, 0), (16, 0)], bold)
+                    }
                 });
         }
     }
@@ -392,6 +451,19 @@ where
             .map_err(plot_error)?;
     }
     Ok(())
+}
+
+/// The label of an x tick: the category at `v` if there are categories, else the number.
+fn category_label(categories: &[String], v: f64) -> String {
+    if categories.is_empty() {
+        return tick_label(v);
+    }
+    let i = v.round();
+    if (v - i).abs() < 1e-9 && i >= 0.0 {
+        categories.get(i as usize).cloned().unwrap_or_default()
+    } else {
+        String::new()
+    }
 }
 
 /// Reduces `points` (sorted by x) to at most about `max` points, keeping each bucket's
@@ -477,6 +549,27 @@ mod tests {
         })
         .to_svg()
         .unwrap();
+    }
+
+    #[test]
+    fn bar_charts_over_categories() {
+        let p = Panel {
+            title: "step time".into(),
+            y_label: "us".into(),
+            series: vec![
+                Series::line("median", vec![(-0.2, 3.0), (0.8, 5.0)], 0).bars(0.4),
+                Series::line("max", vec![(0.2, 9.0), (1.2, 7.0)], 1).bars(0.4),
+            ],
+            categories: vec!["alpha-variant".into(), "beta-variant".into()],
+            ..Panel::default()
+        };
+        let svg = Figure::single(p.clone()).to_svg().unwrap();
+        assert!(svg.contains("alpha-variant") && svg.contains("beta-variant"));
+        assert!(svg.contains("<rect"), "bars are rectangles");
+        assert_eq!(bar_range(&p, true).0, 0.0);
+        assert_eq!(category_label(&p.categories, 1.0), "beta-variant");
+        assert_eq!(category_label(&p.categories, 0.5), "");
+        assert_eq!(category_label(&[], 0.5), "0.5");
     }
 
     #[test]
