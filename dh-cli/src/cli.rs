@@ -24,6 +24,7 @@ Examples:
   dh bode paper-force-700mpa --omega 20:600:30   force frequency response and -90 deg bandwidth
   dh robust --set mass_max=600                   linear robust analysis, heavier load range
   dh sweep paper-250kg --vary plant.mass=250,375,500 --vary controller.n_cand=2,6 -j 2
+  dh compare binary-4x4-ncand binary-4x4-exhaustive   metrics and controller step times
   dh scenario list                               the built-in scenarios
   dh scenario show paper-250kg > my.toml         a scenario to copy and edit
   dh scenario keys paper-250kg                   every settable key with its value
@@ -117,6 +118,20 @@ A value list is V1,V2,... (TOML values) or START:STOP:N (N evenly spaced numbers
 Every combination is validated before the first run. Writes sweep.csv and sweep.json
 (one row per run: the varied values and the metrics).")]
     Sweep(SweepArgs),
+
+    /// Run two or more scenarios one after another and compare their metrics and the force
+    /// controller's step times.
+    #[command(after_help = "\
+Examples:
+  dh compare binary-4x4-ncand binary-4x4-exhaustive --out out/search
+  dh compare paper-250kg my-controller.toml --set run.duration=2
+
+Each SCENARIO is a built-in name or a .toml / .json file; --set applies to every one. The
+variants run one at a time in this process (never in parallel), and each force-controller
+step is timed with a monotonic clock. Variants are named by their scenario's `name`, which
+must differ. Writes compare.json (per variant: metrics, step times in microseconds,
+diagnostics) and compare.svg; prints a table. Time a release build (cargo build --release).")]
+    Compare(CompareArgs),
 
     /// Reproduce every experiment of the paper (sections 2.5-2.6 and 3) and write a report.
     #[command(after_help = "\
@@ -226,6 +241,24 @@ pub struct SweepArgs {
     /// Output directory.
     #[arg(short, long, value_name = "DIR", default_value = "out/sweep")]
     pub out: PathBuf,
+}
+
+/// `dh compare`.
+#[derive(Debug, Clone, Args)]
+pub struct CompareArgs {
+    /// Two or more built-in scenario names or .toml / .json files, each with a distinct
+    /// `name`.
+    #[arg(value_name = "SCENARIO", required = true)]
+    pub scenarios: Vec<String>,
+    /// Overrides applied to every scenario.
+    #[command(flatten)]
+    pub overrides: ScenarioArgs,
+    /// Output directory.
+    #[arg(short, long, value_name = "DIR", default_value = "out/compare")]
+    pub out: PathBuf,
+    /// Do not write compare.svg.
+    #[arg(long)]
+    pub no_plots: bool,
 }
 
 /// `dh reproduce`.

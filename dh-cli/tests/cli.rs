@@ -130,12 +130,20 @@ fn help_and_version() {
         "robust",
         "sweep",
         "reproduce",
+        "compare",
         "scenario",
         "Examples:",
     ] {
         assert!(help.contains(cmd), "{cmd} in --help");
     }
-    for cmd in ["simulate", "bode", "robust", "sweep", "reproduce"] {
+    for cmd in [
+        "simulate",
+        "bode",
+        "robust",
+        "sweep",
+        "compare",
+        "reproduce",
+    ] {
         let h = d.ok(&[cmd, "--help"]);
         assert!(
             h.contains("Examples:") && h.contains("--out"),
@@ -578,6 +586,127 @@ fn sweep_runs_the_whole_grid() {
         assert!(r["error"].is_null());
     }
     assert_eq!(runs[3]["values"]["plant.mass"], 500);
+}
+
+#[test]
+fn compare_times_two_builtins_one_after_the_other() {
+    let d = Dir::new();
+    let stdout = d.ok(&[
+        "compare",
+        "binary-4x4-ncand",
+        "binary-4x4-exhaustive",
+        "--set",
+        "run.duration=0.2",
+        "--out",
+        "out/c",
+    ]);
+    for h in [
+        "name",
+        "max error (mm)",
+        "switches",
+        "median",
+        "p99",
+        "max (us)",
+    ] {
+        assert!(stdout.contains(h), "{h} in the table:\n{stdout}");
+    }
+    assert!(stdout.contains("binary-4x4-ncand") && stdout.contains("binary-4x4-exhaustive"));
+    let c = d.json("out/c/compare.json");
+    has_keys(&c, &["variants", "overrides", "wall_s"]);
+    assert_eq!(c["overrides"][0], "run.duration=0.2");
+    let v = c["variants"].as_array().unwrap();
+    assert_eq!(v.len(), 2);
+    for (variant, name, controller) in [
+        (&v[0], "binary-4x4-ncand", "n_cand_search"),
+        (&v[1], "binary-4x4-exhaustive", "exhaustive_search"),
+    ] {
+        has_keys(
+            variant,
+            &["name", "source", "metrics", "step_time_us", "diagnostics"],
+        );
+        assert_eq!(variant["name"], name);
+        assert_eq!(variant["source"], name);
+        has_keys(&variant["metrics"], &METRIC_KEYS);
+        let t = &variant["step_time_us"];
+        has_keys(t, &["median", "p99", "max", "samples"]);
+        // 0.2 s at 4 ms: 51 control samples, t = 0 included.
+        assert_eq!(t["samples"], 51);
+        let (median, p99, max) = (
+            t["median"].as_f64().unwrap(),
+            t["p99"].as_f64().unwrap(),
+            t["max"].as_f64().unwrap(),
+        );
+        assert!(0.0 < median && median <= p99 && p99 <= max, "{t}");
+        let diag = &variant["diagnostics"];
+        has_keys(
+            diag,
+            &["plant", "velocity_filter", "controller", "outer_loop"],
+        );
+        assert_eq!(diag["controller"]["type"], controller);
+        assert_eq!(diag["plant"]["type"], "cylinder");
+    }
+    let svg = d.text("out/c/compare.svg");
+    assert!(svg.contains("<svg") && svg.contains("binary-4x4-exhaustive"));
+
+    // A file and a built-in; the file's name differs, so they compare.
+    let text = d.ok(&["scenario", "show", "paper-250kg"]);
+    let mine = d.write(
+        "mine.toml",
+        &text.replace("name = \"paper-250kg\"", "name = \"mine\""),
+    );
+    d.ok(&[
+        "compare",
+        "-q",
+        "paper-250kg",
+        mine.to_str().unwrap(),
+        "--set",
+        "run.duration=0.05",
+        "--no-plots",
+        "--out",
+        "out/f",
+    ]);
+    let c = d.json("out/f/compare.json");
+    assert_eq!(c["variants"][1]["name"], "mine");
+    assert_eq!(c["variants"][1]["source"], mine.to_str().unwrap());
+    assert!(!d.join("out/f/compare.svg").exists());
+}
+
+#[test]
+fn compare_refuses_one_variant_and_clashing_names() {
+    let d = Dir::new();
+    let e = d.bad(&["compare", "paper-250kg", "--out", "out"]);
+    assert!(e.contains("at least 2 scenarios"), "{e}");
+    let e = d.bad(&["compare", "paper-250kg", "paper-250kg", "--out", "out"]);
+    assert!(
+        e.contains("given twice") && e.contains("names must differ"),
+        "{e}"
+    );
+    // A copy of a built-in keeps its name.
+    let text = d.ok(&["scenario", "show", "paper-250kg"]);
+    let copy = d.write("copy.toml", &text);
+    let e = d.bad(&[
+        "compare",
+        "paper-250kg",
+        copy.to_str().unwrap(),
+        "--out",
+        "out",
+    ]);
+    assert!(
+        e.contains("both named `paper-250kg`") && e.contains("copy.toml"),
+        "{e}"
+    );
+    let e = d.bad(&["compare", "paper-250kg", "paper-25kg", "--out", "out"]);
+    assert!(e.contains("did you mean `paper-250kg`"), "{e}");
+    let e = d.bad(&[
+        "compare",
+        "paper-250kg",
+        "paper-500kg",
+        "--set",
+        "plant.mas=1",
+        "--out",
+        "out",
+    ]);
+    assert!(e.contains("did you mean `plant.mass`"), "{e}");
 }
 
 #[test]

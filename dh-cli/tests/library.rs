@@ -105,6 +105,16 @@ fn every_command_accepts_a_tag_of_the_linking_crate() {
     let filter = &summary["diagnostics"]["velocity_filter"];
     assert_eq!(filter["type"], "test_scaled_difference");
     assert_eq!(filter["updates"], 51.0, "one update per 1 ms sensor sample");
+    let compare_out = format!("{out}/compare");
+    ok(&[
+        "compare",
+        "paper-250kg",
+        &file,
+        "--set",
+        "run.duration=0.05",
+        "--out",
+        &compare_out,
+    ]);
     let sweep_out = format!("{out}/sweep");
     ok(&[
         "sweep",

@@ -2,6 +2,7 @@
 //! only then writes them (so bad input leaves nothing behind) and prints a summary.
 
 pub mod bode;
+pub mod compare;
 pub mod reproduce;
 pub mod robust;
 pub mod scenario;
@@ -18,6 +19,7 @@ pub fn run(command: Command, ui: &Ui) -> anyhow::Result<()> {
         Command::Bode(a) => bode::run(a, ui),
         Command::Robust(a) => robust::run(a, ui),
         Command::Sweep(a) => sweep::run(a, ui),
+        Command::Compare(a) => compare::run(a, ui),
         Command::Reproduce(a) => reproduce::run(a, ui),
         Command::Scenario(c) => scenario::run(c, ui),
     }

@@ -1,0 +1,498 @@
+//! `dh compare`: two or more scenarios side by side: their metrics, their plug-ins'
+//! diagnostics and the time the force controller takes per control sample.
+//!
+//! The variants run one at a time, in this process and thread, never in parallel, so that
+//! they do not compete for the cores they are timed on. A [`StepTimer`] (a
+//! [`RunObserver`]) reads a monotonic clock ([`Instant`]) just before and just after each
+//! force-controller step; its buffer is allocated before the run for every control sample,
+//! so timing adds no allocation to the loop. A time includes one clock read (tens of ns).
+//!
+//! ```
+//! use dh_cli::commands::compare::{compare, variants};
+//!
+//! let sets = dh_cli::scenario::parse_sets(&["run.duration=0.05"]).unwrap();
+//! let v = variants(&["binary-4x4-ncand", "binary-4x4-exhaustive"], &sets).unwrap();
+//! let c = compare(v).unwrap();
+//! assert_eq!(c.variants.len(), 2);
+//! // 0.05 s at the paper's 4 ms sample time: 13 control samples (t = 0 included).
+//! assert_eq!(c.variants[0].step_times.samples, 13);
+//! assert!(c.variants[1].step_times.median_us > 0.0);
+//! ```
+
+use std::time::Instant;
+
+use serde::Serialize;
+
+use dh_core::{Measurements, Metrics, RunObserver, RunSettings, Scenario, ValveCommand};
+
+use crate::cli::CompareArgs;
+use crate::diagnostics::Report;
+use crate::error::bad;
+use crate::keys::Assignment;
+use crate::output::Outputs;
+use crate::plot::{Figure, Legend, Panel, Series};
+use crate::scenario::{parse_sets, Resolved};
+use crate::ui::{sig, Ui};
+
+use super::simulate::{simulate_observed, RunInfo, Simulated};
+
+/// One scenario to compare.
+#[derive(Debug, Clone)]
+pub struct Variant {
+    /// How it was given: the built-in name or the path.
+    pub source: String,
+    /// The scenario, overrides applied, validated; its `name` names the variant.
+    pub resolved: Resolved,
+}
+
+/// Loads and validates every scenario of `sources` (built-in names or paths) with `sets`
+/// applied to each. Bad input, before anything runs: fewer than two scenarios, a scenario
+/// that does not load, or two that share a name (a variant is named by its scenario's
+/// `name`, else the built-in name or file stem).
+pub fn variants<S: AsRef<str>>(sources: &[S], sets: &[Assignment]) -> anyhow::Result<Vec<Variant>> {
+    if sources.len() < 2 {
+        return Err(bad(format!(
+            "dh compare needs at least 2 scenarios to compare, got {}{}",
+            sources.len(),
+            sources
+                .first()
+                .map(|s| format!(" (`{}`)", s.as_ref()))
+                .unwrap_or_default()
+        )));
+    }
+    let mut out: Vec<Variant> = Vec::with_capacity(sources.len());
+    for source in sources {
+        let source = source.as_ref();
+        let resolved = Resolved::load(source, sets)?;
+        if let Some(other) = out.iter().find(|v| v.resolved.name == resolved.name) {
+            let how = if other.source == source {
+                format!("`{source}` is given twice")
+            } else {
+                format!(
+                    "`{}` and `{source}` are both named `{}`",
+                    other.source, resolved.name
+                )
+            };
+            return Err(bad(format!(
+                "dh compare: {how}; each variant is named by its scenario's `name` and the \
+                 names must differ (edit the `name` in a copy of one file)"
+            )));
+        }
+        out.push(Variant {
+            source: source.to_owned(),
+            resolved,
+        });
+    }
+    Ok(out)
+}
+
+/// The number of force-controller steps a run of `run` settings over `duration` seconds
+/// makes: one every `sample_time`, the first at t = 0.
+pub fn control_samples(run: &RunSettings, duration: f64) -> usize {
+    let sensor_steps = (duration / run.sensor_period).round().max(0.0) as usize;
+    let every = (run.sample_time / run.sensor_period).round().max(1.0) as usize;
+    sensor_steps / every + 1
+}
+
+/// Times each force-controller step of a run (a [`RunObserver`]): the wall-clock time from
+/// [`before_step`](RunObserver::before_step) to [`after_step`](RunObserver::after_step).
+#[derive(Debug, Clone, Default)]
+pub struct StepTimer {
+    started: Option<Instant>,
+    samples_ns: Vec<u64>,
+}
+
+impl StepTimer {
+    /// A timer with room for `samples` steps: recording them allocates nothing.
+    pub fn with_capacity(samples: usize) -> Self {
+        Self {
+            started: None,
+            samples_ns: Vec::with_capacity(samples),
+        }
+    }
+
+    /// A timer with room for every control sample of a run of `scenario` (built with its
+    /// run settings and duration).
+    pub fn for_scenario(scenario: &Scenario) -> Self {
+        let duration = scenario
+            .run
+            .duration
+            .unwrap_or_else(|| scenario.trajectory.duration());
+        Self::with_capacity(control_samples(&scenario.run, duration))
+    }
+
+    /// The recorded step times (ns), in run order.
+    pub fn samples_ns(&self) -> &[u64] {
+        &self.samples_ns
+    }
+
+    /// Median, 99th percentile and maximum of the recorded times.
+    pub fn times(&self) -> StepTimes {
+        StepTimes::of(&self.samples_ns)
+    }
+}
+
+impl RunObserver for StepTimer {
+    fn before_step(&mut self, _: &Measurements, _: f64) {
+        self.started = Some(Instant::now());
+    }
+
+    fn after_step(&mut self, _: &Measurements, _: f64, _: &ValveCommand) {
+        let end = Instant::now();
+        if let Some(start) = self.started.take() {
+            let ns = end.duration_since(start).as_nanos();
+            self.samples_ns.push(u64::try_from(ns).unwrap_or(u64::MAX));
+        }
+    }
+}
+
+/// Statistics of the force controller's step times, in microseconds (`step_time_us` of
+/// `compare.json`). With no sample every time is NaN (`null` in JSON).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct StepTimes {
+    /// The median (the mean of the two middle times for an even count).
+    #[serde(rename = "median")]
+    pub median_us: f64,
+    /// The 99th percentile, nearest rank: the smallest time that at least 99 % of the steps
+    /// do not exceed.
+    #[serde(rename = "p99")]
+    pub p99_us: f64,
+    /// The longest step.
+    #[serde(rename = "max")]
+    pub max_us: f64,
+    /// Number of steps timed.
+    pub samples: usize,
+}
+
+impl StepTimes {
+    /// The statistics of `samples_ns` (nanoseconds, any order).
+    pub fn of(samples_ns: &[u64]) -> Self {
+        let mut s = samples_ns.to_vec();
+        s.sort_unstable();
+        let n = s.len();
+        // Divided, not multiplied by 1e-3: 7201 ns reads 7.201, not 7.2010000000000005.
+        let us = |ns: u64| ns as f64 / 1e3;
+        if n == 0 {
+            return Self {
+                median_us: f64::NAN,
+                p99_us: f64::NAN,
+                max_us: f64::NAN,
+                samples: 0,
+            };
+        }
+        let median_us = if n % 2 == 1 {
+            us(s[n / 2])
+        } else {
+            (s[n / 2 - 1] as f64 + s[n / 2] as f64) / 2e3
+        };
+        // Nearest rank: ceil(0.99 n), 1-based.
+        let rank = (99 * n).div_ceil(100).max(1);
+        Self {
+            median_us,
+            p99_us: us(s[rank - 1]),
+            max_us: us(s[n - 1]),
+            samples: n,
+        }
+    }
+}
+
+/// One variant's run.
+#[derive(Debug, Clone)]
+pub struct Compared {
+    /// How it was given: the built-in name or the path.
+    pub source: String,
+    /// The run: scenario, trace, metrics, diagnostics, timing.
+    pub simulated: Simulated,
+    /// The force controller's step times.
+    pub step_times: StepTimes,
+}
+
+/// A finished comparison.
+#[derive(Debug, Clone)]
+pub struct Comparison {
+    /// The variants, in the order given.
+    pub variants: Vec<Compared>,
+    /// Wall-clock time of all runs (s).
+    pub wall_s: f64,
+}
+
+/// Runs every variant, one after another in this thread, timing each force-controller
+/// step: what `dh compare` computes before it writes its files ([`Comparison::outputs`]).
+/// A run that fails (a diverging simulation) fails the comparison, naming the scenario.
+pub fn compare(variants: Vec<Variant>) -> anyhow::Result<Comparison> {
+    let t0 = Instant::now();
+    let mut out = Vec::with_capacity(variants.len());
+    for v in variants {
+        let mut timer = StepTimer::for_scenario(&v.resolved.scenario);
+        let simulated = simulate_observed(v.resolved, &mut timer)?;
+        out.push(Compared {
+            source: v.source,
+            simulated,
+            step_times: timer.times(),
+        });
+    }
+    Ok(Comparison {
+        variants: out,
+        wall_s: t0.elapsed().as_secs_f64(),
+    })
+}
+
+/// One variant in `compare.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct VariantResult<'a> {
+    /// The scenario's name.
+    pub name: &'a str,
+    /// The built-in name or the path it was given as.
+    pub source: &'a str,
+    /// The metrics, as in `summary.json`.
+    pub metrics: &'a Metrics,
+    /// The force controller's step times (us).
+    pub step_time_us: StepTimes,
+    /// What each plug-in reported, as in `summary.json`.
+    pub diagnostics: Report,
+    /// Simulated and wall-clock time of the run.
+    pub run: RunInfo,
+}
+
+/// The content of `compare.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct CompareFile<'a> {
+    /// The variants, in the order given.
+    pub variants: Vec<VariantResult<'a>>,
+    /// The `--set` overrides applied to every variant.
+    pub overrides: Vec<String>,
+    /// How the variants ran: `sequential` (one at a time, in one thread).
+    pub execution: &'static str,
+    /// Whether this `dh` is a debug build (its step times are not representative).
+    pub debug_build: bool,
+    /// Wall-clock time of all runs (s).
+    pub wall_s: f64,
+}
+
+impl Comparison {
+    /// The content of `compare.json`.
+    pub fn file(&self) -> CompareFile<'_> {
+        CompareFile {
+            variants: self
+                .variants
+                .iter()
+                .map(|c| VariantResult {
+                    name: &c.simulated.resolved.name,
+                    source: &c.source,
+                    metrics: &c.simulated.result.metrics,
+                    step_time_us: c.step_times,
+                    diagnostics: c.simulated.diagnostics_report(),
+                    run: c.simulated.run,
+                })
+                .collect(),
+            overrides: self
+                .variants
+                .first()
+                .map(|c| {
+                    c.simulated
+                        .resolved
+                        .sets
+                        .iter()
+                        .map(|s| s.display())
+                        .collect()
+                })
+                .unwrap_or_default(),
+            execution: "sequential",
+            debug_build: cfg!(debug_assertions),
+            wall_s: self.wall_s,
+        }
+    }
+
+    /// `compare.json` and (with `plots`) `compare.svg`.
+    pub fn outputs(&self, plots: bool) -> anyhow::Result<Outputs> {
+        let mut o = Outputs::new();
+        o.add_json("compare.json", &self.file())?;
+        if plots {
+            o.add("compare.svg", self.figure().to_svg()?);
+        }
+        Ok(o)
+    }
+
+    /// The chart: the step times (median, p99, max) of each variant, then its max position
+    /// error (its max force error if no variant tracks a position).
+    pub fn figure(&self) -> Figure {
+        let names: Vec<String> = self
+            .variants
+            .iter()
+            .map(|c| c.simulated.resolved.name.clone())
+            .collect();
+        let at = |i: usize, offset: f64| i as f64 + offset;
+        let stat = |label: &str, k: usize, offset: f64, f: fn(&StepTimes) -> f64| {
+            let pts = self
+                .variants
+                .iter()
+                .enumerate()
+                .map(|(i, c)| (at(i, offset), f(&c.step_times)))
+                .collect();
+            Series::line(label, pts, k).bars(0.26)
+        };
+        let times = Panel {
+            title: "force controller: time per control sample".into(),
+            x_label: "variant".into(),
+            y_label: "step time (us)".into(),
+            series: vec![
+                stat("median", 0, -0.28, |t| t.median_us),
+                stat("p99", 1, 0.0, |t| t.p99_us),
+                stat("max", 3, 0.28, |t| t.max_us),
+            ],
+            categories: names.clone(),
+            legend: Legend::UpperLeft,
+            ..Panel::default()
+        };
+        let tracking = self
+            .variants
+            .iter()
+            .any(|c| c.simulated.result.metrics.max_position_error_m.is_some());
+        let error_pts: Vec<(f64, f64)> = self
+            .variants
+            .iter()
+            .enumerate()
+            .filter_map(|(i, c)| {
+                let m = &c.simulated.result.metrics;
+                let v = if tracking {
+                    m.max_position_error_m.map(|e| e * 1e3)
+                } else {
+                    Some(m.max_force_error_n * 1e-3)
+                };
+                v.map(|v| (at(i, 0.0), v))
+            })
+            .collect();
+        let (title, y_label) = if tracking {
+            ("max position error", "error (mm)")
+        } else {
+            ("max force error", "error (kN)")
+        };
+        let errors = Panel {
+            title: title.into(),
+            x_label: "variant".into(),
+            y_label: y_label.into(),
+            series: vec![Series::line("", error_pts, 2).bars(0.5)],
+            categories: names,
+            ..Panel::default()
+        };
+        Figure::stacked(vec![times, errors], 380)
+    }
+
+    /// The human summary: one line per variant.
+    pub fn table(&self) -> String {
+        let head = [
+            "name",
+            "max error (mm)",
+            "switches",
+            "step median (us)",
+            "p99 (us)",
+            "max (us)",
+        ];
+        let rows: Vec<[String; 6]> = self
+            .variants
+            .iter()
+            .map(|c| {
+                let m = &c.simulated.result.metrics;
+                let t = &c.step_times;
+                [
+                    c.simulated.resolved.name.clone(),
+                    m.max_position_error_m
+                        .map_or("-".to_owned(), |e| sig(e * 1e3, 3)),
+                    m.total_switches().to_string(),
+                    sig(t.median_us, 3),
+                    sig(t.p99_us, 3),
+                    sig(t.max_us, 3),
+                ]
+            })
+            .collect();
+        let widths: Vec<usize> = (0..head.len())
+            .map(|k| {
+                rows.iter()
+                    .map(|r| r[k].chars().count())
+                    .chain([head[k].len()])
+                    .max()
+                    .unwrap_or(0)
+            })
+            .collect();
+        let line = |cells: Vec<&str>| {
+            let mut s = String::from(" ");
+            for (c, w) in cells.iter().zip(&widths) {
+                s.push_str(&format!(" {c:<w$} "));
+            }
+            s.trim_end().to_owned()
+        };
+        let mut out = format!(
+            "compare: {} variants, one at a time, in {} s{}\n",
+            self.variants.len(),
+            sig(self.wall_s, 3),
+            if cfg!(debug_assertions) {
+                " (a debug build: time a release build)"
+            } else {
+                ""
+            }
+        );
+        out.push_str(&line(head.to_vec()));
+        for r in &rows {
+            out.push('\n');
+            out.push_str(&line(r.iter().map(String::as_str).collect()));
+        }
+        out
+    }
+}
+
+/// Runs `dh compare`.
+pub fn run(args: CompareArgs, ui: &Ui) -> anyhow::Result<()> {
+    let sets = parse_sets(&args.overrides.set)?;
+    let variants = variants(&args.scenarios, &sets)?;
+    let done = compare(variants)?;
+    done.outputs(!args.no_plots)?
+        .write_and_report(&args.out, ui, done.table())?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn step_time_statistics() {
+        let t = StepTimes::of(&[5_000, 1_000, 3_000]);
+        assert_eq!(
+            (t.median_us, t.p99_us, t.max_us, t.samples),
+            (3.0, 5.0, 5.0, 3)
+        );
+        assert_eq!(StepTimes::of(&[1_000, 2_000]).median_us, 1.5);
+        // 200 samples: the 99th percentile is the 198th smallest.
+        let many: Vec<u64> = (1..=200).map(|i| i * 1_000).collect();
+        let t = StepTimes::of(&many);
+        assert_eq!((t.p99_us, t.max_us), (198.0, 200.0));
+        let none = StepTimes::of(&[]);
+        assert!(none.median_us.is_nan() && none.samples == 0);
+        assert_eq!(
+            serde_json::to_value(none).unwrap()["median"],
+            serde_json::Value::Null
+        );
+    }
+
+    #[test]
+    fn the_timer_is_sized_for_every_control_sample() {
+        let r = crate::scenario::load("paper-250kg", &["run.duration=0.2"]).unwrap();
+        let mut timer = StepTimer::for_scenario(&r.scenario);
+        let capacity = timer.samples_ns.capacity();
+        let mut sim = r.build().unwrap();
+        sim.run_observed(&mut timer).unwrap();
+        assert_eq!(timer.samples_ns().len(), 51);
+        assert_eq!(capacity, 51, "no reallocation during the run");
+        assert_eq!(timer.samples_ns.capacity(), capacity);
+    }
+
+    #[test]
+    fn fewer_than_two_and_duplicate_names_are_refused() {
+        let e = variants(&["paper-250kg"], &[]).unwrap_err().to_string();
+        assert!(e.contains("at least 2"), "{e}");
+        let e = variants(&["paper-250kg", "paper-500kg", "paper-250kg"], &[])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("`paper-250kg` is given twice"), "{e}");
+    }
+}
