@@ -179,7 +179,7 @@ pub struct RobustResult<'a> {
 /// The experiments in `results.json`.
 #[derive(Debug, Clone, Serialize)]
 pub struct Experiments<'a> {
-    /// Tracking at 250 kg (as `summary.json`).
+    /// Tracking at 250 kg (as `summary.json`, without `diagnostics`).
     pub tracking_250kg: Summary,
     /// Tracking at 500 kg.
     pub tracking_500kg: Summary,
@@ -388,6 +388,11 @@ impl Reproduction {
         n
     }
 
+    /// The paper-vs-measured table, as printed.
+    pub fn table(&self) -> String {
+        table(&self.rows())
+    }
+
     /// Every output file: the report, results.json and each experiment's files.
     pub fn outputs(&self) -> anyhow::Result<Outputs> {
         let rows = self.rows();
@@ -526,8 +531,8 @@ impl Reproduction {
             jobs: self.jobs,
             rows: &rows,
             experiments: Experiments {
-                tracking_250kg: self.tracking_250.summary(),
-                tracking_500kg: self.tracking_500.summary(),
+                tracking_250kg: tracking_summary(&self.tracking_250),
+                tracking_500kg: tracking_summary(&self.tracking_500),
                 bode_700mpa: BodeResult {
                     scenario: &self.bode_700.resolved.name,
                     response: &self.bode_700.response,
@@ -589,6 +594,15 @@ pub fn table(rows: &[Row]) -> String {
     s
 }
 
+/// A tracking run's summary in `results.json`: `summary.json` without its diagnostics,
+/// which stay in each experiment's own `summary.json`.
+fn tracking_summary(s: &Simulated) -> Summary {
+    Summary {
+        diagnostics: None,
+        ..s.summary()
+    }
+}
+
 /// Runs `dh reproduce`.
 pub fn run(args: ReproduceArgs, ui: &Ui) -> anyhow::Result<()> {
     let plan = Plan::new(args.quick, ui.jobs)?;
@@ -604,7 +618,7 @@ pub fn run(args: ReproduceArgs, ui: &Ui) -> anyhow::Result<()> {
         "dh reproduce{mode}: {} s on {} threads\n{}",
         sig(done.wall_s, 3),
         done.jobs,
-        table(&done.rows())
+        done.table()
     ));
     ui.say(format!(
         "wrote {} files to {}; open {}",
