@@ -122,6 +122,31 @@ impl<T> Within for Result<T> {
 /// Result with [`DhError`].
 pub type Result<T, E = DhError> = std::result::Result<T, E>;
 
+/// Checks that the count `value` of `field` is at least 1.
+pub fn check_at_least_one(field: &str, value: usize) -> Result<()> {
+    if value == 0 {
+        return Err(DhError::InvalidParameter {
+            field: field.to_owned(),
+            value: 0.0,
+            reason: "must be at least 1".to_owned(),
+        });
+    }
+    Ok(())
+}
+
+/// Checks that `count` entries of `field` are at most `limit`: [`DhError::TooLarge`] if
+/// not.
+pub fn check_at_most(field: &str, count: usize, limit: usize) -> Result<()> {
+    if count > limit {
+        return Err(DhError::TooLarge {
+            field: field.to_owned(),
+            count: count as u128,
+            limit: limit as u128,
+        });
+    }
+    Ok(())
+}
+
 /// Checks that `value` is finite and strictly positive.
 pub fn check_positive(field: &str, value: f64) -> Result<()> {
     if value.is_finite() && value > 0.0 {

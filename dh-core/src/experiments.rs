@@ -16,7 +16,7 @@
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
-use crate::error::{check_positive, DhError, Result};
+use crate::error::{check_at_least_one, check_positive, DhError, Result};
 use crate::metrics::Metrics;
 use crate::sim::{Scenario, Trace};
 use crate::trajectory::Sine;
@@ -105,13 +105,7 @@ impl FrequencyResponseConfig {
         check_positive("bode.amplitude", self.amplitude)?;
         check_positive("bode.settle_time", self.settle_time)?;
         check_positive("bode.fit_time", self.fit_time)?;
-        if self.fit_periods == 0 {
-            return Err(DhError::InvalidParameter {
-                field: "bode.fit_periods".to_owned(),
-                value: 0.0,
-                reason: "must be at least 1".to_owned(),
-            });
-        }
+        check_at_least_one("bode.fit_periods", self.fit_periods)?;
         if self.omegas.is_empty() {
             return Err(DhError::InvalidConfig {
                 field: "bode.omegas".to_owned(),

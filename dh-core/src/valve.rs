@@ -11,7 +11,7 @@ use std::fmt::Debug;
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{check_non_negative, check_positive, DhError, Result, Within};
+use crate::error::{check_at_most, check_non_negative, check_positive, DhError, Result, Within};
 use crate::flow::FlowClass;
 
 /// The largest number of openings a single DFCU may tabulate (2^20).
@@ -205,13 +205,7 @@ impl DfcuTable {
                 reason: "a DFCU needs at least one valve".to_owned(),
             });
         }
-        if elements.len() > MAX_VALVES {
-            return Err(DhError::TooLarge {
-                field: "valves".to_owned(),
-                count: elements.len() as u128,
-                limit: MAX_VALVES as u128,
-            });
-        }
+        check_at_most("valves", elements.len(), MAX_VALVES)?;
         for (i, e) in elements.iter().enumerate() {
             e.validate().within(&format!("valves[{i}]"))?;
         }
@@ -222,13 +216,7 @@ impl DfcuTable {
                 reason: "no openings".to_owned(),
             });
         }
-        if codes.len() > MAX_OPENINGS {
-            return Err(DhError::TooLarge {
-                field: "openings".to_owned(),
-                count: codes.len() as u128,
-                limit: MAX_OPENINGS as u128,
-            });
-        }
+        check_at_most("openings", codes.len(), MAX_OPENINGS)?;
         let n = elements.len();
         if let Some(bad) = codes.iter().find(|&&c| n < 64 && c >> n != 0) {
             return Err(DhError::InvalidConfig {

@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use dh_core::error::{check_non_negative, check_positive, DhError, Result, Within};
+use dh_core::error::{check_at_most, check_non_negative, check_positive, DhError, Result, Within};
 use dh_core::units::{lpm, mpa};
 use dh_core::valve::all_codes;
 use dh_core::{FlowClass, Valve, ValveElement};
@@ -116,14 +116,7 @@ fn check_count(field: &str, count: usize) -> Result<()> {
             reason: "a DFCU needs at least one valve".to_owned(),
         });
     }
-    if count > dh_core::valve::MAX_VALVES {
-        return Err(DhError::TooLarge {
-            field: field.to_owned(),
-            count: count as u128,
-            limit: dh_core::valve::MAX_VALVES as u128,
-        });
-    }
-    Ok(())
+    check_at_most(field, count, dh_core::valve::MAX_VALVES)
 }
 
 /// Equal-size coding (PNM): `count` identical valves; the opening is the number of open

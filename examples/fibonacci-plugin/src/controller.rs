@@ -1,5 +1,6 @@
 //! A switching-aware N_cand search, built only from dh's public search blocks.
 
+use dh::core::error::check_at_least_one;
 use dh::plugin::*;
 
 /// The paper's N_cand search with one more term in eq 8: `switch_weight` (N) per valve
@@ -39,13 +40,7 @@ fn six() -> usize {
 impl SwitchingNCandConfig {
     /// Validates the description and builds the search.
     pub fn build_search(&self, ctx: &ControlContext<'_>) -> Result<SwitchingNCand> {
-        if self.n_cand == 0 {
-            return Err(DhError::InvalidParameter {
-                field: "n_cand".to_owned(),
-                value: 0.0,
-                reason: "must be at least 1".to_owned(),
-            });
-        }
+        check_at_least_one("n_cand", self.n_cand)?;
         check_non_negative("switch_weight", self.switch_weight)?;
         let core = self.search.build(ctx).within("search")?;
         let (na, nb) = (core.side(Chamber::A).len(), core.side(Chamber::B).len());
