@@ -3,12 +3,12 @@
 use serde::{Deserialize, Serialize};
 
 use dh_core::{
-    Chamber, ControlContext, DhError, Diagnostics, ForceController, ForceControllerConfig,
-    Measurements, Prediction, Result, ValveCommand,
+    Chamber, ControlContext, DhError, Diagnostics, ForceController, Measurements, Prediction,
+    Result, ValveCommand,
 };
 
 use super::prune::{PairInputs, PairPrune};
-use super::{flat_search_file, pair_cost, SearchCore, SearchSettings};
+use super::{flat_search_file, pair_cost, search_controller_config, SearchCore, SearchSettings};
 
 /// The largest number of four-way combinations (A-side x B-side candidates) an
 /// [`ExhaustiveSearch`] may evaluate per sample: 2^26 (about 67 million, some tens of
@@ -87,12 +87,7 @@ impl ExhaustiveSearchConfig {
     }
 }
 
-#[typetag::serde(name = "exhaustive_search")]
-impl ForceControllerConfig for ExhaustiveSearchConfig {
-    fn build(&self, ctx: &ControlContext<'_>) -> Result<Box<dyn ForceController>> {
-        Ok(Box::new(self.build_search(ctx)?))
-    }
-}
+search_controller_config!(ExhaustiveSearchConfig, "exhaustive_search");
 
 /// The exhaustive search, built by [`ExhaustiveSearchConfig`].
 #[derive(Debug, Clone)]

@@ -194,6 +194,23 @@ macro_rules! flat_search_file {
 }
 pub(crate) use flat_search_file;
 
+/// The plug-in impl of a search's description, registered under `$tag`: `build` is the
+/// description's own `build_search`, boxed.
+macro_rules! search_controller_config {
+    ($config:ty, $tag:literal) => {
+        #[typetag::serde(name = $tag)]
+        impl dh_core::ForceControllerConfig for $config {
+            fn build(
+                &self,
+                ctx: &dh_core::ControlContext<'_>,
+            ) -> dh_core::Result<Box<dyn dh_core::ForceController>> {
+                Ok(Box::new(self.build_search(ctx)?))
+            }
+        }
+    };
+}
+pub(crate) use search_controller_config;
+
 /// The machinery both searches share, and the building blocks of a custom search: the
 /// estimator, the weights, the per-side candidate tables ([`SideCandidates`]) with their
 /// prediction buffers, and the last prediction. Built once by [`SearchSettings::build`];

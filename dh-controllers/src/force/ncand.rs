@@ -2,13 +2,14 @@
 
 use serde::{Deserialize, Serialize};
 
+use dh_core::error::check_at_least_one;
 use dh_core::{
-    Chamber, ControlContext, DhError, Diagnostics, ForceController, ForceControllerConfig,
-    Measurements, Prediction, Result, ValveCommand,
+    Chamber, ControlContext, Diagnostics, ForceController, Measurements, Prediction, Result,
+    ValveCommand,
 };
 
 use super::select::SideSelection;
-use super::{flat_search_file, pair_cost, SearchCore, SearchSettings};
+use super::{flat_search_file, pair_cost, search_controller_config, SearchCore, SearchSettings};
 
 /// The paper's force controller (eq 7 and 8): per side keep the `n_cand` candidates of least
 /// `J_side = |p_ref - p_hat| + W_up b^T u`, then apply the pair of least
@@ -74,13 +75,7 @@ impl NCandSearchConfig {
 
     /// Validates the description and builds the search.
     pub fn build_search(&self, ctx: &ControlContext<'_>) -> Result<NCandSearch> {
-        if self.n_cand == 0 {
-            return Err(DhError::InvalidParameter {
-                field: "n_cand".to_owned(),
-                value: 0.0,
-                reason: "must be at least 1".to_owned(),
-            });
-        }
+        check_at_least_one("n_cand", self.n_cand)?;
         let core = self.settings.build(ctx)?;
         let (a, b) = (core.sides.a.len(), core.sides.b.len());
         Ok(NCandSearch {
@@ -97,12 +92,7 @@ impl Default for NCandSearchConfig {
     }
 }
 
-#[typetag::serde(name = "n_cand_search")]
-impl ForceControllerConfig for NCandSearchConfig {
-    fn build(&self, ctx: &ControlContext<'_>) -> Result<Box<dyn ForceController>> {
-        Ok(Box::new(self.build_search(ctx)?))
-    }
-}
+search_controller_config!(NCandSearchConfig, "n_cand_search");
 
 /// The N_cand search, built by [`NCandSearchConfig`]: the per-side tables, eq 7's kept
 /// candidates and the prediction buffers.
