@@ -57,9 +57,7 @@
 //! ## Reference
 //! Linjama, Huova, Huhtala (2016), eq 4; Heun's method after Goode (2000), p. 86.
 
-use serde::{Deserialize, Serialize};
-
-use dh_core::{ChamberStep, ControlContext, Estimator, EstimatorConfig, Result, SideCandidates};
+use dh_core::{ChamberStep, ControlContext, Estimator, EstimatorConfig, SideCandidates};
 
 /// Inside an `impl Estimator for Wrapper`, forwards the fast path (`predict_bounds` and
 /// `predict_subset`) to the estimator in field `$inner`, so a wrapper that forwards
@@ -134,17 +132,10 @@ macro_rules! forward_estimator_fast_path {
 /// `[controller.estimator] type = "..."`, building the estimator of the same name.
 macro_rules! estimator_config {
     ($(#[$meta:meta])* $config:ident, $tag:literal, $runtime:ident) => {
-        $(#[$meta])*
-        #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
-        #[serde(deny_unknown_fields)]
-        pub struct $config {}
-
-        #[typetag::serde(name = $tag)]
-        impl EstimatorConfig for $config {
-            fn build(&self, _ctx: &ControlContext<'_>) -> Result<Box<dyn Estimator>> {
-                Ok(Box::new($runtime {}))
-            }
-        }
+        parameterless_config!(
+            $(#[$meta])* $config: EstimatorConfig = $tag,
+            |_ctx: &ControlContext<'_>| -> Box<dyn Estimator> { Ok(Box::new($runtime {})) }
+        );
     };
 }
 

@@ -31,8 +31,6 @@
 //! ## Reference
 //! Linjama, Huova, Huhtala (2016), eq 27.
 
-use serde::{Deserialize, Serialize};
-
 use dh_core::error::{check_finite, check_positive};
 use dh_core::{FilterContext, Result, VelocityFilter, VelocityFilterConfig};
 
@@ -42,23 +40,29 @@ fn check_context(ctx: &FilterContext) -> Result<()> {
     check_finite("initial_position", ctx.initial_position)
 }
 
-/// The six-point least-squares slope (eq 27), the paper's velocity filter. Builds a
-/// [`LeastSquares6`] for the sensor sampling period of the [`FilterContext`] (1 ms in the
-/// paper).
-///
-/// ```toml
-/// type = "least_squares"
-/// ```
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct LeastSquares6Config {}
-
-#[typetag::serde(name = "least_squares")]
-impl VelocityFilterConfig for LeastSquares6Config {
-    fn build(&self, ctx: &FilterContext) -> Result<Box<dyn VelocityFilter>> {
-        Ok(Box::new(LeastSquares6::new(ctx)?))
-    }
+/// The description of a parameterless filter: the scenario file's
+/// `[velocity_filter] type = "..."`, building the filter `$runtime::new(ctx)`.
+macro_rules! filter_config {
+    ($(#[$meta:meta])* $config:ident, $tag:literal, $runtime:ident) => {
+        parameterless_config!(
+            $(#[$meta])* $config: VelocityFilterConfig = $tag,
+            |ctx: &FilterContext| -> Box<dyn VelocityFilter> { Ok(Box::new($runtime::new(ctx)?)) }
+        );
+    };
 }
+
+filter_config!(
+    /// The six-point least-squares slope (eq 27), the paper's velocity filter. Builds a
+    /// [`LeastSquares6`] for the sensor sampling period of the [`FilterContext`] (1 ms in the
+    /// paper).
+    ///
+    /// ```toml
+    /// type = "least_squares"
+    /// ```
+    LeastSquares6Config,
+    "least_squares",
+    LeastSquares6
+);
 
 /// The running six-point least-squares filter, built by [`LeastSquares6Config`].
 #[derive(Debug, Clone, Copy)]
@@ -97,21 +101,16 @@ impl VelocityFilter for LeastSquares6 {
     }
 }
 
-/// The backward difference `(x(k) - x(k-1)) / T`. Builds a [`BackwardDifference`].
-///
-/// ```toml
-/// type = "backward_difference"
-/// ```
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct BackwardDifferenceConfig {}
-
-#[typetag::serde(name = "backward_difference")]
-impl VelocityFilterConfig for BackwardDifferenceConfig {
-    fn build(&self, ctx: &FilterContext) -> Result<Box<dyn VelocityFilter>> {
-        Ok(Box::new(BackwardDifference::new(ctx)?))
-    }
-}
+filter_config!(
+    /// The backward difference `(x(k) - x(k-1)) / T`. Builds a [`BackwardDifference`].
+    ///
+    /// ```toml
+    /// type = "backward_difference"
+    /// ```
+    BackwardDifferenceConfig,
+    "backward_difference",
+    BackwardDifference
+);
 
 /// The running backward difference, built by [`BackwardDifferenceConfig`].
 #[derive(Debug, Clone, Copy)]

@@ -45,6 +45,28 @@
 //! assert!(controller.prediction().force > geometry.force(4e6, 5e6));
 //! ```
 
+/// A parameterless plug-in description: the empty struct `$config` registered under
+/// `$tag` as a `$trait`, whose `build(&self, $ctx)` is `$build`. Declared before the
+/// modules that use it.
+macro_rules! parameterless_config {
+    (
+        $(#[$meta:meta])* $config:ident: $trait:ident = $tag:literal,
+        |$ctx:ident: $ctx_ty:ty| -> $built:ty $build:block
+    ) => {
+        $(#[$meta])*
+        #[derive(
+            Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize,
+        )]
+        #[serde(deny_unknown_fields)]
+        pub struct $config {}
+
+        #[typetag::serde(name = $tag)]
+        impl $trait for $config {
+            fn build(&self, $ctx: $ctx_ty) -> dh_core::Result<$built> $build
+        }
+    };
+}
+
 pub mod estimators;
 pub mod filter;
 pub mod force;
