@@ -163,23 +163,15 @@ mod tests {
 
     #[test]
     fn validation_names_the_field() {
+        let error = |r: Result<()>| r.within("plant.friction").unwrap_err().to_string();
         let mut f = PaperFriction::paper();
         f.smoothing_gain = 0.0;
-        let e = f
-            .validate()
-            .within("plant.friction")
-            .unwrap_err()
-            .to_string();
+        let e = error(f.validate());
         assert!(e.contains("plant.friction.smoothing_gain"), "{e}");
         f = PaperFriction::paper();
         f.coulomb_force = f64::NAN;
         assert!(f.validate().within("p").is_err());
-        let v = ViscousFriction { coefficient: -1.0 };
-        let e = v
-            .validate()
-            .within("plant.friction")
-            .unwrap_err()
-            .to_string();
+        let e = error(ViscousFriction { coefficient: -1.0 }.validate());
         assert!(e.contains("plant.friction.coefficient"), "{e}");
         assert!(NoFriction {}.validate().within("p").is_ok());
         assert_eq!(NoFriction {}.force(3.0), 0.0);

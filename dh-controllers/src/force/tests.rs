@@ -17,6 +17,18 @@ fn measurements(pa: f64, pb: f64, x: f64, v: f64) -> Measurements {
     }
 }
 
+/// The control context of `g` and `valve` at the paper's 4 ms sample time.
+fn context_for<'a>(
+    g: &'a CylinderGeometry,
+    valve: &'a dh_core::FourWayValve,
+) -> ControlContext<'a> {
+    ControlContext {
+        geometry: g,
+        valve,
+        sample_time: 4e-3,
+    }
+}
+
 #[test]
 fn pressure_references_reproduce_force_and_equal_drops() {
     let g = CylinderGeometry::paper();
@@ -102,11 +114,7 @@ fn all_pairs_min_matches_scalar_scan() {
 fn build_rejects_bad_fields_naming_them() {
     let g = CylinderGeometry::paper();
     let valve = dh_valves::paper_equal_4x16();
-    let ctx = ControlContext {
-        geometry: &g,
-        valve: &valve,
-        sample_time: 4e-3,
-    };
+    let ctx = context_for(&g, &valve);
     let field = |r: Result<Box<dyn ForceController>>| r.unwrap_err().field().map(String::from);
     let mut c = NCandSearchConfig::paper();
     c.n_cand = 0;
@@ -166,11 +174,7 @@ fn exhaustive_refuses_too_many_combinations() {
         unit: dh_valves::ValveSpec::paper(),
     };
     let valve = dh_core::PerPath::from_fn(|_| Box::new(big.clone()) as Box<dyn Valve>);
-    let ctx = ControlContext {
-        geometry: &g,
-        valve: &valve,
-        sample_time: 4e-3,
-    };
+    let ctx = context_for(&g, &valve);
     // 2^14 x 2^14 = 2^28 four-way combinations.
     let err = ExhaustiveSearchConfig::paper().build(&ctx).unwrap_err();
     assert!(matches!(err, DhError::TooLarge { ref field, .. } if field.is_empty()));
@@ -185,11 +189,7 @@ fn exhaustive_refuses_too_many_combinations() {
 fn tracks_a_force_reference_in_the_right_direction() {
     let g = CylinderGeometry::paper();
     let valve = dh_valves::paper_equal_4x16();
-    let ctx = ControlContext {
-        geometry: &g,
-        valve: &valve,
-        sample_time: 4e-3,
-    };
+    let ctx = context_for(&g, &valve);
     let mut c = NCandSearchConfig::paper().build(&ctx).unwrap();
     let m = measurements(4e6, 4e6, 0.2, 0.0);
     let f_now = g.force(4e6, 4e6);
@@ -257,17 +257,6 @@ fn samples(n: usize) -> Vec<(Measurements, f64)> {
             }
         })
         .collect()
-}
-
-fn context_for<'a>(
-    g: &'a CylinderGeometry,
-    valve: &'a dh_core::FourWayValve,
-) -> ControlContext<'a> {
-    ControlContext {
-        geometry: g,
-        valve,
-        sample_time: 4e-3,
-    }
 }
 
 #[test]

@@ -434,28 +434,36 @@ mod tests {
         }
     }
 
-    fn cfg(duration: f64) -> StepConfig {
-        StepConfig {
-            duration_s: duration,
-            step_s: 10e-6,
-            output_step_s: 1e-3,
+    fn plant(mass: f64, tau_a: f64, tau_b: f64, delay: f64) -> PlantParams {
+        PlantParams {
+            mass,
+            tau_a,
+            tau_b,
+            delay,
         }
+    }
+
+    fn step_config(duration_s: f64, step_s: f64, output_step_s: f64) -> StepConfig {
+        StepConfig {
+            duration_s,
+            step_s,
+            output_step_s,
+        }
+    }
+
+    fn cfg(duration: f64) -> StepConfig {
+        step_config(duration, 10e-6, 1e-3)
+    }
+
+    /// The unit step of `kind` around `plant` with K = 19000 and the paper's PID.
+    fn paper_step(kind: LoopKind, plant: PlantParams, c: &StepConfig) -> StepResponse {
+        simulate_step(&spec(kind, plant, 19000.0, ModifiedPid::paper()), c).unwrap()
     }
 
     #[test]
     fn first_order_loop_without_lags_or_delay() {
         // tau = 0, d = 0: v' = K/m (1 - v), v = 1 - exp(-t K/m).
-        let plant = PlantParams {
-            mass: 250.0,
-            tau_a: 0.0,
-            tau_b: 0.0,
-            delay: 0.0,
-        };
-        let r = simulate_step(
-            &spec(LoopKind::Velocity, plant, 19000.0, ModifiedPid::paper()),
-            &cfg(0.2),
-        )
-        .unwrap();
+        let r = paper_step(LoopKind::Velocity, plant(250.0, 0.0, 0.0, 0.0), &cfg(0.2));
         let a = 19000.0 / 250.0;
         for (i, &v) in r.output.iter().enumerate() {
             let t = i as f64 * r.output_step_s;
@@ -471,22 +479,11 @@ mod tests {
         // tau = 0 with delay d: v(t) = 1 - exp(-(t - d) K/m) for t in [d, 2d]... i.e.
         // until the feedback arrives: F stays K for t in [d, 2d], so v = K (t - d)/m there.
         let d = 5e-3;
-        let plant = PlantParams {
-            mass: 250.0,
-            tau_a: 0.0,
-            tau_b: 0.0,
-            delay: d,
-        };
-        let c = StepConfig {
-            duration_s: 0.1,
-            step_s: 10e-6,
-            output_step_s: 10e-6,
-        };
-        let r = simulate_step(
-            &spec(LoopKind::Velocity, plant, 19000.0, ModifiedPid::paper()),
-            &c,
-        )
-        .unwrap();
+        let r = paper_step(
+            LoopKind::Velocity,
+            plant(250.0, 0.0, 0.0, d),
+            &step_config(0.1, 10e-6, 10e-6),
+        );
         let a = 19000.0 / 250.0;
         for (i, &v) in r.output.iter().enumerate() {
             let t = i as f64 * r.output_step_s;
@@ -506,17 +503,7 @@ mod tests {
         // d = 0, tau_A = tau_B = tau: v/v_ref = K/(m s (tau s + 1) + K), a second-order
         // loop; check the final value and compare the peak with the analytic one.
         let tau = 5e-3;
-        let plant = PlantParams {
-            mass: 250.0,
-            tau_a: tau,
-            tau_b: tau,
-            delay: 0.0,
-        };
-        let r = simulate_step(
-            &spec(LoopKind::Velocity, plant, 19000.0, ModifiedPid::paper()),
-            &cfg(0.5),
-        )
-        .unwrap();
+        let r = paper_step(LoopKind::Velocity, plant(250.0, tau, tau, 0.0), &cfg(0.5));
         // s^2 + s/tau + K/(m tau) = 0: wn^2 = K/(m tau), 2 zeta wn = 1/tau.
         let wn = (19000.0 / (250.0 * tau)).sqrt();
         let zeta = 1.0 / (2.0 * tau * wn);
@@ -527,22 +514,11 @@ mod tests {
 
     #[test]
     fn position_step_settles_to_one_and_overshoots() {
-        let plant = PlantParams {
-            mass: 500.0,
-            tau_a: 6.4e-3,
-            tau_b: 6.4e-3,
-            delay: 7e-3,
-        };
-        let c = StepConfig {
-            duration_s: 3.0,
-            step_s: 20e-6,
-            output_step_s: 5e-3,
-        };
-        let r = simulate_step(
-            &spec(LoopKind::Position, plant, 19000.0, ModifiedPid::paper()),
-            &c,
-        )
-        .unwrap();
+        let r = paper_step(
+            LoopKind::Position,
+            plant(500.0, 6.4e-3, 6.4e-3, 7e-3),
+            &step_config(3.0, 20e-6, 5e-3),
+        );
         assert!(r.metrics.overshoot_percent > 0.0);
         assert!((r.metrics.final_value - 1.0).abs() < 0.02);
         assert!(r.metrics.settling_time_2pct_s.is_some());
@@ -551,34 +527,18 @@ mod tests {
 
     #[test]
     fn delay_longer_than_the_horizon_leaves_the_loop_at_rest() {
-        let plant = PlantParams {
-            mass: 250.0,
-            tau_a: 1e-3,
-            tau_b: 2e-3,
-            delay: 0.2,
-        };
-        let c = StepConfig {
-            duration_s: 0.1,
-            step_s: 1e-4,
-            output_step_s: 1e-3,
-        };
-        let r = simulate_step(
-            &spec(LoopKind::Velocity, plant, 19000.0, ModifiedPid::paper()),
-            &c,
-        )
-        .unwrap();
+        let r = paper_step(
+            LoopKind::Velocity,
+            plant(250.0, 1e-3, 2e-3, 0.2),
+            &step_config(0.1, 1e-4, 1e-3),
+        );
         assert!(r.output.iter().all(|&v| v == 0.0));
         assert_eq!(r.metrics.settling_time_2pct_s, None);
     }
 
     #[test]
     fn bad_inputs_are_errors() {
-        let plant = PlantParams {
-            mass: -1.0,
-            tau_a: 1e-3,
-            tau_b: 1e-3,
-            delay: 1e-3,
-        };
+        let plant = plant(-1.0, 1e-3, 1e-3, 1e-3);
         let pid = ModifiedPid::paper();
         let c = cfg(0.1);
         assert!(simulate_step(&spec(LoopKind::Velocity, plant, 1.0, pid), &c).is_err());
