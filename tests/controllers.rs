@@ -33,6 +33,20 @@ fn estimator(k: usize) -> Box<dyn EstimatorConfig> {
     }
 }
 
+/// The measurements of chamber pressures `pa`, `pb`, position `x` and velocity `v`, with
+/// the paper's 10 MPa supply and the tank at 0.
+fn measurements(pa: f64, pb: f64, x: f64, v: f64) -> Measurements {
+    Measurements {
+        time: 0.0,
+        position: x,
+        velocity: v,
+        pressure_a: pa,
+        pressure_b: pb,
+        supply_pressure: 10e6,
+        tank_pressure: 0.0,
+    }
+}
+
 /// A random sample: chamber pressures 0 ... 10 MPa, position in the stroke, velocity
 /// +-0.3 m/s, force reference +-10 kN.
 fn sample() -> impl Strategy<Value = (Measurements, f64)> {
@@ -43,20 +57,7 @@ fn sample() -> impl Strategy<Value = (Measurements, f64)> {
         -0.3..0.3f64,
         -10e3..10e3f64,
     )
-        .prop_map(|(pa, pb, x, v, f)| {
-            (
-                Measurements {
-                    time: 0.0,
-                    position: x,
-                    velocity: v,
-                    pressure_a: pa,
-                    pressure_b: pb,
-                    supply_pressure: 10e6,
-                    tank_pressure: 0.0,
-                },
-                f,
-            )
-        })
+        .prop_map(|(pa, pb, x, v, f)| (measurements(pa, pb, x, v), f))
 }
 
 /// Every code of `command` is a tabulated opening of its DFCU.
@@ -70,35 +71,45 @@ fn assert_valid(command: &ValveCommand, tables: &PerPath<DfcuTable>) {
     }
 }
 
-/// The plain reference: eq 4 (Heun) for one chamber from scratch, with the DFCU flow law.
-#[allow(clippy::too_many_arguments)]
-fn heun_from_scratch(
-    g: &CylinderGeometry,
-    chamber: dh::core::Chamber,
-    inlet: (&DfcuTable, usize),
-    outlet: (&DfcuTable, usize),
-    p: f64,
-    m: &Measurements,
+/// The plain reference: eq 4 (Heun) from scratch, with the DFCU flow law, at the
+/// measurements `m` with the bulk modulus estimate `b_hat` and the sample time `ts`.
+#[derive(Clone, Copy)]
+struct HeunFromScratch<'a> {
+    g: &'a CylinderGeometry,
+    m: &'a Measurements,
     b_hat: f64,
     ts: f64,
-) -> f64 {
-    let f = |p: f64, x: f64| {
-        let q = inlet.0.flow(inlet.1, m.supply_pressure, p)
-            - outlet.0.flow(outlet.1, p, m.tank_pressure);
-        match chamber {
-            dh::core::Chamber::A => {
-                b_hat / (g.area_a() * x + g.dead_volume_a) * (q - g.area_a() * m.velocity)
+}
+
+impl HeunFromScratch<'_> {
+    /// The prediction of `chamber`, now at pressure `p`, for one (inlet, outlet) opening
+    /// pair.
+    fn predict(
+        &self,
+        chamber: dh::core::Chamber,
+        inlet: (&DfcuTable, usize),
+        outlet: (&DfcuTable, usize),
+        p: f64,
+    ) -> f64 {
+        let Self { g, m, b_hat, ts } = *self;
+        let f = |p: f64, x: f64| {
+            let q = inlet.0.flow(inlet.1, m.supply_pressure, p)
+                - outlet.0.flow(outlet.1, p, m.tank_pressure);
+            match chamber {
+                dh::core::Chamber::A => {
+                    b_hat / (g.area_a() * x + g.dead_volume_a) * (q - g.area_a() * m.velocity)
+                }
+                dh::core::Chamber::B => {
+                    b_hat / (g.area_b() * (g.stroke - x) + g.dead_volume_b)
+                        * (q + g.area_b() * m.velocity)
+                }
             }
-            dh::core::Chamber::B => {
-                b_hat / (g.area_b() * (g.stroke - x) + g.dead_volume_b)
-                    * (q + g.area_b() * m.velocity)
-            }
-        }
-    };
-    let x = m.position;
-    let f0 = f(p, x);
-    let p_tilde = p + ts * f0;
-    p + ts / 2.0 * (f0 + f(p_tilde, x + ts * m.velocity))
+        };
+        let x = m.position;
+        let f0 = f(p, x);
+        let p_tilde = p + ts * f0;
+        p + ts / 2.0 * (f0 + f(p_tilde, x + ts * m.velocity))
+    }
 }
 
 /// Brute force over every four codes of eq 8 with the paper's weights (W_uF = 2 N,
@@ -116,7 +127,13 @@ impl BruteForce {
         use dh::core::Chamber::{A, B};
         let g = CylinderGeometry::paper();
         let t = build_tables(valve).unwrap();
-        let (b_hat, w_f, ts) = (1.5e9, 2.0, SAMPLE_TIME);
+        let w_f = 2.0;
+        let heun = HeunFromScratch {
+            g: &g,
+            m,
+            b_hat: 1.5e9,
+            ts: SAMPLE_TIME,
+        };
         let mut costs = Vec::new();
         let (mut best, mut command) = (f64::INFINITY, ValveCommand::default());
         // Nested in the order pa, at, pb, bt: the visiting order is lexicographic in
@@ -125,26 +142,8 @@ impl BruteForce {
             for at in 0..t.at.len() {
                 for pb in 0..t.pb.len() {
                     for bt in 0..t.bt.len() {
-                        let p_a = heun_from_scratch(
-                            &g,
-                            A,
-                            (&t.pa, pa),
-                            (&t.at, at),
-                            m.pressure_a,
-                            m,
-                            b_hat,
-                            ts,
-                        );
-                        let p_b = heun_from_scratch(
-                            &g,
-                            B,
-                            (&t.pb, pb),
-                            (&t.bt, bt),
-                            m.pressure_b,
-                            m,
-                            b_hat,
-                            ts,
-                        );
+                        let p_a = heun.predict(A, (&t.pa, pa), (&t.at, at), m.pressure_a);
+                        let p_b = heun.predict(B, (&t.pb, pb), (&t.bt, bt), m.pressure_b);
                         let size =
                             t.pa.sizes[pa] + t.at.sizes[at] + t.pb.sizes[pb] + t.bt.sizes[bt];
                         let j = (f_ref - (p_a * g.area_a() - p_b * g.area_b())).abs() + w_f * size;
@@ -196,28 +195,40 @@ fn equal_valve() -> FourWayValve {
     paper_equal_4x16()
 }
 
+/// The N_cand search keeping all `n_all` candidates of a side chooses what the exhaustive
+/// search chooses, with estimator `k`; returns that (valid) command.
+fn n_cand_all_equals_exhaustive(
+    valve: &FourWayValve,
+    n_all: usize,
+    k: usize,
+    m: &Measurements,
+    f: f64,
+) -> Result<ValveCommand, TestCaseError> {
+    let tables = build_tables(valve).unwrap();
+    let mut all = NCandSearchConfig::new(n_all);
+    all.settings.estimator = estimator(k);
+    let mut ex = ExhaustiveSearchConfig::paper();
+    ex.settings.estimator = estimator(k);
+    let (mut all, mut ex) = (prepared(&all, valve), prepared(&ex, valve));
+    let (mut c1, mut c2) = (ValveCommand::default(), ValveCommand::default());
+    all.step(m, f, &mut c1);
+    ex.step(m, f, &mut c2);
+    prop_assert_eq!(c1, c2);
+    prop_assert_eq!(all.prediction(), ex.prediction());
+    assert_valid(&c1, &tables);
+    Ok(c1)
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
 
     #[test]
     fn n_cand_all_equals_exhaustive_equal_4x16((m, f) in sample(), k in 0usize..3) {
-        let valve = equal_valve();
-        let tables = build_tables(&valve).unwrap();
-        let mut all = NCandSearchConfig::new(289);
-        all.settings.estimator = estimator(k);
-        let mut ex = ExhaustiveSearchConfig::paper();
-        ex.settings.estimator = estimator(k);
-        let (mut all, mut ex) = (prepared(&all, &valve), prepared(&ex, &valve));
-        let (mut c1, mut c2) = (ValveCommand::default(), ValveCommand::default());
-        all.step(&m, f, &mut c1);
-        ex.step(&m, f, &mut c2);
-        prop_assert_eq!(c1, c2);
-        prop_assert_eq!(all.prediction(), ex.prediction());
-        assert_valid(&c1, &tables);
+        let c1 = n_cand_all_equals_exhaustive(&equal_valve(), 289, k, &m, f)?;
         // Clamping: any n_cand above the side count is the same search.
         let mut huge = NCandSearchConfig::new(usize::MAX);
         huge.settings.estimator = estimator(k);
-        let mut huge = prepared(&huge, &valve);
+        let mut huge = prepared(&huge, &equal_valve());
         let mut c3 = ValveCommand::default();
         huge.step(&m, f, &mut c3);
         prop_assert_eq!(c1, c3);
@@ -225,19 +236,7 @@ proptest! {
 
     #[test]
     fn n_cand_all_equals_exhaustive_binary_4x4((m, f) in sample(), k in 0usize..3) {
-        let valve = binary_4x4();
-        let tables = build_tables(&valve).unwrap();
-        let mut all = NCandSearchConfig::new(256);
-        all.settings.estimator = estimator(k);
-        let mut ex = ExhaustiveSearchConfig::paper();
-        ex.settings.estimator = estimator(k);
-        let (mut all, mut ex) = (prepared(&all, &valve), prepared(&ex, &valve));
-        let (mut c1, mut c2) = (ValveCommand::default(), ValveCommand::default());
-        all.step(&m, f, &mut c1);
-        ex.step(&m, f, &mut c2);
-        prop_assert_eq!(c1, c2);
-        prop_assert_eq!(all.prediction(), ex.prediction());
-        assert_valid(&c1, &tables);
+        n_cand_all_equals_exhaustive(&binary_4x4(), 256, k, &m, f)?;
     }
 
     #[test]
@@ -278,12 +277,12 @@ proptest! {
             let t = build_tables(&valve).unwrap();
             let (pa_ref, pb_ref) = dh::core::pressure_references(
                 f, m.supply_pressure, m.tank_pressure, g.area_a(), g.area_b());
+            let heun = HeunFromScratch { g: &g, m: &m, b_hat: 1.5e9, ts: SAMPLE_TIME };
             let side = |ch, inlet: &DfcuTable, outlet: &DfcuTable, p, p_ref: f64| {
                 let mut v = Vec::new();
                 for i in 0..inlet.len() {
                     for o in 0..outlet.len() {
-                        let p_hat = heun_from_scratch(
-                            &g, ch, (inlet, i), (outlet, o), p, &m, 1.5e9, SAMPLE_TIME);
+                        let p_hat = heun.predict(ch, (inlet, i), (outlet, o), p);
                         let size = inlet.sizes[i] + outlet.sizes[o];
                         let cost = (p_ref - p_hat).abs() + 1e4 * size;
                         v.push((cost, v.len(), p_hat, size, inlet.codes[i], outlet.codes[o]));
@@ -340,15 +339,7 @@ fn brute_force_reference_agrees_on_fixed_states() {
     for valve in [equal_valve(), binary_4x4()] {
         let tables = build_tables(&valve).unwrap();
         for (pa, pb, x, v, f) in states {
-            let m = Measurements {
-                time: 0.0,
-                position: x,
-                velocity: v,
-                pressure_a: pa,
-                pressure_b: pb,
-                supply_pressure: 10e6,
-                tank_pressure: 0.0,
-            };
+            let m = measurements(pa, pb, x, v);
             let bf = BruteForce::run(&valve, &m, f);
             for config in [
                 Box::new(ExhaustiveSearchConfig::paper()) as Box<dyn ForceControllerConfig>,

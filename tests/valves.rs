@@ -325,6 +325,25 @@ fn sample(
     }
 }
 
+/// The dynamics of the paper's 4 x 16 valve, commanded `only_pa(code)` at each
+/// `(time, code)`.
+fn paper_commanded_pa(commands: &[(f64, u64)]) -> ValveDynamics {
+    let tables = build_tables(&paper_equal_4x16()).unwrap();
+    let mut d = ValveDynamics::new(&tables);
+    for &(t, code) in commands {
+        d.command(t, &only_pa(code));
+    }
+    d
+}
+
+/// Samples `d` every 10 us over `[0, to]` and checks the PA opening against `expect(t)`.
+fn assert_pa_opening(d: &mut ValveDynamics, to: f64, expect: impl Fn(f64) -> f64) {
+    sample(d, 0.0, to, 1e-5, |d, t| {
+        let expect = expect(t);
+        assert!((d.opening(Path::PA, t) - expect).abs() < 1e-9, "t = {t}");
+    });
+}
+
 #[test]
 fn command_change_waits_the_delay_then_ramps_linearly() {
     let tables = build_tables(&paper_equal_4x16()).unwrap();
@@ -354,21 +373,17 @@ fn command_change_waits_the_delay_then_ramps_linearly() {
 
 #[test]
 fn reversal_mid_ramp() {
-    let tables = build_tables(&paper_equal_4x16()).unwrap();
-    let mut d = ValveDynamics::new(&tables);
     // Open at 0 and close at 0.6 ms: the close reaches the valves at 3.1 ms, 0.6 ms into
     // their opening ramp (2.5 ... 3.5 ms), and closes them from 60 % in 0.6 ms.
-    d.command(0.0, &only_pa(0xffff));
-    d.command(0.6e-3, &only_pa(0));
-    sample(&mut d, 0.0, 5e-3, 1e-5, |d, t| {
-        let expect = if t <= 2.5e-3 {
+    let mut d = paper_commanded_pa(&[(0.0, 0xffff), (0.6e-3, 0)]);
+    assert_pa_opening(&mut d, 5e-3, |t| {
+        if t <= 2.5e-3 {
             0.0
         } else if t <= 3.1e-3 {
             (t - 2.5e-3) / 1e-3
         } else {
             (0.6 - (t - 3.1e-3) / 1e-3).max(0.0)
-        };
-        assert!((d.opening(Path::PA, t) - expect).abs() < 1e-9, "t = {t}");
+        }
     });
     assert!(d.is_idle());
     assert_eq!(d.pending(Path::PA), 0);
@@ -426,17 +441,12 @@ fn mixed_timings_per_valve() {
 
 #[test]
 fn commands_faster_than_the_delay_are_queued() {
-    let tables = build_tables(&paper_equal_4x16()).unwrap();
-    let mut d = ValveDynamics::new(&tables);
     // Codes 1, 3, 7 at 0, 1, 2 ms reach the valves at 2.5, 3.5, 4.5 ms.
-    d.command(0.0, &only_pa(0b1));
-    d.command(1e-3, &only_pa(0b11));
-    d.command(2e-3, &only_pa(0b111));
+    let mut d = paper_commanded_pa(&[(0.0, 0b1), (1e-3, 0b11), (2e-3, 0b111)]);
     assert_eq!(d.pending(Path::PA), 3);
-    sample(&mut d, 0.0, 6e-3, 1e-5, |d, t| {
+    assert_pa_opening(&mut d, 6e-3, |t| {
         let ramp = |start: f64| ((t - start) / 1e-3).clamp(0.0, 1.0);
-        let expect = (ramp(2.5e-3) + ramp(3.5e-3) + ramp(4.5e-3)) / 16.0;
-        assert!((d.opening(Path::PA, t) - expect).abs() < 1e-9, "t = {t}");
+        (ramp(2.5e-3) + ramp(3.5e-3) + ramp(4.5e-3)) / 16.0
     });
     assert_eq!(d.pending(Path::PA), 0);
 }
