@@ -2,8 +2,8 @@
 //! one chamber side of the paper's 4 x 16 equal valve (17 inlet x 17 outlet openings).
 //!
 //! The bench cycles through the measurements of every control sample of a simulated
-//! closed-loop run; before timing it checks, for every sample, that the predictions equal
-//! the plain from-scratch eq 4 bit for bit.
+//! closed-loop run (recorded by `dh::benchkit::record`); before timing it checks, for every
+//! sample, that the predictions equal the plain from-scratch eq 4 bit for bit.
 //!
 //! Run with `cargo bench --bench estimator` (add `-- --quick` for a fast look).
 
@@ -11,8 +11,9 @@ mod common;
 
 use std::hint::black_box;
 
-use common::{control_samples, side_predictions};
+use common::side_predictions;
 use criterion::Criterion;
+use dh::benchkit;
 use dh::controllers::Heun;
 use dh::core::{
     build_tables, Chamber, ChamberStep, CylinderGeometry, Estimator, Measurements, SideCandidates,
@@ -40,7 +41,7 @@ fn estimator(c: &mut Criterion) {
     let t = build_tables(&dh::valves::paper_equal_4x16()).unwrap();
     let side_a = SideCandidates::build(Chamber::A, t.pa.clone(), t.at.clone()).unwrap();
     let side_b = SideCandidates::build(Chamber::B, t.pb.clone(), t.bt.clone()).unwrap();
-    let samples = control_samples(&presets::paper_tracking(250.0));
+    let samples = benchkit::record(&presets::paper_tracking(250.0)).expect("the scenario runs");
     let heun = Heun {};
     let mut group = c.benchmark_group("estimator");
     for (name, chamber, side, inlet, outlet) in [

@@ -8,16 +8,16 @@
 //! set, that the controller's command equals the choice of a plain brute-force reference
 //! written here (eq 4 from `DfcuTable::flow`, eq 7 by sorting, eq 8 over every kept pair,
 //! or over all four codes for the exhaustive search), and equals the command of the run.
+//! The samples, the checks and the timed closure come from the bench kit (`dh::benchkit`).
 //!
 //! Run with `cargo bench --bench force_controller` (add `-- --quick` for a fast look).
 //! Budget: the sampling period Ts = 4 ms.
 
 mod common;
 
-use std::hint::black_box;
-
-use common::{control_samples, side_predictions, Sample};
+use common::side_predictions;
 use criterion::Criterion;
+use dh::benchkit::{self, ControlSample};
 use dh::controllers::{ExhaustiveSearchConfig, NCandSearchConfig};
 use dh::core::{
     build_tables, pressure_references, Chamber, ControlContext, CylinderGeometry, ForceController,
@@ -137,40 +137,22 @@ fn prepared(c: &dyn ForceControllerConfig, valve: &FourWayValve) -> Box<dyn Forc
     .unwrap()
 }
 
-/// Checks, outside the timed loop, that `controller` chooses the reference's command (and
-/// the run's) for every sample, then times one step per iteration, cycling through them.
+/// Checks, outside the timed loop, that `controller` chooses the run's command and the
+/// reference's for every sample, then times one step per iteration, cycling through them.
 fn bench_step(
     c: &mut Criterion,
     name: &str,
     mut controller: Box<dyn ForceController>,
-    samples: &[Sample],
+    samples: &[ControlSample],
     reference: impl Fn(&Measurements, f64) -> ValveCommand,
 ) {
-    let mut cmd = ValveCommand::default();
-    for (k, s) in samples.iter().enumerate() {
-        controller.step(&s.measurements, s.force_reference, &mut cmd);
-        let expected = reference(&s.measurements, s.force_reference);
-        assert_eq!(
-            cmd, expected,
-            "{name}: sample {k} at t = {}",
-            s.measurements.time
-        );
-        assert_eq!(cmd, s.command, "{name}: sample {k} differs from the run");
-    }
+    benchkit::check_recorded(&mut *controller.clone(), samples)
+        .unwrap_or_else(|e| panic!("{name}: {e}"));
+    benchkit::check_choices(&mut *controller, samples, reference)
+        .unwrap_or_else(|e| panic!("{name}: {e}"));
     let mut group = c.benchmark_group("force_controller");
-    let mut k = 0;
-    group.bench_function(name, |b| {
-        b.iter(|| {
-            let s = &samples[k];
-            k = if k + 1 == samples.len() { 0 } else { k + 1 };
-            controller.step(
-                black_box(&s.measurements),
-                black_box(s.force_reference),
-                &mut cmd,
-            );
-            black_box(&cmd);
-        })
-    });
+    let mut step = benchkit::controller_steps(&mut *controller, samples);
+    group.bench_function(name, |b| b.iter(&mut step));
     group.finish();
 }
 
@@ -178,7 +160,7 @@ fn force_controller(c: &mut Criterion) {
     let equal = dh::valves::paper_equal_4x16();
     let binary = dh::valves::binary_4x4();
 
-    let samples = control_samples(&presets::paper_tracking(250.0));
+    let samples = benchkit::record(&presets::paper_tracking(250.0)).expect("the scenario runs");
     bench_step(
         c,
         "ncand6_equal_4x16",
@@ -187,7 +169,7 @@ fn force_controller(c: &mut Criterion) {
         |m, f| brute_force_n_cand(&equal, m, f, 6),
     );
 
-    let samples = control_samples(&presets::binary_4x4(true));
+    let samples = benchkit::record(&presets::binary_4x4(true)).expect("the scenario runs");
     bench_step(
         c,
         "exhaustive_binary_4x4",
@@ -196,7 +178,7 @@ fn force_controller(c: &mut Criterion) {
         |m, f| brute_force_exhaustive(&binary, m, f),
     );
 
-    let samples = control_samples(&presets::binary_4x4(false));
+    let samples = benchkit::record(&presets::binary_4x4(false)).expect("the scenario runs");
     bench_step(
         c,
         "ncand6_binary_4x4",

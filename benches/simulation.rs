@@ -4,21 +4,23 @@
 //! and simulated once per iteration.
 //!
 //! Before timing, the bench checks that the run reproduces the paper's tracking error
-//! (0.52 mm, within 30 %, the acceptance test's tolerance).
+//! (0.52 mm, within 30 %, the acceptance test's tolerance). The timed closure is the bench
+//! kit's (`dh::benchkit::scenario_runs`), and the checked run is its first call.
 //!
 //! Run with `cargo bench --bench simulation` (add `-- --quick` for a fast look).
 //! Budget: real time, 4 s.
 
-use std::hint::black_box;
 use std::time::Duration;
 
 use criterion::Criterion;
+use dh::benchkit;
 use dh::core::Metrics;
 use dh::presets;
 
 fn simulation(c: &mut Criterion) {
     let scenario = presets::paper_tracking(250.0);
-    let trace = scenario.simulate().unwrap();
+    let mut run = benchkit::scenario_runs(&scenario).expect("the scenario builds");
+    let trace = run();
     let metrics = Metrics::of(&trace);
     let error = metrics.max_position_error_m.unwrap();
     eprintln!(
@@ -30,9 +32,7 @@ fn simulation(c: &mut Criterion) {
     let mut group = c.benchmark_group("simulation");
     group.sample_size(10);
     group.measurement_time(Duration::from_secs(10));
-    group.bench_function("paper_tracking_250kg_4s", |b| {
-        b.iter(|| black_box(black_box(&scenario).simulate().unwrap()))
-    });
+    group.bench_function("paper_tracking_250kg_4s", |b| b.iter(&mut run));
     group.finish();
 }
 

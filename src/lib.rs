@@ -1,5 +1,6 @@
 #![doc = include_str!("../README.md")]
 
+pub mod benchkit;
 pub mod plugin;
 pub mod presets;
 

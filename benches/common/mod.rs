@@ -1,52 +1,10 @@
-//! What the benchmarks share: realistic controller inputs taken from simulated runs, and the
-//! plain reference implementation of eq 4 (Heun) that every optimised path is checked
-//! against. Each bench binary uses the part it needs.
+//! What the benchmarks share besides the bench kit (`dh::benchkit`, which records their
+//! inputs from simulated runs): the plain reference implementation of eq 4 (Heun) that every
+//! optimised path is checked against. Each bench binary uses the part it needs.
 
 #![allow(dead_code)]
 
-use dh::core::{Chamber, CylinderGeometry, DfcuTable, Measurements, Scenario, Trace, ValveCommand};
-
-/// One control sample of a simulated run: what the controller saw, the force reference it
-/// was given and the command it chose.
-#[derive(Debug, Clone, Copy)]
-pub struct Sample {
-    /// The measurements of the sample (quantised position, filtered velocity, pressures).
-    pub measurements: Measurements,
-    /// The force reference of the sample (N).
-    pub force_reference: f64,
-    /// The command the scenario's controller chose.
-    pub command: ValveCommand,
-}
-
-/// Every control sample (every 4 ms) of `scenario`'s run, rebuilt from its trace rows: the
-/// measured position, estimated velocity and chamber pressures the controller saw, the
-/// plant's supply and tank pressures, and the force reference.
-pub fn control_samples(scenario: &Scenario) -> Vec<Sample> {
-    let trace: Trace = scenario.simulate().expect("the scenario runs");
-    let every = (scenario.run.sample_time / scenario.run.sensor_period).round() as usize;
-    assert_eq!(
-        scenario.run.trace_every, 1,
-        "the trace must hold every sensor sample"
-    );
-    trace
-        .rows
-        .iter()
-        .step_by(every)
-        .map(|r| Sample {
-            measurements: Measurements {
-                time: r.time,
-                position: r.measured_position,
-                velocity: r.estimated_velocity,
-                pressure_a: r.state.pressure_a,
-                pressure_b: r.state.pressure_b,
-                supply_pressure: 10e6,
-                tank_pressure: 0.0,
-            },
-            force_reference: r.force_reference,
-            command: r.command,
-        })
-        .collect()
-}
+use dh::core::{Chamber, CylinderGeometry, DfcuTable, Measurements};
 
 /// The plain eq 4 (Heun) prediction of one chamber for one (inlet, outlet) opening pair,
 /// from scratch: the flows from [`DfcuTable::flow`] (eq 2) and the chamber equation (eq 1)

@@ -1,0 +1,116 @@
+//! The bench kit: recorded samples are what the controller saw, for any `trace_every`;
+//! replays and checks agree with the run; mismatches name the sample.
+
+use dh::benchkit::{self, ControlSample, Expected};
+use dh::core::{ForceController, Measurements, ValveCommand};
+use dh::presets;
+
+/// A short force-control run: 0.2 s, 51 control samples.
+fn short_run() -> dh::core::Scenario {
+    let mut s = presets::paper_force(700e6, 150.0, 0.2);
+    s.run.duration = Some(0.2);
+    s
+}
+
+#[test]
+fn records_what_the_controller_saw_at_every_control_sample() {
+    let scenario = short_run();
+    let samples = benchkit::record(&scenario).unwrap();
+    assert_eq!(samples.len(), 51);
+    // Every sensor sample is in the trace; every fourth is a control sample.
+    let trace = scenario.simulate().unwrap();
+    let rows: Vec<_> = trace.rows.iter().step_by(4).collect();
+    assert_eq!(rows.len(), samples.len());
+    for (s, r) in samples.iter().zip(rows) {
+        let seen = Measurements {
+            time: r.time,
+            position: r.measured_position,
+            velocity: r.estimated_velocity,
+            pressure_a: r.measured_pressure_a,
+            pressure_b: r.measured_pressure_b,
+            supply_pressure: r.supply_pressure,
+            tank_pressure: r.tank_pressure,
+        };
+        assert_eq!(s.measurements, seen);
+        assert_eq!(s.force_reference, r.force_reference);
+        assert_eq!(s.command, r.command);
+    }
+    // The trace's thinning does not change what is recorded.
+    let mut thinned = scenario.clone();
+    thinned.run.trace_every = 7;
+    assert_eq!(benchkit::record(&thinned).unwrap(), samples);
+}
+
+#[test]
+fn a_fresh_controller_replays_the_run() {
+    let scenario = short_run();
+    let samples = benchkit::record(&scenario).unwrap();
+    let mut controller = benchkit::controller(&scenario).unwrap();
+    let commands = benchkit::replay(&mut *controller.clone(), &samples);
+    let recorded: Vec<ValveCommand> = samples.iter().map(|s| s.command).collect();
+    assert_eq!(commands, recorded);
+    benchkit::check_recorded(&mut *controller.clone(), &samples).unwrap();
+    benchkit::check_choices(&mut *controller, &samples, {
+        let mut k = 0;
+        move |_, _| {
+            k += 1;
+            recorded[k - 1]
+        }
+    })
+    .unwrap();
+}
+
+#[test]
+fn a_mismatch_names_the_sample() {
+    let scenario = short_run();
+    let mut samples: Vec<ControlSample> = benchkit::record(&scenario).unwrap();
+    let mut controller = benchkit::controller(&scenario).unwrap();
+    samples[9].command.pa ^= 1;
+    let e = benchkit::check_recorded(&mut *controller.clone(), &samples).unwrap_err();
+    assert_eq!((e.index, e.source), (9, Expected::Recorded));
+    assert_eq!(e.time, samples[9].measurements.time);
+    assert_eq!(e.expected, samples[9].command);
+    let text = e.to_string();
+    assert!(text.starts_with("sample 9 at t = 0.036"), "{text}");
+    assert!(text.contains("the recorded run chose"), "{text}");
+    let closed =
+        benchkit::check_choices(&mut *controller, &samples, |_, _| ValveCommand::default())
+            .unwrap_err();
+    assert_eq!(closed.source, Expected::Reference);
+    assert!(closed.chosen != ValveCommand::default());
+}
+
+/// A controller that notes the time of every sample it is stepped on.
+#[derive(Debug, Clone, Default)]
+struct Notes {
+    times: Vec<f64>,
+}
+
+impl ForceController for Notes {
+    fn step(&mut self, m: &Measurements, _f: f64, command: &mut ValveCommand) {
+        self.times.push(m.time);
+        command.pa = self.times.len() as u64;
+    }
+}
+
+#[test]
+fn the_timed_closures_cycle_through_the_samples_and_run_the_scenario() {
+    let scenario = short_run();
+    let samples = benchkit::record(&scenario).unwrap();
+    let mut notes = Notes::default();
+    let mut step = benchkit::controller_steps(&mut notes, &samples[..3]);
+    for _ in 0..7 {
+        step();
+    }
+    drop(step);
+    let t: Vec<f64> = [0, 1, 2, 0, 1, 2, 0]
+        .map(|k| samples[k].measurements.time)
+        .to_vec();
+    assert_eq!(notes.times, t);
+    let mut run = benchkit::scenario_runs(&scenario).unwrap();
+    assert_eq!(run().rows.len(), 201);
+    let mut bad = scenario.clone();
+    bad.run.trace_every = 0;
+    assert!(benchkit::scenario_runs(&bad).is_err());
+    assert!(benchkit::record(&bad).is_err());
+}
