@@ -3,6 +3,8 @@
 pub mod benchkit;
 pub mod plugin;
 pub mod presets;
+#[cfg(feature = "testkit")]
+pub mod testkit;
 
 pub use dh_controllers as controllers;
 pub use dh_core as core;

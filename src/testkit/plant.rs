@@ -1,0 +1,142 @@
+//! Conformance checks of plants ([`PlantConfig`] and the [`Plant`] it builds).
+//!
+//! Every check builds the plant from its description against `ctx` and, for each input
+//! (a valve command and a duration, e.g. from
+//! [`strategy::plant_inputs`](super::strategy::plant_inputs)), issues the command and
+//! advances the plant by the duration.
+
+use crate::core::{Plant, PlantConfig, PlantContext, PlantState, ValveCommand};
+
+use super::{measurement_bits, need_inputs, Conformance, ConformanceError};
+
+fn build(
+    check: &'static str,
+    config: &dyn PlantConfig,
+    ctx: &PlantContext<'_>,
+) -> Result<Box<dyn Plant>, ConformanceError> {
+    config
+        .build(ctx)
+        .map_err(|e| ConformanceError::new(check, format!("the description does not build: {e}")))
+}
+
+fn state_values(s: &PlantState) -> [f64; 10] {
+    [
+        s.time,
+        s.position,
+        s.velocity,
+        s.pressure_a,
+        s.pressure_b,
+        s.force,
+        s.opening.pa,
+        s.opening.at,
+        s.opening.pb,
+        s.opening.bt,
+    ]
+}
+
+fn state_bits(s: &PlantState) -> [u64; 10] {
+    state_values(s).map(f64::to_bits)
+}
+
+/// Two builds of the description, given the same commands and durations, have the same
+/// states and sensor readings after each advance (and before the first), bit for bit, and
+/// their advances succeed or fail alike.
+pub fn deterministic(
+    config: &dyn PlantConfig,
+    ctx: &PlantContext<'_>,
+    inputs: &[(ValveCommand, f64)],
+) -> Conformance {
+    const CHECK: &str = "plant::deterministic";
+    need_inputs(CHECK, inputs.len())?;
+    let (mut a, mut b) = (build(CHECK, config, ctx)?, build(CHECK, config, ctx)?);
+    let same = |when: &str, a: &dyn Plant, b: &dyn Plant| {
+        let (sa, sb) = (a.state(), b.state());
+        if state_bits(&sa) != state_bits(&sb) {
+            return Err(ConformanceError::new(
+                CHECK,
+                format!("{when}: the first build's state is {sa:?}, the second's {sb:?}"),
+            ));
+        }
+        let (ma, mb) = (a.sense(), b.sense());
+        if measurement_bits(&ma) != measurement_bits(&mb) {
+            return Err(ConformanceError::new(
+                CHECK,
+                format!("{when}: the first build reads {ma:?}, the second {mb:?}"),
+            ));
+        }
+        Ok(())
+    };
+    same("before the first input", &*a, &*b)?;
+    for (k, (command, duration)) in inputs.iter().enumerate() {
+        a.command(command);
+        b.command(command);
+        let (ra, rb) = (a.advance(*duration), b.advance(*duration));
+        if ra != rb {
+            return Err(ConformanceError::new(
+                CHECK,
+                format!("input {k}: the first build's advance gave {ra:?}, the second's {rb:?}"),
+            ));
+        }
+        if ra.is_err() {
+            return Ok(());
+        }
+        same(&format!("after input {k}"), &*a, &*b)?;
+    }
+    Ok(())
+}
+
+/// Every advance succeeds, and the state and sensor readings are finite after each (and
+/// before the first).
+pub fn finite_state(
+    config: &dyn PlantConfig,
+    ctx: &PlantContext<'_>,
+    inputs: &[(ValveCommand, f64)],
+) -> Conformance {
+    const CHECK: &str = "plant::finite_state";
+    need_inputs(CHECK, inputs.len())?;
+    let mut plant = build(CHECK, config, ctx)?;
+    let finite = |when: &str, plant: &dyn Plant| {
+        let state = plant.state();
+        if !state_values(&state).iter().all(|v| v.is_finite()) {
+            return Err(ConformanceError::new(
+                CHECK,
+                format!("{when}: the state is not finite: {state:?}"),
+            ));
+        }
+        let reading = plant.sense();
+        if !measurement_bits(&reading)
+            .iter()
+            .all(|&b| f64::from_bits(b).is_finite())
+        {
+            return Err(ConformanceError::new(
+                CHECK,
+                format!("{when}: the sensor readings are not finite: {reading:?}"),
+            ));
+        }
+        Ok(())
+    };
+    finite("before the first input", &*plant)?;
+    for (k, (command, duration)) in inputs.iter().enumerate() {
+        plant.command(command);
+        plant.advance(*duration).map_err(|e| {
+            ConformanceError::new(
+                CHECK,
+                format!(
+                    "input {k}: advancing {duration} s after the command {command:?} failed: {e}"
+                ),
+            )
+        })?;
+        finite(&format!("after input {k}"), &*plant)?;
+    }
+    Ok(())
+}
+
+/// [`deterministic`] and [`finite_state`].
+pub fn conforms(
+    config: &dyn PlantConfig,
+    ctx: &PlantContext<'_>,
+    inputs: &[(ValveCommand, f64)],
+) -> Conformance {
+    deterministic(config, ctx, inputs)?;
+    finite_state(config, ctx, inputs)
+}

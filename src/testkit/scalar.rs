@@ -1,0 +1,115 @@
+//! The checks shared by the runtimes that turn one input into one number per call (outer
+//! loops, velocity filters), written once over a build function and a step function.
+
+use std::fmt::Debug;
+
+use super::{allocations_during, need_allocator, need_inputs, Conformance, ConformanceError};
+
+/// Two builds give the same outputs, bit for bit.
+pub(super) fn deterministic<R, I: Debug>(
+    check: &'static str,
+    build: impl Fn() -> Result<R, ConformanceError>,
+    mut step: impl FnMut(&mut R, &I) -> f64,
+    inputs: &[I],
+) -> Conformance {
+    need_inputs(check, inputs.len())?;
+    let (mut a, mut b) = (build()?, build()?);
+    for (k, input) in inputs.iter().enumerate() {
+        let (ya, yb) = (step(&mut a, input), step(&mut b, input));
+        if ya.to_bits() != yb.to_bits() {
+            return Err(ConformanceError::new(
+                check,
+                format!(
+                    "input {k}: the first build gave {ya:e}, the second {yb:e} (input {input:?})"
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Stepping a clone (made after the first half of the inputs) through every input does not
+/// change what the original gives on the second half, compared with a second build with
+/// the same history.
+pub(super) fn clones_independent<R: Clone, I: Debug>(
+    check: &'static str,
+    build: impl Fn() -> Result<R, ConformanceError>,
+    mut step: impl FnMut(&mut R, &I) -> f64,
+    inputs: &[I],
+) -> Conformance {
+    need_inputs(check, inputs.len())?;
+    let (mut original, mut reference) = (build()?, build()?);
+    let half = inputs.len() / 2;
+    for input in &inputs[..half] {
+        step(&mut original, input);
+        step(&mut reference, input);
+    }
+    let mut clone = original.clone();
+    for input in inputs {
+        step(&mut clone, input);
+    }
+    for (k, input) in inputs.iter().enumerate().skip(half) {
+        let (y, want) = (step(&mut original, input), step(&mut reference, input));
+        if y.to_bits() != want.to_bits() {
+            return Err(ConformanceError::new(
+                check,
+                format!(
+                    "input {k}: after its clone stepped, the original gave {y:e}, a build with \
+                     the same history {want:e} (input {input:?})"
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// No call allocates.
+pub(super) fn no_allocation<R, I>(
+    check: &'static str,
+    build: impl Fn() -> Result<R, ConformanceError>,
+    mut step: impl FnMut(&mut R, &I) -> f64,
+    inputs: &[I],
+) -> Conformance {
+    need_inputs(check, inputs.len())?;
+    need_allocator(check)?;
+    let mut runtime = build()?;
+    for (k, input) in inputs.iter().enumerate() {
+        let n = allocations_during(|| step(&mut runtime, input));
+        if n > 0 {
+            return Err(ConformanceError::new(
+                check,
+                format!("input {k}: the call allocated {n} times"),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Every output is finite while the inputs are; a non-finite input is refused as a misuse
+/// of the check.
+pub(super) fn finite_output<R, I: Debug>(
+    check: &'static str,
+    build: impl Fn() -> Result<R, ConformanceError>,
+    mut step: impl FnMut(&mut R, &I) -> f64,
+    input_finite: impl Fn(&I) -> bool,
+    inputs: &[I],
+) -> Conformance {
+    need_inputs(check, inputs.len())?;
+    let mut runtime = build()?;
+    for (k, input) in inputs.iter().enumerate() {
+        if !input_finite(input) {
+            return Err(ConformanceError::new(
+                check,
+                format!("input {k} is not finite: {input:?}"),
+            ));
+        }
+        let y = step(&mut runtime, input);
+        if !y.is_finite() {
+            return Err(ConformanceError::new(
+                check,
+                format!("input {k}: the output is {y} for the finite input {input:?}"),
+            ));
+        }
+    }
+    Ok(())
+}
