@@ -34,4 +34,8 @@ mod docs {
     struct Scenarios;
     #[doc = include_str!("../docs/simulation.md")]
     struct Simulation;
+    // Its conformance-kit examples need the kit.
+    #[cfg(feature = "testkit")]
+    #[doc = include_str!("../docs/testing.md")]
+    struct Testing;
 }
