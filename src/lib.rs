@@ -1,7 +1,10 @@
 #![doc = include_str!("../README.md")]
 
+pub mod benchkit;
 pub mod plugin;
 pub mod presets;
+#[cfg(feature = "testkit")]
+pub mod testkit;
 
 pub use dh_controllers as controllers;
 pub use dh_core as core;
@@ -33,4 +36,8 @@ mod docs {
     struct Scenarios;
     #[doc = include_str!("../docs/simulation.md")]
     struct Simulation;
+    // Its conformance-kit examples need the kit.
+    #[cfg(feature = "testkit")]
+    #[doc = include_str!("../docs/testing.md")]
+    struct Testing;
 }
