@@ -116,3 +116,38 @@ fn the_scenario_file_runs_with_the_plug_ins() {
     // It tracks: the 120 mm move is followed within a few millimetres.
     assert!(max_error < 5e-3, "{max_error}");
 }
+
+#[test]
+fn dh_fib_simulates_the_scenario_file_and_reports_the_plug_ins() {
+    let out = std::env::temp_dir().join(format!("dh-fib-test-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let scenario = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/scenarios/fibonacci-250kg.toml"
+    );
+    let status = std::process::Command::new(env!("CARGO_BIN_EXE_dh-fib"))
+        .args([
+            "-q",
+            "simulate",
+            scenario,
+            "--set",
+            "run.duration=1.2",
+            "--no-plots",
+        ])
+        .arg("--out")
+        .arg(&out)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    // The tags and the controller's own counter, in `diagnostics.<slot>`.
+    let text = std::fs::read_to_string(out.join("summary.json")).unwrap();
+    for tag in [
+        "fib_switching_n_cand",
+        "fib_pd_position",
+        "choices_changed_by_switching",
+    ] {
+        assert!(text.contains(tag), "{tag} not in summary.json");
+    }
+    assert!(out.join("trace.csv").exists());
+    std::fs::remove_dir_all(&out).unwrap();
+}
