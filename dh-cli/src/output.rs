@@ -99,7 +99,8 @@ impl Outputs {
     ) -> anyhow::Result<()> {
         self.write(dir)?;
         ui.say(summary);
-        ui.say(format!("wrote {} files to {}", self.len(), dir.display()));
+        let files = if self.len() == 1 { "file" } else { "files" };
+        ui.say(format!("wrote {} {files} to {}", self.len(), dir.display()));
         Ok(())
     }
 }
