@@ -66,6 +66,17 @@ impl Dir {
         err
     }
 
+    /// Runs `dh ARGS --out out`, expects the refusal that [`Dir::bad`] checks, and that
+    /// the message contains every one of `needles`.
+    fn refuses(&self, args: &[&str], needles: &[&str]) {
+        let mut args = args.to_vec();
+        args.extend_from_slice(&["--out", "out"]);
+        let e = self.bad(&args);
+        for n in needles {
+            assert!(e.contains(n), "dh {args:?}: `{n}` in {e}");
+        }
+    }
+
     fn json(&self, p: &str) -> Value {
         let text = std::fs::read_to_string(self.join(p)).unwrap_or_else(|e| panic!("{p}: {e}"));
         serde_json::from_str(&text).unwrap_or_else(|e| panic!("{p}: {e}"))
@@ -74,6 +85,12 @@ impl Dir {
     fn text(&self, p: &str) -> String {
         std::fs::read_to_string(self.join(p)).unwrap_or_else(|e| panic!("{p}: {e}"))
     }
+}
+
+/// The shipped text of the built-in scenario `name`.
+fn shipped(name: &str) -> String {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
+    std::fs::read_to_string(dir.join(format!("{name}.toml"))).unwrap()
 }
 
 fn keys(v: &Value) -> Vec<&str> {
@@ -411,8 +428,7 @@ fn robust_analyses_the_controller_of_a_scenario() {
         .contains("scenario paper-250kg,"));
 
     // Other position gains change the position loop and leave the velocity loop alone.
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
-    let paper = std::fs::read_to_string(dir.join("paper-250kg.toml")).unwrap();
+    let paper = shipped("paper-250kg");
     assert!(paper.contains("\nkp = 32.0\n"));
     d.write(
         "kp20.toml",
@@ -462,56 +478,29 @@ fn robust_analyses_the_controller_of_a_scenario() {
 #[test]
 fn robust_needs_an_outer_loop_it_knows() {
     let d = Dir::new();
-    let e = d.bad(&["robust", "paper-force-700mpa", "--out", "out"]);
-    assert!(
-        e.contains("paper-force-700mpa") && e.contains("`outer_loop`"),
-        "{e}"
+    d.refuses(
+        &["robust", "paper-force-700mpa"],
+        &["paper-force-700mpa", "`outer_loop`"],
     );
-    let e = d.bad(&["robust", "no-such-scenario", "--out", "out"]);
-    assert!(e.contains("no-such-scenario"), "{e}");
+    d.refuses(&["robust", "no-such-scenario"], &["no-such-scenario"]);
     // --set keys are the robust configuration's, not the scenario's.
-    let e = d.bad(&[
-        "robust",
-        "paper-250kg",
-        "--set",
-        "plant.mass=300",
-        "--out",
-        "out",
-    ]);
-    assert!(
-        e.contains("plant.mass") && e.contains("robust configuration"),
-        "{e}"
+    d.refuses(
+        &["robust", "paper-250kg", "--set", "plant.mass=300"],
+        &["plant.mass", "robust configuration"],
     );
     // The scenario's gains are validated with the rest of the configuration.
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
-    let paper = std::fs::read_to_string(dir.join("paper-250kg.toml")).unwrap();
+    let paper = shipped("paper-250kg");
     d.write("bad.toml", &paper.replace("\nkp = 32.0\n", "\nkp = -1.0\n"));
-    let e = d.bad(&["robust", "bad.toml", "--out", "out"]);
-    assert!(e.contains("kp"), "{e}");
+    d.refuses(&["robust", "bad.toml"], &["kp"]);
 }
 
 #[test]
 fn robust_writes_both_loops() {
     let d = Dir::new();
-    let stdout = d.ok(&[
-        "robust",
-        "--set",
-        "mass_max=600",
-        "--set",
-        "mass_points=2",
-        "--set",
-        "tau_points=2",
-        "--set",
-        "delay_points=2",
-        "--set",
-        "frequency.points=120",
-        "--set",
-        "velocity_step.duration_s=0.3",
-        "--set",
-        "position_step.duration_s=1.0",
-        "--out",
-        "out/r",
-    ]);
+    let mut args = vec!["robust", "--set", "mass_max=600"];
+    args.extend_from_slice(&COARSE_ROBUST);
+    args.extend_from_slice(&["--out", "out/r"]);
+    let stdout = d.ok(&args);
     assert!(stdout.contains("velocity loop") && stdout.contains("position loop"));
     let r = d.json("out/r/robust.json");
     has_keys(
@@ -674,39 +663,32 @@ fn compare_times_two_builtins_one_after_the_other() {
 #[test]
 fn compare_refuses_one_variant_and_clashing_names() {
     let d = Dir::new();
-    let e = d.bad(&["compare", "paper-250kg", "--out", "out"]);
-    assert!(e.contains("at least 2 scenarios"), "{e}");
-    let e = d.bad(&["compare", "paper-250kg", "paper-250kg", "--out", "out"]);
-    assert!(
-        e.contains("given twice") && e.contains("names must differ"),
-        "{e}"
+    d.refuses(&["compare", "paper-250kg"], &["at least 2 scenarios"]);
+    d.refuses(
+        &["compare", "paper-250kg", "paper-250kg"],
+        &["given twice", "names must differ"],
     );
     // A copy of a built-in keeps its name.
     let text = d.ok(&["scenario", "show", "paper-250kg"]);
     let copy = d.write("copy.toml", &text);
-    let e = d.bad(&[
-        "compare",
-        "paper-250kg",
-        copy.to_str().unwrap(),
-        "--out",
-        "out",
-    ]);
-    assert!(
-        e.contains("both named `paper-250kg`") && e.contains("copy.toml"),
-        "{e}"
+    d.refuses(
+        &["compare", "paper-250kg", copy.to_str().unwrap()],
+        &["both named `paper-250kg`", "copy.toml"],
     );
-    let e = d.bad(&["compare", "paper-250kg", "paper-25kg", "--out", "out"]);
-    assert!(e.contains("did you mean `paper-250kg`"), "{e}");
-    let e = d.bad(&[
-        "compare",
-        "paper-250kg",
-        "paper-500kg",
-        "--set",
-        "plant.mas=1",
-        "--out",
-        "out",
-    ]);
-    assert!(e.contains("did you mean `plant.mass`"), "{e}");
+    d.refuses(
+        &["compare", "paper-250kg", "paper-25kg"],
+        &["did you mean `paper-250kg`"],
+    );
+    d.refuses(
+        &[
+            "compare",
+            "paper-250kg",
+            "paper-500kg",
+            "--set",
+            "plant.mas=1",
+        ],
+        &["did you mean `plant.mass`"],
+    );
 }
 
 #[test]
@@ -799,49 +781,62 @@ fn reproduce_quick_writes_the_report() {
 #[test]
 fn missing_scenarios_are_named() {
     let d = Dir::new();
-    let e = d.bad(&["simulate", "paper-250k", "--out", "out"]);
-    assert!(
-        e.contains("paper-250k") && e.contains("did you mean `paper-250kg`"),
-        "{e}"
+    // The near miss, and the list of the built-ins.
+    d.refuses(
+        &["simulate", "paper-250k"],
+        &[
+            "paper-250k",
+            "did you mean `paper-250kg`",
+            "paper-force-700mpa",
+        ],
     );
-    assert!(e.contains("paper-force-700mpa"), "lists the built-ins: {e}");
-    let e = d.bad(&["simulate", "nowhere/mine.toml", "--out", "out"]);
-    assert!(
-        e.contains("nowhere/mine.toml") && e.contains("does not exist"),
-        "{e}"
+    d.refuses(
+        &["simulate", "nowhere/mine.toml"],
+        &["nowhere/mine.toml", "does not exist"],
     );
-    let e = d.bad(&["bode", "missing.json", "--out", "out"]);
-    assert!(e.contains("missing.json"), "{e}");
+    d.refuses(&["bode", "missing.json"], &["missing.json"]);
 }
 
 #[test]
 fn malformed_files_name_file_and_line() {
     let d = Dir::new();
     let good = d.ok(&["scenario", "show", "paper-250kg"]);
-    let p = d.write("broken.toml", &good.replace("[plant]", "[plant"));
-    let e = d.bad(&["simulate", p.to_str().unwrap(), "--out", "out"]);
-    let line = good.lines().position(|l| l == "[plant]").unwrap() + 1;
-    assert!(e.contains(&format!("broken.toml:{line}:")), "{e}");
-    // A value of the wrong type in the file: the line of the key.
-    let p = d.write(
-        "typed.toml",
-        &good.replace("mass = 250.0", "mass = \"heavy\""),
-    );
-    let e = d.bad(&["simulate", p.to_str().unwrap(), "--out", "out"]);
-    let line = good.lines().position(|l| l == "mass = 250.0").unwrap() + 1;
-    assert!(e.contains(&format!("typed.toml:{line}:")), "{e}");
-    assert!(e.contains("plant.mass") && e.contains("heavy"), "{e}");
-    // An unknown field in the file.
-    let p = d.write("field.toml", &good.replace("mass = 250.0", "masss = 250.0"));
-    let e = d.bad(&["simulate", p.to_str().unwrap(), "--out", "out"]);
-    assert!(
-        e.contains("unknown field `masss`") && e.contains("`mass`"),
-        "{e}"
-    );
-    // Malformed JSON.
-    let p = d.write("broken.json", "{\"name\": \"x\",\n \"plant\": }");
-    let e = d.bad(&["simulate", p.to_str().unwrap(), "--out", "out"]);
-    assert!(e.contains("broken.json:2:"), "{e}");
+    let line_of = |l: &str| good.lines().position(|g| g == l).unwrap() + 1;
+    // Each file: its name, how it is broken and what the error says.
+    let cases = [
+        (
+            "broken.toml",
+            good.replace("[plant]", "[plant"),
+            vec![format!("broken.toml:{}:", line_of("[plant]"))],
+        ),
+        // A value of the wrong type in the file: the line of the key.
+        (
+            "typed.toml",
+            good.replace("mass = 250.0", "mass = \"heavy\""),
+            vec![
+                format!("typed.toml:{}:", line_of("mass = 250.0")),
+                "plant.mass".into(),
+                "heavy".into(),
+            ],
+        ),
+        // An unknown field in the file.
+        (
+            "field.toml",
+            good.replace("mass = 250.0", "masss = 250.0"),
+            vec!["unknown field `masss`".into(), "`mass`".into()],
+        ),
+        // Malformed JSON.
+        (
+            "broken.json",
+            "{\"name\": \"x\",\n \"plant\": }".into(),
+            vec!["broken.json:2:".into()],
+        ),
+    ];
+    for (name, text, needles) in &cases {
+        let p = d.write(name, text);
+        let needles: Vec<&str> = needles.iter().map(String::as_str).collect();
+        d.refuses(&["simulate", p.to_str().unwrap()], &needles);
+    }
 }
 
 #[test]
@@ -852,66 +847,73 @@ fn unknown_plugin_types_list_the_known_ones() {
         "t.toml",
         &good.replace("type = \"n_cand_search\"", "type = \"ncand\""),
     );
-    let e = d.bad(&["simulate", p.to_str().unwrap(), "--out", "out"]);
-    assert!(e.contains("unknown variant `ncand`"), "{e}");
-    assert!(
-        e.contains("n_cand_search") && e.contains("exhaustive_search"),
-        "{e}"
+    d.refuses(
+        &["simulate", p.to_str().unwrap()],
+        &[
+            "unknown variant `ncand`",
+            "n_cand_search",
+            "exhaustive_search",
+        ],
     );
-    let e = d.bad(&[
-        "simulate",
-        "--set",
-        "plant.friction.type=coulomb",
-        "--out",
-        "out",
-    ]);
-    for tag in ["paper", "viscous", "none"] {
-        assert!(e.contains(&format!("`{tag}`")), "{tag}: {e}");
-    }
-    let e = d.bad(&[
-        "simulate",
-        "--set",
-        "velocity_filter.type=kalman",
-        "--out",
-        "out",
-    ]);
-    assert!(
-        e.contains("least_squares") && e.contains("backward_difference"),
-        "{e}"
+    d.refuses(
+        &["simulate", "--set", "plant.friction.type=coulomb"],
+        &["`paper`", "`viscous`", "`none`"],
+    );
+    d.refuses(
+        &["simulate", "--set", "velocity_filter.type=kalman"],
+        &["least_squares", "backward_difference"],
     );
 }
 
 #[test]
 fn bad_set_keys_and_values() {
     let d = Dir::new();
-    let e = d.bad(&["simulate", "--set", "plant.mas=300", "--out", "out"]);
-    assert!(
-        e.contains("unknown key `plant.mas`") && e.contains("did you mean `plant.mass`"),
-        "{e}"
-    );
-    let e = d.bad(&["simulate", "--set", "controller.ncand=3", "--out", "out"]);
-    assert!(e.contains("did you mean `controller.n_cand`"), "{e}");
-    let e = d.bad(&["simulate", "--set", "plant.mass=heavy", "--out", "out"]);
-    assert!(
-        e.contains("plant.mass=heavy") && e.contains("invalid type"),
-        "{e}"
-    );
-    let e = d.bad(&["simulate", "--set", "controller.n_cand=2.5", "--out", "out"]);
-    assert!(e.contains("controller.n_cand") && e.contains("2.5"), "{e}");
-    let e = d.bad(&["simulate", "--set", "plant.mass", "--out", "out"]);
-    assert!(e.contains("KEY=VALUE"), "{e}");
-    for v in ["nan", "inf", "-inf"] {
-        let arg = format!("plant.bulk_modulus={v}");
-        let e = d.bad(&["simulate", "--set", &arg, "--out", "out"]);
-        assert!(e.contains(&arg) && e.contains("finite"), "{e}");
+    for (command, set, needles) in [
+        (
+            "simulate",
+            "plant.mas=300",
+            &["unknown key `plant.mas`", "did you mean `plant.mass`"][..],
+        ),
+        (
+            "simulate",
+            "controller.ncand=3",
+            &["did you mean `controller.n_cand`"],
+        ),
+        (
+            "simulate",
+            "plant.mass=heavy",
+            &["plant.mass=heavy", "invalid type"],
+        ),
+        (
+            "simulate",
+            "controller.n_cand=2.5",
+            &["controller.n_cand", "2.5"],
+        ),
+        ("simulate", "plant.mass", &["KEY=VALUE"]),
+        (
+            "simulate",
+            "plant.bulk_modulus=nan",
+            &["plant.bulk_modulus=nan", "finite"],
+        ),
+        (
+            "simulate",
+            "plant.bulk_modulus=inf",
+            &["plant.bulk_modulus=inf", "finite"],
+        ),
+        (
+            "simulate",
+            "plant.bulk_modulus=-inf",
+            &["plant.bulk_modulus=-inf", "finite"],
+        ),
+        ("robust", "mass_maxx=600", &["did you mean `mass_max`"]),
+        (
+            "robust",
+            "uncertainty.mass.min=-5",
+            &["uncertainty.mass.min", "-5"],
+        ),
+    ] {
+        d.refuses(&[command, "--set", set], needles);
     }
-    let e = d.bad(&["robust", "--set", "mass_maxx=600", "--out", "out"]);
-    assert!(e.contains("did you mean `mass_max`"), "{e}");
-    let e = d.bad(&["robust", "--set", "uncertainty.mass.min=-5", "--out", "out"]);
-    assert!(
-        e.contains("uncertainty.mass.min") && e.contains("-5"),
-        "{e}"
-    );
 }
 
 #[test]
@@ -932,78 +934,45 @@ fn non_physical_values_name_the_field() {
         ("controller.n_cand=0", "controller.n_cand"),
         ("trajectory.move_time=0", "trajectory.move_time"),
     ] {
-        let e = d.bad(&["simulate", "--set", set, "--out", "out"]);
         let value = set.split('=').nth(1).unwrap();
-        assert!(e.contains(field), "{set}: {e}");
-        assert!(
-            e.contains(value.trim_start_matches('-').trim_end_matches(".0")),
-            "{set}: the value in {e}"
-        );
+        let value = value.trim_start_matches('-').trim_end_matches(".0");
+        d.refuses(&["simulate", "--set", set], &[field, value]);
     }
 }
 
 #[test]
 fn valve_layouts_too_large_to_search_are_refused() {
     let d = Dir::new();
-    let e = d.bad(&[
-        "simulate",
-        "binary-4x4-exhaustive",
-        "--set",
-        "valve.*.bits=8",
-        "--out",
-        "out",
-    ]);
-    assert!(e.contains("would need") && e.contains("limit"), "{e}");
-    let e = d.bad(&[
-        "simulate",
-        "binary-4x4-ncand",
-        "--set",
-        "valve.pa.bits=24",
-        "--out",
-        "out",
-    ]);
-    assert!(e.contains("valve.pa") && e.contains("limit"), "{e}");
+    for (scenario, set, needles) in [
+        (
+            "binary-4x4-exhaustive",
+            "valve.*.bits=8",
+            ["would need", "limit"],
+        ),
+        (
+            "binary-4x4-ncand",
+            "valve.pa.bits=24",
+            ["valve.pa", "limit"],
+        ),
+    ] {
+        d.refuses(&["simulate", scenario, "--set", set], &needles);
+    }
 }
 
 #[test]
 fn bad_command_options() {
     let d = Dir::new();
     for omega in ["0:100:3", "100:10:3", "10:100", "10:100:x"] {
-        let e = d.bad(&["bode", "--omega", omega, "--out", "out"]);
-        assert!(e.contains("--omega"), "{e}");
+        d.refuses(&["bode", "--omega", omega], &["--omega"]);
     }
-    let e = d.bad(&[
-        "sweep",
-        "paper-250kg",
-        "--vary",
-        "plant.mass=250,-1",
-        "--out",
-        "out",
-    ]);
-    assert!(
-        e.contains("plant.mass=-1") && e.contains("plant.mass"),
-        "{e}"
-    );
-    let e = d.bad(&[
-        "sweep",
-        "paper-250kg",
-        "--vary",
-        "plant.mas=1,2",
-        "--out",
-        "out",
-    ]);
-    assert!(e.contains("did you mean `plant.mass`"), "{e}");
-    let e = d.bad(&[
-        "sweep",
-        "paper-250kg",
-        "--vary",
-        "plant.mass=1,nan",
-        "--out",
-        "out",
-    ]);
-    assert!(e.contains("finite"), "{e}");
-    let e = d.bad(&["robust", "--config", "nope.toml", "--out", "out"]);
-    assert!(e.contains("nope.toml"), "{e}");
+    for (vary, needles) in [
+        ("plant.mass=250,-1", &["plant.mass=-1", "plant.mass"][..]),
+        ("plant.mas=1,2", &["did you mean `plant.mass`"]),
+        ("plant.mass=1,nan", &["finite"]),
+    ] {
+        d.refuses(&["sweep", "paper-250kg", "--vary", vary], needles);
+    }
+    d.refuses(&["robust", "--config", "nope.toml"], &["nope.toml"]);
 }
 
 #[test]
