@@ -11,17 +11,9 @@ use crate::core::{
     ValveCommand,
 };
 
-use super::{allocations_during, need_allocator, need_inputs, Conformance, ConformanceError};
-
-fn build(
-    check: &'static str,
-    config: &dyn ForceControllerConfig,
-    ctx: &ControlContext<'_>,
-) -> Result<Box<dyn ForceController>, ConformanceError> {
-    config
-        .build(ctx)
-        .map_err(|e| ConformanceError::new(check, format!("the description does not build: {e}")))
-}
+use super::{
+    allocations_during, built, need_allocator, need_inputs, Conformance, ConformanceError,
+};
 
 fn prediction_bits(p: &Prediction) -> [u64; 5] {
     [
@@ -45,7 +37,7 @@ pub fn commands_valid(
     need_inputs(CHECK, inputs.len())?;
     let tables = build_tables(ctx.valve)
         .map_err(|e| ConformanceError::new(CHECK, format!("the valve does not build: {e}")))?;
-    let mut controller = build(CHECK, config, ctx)?;
+    let mut controller = built(CHECK, config.build(ctx))?;
     let mut command = ValveCommand::default();
     for (k, (m, f)) in inputs.iter().enumerate() {
         controller.step(m, *f, &mut command);
@@ -77,8 +69,8 @@ pub fn deterministic(
 ) -> Conformance {
     const CHECK: &str = "force_controller::deterministic";
     need_inputs(CHECK, inputs.len())?;
-    let mut first = build(CHECK, config, ctx)?;
-    let mut second = build(CHECK, config, ctx)?;
+    let mut first = built(CHECK, config.build(ctx))?;
+    let mut second = built(CHECK, config.build(ctx))?;
     compare(
         CHECK,
         "the first build",
@@ -136,8 +128,8 @@ pub fn clones_independent(
 ) -> Conformance {
     const CHECK: &str = "force_controller::clones_independent";
     need_inputs(CHECK, inputs.len())?;
-    let mut original = build(CHECK, config, ctx)?;
-    let mut reference = build(CHECK, config, ctx)?;
+    let mut original = built(CHECK, config.build(ctx))?;
+    let mut reference = built(CHECK, config.build(ctx))?;
     let half = inputs.len() / 2;
     let (mut command, mut reference_command) = (ValveCommand::default(), ValveCommand::default());
     for (m, f) in &inputs[..half] {
@@ -171,7 +163,7 @@ pub fn no_allocation(
     const CHECK: &str = "force_controller::no_allocation";
     need_inputs(CHECK, inputs.len())?;
     need_allocator(CHECK)?;
-    let mut controller = build(CHECK, config, ctx)?;
+    let mut controller = built(CHECK, config.build(ctx))?;
     let mut command = ValveCommand::default();
     for (k, (m, f)) in inputs.iter().enumerate() {
         let n = allocations_during(|| controller.step(m, *f, &mut command));

@@ -118,6 +118,12 @@ fn names_field<T>(check: &'static str, result: crate::core::Result<T>) -> Confor
     }
 }
 
+/// The plug-in a description's `build` gave, or the failure of `check`: the description
+/// does not build.
+fn built<T>(check: &'static str, result: crate::core::Result<T>) -> Result<T, ConformanceError> {
+    result.map_err(|e| ConformanceError::new(check, format!("the description does not build: {e}")))
+}
+
 /// Fails `check` unless there is at least one input.
 fn need_inputs(check: &'static str, n: usize) -> Conformance {
     if n == 0 {

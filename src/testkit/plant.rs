@@ -7,17 +7,7 @@
 
 use crate::core::{Plant, PlantConfig, PlantContext, PlantState, ValveCommand};
 
-use super::{measurement_bits, need_inputs, Conformance, ConformanceError};
-
-fn build(
-    check: &'static str,
-    config: &dyn PlantConfig,
-    ctx: &PlantContext<'_>,
-) -> Result<Box<dyn Plant>, ConformanceError> {
-    config
-        .build(ctx)
-        .map_err(|e| ConformanceError::new(check, format!("the description does not build: {e}")))
-}
+use super::{built, measurement_bits, need_inputs, Conformance, ConformanceError};
 
 fn state_values(s: &PlantState) -> [f64; 10] {
     [
@@ -48,7 +38,10 @@ pub fn deterministic(
 ) -> Conformance {
     const CHECK: &str = "plant::deterministic";
     need_inputs(CHECK, inputs.len())?;
-    let (mut a, mut b) = (build(CHECK, config, ctx)?, build(CHECK, config, ctx)?);
+    let (mut a, mut b) = (
+        built(CHECK, config.build(ctx))?,
+        built(CHECK, config.build(ctx))?,
+    );
     let same = |when: &str, a: &dyn Plant, b: &dyn Plant| {
         let (sa, sb) = (a.state(), b.state());
         if state_bits(&sa) != state_bits(&sb) {
@@ -94,7 +87,7 @@ pub fn finite_state(
 ) -> Conformance {
     const CHECK: &str = "plant::finite_state";
     need_inputs(CHECK, inputs.len())?;
-    let mut plant = build(CHECK, config, ctx)?;
+    let mut plant = built(CHECK, config.build(ctx))?;
     let finite = |when: &str, plant: &dyn Plant| {
         let state = plant.state();
         if !state_values(&state).iter().all(|v| v.is_finite()) {

@@ -113,3 +113,95 @@ pub(super) fn finite_output<R, I: Debug>(
     }
     Ok(())
 }
+
+/// Writes the public checks of a module of such runtimes over these shared ones:
+/// `deterministic`, `clones_independent`, `no_allocation`, `finite_output` and `conforms`,
+/// each taking the description (`&dyn $config`), what it is built against (`&$ctx`) and
+/// the inputs (`&[$input]`). `$step` calls the runtime once with an input, `$finite` tells
+/// whether an input is finite; the doc strings name what the module's inputs, outputs and
+/// per-input method are.
+macro_rules! scalar_checks {
+    (
+        module: $module:literal,
+        config: $config:ident,
+        context: $ctx:ty,
+        input: $input:ty,
+        step: $step:path,
+        finite: $finite:path,
+        doc_inputs: $inputs:literal,
+        doc_outputs: $outputs:literal,
+        doc_method: $method:literal,
+        doc_finite: $finite_doc:literal $(,)?
+    ) => {
+        #[doc = concat!(
+            "Two builds of the description give the same ", $outputs, " for the same ",
+            $inputs, ", bit for bit."
+        )]
+        pub fn deterministic(
+            config: &dyn $config,
+            ctx: &$ctx,
+            inputs: &[$input],
+        ) -> $crate::testkit::Conformance {
+            const CHECK: &str = concat!($module, "::deterministic");
+            let build = || $crate::testkit::built(CHECK, config.build(ctx));
+            $crate::testkit::scalar::deterministic(CHECK, build, $step, inputs)
+        }
+
+        #[doc = concat!(
+            "Stepping a clone does not change the original (made after the first half of the ",
+            $inputs, ", the clone steps through all of them; the original then gives on the \
+             second half what a second build with the same history gives, so this assumes \
+             [`deterministic`])."
+        )]
+        pub fn clones_independent(
+            config: &dyn $config,
+            ctx: &$ctx,
+            inputs: &[$input],
+        ) -> $crate::testkit::Conformance {
+            const CHECK: &str = concat!($module, "::clones_independent");
+            let build = || $crate::testkit::built(CHECK, config.build(ctx));
+            $crate::testkit::scalar::clones_independent(CHECK, build, $step, inputs)
+        }
+
+        #[doc = concat!(
+            "No call of `", $method, "` allocates. Needs the counting allocator \
+             ([`counting_allocator!`](crate::testkit::counting_allocator))."
+        )]
+        pub fn no_allocation(
+            config: &dyn $config,
+            ctx: &$ctx,
+            inputs: &[$input],
+        ) -> $crate::testkit::Conformance {
+            const CHECK: &str = concat!($module, "::no_allocation");
+            let build = || $crate::testkit::built(CHECK, config.build(ctx));
+            $crate::testkit::scalar::no_allocation(CHECK, build, $step, inputs)
+        }
+
+        #[doc = $finite_doc]
+        pub fn finite_output(
+            config: &dyn $config,
+            ctx: &$ctx,
+            inputs: &[$input],
+        ) -> $crate::testkit::Conformance {
+            const CHECK: &str = concat!($module, "::finite_output");
+            let build = || $crate::testkit::built(CHECK, config.build(ctx));
+            $crate::testkit::scalar::finite_output(CHECK, build, $step, $finite, inputs)
+        }
+
+        #[doc = concat!(
+            "[`deterministic`], [`clones_independent`] and [`finite_output`]: every check \
+             that needs nothing but the ", $inputs, "."
+        )]
+        pub fn conforms(
+            config: &dyn $config,
+            ctx: &$ctx,
+            inputs: &[$input],
+        ) -> $crate::testkit::Conformance {
+            deterministic(config, ctx, inputs)?;
+            clones_independent(config, ctx, inputs)?;
+            finite_output(config, ctx, inputs)
+        }
+    };
+}
+
+pub(super) use scalar_checks;
