@@ -1,0 +1,83 @@
+//! The per-sample methods of the built-in controllers do not allocate: many control steps
+//! with varying measurements, counted by the kit's allocator
+//! ([`dh::testkit::allocations_during`]), make no allocation. The kit counts only the
+//! allocations of the thread that runs the steps: the test harness's own threads (output
+//! capture, the slow-test timer) may allocate at any time, as seen on CI.
+
+use dh::controllers::{
+    ExhaustiveSearchConfig, ForceController, ForceControllerConfig, LeastSquares6Config,
+    NCandSearchConfig, OuterLoopConfig, PositionPidConfig, VelocityFilterConfig,
+};
+use dh::core::{
+    ControlContext, CylinderGeometry, FilterContext, Measurements, Reference, ValveCommand,
+};
+use dh::valves::{binary_4x4, paper_equal_4x16};
+
+#[test]
+fn control_steps_do_not_allocate() {
+    let geometry = CylinderGeometry::paper();
+    let equal = paper_equal_4x16();
+    let binary = binary_4x4();
+    let ctx = |valve| ControlContext {
+        geometry: &geometry,
+        valve,
+        sample_time: 4e-3,
+    };
+
+    let mut n_cand = NCandSearchConfig::new(6)
+        .build_search(&ctx(&equal))
+        .unwrap();
+    let mut exhaustive = ExhaustiveSearchConfig::paper()
+        .build_search(&ctx(&binary))
+        .unwrap();
+    let mut pid = PositionPidConfig::paper().build(&ctx(&equal)).unwrap();
+    let mut filter = LeastSquares6Config::default()
+        .build(&FilterContext {
+            sample_time: 1e-3,
+            initial_position: 0.2,
+        })
+        .unwrap();
+    // The same through the trait objects a simulator holds.
+    let mut boxed: Box<dyn ForceController> =
+        NCandSearchConfig::paper().build(&ctx(&equal)).unwrap();
+
+    let mut command = ValveCommand::default();
+    let mut checksum = 0u64;
+    let during = dh::testkit::allocations_during(|| {
+        for k in 0..2000 {
+            let t = k as f64 * 4e-3;
+            let s = (7.0 * t).sin();
+            let x_true = 0.2 + 0.05 * s;
+            for sub in 0..4 {
+                // 1 ms sensor samples, quantised to 10 um.
+                let x = ((x_true + 1e-4 * sub as f64) / 1e-5).round() * 1e-5;
+                filter.update(x);
+            }
+            let m = Measurements {
+                time: t,
+                position: (x_true / 1e-5).round() * 1e-5,
+                velocity: filter.update(x_true),
+                pressure_a: 5e6 + 4e6 * s,
+                pressure_b: 5e6 - 3e6 * (3.0 * t).cos(),
+                supply_pressure: 10e6 - 1e5 * s,
+                tank_pressure: 1e4 * (k % 3) as f64,
+            };
+            let r = Reference {
+                value: 0.2 + 0.05 * (7.0 * (t + 0.01)).sin(),
+                rate: 0.35 * (7.0 * t).cos(),
+                acceleration: -2.45 * s,
+            };
+            let f = pid.force_reference(&m, &r);
+            n_cand.step(&m, f, &mut command);
+            checksum = checksum.wrapping_add(command.pa ^ command.bt << 8);
+            exhaustive.step(&m, -f, &mut command);
+            checksum = checksum.wrapping_add(command.pb ^ command.at << 8);
+            boxed.step(&m, f, &mut command);
+            checksum = checksum.wrapping_add(command.pa);
+            checksum = checksum.wrapping_add(n_cand.prediction().force.to_bits() >> 40);
+        }
+    });
+    assert_eq!(during, 0, "{during} allocations during the control steps");
+    // The loop did real work (and the optimiser could not drop it).
+    assert_ne!(std::hint::black_box(checksum), 0);
+}
