@@ -38,6 +38,44 @@ fn fails(result: Conformance, check: &str) -> String {
     text
 }
 
+/// A broken plug-in of a table: the kit's check it fails (from [`check!`]), phrases of the
+/// failure's message, and checks of the same trait it passes.
+struct Row<'a, B, C> {
+    bug: B,
+    fails: (C, &'static str),
+    says: &'a [&'a str],
+    passes: &'a [C],
+}
+
+/// The check `testkit::MODULE::CHECK` and its name, `MODULE::CHECK`.
+macro_rules! check {
+    ($module:ident :: $check:ident) => {
+        (
+            testkit::$module::$check as _,
+            concat!(stringify!($module), "::", stringify!($check)),
+        )
+    };
+}
+
+/// For each row, `run(bug, check)` fails the row's check with every phrase of `says` in
+/// the message, and passes each of `passes`.
+#[track_caller]
+fn check_rows<B: Copy + std::fmt::Debug, C: Copy>(
+    rows: &[Row<'_, B, C>],
+    run: impl Fn(B, C) -> Conformance,
+) {
+    for row in rows {
+        let (check, name) = row.fails;
+        let text = fails(run(row.bug, check), name);
+        for phrase in row.says {
+            assert!(text.contains(phrase), "{:?}: {text}", row.bug);
+        }
+        for &pass in row.passes {
+            run(row.bug, pass).unwrap_or_else(|e| panic!("{:?}: {e}", row.bug));
+        }
+    }
+}
+
 const SAMPLE_TIME: f64 = 4e-3;
 
 /// The paper's valve and cylinder, the context every broken plug-in is built against.
@@ -157,67 +195,45 @@ impl ForceController for BrokenController {
     }
 }
 
-#[test]
-fn a_controller_writing_an_invalid_code_fails_commands_valid() {
-    let s = Setup::new();
-    let c = BrokenControllerConfig::new(ControllerBug::InvalidCode);
-    let inputs = s.control_inputs();
-    let text = fails(
-        testkit::force_controller::commands_valid(&c, &s.ctx(), &inputs),
-        "force_controller::commands_valid",
-    );
-    assert!(text.contains("input 0: code 0b1000"), "{text}");
-    assert!(text.contains("path pa"), "{text}");
-    testkit::force_controller::deterministic(&c, &s.ctx(), &inputs).unwrap();
-    testkit::force_controller::clones_independent(&c, &s.ctx(), &inputs).unwrap();
-    testkit::force_controller::no_allocation(&c, &s.ctx(), &inputs).unwrap();
-}
+type ControllerCheck =
+    fn(&dyn ForceControllerConfig, &ControlContext<'_>, &[(Measurements, f64)]) -> Conformance;
 
 #[test]
-fn a_controller_with_a_static_counter_fails_deterministic() {
+fn each_broken_controller_fails_its_check() {
+    use testkit::force_controller::{
+        clones_independent, commands_valid, conforms, deterministic, no_allocation,
+    };
     let s = Setup::new();
-    let c = BrokenControllerConfig::new(ControllerBug::Nondeterministic);
     let inputs = s.control_inputs();
-    let text = fails(
-        testkit::force_controller::deterministic(&c, &s.ctx(), &inputs),
-        "force_controller::deterministic",
-    );
-    assert!(text.contains("input 0: the first build chose"), "{text}");
-    testkit::force_controller::commands_valid(&c, &s.ctx(), &inputs).unwrap();
-    testkit::force_controller::no_allocation(&c, &s.ctx(), &inputs).unwrap();
-}
-
-#[test]
-fn a_controller_sharing_state_with_its_clones_fails_clones_independent() {
-    let s = Setup::new();
-    let c = BrokenControllerConfig::new(ControllerBug::SharedClones);
-    let inputs = s.control_inputs();
-    let text = fails(
-        testkit::force_controller::clones_independent(&c, &s.ctx(), &inputs),
-        "force_controller::clones_independent",
-    );
-    assert!(
-        text.contains("input 4: the original, after its clone stepped,"),
-        "{text}"
-    );
-    testkit::force_controller::commands_valid(&c, &s.ctx(), &inputs).unwrap();
-    testkit::force_controller::deterministic(&c, &s.ctx(), &inputs).unwrap();
-}
-
-#[test]
-fn an_allocating_controller_fails_no_allocation() {
-    let s = Setup::new();
-    let c = BrokenControllerConfig::new(ControllerBug::Allocates);
-    let inputs = s.control_inputs();
-    let text = fails(
-        testkit::force_controller::no_allocation(&c, &s.ctx(), &inputs),
-        "force_controller::no_allocation",
-    );
-    assert!(
-        text.contains("input 0: the step allocated 1 times"),
-        "{text}"
-    );
-    testkit::force_controller::conforms(&c, &s.ctx(), &inputs).unwrap();
+    let rows: [Row<'_, ControllerBug, ControllerCheck>; 4] = [
+        Row {
+            bug: ControllerBug::InvalidCode,
+            fails: check!(force_controller::commands_valid),
+            says: &["input 0: code 0b1000", "path pa"],
+            passes: &[deterministic, clones_independent, no_allocation],
+        },
+        Row {
+            bug: ControllerBug::Nondeterministic,
+            fails: check!(force_controller::deterministic),
+            says: &["input 0: the first build chose"],
+            passes: &[commands_valid, no_allocation],
+        },
+        Row {
+            bug: ControllerBug::SharedClones,
+            fails: check!(force_controller::clones_independent),
+            says: &["input 4: the original, after its clone stepped,"],
+            passes: &[commands_valid, deterministic],
+        },
+        Row {
+            bug: ControllerBug::Allocates,
+            fails: check!(force_controller::no_allocation),
+            says: &["input 0: the step allocated 1 times"],
+            passes: &[conforms],
+        },
+    ];
+    check_rows(&rows, |bug, check| {
+        check(&BrokenControllerConfig::new(bug), &s.ctx(), &inputs)
+    });
 }
 
 #[test]
@@ -330,34 +346,30 @@ fn estimator_inputs(s: &Setup) -> Vec<Measurements> {
     ))
 }
 
-#[test]
-fn an_estimator_whose_bounds_do_not_bracket_fails_bounds_bracket() {
-    let s = Setup::new();
-    let e = BrokenEstimatorConfig {
-        bug: EstimatorBug::BoundsAbove,
-    };
-    let inputs = estimator_inputs(&s);
-    let text = fails(
-        testkit::estimator::bounds_bracket(&e, &s.ctx(), &inputs),
-        "estimator::bounds_bracket",
-    );
-    assert!(text.contains("do not bracket the prediction"), "{text}");
-    testkit::estimator::subset_matches_predict(&e, &s.ctx(), &inputs).unwrap();
-}
+type EstimatorCheck = fn(&dyn EstimatorConfig, &ControlContext<'_>, &[Measurements]) -> Conformance;
 
 #[test]
-fn an_estimator_whose_subset_differs_fails_subset_matches_predict() {
+fn each_broken_estimator_fails_its_check() {
+    use testkit::estimator::{bounds_bracket, subset_matches_predict};
     let s = Setup::new();
-    let e = BrokenEstimatorConfig {
-        bug: EstimatorBug::SubsetOff,
-    };
     let inputs = estimator_inputs(&s);
-    let text = fails(
-        testkit::estimator::subset_matches_predict(&e, &s.ctx(), &inputs),
-        "estimator::subset_matches_predict",
-    );
-    assert!(text.contains("candidate 0: predict_subset wrote"), "{text}");
-    testkit::estimator::bounds_bracket(&e, &s.ctx(), &inputs).unwrap();
+    let rows: [Row<'_, EstimatorBug, EstimatorCheck>; 2] = [
+        Row {
+            bug: EstimatorBug::BoundsAbove,
+            fails: check!(estimator::bounds_bracket),
+            says: &["do not bracket the prediction"],
+            passes: &[subset_matches_predict],
+        },
+        Row {
+            bug: EstimatorBug::SubsetOff,
+            fails: check!(estimator::subset_matches_predict),
+            says: &["candidate 0: predict_subset wrote"],
+            passes: &[bounds_bracket],
+        },
+    ];
+    check_rows(&rows, |bug, check| {
+        check(&BrokenEstimatorConfig { bug }, &s.ctx(), &inputs)
+    });
 }
 
 // ---------------------------------------------------------------------------------------
@@ -434,63 +446,49 @@ fn loop_inputs(s: &Setup) -> Vec<(Measurements, Reference)> {
     inputs
 }
 
+type LoopCheck =
+    fn(&dyn OuterLoopConfig, &ControlContext<'_>, &[(Measurements, Reference)]) -> Conformance;
+
 #[test]
-fn an_outer_loop_with_a_static_counter_fails_deterministic() {
+fn each_broken_outer_loop_fails_its_check() {
+    use testkit::outer_loop::{conforms, deterministic, finite_output, no_allocation};
     let s = Setup::new();
-    let o = BrokenLoopConfig {
-        bug: LoopBug::Nondeterministic,
-    };
-    fails(
-        testkit::outer_loop::deterministic(&o, &s.ctx(), &loop_inputs(&s)),
-        "outer_loop::deterministic",
-    );
-    testkit::outer_loop::finite_output(&o, &s.ctx(), &loop_inputs(&s)).unwrap();
+    let inputs = loop_inputs(&s);
+    let rows: [Row<'_, LoopBug, LoopCheck>; 4] = [
+        Row {
+            bug: LoopBug::Nondeterministic,
+            fails: check!(outer_loop::deterministic),
+            says: &[],
+            passes: &[finite_output],
+        },
+        Row {
+            bug: LoopBug::SharedClones,
+            fails: check!(outer_loop::clones_independent),
+            says: &[],
+            passes: &[deterministic, no_allocation],
+        },
+        Row {
+            bug: LoopBug::Allocates,
+            fails: check!(outer_loop::no_allocation),
+            says: &[],
+            passes: &[conforms],
+        },
+        Row {
+            bug: LoopBug::DividesByVelocity,
+            fails: check!(outer_loop::finite_output),
+            says: &["input 0: the output is inf"],
+            passes: &[deterministic],
+        },
+    ];
+    check_rows(&rows, |bug, check| {
+        check(&BrokenLoopConfig { bug }, &s.ctx(), &inputs)
+    });
 }
 
 #[test]
-fn an_outer_loop_sharing_state_with_its_clones_fails_clones_independent() {
+fn a_non_finite_outer_loop_input_is_refused_not_blamed_on_the_loop() {
     let s = Setup::new();
-    let o = BrokenLoopConfig {
-        bug: LoopBug::SharedClones,
-    };
-    let inputs = loop_inputs(&s);
-    fails(
-        testkit::outer_loop::clones_independent(&o, &s.ctx(), &inputs),
-        "outer_loop::clones_independent",
-    );
-    testkit::outer_loop::deterministic(&o, &s.ctx(), &inputs).unwrap();
-    testkit::outer_loop::no_allocation(&o, &s.ctx(), &inputs).unwrap();
-}
-
-#[test]
-fn an_allocating_outer_loop_fails_no_allocation() {
-    let s = Setup::new();
-    let o = BrokenLoopConfig {
-        bug: LoopBug::Allocates,
-    };
-    let inputs = loop_inputs(&s);
-    fails(
-        testkit::outer_loop::no_allocation(&o, &s.ctx(), &inputs),
-        "outer_loop::no_allocation",
-    );
-    testkit::outer_loop::conforms(&o, &s.ctx(), &inputs).unwrap();
-}
-
-#[test]
-fn an_outer_loop_infinite_at_rest_fails_finite_output() {
-    let s = Setup::new();
-    let o = BrokenLoopConfig {
-        bug: LoopBug::DividesByVelocity,
-    };
-    let inputs = loop_inputs(&s);
-    let text = fails(
-        testkit::outer_loop::finite_output(&o, &s.ctx(), &inputs),
-        "outer_loop::finite_output",
-    );
-    assert!(text.contains("input 0: the output is inf"), "{text}");
-    testkit::outer_loop::deterministic(&o, &s.ctx(), &inputs).unwrap();
-    // A non-finite input is refused, not blamed on the loop.
-    let mut nan = inputs.clone();
+    let mut nan = loop_inputs(&s);
     nan[0].1.rate = f64::NAN;
     let ok = BrokenLoopConfig {
         bug: LoopBug::SharedClones,
@@ -581,61 +579,41 @@ fn filter_setup() -> (FilterContext, Vec<f64>) {
     (ctx, positions)
 }
 
-#[test]
-fn a_filter_with_a_static_counter_fails_deterministic() {
-    let (ctx, x) = filter_setup();
-    let f = BrokenFilterConfig {
-        bug: FilterBug::Nondeterministic,
-    };
-    fails(
-        testkit::velocity_filter::deterministic(&f, &ctx, &x),
-        "velocity_filter::deterministic",
-    );
-    testkit::velocity_filter::no_allocation(&f, &ctx, &x).unwrap();
-}
+type FilterCheck = fn(&dyn VelocityFilterConfig, &FilterContext, &[f64]) -> Conformance;
 
 #[test]
-fn a_filter_sharing_state_with_its_clones_fails_clones_independent() {
+fn each_broken_filter_fails_its_check() {
+    use testkit::velocity_filter::{conforms, deterministic, finite_output, no_allocation};
     let (ctx, x) = filter_setup();
-    let f = BrokenFilterConfig {
-        bug: FilterBug::SharedClones,
-    };
-    fails(
-        testkit::velocity_filter::clones_independent(&f, &ctx, &x),
-        "velocity_filter::clones_independent",
-    );
-    testkit::velocity_filter::deterministic(&f, &ctx, &x).unwrap();
-    testkit::velocity_filter::finite_output(&f, &ctx, &x).unwrap();
-}
-
-#[test]
-fn a_filter_with_a_growing_history_fails_no_allocation() {
-    let (ctx, x) = filter_setup();
-    let f = BrokenFilterConfig {
-        bug: FilterBug::GrowingHistory,
-    };
-    let text = fails(
-        testkit::velocity_filter::no_allocation(&f, &ctx, &x),
-        "velocity_filter::no_allocation",
-    );
-    assert!(
-        text.contains("input 0: the call allocated 1 times"),
-        "{text}"
-    );
-    testkit::velocity_filter::conforms(&f, &ctx, &x).unwrap();
-}
-
-#[test]
-fn a_filter_dividing_by_zero_fails_finite_output() {
-    let (ctx, x) = filter_setup();
-    let f = BrokenFilterConfig {
-        bug: FilterBug::ForgetsSampleTime,
-    };
-    let text = fails(
-        testkit::velocity_filter::finite_output(&f, &ctx, &x),
-        "velocity_filter::finite_output",
-    );
-    assert!(text.contains("input 0: the output is NaN"), "{text}");
+    let rows: [Row<'_, FilterBug, FilterCheck>; 4] = [
+        Row {
+            bug: FilterBug::Nondeterministic,
+            fails: check!(velocity_filter::deterministic),
+            says: &[],
+            passes: &[no_allocation],
+        },
+        Row {
+            bug: FilterBug::SharedClones,
+            fails: check!(velocity_filter::clones_independent),
+            says: &[],
+            passes: &[deterministic, finite_output],
+        },
+        Row {
+            bug: FilterBug::GrowingHistory,
+            fails: check!(velocity_filter::no_allocation),
+            says: &["input 0: the call allocated 1 times"],
+            passes: &[conforms],
+        },
+        Row {
+            bug: FilterBug::ForgetsSampleTime,
+            fails: check!(velocity_filter::finite_output),
+            says: &["input 0: the output is NaN"],
+            passes: &[],
+        },
+    ];
+    check_rows(&rows, |bug, check| {
+        check(&BrokenFilterConfig { bug }, &ctx, &x)
+    });
 }
 
 // ---------------------------------------------------------------------------------------
@@ -801,38 +779,28 @@ fn plant_inputs(s: &Setup) -> Vec<(ValveCommand, f64)> {
     draw(strategy::plant_inputs(&s.valve, 4))
 }
 
-#[test]
-fn a_plant_with_a_static_counter_fails_deterministic() {
-    let s = Setup::new();
-    let p = BrokenPlantConfig {
-        bug: PlantBug::Nondeterministic,
-    };
-    let inputs = plant_inputs(&s);
-    let text = fails(
-        testkit::plant::deterministic(&p, &s.plant_ctx(), &inputs),
-        "plant::deterministic",
-    );
-    assert!(
-        text.contains("after input 0: the first build's state"),
-        "{text}"
-    );
-    testkit::plant::finite_state(&p, &s.plant_ctx(), &inputs).unwrap();
-}
+type PlantCheck = fn(&dyn PlantConfig, &PlantContext<'_>, &[(ValveCommand, f64)]) -> Conformance;
 
 #[test]
-fn a_plant_without_mass_fails_finite_state() {
+fn each_broken_plant_fails_its_check() {
+    use testkit::plant::{deterministic, finite_state};
     let s = Setup::new();
-    let p = BrokenPlantConfig {
-        bug: PlantBug::ForgetsMass,
-    };
     let inputs = plant_inputs(&s);
-    let text = fails(
-        testkit::plant::finite_state(&p, &s.plant_ctx(), &inputs),
-        "plant::finite_state",
-    );
-    assert!(
-        text.contains("after input 0: the state is not finite"),
-        "{text}"
-    );
-    testkit::plant::deterministic(&p, &s.plant_ctx(), &inputs).unwrap();
+    let rows: [Row<'_, PlantBug, PlantCheck>; 2] = [
+        Row {
+            bug: PlantBug::Nondeterministic,
+            fails: check!(plant::deterministic),
+            says: &["after input 0: the first build's state"],
+            passes: &[finite_state],
+        },
+        Row {
+            bug: PlantBug::ForgetsMass,
+            fails: check!(plant::finite_state),
+            says: &["after input 0: the state is not finite"],
+            passes: &[deterministic],
+        },
+    ];
+    check_rows(&rows, |bug, check| {
+        check(&BrokenPlantConfig { bug }, &s.plant_ctx(), &inputs)
+    });
 }
