@@ -36,32 +36,24 @@ pub struct Builtin {
     pub text: &'static str,
 }
 
+/// The [`Builtin`] `NAME`, from `dh-cli/scenarios/NAME.toml`.
+macro_rules! shipped {
+    ($name:literal) => {
+        Builtin {
+            name: $name,
+            text: include_str!(concat!("../scenarios/", $name, ".toml")),
+        }
+    };
+}
+
 /// The built-in scenarios, from `dh-cli/scenarios/`.
 pub const BUILTINS: &[Builtin] = &[
-    Builtin {
-        name: "paper-250kg",
-        text: include_str!("../scenarios/paper-250kg.toml"),
-    },
-    Builtin {
-        name: "paper-500kg",
-        text: include_str!("../scenarios/paper-500kg.toml"),
-    },
-    Builtin {
-        name: "paper-force-700mpa",
-        text: include_str!("../scenarios/paper-force-700mpa.toml"),
-    },
-    Builtin {
-        name: "paper-force-1200mpa",
-        text: include_str!("../scenarios/paper-force-1200mpa.toml"),
-    },
-    Builtin {
-        name: "binary-4x4-ncand",
-        text: include_str!("../scenarios/binary-4x4-ncand.toml"),
-    },
-    Builtin {
-        name: "binary-4x4-exhaustive",
-        text: include_str!("../scenarios/binary-4x4-exhaustive.toml"),
-    },
+    shipped!("paper-250kg"),
+    shipped!("paper-500kg"),
+    shipped!("paper-force-700mpa"),
+    shipped!("paper-force-1200mpa"),
+    shipped!("binary-4x4-ncand"),
+    shipped!("binary-4x4-exhaustive"),
 ];
 
 /// The built-in scenario called `name`.
