@@ -59,6 +59,46 @@ fn chamber_step(ctx: &ControlContext<'_>, chamber: Chamber, m: &Measurements) ->
     }
 }
 
+/// One input and side, as [`each_prediction`] hands them to a check.
+struct Predicted<'a> {
+    estimator: &'a dyn Estimator,
+    /// The input's index.
+    k: usize,
+    m: &'a Measurements,
+    side: &'a SideCandidates,
+    step: ChamberStep,
+    /// What [`Estimator::predict`] writes for every candidate of the side.
+    full: Vec<f64>,
+}
+
+/// Runs `check_one` for each of `inputs` and each side, after [`Estimator::predict`].
+fn each_prediction(
+    check: &'static str,
+    config: &dyn EstimatorConfig,
+    ctx: &ControlContext<'_>,
+    inputs: &[Measurements],
+    mut check_one: impl FnMut(&Predicted<'_>) -> Conformance,
+) -> Conformance {
+    need_inputs(check, inputs.len())?;
+    let s = setup(check, config, ctx)?;
+    for (k, m) in inputs.iter().enumerate() {
+        for side in &s.sides {
+            let step = chamber_step(ctx, side.chamber, m);
+            let mut full = vec![0.0; side.len()];
+            s.estimator.predict(&step, side, &mut full);
+            check_one(&Predicted {
+                estimator: &*s.estimator,
+                k,
+                m,
+                side,
+                step,
+                full,
+            })?;
+        }
+    }
+    Ok(())
+}
+
 /// The index sets [`subset_matches_predict`] asks for: none, the first, the last, every
 /// candidate, every second and third, and a pseudo-random quarter (seeded by `seed`).
 fn subsets(n: usize, seed: u64) -> Vec<Vec<usize>> {
@@ -95,46 +135,47 @@ pub fn subset_matches_predict(
     inputs: &[Measurements],
 ) -> Conformance {
     const CHECK: &str = "estimator::subset_matches_predict";
-    need_inputs(CHECK, inputs.len())?;
-    let s = setup(CHECK, config, ctx)?;
-    for (k, m) in inputs.iter().enumerate() {
-        for side in &s.sides {
-            let step = chamber_step(ctx, side.chamber, m);
-            let mut full = vec![0.0; side.len()];
-            s.estimator.predict(&step, side, &mut full);
-            for indices in subsets(side.len(), k as u64) {
-                let mut out = vec![UNTOUCHED; side.len()];
-                if !s.estimator.predict_subset(&step, side, &indices, &mut out) {
-                    continue;
+    each_prediction(CHECK, config, ctx, inputs, |input| {
+        let &Predicted {
+            estimator,
+            k,
+            m,
+            side,
+            ref step,
+            ref full,
+        } = input;
+        for indices in subsets(side.len(), k as u64) {
+            let mut out = vec![UNTOUCHED; side.len()];
+            if !estimator.predict_subset(step, side, &indices, &mut out) {
+                continue;
+            }
+            let mut chosen = indices.iter().peekable();
+            for (j, (&got, &want)) in out.iter().zip(full).enumerate() {
+                let is_chosen = chosen.next_if_eq(&&j).is_some();
+                if is_chosen && got.to_bits() != want.to_bits() {
+                    return Err(ConformanceError::new(
+                        CHECK,
+                        format!(
+                            "input {k}, chamber {:?}, candidate {j}: predict_subset wrote \
+                         {got:e}, predict {want:e} (measurements {m:?})",
+                            side.chamber
+                        ),
+                    ));
                 }
-                let mut chosen = indices.iter().peekable();
-                for (j, (&got, &want)) in out.iter().zip(&full).enumerate() {
-                    let is_chosen = chosen.next_if_eq(&&j).is_some();
-                    if is_chosen && got.to_bits() != want.to_bits() {
-                        return Err(ConformanceError::new(
-                            CHECK,
-                            format!(
-                                "input {k}, chamber {:?}, candidate {j}: predict_subset wrote \
-                                 {got:e}, predict {want:e} (measurements {m:?})",
-                                side.chamber
-                            ),
-                        ));
-                    }
-                    if !is_chosen && got.to_bits() != UNTOUCHED.to_bits() {
-                        return Err(ConformanceError::new(
-                            CHECK,
-                            format!(
-                                "input {k}, chamber {:?}: predict_subset wrote candidate {j}, \
-                                 which it was not asked for",
-                                side.chamber
-                            ),
-                        ));
-                    }
+                if !is_chosen && got.to_bits() != UNTOUCHED.to_bits() {
+                    return Err(ConformanceError::new(
+                        CHECK,
+                        format!(
+                            "input {k}, chamber {:?}: predict_subset wrote candidate {j}, \
+                         which it was not asked for",
+                            side.chamber
+                        ),
+                    ));
                 }
             }
         }
-    }
-    Ok(())
+        Ok(())
+    })
 }
 
 /// Whenever [`Estimator::predict_bounds`] returns true, `lower[j] <= p[j] <= upper[j]` for
@@ -146,37 +187,35 @@ pub fn bounds_bracket(
     inputs: &[Measurements],
 ) -> Conformance {
     const CHECK: &str = "estimator::bounds_bracket";
-    need_inputs(CHECK, inputs.len())?;
-    let s = setup(CHECK, config, ctx)?;
-    for (k, m) in inputs.iter().enumerate() {
-        for side in &s.sides {
-            let step = chamber_step(ctx, side.chamber, m);
-            let mut full = vec![0.0; side.len()];
-            s.estimator.predict(&step, side, &mut full);
-            let mut lower = vec![f64::NAN; side.len()];
-            let mut upper = vec![f64::NAN; side.len()];
-            if !s
-                .estimator
-                .predict_bounds(&step, side, &mut lower, &mut upper)
-            {
-                continue;
-            }
-            for (j, ((&lo, &p), &hi)) in lower.iter().zip(&full).zip(&upper).enumerate() {
-                // Also false for NaN, which brackets nothing.
-                if !(lo <= p && p <= hi) {
-                    return Err(ConformanceError::new(
-                        CHECK,
-                        format!(
-                            "input {k}, chamber {:?}, candidate {j}: the bounds [{lo:e}, {hi:e}] \
-                             do not bracket the prediction {p:e} (measurements {m:?})",
-                            side.chamber
-                        ),
-                    ));
-                }
+    each_prediction(CHECK, config, ctx, inputs, |input| {
+        let &Predicted {
+            estimator,
+            k,
+            m,
+            side,
+            ref step,
+            ref full,
+        } = input;
+        let mut lower = vec![f64::NAN; side.len()];
+        let mut upper = vec![f64::NAN; side.len()];
+        if !estimator.predict_bounds(step, side, &mut lower, &mut upper) {
+            return Ok(());
+        }
+        for (j, ((&lo, &p), &hi)) in lower.iter().zip(full).zip(&upper).enumerate() {
+            // Also false for NaN, which brackets nothing.
+            if !(lo <= p && p <= hi) {
+                return Err(ConformanceError::new(
+                    CHECK,
+                    format!(
+                        "input {k}, chamber {:?}, candidate {j}: the bounds [{lo:e}, {hi:e}] \
+                     do not bracket the prediction {p:e} (measurements {m:?})",
+                        side.chamber
+                    ),
+                ));
             }
         }
-    }
-    Ok(())
+        Ok(())
+    })
 }
 
 /// [`subset_matches_predict`] and [`bounds_bracket`].
