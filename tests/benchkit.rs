@@ -114,3 +114,24 @@ fn the_timed_closures_cycle_through_the_samples_and_run_the_scenario() {
     assert!(benchkit::scenario_runs(&bad).is_err());
     assert!(benchkit::record(&bad).is_err());
 }
+
+#[test]
+fn every_built_in_force_controller_replays_its_run() {
+    // Both searches, each on the valve it is benchmarked on, and the N_cand search with
+    // every estimator: a fresh controller makes the recorded run's choices, bit for bit.
+    let mut cases = vec![presets::binary_4x4(true), presets::binary_4x4(false)];
+    for estimator in ["euler", "heun", "rk4"] {
+        let mut s = presets::paper_tracking(250.0);
+        let text = format!("type = \"n_cand_search\"\n[estimator]\ntype = \"{estimator}\"\n");
+        s.controller = toml::from_str(&text).unwrap();
+        cases.push(s);
+    }
+    for mut s in cases {
+        s.run.duration = Some(0.6);
+        let samples = benchkit::record(&s).unwrap();
+        assert_eq!(samples.len(), 151);
+        let mut controller = benchkit::controller(&s).unwrap();
+        benchkit::check_recorded(&mut *controller, &samples)
+            .unwrap_or_else(|e| panic!("{}: {e}", s.name));
+    }
+}
