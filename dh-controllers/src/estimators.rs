@@ -448,6 +448,50 @@ mod tests {
         }
     }
 
+    #[test]
+    fn a_forwarding_wrapper_keeps_the_fast_path_and_its_results() {
+        #[derive(Debug, Clone, Default)]
+        struct Wrapped {
+            inner: Heun,
+        }
+        impl Estimator for Wrapped {
+            fn predict(&self, step: &ChamberStep, candidates: &SideCandidates, out: &mut [f64]) {
+                self.inner.predict(step, candidates, out)
+            }
+            fn order(&self) -> u32 {
+                self.inner.order()
+            }
+            crate::forward_estimator_fast_path!(inner);
+        }
+        #[derive(Debug, Clone, Default)]
+        struct Plain {
+            inner: Heun,
+        }
+        impl Estimator for Plain {
+            fn predict(&self, step: &ChamberStep, candidates: &SideCandidates, out: &mut [f64]) {
+                self.inner.predict(step, candidates, out)
+            }
+            fn order(&self) -> u32 {
+                2
+            }
+        }
+        let (c, s) = (side(Chamber::A), step(Chamber::A, 4e6, 0.1, 4e-3));
+        let n = c.len();
+        let (mut lo, mut hi, mut lo2, mut hi2) =
+            (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+        // Without the macro the wrapper silently loses the bounds; with it, it has Heun's.
+        assert!(!Plain::default().predict_bounds(&s, &c, &mut lo, &mut hi));
+        assert!(Wrapped::default().predict_bounds(&s, &c, &mut lo, &mut hi));
+        assert!(Heun {}.predict_bounds(&s, &c, &mut lo2, &mut hi2));
+        assert_eq!((lo, hi), (lo2, hi2));
+        let (mut a, mut b) = (vec![0.0; n], vec![0.0; n]);
+        assert!(Wrapped::default().predict_subset(&s, &c, &[0, 7, n - 1], &mut a));
+        Heun {}.predict(&s, &c, &mut b);
+        for j in [0, 7, n - 1] {
+            assert_eq!(a[j].to_bits(), b[j].to_bits());
+        }
+    }
+
     /// Pressure of candidate `j` after `n` steps of `e` over `horizon`, the position
     /// advancing at the constant velocity.
     fn integrate(
