@@ -103,6 +103,18 @@ where
             return ExitCode::from(u8::try_from(e.exit_code()).unwrap_or(error::EXIT_BAD_INPUT));
         }
     };
+    if let Some(jobs) = cli.jobs {
+        let limit = ui::max_jobs();
+        if jobs.get() > limit {
+            eprintln!(
+                "error: invalid value for `--jobs`: {jobs} (at most {limit}: {} x the {} cores \
+                 of this machine; more threads only contend)",
+                ui::JOBS_PER_CORE,
+                limit / ui::JOBS_PER_CORE
+            );
+            return ExitCode::from(error::EXIT_BAD_INPUT);
+        }
+    }
     let ui = ui::Ui::new(cli.quiet, cli.no_progress, cli.jobs.map(|j| j.get()));
     match commands::run(cli.command, &ui) {
         Ok(()) => ExitCode::SUCCESS,

@@ -105,6 +105,40 @@ impl Outputs {
     }
 }
 
+/// The largest input file dh reads (a scenario or a robust configuration): 16 MiB.
+pub const MAX_INPUT_BYTES: u64 = 16 << 20;
+
+/// Reads the text of an input file, `what` in messages (e.g. ``scenario file `x.toml` ``), refusing (as bad input)
+/// anything that is not a regular file (a FIFO, a device such as `/dev/zero`, a
+/// directory) and files over [`MAX_INPUT_BYTES`], before reading, so a read never blocks
+/// or runs without end.
+pub fn read_input(path: &Path, what: &str) -> anyhow::Result<String> {
+    use std::io::Read;
+    let meta = std::fs::metadata(path)
+        .map_err(|e| crate::error::bad(format!("cannot read {what}: {e}")))?;
+    if !meta.is_file() {
+        return Err(crate::error::bad(format!(
+            "cannot read {what}: not a regular file"
+        )));
+    }
+    if meta.len() > MAX_INPUT_BYTES {
+        return Err(crate::error::bad(format!(
+            "cannot read {what}: {} bytes, more than the limit of {MAX_INPUT_BYTES}",
+            meta.len()
+        )));
+    }
+    let mut text = String::new();
+    std::fs::File::open(path)
+        .and_then(|f| f.take(MAX_INPUT_BYTES + 1).read_to_string(&mut text))
+        .map_err(|e| crate::error::bad(format!("cannot read {what}: {e}")))?;
+    if text.len() as u64 > MAX_INPUT_BYTES {
+        return Err(crate::error::bad(format!(
+            "cannot read {what}: more than the limit of {MAX_INPUT_BYTES} bytes"
+        )));
+    }
+    Ok(text)
+}
+
 /// Writes `bytes` to `path` through a temporary file in the same directory and a rename, so
 /// that `path` is either the old file or the complete new one.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {

@@ -134,8 +134,7 @@ impl Source {
                 )
             }));
         }
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| bad(format!("cannot read scenario file `{arg}`: {e}")))?;
+        let text = crate::output::read_input(path, &format!("scenario file `{arg}`"))?;
         let format = match path.extension().and_then(|e| e.to_str()) {
             Some(e) if e.eq_ignore_ascii_case("json") => Format::Json,
             _ => Format::Toml,

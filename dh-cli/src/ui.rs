@@ -105,6 +105,17 @@ pub fn sig(x: f64, digits: usize) -> String {
     format!("{x:.decimals$}")
 }
 
+/// Worker threads allowed per core: `--jobs` above this many times the cores is refused.
+pub const JOBS_PER_CORE: usize = 4;
+
+/// The largest `--jobs`: [`JOBS_PER_CORE`] times the machine's available parallelism.
+pub fn max_jobs() -> usize {
+    JOBS_PER_CORE
+        * std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -994,3 +994,73 @@ fn an_unwritable_output_directory_fails_with_exit_code_1() {
         "{err}"
     );
 }
+
+#[test]
+fn unbounded_inputs_are_refused_before_any_work() {
+    // A device that reads forever, a FIFO that blocks, far too many threads: exit 2 at once.
+    let dir = tempfile::tempdir().unwrap();
+    let fifo = dir.path().join("fifo.toml");
+    let made = std::process::Command::new("mkfifo").arg(&fifo).status();
+    let mut cases: Vec<(Vec<String>, &str)> = vec![
+        (
+            vec!["simulate".into(), "/dev/zero".into()],
+            "not a regular file",
+        ),
+        (
+            vec![
+                "sweep".into(),
+                "paper-250kg".into(),
+                "-j".into(),
+                "10000".into(),
+                "--vary".into(),
+                "plant.mass=250,300".into(),
+            ],
+            "--jobs",
+        ),
+    ];
+    if made.map(|s| s.success()).unwrap_or(false) {
+        cases.push((
+            vec!["simulate".into(), fifo.display().to_string()],
+            "not a regular file",
+        ));
+    }
+    for (args, phrase) in cases {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_dh"))
+            .args(&args)
+            .arg("--out")
+            .arg(dir.path().join("out"))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(phrase), "{args:?}: {err}");
+        assert!(!dir.path().join("out").exists());
+    }
+}
+
+#[test]
+fn sweep_ranges_are_exact() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("sweep");
+    let status = std::process::Command::new(env!("CARGO_BIN_EXE_dh"))
+        .args([
+            "-q",
+            "sweep",
+            "paper-force-700mpa",
+            "--set",
+            "run.duration=0.02",
+        ])
+        .args(["--vary", "plant.encoder_resolution=1e-10:4e-10:4", "--out"])
+        .arg(&out)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let csv = std::fs::read_to_string(out.join("sweep.csv")).unwrap();
+    let values: Vec<f64> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(1).unwrap().parse().unwrap())
+        .collect();
+    // Four distinct values, not four zeros rounded to 9 decimals.
+    assert_eq!(values, [1e-10, 2e-10, 3e-10, 4e-10]);
+}

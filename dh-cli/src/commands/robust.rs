@@ -162,8 +162,7 @@ pub fn config(
                     "robust configuration `{label}` does not exist"
                 )));
             }
-            let text = std::fs::read_to_string(path)
-                .map_err(|e| bad(format!("cannot read `{label}`: {e}")))?;
+            let text = crate::output::read_input(path, &format!("`{label}`"))?;
             from_toml::<RobustConfig>(&label, &text).map_err(bad)?
         }
     };

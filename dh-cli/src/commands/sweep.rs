@@ -77,13 +77,16 @@ impl Vary {
             }
             (0..n)
                 .map(|i| {
-                    let x = if n == 1 {
+                    // Exact values: the ends are START and STOP as given, the points
+                    // between them unrounded (1e-10:4e-10:4 is 1e-10, 2e-10, 3e-10, 4e-10).
+                    let x = if n == 1 || i == 0 {
                         a
+                    } else if i == n - 1 {
+                        b
                     } else {
                         a + (b - a) * i as f64 / (n - 1) as f64
                     };
-                    // Whole numbers as integers (counts), others as floats.
-                    let x = (x * 1e9).round() / 1e9;
+                    // Whole numbers as integers (counts), others in their shortest exact text.
                     if x.fract() == 0.0 && x.abs() < 1e15 {
                         format!("{}", x as i64)
                     } else {
