@@ -1064,3 +1064,28 @@ fn sweep_ranges_are_exact() {
     // Four distinct values, not four zeros rounded to 9 decimals.
     assert_eq!(values, [1e-10, 2e-10, 3e-10, 4e-10]);
 }
+
+#[test]
+fn a_huge_range_is_refused_before_it_is_built() {
+    let dir = tempfile::tempdir().unwrap();
+    let t0 = std::time::Instant::now();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_dh"))
+        .args([
+            "sweep",
+            "paper-250kg",
+            "--vary",
+            "plant.mass=250:500:100000000",
+            "--out",
+        ])
+        .arg(dir.path().join("out"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("100000000") && err.contains("100000 runs"),
+        "{err}"
+    );
+    // No gigabytes of values first: the refusal is immediate.
+    assert!(t0.elapsed().as_secs_f64() < 5.0);
+}

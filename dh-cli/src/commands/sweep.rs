@@ -75,6 +75,13 @@ impl Vary {
             if n == 0 {
                 return Err(err("N must be at least 1"));
             }
+            // Refused before the values are built: a range alone may not exceed the cap on
+            // the runs of the whole sweep.
+            if n > MAX_RUNS {
+                return Err(err(&format!(
+                    "N = {n} is more than the {MAX_RUNS} runs a sweep may have"
+                )));
+            }
             (0..n)
                 .map(|i| {
                     // Exact values: the ends are START and STOP as given, the points
