@@ -21,19 +21,7 @@ use dh::core::{
 use dh::presets;
 
 fn chamber_step(g: &CylinderGeometry, chamber: Chamber, m: &Measurements) -> ChamberStep {
-    ChamberStep {
-        model: g.chamber(chamber),
-        pressure: match chamber {
-            Chamber::A => m.pressure_a,
-            Chamber::B => m.pressure_b,
-        },
-        supply_pressure: m.supply_pressure,
-        tank_pressure: m.tank_pressure,
-        position: m.position,
-        velocity: m.velocity,
-        sample_time: 4e-3,
-        bulk_modulus: 1.5e9,
-    }
+    ChamberStep::from_measurements(g.chamber(chamber), chamber, m, 4e-3, 1.5e9)
 }
 
 fn estimator(c: &mut Criterion) {

@@ -194,6 +194,31 @@ pub struct ChamberStep {
 }
 
 impl ChamberStep {
+    /// The one-step inputs of `chamber` (whose volume model is `model`) at the
+    /// measurements `m`, over `sample_time` with the controller's `bulk_modulus` (Pa).
+    #[inline]
+    pub fn from_measurements(
+        model: ChamberModel,
+        chamber: Chamber,
+        m: &Measurements,
+        sample_time: f64,
+        bulk_modulus: f64,
+    ) -> Self {
+        Self {
+            model,
+            pressure: match chamber {
+                Chamber::A => m.pressure_a,
+                Chamber::B => m.pressure_b,
+            },
+            supply_pressure: m.supply_pressure,
+            tank_pressure: m.tank_pressure,
+            position: m.position,
+            velocity: m.velocity,
+            sample_time,
+            bulk_modulus,
+        }
+    }
+
     /// Pressure rate (Pa/s) of candidate `j` at pressure `p` and position `x` (eq 1a/1b with
     /// the controller's bulk modulus).
     #[inline]

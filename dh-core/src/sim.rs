@@ -22,7 +22,7 @@ use crate::geometry::{Chamber, CylinderGeometry};
 use crate::metrics::{Metrics, MetricsAccumulator};
 use crate::plant::{Plant, PlantConfig, PlantContext};
 use crate::trajectory::Trajectory;
-use crate::valve::{build_tables, FourWayValve, Path, PerPath, ValveCommand};
+use crate::valve::{build_tables, FourWayValve, PerPath, ValveCommand};
 
 pub use crate::trace::{Trace, TraceRow};
 
@@ -392,13 +392,8 @@ fn check_prediction(p: &Prediction, time: f64) -> Result<()> {
     Ok(())
 }
 
-/// Counts individual valve switchings (a valve opening or closing) per path over a trace.
+/// Counts individual valve switchings (a valve opening or closing) per path over the rows
+/// of a trace ([`Metrics::valve_switches`] of [`Metrics::of`]).
 pub fn valve_switches(trace: &Trace) -> PerPath<u64> {
-    let mut n = PerPath::<u64>::default();
-    for w in trace.rows.windows(2) {
-        for p in Path::ALL {
-            *n.get_mut(p) += u64::from((w[0].command.get(p) ^ w[1].command.get(p)).count_ones());
-        }
-    }
-    n
+    Metrics::of(trace).valve_switches
 }

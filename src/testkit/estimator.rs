@@ -44,19 +44,8 @@ fn setup(
 
 /// The one-step problem of `chamber` at `m`.
 fn chamber_step(ctx: &ControlContext<'_>, chamber: Chamber, m: &Measurements) -> ChamberStep {
-    ChamberStep {
-        model: ctx.geometry.chamber(chamber),
-        pressure: match chamber {
-            Chamber::A => m.pressure_a,
-            Chamber::B => m.pressure_b,
-        },
-        supply_pressure: m.supply_pressure,
-        tank_pressure: m.tank_pressure,
-        position: m.position,
-        velocity: m.velocity,
-        sample_time: ctx.sample_time,
-        bulk_modulus: BULK_MODULUS_ESTIMATE,
-    }
+    let model = ctx.geometry.chamber(chamber);
+    ChamberStep::from_measurements(model, chamber, m, ctx.sample_time, BULK_MODULUS_ESTIMATE)
 }
 
 /// One input and side, as [`each_prediction`] hands them to a check.

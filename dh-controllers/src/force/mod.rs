@@ -410,19 +410,10 @@ impl Sides {
 
     /// The one-step prediction inputs of both chambers for the measurements `m`.
     fn steps(&self, m: &Measurements) -> (ChamberStep, ChamberStep) {
-        let step = |model, pressure| ChamberStep {
-            model,
-            pressure,
-            supply_pressure: m.supply_pressure,
-            tank_pressure: m.tank_pressure,
-            position: m.position,
-            velocity: m.velocity,
-            sample_time: self.sample_time,
-            bulk_modulus: self.bulk_modulus,
-        };
+        let (ts, b) = (self.sample_time, self.bulk_modulus);
         (
-            step(self.model_a, m.pressure_a),
-            step(self.model_b, m.pressure_b),
+            ChamberStep::from_measurements(self.model_a, Chamber::A, m, ts, b),
+            ChamberStep::from_measurements(self.model_b, Chamber::B, m, ts, b),
         )
     }
 
