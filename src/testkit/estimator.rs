@@ -13,10 +13,24 @@ use crate::core::{
     SideCandidates,
 };
 
-use super::{need_inputs, Conformance, ConformanceError};
+use super::{Conformance, ConformanceError, Run};
 
 /// The controller's bulk modulus estimate the checks predict with (Pa): the paper's.
 pub const BULK_MODULUS_ESTIMATE: f64 = 1.5e9;
+
+super::checks! {
+    "estimator": EstimatorConfig, ControlContext<'_>, Measurements;
+    /// [`subset_matches_predict`] and [`bounds_bracket`].
+    fn conforms = [subset_matches_predict, bounds_bracket];
+    /// Whenever [`Estimator::predict_subset`] returns true, it wrote into each chosen
+    /// entry exactly (bit for bit) what [`Estimator::predict`] writes there, and left every
+    /// other entry alone. An estimator that always returns false passes.
+    fn subset_matches_predict;
+    /// Whenever [`Estimator::predict_bounds`] returns true, `lower[j] <= p[j] <= upper[j]`
+    /// for every candidate `j`, where `p` is what [`Estimator::predict`] writes. An
+    /// estimator that always returns false passes.
+    fn bounds_bracket;
+}
 
 /// The estimator and both sides' candidates.
 struct Setup {
@@ -60,32 +74,12 @@ struct Predicted<'a> {
     full: Vec<f64>,
 }
 
-/// Runs `check_one` for each of `inputs` and each side, after [`Estimator::predict`].
-fn each_prediction(
-    check: &'static str,
-    config: &dyn EstimatorConfig,
-    ctx: &ControlContext<'_>,
-    inputs: &[Measurements],
-    mut check_one: impl FnMut(&Predicted<'_>) -> Conformance,
-) -> Conformance {
-    need_inputs(check, inputs.len())?;
-    let s = setup(check, config, ctx)?;
-    for (k, m) in inputs.iter().enumerate() {
-        for side in &s.sides {
-            let step = chamber_step(ctx, side.chamber, m);
-            let mut full = vec![0.0; side.len()];
-            s.estimator.predict(&step, side, &mut full);
-            check_one(&Predicted {
-                estimator: &*s.estimator,
-                k,
-                m,
-                side,
-                step,
-                full,
-            })?;
-        }
+impl Predicted<'_> {
+    /// What happened at this input and side, in a check's message: `what`.
+    fn at(&self, what: String) -> String {
+        let (k, chamber, m) = (self.k, self.side.chamber, self.m);
+        format!("input {k}, chamber {chamber:?}, {what} (measurements {m:?})")
     }
-    Ok(())
 }
 
 /// The index sets [`subset_matches_predict`] asks for: none, the first, the last, every
@@ -115,104 +109,81 @@ fn subsets(n: usize, seed: u64) -> Vec<Vec<usize>> {
 /// A value no estimator writes: the entries `predict_subset` must leave alone hold it.
 const UNTOUCHED: f64 = -1.234_567_890_123e300;
 
-/// Whenever [`Estimator::predict_subset`] returns true, it wrote into each chosen entry
-/// exactly (bit for bit) what [`Estimator::predict`] writes there, and left every other
-/// entry alone. An estimator that always returns false passes.
-pub fn subset_matches_predict(
-    config: &dyn EstimatorConfig,
-    ctx: &ControlContext<'_>,
-    inputs: &[Measurements],
-) -> Conformance {
-    const CHECK: &str = "estimator::subset_matches_predict";
-    each_prediction(CHECK, config, ctx, inputs, |input| {
-        let &Predicted {
-            estimator,
-            k,
-            m,
-            side,
-            ref step,
-            ref full,
-        } = input;
-        for indices in subsets(side.len(), k as u64) {
-            let mut out = vec![UNTOUCHED; side.len()];
-            if !estimator.predict_subset(step, side, &indices, &mut out) {
-                continue;
-            }
-            let mut chosen = indices.iter().peekable();
-            for (j, (&got, &want)) in out.iter().zip(full).enumerate() {
-                let is_chosen = chosen.next_if_eq(&&j).is_some();
-                if is_chosen && got.to_bits() != want.to_bits() {
-                    return Err(ConformanceError::new(
-                        CHECK,
-                        format!(
-                            "input {k}, chamber {:?}, candidate {j}: predict_subset wrote \
-                         {got:e}, predict {want:e} (measurements {m:?})",
-                            side.chamber
-                        ),
-                    ));
-                }
-                if !is_chosen && got.to_bits() != UNTOUCHED.to_bits() {
-                    return Err(ConformanceError::new(
-                        CHECK,
-                        format!(
-                            "input {k}, chamber {:?}: predict_subset wrote candidate {j}, \
-                         which it was not asked for",
-                            side.chamber
-                        ),
-                    ));
-                }
+impl Run<'_, dyn EstimatorConfig + '_, ControlContext<'_>, Measurements> {
+    /// Runs `check_one` for each input and each side, after [`Estimator::predict`].
+    fn each_prediction(
+        &self,
+        mut check_one: impl FnMut(&Predicted<'_>) -> Conformance,
+    ) -> Conformance {
+        let s = setup(self.check, self.config, self.ctx)?;
+        for (k, m) in self.inputs.iter().enumerate() {
+            for side in &s.sides {
+                let step = chamber_step(self.ctx, side.chamber, m);
+                let mut full = vec![0.0; side.len()];
+                s.estimator.predict(&step, side, &mut full);
+                check_one(&Predicted {
+                    estimator: &*s.estimator,
+                    k,
+                    m,
+                    side,
+                    step,
+                    full,
+                })?;
             }
         }
         Ok(())
-    })
-}
+    }
 
-/// Whenever [`Estimator::predict_bounds`] returns true, `lower[j] <= p[j] <= upper[j]` for
-/// every candidate `j`, where `p` is what [`Estimator::predict`] writes. An estimator that
-/// always returns false passes.
-pub fn bounds_bracket(
-    config: &dyn EstimatorConfig,
-    ctx: &ControlContext<'_>,
-    inputs: &[Measurements],
-) -> Conformance {
-    const CHECK: &str = "estimator::bounds_bracket";
-    each_prediction(CHECK, config, ctx, inputs, |input| {
-        let &Predicted {
-            estimator,
-            k,
-            m,
-            side,
-            ref step,
-            ref full,
-        } = input;
-        let mut lower = vec![f64::NAN; side.len()];
-        let mut upper = vec![f64::NAN; side.len()];
-        if !estimator.predict_bounds(step, side, &mut lower, &mut upper) {
-            return Ok(());
-        }
-        for (j, ((&lo, &p), &hi)) in lower.iter().zip(full).zip(&upper).enumerate() {
-            // Also false for NaN, which brackets nothing.
-            if !(lo <= p && p <= hi) {
-                return Err(ConformanceError::new(
-                    CHECK,
-                    format!(
-                        "input {k}, chamber {:?}, candidate {j}: the bounds [{lo:e}, {hi:e}] \
-                     do not bracket the prediction {p:e} (measurements {m:?})",
-                        side.chamber
-                    ),
-                ));
+    fn subset_matches_predict(&self) -> Conformance {
+        self.each_prediction(|p| {
+            let n = p.side.len();
+            for indices in subsets(n, p.k as u64) {
+                let mut out = vec![UNTOUCHED; n];
+                if !p
+                    .estimator
+                    .predict_subset(&p.step, p.side, &indices, &mut out)
+                {
+                    continue;
+                }
+                let mut chosen = indices.iter().peekable();
+                for (j, (&got, &want)) in out.iter().zip(&p.full).enumerate() {
+                    let is_chosen = chosen.next_if_eq(&&j).is_some();
+                    if is_chosen && got.to_bits() != want.to_bits() {
+                        return Err(self.fail(p.at(format!(
+                            "candidate {j}: predict_subset wrote {got:e}, predict {want:e}"
+                        ))));
+                    }
+                    if !is_chosen && got.to_bits() != UNTOUCHED.to_bits() {
+                        return Err(self.fail(p.at(format!(
+                            "predict_subset wrote candidate {j}, which it was not asked for"
+                        ))));
+                    }
+                }
             }
-        }
-        Ok(())
-    })
-}
+            Ok(())
+        })
+    }
 
-/// [`subset_matches_predict`] and [`bounds_bracket`].
-pub fn conforms(
-    config: &dyn EstimatorConfig,
-    ctx: &ControlContext<'_>,
-    inputs: &[Measurements],
-) -> Conformance {
-    subset_matches_predict(config, ctx, inputs)?;
-    bounds_bracket(config, ctx, inputs)
+    fn bounds_bracket(&self) -> Conformance {
+        self.each_prediction(|p| {
+            let mut lower = vec![f64::NAN; p.side.len()];
+            let mut upper = vec![f64::NAN; p.side.len()];
+            if !p
+                .estimator
+                .predict_bounds(&p.step, p.side, &mut lower, &mut upper)
+            {
+                return Ok(());
+            }
+            for (j, ((&lo, &want), &hi)) in lower.iter().zip(&p.full).zip(&upper).enumerate() {
+                // Also false for NaN, which brackets nothing.
+                if !(lo <= want && want <= hi) {
+                    return Err(self.fail(p.at(format!(
+                        "candidate {j}: the bounds [{lo:e}, {hi:e}] do not bracket the \
+                         prediction {want:e}"
+                    ))));
+                }
+            }
+            Ok(())
+        })
+    }
 }

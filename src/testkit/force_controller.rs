@@ -8,12 +8,76 @@
 
 use crate::core::{
     build_tables, ControlContext, ForceController, ForceControllerConfig, Measurements, Prediction,
-    ValveCommand,
+    Result, ValveCommand,
 };
 
-use super::{
-    allocations_during, built, need_allocator, need_inputs, Conformance, ConformanceError,
-};
+use super::stepped::{Stepped, Steps};
+use super::{Conformance, Run};
+
+super::checks! {
+    "force_controller": ForceControllerConfig, ControlContext<'_>, Input;
+    /// [`commands_valid`], [`deterministic`] and [`clones_independent`]: every check that
+    /// needs nothing but the inputs.
+    fn conforms = [commands_valid, deterministic, clones_independent];
+    stepped: "commands and predictions" for "inputs", method "step";
+    /// Every command is valid for the layout: on each path, one of the openings of the
+    /// DFCU's table ([`DfcuTable::codes`](crate::core::DfcuTable::codes)).
+    fn commands_valid;
+}
+
+/// A bad description is refused with an error naming its field: `bad.build(ctx)` is an
+/// `Err` whose [`field()`](crate::core::DhError::field) is a non-empty `Some`.
+pub fn errors_name_field(bad: &dyn ForceControllerConfig, ctx: &ControlContext<'_>) -> Conformance {
+    super::names_field("force_controller::errors_name_field", bad.build(ctx))
+}
+
+/// One input of the checks: the measurements and the force reference (N) of a sample.
+type Input = (Measurements, f64);
+
+/// A controller and the command buffer a simulation carries from step to step.
+#[derive(Clone)]
+pub(super) struct Driven {
+    controller: Box<dyn ForceController>,
+    command: ValveCommand,
+}
+
+impl Stepped for Driven {
+    type Input = Input;
+    type Output = (ValveCommand, Prediction);
+
+    fn step(&mut self, (m, f): &Input) -> Self::Output {
+        self.controller.step(m, *f, &mut self.command);
+        (self.command, self.controller.prediction())
+    }
+
+    fn mismatch(
+        (name_a, (command_a, pa)): (&str, &Self::Output),
+        (name_b, (command_b, pb)): (&str, &Self::Output),
+        (m, f): &Input,
+    ) -> Option<String> {
+        if command_a != command_b {
+            Some(format!(
+                "{name_a} chose {command_a:?}, {name_b} {command_b:?} (measurements {m:?}, \
+                 force reference {f} N)"
+            ))
+        } else if prediction_bits(pa) != prediction_bits(pb) {
+            Some(format!("{name_a} predicted {pa:?}, {name_b} {pb:?}"))
+        } else {
+            None
+        }
+    }
+}
+
+impl Steps<ControlContext<'_>> for dyn ForceControllerConfig + '_ {
+    type Runtime = Driven;
+
+    fn runtime(&self, ctx: &ControlContext<'_>) -> Result<Driven> {
+        Ok(Driven {
+            controller: self.build(ctx)?,
+            command: ValveCommand::default(),
+        })
+    }
+}
 
 fn prediction_bits(p: &Prediction) -> [u64; 5] {
     [
@@ -26,171 +90,26 @@ fn prediction_bits(p: &Prediction) -> [u64; 5] {
     .map(f64::to_bits)
 }
 
-/// Every command is valid for the layout: on each path, one of the openings of the DFCU's
-/// table ([`DfcuTable::codes`](crate::core::DfcuTable::codes)).
-pub fn commands_valid(
-    config: &dyn ForceControllerConfig,
-    ctx: &ControlContext<'_>,
-    inputs: &[(Measurements, f64)],
-) -> Conformance {
-    const CHECK: &str = "force_controller::commands_valid";
-    need_inputs(CHECK, inputs.len())?;
-    let tables = build_tables(ctx.valve)
-        .map_err(|e| ConformanceError::new(CHECK, format!("the valve does not build: {e}")))?;
-    let mut controller = built(CHECK, config.build(ctx))?;
-    let mut command = ValveCommand::default();
-    for (k, (m, f)) in inputs.iter().enumerate() {
-        controller.step(m, *f, &mut command);
-        for path in crate::core::Path::ALL {
-            let code = *command.get(path);
-            let table = tables.get(path);
-            if table.index_of(code).is_none() {
-                return Err(ConformanceError::new(
-                    CHECK,
-                    format!(
-                        "input {k}: code {code:#b} on path {} is not one of its DFCU's openings \
-                         {:?} (measurements {m:?}, force reference {f} N)",
+impl Run<'_, dyn ForceControllerConfig + '_, ControlContext<'_>, Input> {
+    fn commands_valid(&self) -> Conformance {
+        let tables = build_tables(self.ctx.valve)
+            .map_err(|e| self.fail(format!("the valve does not build: {e}")))?;
+        let mut driven = self.runtime()?;
+        for (k, input @ (m, f)) in self.inputs.iter().enumerate() {
+            let (command, _) = driven.step(input);
+            for path in crate::core::Path::ALL {
+                let code = *command.get(path);
+                let table = tables.get(path);
+                if table.index_of(code).is_none() {
+                    return Err(self.fail(format!(
+                        "input {k}: code {code:#b} on path {} is not one of its DFCU's \
+                         openings {:?} (measurements {m:?}, force reference {f} N)",
                         path.name(),
                         table.codes
-                    ),
-                ));
+                    )));
+                }
             }
         }
+        Ok(())
     }
-    Ok(())
-}
-
-/// Two builds of the description, stepped through the same inputs, choose the same
-/// commands and report the same predictions, bit for bit.
-pub fn deterministic(
-    config: &dyn ForceControllerConfig,
-    ctx: &ControlContext<'_>,
-    inputs: &[(Measurements, f64)],
-) -> Conformance {
-    const CHECK: &str = "force_controller::deterministic";
-    need_inputs(CHECK, inputs.len())?;
-    let mut first = built(CHECK, config.build(ctx))?;
-    let mut second = built(CHECK, config.build(ctx))?;
-    compare(
-        CHECK,
-        "the first build",
-        "the second",
-        (&mut *first, ValveCommand::default()),
-        (&mut *second, ValveCommand::default()),
-        inputs,
-        0,
-    )
-}
-
-/// Steps both controllers through `inputs` and compares commands and predictions; `offset`
-/// is the index of `inputs[0]` in the caller's inputs.
-fn compare(
-    check: &'static str,
-    name_a: &str,
-    name_b: &str,
-    (a, mut command_a): (&mut dyn ForceController, ValveCommand),
-    (b, mut command_b): (&mut dyn ForceController, ValveCommand),
-    inputs: &[(Measurements, f64)],
-    offset: usize,
-) -> Conformance {
-    for (k, (m, f)) in inputs.iter().enumerate() {
-        a.step(m, *f, &mut command_a);
-        b.step(m, *f, &mut command_b);
-        let k = k + offset;
-        if command_a != command_b {
-            return Err(ConformanceError::new(
-                check,
-                format!(
-                    "input {k}: {name_a} chose {command_a:?}, {name_b} {command_b:?} \
-                     (measurements {m:?}, force reference {f} N)"
-                ),
-            ));
-        }
-        let (pa, pb) = (a.prediction(), b.prediction());
-        if prediction_bits(&pa) != prediction_bits(&pb) {
-            return Err(ConformanceError::new(
-                check,
-                format!("input {k}: {name_a} predicted {pa:?}, {name_b} {pb:?}"),
-            ));
-        }
-    }
-    Ok(())
-}
-
-/// Stepping a clone does not change the original: a controller stepped through the first
-/// half of the inputs is cloned, the clone is stepped through all of them, and the original
-/// then steps through the second half exactly as a second build with the same history does
-/// (so this check assumes [`deterministic`]).
-pub fn clones_independent(
-    config: &dyn ForceControllerConfig,
-    ctx: &ControlContext<'_>,
-    inputs: &[(Measurements, f64)],
-) -> Conformance {
-    const CHECK: &str = "force_controller::clones_independent";
-    need_inputs(CHECK, inputs.len())?;
-    let mut original = built(CHECK, config.build(ctx))?;
-    let mut reference = built(CHECK, config.build(ctx))?;
-    let half = inputs.len() / 2;
-    let (mut command, mut reference_command) = (ValveCommand::default(), ValveCommand::default());
-    for (m, f) in &inputs[..half] {
-        original.step(m, *f, &mut command);
-        reference.step(m, *f, &mut reference_command);
-    }
-    let mut clone = original.clone();
-    let mut clone_command = command;
-    for (m, f) in inputs {
-        clone.step(m, *f, &mut clone_command);
-    }
-    compare(
-        CHECK,
-        "the original, after its clone stepped,",
-        "a build with the same history",
-        (&mut *original, command),
-        (&mut *reference, reference_command),
-        &inputs[half..],
-        half,
-    )
-}
-
-/// No step allocates: the allocations of the current thread during each step, counted by
-/// the [`CountingAllocator`](super::CountingAllocator), are zero. Needs the counting
-/// allocator ([`counting_allocator!`](crate::testkit::counting_allocator)).
-pub fn no_allocation(
-    config: &dyn ForceControllerConfig,
-    ctx: &ControlContext<'_>,
-    inputs: &[(Measurements, f64)],
-) -> Conformance {
-    const CHECK: &str = "force_controller::no_allocation";
-    need_inputs(CHECK, inputs.len())?;
-    need_allocator(CHECK)?;
-    let mut controller = built(CHECK, config.build(ctx))?;
-    let mut command = ValveCommand::default();
-    for (k, (m, f)) in inputs.iter().enumerate() {
-        let n = allocations_during(|| controller.step(m, *f, &mut command));
-        if n > 0 {
-            return Err(ConformanceError::new(
-                CHECK,
-                format!("input {k}: the step allocated {n} times"),
-            ));
-        }
-    }
-    Ok(())
-}
-
-/// A bad description is refused with an error naming its field: `bad.build(ctx)` is an
-/// `Err` whose [`field()`](crate::core::DhError::field) is a non-empty `Some`.
-pub fn errors_name_field(bad: &dyn ForceControllerConfig, ctx: &ControlContext<'_>) -> Conformance {
-    super::names_field("force_controller::errors_name_field", bad.build(ctx))
-}
-
-/// [`commands_valid`], [`deterministic`] and [`clones_independent`]: every check that needs
-/// nothing but the inputs.
-pub fn conforms(
-    config: &dyn ForceControllerConfig,
-    ctx: &ControlContext<'_>,
-    inputs: &[(Measurements, f64)],
-) -> Conformance {
-    commands_valid(config, ctx, inputs)?;
-    deterministic(config, ctx, inputs)?;
-    clones_independent(config, ctx, inputs)
 }

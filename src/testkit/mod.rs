@@ -35,7 +35,7 @@ pub mod estimator;
 pub mod force_controller;
 pub mod outer_loop;
 pub mod plant;
-mod scalar;
+mod stepped;
 pub mod strategy;
 pub mod valve;
 pub mod velocity_filter;
@@ -132,6 +132,123 @@ fn need_inputs(check: &'static str, n: usize) -> Conformance {
         Ok(())
     }
 }
+
+/// One call of a check: its name (`plant::deterministic`), the description under test
+/// (`C` is the plug-in trait's `dyn` description), what it is built against (`X`) and the
+/// inputs, of which there is at least one. Each module implements its checks as methods of
+/// its `Run`, and [`checks!`] writes the public function of each.
+struct Run<'a, C: ?Sized, X, I> {
+    check: &'static str,
+    config: &'a C,
+    ctx: &'a X,
+    inputs: &'a [I],
+}
+
+impl<'a, C: ?Sized, X, I> Run<'a, C, X, I> {
+    /// The call of `check`, or its failure if there are no inputs.
+    fn new(
+        check: &'static str,
+        config: &'a C,
+        ctx: &'a X,
+        inputs: &'a [I],
+    ) -> Result<Self, ConformanceError> {
+        need_inputs(check, inputs.len())?;
+        Ok(Self {
+            check,
+            config,
+            ctx,
+            inputs,
+        })
+    }
+
+    /// The check's failure, described by `message`.
+    fn fail(&self, message: impl Into<String>) -> ConformanceError {
+        ConformanceError::new(self.check, message)
+    }
+
+    /// The plug-in a build gave, or the check's failure: the description does not build.
+    fn built<T>(&self, result: crate::core::Result<T>) -> Result<T, ConformanceError> {
+        built(self.check, result)
+    }
+}
+
+/// Writes the public checks of a module:
+///
+/// ```text
+/// "MODULE": CONFIG, CONTEXT, INPUT;
+/// /// doc
+/// fn conforms = [A, B, ...];
+/// stepped: "OUTPUTS" for "INPUTS", method "METHOD";   (optional)
+/// /// doc
+/// fn NAME;                                          (any number)
+/// ```
+///
+/// Each check is a `pub fn NAME(config: &dyn CONFIG, ctx: &CONTEXT, inputs: &[INPUT]) ->
+/// Conformance` that calls the method `NAME` of its [`Run`] (the check `MODULE::NAME`).
+/// `conforms` runs the checks listed, in turn. `stepped:` adds the checks shared by
+/// stepped runtimes ([`stepped`]): `deterministic`, `clones_independent` and
+/// `no_allocation`, their docs naming the module's outputs, inputs and per-input method.
+macro_rules! checks {
+    (
+        $module:literal: $config:ident, $ctx:ty, $input:ty;
+        $(#[$conforms_doc:meta])* fn conforms = [$($check:ident),+ $(,)?];
+        $(stepped: $outputs:literal for $inputs:literal, method $method:literal;)?
+        $($(#[$doc:meta])* fn $name:ident;)*
+    ) => {
+        $crate::testkit::checks!(@each $module, $config, $ctx, $input;
+            $(
+                #[doc = concat!(
+                    "Two builds of the description give the same ", $outputs, " for the \
+                     same ", $inputs, ", bit for bit."
+                )]
+                fn deterministic;
+                #[doc = concat!(
+                    "Stepping a clone does not change the original: made after the first \
+                     half of the ", $inputs, ", the clone steps through all of them, and the \
+                     original then gives on the second half the ", $outputs, " a second \
+                     build with the same history gives (so this check assumes \
+                     [`deterministic`])."
+                )]
+                fn clones_independent;
+                #[doc = concat!(
+                    "No call of `", $method, "` allocates: the allocations of the current \
+                     thread during each call, counted by the \
+                     [`CountingAllocator`](crate::testkit::CountingAllocator), are zero. \
+                     Needs the counting allocator \
+                     ([`counting_allocator!`](crate::testkit::counting_allocator))."
+                )]
+                fn no_allocation;
+            )?
+            $($(#[$doc])* fn $name;)*
+        );
+
+        $(#[$conforms_doc])*
+        pub fn conforms(
+            config: &dyn $config,
+            ctx: &$ctx,
+            inputs: &[$input],
+        ) -> $crate::testkit::Conformance {
+            $($check(config, ctx, inputs)?;)+
+            Ok(())
+        }
+    };
+    (@each $module:literal, $config:ident, $ctx:ty, $input:ty;
+        $($(#[$doc:meta])* fn $name:ident;)*) => {
+        $(
+            $(#[$doc])*
+            pub fn $name(
+                config: &dyn $config,
+                ctx: &$ctx,
+                inputs: &[$input],
+            ) -> $crate::testkit::Conformance {
+                const CHECK: &str = concat!($module, "::", stringify!($name));
+                $crate::testkit::Run::new(CHECK, config, ctx, inputs)?.$name()
+            }
+        )*
+    };
+}
+
+use checks;
 
 /// Fails `check` unless the counting allocator is installed.
 fn need_allocator(check: &'static str) -> Conformance {

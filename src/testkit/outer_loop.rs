@@ -4,30 +4,49 @@
 //! [`OuterLoop::force_reference`] once per input (measurements and motion reference, e.g.
 //! from [`strategy::outer_loop_inputs`](super::strategy::outer_loop_inputs)).
 
-use crate::core::{ControlContext, Measurements, OuterLoop, OuterLoopConfig, Reference};
+use crate::core::{ControlContext, Measurements, OuterLoop, OuterLoopConfig, Reference, Result};
 
+use super::stepped::{scalar_mismatch, Scalar, Stepped, Steps};
+
+super::checks! {
+    "outer_loop": OuterLoopConfig, ControlContext<'_>, Input;
+    /// [`deterministic`], [`clones_independent`] and [`finite_output`]: every check that
+    /// needs nothing but the inputs.
+    fn conforms = [deterministic, clones_independent, finite_output];
+    stepped: "force references" for "inputs", method "force_reference";
+    /// Every force reference is finite for finite measurements and motion references.
+    fn finite_output;
+}
+
+/// One input of the checks: the measurements and the motion reference of a sample.
 type Input = (Measurements, Reference);
 
-fn step(outer: &mut Box<dyn OuterLoop>, (m, r): &Input) -> f64 {
-    outer.force_reference(m, r)
+impl Steps<ControlContext<'_>> for dyn OuterLoopConfig + '_ {
+    type Runtime = Box<dyn OuterLoop>;
+
+    fn runtime(&self, ctx: &ControlContext<'_>) -> Result<Box<dyn OuterLoop>> {
+        self.build(ctx)
+    }
 }
 
-fn finite((m, r): &Input) -> bool {
-    super::measurement_bits(m)
-        .iter()
-        .chain(&[r.value, r.rate, r.acceleration].map(f64::to_bits))
-        .all(|&b| f64::from_bits(b).is_finite())
+impl Stepped for Box<dyn OuterLoop> {
+    type Input = Input;
+    type Output = f64;
+
+    fn step(&mut self, (m, r): &Input) -> f64 {
+        self.force_reference(m, r)
+    }
+
+    fn mismatch(a: (&str, &f64), b: (&str, &f64), input: &Input) -> Option<String> {
+        scalar_mismatch(a, b, input)
+    }
 }
 
-super::scalar::scalar_checks! {
-    module: "outer_loop",
-    config: OuterLoopConfig,
-    context: ControlContext<'_>,
-    input: Input,
-    step: step,
-    finite: finite,
-    doc_inputs: "inputs",
-    doc_outputs: "force references",
-    doc_method: "force_reference",
-    doc_finite: "Every force reference is finite for finite measurements and motion references.",
+impl Scalar for Box<dyn OuterLoop> {
+    fn input_finite((m, r): &Input) -> bool {
+        super::measurement_bits(m)
+            .iter()
+            .chain(&[r.value, r.rate, r.acceleration].map(f64::to_bits))
+            .all(|&b| f64::from_bits(b).is_finite())
+    }
 }

@@ -7,7 +7,23 @@
 
 use crate::core::{Plant, PlantConfig, PlantContext, PlantState, ValveCommand};
 
-use super::{built, measurement_bits, need_inputs, Conformance, ConformanceError};
+use super::{measurement_bits, Conformance, ConformanceError, Run};
+
+super::checks! {
+    "plant": PlantConfig, PlantContext<'_>, Input;
+    /// [`deterministic`] and [`finite_state`].
+    fn conforms = [deterministic, finite_state];
+    /// Two builds of the description, given the same commands and durations, have the same
+    /// states and sensor readings after each advance (and before the first), bit for bit,
+    /// and their advances succeed or fail alike.
+    fn deterministic;
+    /// Every advance succeeds, and the state and sensor readings are finite after each (and
+    /// before the first).
+    fn finite_state;
+}
+
+/// One input of the checks: a valve command and how long to advance after it (s).
+type Input = (ValveCommand, f64);
 
 fn state_values(s: &PlantState) -> [f64; 10] {
     [
@@ -28,108 +44,74 @@ fn state_bits(s: &PlantState) -> [u64; 10] {
     state_values(s).map(f64::to_bits)
 }
 
-/// Two builds of the description, given the same commands and durations, have the same
-/// states and sensor readings after each advance (and before the first), bit for bit, and
-/// their advances succeed or fail alike.
-pub fn deterministic(
-    config: &dyn PlantConfig,
-    ctx: &PlantContext<'_>,
-    inputs: &[(ValveCommand, f64)],
-) -> Conformance {
-    const CHECK: &str = "plant::deterministic";
-    need_inputs(CHECK, inputs.len())?;
-    let (mut a, mut b) = (
-        built(CHECK, config.build(ctx))?,
-        built(CHECK, config.build(ctx))?,
-    );
-    let same = |when: &str, a: &dyn Plant, b: &dyn Plant| {
-        let (sa, sb) = (a.state(), b.state());
-        if state_bits(&sa) != state_bits(&sb) {
-            return Err(ConformanceError::new(
-                CHECK,
-                format!("{when}: the first build's state is {sa:?}, the second's {sb:?}"),
-            ));
-        }
-        let (ma, mb) = (a.sense(), b.sense());
-        if measurement_bits(&ma) != measurement_bits(&mb) {
-            return Err(ConformanceError::new(
-                CHECK,
-                format!("{when}: the first build reads {ma:?}, the second {mb:?}"),
-            ));
-        }
-        Ok(())
-    };
-    same("before the first input", &*a, &*b)?;
-    for (k, (command, duration)) in inputs.iter().enumerate() {
-        a.command(command);
-        b.command(command);
-        let (ra, rb) = (a.advance(*duration), b.advance(*duration));
-        if ra != rb {
-            return Err(ConformanceError::new(
-                CHECK,
-                format!("input {k}: the first build's advance gave {ra:?}, the second's {rb:?}"),
-            ));
-        }
-        if ra.is_err() {
-            return Ok(());
-        }
-        same(&format!("after input {k}"), &*a, &*b)?;
+impl Run<'_, dyn PlantConfig + '_, PlantContext<'_>, Input> {
+    fn plant(&self) -> Result<Box<dyn Plant>, ConformanceError> {
+        self.built(self.config.build(self.ctx))
     }
-    Ok(())
-}
 
-/// Every advance succeeds, and the state and sensor readings are finite after each (and
-/// before the first).
-pub fn finite_state(
-    config: &dyn PlantConfig,
-    ctx: &PlantContext<'_>,
-    inputs: &[(ValveCommand, f64)],
-) -> Conformance {
-    const CHECK: &str = "plant::finite_state";
-    need_inputs(CHECK, inputs.len())?;
-    let mut plant = built(CHECK, config.build(ctx))?;
-    let finite = |when: &str, plant: &dyn Plant| {
-        let state = plant.state();
-        if !state_values(&state).iter().all(|v| v.is_finite()) {
-            return Err(ConformanceError::new(
-                CHECK,
-                format!("{when}: the state is not finite: {state:?}"),
-            ));
-        }
-        let reading = plant.sense();
-        if !measurement_bits(&reading)
-            .iter()
-            .all(|&b| f64::from_bits(b).is_finite())
-        {
-            return Err(ConformanceError::new(
-                CHECK,
-                format!("{when}: the sensor readings are not finite: {reading:?}"),
-            ));
+    fn deterministic(&self) -> Conformance {
+        let (mut a, mut b) = (self.plant()?, self.plant()?);
+        let same = |when: &str, a: &dyn Plant, b: &dyn Plant| {
+            let (sa, sb) = (a.state(), b.state());
+            if state_bits(&sa) != state_bits(&sb) {
+                return Err(self.fail(format!(
+                    "{when}: the first build's state is {sa:?}, the second's {sb:?}"
+                )));
+            }
+            let (ma, mb) = (a.sense(), b.sense());
+            if measurement_bits(&ma) != measurement_bits(&mb) {
+                return Err(self.fail(format!(
+                    "{when}: the first build reads {ma:?}, the second {mb:?}"
+                )));
+            }
+            Ok(())
+        };
+        same("before the first input", &*a, &*b)?;
+        for (k, (command, duration)) in self.inputs.iter().enumerate() {
+            a.command(command);
+            b.command(command);
+            let (ra, rb) = (a.advance(*duration), b.advance(*duration));
+            if ra != rb {
+                return Err(self.fail(format!(
+                    "input {k}: the first build's advance gave {ra:?}, the second's {rb:?}"
+                )));
+            }
+            if ra.is_err() {
+                return Ok(());
+            }
+            same(&format!("after input {k}"), &*a, &*b)?;
         }
         Ok(())
-    };
-    finite("before the first input", &*plant)?;
-    for (k, (command, duration)) in inputs.iter().enumerate() {
-        plant.command(command);
-        plant.advance(*duration).map_err(|e| {
-            ConformanceError::new(
-                CHECK,
-                format!(
+    }
+
+    fn finite_state(&self) -> Conformance {
+        let mut plant = self.plant()?;
+        let finite = |when: &str, plant: &dyn Plant| {
+            let state = plant.state();
+            if !state_values(&state).iter().all(|v| v.is_finite()) {
+                return Err(self.fail(format!("{when}: the state is not finite: {state:?}")));
+            }
+            let reading = plant.sense();
+            if !measurement_bits(&reading)
+                .iter()
+                .all(|&b| f64::from_bits(b).is_finite())
+            {
+                return Err(self.fail(format!(
+                    "{when}: the sensor readings are not finite: {reading:?}"
+                )));
+            }
+            Ok(())
+        };
+        finite("before the first input", &*plant)?;
+        for (k, (command, duration)) in self.inputs.iter().enumerate() {
+            plant.command(command);
+            plant.advance(*duration).map_err(|e| {
+                self.fail(format!(
                     "input {k}: advancing {duration} s after the command {command:?} failed: {e}"
-                ),
-            )
-        })?;
-        finite(&format!("after input {k}"), &*plant)?;
+                ))
+            })?;
+            finite(&format!("after input {k}"), &*plant)?;
+        }
+        Ok(())
     }
-    Ok(())
-}
-
-/// [`deterministic`] and [`finite_state`].
-pub fn conforms(
-    config: &dyn PlantConfig,
-    ctx: &PlantContext<'_>,
-    inputs: &[(ValveCommand, f64)],
-) -> Conformance {
-    deterministic(config, ctx, inputs)?;
-    finite_state(config, ctx, inputs)
 }

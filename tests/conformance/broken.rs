@@ -227,7 +227,7 @@ fn each_broken_controller_fails_its_check() {
         Row {
             bug: ControllerBug::Allocates,
             fails: check!(force_controller::no_allocation),
-            says: &["input 0: the step allocated 1 times"],
+            says: &["input 0: the call allocated 1 times"],
             passes: &[conforms],
         },
     ];
