@@ -38,42 +38,37 @@ fn fails(result: Conformance, check: &str) -> String {
     text
 }
 
-/// A broken plug-in of a table: the kit's check it fails (from [`check!`]), phrases of the
-/// failure's message, and checks of the same trait it passes.
-struct Row<'a, B, C> {
-    bug: B,
-    fails: (C, &'static str),
-    says: &'a [&'a str],
-    passes: &'a [C],
-}
-
-/// The check `testkit::MODULE::CHECK` and its name, `MODULE::CHECK`.
-macro_rules! check {
-    ($module:ident :: $check:ident) => {
-        (
-            testkit::$module::$check as _,
-            concat!(stringify!($module), "::", stringify!($check)),
-        )
+/// Checks a table of broken plug-ins of one trait. `|BUG, CHECK| CALL` runs the check
+/// `CHECK` on the plug-in with the bug `BUG`; then each row
+/// `BUG => fails MODULE::NAME ["PHRASE", ...], passes [OTHER, ...];` says that
+/// `testkit::MODULE::NAME` fails, with each phrase in its message (the list may be left
+/// out), and that each `testkit::MODULE::OTHER` passes.
+macro_rules! broken_rows {
+    (
+        |$bug:ident, $check:ident| $call:expr;
+        $(
+            $row:expr => fails $module:ident::$fails:ident $([$($says:literal),*])?,
+            passes [$($passes:ident),*];
+        )+
+    ) => {
+        $({
+            let row = $row;
+            let result = {
+                let ($bug, $check) = (row, testkit::$module::$fails);
+                $call
+            };
+            let text = fails(result, concat!(stringify!($module), "::", stringify!($fails)));
+            let says: &[&str] = &[$($($says),*)?];
+            for phrase in says {
+                assert!(text.contains(phrase), "{row:?}: {text}");
+            }
+            $({
+                let ($bug, $check) = (row, testkit::$module::$passes);
+                $call
+            }
+            .unwrap_or_else(|e| panic!("{row:?}: {e}"));)*
+        })+
     };
-}
-
-/// For each row, `run(bug, check)` fails the row's check with every phrase of `says` in
-/// the message, and passes each of `passes`.
-#[track_caller]
-fn check_rows<B: Copy + std::fmt::Debug, C: Copy>(
-    rows: &[Row<'_, B, C>],
-    run: impl Fn(B, C) -> Conformance,
-) {
-    for row in rows {
-        let (check, name) = row.fails;
-        let text = fails(run(row.bug, check), name);
-        for phrase in row.says {
-            assert!(text.contains(phrase), "{:?}: {text}", row.bug);
-        }
-        for &pass in row.passes {
-            run(row.bug, pass).unwrap_or_else(|e| panic!("{:?}: {e}", row.bug));
-        }
-    }
 }
 
 const SAMPLE_TIME: f64 = 4e-3;
@@ -111,6 +106,32 @@ impl Setup {
     fn control_inputs(&self) -> Vec<(Measurements, f64)> {
         draw(strategy::control_inputs(self.geometry, 8))
     }
+
+    fn estimator_inputs(&self) -> Vec<Measurements> {
+        draw(proptest::collection::vec(
+            strategy::measurements(self.geometry),
+            4,
+        ))
+    }
+
+    /// Eight outer-loop inputs, the first at rest.
+    fn loop_inputs(&self) -> Vec<(Measurements, Reference)> {
+        let mut inputs = draw(strategy::outer_loop_inputs(self.geometry, 8));
+        inputs[0].0.velocity = 0.0;
+        inputs[1].0.velocity = 0.1;
+        inputs
+    }
+
+    fn plant_inputs(&self) -> Vec<(ValveCommand, f64)> {
+        draw(strategy::plant_inputs(&self.valve, 4))
+    }
+}
+
+/// The description of a broken estimator, outer loop, filter or plant: its bug (`B`, one
+/// enum per trait).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct Broken<B> {
+    bug: B,
 }
 
 // ---------------------------------------------------------------------------------------
@@ -195,45 +216,25 @@ impl ForceController for BrokenController {
     }
 }
 
-type ControllerCheck =
-    fn(&dyn ForceControllerConfig, &ControlContext<'_>, &[(Measurements, f64)]) -> Conformance;
-
 #[test]
 fn each_broken_controller_fails_its_check() {
-    use testkit::force_controller::{
-        clones_independent, commands_valid, conforms, deterministic, no_allocation,
-    };
     let s = Setup::new();
     let inputs = s.control_inputs();
-    let rows: [Row<'_, ControllerBug, ControllerCheck>; 4] = [
-        Row {
-            bug: ControllerBug::InvalidCode,
-            fails: check!(force_controller::commands_valid),
-            says: &["input 0: code 0b1000", "path pa"],
-            passes: &[deterministic, clones_independent, no_allocation],
-        },
-        Row {
-            bug: ControllerBug::Nondeterministic,
-            fails: check!(force_controller::deterministic),
-            says: &["input 0: the first build chose"],
-            passes: &[commands_valid, no_allocation],
-        },
-        Row {
-            bug: ControllerBug::SharedClones,
-            fails: check!(force_controller::clones_independent),
-            says: &["input 4: the original, after its clone stepped,"],
-            passes: &[commands_valid, deterministic],
-        },
-        Row {
-            bug: ControllerBug::Allocates,
-            fails: check!(force_controller::no_allocation),
-            says: &["input 0: the call allocated 1 times"],
-            passes: &[conforms],
-        },
-    ];
-    check_rows(&rows, |bug, check| {
-        check(&BrokenControllerConfig::new(bug), &s.ctx(), &inputs)
-    });
+    broken_rows! {
+        |bug, check| check(&BrokenControllerConfig::new(bug), &s.ctx(), &inputs);
+        ControllerBug::InvalidCode => fails force_controller::commands_valid
+            ["input 0: code 0b1000", "path pa"],
+            passes [deterministic, clones_independent, no_allocation];
+        ControllerBug::Nondeterministic => fails force_controller::deterministic
+            ["input 0: the first build chose"],
+            passes [commands_valid, no_allocation];
+        ControllerBug::SharedClones => fails force_controller::clones_independent
+            ["input 4: the original, after its clone stepped,"],
+            passes [commands_valid, deterministic];
+        ControllerBug::Allocates => fails force_controller::no_allocation
+            ["input 0: the call allocated 1 times"],
+            passes [conforms];
+    }
 }
 
 #[test]
@@ -265,7 +266,7 @@ fn a_controller_error_without_a_field_fails_errors_name_field() {
 // ---------------------------------------------------------------------------------------
 // Estimators
 
-/// How a [`BrokenEstimator`] (Heun's predictions) is broken.
+/// How a broken estimator (Heun's predictions) is broken.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 enum EstimatorBug {
     /// Its bounds lie 1 to 2 Pa above the predictions.
@@ -274,34 +275,21 @@ enum EstimatorBug {
     SubsetOff,
 }
 
-#[derive(Debug, Clone, Serialize, Deserialize)]
-struct BrokenEstimatorConfig {
-    bug: EstimatorBug,
-}
-
+/// A broken estimator keeps no state: the description is its own runtime.
 #[typetag::serde(name = "conformance_broken_estimator")]
-impl EstimatorConfig for BrokenEstimatorConfig {
+impl EstimatorConfig for Broken<EstimatorBug> {
     fn build(&self, _ctx: &ControlContext<'_>) -> Result<Box<dyn Estimator>> {
-        Ok(Box::new(BrokenEstimator {
-            bug: self.bug,
-            inner: Heun {},
-        }))
+        Ok(Box::new(self.clone()))
     }
 }
 
-#[derive(Debug, Clone)]
-struct BrokenEstimator {
-    bug: EstimatorBug,
-    inner: Heun,
-}
-
-impl Estimator for BrokenEstimator {
+impl Estimator for Broken<EstimatorBug> {
     fn predict(&self, step: &ChamberStep, candidates: &SideCandidates, out: &mut [f64]) {
-        self.inner.predict(step, candidates, out);
+        Heun {}.predict(step, candidates, out);
     }
 
     fn order(&self) -> u32 {
-        2
+        Heun {}.order()
     }
 
     fn predict_bounds(
@@ -312,14 +300,14 @@ impl Estimator for BrokenEstimator {
         upper: &mut [f64],
     ) -> bool {
         if self.bug == EstimatorBug::BoundsAbove {
-            self.inner.predict(step, candidates, lower);
+            Heun {}.predict(step, candidates, lower);
             for (lo, hi) in lower.iter_mut().zip(upper.iter_mut()) {
                 *lo += 1.0;
                 *hi = *lo + 1.0;
             }
             return true;
         }
-        self.inner.predict_bounds(step, candidates, lower, upper)
+        Heun {}.predict_bounds(step, candidates, lower, upper)
     }
 
     fn predict_subset(
@@ -329,7 +317,7 @@ impl Estimator for BrokenEstimator {
         indices: &[usize],
         out: &mut [f64],
     ) -> bool {
-        let done = self.inner.predict_subset(step, candidates, indices, out);
+        let done = Heun {}.predict_subset(step, candidates, indices, out);
         if self.bug == EstimatorBug::SubsetOff {
             for &j in indices {
                 out[j] = f64::from_bits(out[j].to_bits() + 1);
@@ -339,37 +327,18 @@ impl Estimator for BrokenEstimator {
     }
 }
 
-fn estimator_inputs(s: &Setup) -> Vec<Measurements> {
-    draw(proptest::collection::vec(
-        strategy::measurements(s.geometry),
-        4,
-    ))
-}
-
-type EstimatorCheck = fn(&dyn EstimatorConfig, &ControlContext<'_>, &[Measurements]) -> Conformance;
-
 #[test]
 fn each_broken_estimator_fails_its_check() {
-    use testkit::estimator::{bounds_bracket, subset_matches_predict};
     let s = Setup::new();
-    let inputs = estimator_inputs(&s);
-    let rows: [Row<'_, EstimatorBug, EstimatorCheck>; 2] = [
-        Row {
-            bug: EstimatorBug::BoundsAbove,
-            fails: check!(estimator::bounds_bracket),
-            says: &["do not bracket the prediction"],
-            passes: &[subset_matches_predict],
-        },
-        Row {
-            bug: EstimatorBug::SubsetOff,
-            fails: check!(estimator::subset_matches_predict),
-            says: &["candidate 0: predict_subset wrote"],
-            passes: &[bounds_bracket],
-        },
-    ];
-    check_rows(&rows, |bug, check| {
-        check(&BrokenEstimatorConfig { bug }, &s.ctx(), &inputs)
-    });
+    broken_rows! {
+        |bug, check| check(&Broken { bug }, &s.ctx(), &s.estimator_inputs());
+        EstimatorBug::BoundsAbove => fails estimator::bounds_bracket
+            ["do not bracket the prediction"],
+            passes [subset_matches_predict];
+        EstimatorBug::SubsetOff => fails estimator::subset_matches_predict
+            ["candidate 0: predict_subset wrote"],
+            passes [bounds_bracket];
+    }
 }
 
 // ---------------------------------------------------------------------------------------
@@ -388,13 +357,8 @@ enum LoopBug {
     DividesByVelocity,
 }
 
-#[derive(Debug, Clone, Serialize, Deserialize)]
-struct BrokenLoopConfig {
-    bug: LoopBug,
-}
-
 #[typetag::serde(name = "conformance_broken_outer_loop")]
-impl OuterLoopConfig for BrokenLoopConfig {
+impl OuterLoopConfig for Broken<LoopBug> {
     fn build(&self, _ctx: &ControlContext<'_>) -> Result<Box<dyn OuterLoop>> {
         Ok(Box::new(BrokenLoop {
             bug: self.bug,
@@ -438,59 +402,27 @@ impl OuterLoop for BrokenLoop {
     }
 }
 
-/// Eight outer-loop inputs, the first at rest.
-fn loop_inputs(s: &Setup) -> Vec<(Measurements, Reference)> {
-    let mut inputs = draw(strategy::outer_loop_inputs(s.geometry, 8));
-    inputs[0].0.velocity = 0.0;
-    inputs[1].0.velocity = 0.1;
-    inputs
-}
-
-type LoopCheck =
-    fn(&dyn OuterLoopConfig, &ControlContext<'_>, &[(Measurements, Reference)]) -> Conformance;
-
 #[test]
 fn each_broken_outer_loop_fails_its_check() {
-    use testkit::outer_loop::{conforms, deterministic, finite_output, no_allocation};
     let s = Setup::new();
-    let inputs = loop_inputs(&s);
-    let rows: [Row<'_, LoopBug, LoopCheck>; 4] = [
-        Row {
-            bug: LoopBug::Nondeterministic,
-            fails: check!(outer_loop::deterministic),
-            says: &[],
-            passes: &[finite_output],
-        },
-        Row {
-            bug: LoopBug::SharedClones,
-            fails: check!(outer_loop::clones_independent),
-            says: &[],
-            passes: &[deterministic, no_allocation],
-        },
-        Row {
-            bug: LoopBug::Allocates,
-            fails: check!(outer_loop::no_allocation),
-            says: &[],
-            passes: &[conforms],
-        },
-        Row {
-            bug: LoopBug::DividesByVelocity,
-            fails: check!(outer_loop::finite_output),
-            says: &["input 0: the output is inf"],
-            passes: &[deterministic],
-        },
-    ];
-    check_rows(&rows, |bug, check| {
-        check(&BrokenLoopConfig { bug }, &s.ctx(), &inputs)
-    });
+    broken_rows! {
+        |bug, check| check(&Broken { bug }, &s.ctx(), &s.loop_inputs());
+        LoopBug::Nondeterministic => fails outer_loop::deterministic, passes [finite_output];
+        LoopBug::SharedClones => fails outer_loop::clones_independent,
+            passes [deterministic, no_allocation];
+        LoopBug::Allocates => fails outer_loop::no_allocation, passes [conforms];
+        LoopBug::DividesByVelocity => fails outer_loop::finite_output
+            ["input 0: the output is inf"],
+            passes [deterministic];
+    }
 }
 
 #[test]
 fn a_non_finite_outer_loop_input_is_refused_not_blamed_on_the_loop() {
     let s = Setup::new();
-    let mut nan = loop_inputs(&s);
+    let mut nan = s.loop_inputs();
     nan[0].1.rate = f64::NAN;
-    let ok = BrokenLoopConfig {
+    let ok = Broken {
         bug: LoopBug::SharedClones,
     };
     let text = fails(
@@ -516,13 +448,8 @@ enum FilterBug {
     ForgetsSampleTime,
 }
 
-#[derive(Debug, Clone, Serialize, Deserialize)]
-struct BrokenFilterConfig {
-    bug: FilterBug,
-}
-
 #[typetag::serde(name = "conformance_broken_filter")]
-impl VelocityFilterConfig for BrokenFilterConfig {
+impl VelocityFilterConfig for Broken<FilterBug> {
     fn build(&self, ctx: &FilterContext) -> Result<Box<dyn VelocityFilter>> {
         Ok(Box::new(BrokenFilter {
             bug: self.bug,
@@ -579,41 +506,22 @@ fn filter_setup() -> (FilterContext, Vec<f64>) {
     (ctx, positions)
 }
 
-type FilterCheck = fn(&dyn VelocityFilterConfig, &FilterContext, &[f64]) -> Conformance;
-
 #[test]
 fn each_broken_filter_fails_its_check() {
-    use testkit::velocity_filter::{conforms, deterministic, finite_output, no_allocation};
     let (ctx, x) = filter_setup();
-    let rows: [Row<'_, FilterBug, FilterCheck>; 4] = [
-        Row {
-            bug: FilterBug::Nondeterministic,
-            fails: check!(velocity_filter::deterministic),
-            says: &[],
-            passes: &[no_allocation],
-        },
-        Row {
-            bug: FilterBug::SharedClones,
-            fails: check!(velocity_filter::clones_independent),
-            says: &[],
-            passes: &[deterministic, finite_output],
-        },
-        Row {
-            bug: FilterBug::GrowingHistory,
-            fails: check!(velocity_filter::no_allocation),
-            says: &["input 0: the call allocated 1 times"],
-            passes: &[conforms],
-        },
-        Row {
-            bug: FilterBug::ForgetsSampleTime,
-            fails: check!(velocity_filter::finite_output),
-            says: &["input 0: the output is NaN"],
-            passes: &[],
-        },
-    ];
-    check_rows(&rows, |bug, check| {
-        check(&BrokenFilterConfig { bug }, &ctx, &x)
-    });
+    broken_rows! {
+        |bug, check| check(&Broken { bug }, &ctx, &x);
+        FilterBug::Nondeterministic => fails velocity_filter::deterministic,
+            passes [no_allocation];
+        FilterBug::SharedClones => fails velocity_filter::clones_independent,
+            passes [deterministic, finite_output];
+        FilterBug::GrowingHistory => fails velocity_filter::no_allocation
+            ["input 0: the call allocated 1 times"],
+            passes [conforms];
+        FilterBug::ForgetsSampleTime => fails velocity_filter::finite_output
+            ["input 0: the output is NaN"],
+            passes [];
+    }
 }
 
 // ---------------------------------------------------------------------------------------
@@ -694,17 +602,13 @@ enum PlantBug {
     ForgetsMass,
 }
 
-#[derive(Debug, Clone, Serialize, Deserialize)]
-struct BrokenPlantConfig {
-    bug: PlantBug,
-}
-
 #[typetag::serde(name = "conformance_broken_plant")]
-impl PlantConfig for BrokenPlantConfig {
+impl PlantConfig for Broken<PlantBug> {
     fn build(&self, ctx: &PlantContext<'_>) -> Result<Box<dyn Plant>> {
+        let inner = dh::plants::CylinderConfig::paper(250.0).build(ctx)?;
         Ok(Box::new(BrokenPlant {
             bug: self.bug,
-            inner: dh::plants::CylinderConfig::paper(250.0).build(ctx)?,
+            inner,
             noise: 0.0,
             toy: (0.2, 0.0),
             command: ValveCommand::default(),
@@ -775,32 +679,16 @@ impl Plant for BrokenPlant {
     }
 }
 
-fn plant_inputs(s: &Setup) -> Vec<(ValveCommand, f64)> {
-    draw(strategy::plant_inputs(&s.valve, 4))
-}
-
-type PlantCheck = fn(&dyn PlantConfig, &PlantContext<'_>, &[(ValveCommand, f64)]) -> Conformance;
-
 #[test]
 fn each_broken_plant_fails_its_check() {
-    use testkit::plant::{deterministic, finite_state};
     let s = Setup::new();
-    let inputs = plant_inputs(&s);
-    let rows: [Row<'_, PlantBug, PlantCheck>; 2] = [
-        Row {
-            bug: PlantBug::Nondeterministic,
-            fails: check!(plant::deterministic),
-            says: &["after input 0: the first build's state"],
-            passes: &[finite_state],
-        },
-        Row {
-            bug: PlantBug::ForgetsMass,
-            fails: check!(plant::finite_state),
-            says: &["after input 0: the state is not finite"],
-            passes: &[deterministic],
-        },
-    ];
-    check_rows(&rows, |bug, check| {
-        check(&BrokenPlantConfig { bug }, &s.plant_ctx(), &inputs)
-    });
+    broken_rows! {
+        |bug, check| check(&Broken { bug }, &s.plant_ctx(), &s.plant_inputs());
+        PlantBug::Nondeterministic => fails plant::deterministic
+            ["after input 0: the first build's state"],
+            passes [finite_state];
+        PlantBug::ForgetsMass => fails plant::finite_state
+            ["after input 0: the state is not finite"],
+            passes [deterministic];
+    }
 }
