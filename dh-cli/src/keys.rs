@@ -43,18 +43,27 @@ pub struct Assignment {
     pub value: Value,
 }
 
+/// Splits the `KEY=...` given to `flag` (`--set`, `--vary`) at its first `=`, both sides
+/// trimmed, and checks that the key parses; an error says what was `expected`.
+pub fn split_key<'a>(
+    flag: &str,
+    text: &'a str,
+    expected: &str,
+) -> anyhow::Result<(&'a str, &'a str)> {
+    let Some((key, rest)) = text.split_once('=') else {
+        return Err(bad(format!("{flag} `{text}`: expected {expected}")));
+    };
+    let key = key.trim();
+    parse_key(key).map_err(|e| bad(format!("{flag} `{text}`: {e}")))?;
+    Ok((key, rest.trim()))
+}
+
 impl Assignment {
     /// Parses `KEY=VALUE`. The value is a TOML value (`500`, `1.2e9`, `true`, `"text"`,
     /// `[1, 2]`); anything that does not parse as one is taken as a string, so
     /// `type=rk4` works without quotes. NaN and infinite numbers are refused.
     pub fn parse(text: &str) -> anyhow::Result<Self> {
-        let Some((key, raw)) = text.split_once('=') else {
-            return Err(bad(format!(
-                "--set `{text}`: expected KEY=VALUE, e.g. `plant.mass=500`"
-            )));
-        };
-        let (key, raw) = (key.trim(), raw.trim());
-        parse_key(key).map_err(|e| bad(format!("--set `{text}`: {e}")))?;
+        let (key, raw) = split_key("--set", text, "KEY=VALUE, e.g. `plant.mass=500`")?;
         let value = parse_value(raw);
         if !is_finite(&value) {
             return Err(bad(format!(
@@ -736,26 +745,22 @@ mod tests {
 
     #[test]
     fn bad_sets_are_named() {
-        let m = set(&["mas=1"]).unwrap_err().to_string();
-        assert!(
-            m.contains("unknown key `mas`") && m.contains("did you mean `mass`"),
-            "{m}"
-        );
-        let m = set(&["inner.gian=1"]).unwrap_err().to_string();
-        assert!(m.contains("did you mean `inner.gain`"), "{m}");
-        let m = set(&["innr.gain=1"]).unwrap_err().to_string();
-        assert!(m.contains("unknown key `innr`"), "{m}");
-        let m = set(&["mass=heavy"]).unwrap_err().to_string();
-        assert!(
-            m.contains("mass=heavy") && m.contains("invalid type"),
-            "{m}"
-        );
-        let m = set(&["count=6.5"]).unwrap_err().to_string();
-        assert!(m.contains("count=6.5"), "{m}");
-        let m = set(&["mass.x=1"]).unwrap_err().to_string();
-        assert!(m.contains("`mass` is a number"), "{m}");
-        let m = set(&["inner.list[5].size=1"]).unwrap_err().to_string();
-        assert!(m.contains("has 2 entries"), "{m}");
+        // Each override and the phrases its error must contain.
+        let cases: [(&str, &[&str]); 7] = [
+            ("mas=1", &["unknown key `mas`", "did you mean `mass`"]),
+            ("inner.gian=1", &["did you mean `inner.gain`"]),
+            ("innr.gain=1", &["unknown key `innr`"]),
+            ("mass=heavy", &["mass=heavy", "invalid type"]),
+            ("count=6.5", &["count=6.5"]),
+            ("mass.x=1", &["`mass` is a number"]),
+            ("inner.list[5].size=1", &["has 2 entries"]),
+        ];
+        for (text, phrases) in cases {
+            let m = set(&[text]).unwrap_err().to_string();
+            for phrase in phrases {
+                assert!(m.contains(phrase), "{text}: {m}");
+            }
+        }
     }
 
     #[test]

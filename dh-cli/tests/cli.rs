@@ -7,6 +7,11 @@ use std::process::{Command, Output};
 
 use serde_json::Value;
 
+/// The words of a command line, split at white space (no argument here contains any).
+fn words(line: &str) -> Vec<&str> {
+    line.split_whitespace().collect()
+}
+
 /// A scratch directory that the binary runs in.
 struct Dir(tempfile::TempDir);
 
@@ -141,26 +146,12 @@ const LOOP_KEYS: [&str; 6] = [
 fn help_and_version() {
     let d = Dir::new();
     let help = d.ok(&["--help"]);
-    for cmd in [
-        "simulate",
-        "bode",
-        "robust",
-        "sweep",
-        "reproduce",
-        "compare",
-        "scenario",
-        "Examples:",
-    ] {
+    // The commands that write files, each with its own help.
+    let writers = words("simulate bode robust sweep compare reproduce");
+    for cmd in writers.iter().chain(&["scenario", "Examples:"]) {
         assert!(help.contains(cmd), "{cmd} in --help");
     }
-    for cmd in [
-        "simulate",
-        "bode",
-        "robust",
-        "sweep",
-        "compare",
-        "reproduce",
-    ] {
+    for &cmd in &writers {
         let h = d.ok(&[cmd, "--help"]);
         assert!(
             h.contains("Examples:") && h.contains("--out"),
@@ -203,15 +194,9 @@ fn every_builtin_file_is_listed_shown_and_valid() {
         assert!(d.ok(&["scenario", "check", name]).contains("is valid"));
         d.ok(&["scenario", "check", f.to_str().unwrap()]);
     }
-    let resolved = d.ok(&[
-        "scenario",
-        "show",
-        "paper-250kg",
-        "--set",
-        "plant.mass=300",
-        "--set",
-        "plant.integration_step=2e-5",
-    ]);
+    let resolved = d.ok(&words(
+        "scenario show paper-250kg --set plant.mass=300 --set plant.integration_step=2e-5",
+    ));
     let doc: toml::Table = toml::from_str(&resolved).unwrap();
     assert_eq!(doc["plant"]["mass"].as_float(), Some(300.0));
     assert_eq!(doc["plant"]["integration_step"].as_float(), Some(2e-5));
@@ -232,19 +217,10 @@ fn every_builtin_file_is_listed_shown_and_valid() {
 #[test]
 fn simulate_writes_summary_trace_and_plots() {
     let d = Dir::new();
-    let stdout = d.ok(&[
-        "simulate",
-        "--set",
-        "run.duration=0.3",
-        "--set",
-        "plant.mass=300",
-        "--set",
-        "controller.n_cand=4",
-        "--set",
-        "trajectory.move_time=0.8",
-        "--out",
-        "out/s",
-    ]);
+    let stdout = d.ok(&words(
+        "simulate --set run.duration=0.3 --set plant.mass=300 --set controller.n_cand=4 \
+         --set trajectory.move_time=0.8 --out out/s",
+    ));
     assert!(stdout.contains("max position error") && stdout.contains("mm"));
     assert!(stdout.contains("MPa") && stdout.contains("mm/s"));
     let s = d.json("out/s/summary.json");
@@ -354,17 +330,9 @@ fn simulate_every_builtin_briefly_and_a_json_scenario() {
 #[test]
 fn bode_writes_the_response_and_bandwidth() {
     let d = Dir::new();
-    let stdout = d.ok(&[
-        "bode",
-        "--omega",
-        "150:320:3",
-        "--bisection-steps",
-        "2",
-        "-j",
-        "2",
-        "--out",
-        "out/b",
-    ]);
+    let stdout = d.ok(&words(
+        "bode --omega 150:320:3 --bisection-steps 2 -j 2 --out out/b",
+    ));
     assert!(stdout.contains("-90 deg bandwidth"));
     let b = d.json("out/b/bode.json");
     has_keys(&b, &["points", "bandwidth_minus90_rad_per_s", "scenario"]);
@@ -535,20 +503,10 @@ fn robust_writes_both_loops() {
 #[test]
 fn sweep_runs_the_whole_grid() {
     let d = Dir::new();
-    let stdout = d.ok(&[
-        "sweep",
-        "paper-250kg",
-        "--vary",
-        "plant.mass=250,500",
-        "--vary",
-        "controller.n_cand=2:6:2",
-        "--set",
-        "run.duration=0.2",
-        "-j",
-        "2",
-        "--out",
-        "out/w",
-    ]);
+    let stdout = d.ok(&words(
+        "sweep paper-250kg --vary plant.mass=250,500 --vary controller.n_cand=2:6:2 \
+         --set run.duration=0.2 -j 2 --out out/w",
+    ));
     assert!(stdout.contains("4 runs"));
     let csv = d.text("out/w/sweep.csv");
     let lines: Vec<&str> = csv.lines().collect();
@@ -580,15 +538,9 @@ fn sweep_runs_the_whole_grid() {
 #[test]
 fn compare_times_two_builtins_one_after_the_other() {
     let d = Dir::new();
-    let stdout = d.ok(&[
-        "compare",
-        "binary-4x4-ncand",
-        "binary-4x4-exhaustive",
-        "--set",
-        "run.duration=0.2",
-        "--out",
-        "out/c",
-    ]);
+    let stdout = d.ok(&words(
+        "compare binary-4x4-ncand binary-4x4-exhaustive --set run.duration=0.2 --out out/c",
+    ));
     for h in [
         "name",
         "max error (mm)",

@@ -357,39 +357,41 @@ impl Simulation {
 /// Stops a run whose measurements are not finite (a plant or filter plug-in that produced
 /// NaN or infinity), naming the quantity and the time.
 fn check_measurements(m: &Measurements) -> Result<()> {
-    for (value, state) in [
-        (m.position, "measured position"),
-        (m.velocity, "estimated velocity"),
-        (m.pressure_a, "measured pressure A"),
-        (m.pressure_b, "measured pressure B"),
-        (m.supply_pressure, "measured supply pressure"),
-        (m.tank_pressure, "measured tank pressure"),
-    ] {
-        if !value.is_finite() {
-            return Err(DhError::NonFiniteState {
-                time: m.time,
-                state,
-            });
-        }
-    }
-    Ok(())
+    all_finite(
+        m.time,
+        [
+            (m.position, "measured position"),
+            (m.velocity, "estimated velocity"),
+            (m.pressure_a, "measured pressure A"),
+            (m.pressure_b, "measured pressure B"),
+            (m.supply_pressure, "measured supply pressure"),
+            (m.tank_pressure, "measured tank pressure"),
+        ],
+    )
 }
 
 /// Stops a run whose force controller chose on a non-finite prediction (e.g. a bulk
 /// modulus estimate so large that every predicted pressure overflows).
 fn check_prediction(p: &Prediction, time: f64) -> Result<()> {
-    for (value, state) in [
-        (p.pressure_a, "predicted pressure A"),
-        (p.pressure_b, "predicted pressure B"),
-        (p.pressure_a_ref, "pressure reference A"),
-        (p.pressure_b_ref, "pressure reference B"),
-        (p.force, "predicted force"),
-    ] {
-        if !value.is_finite() {
-            return Err(DhError::NonFiniteState { time, state });
-        }
+    all_finite(
+        time,
+        [
+            (p.pressure_a, "predicted pressure A"),
+            (p.pressure_b, "predicted pressure B"),
+            (p.pressure_a_ref, "pressure reference A"),
+            (p.pressure_b_ref, "pressure reference B"),
+            (p.force, "predicted force"),
+        ],
+    )
+}
+
+/// The error naming the first of `values` (a value and its name) that is not finite, at
+/// `time`.
+fn all_finite<const N: usize>(time: f64, values: [(f64, &'static str); N]) -> Result<()> {
+    match values.into_iter().find(|(value, _)| !value.is_finite()) {
+        Some((_, state)) => Err(DhError::NonFiniteState { time, state }),
+        None => Ok(()),
     }
-    Ok(())
 }
 
 /// Counts individual valve switchings (a valve opening or closing) per path over the rows

@@ -324,29 +324,21 @@ impl Robust {
             )
             .dashed(),
         );
-        let fig3 = Panel {
-            title: format!(
+        let fig3 = magnitude_panel(
+            format!(
                 "Multiplicative error (Fig. 3): max |Delta| / Delta_M = {}",
                 sig(r.delta_envelope_over_bound_max, 4)
             ),
-            x_label: "angular frequency (rad/s)".into(),
-            y_label: "magnitude".into(),
-            series: delta,
-            log_x: true,
-            log_y: true,
-            legend: Legend::UpperLeft,
-            ..Panel::default()
-        };
+            delta,
+        );
         let v = &r.velocity_loop;
-        let fig4 = Panel {
-            title: format!(
+        let fig4 = magnitude_panel(
+            format!(
                 "Velocity loop robustness (Fig. 4, eq 19), K_Pvel = {} N s/m: margin {}",
                 sig(self.config.velocity_gain, 5),
                 sig(v.criterion_margin, 4)
             ),
-            x_label: "angular frequency (rad/s)".into(),
-            y_label: "magnitude".into(),
-            series: vec![
+            vec![
                 Series::line(
                     "|(1 + G_N G_V) / (G_N G_V)|",
                     zip(&c.velocity_inverse_complementary),
@@ -355,20 +347,14 @@ impl Robust {
                 Series::line("Delta_M", zip(&c.delta_bound), 3).dashed(),
                 Series::line("envelope of |Delta|", zip(&c.delta_envelope), 0),
             ],
-            log_x: true,
-            log_y: true,
-            legend: Legend::UpperLeft,
-            ..Panel::default()
-        };
+        );
         let p = &r.position_loop;
-        let fig7 = Panel {
-            title: format!(
+        let fig7 = magnitude_panel(
+            format!(
                 "Position loop robustness (Fig. 7, eq 17, 23): margin {}",
                 sig(p.criterion_margin, 4)
             ),
-            x_label: "angular frequency (rad/s)".into(),
-            y_label: "magnitude".into(),
-            series: vec![
+            vec![
                 Series::line(
                     "|(1 + G_N,pos G_p) / (G_N,pos G_p)|",
                     zip(&c.position_inverse_complementary),
@@ -376,11 +362,7 @@ impl Robust {
                 ),
                 Series::line("envelope of |Delta_pos|", zip(&c.delta_pos_envelope), 0),
             ],
-            log_x: true,
-            log_y: true,
-            legend: Legend::UpperLeft,
-            ..Panel::default()
-        };
+        );
         vec![
             ("robust_delta.svg", Figure::single(fig3)),
             ("robust_velocity.svg", Figure::single(fig4)),
@@ -538,6 +520,20 @@ fn steps_csv(v: &StepAnalysis, p: &StepAnalysis) -> anyhow::Result<Vec<u8>> {
             })
         });
     csv_table(rows)
+}
+
+/// A panel of magnitudes over angular frequency, both axes logarithmic (Fig. 3, 4, 7).
+fn magnitude_panel(title: String, series: Vec<Series>) -> Panel {
+    Panel {
+        title,
+        x_label: "angular frequency (rad/s)".into(),
+        y_label: "magnitude".into(),
+        series,
+        log_x: true,
+        log_y: true,
+        legend: Legend::UpperLeft,
+        ..Panel::default()
+    }
 }
 
 fn step_panel(a: &StepAnalysis, title: &str, y: &str, summary: &LoopSummary) -> Panel {

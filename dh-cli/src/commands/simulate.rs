@@ -216,10 +216,20 @@ fn series_of(trace: &Trace, f: impl Fn(&dh_core::TraceRow) -> f64) -> Vec<(f64, 
     decimate(&pts, MAX_POINTS)
 }
 
+/// A panel over the run's time, titled `title` and its `y_label` saying the unit.
+fn time_panel(title: String, y_label: &str, series: Vec<Series>) -> Panel {
+    Panel {
+        title,
+        x_label: "time (s)".into(),
+        y_label: y_label.into(),
+        series,
+        ..Panel::default()
+    }
+}
+
 /// The plots of a trace: position and reference, tracking error (motion references
 /// only), pressures with their references, force reference vs force, valve openings.
 pub fn trace_figures(trace: &Trace, name: &str) -> Vec<(&'static str, Figure)> {
-    let t = "time (s)".to_owned();
     let mut figs = Vec::new();
     let mut pos = vec![Series::line(
         "position x",
@@ -236,74 +246,50 @@ pub fn trace_figures(trace: &Trace, name: &str) -> Vec<(&'static str, Figure)> {
             .dashed(),
         );
     }
+    let title = format!("{name}: piston position");
     figs.push((
         "position.svg",
-        Figure::single(Panel {
-            title: format!("{name}: piston position"),
-            x_label: t.clone(),
-            y_label: "position (mm)".into(),
-            series: pos,
-            ..Panel::default()
-        }),
+        Figure::single(time_panel(title, "position (mm)", pos)),
     ));
     if trace.motion_reference {
+        let error = series_of(trace, |r| (r.reference - r.state.position) * 1e3);
+        let title = format!("{name}: tracking error x_ref - x");
+        let series = vec![Series::line("x_ref - x", error, 3)];
         figs.push((
             "error.svg",
-            Figure::single(Panel {
-                title: format!("{name}: tracking error x_ref - x"),
-                x_label: t.clone(),
-                y_label: "error (mm)".into(),
-                series: vec![Series::line(
-                    "x_ref - x",
-                    series_of(trace, |r| (r.reference - r.state.position) * 1e3),
-                    3,
-                )],
-                ..Panel::default()
-            }),
+            Figure::single(time_panel(title, "error (mm)", series)),
         ));
     }
-    let mpa = 1e-6;
+    type Signal = fn(&dh_core::TraceRow) -> f64;
+    // Each chamber's pressure and its reference (Pa).
+    let chambers: [(&str, Signal, Signal); 2] = [
+        ("A", |r| r.state.pressure_a, |r| r.prediction.pressure_a_ref),
+        ("B", |r| r.state.pressure_b, |r| r.prediction.pressure_b_ref),
+    ];
+    let mut pressures = Vec::new();
+    for (i, (c, p, p_ref)) in chambers.into_iter().enumerate() {
+        let mpa = |f: Signal| series_of(trace, move |r| f(r) * 1e-6);
+        pressures.push(Series::line(format!("p_{c}"), mpa(p), i));
+        pressures.push(
+            Series::line(format!("p_{c},ref"), mpa(p_ref), i)
+                .dashed()
+                .width(1),
+        );
+    }
+    let title = format!("{name}: chamber pressures and their references (eq 6)");
     figs.push((
         "pressures.svg",
-        Figure::single(Panel {
-            title: format!("{name}: chamber pressures and their references (eq 6)"),
-            x_label: t.clone(),
-            y_label: "pressure (MPa)".into(),
-            series: vec![
-                Series::line("p_A", series_of(trace, |r| r.state.pressure_a * mpa), 0),
-                Series::line(
-                    "p_A,ref",
-                    series_of(trace, |r| r.prediction.pressure_a_ref * mpa),
-                    0,
-                )
-                .dashed()
-                .width(1),
-                Series::line("p_B", series_of(trace, |r| r.state.pressure_b * mpa), 1),
-                Series::line(
-                    "p_B,ref",
-                    series_of(trace, |r| r.prediction.pressure_b_ref * mpa),
-                    1,
-                )
-                .dashed()
-                .width(1),
-            ],
-            ..Panel::default()
-        }),
+        Figure::single(time_panel(title, "pressure (MPa)", pressures)),
     ));
+    let forces = vec![
+        Series::line("F", series_of(trace, |r| r.state.force * 1e-3), 0),
+        Series::line("F_ref", series_of(trace, |r| r.force_reference * 1e-3), 1).dashed(),
+    ];
+    let title = format!("{name}: force reference and hydraulic force");
     figs.push((
         "force.svg",
-        Figure::single(Panel {
-            title: format!("{name}: force reference and hydraulic force"),
-            x_label: t.clone(),
-            y_label: "force (kN)".into(),
-            series: vec![
-                Series::line("F", series_of(trace, |r| r.state.force * 1e-3), 0),
-                Series::line("F_ref", series_of(trace, |r| r.force_reference * 1e-3), 1).dashed(),
-            ],
-            ..Panel::default()
-        }),
+        Figure::single(time_panel(title, "force (kN)", forces)),
     ));
-    type Signal = fn(&dh_core::TraceRow) -> f64;
     let paths: [(&str, Signal); 4] = [
         ("PA", |r| r.state.opening.pa),
         ("AT", |r| r.state.opening.at),
@@ -314,12 +300,12 @@ pub fn trace_figures(trace: &Trace, name: &str) -> Vec<(&'static str, Figure)> {
         .iter()
         .enumerate()
         .map(|(i, (p, f))| Panel {
-            title: format!("{name}: DFCU {p} opening"),
-            x_label: t.clone(),
-            y_label: "opening (fraction)".into(),
-            series: vec![Series::line("", series_of(trace, f), i).width(1)],
             y_range: Some((-0.02, 1.02)),
-            ..Panel::default()
+            ..time_panel(
+                format!("{name}: DFCU {p} opening"),
+                "opening (fraction)",
+                vec![Series::line("", series_of(trace, f), i).width(1)],
+            )
         })
         .collect();
     figs.push(("valves.svg", Figure::stacked(panels, 210)));

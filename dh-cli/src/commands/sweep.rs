@@ -11,7 +11,7 @@ use dh_core::Metrics;
 
 use crate::cli::SweepArgs;
 use crate::error::bad;
-use crate::keys::{is_finite, parse_key, parse_value, Assignment};
+use crate::keys::{is_finite, parse_value, split_key, Assignment};
 use crate::output::{csv_header, Outputs};
 use crate::plot::{Figure, Panel, Series};
 use crate::scenario::{parse_sets, Resolved, Source};
@@ -47,13 +47,7 @@ pub fn json_value(v: &Value) -> serde_json::Value {
 impl Vary {
     /// Parses `KEY=V1,V2,...` or `KEY=START:STOP:N`.
     pub fn parse(text: &str) -> anyhow::Result<Self> {
-        let Some((key, list)) = text.split_once('=') else {
-            return Err(bad(format!(
-                "--vary `{text}`: expected KEY=V1,V2,... or KEY=START:STOP:N"
-            )));
-        };
-        let (key, list) = (key.trim(), list.trim());
-        parse_key(key).map_err(|e| bad(format!("--vary `{text}`: {e}")))?;
+        let (key, list) = split_key("--vary", text, "KEY=V1,V2,... or KEY=START:STOP:N")?;
         let raw: Vec<String> = if list.matches(':').count() == 2 && !list.contains(',') {
             let p: Vec<&str> = list.split(':').collect();
             let err = |why: &str| bad(format!("--vary {key}={list}: {why} (START:STOP:N)"));

@@ -267,6 +267,15 @@ pub fn step_analysis(problem: &RobustProblem, kind: LoopKind) -> Result<StepAnal
         c.threads
     }
     .clamp(1, plants.len().max(1));
+    // The loop of `kind` around one plant of the grid.
+    let spec = |plant: PlantParams| LoopSpec {
+        kind,
+        plant,
+        area_a: c.area_a,
+        area_b: c.area_b,
+        velocity_gain: c.velocity_gain,
+        pid: c.position_pid,
+    };
     let keep_all = c.series == SeriesSelection::All;
     let keep_corners = c.series == SeriesSelection::CornersAndWorst;
 
@@ -281,18 +290,7 @@ pub fn step_analysis(problem: &RobustProblem, kind: LoopKind) -> Result<StepAnal
                     let mut history = Vec::new();
                     let mut out = Vec::with_capacity(part.len());
                     for p in part {
-                        let r: StepResponse = simulate_step_with(
-                            &LoopSpec {
-                                kind,
-                                plant: *p,
-                                area_a: c.area_a,
-                                area_b: c.area_b,
-                                velocity_gain: c.velocity_gain,
-                                pid: c.position_pid,
-                            },
-                            &step,
-                            &mut history,
-                        )?;
+                        let r: StepResponse = simulate_step_with(&spec(*p), &step, &mut history)?;
                         let keep = keep_all || (keep_corners && c.uncertainty.is_corner(p));
                         out.push((r.metrics, keep.then_some(r.output)));
                     }
@@ -342,18 +340,7 @@ pub fn step_analysis(problem: &RobustProblem, kind: LoopKind) -> Result<StepAnal
         let mut history = Vec::new();
         for w in [os.plant, ts2.plant, ts5.plant] {
             if !series.iter().any(|s| s.plant == w) {
-                let r = simulate_step_with(
-                    &LoopSpec {
-                        kind,
-                        plant: w,
-                        area_a: c.area_a,
-                        area_b: c.area_b,
-                        velocity_gain: c.velocity_gain,
-                        pid: c.position_pid,
-                    },
-                    &step,
-                    &mut history,
-                )?;
+                let r = simulate_step_with(&spec(w), &step, &mut history)?;
                 series.push(StepSeries {
                     plant: w,
                     output: r.output,
