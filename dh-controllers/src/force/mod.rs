@@ -83,6 +83,7 @@ mod tests;
 
 pub use exhaustive::{ExhaustiveSearch, ExhaustiveSearchConfig, MAX_EXHAUSTIVE_COMBINATIONS};
 pub use ncand::{NCandSearch, NCandSearchConfig};
+use select::SideProblem;
 pub use select::SideSelection;
 
 /// The settings both searches share: the controller's model of the oil, the weights of
@@ -311,14 +312,14 @@ impl SearchCore {
             Chamber::A => (&self.sides.a, &mut self.sides.pred_a),
             Chamber::B => (&self.sides.b, &mut self.sides.pred_b),
         };
-        selection.select(
-            self.estimator.as_ref(),
+        let problem = SideProblem {
+            estimator: self.estimator.as_ref(),
             step,
             side,
             p_ref,
-            self.pressure_weight,
-            pred,
-        );
+            weight: self.pressure_weight,
+        };
+        selection.select(&problem, pred);
     }
 
     /// Predicts every candidate of both sides exactly (no bounds).

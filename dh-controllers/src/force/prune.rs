@@ -3,11 +3,11 @@
 //! upper bound on the optimum, so the scan of what remains chooses bit for bit what the
 //! scan of every pair chooses (see the [parent module](super) and [`super::bounds`]).
 
-use dh_core::{ChamberStep, Estimator, SideCandidates};
+use dh_core::{Chamber, ChamberStep, Estimator};
 
 use super::bounds::{least_pair_costs, Buckets, Intervals};
 use super::exhaustive::all_pairs_min;
-use super::select::{may_reach, select_best, SideSelection};
+use super::select::{may_reach, select_best, SideProblem, SideSelection};
 use super::{pair_cost, Sides};
 
 /// Candidates kept per side by the eq 7 selection whose best pair gives the exhaustive
@@ -26,6 +26,25 @@ pub(super) struct PairInputs<'a> {
     /// Weighted sizes `W_uF b^T u` per candidate.
     pub(super) weighted_a: &'a [f64],
     pub(super) weighted_b: &'a [f64],
+}
+
+impl PairInputs<'_> {
+    /// Predicts the candidates `indices` (ascending) of `chamber`'s side exactly into its
+    /// predictions in `sides`; `false` if the estimator cannot predict a subset.
+    fn predict_subset(&self, sides: &mut Sides, chamber: Chamber, indices: &[usize]) -> bool {
+        let (step, side, pred) = match chamber {
+            Chamber::A => (&self.step_a, &sides.a, &mut sides.pred_a),
+            Chamber::B => (&self.step_b, &sides.b, &mut sides.pred_b),
+        };
+        self.estimator.predict_subset(step, side, indices, pred)
+    }
+
+    /// Predicts the (one or two) candidates `pair` of `chamber`'s side exactly.
+    fn predict_pair(&self, sides: &mut Sides, chamber: Chamber, pair: [usize; 2]) -> bool {
+        let sorted = [pair[0].min(pair[1]), pair[0].max(pair[1])];
+        let n = if sorted[0] == sorted[1] { 1 } else { 2 };
+        self.predict_subset(sides, chamber, &sorted[..n])
+    }
 }
 
 /// The buffers of [`PairPrune::search`], sized when the search is built.
@@ -190,21 +209,10 @@ impl PairPrune {
         // with their partners (measured only where they may reach U). Too few distinct
         // sites to bucket: keep them all.
         let (nr, nc) = (self.rows.len(), self.cols.len());
-        let bounded_pairs = least_pair_costs(
-            cols,
-            rows,
-            bound,
-            &mut self.sites_b,
-            &mut self.least_a[..nr],
-            &mut self.arg_a[..nr],
-        ) && least_pair_costs(
-            rows,
-            cols,
-            bound,
-            &mut self.sites_a,
-            &mut self.least_b[..nc],
-            &mut self.arg_b[..nc],
-        );
+        let (least_a, arg_a) = (&mut self.least_a[..nr], &mut self.arg_a[..nr]);
+        let (least_b, arg_b) = (&mut self.least_b[..nc], &mut self.arg_b[..nc]);
+        let bounded_pairs = least_pair_costs(cols, rows, bound, &mut self.sites_b, least_a, arg_a)
+            && least_pair_costs(rows, cols, bound, &mut self.sites_a, least_b, arg_b);
         if bounded_pairs {
             // The partners of the row and of the column of least bound may lower U.
             let k0 = first_min(&self.least_a[..nr]);
@@ -212,43 +220,18 @@ impl PairPrune {
             let (a0, b0) = (self.rows[k0], self.cols[self.arg_a[k0]]);
             let (a1, b1) = (self.rows[self.arg_b[k1]], self.cols[k1]);
             if bounded
-                && !(predict_pair(
-                    x.estimator,
-                    &x.step_a,
-                    &sides.a,
-                    [a0, a1],
-                    &mut sides.pred_a,
-                ) && predict_pair(
-                    x.estimator,
-                    &x.step_b,
-                    &sides.b,
-                    [b0, b1],
-                    &mut sides.pred_b,
-                ))
+                && !(x.predict_pair(sides, Chamber::A, [a0, a1])
+                    && x.predict_pair(sides, Chamber::B, [b0, b1]))
             {
                 return None;
             }
             bound = bound.min(cost(sides, a0, b0)).min(cost(sides, a1, b1));
-            let mut k = 0;
-            let least = &self.least_a;
-            self.rows.retain(|_| {
-                k += 1;
-                may_reach(least[k - 1], bound)
-            });
-            let mut k = 0;
-            let least = &self.least_b;
-            self.cols.retain(|_| {
-                k += 1;
-                may_reach(least[k - 1], bound)
-            });
+            keep_reaching(&mut self.rows, &self.least_a, bound);
+            keep_reaching(&mut self.cols, &self.least_b, bound);
         }
 
         // 3. Rows exactly; columns against them.
-        if bounded
-            && !x
-                .estimator
-                .predict_subset(&x.step_a, &sides.a, &self.rows, &mut sides.pred_a)
-        {
+        if bounded && !x.predict_subset(sides, Chamber::A, &self.rows) {
             return None;
         }
         self.compact_rows(sides, x);
@@ -256,25 +239,14 @@ impl PairPrune {
             // The column of least bound, exactly, with its partner row.
             let k = first_min(&self.least);
             let (b, a) = (self.cols[k], self.rows[self.arg[k]]);
-            if bounded
-                && !x.estimator.predict_subset(
-                    &x.step_b,
-                    &sides.b,
-                    std::slice::from_ref(&b),
-                    &mut sides.pred_b,
-                )
-            {
+            if bounded && !x.predict_subset(sides, Chamber::B, std::slice::from_ref(&b)) {
                 return None;
             }
             bound = bound.min(cost(sides, a, b));
-            self.keep_cols(bound);
+            keep_reaching(&mut self.cols, &self.least, bound);
         }
         // Columns exactly; rows against them, each with its partner.
-        if bounded
-            && !x
-                .estimator
-                .predict_subset(&x.step_b, &sides.b, &self.cols, &mut sides.pred_b)
-        {
+        if bounded && !x.predict_subset(sides, Chamber::B, &self.cols) {
             return None;
         }
         self.compact_cols(sides, x);
@@ -282,10 +254,10 @@ impl PairPrune {
             for (k, &a) in self.rows.iter().enumerate() {
                 bound = bound.min(cost(sides, a, self.cols[self.arg[k]]));
             }
-            self.keep_rows(bound);
+            keep_reaching(&mut self.rows, &self.least, bound);
             self.compact_rows(sides, x);
             if self.refine_cols_against_rows(true, x.weighted_b, bound, area_b) {
-                self.keep_cols(bound);
+                keep_reaching(&mut self.cols, &self.least, bound);
                 self.compact_cols(sides, x);
             }
         }
@@ -312,9 +284,15 @@ impl PairPrune {
             && est.predict_bounds(step_b, &sides.b, &mut sb.lower, &mut sb.upper);
         if bounded {
             let (ra, rb) = x.references;
-            let w = x.pressure_weight;
-            let kept = sa.select_bounded(est, step_a, &sides.a, ra, w, &mut sides.pred_a)
-                && sb.select_bounded(est, step_b, &sides.b, rb, w, &mut sides.pred_b);
+            let problem = |step, side, p_ref| SideProblem {
+                estimator: est,
+                step,
+                side,
+                p_ref,
+                weight: x.pressure_weight,
+            };
+            let kept = sa.select_bounded(&problem(step_a, &sides.a, ra), &mut sides.pred_a)
+                && sb.select_bounded(&problem(step_b, &sides.b, rb), &mut sides.pred_b);
             return kept.then_some(true);
         }
         est.predict(step_a, &sides.a, &mut sides.pred_a);
@@ -382,87 +360,60 @@ impl PairPrune {
             self.col_c.clear();
             self.col_c.extend(self.cols.iter().map(|&b| weighted_b[b]));
         }
-        self.least.clear();
-        self.least.resize(self.cols.len(), 0.0);
-        self.arg.clear();
-        self.arg.resize(self.cols.len(), 0);
-        least_pair_costs(
-            Intervals {
-                lo: &self.row_y,
-                hi: &self.row_y,
-                cost: &self.row_c,
-            },
-            Intervals {
-                lo: &self.q_lo,
-                hi: &self.q_hi,
-                cost: &self.col_c,
-            },
-            cutoff,
-            &mut self.order,
-            &mut self.least,
-            &mut self.arg,
-        )
+        let cols = Intervals {
+            lo: &self.q_lo,
+            hi: &self.q_hi,
+            cost: &self.col_c,
+        };
+        let rows = points(&self.row_y, &self.row_c);
+        let out = (&mut self.least, &mut self.arg);
+        least_pair_costs_into(rows, cols, cutoff, &mut self.order, out)
     }
 
     /// Bounds every kept row (exact) against the kept columns (exact) into `least` / `arg`
     /// (indices into `cols`). Returns `false` if the bounds cannot be computed.
     fn refine_rows_against_cols(&mut self, cutoff: f64) -> bool {
-        self.least.clear();
-        self.least.resize(self.rows.len(), 0.0);
-        self.arg.clear();
-        self.arg.resize(self.rows.len(), 0);
-        least_pair_costs(
-            Intervals {
-                lo: &self.col_f,
-                hi: &self.col_f,
-                cost: &self.col_c,
-            },
-            Intervals {
-                lo: &self.row_y,
-                hi: &self.row_y,
-                cost: &self.row_c,
-            },
-            cutoff,
-            &mut self.order,
-            &mut self.least,
-            &mut self.arg,
-        )
-    }
-
-    /// Keeps the columns whose bound in `least` is at most `bound`.
-    fn keep_cols(&mut self, bound: f64) {
-        let mut k = 0;
-        let least = &self.least;
-        self.cols.retain(|_| {
-            let keep = may_reach(least[k], bound);
-            k += 1;
-            keep
-        });
-    }
-
-    /// Keeps the rows whose bound in `least` is at most `bound`.
-    fn keep_rows(&mut self, bound: f64) {
-        let mut k = 0;
-        let least = &self.least;
-        self.rows.retain(|_| {
-            let keep = may_reach(least[k], bound);
-            k += 1;
-            keep
-        });
+        let cols = points(&self.col_f, &self.col_c);
+        let rows = points(&self.row_y, &self.row_c);
+        let out = (&mut self.least, &mut self.arg);
+        least_pair_costs_into(cols, rows, cutoff, &mut self.order, out)
     }
 }
 
-/// Predicts the (one or two) candidates `pair` exactly.
-fn predict_pair(
-    estimator: &dyn Estimator,
-    step: &ChamberStep,
-    side: &SideCandidates,
-    pair: [usize; 2],
-    pred: &mut [f64],
+/// Intervals of zero width: the exact `values`, with their costs.
+fn points<'a>(values: &'a [f64], cost: &'a [f64]) -> Intervals<'a> {
+    Intervals {
+        lo: values,
+        hi: values,
+        cost,
+    }
+}
+
+/// [`least_pair_costs`] of each of `q` against the sites `s`, into `least` / `arg` (resized
+/// to `q`'s length).
+fn least_pair_costs_into(
+    s: Intervals<'_>,
+    q: Intervals<'_>,
+    cutoff: f64,
+    scratch: &mut Buckets,
+    (least, arg): (&mut Vec<f64>, &mut Vec<usize>),
 ) -> bool {
-    let sorted = [pair[0].min(pair[1]), pair[0].max(pair[1])];
-    let n = if sorted[0] == sorted[1] { 1 } else { 2 };
-    estimator.predict_subset(step, side, &sorted[..n], pred)
+    least.clear();
+    least.resize(q.lo.len(), 0.0);
+    arg.clear();
+    arg.resize(q.lo.len(), 0);
+    least_pair_costs(s, q, cutoff, scratch, least, arg)
+}
+
+/// Keeps the entries of `list` whose bound (the entry of `least` at the same place) is at
+/// most `bound`.
+fn keep_reaching(list: &mut Vec<usize>, least: &[f64], bound: f64) {
+    let mut k = 0;
+    list.retain(|_| {
+        let keep = may_reach(least[k], bound);
+        k += 1;
+        keep
+    });
 }
 
 /// Index of the first least value (NaN never least; 0 if all are NaN).

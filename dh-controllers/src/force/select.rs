@@ -73,6 +73,17 @@ pub(super) fn select_best(
     }
 }
 
+/// One side's eq 7 problem: the estimator, the chamber's one-step inputs, the side's
+/// candidates, the pressure reference `p_ref` (Pa, eq 6) and the weight `W_up`.
+#[derive(Clone, Copy)]
+pub(super) struct SideProblem<'a> {
+    pub(super) estimator: &'a dyn Estimator,
+    pub(super) step: &'a ChamberStep,
+    pub(super) side: &'a SideCandidates,
+    pub(super) p_ref: f64,
+    pub(super) weight: f64,
+}
+
 /// Eq 7's selection for one side: the kept candidates and the buffers of the bounded
 /// selection, sized once ([`new`](Self::new)); run it with
 /// [`SearchCore::select`](super::SearchCore::select).
@@ -136,37 +147,30 @@ impl SideSelection {
     /// before it, so the kept set, its order and its predictions are those of the full
     /// search, bit for bit. Without bounds (or with non-finite inputs) every candidate is
     /// predicted.
-    pub(super) fn select(
-        &mut self,
-        estimator: &dyn Estimator,
-        step: &ChamberStep,
-        side: &SideCandidates,
-        p_ref: f64,
-        weight: f64,
-        pred: &mut [f64],
-    ) {
-        let n = side.len();
+    pub(super) fn select(&mut self, q: &SideProblem<'_>, pred: &mut [f64]) {
+        let n = q.side.len();
         self.selections += 1;
         if self.keep.len() >= n {
             // Every candidate is kept: the selection is the identity (set in `new`).
-            estimator.predict(step, side, pred);
+            q.estimator.predict(q.step, q.side, pred);
             self.predicted += n as u64;
             return;
         }
-        if estimator.predict_bounds(step, side, &mut self.lower, &mut self.upper)
-            && self.select_bounded(estimator, step, side, p_ref, weight, pred)
+        if q.estimator
+            .predict_bounds(q.step, q.side, &mut self.lower, &mut self.upper)
+            && self.select_bounded(q, pred)
         {
             self.bounded += 1;
             self.predicted += self.open.len() as u64;
             return;
         }
-        estimator.predict(step, side, pred);
+        q.estimator.predict(q.step, q.side, pred);
         self.predicted += n as u64;
         select_best(
             pred,
-            &side.sizes,
-            p_ref,
-            weight,
+            &q.side.sizes,
+            q.p_ref,
+            q.weight,
             &mut self.keep,
             &mut self.cost,
         );
@@ -175,39 +179,27 @@ impl SideSelection {
     /// The selection from the bounds in `lower` / `upper` (left unchanged): predicts only
     /// the candidates that may be kept, exactly, and keeps the best. Returns `false` if the
     /// inputs or bounds are not finite or the estimator cannot predict a subset.
-    pub(super) fn select_bounded(
-        &mut self,
-        estimator: &dyn Estimator,
-        step: &ChamberStep,
-        side: &SideCandidates,
-        p_ref: f64,
-        weight: f64,
-        pred: &mut [f64],
-    ) -> bool {
-        if !(p_ref.is_finite()
-            && weight.is_finite()
-            && self.predict_open(estimator, step, side, p_ref, weight, pred))
-        {
+    pub(super) fn select_bounded(&mut self, q: &SideProblem<'_>, pred: &mut [f64]) -> bool {
+        if !(q.p_ref.is_finite() && q.weight.is_finite() && self.predict_open(q, pred)) {
             return false;
         }
         let mut best = Best::new(&mut self.keep, &mut self.cost);
         for &j in &self.open {
-            best.offer(j, side_cost(p_ref, pred[j], weight, side.sizes[j]));
+            best.offer(j, side_cost(q.p_ref, pred[j], q.weight, q.side.sizes[j]));
         }
         true
     }
 
     /// From the bounds, finds the candidates that may be kept and predicts them exactly.
     /// Returns `false` if the bounds are unusable or the estimator cannot predict a subset.
-    fn predict_open(
-        &mut self,
-        estimator: &dyn Estimator,
-        step: &ChamberStep,
-        side: &SideCandidates,
-        p_ref: f64,
-        weight: f64,
-        pred: &mut [f64],
-    ) -> bool {
+    fn predict_open(&mut self, q: &SideProblem<'_>, pred: &mut [f64]) -> bool {
+        let &SideProblem {
+            estimator,
+            step,
+            side,
+            p_ref,
+            weight,
+        } = q;
         // The cost is monotone in the prediction on each side of the reference, so its
         // extremes over [lower, upper] are at the ends (or zero distance inside).
         let n_keep = self.keep.len();
