@@ -6,6 +6,7 @@ use dh::controllers::{
     ForceController, ForceControllerConfig, HeunConfig, LeastSquares6Config, NCandSearchConfig,
     OuterLoopConfig, PositionPidConfig, Rk4Config, VelocityFilterConfig, VelocityLoopConfig,
 };
+use dh::core::fixtures::measurements;
 use dh::core::{
     build_tables, ControlContext, CylinderGeometry, DfcuTable, FourWayValve, Measurements, PerPath,
     ValveCommand,
@@ -30,20 +31,6 @@ fn estimator(k: usize) -> Box<dyn EstimatorConfig> {
         0 => Box::new(HeunConfig {}),
         1 => Box::new(EulerConfig {}),
         _ => Box::new(Rk4Config {}),
-    }
-}
-
-/// The measurements of chamber pressures `pa`, `pb`, position `x` and velocity `v`, with
-/// the paper's 10 MPa supply and the tank at 0.
-fn measurements(pa: f64, pb: f64, x: f64, v: f64) -> Measurements {
-    Measurements {
-        time: 0.0,
-        position: x,
-        velocity: v,
-        pressure_a: pa,
-        pressure_b: pb,
-        supply_pressure: 10e6,
-        tank_pressure: 0.0,
     }
 }
 

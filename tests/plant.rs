@@ -2,6 +2,7 @@
 //! integrator convergence, non-finite states, the blocked piston and the speed of a run.
 
 use dh::core::error::DhError;
+use dh::core::fixtures::Lcg;
 use dh::core::{Chamber, CylinderGeometry, FourWayValve, PerPath, Plant, PlantContext, PlantState};
 use dh::plants::{ConstantLoad, Cylinder, CylinderConfig, ViscousFriction};
 use dh::valves::paper_equal_4x16;
@@ -245,20 +246,12 @@ fn end_stops_hold_against_a_huge_force() {
 }
 
 /// A fixed, deterministic open-loop command pattern: every 4 ms each path gets an
-/// equal-size code with a pseudo-random number of open valves (a 64-bit LCG).
-struct Pattern(u64);
+/// equal-size code with a pseudo-random number of open valves.
+struct Pattern(Lcg);
 
 impl Pattern {
-    fn next(&mut self) -> u64 {
-        self.0 = self
-            .0
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        self.0 >> 33
-    }
-
     fn command(&mut self) -> PerPath<u64> {
-        PerPath::from_fn(|_| (1u64 << (self.next() % 17)) - 1)
+        PerPath::from_fn(|_| (1u64 << ((self.0.next_u64() >> 33) % 17)) - 1)
     }
 }
 
@@ -268,7 +261,7 @@ fn switching_run(step: f64, seconds: f64) -> Vec<PlantState> {
     let mut c = CylinderConfig::paper(250.0);
     c.integration_step = step;
     let mut plant = prepare(c);
-    let mut pattern = Pattern(12345);
+    let mut pattern = Pattern(Lcg(12345));
     let n = (seconds * 1e3).round() as usize;
     let mut out = Vec::with_capacity(n);
     for k in 0..n {

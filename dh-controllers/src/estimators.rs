@@ -425,6 +425,7 @@ impl Estimator for Rk4 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use dh_core::fixtures::Lcg;
     use dh_core::{build_tables, Chamber, CylinderGeometry};
 
     fn side(chamber: Chamber) -> SideCandidates {
@@ -603,19 +604,6 @@ mod tests {
         s.rates(&c, 5.5e6, 0.21, &mut out);
         for (j, &r) in out.iter().enumerate() {
             assert_eq!(r.to_bits(), s.rate(&c, j, 5.5e6, 0.21).to_bits());
-        }
-    }
-
-    /// A small deterministic generator (64-bit LCG) of values in [lo, hi).
-    struct Lcg(u64);
-
-    impl Lcg {
-        fn range(&mut self, lo: f64, hi: f64) -> f64 {
-            self.0 = self
-                .0
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            lo + (hi - lo) * ((self.0 >> 11) as f64 / (1u64 << 53) as f64)
         }
     }
 

@@ -21,6 +21,7 @@
 pub mod control;
 pub mod error;
 pub mod experiments;
+pub mod fixtures;
 pub mod flow;
 pub mod geometry;
 pub mod metrics;

@@ -266,19 +266,7 @@ impl Buckets {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// A small deterministic generator (64-bit LCG).
-    struct Lcg(u64);
-
-    impl Lcg {
-        fn unit(&mut self) -> f64 {
-            self.0 = self
-                .0
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (self.0 >> 11) as f64 / (1u64 << 53) as f64
-        }
-    }
+    use dh_core::fixtures::Lcg;
 
     fn dist(a: (f64, f64), b: (f64, f64)) -> f64 {
         (b.0 - a.1).max(a.0 - b.1).max(0.0)

@@ -1,21 +1,10 @@
 use super::exhaustive::all_pairs_min;
 use super::select::select_best;
 use super::*;
+use dh_core::fixtures::{measurements, Lcg};
 use dh_core::{CylinderGeometry, DhError, ForceController, ForceControllerConfig, Valve};
 
 use crate::estimators::Heun;
-
-fn measurements(pa: f64, pb: f64, x: f64, v: f64) -> Measurements {
-    Measurements {
-        time: 0.0,
-        position: x,
-        velocity: v,
-        pressure_a: pa,
-        pressure_b: pb,
-        supply_pressure: 10e6,
-        tank_pressure: 0.0,
-    }
-}
 
 /// The control context of `g` and `valve` at the paper's 4 ms sample time.
 fn context_for<'a>(
@@ -229,13 +218,8 @@ impl Estimator for Unbounded {
 /// Samples over the whole range (pressures 0 ... 10 MPa, the stroke, +-0.3 m/s,
 /// +-10 kN) and near the balanced pressures with small forces, as in a tracking run.
 fn samples(n: usize) -> Vec<(Measurements, f64)> {
-    let mut state = 0x5eed_u64;
-    let mut unit = move || {
-        state = state
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (state >> 11) as f64 / (1u64 << 53) as f64
-    };
+    let mut r = Lcg(0x5eed);
+    let mut unit = move || r.unit();
     (0..n)
         .map(|k| {
             if k % 2 == 0 {
