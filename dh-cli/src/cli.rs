@@ -24,6 +24,8 @@ Examples:
   dh bode paper-force-700mpa --omega 20:600:30   force frequency response and -90 deg bandwidth
   dh robust --set mass_max=600                   linear robust analysis, heavier load range
   dh sweep paper-250kg --vary plant.mass=250,375,500 --vary controller.n_cand=2,6 -j 2
+  dh sweep paper-250kg --vary plant.mass=uniform:200:600 --samples 500 --shard 1/4
+  dh merge out/shard-1 out/shard-2 out/shard-3 out/shard-4 --out out/sweep
   dh compare binary-4x4-ncand binary-4x4-exhaustive   metrics and controller step times
   dh scenario list                               the built-in scenarios
   dh scenario show paper-250kg > my.toml         a scenario to copy and edit
@@ -107,17 +109,37 @@ ki, kd, tau_d. Every key of the configuration is settable by its dotted path; se
 docs/cli.md. Writes robust.json, robust_config.toml and the plots of Fig. 3, 4, 5, 7, 8.")]
     Robust(RobustArgs),
 
-    /// Run a scenario over the full grid of the varied values, in parallel.
+    /// Run a scenario over the full grid of the varied values, or over Monte Carlo samples,
+    /// in parallel; the whole sweep or one shard of it.
     #[command(after_help = "\
 Examples:
   dh sweep paper-250kg --vary plant.mass=250,375,500
   dh sweep paper-250kg --vary plant.mass=250:500:6 --vary controller.n_cand=1,2,6 -j 2
   dh sweep paper-500kg --vary controller.bulk_modulus_estimate=1e9,1.5e9,2e9 --set run.duration=2
+  dh sweep paper-250kg --vary plant.mass=normal:250:25 --samples 200 --seed 7
+  dh sweep paper-250kg --vary plant.mass=250:500:11 --shard 2/4 --out out/shard-2
 
-A value list is V1,V2,... (TOML values) or START:STOP:N (N evenly spaced numbers).
-Every combination is validated before the first run. Writes sweep.csv and sweep.json
-(one row per run: the varied values and the metrics).")]
+A value list is V1,V2,... (TOML values) or START:STOP:N (N evenly spaced numbers); a
+distribution uniform:LO:HI, normal:MEAN:SD or loguniform:LO:HI draws --samples values
+(reproducible for a --seed), for every grid combination. Every grid combination is
+validated before the first run; a sample that fails validation is a row with its error.
+--shard K/N runs every N-th run from run K-1 and writes an ordinary sweep directory; `dh
+merge` joins the N shards. Writes sweep.csv and sweep.json (one row per run: the varied
+values and the metrics) and sweep.svg (a heat map for two grid keys; scatter plots and a
+histogram for samples).")]
     Sweep(SweepArgs),
+
+    /// Join the shards of a sweep (`dh sweep --shard K/N`) into the files of the whole sweep.
+    #[command(after_help = "\
+Examples:
+  dh merge out/shard-1 out/shard-2 out/shard-3 --out out/sweep
+  dh merge out/shards/* --out out/sweep --metric performance_index_s
+
+Every shard must be of the same sweep (sweep_id in sweep.json) and each of its N slices
+must be there exactly once. Writes sweep.csv and sweep.json with the rows, order and
+numbers the sweep run whole writes (its jobs and wall_s are the shards' sums), and
+sweep.svg.")]
+    Merge(MergeArgs),
 
     /// Run two or more scenarios one after another and compare their metrics and the force
     /// controller's step times.
@@ -231,16 +253,45 @@ pub struct RobustArgs {
 pub struct SweepArgs {
     /// A built-in scenario name or a .toml / .json file.
     pub scenario: String,
-    /// A varied key and its values: KEY=V1,V2,... or KEY=START:STOP:N (repeatable; the
-    /// sweep runs every combination).
+    /// A varied key and its values: KEY=V1,V2,... or KEY=START:STOP:N (a grid: the sweep
+    /// runs every combination), or KEY=uniform:LO:HI, KEY=normal:MEAN:SD,
+    /// KEY=loguniform:LO:HI (random: --samples values). Repeatable.
     #[arg(long, value_name = "KEY=VALUES", required = true)]
     pub vary: Vec<String>,
     /// Overrides applied to every run.
     #[command(flatten)]
     pub overrides: ScenarioArgs,
+    /// Monte Carlo: samples of the random keys, for every grid combination.
+    #[arg(long, value_name = "N")]
+    pub samples: Option<usize>,
+    /// Monte Carlo: the seed of the samples (default 0); the values depend on the seed, the
+    /// sample index and the key only.
+    #[arg(long, value_name = "S")]
+    pub seed: Option<u64>,
+    /// Run only the K-th of N slices of the sweep: the runs whose index i has
+    /// i mod N = K - 1 (`dh merge` joins them).
+    #[arg(long, value_name = "K/N")]
+    pub shard: Option<crate::commands::sweep::Shard>,
+    /// The metric of sweep.svg (a column of sweep.csv).
+    #[arg(long, value_name = "NAME", default_value = crate::commands::sweep_plot::DEFAULT_METRIC)]
+    pub metric: String,
     /// Output directory.
     #[arg(short, long, value_name = "DIR", default_value = "out/sweep")]
     pub out: PathBuf,
+}
+
+/// `dh merge`.
+#[derive(Debug, Clone, Args)]
+pub struct MergeArgs {
+    /// The shards' output directories (each with sweep.json and sweep.csv), in any order.
+    #[arg(value_name = "DIR", required = true)]
+    pub dirs: Vec<PathBuf>,
+    /// Output directory of the whole sweep (not one of the shards').
+    #[arg(short, long, value_name = "DIR", required = true)]
+    pub out: PathBuf,
+    /// The metric of sweep.svg. Default: the shards'.
+    #[arg(long, value_name = "NAME")]
+    pub metric: Option<String>,
 }
 
 /// `dh compare`.

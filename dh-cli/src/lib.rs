@@ -21,7 +21,8 @@
 //! | `dh simulate [SCENARIO]` | one closed-loop simulation | `summary.json`, `trace.csv`, plots | [`commands::simulate::simulate`] |
 //! | `dh bode [SCENARIO]` | force-control frequency response, -90 degree bandwidth | `bode.json`, `bode.svg` | [`commands::bode::bode`] |
 //! | `dh robust [SCENARIO]` | linear robust analysis of the outer loops | `robust.json`, plots | [`commands::robust::robust`] |
-//! | `dh sweep SCENARIO --vary KEY=V1,V2` | a parameter grid, in parallel | `sweep.csv`, `sweep.json` | [`commands::sweep::sweep`] |
+//! | `dh sweep SCENARIO --vary KEY=V1,V2` | a parameter grid or Monte Carlo samples, in parallel, whole or one shard | `sweep.csv`, `sweep.json`, `sweep.svg` | [`commands::sweep::sweep`] |
+//! | `dh merge DIR... --out DIR` | the shards of a sweep joined | `sweep.csv`, `sweep.json`, `sweep.svg` | [`commands::merge::merge`] |
 //! | `dh compare A B [C ...]` | scenarios side by side, with the controller's step times | `compare.json`, `compare.svg` | [`commands::compare::compare`] |
 //! | `dh reproduce` | every experiment of the paper, with a report | `report.html`, `report.md`, `results.json` | [`commands::reproduce::reproduce`] |
 //! | `dh scenario list/show/keys/check` | the built-in scenarios and their keys | (stdout) | [`scenario`] |
@@ -68,6 +69,7 @@ pub mod commands;
 pub mod diagnostics;
 pub mod error;
 pub mod keys;
+pub mod montecarlo;
 pub mod output;
 pub mod plot;
 pub mod report;

@@ -3,11 +3,13 @@
 
 pub mod bode;
 pub mod compare;
+pub mod merge;
 pub mod reproduce;
 pub mod robust;
 pub mod scenario;
 pub mod simulate;
 pub mod sweep;
+pub mod sweep_plot;
 
 use crate::cli::Command;
 use crate::ui::Ui;
@@ -19,6 +21,7 @@ pub fn run(command: Command, ui: &Ui) -> anyhow::Result<()> {
         Command::Bode(a) => bode::run(a, ui),
         Command::Robust(a) => robust::run(a, ui),
         Command::Sweep(a) => sweep::run(a, ui),
+        Command::Merge(a) => merge::run(a, ui),
         Command::Compare(a) => compare::run(a, ui),
         Command::Reproduce(a) => reproduce::run(a, ui),
         Command::Scenario(c) => scenario::run(c, ui),

@@ -1,9 +1,12 @@
-//! `dh sweep`: a scenario over the full grid of varied values, in parallel.
+//! `dh sweep`: a scenario over the full grid of varied values, or over Monte Carlo samples,
+//! in parallel; the whole sweep or one shard of it (`--shard K/N`, joined by `dh merge`).
 
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
 use rayon::prelude::*;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
 use toml::Value;
 
 use dh_core::trace::number;
@@ -12,12 +15,13 @@ use dh_core::Metrics;
 use crate::cli::SweepArgs;
 use crate::error::bad;
 use crate::keys::{is_finite, parse_key, parse_value, Assignment};
+use crate::montecarlo::RandomVary;
 use crate::output::{csv_header, Outputs};
-use crate::plot::{Figure, Panel, Series};
 use crate::scenario::{parse_sets, Resolved, Source};
 use crate::ui::{sig, Ui};
 
 use super::simulate::{simulate, RunInfo};
+use super::sweep_plot::{self, check_metric, Layout, DEFAULT_METRIC};
 
 /// The most runs one sweep may have.
 pub const MAX_RUNS: usize = 100_000;
@@ -141,11 +145,86 @@ pub fn grid(vary: &[Vary]) -> anyhow::Result<Vec<Vec<usize>>> {
     Ok(out)
 }
 
+/// The K-th of N deterministic slices of a sweep (`--shard K/N`): the runs whose index `i`
+/// has `i mod N = K - 1`, so that every slice gets a share of every part of the grid.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Shard {
+    /// K, from 1.
+    pub index: usize,
+    /// N, at least 1.
+    pub count: usize,
+}
+
+impl std::str::FromStr for Shard {
+    type Err = String;
+
+    /// Parses `K/N` with 1 <= K <= N <= [`MAX_RUNS`].
+    fn from_str(text: &str) -> Result<Self, String> {
+        let form = "expected K/N, the K-th of N shards, 1 <= K <= N";
+        let (k, n) = text.split_once('/').ok_or_else(|| form.to_owned())?;
+        let whole = |t: &str, what: &str| -> Result<usize, String> {
+            t.trim()
+                .parse::<usize>()
+                .map_err(|_| format!("{what} `{}` is not a whole number ({form})", t.trim()))
+        };
+        let (index, count) = (whole(k, "K")?, whole(n, "N")?);
+        if index == 0 || count == 0 {
+            return Err(format!("K and N start at 1 ({form})"));
+        }
+        if index > count {
+            return Err(format!("K = {index} is more than N = {count} ({form})"));
+        }
+        if count > MAX_RUNS {
+            return Err(format!(
+                "N = {count} is more than the {MAX_RUNS} runs a sweep may have"
+            ));
+        }
+        Ok(Self { index, count })
+    }
+}
+
+impl Shard {
+    /// Whether run `run` belongs to this shard.
+    pub fn holds(&self, run: usize) -> bool {
+        run % self.count == self.index - 1
+    }
+
+    /// The runs of this shard in a sweep of `total` runs, in order.
+    pub fn runs(&self, total: usize) -> impl Iterator<Item = usize> {
+        (self.index - 1..total).step_by(self.count)
+    }
+}
+
+impl std::fmt::Display for Shard {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}/{}", self.index, self.count)
+    }
+}
+
+/// What a sweep varies and which part of it runs here.
+#[derive(Debug, Clone, Default)]
+pub struct SweepSpec {
+    /// The grid keys (every combination runs).
+    pub vary: Vec<Vary>,
+    /// The random keys (Monte Carlo).
+    pub random: Vec<RandomVary>,
+    /// Samples per grid combination; required with random keys, refused without.
+    pub samples: Option<usize>,
+    /// The seed of the samples (default 0).
+    pub seed: Option<u64>,
+    /// The slice to run; `None`: the whole sweep.
+    pub shard: Option<Shard>,
+}
+
 /// One run of a sweep.
 #[derive(Debug, Clone, Serialize)]
 pub struct SweepRun {
-    /// Index of the run (0-based, grid order).
+    /// Index of the run in the whole sweep (0-based; grid combination times samples plus
+    /// sample).
     pub index: usize,
+    /// The sample index of a Monte Carlo run (absent without samples).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sample: Option<usize>,
     /// The varied keys and their values in this run.
     pub values: serde_json::Map<String, serde_json::Value>,
     /// The metrics, `null` if the run failed.
@@ -154,23 +233,55 @@ pub struct SweepRun {
     pub run: Option<RunInfo>,
     /// Why the run failed, `null` if it did not.
     pub error: Option<String>,
+    /// The varied values as written in `sweep.csv`: the grid keys', then the random keys'.
+    #[serde(skip)]
+    pub columns: Vec<String>,
 }
 
-/// The content of `sweep.json`.
-#[derive(Debug, Clone, Serialize)]
-pub struct SweepFile<'a> {
-    /// The scenario.
-    pub scenario: &'a str,
-    /// The varied keys and their values.
-    pub vary: &'a [Vary],
+/// A shard's part of `sweep.json`: K, N and the runs it holds.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ShardFile {
+    /// K, from 1.
+    pub index: usize,
+    /// N.
+    pub count: usize,
+    /// The indices of its runs, in order.
+    pub runs: Vec<usize>,
+}
+
+/// The content of `sweep.json`, generic over how the varied keys and the runs are held (as
+/// values when a sweep writes it, as their JSON text when `dh merge` copies them).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct SweepFile<V, W, R> {
+    /// The scenario's name.
+    pub scenario: String,
+    /// The grid keys and their values.
+    pub vary: V,
+    /// The random keys and their distributions.
+    pub random: W,
     /// The overrides applied to every run.
     pub overrides: Vec<String>,
-    /// Worker threads.
+    /// Samples per grid combination, `null` without Monte Carlo.
+    pub samples: Option<usize>,
+    /// The seed of the samples, `null` without Monte Carlo.
+    pub seed: Option<u64>,
+    /// The metric of `sweep.svg`.
+    pub metric: String,
+    /// The sweep's identity: a hash of the scenario, the varied keys, the overrides, the
+    /// samples and the seed, the same in every shard.
+    pub sweep_id: String,
+    /// The dh version that ran it.
+    pub dh_version: String,
+    /// Runs of the whole sweep (of every shard).
+    pub total_runs: usize,
+    /// Which slice this is, `null` for a whole sweep (also a merged one).
+    pub shard: Option<ShardFile>,
+    /// Worker threads (for a merge: the sum over the shards).
     pub jobs: usize,
-    /// Wall-clock time of the whole sweep (s).
+    /// Wall-clock time (s) of the sweep (for a merge: the sum over the shards).
     pub wall_s: f64,
-    /// The runs, in grid order.
-    pub runs: &'a [SweepRun],
+    /// The runs, in order of their index.
+    pub runs: Vec<R>,
 }
 
 /// The columns of `sweep.csv` after the run index and the varied values: the metrics and
@@ -233,66 +344,190 @@ impl<'a> SweepColumns<'a> {
     }
 }
 
-/// `sweep.csv`: the run index, one column per varied key (the value as written), then
-/// [`SweepColumns`]. The varied keys are known only at run time, so the header is written
-/// field by field: the keys, then the names of the derived columns.
-fn sweep_csv(vary: &[Vary], runs: &[SweepRun], grid: &[Vec<usize>]) -> anyhow::Result<Vec<u8>> {
+/// `sweep.csv`: the run index, the sample index (Monte Carlo only), one column per grid key
+/// then per random key (the value as written), then [`SweepColumns`]. The varied keys are
+/// known only at run time, so the header is written field by field: the keys, then the
+/// names of the derived columns.
+fn sweep_csv(vary: &[Vary], random: &[RandomVary], runs: &[SweepRun]) -> anyhow::Result<Vec<u8>> {
     let mut w = csv::WriterBuilder::new()
         .has_headers(false)
         .from_writer(Vec::new());
     w.write_field("run")?;
-    for v in vary {
-        w.write_field(&v.key)?;
+    if !random.is_empty() {
+        w.write_field("sample")?;
+    }
+    for k in vary
+        .iter()
+        .map(|v| &v.key)
+        .chain(random.iter().map(|r| &r.key))
+    {
+        w.write_field(k)?;
     }
     w.write_record(&csv_header(&SweepColumns::default())?)?;
-    for (r, idx) in runs.iter().zip(grid) {
+    for r in runs {
         w.write_field(r.index.to_string())?;
-        for (v, &i) in vary.iter().zip(idx) {
-            w.write_field(&v.raw[i])?;
+        if let Some(s) = r.sample {
+            w.write_field(s.to_string())?;
+        }
+        for c in &r.columns {
+            w.write_field(c)?;
         }
         w.serialize(SweepColumns::of(r))?;
     }
     w.into_inner().map_err(|e| e.into_error().into())
 }
 
-/// A sweep made ready to run: every combination resolved and validated.
+/// One run of a plan: where it sits in the sweep, and its scenario if it was resolved (and
+/// validated) while planning.
+#[derive(Debug, Clone)]
+pub struct PlannedRun {
+    /// Index in the whole sweep.
+    pub index: usize,
+    /// Index of its grid combination ([`SweepPlan::grid`]).
+    pub combo: usize,
+    /// Its sample index (Monte Carlo).
+    pub sample: Option<usize>,
+    /// The scenario of a grid run; a Monte Carlo run is resolved when it runs, so that a
+    /// sample that fails validation is a row with its error.
+    pub scenario: Option<Resolved>,
+}
+
+/// A sweep made ready to run: the whole grid validated, this shard's runs listed.
 #[derive(Debug, Clone)]
 pub struct SweepPlan {
+    /// The scenario document.
+    pub source: Source,
     /// The scenario without the varied values (its name names the sweep).
     pub base: Resolved,
-    /// The varied keys and their values.
+    /// The grid keys and their values.
     pub vary: Vec<Vary>,
+    /// The random keys.
+    pub random: Vec<RandomVary>,
+    /// Samples per grid combination (Monte Carlo).
+    pub samples: Option<usize>,
+    /// The seed of the samples (Monte Carlo).
+    pub seed: Option<u64>,
     /// The overrides applied to every run.
     pub sets: Vec<Assignment>,
-    /// The value indices of each run, in grid order ([`grid`]).
+    /// The value indices of each grid combination, in grid order ([`grid`]).
     pub grid: Vec<Vec<usize>>,
-    /// Each run's scenario, in grid order.
-    pub runs: Vec<Resolved>,
+    /// Runs of the whole sweep.
+    pub total: usize,
+    /// The slice that runs here.
+    pub shard: Option<Shard>,
+    /// The sweep's identity ([`SweepFile::sweep_id`]).
+    pub id: String,
+    /// The runs to do here, in order.
+    pub runs: Vec<PlannedRun>,
+}
+
+/// What the sweep identity hashes.
+#[derive(Serialize)]
+struct Identity<'a> {
+    algorithm: &'static str,
+    scenario: &'a str,
+    document: String,
+    vary: &'a [Vary],
+    random: &'a [RandomVary],
+    overrides: Vec<String>,
+    samples: Option<usize>,
+    seed: Option<u64>,
 }
 
 impl SweepPlan {
-    /// Resolves and validates every combination of `vary` on the scenario `src` with
-    /// `sets`: bad input (a key varied twice, a value that does not fit) is an error
-    /// before anything runs.
+    /// A whole grid sweep of `vary` on the scenario `src` with `sets` (see [`build`](Self::build)).
     pub fn new(src: &Source, sets: &[Assignment], vary: Vec<Vary>) -> anyhow::Result<Self> {
-        for (i, v) in vary.iter().enumerate() {
-            if vary[..i].iter().any(|w| w.key == v.key) {
-                return Err(bad(format!("--vary {}: the key is varied twice", v.key)));
+        Self::build(
+            src,
+            sets,
+            SweepSpec {
+                vary,
+                ..SweepSpec::default()
+            },
+        )
+    }
+
+    /// Checks the whole sweep before anything runs, the same way in every shard: a key
+    /// varied twice, random keys without `--samples` (or the reverse), more than
+    /// [`MAX_RUNS`] runs in the whole sweep, a random key that does not take a real number,
+    /// and every grid combination resolved and validated (a value that does not fit is
+    /// bad input). Keeps the runs of `spec.shard`.
+    pub fn build(src: &Source, sets: &[Assignment], spec: SweepSpec) -> anyhow::Result<Self> {
+        let SweepSpec {
+            vary,
+            random,
+            samples,
+            seed,
+            shard,
+        } = spec;
+        let keys: Vec<&str> = vary
+            .iter()
+            .map(|v| v.key.as_str())
+            .chain(random.iter().map(|r| r.key.as_str()))
+            .collect();
+        for (i, k) in keys.iter().enumerate() {
+            if keys[..i].contains(k) {
+                return Err(bad(format!("--vary {k}: the key is varied twice")));
             }
         }
+        match (random.first(), samples) {
+            (Some(r), None) => {
+                return Err(bad(format!(
+                    "--vary {}: a random value needs --samples N (and --seed S)",
+                    r.key
+                )))
+            }
+            (None, Some(_)) => {
+                return Err(bad(
+                    "--samples: no --vary key has a distribution (uniform:LO:HI, \
+                     normal:MEAN:SD or loguniform:LO:HI)",
+                ))
+            }
+            (_, Some(0)) => return Err(bad("--samples 0: a Monte Carlo sweep needs at least 1")),
+            _ => {}
+        }
+        if seed.is_some() && samples.is_none() {
+            return Err(bad(
+                "--seed: only a Monte Carlo sweep (--samples N) has a seed",
+            ));
+        }
+        let seed = samples.map(|_| seed.unwrap_or(0));
         let base = Resolved::from_source(src, sets)?;
         let grid = grid(&vary)?;
-        let mut runs = Vec::with_capacity(grid.len());
-        for idx in &grid {
+        let per = samples.unwrap_or(1);
+        let total = grid
+            .len()
+            .checked_mul(per)
+            .filter(|&n| n <= MAX_RUNS)
+            .ok_or_else(|| {
+                bad(format!(
+                    "the sweep would need {} grid combinations x {per} samples, more than the \
+                     {MAX_RUNS} runs a sweep may have",
+                    grid.len()
+                ))
+            })?;
+        if !random.is_empty() {
+            // Every random key must take a real number: checked once at its centre.
             let mut all = sets.to_vec();
-            for (v, &i) in vary.iter().zip(idx) {
-                all.push(Assignment {
-                    key: v.key.clone(),
-                    raw: v.raw[i].clone(),
-                    value: v.values[i].clone(),
-                });
-            }
-            let r = Resolved::from_source(src, &all).map_err(|e| {
+            all.extend(random.iter().map(|r| {
+                let x = r.distribution.centre();
+                Assignment {
+                    key: r.key.clone(),
+                    raw: number::format(x),
+                    value: Value::Float(x),
+                }
+            }));
+            Resolved::unchecked(src, &all).map_err(|e| {
+                let keys: Vec<&str> = random.iter().map(|r| r.key.as_str()).collect();
+                e.context(format!(
+                    "--vary {}: a random key must take a real number",
+                    keys.join(", ")
+                ))
+            })?;
+        }
+        let mut kept: Vec<Option<Resolved>> = Vec::with_capacity(grid.len());
+        for (c, idx) in grid.iter().enumerate() {
+            let r = Resolved::from_source(src, &with_grid(sets, &vary, idx)).map_err(|e| {
                 let combo: Vec<String> = vary
                     .iter()
                     .zip(idx)
@@ -300,30 +535,87 @@ impl SweepPlan {
                     .collect();
                 e.context(format!("sweep run {}", combo.join(" ")))
             })?;
-            runs.push(r);
+            kept.push((samples.is_none() && shard.is_none_or(|s| s.holds(c))).then_some(r));
         }
+        let runs = match shard {
+            Some(s) => s.runs(total).collect::<Vec<_>>(),
+            None => (0..total).collect(),
+        }
+        .into_iter()
+        .map(|index| PlannedRun {
+            index,
+            combo: index / per,
+            sample: samples.map(|_| index % per),
+            scenario: kept[index / per].take(),
+        })
+        .collect();
+        let document = base.to_toml()?;
+        let identity = Identity {
+            algorithm: "dh-sweep-id-v1",
+            scenario: &base.name,
+            document,
+            vary: &vary,
+            random: &random,
+            overrides: sets.iter().map(Assignment::display).collect(),
+            samples,
+            seed,
+        };
+        let digest = Sha256::digest(serde_json::to_vec(&identity)?);
+        let id = digest[..8].iter().map(|b| format!("{b:02x}")).collect();
         Ok(Self {
+            source: src.clone(),
             base,
             vary,
+            random,
+            samples,
+            seed,
             sets: sets.to_vec(),
             grid,
+            total,
+            shard,
+            id,
             runs,
         })
     }
 }
 
-/// A finished sweep.
+/// `sets` and the grid values `idx` of `vary`, as overrides.
+fn with_grid(sets: &[Assignment], vary: &[Vary], idx: &[usize]) -> Vec<Assignment> {
+    let mut all = sets.to_vec();
+    for (v, &i) in vary.iter().zip(idx) {
+        all.push(Assignment {
+            key: v.key.clone(),
+            raw: v.raw[i].clone(),
+            value: v.values[i].clone(),
+        });
+    }
+    all
+}
+
+/// A finished sweep (or shard).
 #[derive(Debug, Clone)]
 pub struct Sweep {
     /// The scenario's name.
     pub name: String,
-    /// The varied keys and their values.
+    /// The grid keys and their values.
     pub vary: Vec<Vary>,
+    /// The random keys.
+    pub random: Vec<RandomVary>,
+    /// Samples per grid combination (Monte Carlo).
+    pub samples: Option<usize>,
+    /// The seed of the samples (Monte Carlo).
+    pub seed: Option<u64>,
     /// The overrides applied to every run.
     pub sets: Vec<Assignment>,
-    /// The value indices of each run, in grid order.
-    pub grid: Vec<Vec<usize>>,
-    /// The runs, in grid order; a run that failed holds its error.
+    /// Runs of the whole sweep.
+    pub total: usize,
+    /// The slice that ran.
+    pub shard: Option<Shard>,
+    /// The sweep's identity.
+    pub id: String,
+    /// The metric of `sweep.svg`.
+    pub metric: String,
+    /// The runs, in order; a run that failed holds its error.
     pub runs: Vec<SweepRun>,
     /// Worker threads.
     pub jobs: usize,
@@ -331,45 +623,81 @@ pub struct Sweep {
     pub wall_s: f64,
 }
 
-/// Runs every run of `plan` on the worker pool of `ui` (in parallel, with a progress bar):
-/// what `dh sweep` computes before it writes its files ([`Sweep::outputs`]). A run that
-/// fails while running is recorded with its error ([`Sweep::failures`]).
+/// Runs every run of `plan` on the worker pool of `ui` (in parallel, with a progress bar of
+/// runs done, failures and ETA): what `dh sweep` computes before it writes its files
+/// ([`Sweep::outputs`]). A run that fails, while running or (a Monte Carlo sample) while
+/// validating, is recorded with its error ([`Sweep::failures`]). The plot is of the
+/// default metric; set [`Sweep::metric`] for another.
 pub fn sweep(plan: SweepPlan, ui: &Ui) -> anyhow::Result<Sweep> {
     let SweepPlan {
+        source,
         base,
         vary,
+        random,
+        samples,
+        seed,
         sets,
         grid,
-        runs: resolved,
+        total,
+        shard,
+        id,
+        runs: planned,
     } = plan;
     let pool = ui.pool()?;
-    let bar = ui.bar(grid.len() as u64, "runs");
+    let bar = ui.bar(planned.len() as u64, "runs");
+    let failed = AtomicUsize::new(0);
     let t0 = Instant::now();
     let runs: Vec<SweepRun> = pool.install(|| {
-        resolved
+        planned
             .into_par_iter()
-            .enumerate()
-            .map(|(index, r)| {
-                let values = vary
-                    .iter()
-                    .zip(&grid[index])
-                    .map(|(v, &i)| (v.key.clone(), json_value(&v.values[i])))
-                    .collect();
-                let out = match simulate(r) {
+            .map(|p| {
+                let mut values = serde_json::Map::new();
+                let mut columns = Vec::with_capacity(vary.len() + random.len());
+                for (v, &i) in vary.iter().zip(&grid[p.combo]) {
+                    values.insert(v.key.clone(), json_value(&v.values[i]));
+                    columns.push(v.raw[i].clone());
+                }
+                let mut sampled = Vec::with_capacity(random.len());
+                if let (Some(s), Some(seed)) = (p.sample, seed) {
+                    for r in &random {
+                        let x = r.sample(seed, s as u64);
+                        values.insert(r.key.clone(), serde_json::Value::from(x));
+                        columns.push(number::format(x));
+                        sampled.push(Assignment {
+                            key: r.key.clone(),
+                            raw: number::format(x),
+                            value: Value::Float(x),
+                        });
+                    }
+                }
+                let scenario = match p.scenario {
+                    Some(r) => Ok(r),
+                    None => resolve_sample(&source, &sets, &vary, &grid[p.combo], sampled),
+                };
+                let done = scenario.and_then(simulate);
+                let out = match done {
                     Ok(done) => SweepRun {
-                        index,
+                        index: p.index,
+                        sample: p.sample,
                         values,
                         metrics: Some(done.result.metrics),
                         run: Some(done.run),
                         error: None,
+                        columns,
                     },
-                    Err(e) => SweepRun {
-                        index,
-                        values,
-                        metrics: None,
-                        run: None,
-                        error: Some(format!("{e:#}")),
-                    },
+                    Err(e) => {
+                        let n = failed.fetch_add(1, Ordering::Relaxed) + 1;
+                        bar.set_message(format!("runs, {n} failed"));
+                        SweepRun {
+                            index: p.index,
+                            sample: p.sample,
+                            values,
+                            metrics: None,
+                            run: None,
+                            error: Some(format!("{e:#}")),
+                            columns,
+                        }
+                    }
                 };
                 bar.inc(1);
                 out
@@ -380,94 +708,178 @@ pub fn sweep(plan: SweepPlan, ui: &Ui) -> anyhow::Result<Sweep> {
     Ok(Sweep {
         name: base.name,
         vary,
+        random,
+        samples,
+        seed,
         sets,
-        grid,
+        total,
+        shard,
+        id,
+        metric: DEFAULT_METRIC.to_owned(),
         runs,
         jobs: ui.jobs,
         wall_s: t0.elapsed().as_secs_f64(),
     })
 }
 
+/// The scenario of a Monte Carlo run: `sets`, the grid values and the sampled values,
+/// validated; a sampled value that is not finite or does not validate is the run's error.
+fn resolve_sample(
+    src: &Source,
+    sets: &[Assignment],
+    vary: &[Vary],
+    idx: &[usize],
+    sampled: Vec<Assignment>,
+) -> anyhow::Result<Resolved> {
+    if let Some(a) = sampled.iter().find(|a| !is_finite(&a.value)) {
+        anyhow::bail!("the sampled value of {} is not finite", a.key);
+    }
+    let mut all = with_grid(sets, vary, idx);
+    all.extend(sampled);
+    Resolved::from_source(src, &all)
+}
+
 impl Sweep {
-    /// `sweep.csv`, `sweep.json` and (if the first varied key is numeric) `sweep.svg`.
+    /// What the figure needs to know of the sweep besides the rows of `sweep.csv`.
+    pub fn layout(&self) -> Layout {
+        Layout {
+            name: self.name.clone(),
+            grid: self
+                .vary
+                .iter()
+                .map(|v| (v.key.clone(), v.raw.clone()))
+                .collect(),
+            random: self.random.iter().map(|r| r.key.clone()).collect(),
+            samples: self.samples.unwrap_or(1),
+        }
+    }
+
+    /// `sweep.csv`, `sweep.json` and (if there is something to draw of the metric)
+    /// `sweep.svg`.
     pub fn outputs(&self) -> anyhow::Result<Outputs> {
         let mut outputs = Outputs::new();
-        outputs.add("sweep.csv", sweep_csv(&self.vary, &self.runs, &self.grid)?);
+        let csv = sweep_csv(&self.vary, &self.random, &self.runs)?;
+        let svg = sweep_plot::svg(&self.layout(), &csv, &self.metric)?;
+        outputs.add("sweep.csv", csv);
         outputs.add_json(
             "sweep.json",
             &SweepFile {
-                scenario: &self.name,
+                scenario: self.name.clone(),
                 vary: &self.vary,
+                random: &self.random,
                 overrides: self.sets.iter().map(|s| s.display()).collect(),
+                samples: self.samples,
+                seed: self.seed,
+                metric: self.metric.clone(),
+                sweep_id: self.id.clone(),
+                dh_version: VERSION.to_owned(),
+                total_runs: self.total,
+                shard: self.shard.map(|s| ShardFile {
+                    index: s.index,
+                    count: s.count,
+                    runs: self.runs.iter().map(|r| r.index).collect(),
+                }),
                 jobs: self.jobs,
                 wall_s: self.wall_s,
-                runs: &self.runs,
+                runs: self.runs.iter().collect::<Vec<_>>(),
             },
         )?;
-        if let Some(fig) = sweep_figure(&self.name, &self.vary, &self.runs, &self.grid) {
-            outputs.add("sweep.svg", fig.to_svg()?);
+        if let Some(svg) = svg {
+            outputs.add("sweep.svg", svg);
         }
         Ok(outputs)
     }
 
-    /// The human summary: one line per run.
+    /// The human summary: one line per run of a grid; the metric's spread for Monte Carlo.
     pub fn table(&self) -> String {
-        table(
-            &self.name,
-            &self.vary,
-            &self.runs,
-            &self.grid,
-            self.wall_s,
+        let mut s = format!(
+            "sweep of {}: {} runs on {} threads in {} s",
+            self.name,
+            self.runs.len(),
             self.jobs,
-        )
+            sig(self.wall_s, 3)
+        );
+        if let Some(sh) = self.shard {
+            s.push_str(&format!(
+                " (shard {sh} of sweep {}, {} runs in all)",
+                self.id, self.total
+            ));
+        }
+        s.push('\n');
+        if self.random.is_empty() {
+            s.push_str(&grid_table(&self.vary, &self.runs));
+        } else {
+            s.push_str(&spread(
+                self.samples.unwrap_or(0),
+                self.seed.unwrap_or(0),
+                &self.metric,
+                &self.runs,
+            ));
+        }
+        s.trim_end().to_owned()
     }
 
-    /// The runs that failed while running.
+    /// The runs that failed.
     pub fn failures(&self) -> impl Iterator<Item = &SweepRun> {
         self.runs.iter().filter(|r| r.error.is_some())
     }
 }
 
+/// The dh version written in `sweep.json`.
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");
+
+/// Reads `--vary` texts: distributions (`KEY=normal:...`) are random keys, the rest grid
+/// keys, each in the order given.
+pub fn parse_varies(texts: &[String]) -> anyhow::Result<(Vec<Vary>, Vec<RandomVary>)> {
+    let (mut vary, mut random) = (Vec::new(), Vec::new());
+    for t in texts {
+        if RandomVary::is_random(t) {
+            random.push(RandomVary::parse(t)?);
+        } else {
+            vary.push(Vary::parse(t)?);
+        }
+    }
+    Ok((vary, random))
+}
+
 /// Runs `dh sweep`.
 pub fn run(args: SweepArgs, ui: &Ui) -> anyhow::Result<()> {
+    check_metric(&args.metric)?;
     let sets = parse_sets(&args.overrides.set)?;
-    let vary: Vec<Vary> = args
-        .vary
-        .iter()
-        .map(|v| Vary::parse(v))
-        .collect::<anyhow::Result<_>>()?;
+    let (vary, random) = parse_varies(&args.vary)?;
     let src = Source::load(&args.scenario)?;
-    let plan = SweepPlan::new(&src, &sets, vary)?;
-    let done = sweep(plan, ui)?;
+    let spec = SweepSpec {
+        vary,
+        random,
+        samples: args.samples,
+        seed: args.seed,
+        shard: args.shard,
+    };
+    let plan = SweepPlan::build(&src, &sets, spec)?;
+    let mut done = sweep(plan, ui)?;
+    done.metric = args.metric;
     done.outputs()?
         .write_and_report(&args.out, ui, done.table())?;
-    let failed = done.failures().count();
+    let result = failed_runs(
+        done.failures().count(),
+        done.runs.len(),
+        done.failures().find_map(|r| r.error.as_deref()),
+    );
+    result
+}
+
+/// The error of a sweep (or merge) some of whose runs failed, after its files are written.
+pub fn failed_runs(failed: usize, runs: usize, first: Option<&str>) -> anyhow::Result<()> {
     if failed > 0 {
-        let first = done
-            .failures()
-            .find_map(|r| r.error.clone())
-            .unwrap_or_default();
         anyhow::bail!(
-            "{failed} of {} runs failed (see the error column of sweep.csv); the first: {first}",
-            done.runs.len()
+            "{failed} of {runs} runs failed (see the error column of sweep.csv); the first: {}",
+            first.unwrap_or_default()
         );
     }
     Ok(())
 }
 
-fn table(
-    name: &str,
-    vary: &[Vary],
-    runs: &[SweepRun],
-    grid: &[Vec<usize>],
-    wall_s: f64,
-    jobs: usize,
-) -> String {
-    let mut s = format!(
-        "sweep of {name}: {} runs on {jobs} threads in {} s\n",
-        runs.len(),
-        sig(wall_s, 3)
-    );
+fn grid_table(vary: &[Vary], runs: &[SweepRun]) -> String {
     let widths: Vec<usize> = vary
         .iter()
         .map(|v| {
@@ -476,15 +888,15 @@ fn table(
                 .max(v.raw.iter().map(String::len).max().unwrap_or(0))
         })
         .collect();
-    s.push_str("  ");
+    let mut s = "  ".to_owned();
     for (v, w) in vary.iter().zip(&widths) {
         s.push_str(&format!("{:<w$}  ", v.key));
     }
     s.push_str("max error (mm)  perf. index (s)  switches\n");
-    for (r, idx) in runs.iter().zip(grid) {
+    for r in runs {
         s.push_str("  ");
-        for ((v, &i), w) in vary.iter().zip(idx).zip(&widths) {
-            s.push_str(&format!("{:<w$}  ", v.raw[i]));
+        for (c, w) in r.columns.iter().zip(&widths) {
+            s.push_str(&format!("{c:<w$}  "));
         }
         match &r.metrics {
             Some(m) => s.push_str(&format!(
@@ -497,69 +909,44 @@ fn table(
             None => s.push_str("failed\n"),
         }
     }
-    s.trim_end().to_owned()
+    s
 }
 
-fn number(v: &Value) -> Option<f64> {
-    match v {
-        Value::Float(f) => Some(*f),
-        Value::Integer(i) => Some(*i as f64),
-        _ => None,
-    }
-}
-
-/// The max position error against the first varied key (one line per combination of the
-/// others, at most 8), if that key is numeric and the runs track a motion reference.
-fn sweep_figure(
-    name: &str,
-    vary: &[Vary],
-    runs: &[SweepRun],
-    grid: &[Vec<usize>],
-) -> Option<Figure> {
-    let first = vary.first()?;
-    first
-        .values
+/// The Monte Carlo summary: samples, seed, failures and the metric's quantiles (SI units).
+fn spread(samples: usize, seed: u64, metric: &str, runs: &[SweepRun]) -> String {
+    let mut v: Vec<f64> = runs
         .iter()
-        .try_for_each(|v| number(v).map(|_| ()))?;
-    let mut lines: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
-    for (r, idx) in runs.iter().zip(grid) {
-        let e = r.metrics.as_ref()?.max_position_error_m?;
-        let label: Vec<String> = vary[1..]
-            .iter()
-            .zip(&idx[1..])
-            .map(|(v, &i)| format!("{}={}", v.key, v.raw[i]))
-            .collect();
-        let label = label.join(", ");
-        let x = number(&first.values[idx[0]])?;
-        match lines.iter_mut().find(|(l, _)| *l == label) {
-            Some((_, pts)) => pts.push((x, e * 1e3)),
-            None => lines.push((label, vec![(x, e * 1e3)])),
-        }
-    }
-    let series = lines
-        .into_iter()
-        .take(8)
-        .enumerate()
-        .flat_map(|(i, (l, mut pts))| {
-            pts.sort_by(|a, b| a.0.total_cmp(&b.0));
-            let label = if l.is_empty() {
-                "max error".to_owned()
-            } else {
-                l
-            };
-            [
-                Series::line(label, pts.clone(), i),
-                Series::line("", pts, i).points().width(0),
-            ]
+        .filter_map(|r| {
+            let m = serde_json::to_value(r.metrics.as_ref()?).ok()?;
+            match metric {
+                "valve_switches" => r.metrics.as_ref().map(|m| m.total_switches() as f64),
+                "simulated_s" => r.run.map(|x| x.simulated_s),
+                _ => match metric.strip_prefix("valve_switches_") {
+                    Some(p) => m["valve_switches"][p].as_f64(),
+                    None => m[metric].as_f64(),
+                },
+            }
         })
+        .filter(|x| x.is_finite())
         .collect();
-    Some(Figure::single(Panel {
-        title: format!("{name}: max position error over {}", first.key),
-        x_label: first.key.clone(),
-        y_label: "max position error (mm)".into(),
-        series,
-        ..Panel::default()
-    }))
+    v.sort_by(f64::total_cmp);
+    let failed = runs.iter().filter(|r| r.error.is_some()).count();
+    let mut s = format!("  {samples} samples per grid combination, seed {seed}; {failed} failed\n");
+    if v.is_empty() {
+        s.push_str(&format!("  {metric}: no run has it\n"));
+        return s;
+    }
+    let q = |p: f64| v[((p * (v.len() - 1) as f64).round() as usize).min(v.len() - 1)];
+    s.push_str(&format!(
+        "  {metric} over {} runs: min {}, 5 % {}, median {}, 95 % {}, max {}\n",
+        v.len(),
+        sig(v[0], 4),
+        sig(q(0.05), 4),
+        sig(q(0.5), 4),
+        sig(q(0.95), 4),
+        sig(v[v.len() - 1], 4)
+    ));
+    s
 }
 
 #[cfg(test)]
@@ -592,9 +979,10 @@ mod tests {
     #[test]
     fn failed_runs_keep_every_column() {
         let vary = [Vary::parse("plant.mass=1,2").unwrap()];
-        let g = grid(&vary).unwrap();
         let mut ok = SweepRun {
             index: 0,
+            sample: None,
+            columns: vec!["1".into()],
             values: serde_json::Map::new(),
             metrics: Some(Metrics::of(&dh_core::Trace::default())),
             run: Some(RunInfo {
@@ -606,12 +994,14 @@ mod tests {
         ok.metrics.as_mut().unwrap().max_position_error_m = Some(0.5);
         let failed = SweepRun {
             index: 1,
+            sample: None,
+            columns: vec!["2".into()],
             values: serde_json::Map::new(),
             metrics: None,
             run: None,
             error: Some("it failed, \"badly\"".into()),
         };
-        let text = String::from_utf8(sweep_csv(&vary, &[ok, failed], &g).unwrap()).unwrap();
+        let text = String::from_utf8(sweep_csv(&vary, &[], &[ok, failed]).unwrap()).unwrap();
         let lines: Vec<&str> = text.lines().collect();
         assert_eq!(
             lines[0],

@@ -1,0 +1,390 @@
+//! `dh merge`: joins the shards of a sweep (`dh sweep --shard K/N`) into the files of the
+//! whole sweep.
+//!
+//! The runs are copied, not recomputed: each run of `sweep.json` as the JSON text its shard
+//! wrote, each row of `sweep.csv` as its shard's fields, put in the order of their index.
+//! So the merged files have the rows, order and numbers of the sweep run whole; only the
+//! sweep-level `jobs` and `wall_s` (the shards' sums) and each run's own wall time differ.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+use serde_json::value::RawValue;
+
+use crate::cli::MergeArgs;
+use crate::error::bad;
+use crate::output::Outputs;
+use crate::ui::{sig, Ui};
+
+use super::sweep::{failed_runs, Shard, ShardFile, SweepFile};
+use super::sweep_plot::{self, check_metric, Layout};
+
+/// The largest `sweep.json` or `sweep.csv` a merge reads: 1 GiB (100,000 runs take about
+/// 100 MB).
+pub const MAX_SHARD_FILE_BYTES: u64 = 1 << 30;
+
+/// `sweep.json` as a merge reads it: the varied keys and the runs as their JSON text.
+type ShardJson = SweepFile<Box<RawValue>, Box<RawValue>, Box<RawValue>>;
+
+/// One shard read from its directory.
+struct ShardDir {
+    dir: PathBuf,
+    json: ShardJson,
+    shard: ShardFile,
+    header: csv::StringRecord,
+    rows: Vec<csv::StringRecord>,
+}
+
+/// The index of a run, as a shard wrote it.
+#[derive(Deserialize)]
+struct RunIndex {
+    index: usize,
+}
+
+/// A grid key as `sweep.json` lists it.
+#[derive(Deserialize)]
+struct GridKey {
+    key: String,
+    values: Vec<serde_json::Value>,
+}
+
+/// A random key as `sweep.json` lists it.
+#[derive(Deserialize)]
+struct RandomKey {
+    key: String,
+}
+
+/// A merged sweep: its files and the failures among its runs.
+#[derive(Debug, Clone)]
+pub struct Merged {
+    /// `sweep.csv`, `sweep.json` and (if there is something to draw) `sweep.svg`.
+    pub outputs: Outputs,
+    /// Runs of the sweep.
+    pub runs: usize,
+    /// Shards joined.
+    pub shards: usize,
+    /// The sweep's identity.
+    pub sweep_id: String,
+    /// Runs that failed.
+    pub failed: usize,
+    /// The error of the first run that failed.
+    pub first_error: Option<String>,
+}
+
+impl Merged {
+    /// The human summary.
+    pub fn table(&self) -> String {
+        format!(
+            "merged {} shards of sweep {}: {} runs, {} failed",
+            self.shards, self.sweep_id, self.runs, self.failed
+        )
+    }
+}
+
+/// Reads a file of a shard, refusing (as bad input) a missing one, anything that is not a
+/// regular file and files over [`MAX_SHARD_FILE_BYTES`].
+fn read(dir: &Path, name: &str) -> anyhow::Result<String> {
+    let path = dir.join(name);
+    let meta = std::fs::metadata(&path)
+        .map_err(|e| bad(format!("`{}` is not a sweep shard: {e}", path.display())))?;
+    if !meta.is_file() || meta.len() > MAX_SHARD_FILE_BYTES {
+        return Err(bad(format!(
+            "`{}`: not a regular file of at most {MAX_SHARD_FILE_BYTES} bytes",
+            path.display()
+        )));
+    }
+    std::fs::read_to_string(&path)
+        .map_err(|e| bad(format!("cannot read `{}`: {e}", path.display())))
+}
+
+fn load(dir: &Path) -> anyhow::Result<ShardDir> {
+    let d = dir.display();
+    let text = read(dir, "sweep.json")?;
+    let json: ShardJson = serde_json::from_str(&text).map_err(|e| {
+        bad(format!(
+            "`{d}/sweep.json` is not a sweep file of this dh: {e}"
+        ))
+    })?;
+    let Some(shard) = json.shard.clone() else {
+        return Err(bad(format!(
+            "`{d}` is a whole sweep, not a shard (made without --shard K/N)"
+        )));
+    };
+    let corrupt = |why: String| {
+        bad(format!(
+            "`{d}` is not an intact shard {}/{}: {why}",
+            shard.index, shard.count
+        ))
+    };
+    if shard.index == 0 || shard.index > shard.count {
+        return Err(corrupt("K is not in 1..=N".into()));
+    }
+    let expected: Vec<usize> = Shard {
+        index: shard.index,
+        count: shard.count,
+    }
+    .runs(json.total_runs)
+    .collect();
+    if shard.runs != expected {
+        return Err(corrupt(
+            "its list of runs is not its slice of the sweep".into(),
+        ));
+    }
+    for (r, &want) in json.runs.iter().zip(&expected) {
+        let RunIndex { index } = serde_json::from_str(r.get())
+            .map_err(|e| corrupt(format!("a run without an index: {e}")))?;
+        if index != want {
+            return Err(corrupt(format!("run {index} where run {want} belongs")));
+        }
+    }
+    if json.runs.len() != expected.len() {
+        return Err(corrupt(format!(
+            "{} runs in sweep.json, {} in its slice",
+            json.runs.len(),
+            expected.len()
+        )));
+    }
+    let csv_text = read(dir, "sweep.csv")?;
+    let mut reader = csv::ReaderBuilder::new()
+        .has_headers(false)
+        .from_reader(csv_text.as_bytes());
+    let mut records = reader.records();
+    let header = records
+        .next()
+        .transpose()
+        .map_err(|e| corrupt(format!("sweep.csv: {e}")))?
+        .ok_or_else(|| corrupt("sweep.csv is empty".into()))?;
+    let rows: Vec<csv::StringRecord> = records
+        .collect::<Result<_, _>>()
+        .map_err(|e| corrupt(format!("sweep.csv: {e}")))?;
+    let indices: Vec<Option<usize>> = rows
+        .iter()
+        .map(|r| r.get(0).and_then(|i| i.parse().ok()))
+        .collect();
+    if indices != expected.iter().map(|&i| Some(i)).collect::<Vec<_>>() {
+        return Err(corrupt(
+            "the rows of sweep.csv are not the runs of sweep.json".into(),
+        ));
+    }
+    Ok(ShardDir {
+        dir: dir.to_owned(),
+        json,
+        shard,
+        header,
+        rows,
+    })
+}
+
+/// Joins the shards in `dirs` (any order) into the files of the whole sweep, `sweep.svg` of
+/// `metric` (default: the shards'). Refuses (as bad input) anything that is not one shard of
+/// each slice of one sweep: a directory that is no shard, shards of different sweeps or dh
+/// versions, a slice given twice or missing, a shard whose files disagree with its slice.
+pub fn merge(dirs: &[PathBuf], metric: Option<&str>) -> anyhow::Result<Merged> {
+    if let Some(m) = metric {
+        check_metric(m)?;
+    }
+    let shards: Vec<ShardDir> = dirs
+        .iter()
+        .map(|d| load(d))
+        .collect::<anyhow::Result<_>>()?;
+    let Some(first) = shards.first() else {
+        return Err(bad("dh merge: no shard directories"));
+    };
+    let name = |s: &ShardDir| s.dir.display().to_string();
+    for s in &shards[1..] {
+        if s.json.sweep_id != first.json.sweep_id {
+            return Err(bad(format!(
+                "`{}` and `{}` are shards of different sweeps (sweep_id {} and {}): the \
+                 scenario, --vary, --set, --samples or --seed differ",
+                name(first),
+                name(s),
+                first.json.sweep_id,
+                s.json.sweep_id
+            )));
+        }
+        if s.json.dh_version != first.json.dh_version {
+            return Err(bad(format!(
+                "`{}` and `{}` were made by different dh versions ({} and {})",
+                name(first),
+                name(s),
+                first.json.dh_version,
+                s.json.dh_version
+            )));
+        }
+        if s.shard.count != first.shard.count || s.json.total_runs != first.json.total_runs {
+            return Err(bad(format!(
+                "`{}` is shard {}/{} and `{}` is shard {}/{}: one sweep cut into different \
+                 numbers of shards",
+                name(first),
+                first.shard.index,
+                first.shard.count,
+                name(s),
+                s.shard.index,
+                s.shard.count
+            )));
+        }
+        if s.header != first.header {
+            return Err(bad(format!(
+                "`{}/sweep.csv` and `{}/sweep.csv` have different columns",
+                name(first),
+                name(s)
+            )));
+        }
+    }
+    let count = first.shard.count;
+    let mut by_index: BTreeMap<usize, &ShardDir> = BTreeMap::new();
+    for s in &shards {
+        if let Some(other) = by_index.insert(s.shard.index, s) {
+            return Err(bad(format!(
+                "shard {}/{count} is given twice: `{}` and `{}`",
+                s.shard.index,
+                name(other),
+                name(s)
+            )));
+        }
+    }
+    let missing: Vec<String> = (1..=count)
+        .filter(|k| !by_index.contains_key(k))
+        .map(|k| format!("{k}/{count}"))
+        .collect();
+    if !missing.is_empty() {
+        return Err(bad(format!(
+            "missing shard{} {} of sweep {} (have {} of {count})",
+            if missing.len() == 1 { "" } else { "s" },
+            missing.join(", "),
+            first.json.sweep_id,
+            by_index.len()
+        )));
+    }
+
+    // The runs and rows, in the order of their index: run i is the (i / N)-th of shard
+    // i mod N + 1.
+    let total = first.json.total_runs;
+    let ordered: Vec<&ShardDir> = by_index.into_values().collect();
+    let mut runs: Vec<&RawValue> = Vec::with_capacity(total);
+    let mut rows: Vec<&csv::StringRecord> = Vec::with_capacity(total);
+    for i in 0..total {
+        let s = ordered[i % count];
+        runs.push(&s.json.runs[i / count]);
+        rows.push(&s.rows[i / count]);
+    }
+    let mut w = csv::WriterBuilder::new()
+        .has_headers(false)
+        .from_writer(Vec::new());
+    w.write_record(&first.header)?;
+    for r in &rows {
+        w.write_record(*r)?;
+    }
+    let csv = w.into_inner().map_err(|e| e.into_error())?;
+    let error_col = first.header.iter().position(|h| h == "error");
+    let errors: Vec<&str> = rows
+        .iter()
+        .filter_map(|r| r.get(error_col?))
+        .filter(|e| !e.is_empty())
+        .collect();
+
+    let metric = metric.unwrap_or(&first.json.metric).to_owned();
+    check_metric(&metric)?;
+    let j = &first.json;
+    let file = SweepFile {
+        scenario: j.scenario.clone(),
+        vary: &*j.vary,
+        random: &*j.random,
+        overrides: j.overrides.clone(),
+        samples: j.samples,
+        seed: j.seed,
+        metric: metric.clone(),
+        sweep_id: j.sweep_id.clone(),
+        dh_version: j.dh_version.clone(),
+        total_runs: total,
+        shard: None,
+        jobs: shards.iter().map(|s| s.json.jobs).sum(),
+        wall_s: shards.iter().map(|s| s.json.wall_s).sum(),
+        runs,
+    };
+    let mut outputs = Outputs::new();
+    let layout = layout(first, &rows)?;
+    let svg = sweep_plot::svg(&layout, &csv, &metric)?;
+    outputs.add("sweep.csv", csv);
+    outputs.add_json("sweep.json", &file)?;
+    if let Some(svg) = svg {
+        outputs.add("sweep.svg", svg);
+    }
+    Ok(Merged {
+        outputs,
+        runs: total,
+        shards: count,
+        sweep_id: j.sweep_id.clone(),
+        failed: errors.len(),
+        first_error: errors.first().map(|e| (*e).to_owned()),
+    })
+}
+
+/// The figure's layout of the merged sweep: the keys from `sweep.json`, each grid value's
+/// text from the first row that has it (every value has a row in a whole sweep).
+fn layout(first: &ShardDir, rows: &[&csv::StringRecord]) -> anyhow::Result<Layout> {
+    let corrupt = |e: serde_json::Error| {
+        bad(format!(
+            "`{}/sweep.json`: its varied keys do not read: {e}",
+            first.dir.display()
+        ))
+    };
+    let grid: Vec<GridKey> = serde_json::from_str(first.json.vary.get()).map_err(corrupt)?;
+    let random: Vec<RandomKey> = serde_json::from_str(first.json.random.get()).map_err(corrupt)?;
+    let samples = first.json.samples.unwrap_or(1);
+    let first_key = 1 + usize::from(!random.is_empty());
+    let sizes: Vec<usize> = grid.iter().map(|g| g.values.len()).collect();
+    let mut labels: Vec<Vec<String>> = sizes.iter().map(|&n| vec![String::new(); n]).collect();
+    for r in rows {
+        let Some(run) = r.get(0).and_then(|t| t.parse::<usize>().ok()) else {
+            continue;
+        };
+        let mut c = run / samples.max(1);
+        for k in (0..sizes.len()).rev() {
+            let n = sizes[k].max(1);
+            if let (Some(slot), Some(text)) = (labels[k].get_mut(c % n), r.get(first_key + k)) {
+                if slot.is_empty() {
+                    *slot = text.to_owned();
+                }
+            }
+            c /= n;
+        }
+    }
+    Ok(Layout {
+        name: first.json.scenario.clone(),
+        grid: grid.into_iter().map(|g| g.key).zip(labels).collect(),
+        random: random.into_iter().map(|r| r.key).collect(),
+        samples,
+    })
+}
+
+/// Runs `dh merge`.
+pub fn run(args: MergeArgs, ui: &Ui) -> anyhow::Result<()> {
+    // The output may not be one of the shards: they would be overwritten by the whole.
+    if let Ok(out) = args.out.canonicalize() {
+        if let Some(d) = args
+            .dirs
+            .iter()
+            .find(|d| d.canonicalize().is_ok_and(|d| d == out))
+        {
+            return Err(bad(format!(
+                "--out `{}` is the shard `{}`: write the merged sweep elsewhere",
+                args.out.display(),
+                d.display()
+            )));
+        }
+    }
+    let t0 = std::time::Instant::now();
+    let merged = merge(&args.dirs, args.metric.as_deref())?;
+    merged.outputs.write_and_report(
+        &args.out,
+        ui,
+        format!(
+            "{} in {} s",
+            merged.table(),
+            sig(t0.elapsed().as_secs_f64(), 3)
+        ),
+    )?;
+    failed_runs(merged.failed, merged.runs, merged.first_error.as_deref())
+}

@@ -1,0 +1,352 @@
+//! The figure of a sweep (`sweep.svg`), drawn from the rows of `sweep.csv`, so that
+//! `dh sweep` and `dh merge` draw the same figure from the same rows.
+//!
+//! - Two grid keys and no random key: a heat map of the metric over both keys.
+//! - Other grids: the metric over the first key (if numeric), one line per combination of
+//!   the other keys (at most 8).
+//! - Random keys (Monte Carlo): a scatter of the metric over each random key (one colour per
+//!   grid combination, up to 8), then the metric's distribution (a histogram).
+
+use crate::error::bad;
+use crate::plot::{Figure, HeatMap, Panel, Series};
+
+/// The metrics a sweep can plot (`--metric`): the numeric columns of `sweep.csv`.
+pub const METRICS: [&str; 13] = [
+    "max_position_error_m",
+    "rms_position_error_m",
+    "peak_velocity_m_per_s",
+    "reference_peak_velocity_m_per_s",
+    "performance_index_s",
+    "performance_index_simulated_peak_s",
+    "max_force_error_n",
+    "valve_switches",
+    "valve_switches_pa",
+    "valve_switches_at",
+    "valve_switches_pb",
+    "valve_switches_bt",
+    "simulated_s",
+];
+
+/// The default `--metric`.
+pub const DEFAULT_METRIC: &str = "max_position_error_m";
+
+/// Refuses (as bad input) a metric that is not one of [`METRICS`], listing them.
+pub fn check_metric(metric: &str) -> anyhow::Result<()> {
+    if METRICS.contains(&metric) {
+        return Ok(());
+    }
+    let hint = crate::keys::closest(metric, METRICS.iter().copied())
+        .map(|c| format!("did you mean `{c}`? "))
+        .unwrap_or_default();
+    Err(bad(format!(
+        "--metric `{metric}`: not a metric of a sweep; {hint}expected one of {}",
+        METRICS.join(", ")
+    )))
+}
+
+/// The metric in human units for a plot: the factor from SI and the axis label.
+fn human(metric: &str) -> (f64, String) {
+    let (stem, scale, unit) = if let Some(s) = metric.strip_suffix("_m_per_s") {
+        (s, 1e3, "mm/s")
+    } else if let Some(s) = metric.strip_suffix("_m") {
+        (s, 1e3, "mm")
+    } else if let Some(s) = metric.strip_suffix("_s") {
+        (s, 1.0, "s")
+    } else if let Some(s) = metric.strip_suffix("_n") {
+        (s, 1e-3, "kN")
+    } else {
+        (metric, 1.0, "")
+    };
+    let words = stem.replace('_', " ");
+    let label = if unit.is_empty() {
+        words
+    } else {
+        format!("{words} ({unit})")
+    };
+    (scale, label)
+}
+
+/// What the figure needs of a sweep besides its rows.
+#[derive(Debug, Clone)]
+pub struct Layout {
+    /// The scenario's name.
+    pub name: String,
+    /// The grid keys, each with its values as written, in grid order.
+    pub grid: Vec<(String, Vec<String>)>,
+    /// The random keys.
+    pub random: Vec<String>,
+    /// Runs per grid combination: the samples of a Monte Carlo sweep, else 1.
+    pub samples: usize,
+}
+
+/// One row of `sweep.csv`, as the figure reads it.
+struct Row {
+    /// Index of the grid combination.
+    combo: usize,
+    /// The value index of each grid key.
+    idx: Vec<usize>,
+    /// The value of each random key.
+    random: Vec<f64>,
+    /// The metric in human units, if the run has it.
+    metric: Option<f64>,
+}
+
+fn rows(layout: &Layout, csv: &[u8], metric: &str, scale: f64) -> anyhow::Result<Vec<Row>> {
+    let mut r = csv::Reader::from_reader(csv);
+    let header = r.headers()?.clone();
+    let sample_col = usize::from(!layout.random.is_empty());
+    let first_key = 1 + sample_col;
+    let first_random = first_key + layout.grid.len();
+    let first_metric = first_random + layout.random.len();
+    let m = header
+        .iter()
+        .skip(first_metric)
+        .position(|h| h == metric)
+        .map(|i| i + first_metric)
+        .ok_or_else(|| anyhow::anyhow!("sweep.csv has no column `{metric}`"))?;
+    let sizes: Vec<usize> = layout.grid.iter().map(|(_, v)| v.len()).collect();
+    let mut out = Vec::new();
+    for rec in r.records() {
+        let rec = rec?;
+        let run: usize = rec.get(0).unwrap_or("").parse()?;
+        let combo = run / layout.samples.max(1);
+        let mut idx = vec![0; sizes.len()];
+        let mut c = combo;
+        for (k, n) in sizes.iter().enumerate().rev() {
+            idx[k] = c % n.max(&1);
+            c /= n.max(&1);
+        }
+        let random = (0..layout.random.len())
+            .map(|k| {
+                rec.get(first_random + k)
+                    .and_then(|t| t.parse().ok())
+                    .unwrap_or(f64::NAN)
+            })
+            .collect();
+        let metric = rec
+            .get(m)
+            .and_then(|t| t.parse::<f64>().ok())
+            .map(|v| v * scale)
+            .filter(|v| v.is_finite());
+        out.push(Row {
+            combo,
+            idx,
+            random,
+            metric,
+        });
+    }
+    Ok(out)
+}
+
+/// `sweep.svg` for the rows `csv` (the bytes of `sweep.csv`) of a sweep laid out as
+/// `layout`, of `metric`; `None` if there is nothing to draw (no run has the metric, or a
+/// single grid key that is not numeric).
+pub fn svg(layout: &Layout, csv: &[u8], metric: &str) -> anyhow::Result<Option<String>> {
+    let (scale, label) = human(metric);
+    let rows = rows(layout, csv, metric, scale)?;
+    if rows.iter().all(|r| r.metric.is_none()) {
+        return Ok(None);
+    }
+    if !layout.random.is_empty() {
+        return Figure::stacked(monte_carlo(layout, &rows, &label), 320)
+            .to_svg()
+            .map(Some);
+    }
+    if layout.grid.len() == 2 {
+        return heat_map(layout, &rows, &label).to_svg().map(Some);
+    }
+    match lines(layout, &rows, &label) {
+        Some(p) => Figure::single(p).to_svg().map(Some),
+        None => Ok(None),
+    }
+}
+
+/// `k=v, k=v` of the grid combination `idx`, from key `from` on.
+fn combo_label(layout: &Layout, idx: &[usize], from: usize) -> String {
+    layout.grid[from..]
+        .iter()
+        .zip(&idx[from..])
+        .map(|((k, v), &i)| format!("{k}={}", v[i]))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+fn heat_map(layout: &Layout, rows: &[Row], label: &str) -> HeatMap {
+    let (x, y) = (&layout.grid[0], &layout.grid[1]);
+    let mut cells = vec![vec![None; y.1.len()]; x.1.len()];
+    for r in rows {
+        cells[r.idx[0]][r.idx[1]] = r.metric;
+    }
+    HeatMap {
+        title: format!("{}: {label}", layout.name),
+        x_label: x.0.clone(),
+        y_label: y.0.clone(),
+        value_label: label.to_owned(),
+        x_categories: x.1.clone(),
+        y_categories: y.1.clone(),
+        cells,
+    }
+}
+
+fn lines(layout: &Layout, rows: &[Row], label: &str) -> Option<Panel> {
+    let (key, values) = layout.grid.first()?;
+    let xs: Vec<f64> = values
+        .iter()
+        .map(|v| v.parse::<f64>().ok().filter(|x| x.is_finite()))
+        .collect::<Option<_>>()?;
+    let mut groups: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
+    for r in rows {
+        let Some(m) = r.metric else { continue };
+        let l = combo_label(layout, &r.idx, 1);
+        let p = (xs[r.idx[0]], m);
+        match groups.iter_mut().find(|(g, _)| *g == l) {
+            Some((_, pts)) => pts.push(p),
+            None => groups.push((l, vec![p])),
+        }
+    }
+    let series = groups
+        .into_iter()
+        .take(8)
+        .enumerate()
+        .flat_map(|(i, (l, mut pts))| {
+            pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let l = if l.is_empty() { label.to_owned() } else { l };
+            [
+                Series::line(l, pts.clone(), i),
+                Series::line("", pts, i).points().width(0),
+            ]
+        })
+        .collect();
+    Some(Panel {
+        title: format!("{}: {label} over {key}", layout.name),
+        x_label: key.clone(),
+        y_label: label.to_owned(),
+        series,
+        ..Panel::default()
+    })
+}
+
+fn monte_carlo(layout: &Layout, rows: &[Row], label: &str) -> Vec<Panel> {
+    let combos: usize = layout.grid.iter().map(|(_, v)| v.len()).product();
+    // One group per grid combination when they fit the colours, else one of all runs.
+    let grouped = combos > 1 && combos <= 8;
+    let group_of = |r: &Row| if grouped { r.combo } else { 0 };
+    let groups = if grouped { combos } else { 1 };
+    let group_label = |g: usize| -> String {
+        if !grouped {
+            return if combos > 1 {
+                "all runs".to_owned()
+            } else {
+                String::new()
+            };
+        }
+        rows.iter()
+            .find(|r| r.combo == g)
+            .map(|r| combo_label(layout, &r.idx, 0))
+            .unwrap_or_default()
+    };
+    let mut panels: Vec<Panel> = layout
+        .random
+        .iter()
+        .enumerate()
+        .map(|(k, key)| {
+            let series = (0..groups)
+                .map(|g| {
+                    let pts = rows
+                        .iter()
+                        .filter(|r| group_of(r) == g)
+                        .filter_map(|r| Some((r.random[k], r.metric?)))
+                        .collect();
+                    Series::line(group_label(g), pts, g).points().width(0)
+                })
+                .collect();
+            Panel {
+                title: format!("{}: {label} over {key}", layout.name),
+                x_label: key.clone(),
+                y_label: label.to_owned(),
+                series,
+                ..Panel::default()
+            }
+        })
+        .collect();
+    let values: Vec<f64> = rows.iter().filter_map(|r| r.metric).collect();
+    let (lo, hi) = values
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(*v), b.max(*v))
+        });
+    let (lo, hi) = if hi - lo > 1e-12 * hi.abs().max(lo.abs()) {
+        (lo, hi)
+    } else {
+        let w = 0.5 * lo.abs().max(1e-9);
+        (lo - w, hi + w)
+    };
+    let bins = ((values.len() as f64).sqrt().ceil() as usize).clamp(5, 40);
+    let width = (hi - lo) / bins as f64;
+    let count = |g: Option<usize>| -> Vec<(f64, f64)> {
+        let mut n = vec![0u64; bins];
+        for r in rows.iter().filter(|r| g.is_none_or(|g| group_of(r) == g)) {
+            if let Some(v) = r.metric {
+                let b = (((v - lo) / width).floor().max(0.0) as usize).min(bins - 1);
+                n[b] += 1;
+            }
+        }
+        n.iter()
+            .enumerate()
+            .map(|(b, &c)| (lo + (b as f64 + 0.5) * width, c as f64))
+            .collect()
+    };
+    let series = if grouped {
+        (0..groups)
+            .flat_map(|g| {
+                let pts = count(Some(g));
+                [
+                    Series::line(group_label(g), pts.clone(), g),
+                    Series::line("", pts, g).points().width(0),
+                ]
+            })
+            .collect()
+    } else {
+        vec![Series::line("", count(None), 0).bars(0.9 * width)]
+    };
+    panels.push(Panel {
+        title: format!(
+            "{}: distribution of {label} ({} of {} runs)",
+            layout.name,
+            values.len(),
+            rows.len()
+        ),
+        x_label: label.to_owned(),
+        y_label: "runs".into(),
+        series,
+        x_range: Some((lo, hi)),
+        y_range: (!grouped).then(|| {
+            let top = count(None).iter().map(|p| p.1).fold(0.0, f64::max);
+            (0.0, (top * 1.08).max(1.0))
+        }),
+        ..Panel::default()
+    });
+    panels
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn metrics_in_human_units() {
+        assert_eq!(
+            human("max_position_error_m"),
+            (1e3, "max position error (mm)".into())
+        );
+        assert_eq!(human("peak_velocity_m_per_s").1, "peak velocity (mm/s)");
+        assert_eq!(human("max_force_error_n").0, 1e-3);
+        assert_eq!(
+            human("valve_switches_pa"),
+            (1.0, "valve switches pa".into())
+        );
+        assert!(check_metric("valve_switches").is_ok());
+        let e = check_metric("max_position_eror_m").unwrap_err().to_string();
+        assert!(e.contains("did you mean `max_position_error_m`") && e.contains("simulated_s"));
+    }
+}

@@ -1,0 +1,456 @@
+//! Sweeps beyond one machine: `dh sweep --shard K/N` and `dh merge` give the whole sweep's
+//! rows exactly; Monte Carlo samples do not depend on `--jobs` or sharding; a sample that
+//! fails validation is a row; `dh merge` refuses what is not one shard of each slice of one
+//! sweep.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+use serde_json::Value;
+
+/// Runs `dh ARGS` in `dir`.
+fn dh(dir: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_dh"))
+        .args(args)
+        .current_dir(dir)
+        .env_remove("RUST_BACKTRACE")
+        .output()
+        .expect("the dh binary runs")
+}
+
+/// Runs `dh ARGS` and expects exit code `code`.
+fn expect(dir: &Path, code: i32, args: &[&str]) -> String {
+    let out = dh(dir, args);
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(out.status.code(), Some(code), "dh {args:?}: {err}");
+    assert!(!err.contains("panicked"), "dh {args:?}: {err}");
+    err
+}
+
+/// Runs `dh ARGS --out out`, expects exit code 2, no `out`, and every needle in the message.
+fn refused(dir: &Path, args: &[&str], needles: &[&str]) {
+    let mut args = args.to_vec();
+    args.extend_from_slice(&["--out", "out"]);
+    let err = expect(dir, 2, &args);
+    assert!(err.starts_with("error: "), "{err}");
+    for n in needles {
+        assert!(err.contains(n), "dh {args:?}: `{n}` in {err}");
+    }
+    assert!(!dir.join("out").exists(), "dh {args:?} wrote output");
+}
+
+fn json(path: &Path) -> Value {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{path:?}: {e}"));
+    serde_json::from_str(&text).unwrap()
+}
+
+/// The runs of a `sweep.json`, each without its own wall time.
+fn runs(dir: &Path) -> Vec<Value> {
+    let mut j = json(&dir.join("sweep.json"));
+    let mut runs = j["runs"].as_array_mut().unwrap().clone();
+    for r in &mut runs {
+        if let Some(run) = r["run"].as_object_mut() {
+            assert!(run.remove("wall_s").is_some());
+        }
+    }
+    runs
+}
+
+/// The top-level fields of a `sweep.json` but the runs and the machine's (jobs, wall time).
+fn header(dir: &Path) -> Value {
+    let mut j = json(&dir.join("sweep.json"));
+    let o = j.as_object_mut().unwrap();
+    for k in ["runs", "jobs", "wall_s"] {
+        assert!(o.remove(k).is_some(), "{k}");
+    }
+    j
+}
+
+/// The rows of a `sweep.csv` without the `wall_s` column.
+fn rows(dir: &Path) -> Vec<Vec<String>> {
+    let mut r = csv::Reader::from_path(dir.join("sweep.csv")).unwrap();
+    let wall = r
+        .headers()
+        .unwrap()
+        .iter()
+        .position(|h| h == "wall_s")
+        .unwrap();
+    let mut out = vec![r
+        .headers()
+        .unwrap()
+        .iter()
+        .map(str::to_owned)
+        .collect::<Vec<_>>()];
+    for rec in r.records() {
+        out.push(
+            rec.unwrap()
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| *i != wall)
+                .map(|(_, f)| f.to_owned())
+                .collect(),
+        );
+    }
+    out
+}
+
+fn with<'a>(base: &[&'a str], more: &[&'a str]) -> Vec<&'a str> {
+    base.iter().chain(more).copied().collect()
+}
+
+#[test]
+fn three_shards_merge_into_the_whole_sweep() {
+    let d = tempfile::tempdir().unwrap();
+    let d = d.path();
+    let sweep = [
+        "-q",
+        "sweep",
+        "paper-250kg",
+        "--vary",
+        "plant.mass=250,375,500",
+        "--vary",
+        "controller.n_cand=2,6",
+        "--set",
+        "run.duration=0.8",
+    ];
+    expect(d, 0, &with(&sweep, &["-j", "2", "--out", "whole"]));
+    for k in 1..=3 {
+        let shard = format!("{k}/3");
+        let out = format!("s{k}");
+        expect(
+            d,
+            0,
+            &with(&sweep, &["-j", "1", "--shard", &shard, "--out", &out]),
+        );
+        let j = json(&d.join(&out).join("sweep.json"));
+        let held: Vec<u64> = (k - 1..6).step_by(3).collect();
+        assert_eq!(j["shard"]["index"], k);
+        assert_eq!(j["shard"]["count"], 3);
+        assert_eq!(j["shard"]["runs"], serde_json::json!(held));
+        assert_eq!(j["total_runs"], 6);
+        assert_eq!(j["runs"].as_array().unwrap().len(), 2);
+    }
+    // In any order.
+    expect(d, 0, &["-q", "merge", "s3", "s1", "s2", "--out", "merged"]);
+    let (whole, merged) = (d.join("whole"), d.join("merged"));
+    assert_eq!(runs(&merged), runs(&whole));
+    assert_eq!(runs(&whole).len(), 6);
+    assert_eq!(header(&merged), header(&whole));
+    assert_eq!(header(&whole)["shard"], Value::Null);
+    assert_eq!(rows(&merged), rows(&whole));
+    assert_eq!(
+        json(&merged.join("sweep.json"))["jobs"],
+        3,
+        "the shards' sum"
+    );
+    // Two grid keys: a heat map, the same one from the same rows.
+    let svg = std::fs::read_to_string(whole.join("sweep.svg")).unwrap();
+    assert!(svg.contains("<rect") && svg.contains("plant.mass") && svg.contains("375"));
+    assert!(svg.contains("max position error (mm)"));
+    assert_eq!(
+        std::fs::read_to_string(merged.join("sweep.svg")).unwrap(),
+        svg
+    );
+    // Another metric for the merged plot.
+    expect(
+        d,
+        0,
+        &[
+            "-q",
+            "merge",
+            "s1",
+            "s2",
+            "s3",
+            "--metric",
+            "valve_switches",
+            "--out",
+            "m2",
+        ],
+    );
+    let svg = std::fs::read_to_string(d.join("m2/sweep.svg")).unwrap();
+    assert!(svg.contains("valve switches"), "the merge's --metric");
+}
+
+#[test]
+fn monte_carlo_is_the_same_for_any_jobs_and_shards_and_keeps_failed_samples() {
+    let d = tempfile::tempdir().unwrap();
+    let d = d.path();
+    // A mass from -200 to 600 kg: some samples fail validation and are rows with errors.
+    let sweep = [
+        "-q",
+        "sweep",
+        "paper-250kg",
+        "--vary",
+        "controller.n_cand=2,6",
+        "--vary",
+        "plant.mass=uniform:-200:600",
+        "--samples",
+        "6",
+        "--seed",
+        "11",
+        "--set",
+        "run.duration=0.8",
+    ];
+    let err = expect(d, 1, &with(&sweep, &["-j", "1", "--out", "j1"]));
+    assert!(
+        err.contains("runs failed") && err.contains("plant.mass"),
+        "{err}"
+    );
+    expect(d, 1, &with(&sweep, &["-j", "2", "--out", "j2"]));
+    for k in 1..=2 {
+        let out = dh(
+            d,
+            &with(
+                &sweep,
+                &["--shard", &format!("{k}/2"), "--out", &format!("s{k}")],
+            ),
+        );
+        assert!(matches!(out.status.code(), Some(0 | 1)), "{out:?}");
+    }
+    expect(d, 1, &["-q", "merge", "s2", "s1", "--out", "merged"]);
+    let (j1, j2, merged) = (d.join("j1"), d.join("j2"), d.join("merged"));
+    assert_eq!(runs(&j1), runs(&j2));
+    assert_eq!(runs(&merged), runs(&j1));
+    assert_eq!(rows(&merged), rows(&j1));
+    assert_eq!(header(&merged), header(&j1));
+
+    let runs = runs(&j1);
+    assert_eq!(runs.len(), 12);
+    let failed: Vec<&Value> = runs.iter().filter(|r| !r["error"].is_null()).collect();
+    assert!(
+        !failed.is_empty() && failed.len() < runs.len(),
+        "{}",
+        failed.len()
+    );
+    for r in &runs {
+        let mass = r["values"]["plant.mass"].as_f64().unwrap();
+        assert!((-200.0..=600.0).contains(&mass));
+        // A failed sample is a row with its values and its error, and no metrics.
+        assert_eq!(r["error"].is_null(), mass > 0.0, "{r}");
+        if mass <= 0.0 {
+            assert!(r["metrics"].is_null());
+            assert!(r["error"].as_str().unwrap().contains("plant.mass"), "{r}");
+        }
+    }
+    // Grid x samples: run i is combination i / 6, sample i mod 6, and every combination
+    // runs the same samples.
+    for (i, r) in runs.iter().enumerate() {
+        assert_eq!(r["sample"], i % 6);
+        assert_eq!(r["values"]["controller.n_cand"], if i < 6 { 2 } else { 6 });
+        assert_eq!(
+            r["values"]["plant.mass"],
+            runs[i % 6]["values"]["plant.mass"]
+        );
+    }
+    let csv = rows(&j1);
+    assert_eq!(
+        &csv[0][..4],
+        ["run", "sample", "controller.n_cand", "plant.mass"]
+    );
+    // Scatter and histogram.
+    let svg = std::fs::read_to_string(j1.join("sweep.svg")).unwrap();
+    assert!(
+        svg.contains("over plant.mass") && svg.contains("distribution of"),
+        "plots"
+    );
+
+    // Another seed, other values.
+    expect(
+        d,
+        1,
+        &with(
+            &sweep[..10],
+            &["12", "--set", "run.duration=0.8", "--out", "seed12"],
+        ),
+    );
+    let other = self::runs(&d.join("seed12"));
+    assert_ne!(other[0]["values"], runs[0]["values"]);
+}
+
+#[test]
+fn merge_refuses_what_is_not_one_sweep_whole() {
+    let d = tempfile::tempdir().unwrap();
+    let d = d.path();
+    let sweep = [
+        "-q",
+        "sweep",
+        "paper-250kg",
+        "--vary",
+        "plant.mass=250,300,350",
+        "--set",
+        "run.duration=0.05",
+    ];
+    for k in 1..=3 {
+        expect(
+            d,
+            0,
+            &with(
+                &sweep,
+                &["--shard", &format!("{k}/3"), "--out", &format!("a{k}")],
+            ),
+        );
+    }
+    // Another sweep: one more override.
+    expect(
+        d,
+        0,
+        &with(
+            &sweep,
+            &[
+                "--set",
+                "plant.bulk_modulus=1e9",
+                "--shard",
+                "2/3",
+                "--out",
+                "b2",
+            ],
+        ),
+    );
+    expect(d, 0, &with(&sweep, &["--shard", "1/2", "--out", "half1"]));
+    expect(d, 0, &with(&sweep, &["--out", "whole"]));
+    let a1 = json(&d.join("a1/sweep.json"));
+    let b2 = json(&d.join("b2/sweep.json"));
+    assert_ne!(a1["sweep_id"], b2["sweep_id"]);
+    assert_eq!(
+        a1["sweep_id"],
+        json(&d.join("whole/sweep.json"))["sweep_id"]
+    );
+
+    refused(d, &["merge", "a1", "a2"], &["missing shard 3/3"]);
+    refused(d, &["merge", "a2"], &["missing shards 1/3, 3/3"]);
+    refused(
+        d,
+        &["merge", "a1", "a2", "a3", "a2"],
+        &["given twice", "a2"],
+    );
+    refused(
+        d,
+        &["merge", "a1", "b2", "a3"],
+        &["different sweeps", "`a1`", "`b2`"],
+    );
+    refused(
+        d,
+        &["merge", "a1", "half1"],
+        &["different numbers of shards"],
+    );
+    refused(d, &["merge", "a1", "a2", "a3", "whole"], &["not a shard"]);
+    refused(
+        d,
+        &["merge", "a1", "a2", "nope"],
+        &["nope", "not a sweep shard"],
+    );
+    std::fs::write(d.join("a3/sweep.json"), "{}").unwrap();
+    refused(d, &["merge", "a1", "a2", "a3"], &["a3/sweep.json"]);
+    let err = expect(d, 2, &["merge", "a1", "a2", "a1", "--out", "a1"]);
+    assert!(err.contains("--out"), "{err}");
+    refused(
+        d,
+        &["merge", "a1", "--metric", "nope"],
+        &["--metric", "max_position_error_m"],
+    );
+}
+
+#[test]
+fn bad_shards_and_monte_carlo_flags_are_refused_alike_in_every_shard() {
+    let d = tempfile::tempdir().unwrap();
+    let d = d.path();
+    let sweep = ["sweep", "paper-250kg", "--vary", "plant.mass=250,300"];
+    for shard in ["0/3", "4/3", "a/3", "3", "1/0", "1/-2", "1/3/4"] {
+        refused(d, &with(&sweep, &["--shard", shard]), &["--shard"]);
+    }
+    refused(
+        d,
+        &with(&sweep, &["--metric", "max_error"]),
+        &["--metric", "performance_index_s"],
+    );
+    // The whole grid is checked in every shard: run 1 (mass -1) is in shard 2 only.
+    for k in ["1/2", "2/2"] {
+        refused(
+            d,
+            &[
+                "sweep",
+                "paper-250kg",
+                "--vary",
+                "plant.mass=250,-1",
+                "--shard",
+                k,
+            ],
+            &["plant.mass"],
+        );
+    }
+    // The run limit is the whole sweep's, not a shard's.
+    refused(
+        d,
+        &[
+            "sweep",
+            "paper-250kg",
+            "--vary",
+            "plant.mass=1:2:60000",
+            "--vary",
+            "controller.n_cand=1,2",
+            "--shard",
+            "1/1000",
+        ],
+        &["100000 runs"],
+    );
+    refused(
+        d,
+        &[
+            "sweep",
+            "paper-250kg",
+            "--vary",
+            "plant.mass=uniform:1:2",
+            "--samples",
+            "100001",
+        ],
+        &["100000 runs"],
+    );
+    refused(
+        d,
+        &with(&sweep, &["--samples", "4"]),
+        &["--samples", "distribution"],
+    );
+    refused(d, &with(&sweep, &["--seed", "4"]), &["--seed"]);
+    let random = ["sweep", "paper-250kg", "--vary", "plant.mass=normal:250:10"];
+    refused(d, &random, &["--samples"]);
+    refused(d, &with(&random, &["--samples", "0"]), &["--samples"]);
+    refused(d, &with(&random, &["--samples", "x"]), &["--samples"]);
+    refused(
+        d,
+        &[
+            "sweep",
+            "paper-250kg",
+            "--vary",
+            "controller.n_cand=uniform:1:5",
+            "--samples",
+            "2",
+        ],
+        &["controller.n_cand", "real number"],
+    );
+    refused(
+        d,
+        &[
+            "sweep",
+            "paper-250kg",
+            "--vary",
+            "plant.mass=normal:250:-1",
+            "--samples",
+            "2",
+        ],
+        &["SD"],
+    );
+    refused(
+        d,
+        &[
+            "sweep",
+            "paper-250kg",
+            "--vary",
+            "plant.mass=250,300",
+            "--vary",
+            "plant.mass=uniform:1:2",
+            "--samples",
+            "2",
+        ],
+        &["varied twice"],
+    );
+}
