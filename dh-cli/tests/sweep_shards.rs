@@ -175,7 +175,8 @@ fn three_shards_merge_into_the_whole_sweep() {
 fn monte_carlo_is_the_same_for_any_jobs_and_shards_and_keeps_failed_samples() {
     let d = tempfile::tempdir().unwrap();
     let d = d.path();
-    // A mass from -200 to 600 kg: some samples fail validation and are rows with errors.
+    // A mass from -200 to 600 kg: some samples (2 of the 6 of seed 1) fail validation and
+    // are rows with errors.
     let sweep = [
         "-q",
         "sweep",
@@ -187,7 +188,7 @@ fn monte_carlo_is_the_same_for_any_jobs_and_shards_and_keeps_failed_samples() {
         "--samples",
         "6",
         "--seed",
-        "11",
+        "1",
         "--set",
         "run.duration=0.8",
     ];
@@ -257,13 +258,13 @@ fn monte_carlo_is_the_same_for_any_jobs_and_shards_and_keeps_failed_samples() {
     // Another seed, other values.
     expect(
         d,
-        1,
+        0,
         &with(
             &sweep[..10],
-            &["12", "--set", "run.duration=0.8", "--out", "seed12"],
+            &["2", "--set", "run.duration=0.8", "--out", "seed2"],
         ),
     );
-    let other = self::runs(&d.join("seed12"));
+    let other = self::runs(&d.join("seed2"));
     assert_ne!(other[0]["values"], runs[0]["values"]);
 }
 

@@ -507,10 +507,12 @@ impl SweepPlan {
                 ))
             })?;
         if !random.is_empty() {
-            // Every random key must take a real number: checked once at its centre.
+            // Every random key must take a real number: checked once, at a value near the
+            // centre that is not a whole number (which an integer key would take).
             let mut all = sets.to_vec();
             all.extend(random.iter().map(|r| {
-                let x = r.distribution.centre();
+                let c = r.distribution.centre();
+                let x = if c.fract() == 0.0 { c + 0.5 } else { c };
                 Assignment {
                     key: r.key.clone(),
                     raw: number::format(x),
