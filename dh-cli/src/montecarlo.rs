@@ -8,7 +8,7 @@
 //! 1. the ChaCha20 key is SHA-256 of the bytes `dh-sweep-sample-v1`, a zero byte, the seed
 //!    as 8 little-endian bytes and the varied key's name in UTF-8;
 //! 2. the ChaCha20 stream (the 64-bit nonce) is the sample index, the block counter starts
-//!    at 0 (the `chacha20` crate's `ChaCha20Rng`, djb's original 64-bit counter layout);
+//!    at 0 (`rand_chacha`'s `ChaCha20Rng`, djb's original 64-bit counter layout);
 //! 3. a 64-bit word `w` is the next two 32-bit output words, the first as the low half, and a
 //!    unit number is `u = ((w >> 11) + 0.5) / 2^53`, in the open interval (0, 1);
 //! 4. `uniform:LO:HI` is `LO + (HI - LO) u`; `loguniform:LO:HI` is
@@ -19,8 +19,8 @@
 //! the platform's, so the values are the same bits on every platform and stay so across dh
 //! versions that keep the tag `v1`.
 
-use chacha20::ChaCha20Rng;
-use rand_core::{Rng, SeedableRng};
+use rand_chacha::rand_core::{RngCore, SeedableRng};
+use rand_chacha::ChaCha20Rng;
 use serde::Serialize;
 use sha2::{Digest, Sha256};
 

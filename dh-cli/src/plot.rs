@@ -752,6 +752,46 @@ mod tests {
     }
 
     #[test]
+    fn heat_maps_mark_missing_cells() {
+        let h = HeatMap {
+            title: "t".into(),
+            x_label: "plant.mass".into(),
+            y_label: "n".into(),
+            value_label: "e (mm)".into(),
+            x_categories: vec!["250".into(), "500".into()],
+            y_categories: vec!["a".into(), "b".into(), "c".into()],
+            cells: vec![
+                vec![Some(0.5), None, Some(f64::NAN)],
+                vec![Some(0.7), Some(0.9), Some(0.6)],
+            ],
+        };
+        let svg = h.to_svg().unwrap();
+        // The text of every <text> element.
+        let texts: Vec<&str> = svg
+            .split("<text")
+            .skip(1)
+            .filter_map(|t| Some(t[t.find('>')? + 1..t.find("</text>")?].trim()))
+            .collect();
+        for t in ["plant.mass", "500", "c", "e (mm)", "0.900", "0.500", "-"] {
+            assert!(texts.contains(&t), "`{t}` in {texts:?}");
+        }
+        assert_eq!(texts.iter().filter(|t| **t == "-").count(), 2, "two missing cells");
+        assert_eq!(h.range(), (0.5, 0.9));
+        // One value only: still a range, and it renders.
+        let one = HeatMap {
+            cells: vec![vec![Some(2.0)]],
+            x_categories: vec!["x".into()],
+            y_categories: vec!["y".into()],
+            ..HeatMap::default()
+        };
+        let (lo, hi) = one.range();
+        assert!(lo < 2.0 && hi > 2.0);
+        one.to_svg().unwrap();
+        assert_eq!(viridis(0.0), RGBColor(68, 1, 84));
+        assert_eq!(viridis(1.0), RGBColor(253, 231, 37));
+    }
+
+    #[test]
     fn ticks() {
         assert_eq!(tick_label(0.30000000000000004), "0.3");
         assert_eq!(tick_label(-0.0), "0");

@@ -537,7 +537,7 @@ impl SweepPlan {
                     .collect();
                 e.context(format!("sweep run {}", combo.join(" ")))
             })?;
-            kept.push((samples.is_none() && shard.is_none_or(|s| s.holds(c))).then_some(r));
+            kept.push((samples.is_none() && shard.map_or(true, |s| s.holds(c))).then_some(r));
         }
         let runs = match shard {
             Some(s) => s.runs(total).collect::<Vec<_>>(),

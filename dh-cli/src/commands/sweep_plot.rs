@@ -285,7 +285,7 @@ fn monte_carlo(layout: &Layout, rows: &[Row], label: &str) -> Vec<Panel> {
     let width = (hi - lo) / bins as f64;
     let count = |g: Option<usize>| -> Vec<(f64, f64)> {
         let mut n = vec![0u64; bins];
-        for r in rows.iter().filter(|r| g.is_none_or(|g| group_of(r) == g)) {
+        for r in rows.iter().filter(|r| g.map_or(true, |g| group_of(r) == g)) {
             if let Some(v) = r.metric {
                 let b = (((v - lo) / width).floor().max(0.0) as usize).min(bins - 1);
                 n[b] += 1;
