@@ -233,7 +233,18 @@ mod tests {
         let mean = xs.iter().sum::<f64>() / xs.len() as f64;
         assert!((mean - 15.0).abs() < 0.3, "{mean}");
         // Pinned values: a change of the algorithm shows here (then bump ALGORITHM).
-        let pinned = [u.sample(0, 0), u.sample(0, 1), u.sample(1, 0)];
+        // `dh-cli/tests/montecarlo_reference.py`, an implementation of the algorithm of
+        // its own, prints the same.
+        let n = RandomVary::parse("plant.mass=normal:250:25").unwrap();
+        let l = RandomVary::parse("plant.bulk_modulus=loguniform:7e8:1.4e9").unwrap();
+        let pinned = [
+            u.sample(0, 0),
+            u.sample(0, 1),
+            u.sample(1, 0),
+            n.sample(7, 0),
+            n.sample(7, 41),
+            l.sample(7, 3),
+        ];
         assert_eq!(pinned, PINNED, "{pinned:?}");
 
         let n = RandomVary::parse("m=normal:0:1").unwrap();
@@ -248,5 +259,12 @@ mod tests {
         assert!(ls.iter().all(|x| (0.0..=4.0).contains(x)));
     }
 
-    const PINNED: [f64; 3] = [14.386379088912673, 15.53171084140564, 17.560096536027928];
+    const PINNED: [f64; 6] = [
+        14.386379088912673,
+        15.53171084140564,
+        17.560096536027928,
+        266.8952276601205,
+        287.82925616253607,
+        854069741.0824105,
+    ];
 }

@@ -775,7 +775,11 @@ mod tests {
         for t in ["plant.mass", "500", "c", "e (mm)", "0.900", "0.500", "-"] {
             assert!(texts.contains(&t), "`{t}` in {texts:?}");
         }
-        assert_eq!(texts.iter().filter(|t| **t == "-").count(), 2, "two missing cells");
+        assert_eq!(
+            texts.iter().filter(|t| **t == "-").count(),
+            2,
+            "two missing cells"
+        );
         assert_eq!(h.range(), (0.5, 0.9));
         // One value only: still a range, and it renders.
         let one = HeatMap {
