@@ -44,10 +44,10 @@ pub use dh_core::error::{check_finite, check_non_negative, check_positive, check
 pub use dh_core::{
     Chamber, ChamberModel, ChamberStep, ControlContext, CylinderGeometry, DfcuTable, DhError,
     Diagnostics, Estimator, EstimatorConfig, FilterContext, ForceController, ForceControllerConfig,
-    FourWayValve, FrictionModel, LoadModel, Measurements, OuterLoop, OuterLoopConfig, Path,
-    PerPath, Plant, PlantConfig, PlantContext, PlantState, Prediction, Reference, Result,
-    SideCandidates, Trajectory, Valve, ValveCommand, ValveElement, VelocityFilter,
-    VelocityFilterConfig, Within,
+    FourWayValve, FrictionModel, IntegrationSteps, LoadModel, Measurements, OuterLoop,
+    OuterLoopConfig, Path, PerPath, Plant, PlantConfig, PlantContext, PlantState, Prediction,
+    Reference, Result, SideCandidates, Trajectory, Valve, ValveCommand, ValveElement,
+    VelocityFilter, VelocityFilterConfig, Within,
 };
 
 pub use dyn_clone;

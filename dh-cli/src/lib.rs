@@ -69,14 +69,18 @@ pub mod diagnostics;
 pub mod error;
 pub mod keys;
 pub mod output;
+pub mod output_dir;
 pub mod plot;
 pub mod report;
 pub mod scenario;
 pub mod ui;
 
 /// Runs the `dh` command line from [`std::env::args_os`] and returns its exit status: what
-/// the `dh` binary does. See [`run_from`].
+/// the `dh` binary does. See [`run_from`]; in addition, SIGINT, SIGTERM and SIGHUP remove
+/// the temporaries of an output being written and exit with 128 + the signal
+/// ([`output_dir::install_signal_cleanup`]).
 pub fn run() -> ExitCode {
+    output_dir::install_signal_cleanup();
     run_from(std::env::args_os())
 }
 

@@ -1,9 +1,11 @@
-//! Output files: collected in memory while a command runs, written at the end, each to a
-//! temporary file in the target directory and renamed into place.
+//! Output files: collected in memory while a command runs ([`Outputs`]), written at the end
+//! into the temporary directory of an [`OutputDir`](crate::output_dir::OutputDir) that then
+//! replaces the output directory as a whole; a trace written as the run goes
+//! ([`TraceFile`]) goes into the same temporary directory.
 //!
-//! Nothing touches the disk until every result is computed and every file rendered, so a
-//! command that fails on its input leaves no partial output; a reader never sees a
-//! half-written file.
+//! Nothing touches the disk until the inputs are validated, so a command that fails on its
+//! input leaves no output; a reader never sees a half-written file or a directory mixed
+//! from two runs.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -77,16 +79,16 @@ impl Outputs {
         self.files.is_empty()
     }
 
-    /// Writes every file under `dir` (created if needed), each atomically; returns the
-    /// paths written.
+    /// Writes every file as the whole content of the directory `dir`, through
+    /// [`OutputDir`](crate::output_dir::OutputDir): into a temporary directory beside it,
+    /// then swapped in as a whole, so `dir` holds either its previous content or exactly
+    /// these files (and the marker `.dh-output`). `dir` must be absent, empty or made by
+    /// dh (bad input otherwise); returns the paths written.
     pub fn write(&self, dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
-        let mut written = Vec::with_capacity(self.files.len());
-        for (name, bytes) in &self.files {
-            let path = dir.join(name);
-            write_atomic(&path, bytes)?;
-            written.push(path);
-        }
-        Ok(written)
+        let out = crate::output_dir::OutputDir::begin(dir)?;
+        out.write(self)?;
+        out.commit()?;
+        Ok(self.names().map(|n| dir.join(n)).collect())
     }
 
     /// Writes every file under `dir` (as [`write`](Self::write)), then prints `summary` and
@@ -97,11 +99,7 @@ impl Outputs {
         ui: &crate::ui::Ui,
         summary: impl AsRef<str>,
     ) -> anyhow::Result<()> {
-        self.write(dir)?;
-        ui.say(summary);
-        let files = if self.len() == 1 { "file" } else { "files" };
-        ui.say(format!("wrote {} {files} to {}", self.len(), dir.display()));
-        Ok(())
+        crate::output_dir::OutputDir::begin(dir)?.finish(self, ui, summary)
     }
 }
 
@@ -197,6 +195,79 @@ pub fn csv_header<R: Serialize>(sample: &R) -> anyhow::Result<csv::StringRecord>
 /// sample.
 pub fn trace_csv(trace: &Trace) -> anyhow::Result<Vec<u8>> {
     csv_table(trace.records())
+}
+
+/// The most trace rows `dh simulate` keeps in memory for its plots (23 MB): a longer trace
+/// keeps every k-th recorded row (and the last), evenly spaced, while every row goes to
+/// `trace.csv`. The plots draw at most 2,400 points per series in any case.
+pub const PLOT_ROWS: usize = 100_000;
+
+/// A trace written to a file as the run makes it ([`TraceSink`](dh_core::TraceSink)): the
+/// same CSV as [`trace_csv`] of the whole trace, row by row through a buffer, so a long
+/// run's memory does not grow with its trace; it keeps at most [`PLOT_ROWS`] rows for the
+/// plots. A write that fails (a full disk) stops the run.
+#[derive(Debug)]
+pub struct TraceFile {
+    writer: csv::Writer<std::io::BufWriter<std::fs::File>>,
+    shown: PathBuf,
+    motion: bool,
+    rows: usize,
+    seen: usize,
+    keep_every: usize,
+    kept: Trace,
+}
+
+impl TraceFile {
+    /// Creates `name` in the temporary directory of `out`.
+    pub fn create(out: &crate::output_dir::OutputDir, name: &str) -> anyhow::Result<Self> {
+        let file = out.create_file(name)?;
+        Ok(Self {
+            writer: csv::Writer::from_writer(std::io::BufWriter::with_capacity(1 << 16, file)),
+            shown: out.dir().join(name),
+            motion: false,
+            rows: 0,
+            seen: 0,
+            keep_every: 1,
+            kept: Trace::default(),
+        })
+    }
+
+    /// Flushes the file and returns the rows kept for the plots.
+    pub fn finish(self) -> anyhow::Result<Trace> {
+        let shown = self.shown;
+        self.writer
+            .into_inner()
+            .map_err(|e| anyhow::Error::new(e.into_error()))
+            .and_then(|w| w.into_inner().map_err(|e| e.into_error().into()))
+            .with_context(|| format!("cannot write `{}`", shown.display()))?;
+        Ok(self.kept)
+    }
+}
+
+impl dh_core::TraceSink for TraceFile {
+    fn begin(&mut self, motion_reference: bool, rows: usize) -> dh_core::Result<()> {
+        self.motion = motion_reference;
+        self.rows = rows;
+        self.keep_every = rows.div_ceil(PLOT_ROWS).max(1);
+        self.kept.begin(motion_reference, rows.min(PLOT_ROWS + 1))
+    }
+
+    fn record(&mut self, row: &dh_core::TraceRow) -> dh_core::Result<()> {
+        if let Err(e) = self
+            .writer
+            .serialize(dh_core::TraceRecord::new(row, self.motion))
+        {
+            return Err(dh_core::DhError::Stopped {
+                time: row.time,
+                reason: format!("cannot write `{}`: {e}", self.shown.display()),
+            });
+        }
+        if self.seen % self.keep_every == 0 || self.seen + 1 == self.rows {
+            self.kept.record(row)?;
+        }
+        self.seen += 1;
+        Ok(())
+    }
 }
 
 #[cfg(test)]

@@ -50,6 +50,15 @@ pub enum DhError {
         /// The chamber.
         chamber: Chamber,
     },
+    /// A run was stopped from outside its plug-ins, e.g. because its trace could not be
+    /// written ([`crate::TraceSink`]: a full disk).
+    #[error("the run stopped at t = {time} s: {reason}")]
+    Stopped {
+        /// Simulated time at which it stopped (s).
+        time: f64,
+        /// Why.
+        reason: String,
+    },
 }
 
 impl DhError {

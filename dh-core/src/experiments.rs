@@ -18,7 +18,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{check_at_least_one, check_positive, DhError, Result};
 use crate::metrics::Metrics;
-use crate::sim::{Scenario, Trace};
+use crate::sim::{Scenario, Trace, Unobserved, MAX_INTEGRATION_STEPS};
+use crate::trace::{number, TraceRow, TraceSink};
 use crate::trajectory::Sine;
 
 /// The result of a tracking run.
@@ -120,14 +121,14 @@ impl FrequencyResponseConfig {
     }
 }
 
-/// Simulates one frequency: the gain and (wrapped, in (-180, 180]) phase of the hydraulic
-/// force relative to the reference `amplitude cos(omega t)`.
-pub fn frequency_point(
+/// The scenario simulated at `omega`: `base` without its outer loop, driven by the force
+/// reference `amplitude cos(omega t)` for the settling time (at least two periods) and then
+/// the fitted whole periods; and its settling and fitted times (s).
+fn point_scenario(
     base: &Scenario,
     cfg: &FrequencyResponseConfig,
     omega: f64,
-) -> Result<BodePoint> {
-    check_positive("bode.omega", omega)?;
+) -> (Scenario, f64, f64) {
     let period = std::f64::consts::TAU / omega;
     let settle = cfg.settle_time.max(2.0 * period);
     let n_fit = (cfg.fit_periods as f64).max((cfg.fit_time / period).ceil());
@@ -144,28 +145,121 @@ pub fn frequency_point(
     });
     s.run.duration = Some(settle + fit_len);
     s.run.trace_every = 1;
-    let trace = s.simulate()?;
-    let mut ata = Matrix3::<f64>::zeros();
-    let mut atb = Vector3::<f64>::zeros();
-    for r in trace
-        .rows
-        .iter()
-        .filter(|r| r.time >= settle - 1e-12 && r.time <= settle + fit_len + 1e-12)
-    {
-        let (sn, cs) = (omega * r.time + std::f64::consts::FRAC_PI_2).sin_cos();
-        let row = Vector3::new(sn, cs, 1.0);
-        ata += row * row.transpose();
-        atb += row * r.state.force;
+    (s, settle, fit_len)
+}
+
+/// The least-squares fit of `a sin(w t + pi/2) + b cos(w t + pi/2) + c` to the force of
+/// the rows inside the fitted window, accumulated row by row as the run makes them.
+struct SineFit {
+    omega: f64,
+    from: f64,
+    to: f64,
+    ata: Matrix3<f64>,
+    atb: Vector3<f64>,
+}
+
+impl TraceSink for SineFit {
+    fn record(&mut self, r: &TraceRow) -> Result<()> {
+        if r.time >= self.from - 1e-12 && r.time <= self.to + 1e-12 {
+            let (sn, cs) = (self.omega * r.time + std::f64::consts::FRAC_PI_2).sin_cos();
+            let row = Vector3::new(sn, cs, 1.0);
+            self.ata += row * row.transpose();
+            self.atb += row * r.state.force;
+        }
+        Ok(())
     }
-    let sol = ata.lu().solve(&atb).ok_or_else(|| DhError::InvalidConfig {
-        field: "bode".to_owned(),
-        reason: format!("the sine fit at {omega} rad/s is singular (too few samples per period)"),
-    })?;
+}
+
+/// Simulates one frequency: the gain and (wrapped, in (-180, 180]) phase of the hydraulic
+/// force relative to the reference `amplitude cos(omega t)`. The force is fitted as the run
+/// goes, so no trace is kept.
+pub fn frequency_point(
+    base: &Scenario,
+    cfg: &FrequencyResponseConfig,
+    omega: f64,
+) -> Result<BodePoint> {
+    check_positive("bode.omega", omega)?;
+    let (s, settle, fit_len) = point_scenario(base, cfg, omega);
+    let mut fit = SineFit {
+        omega,
+        from: settle,
+        to: settle + fit_len,
+        ata: Matrix3::<f64>::zeros(),
+        atb: Vector3::<f64>::zeros(),
+    };
+    s.build()?.run_into(&mut Unobserved, &mut fit)?;
+    let sol = fit
+        .ata
+        .lu()
+        .solve(&fit.atb)
+        .ok_or_else(|| DhError::InvalidConfig {
+            field: "bode".to_owned(),
+            reason: format!(
+                "the sine fit at {omega} rad/s is singular (too few samples per period)"
+            ),
+        })?;
     Ok(BodePoint {
         omega_rad_per_s: omega,
         gain: sol[0].hypot(sol[1]) / cfg.amplitude,
         phase_deg: sol[1].atan2(sol[0]).to_degrees(),
     })
+}
+
+impl FrequencyResponseConfig {
+    /// Checks, before any simulation, that the response's work is within the limits of
+    /// [`crate::sim`]: the longest point (the lowest frequency: two periods of settling and
+    /// `fit_periods` fitted) is a run that [`Scenario::build`] accepts, and all the points
+    /// together, with the bisection, take at most
+    /// [`MAX_INTEGRATION_STEPS`](crate::sim::MAX_INTEGRATION_STEPS) integration steps.
+    /// Errors name `bode.omegas`.
+    pub fn check_work(&self, base: &Scenario) -> Result<()> {
+        let Some(lowest) = self.omegas.iter().copied().reduce(f64::min) else {
+            return Ok(());
+        };
+        let duration = |w: f64| {
+            let (_, settle, fit) = point_scenario(base, self, w);
+            settle + fit
+        };
+        let longest = duration(lowest);
+        let too_long = |reason: String| DhError::InvalidConfig {
+            field: "bode.omegas".to_owned(),
+            reason,
+        };
+        let sim = point_scenario(base, self, lowest).0.build().map_err(|e| {
+            let why = match &e {
+                DhError::InvalidConfig { reason, .. } => reason.clone(),
+                other => other.to_string(),
+            };
+            match e.field() {
+                Some(f) if f.starts_with("run.") || f.starts_with("plant.") => too_long(format!(
+                    "at {} rad/s a point simulates {} s (settling, then {} fitted periods): \
+                     {why}",
+                    number::format(lowest),
+                    number::format(longest),
+                    self.fit_periods
+                )),
+                _ => e,
+            }
+        })?;
+        let mut points = self.omegas.clone();
+        points.sort_by(f64::total_cmp);
+        points.dedup();
+        // The bisection's points lie between grid points: none is longer than the longest.
+        let total_s = points.iter().map(|&w| duration(w)).sum::<f64>()
+            + self.bisection_steps as f64 * longest;
+        let steps = sim.integration_steps() as f64 * total_s / longest;
+        if steps > MAX_INTEGRATION_STEPS as f64 {
+            return Err(too_long(format!(
+                "the {} frequencies and {} bisection steps would simulate {} s in \
+                 about {steps:.3e} integration steps, more than the limit of \
+                 {MAX_INTEGRATION_STEPS} per frequency response",
+                points.len(),
+                self.bisection_steps,
+                number::format(total_s)
+            )));
+        }
+        Ok(())
+    }
 }
 
 /// Unwraps the phases of `points` (sorted by frequency) so neighbours differ by < 180 deg,
@@ -213,6 +307,7 @@ where
     M: Fn(&[f64], &(dyn Fn(f64) -> Result<BodePoint> + Sync)) -> Vec<Result<BodePoint>>,
 {
     cfg.validate()?;
+    cfg.check_work(base)?;
     let mut omegas = cfg.omegas.clone();
     omegas.sort_by(f64::total_cmp);
     omegas.dedup();

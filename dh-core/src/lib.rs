@@ -43,10 +43,12 @@ pub use error::{DhError, Result, Within};
 pub use flow::{orifice_flow, FlowClass};
 pub use geometry::{pressure_references, Chamber, ChamberModel, CylinderGeometry};
 pub use metrics::{Metrics, MetricsAccumulator};
-pub use plant::{FrictionModel, LoadModel, Plant, PlantConfig, PlantContext, PlantState};
+pub use plant::{
+    FrictionModel, IntegrationSteps, LoadModel, Plant, PlantConfig, PlantContext, PlantState,
+};
 pub use pressure_dynamics::{pressure_error_factor, pressure_time_constant};
 pub use sim::{RunDiagnostics, RunObserver, RunSettings, Scenario, Simulation};
-pub use trace::{Trace, TraceRecord, TraceRow};
+pub use trace::{Trace, TraceRecord, TraceRow, TraceSink};
 pub use trajectory::{QuinticSequence, Reference, Sine, Step, Trajectory};
 pub use valve::{
     build_tables, DfcuTable, FourWayValve, Path, PerPath, Valve, ValveCommand, ValveElement,

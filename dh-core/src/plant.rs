@@ -70,6 +70,27 @@ pub trait Plant: dyn_clone::DynClone + Send + Sync + Debug {
     fn diagnostics(&self) -> crate::control::Diagnostics {
         Vec::new()
     }
+
+    /// The integration steps one [`advance`](Self::advance)`(duration)` takes when no valve
+    /// switches inside it, for the work limit a run is checked against before it starts
+    /// ([`crate::sim::MAX_INTEGRATION_STEPS`]). The default is one step per call.
+    fn integration_steps(&self, duration: f64) -> IntegrationSteps {
+        let _ = duration;
+        IntegrationSteps {
+            steps: 1,
+            field: "",
+        }
+    }
+}
+
+/// What [`Plant::integration_steps`] reports: the work of one [`Plant::advance`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct IntegrationSteps {
+    /// Integration steps per call (saturating).
+    pub steps: u64,
+    /// The plant's own field that sets the step (`integration_step`), named in the error
+    /// of a run that would take too many; empty if it has none.
+    pub field: &'static str,
 }
 
 dyn_clone::clone_trait_object!(Plant);

@@ -21,10 +21,11 @@ use crate::error::{check_positive, DhError, Result, Within};
 use crate::geometry::{Chamber, CylinderGeometry};
 use crate::metrics::{Metrics, MetricsAccumulator};
 use crate::plant::{Plant, PlantConfig, PlantContext};
+use crate::trace::number;
 use crate::trajectory::Trajectory;
 use crate::valve::{build_tables, FourWayValve, PerPath, ValveCommand};
 
-pub use crate::trace::{Trace, TraceRow};
+pub use crate::trace::{Trace, TraceRow, TraceSink};
 
 /// Run settings of a scenario. SI units.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -85,6 +86,22 @@ pub struct Scenario {
     pub run: RunSettings,
 }
 
+/// The most sensor samples one run may take (`run.duration / run.sensor_period`), checked
+/// when the scenario is built: 6,250 times the paper's 4 s run at 1 ms.
+pub const MAX_SENSOR_SAMPLES: u64 = 1_000_000_000;
+
+/// The most plant integration steps one run may take (sensor samples times the plant's
+/// [`Plant::integration_steps`] per sample, valve break points aside), checked when the
+/// scenario is built: 6,250 times the paper's run of 160,000 steps, about 7 minutes on one
+/// core of a 2-core machine.
+pub const MAX_INTEGRATION_STEPS: u64 = 1_000_000_000;
+
+/// The most rows one run's trace may have (`sensor samples / run.trace_every + 1`),
+/// checked when the scenario is built: 2,500 times the paper's 4,001, about 3.7 GB of
+/// `trace.csv` (about 370 bytes a row) or 2.3 GB held in memory as a [`Trace`] (232
+/// bytes a row); `dh simulate` streams the rows to its file instead of holding them.
+pub const MAX_TRACE_ROWS: u64 = 10_000_000;
+
 /// A scenario made ready to run: every plug-in built, so every parameter validated.
 #[derive(Debug, Clone)]
 pub struct Simulation {
@@ -98,6 +115,7 @@ pub struct Simulation {
     trace_every: usize,
     sensor_steps: usize,
     control_every: usize,
+    integration_steps: u64,
     /// The metrics of the last run, at the full sensor rate.
     metrics: MetricsAccumulator,
 }
@@ -138,11 +156,29 @@ impl Scenario {
         let duration = run.duration.unwrap_or_else(|| self.trajectory.duration());
         check_positive("duration", duration).within("run")?;
         let steps = (duration / run.sensor_period).round();
-        if steps > 1e9 {
-            return Err(DhError::TooLarge {
-                field: "run.duration".to_owned(),
-                count: steps as u128,
-                limit: 1_000_000_000,
+        // The key to blame: a sensor period far below the paper's, else the duration (the
+        // trajectory's when `run.duration` is not set).
+        let (duration_key, what) = if run.duration.is_some() {
+            ("run.duration", "a run.duration")
+        } else {
+            ("trajectory", "the trajectory's duration")
+        };
+        let samples_key = if run.sensor_period < 1e-4 {
+            "run.sensor_period"
+        } else {
+            duration_key
+        };
+        if steps > MAX_SENSOR_SAMPLES as f64 {
+            return Err(DhError::InvalidConfig {
+                field: samples_key.to_owned(),
+                reason: format!(
+                    "the run would take {} sensor samples ({what} of {} s at \
+                     run.sensor_period = {} s), more than the limit of {MAX_SENSOR_SAMPLES} per \
+                     run",
+                    number::format(steps),
+                    number::format(duration),
+                    number::format(run.sensor_period)
+                ),
             });
         }
         let sensor_steps = steps as usize;
@@ -151,6 +187,43 @@ impl Scenario {
             valve: &self.valve,
         };
         let plant = self.plant.build(&plant_ctx).within("plant")?;
+        let per_sample = plant.integration_steps(run.sensor_period);
+        let total = (sensor_steps as u128).saturating_mul(u128::from(per_sample.steps));
+        if total > u128::from(MAX_INTEGRATION_STEPS) {
+            // A plant step finer than a thousandth of the sensor period is the culprit
+            // (the paper's takes 40 per sample), else the run's length.
+            let field = if per_sample.steps >= 1000 && !per_sample.field.is_empty() {
+                format!("plant.{}", per_sample.field)
+            } else {
+                samples_key.to_owned()
+            };
+            return Err(DhError::InvalidConfig {
+                field,
+                reason: format!(
+                    "the run would take {} integration steps ({what} of {} s: \
+                     {sensor_steps} sensor samples of {} s, {} plant steps each), more than \
+                     the limit of {MAX_INTEGRATION_STEPS} per run",
+                    number::format(total as f64),
+                    number::format(duration),
+                    number::format(run.sensor_period),
+                    number::format(per_sample.steps as f64)
+                ),
+            });
+        }
+        let rows = sensor_steps / run.trace_every + 1;
+        if rows as u64 > MAX_TRACE_ROWS {
+            return Err(DhError::InvalidConfig {
+                field: "run.trace_every".to_owned(),
+                reason: format!(
+                    "the trace would have {rows} rows ({} sensor samples, one in every {} \
+                     recorded), more than the limit of {MAX_TRACE_ROWS} per run; set \
+                     run.trace_every to at least {}",
+                    sensor_steps + 1,
+                    run.trace_every,
+                    sensor_steps as u64 / MAX_TRACE_ROWS + 1
+                ),
+            });
+        }
         let ctx = ControlContext {
             geometry: &self.cylinder,
             valve: &self.valve,
@@ -180,6 +253,7 @@ impl Scenario {
             trace_every: run.trace_every,
             sensor_steps,
             control_every,
+            integration_steps: total as u64,
             metrics: MetricsAccumulator::default(),
         })
     }
@@ -214,7 +288,7 @@ pub trait RunObserver {
 }
 
 /// The observer that watches nothing.
-struct Unobserved;
+pub(crate) struct Unobserved;
 
 impl RunObserver for Unobserved {}
 
@@ -287,13 +361,41 @@ impl Simulation {
 
     /// [`run`](Self::run), calling `observer` around every force-controller step.
     pub fn run_observed(&mut self, observer: &mut dyn RunObserver) -> Result<Trace> {
+        let mut trace = Trace::default();
+        self.run_into(observer, &mut trace)?;
+        Ok(trace)
+    }
+
+    /// The rows the trace of a run will have: every `run.trace_every`-th sensor sample,
+    /// t = 0 included.
+    pub fn trace_rows(&self) -> usize {
+        self.sensor_steps / self.trace_every + 1
+    }
+
+    /// The plant integration steps a run takes, as estimated when it was built (sensor
+    /// samples times the plant's [`Plant::integration_steps`] per sample; valve break
+    /// points add a few): at most [`MAX_INTEGRATION_STEPS`].
+    pub fn integration_steps(&self) -> u64 {
+        self.integration_steps
+    }
+
+    /// The sensor samples of a run, t = 0 included.
+    pub fn sensor_samples(&self) -> usize {
+        self.sensor_steps + 1
+    }
+
+    /// [`run_observed`](Self::run_observed), handing each recorded row to `sink` as it is
+    /// made instead of keeping the trace: a long run's memory does not grow with its
+    /// length. The run and its metrics are the same whatever the sink.
+    pub fn run_into(
+        &mut self,
+        observer: &mut dyn RunObserver,
+        sink: &mut dyn TraceSink,
+    ) -> Result<()> {
         let trace_every = self.trace_every;
         let dt = self.sensor_period;
         let motion = self.outer_loop.is_some();
-        let mut trace = Trace {
-            motion_reference: motion,
-            rows: Vec::with_capacity(self.sensor_steps / trace_every + 1),
-        };
+        sink.begin(motion, self.trace_rows())?;
         self.metrics = MetricsAccumulator::default();
         let mut command = ValveCommand::default();
         let mut force_reference = 0.0;
@@ -343,14 +445,14 @@ impl Simulation {
                 };
                 self.metrics.push(&row);
                 if i % trace_every == 0 {
-                    trace.rows.push(row);
+                    sink.record(&row)?;
                 }
             }
             if i < self.sensor_steps {
                 self.plant.advance(dt)?;
             }
         }
-        Ok(trace)
+        Ok(())
     }
 }
 

@@ -52,6 +52,50 @@ pub struct Trace {
     pub rows: Vec<TraceRow>,
 }
 
+/// Where a run's recorded rows go, one at a time as the run makes them
+/// ([`Simulation::run_into`](crate::Simulation::run_into)): into memory (a [`Trace`]), to a
+/// file as they come (`dh simulate` streams `trace.csv`), or nowhere ([`Discard`]). A sink
+/// that fails (a full disk) stops the run with its error.
+pub trait TraceSink {
+    /// Called once before the first row: whether the reference is a motion reference (see
+    /// [`Trace::motion_reference`]) and how many rows will follow.
+    fn begin(&mut self, motion_reference: bool, rows: usize) -> crate::error::Result<()> {
+        let _ = (motion_reference, rows);
+        Ok(())
+    }
+
+    /// Called with every recorded row, in order.
+    fn record(&mut self, row: &TraceRow) -> crate::error::Result<()>;
+}
+
+/// A sink that keeps nothing: for runs whose metrics are all that is wanted (a sweep).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Discard;
+
+impl TraceSink for Discard {
+    fn record(&mut self, _row: &TraceRow) -> crate::error::Result<()> {
+        Ok(())
+    }
+}
+
+/// Rows reserved up front at most: a longer trace grows as it fills, so a run that fails
+/// early never holds memory for rows it did not make.
+const RESERVE_ROWS: usize = 1 << 16;
+
+impl TraceSink for Trace {
+    fn begin(&mut self, motion_reference: bool, rows: usize) -> crate::error::Result<()> {
+        self.motion_reference = motion_reference;
+        self.rows.clear();
+        self.rows.reserve(rows.min(RESERVE_ROWS));
+        Ok(())
+    }
+
+    fn record(&mut self, row: &TraceRow) -> crate::error::Result<()> {
+        self.rows.push(*row);
+        Ok(())
+    }
+}
+
 impl Trace {
     /// The rows as table records, in order.
     pub fn records(&self) -> impl ExactSizeIterator<Item = TraceRecord> + '_ {

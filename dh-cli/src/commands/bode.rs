@@ -14,6 +14,7 @@ use dh_core::trace::number;
 use crate::cli::BodeArgs;
 use crate::error::{bad, dh_error};
 use crate::output::{csv_table, Outputs};
+use crate::output_dir::OutputDir;
 use crate::plot::{Figure, Legend, Panel, Series, GREY};
 use crate::scenario::{parse_sets, Resolved};
 use crate::ui::{sig, Ui};
@@ -299,11 +300,15 @@ pub fn run(args: BodeArgs, ui: &Ui) -> anyhow::Result<()> {
     config
         .validate()
         .map_err(|e| dh_error("frequency response settings", e))?;
+    config
+        .check_work(&resolved.scenario)
+        .map_err(|e| dh_error("frequency response settings (--omega)", e))?;
+    let out = OutputDir::begin(&args.out)?;
     let bar = ui.bar(config.omegas.len() as u64, "frequencies");
-    let done = bode(resolved, config, ui, &bar)?;
+    let done = bode(resolved, config, ui, &bar);
     bar.finish_and_clear();
-    let outputs = done.outputs()?;
-    outputs.write_and_report(&args.out, ui, done.table())?;
+    let done = done?;
+    out.finish(&done.outputs()?, ui, done.table())?;
     Ok(())
 }
 

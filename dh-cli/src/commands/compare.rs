@@ -34,7 +34,7 @@ use crate::plot::{Figure, Legend, Panel, Series};
 use crate::scenario::{parse_sets, Resolved};
 use crate::ui::{sig, Ui};
 
-use super::simulate::{simulate_observed, RunInfo, Simulated};
+use super::simulate::{simulate_into, RunInfo, Simulated};
 
 /// One scenario to compare.
 #[derive(Debug, Clone)]
@@ -224,7 +224,8 @@ pub fn compare(variants: Vec<Variant>) -> anyhow::Result<Comparison> {
     let mut out = Vec::with_capacity(variants.len());
     for v in variants {
         let mut timer = StepTimer::for_scenario(&v.resolved.scenario);
-        let simulated = simulate_observed(v.resolved, &mut timer)?;
+        // The trace is not wanted: only the metrics and the step times.
+        let simulated = simulate_into(v.resolved, &mut timer, &mut dh_core::trace::Discard)?;
         out.push(Compared {
             source: v.source,
             simulated,
@@ -444,9 +445,9 @@ impl Comparison {
 pub fn run(args: CompareArgs, ui: &Ui) -> anyhow::Result<()> {
     let sets = parse_sets(&args.overrides.set)?;
     let variants = variants(&args.scenarios, &sets)?;
+    let out = crate::output_dir::OutputDir::begin(&args.out)?;
     let done = compare(variants)?;
-    done.outputs(!args.no_plots)?
-        .write_and_report(&args.out, ui, done.table())?;
+    out.finish(&done.outputs(!args.no_plots)?, ui, done.table())?;
     Ok(())
 }
 

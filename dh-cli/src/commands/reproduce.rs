@@ -606,9 +606,11 @@ fn tracking_summary(s: &Simulated) -> Summary {
 /// Runs `dh reproduce`.
 pub fn run(args: ReproduceArgs, ui: &Ui) -> anyhow::Result<()> {
     let plan = Plan::new(args.quick, ui.jobs)?;
+    let out = crate::output_dir::OutputDir::begin(&args.out)?;
     let done = reproduce(plan, ui)?;
     let outputs = done.outputs()?;
-    outputs.write(&args.out)?;
+    out.write(&outputs)?;
+    out.commit()?;
     let mode = if args.quick {
         " (QUICK MODE: not the paper comparison)"
     } else {

@@ -623,12 +623,13 @@ pub fn run(args: RobustArgs, ui: &Ui) -> anyhow::Result<()> {
         &sets,
         ui.jobs,
     )?;
+    let out = crate::output_dir::OutputDir::begin(&args.out)?;
     let bar = ui.bar(1, "robust analysis");
-    let mut done = robust(cfg)?;
-    done.gains_from = from.map(|(g, name)| (name, g.keys()));
+    let done = robust(cfg);
     bar.finish_and_clear();
-    let outputs = done.outputs()?;
-    outputs.write_and_report(&args.out, ui, done.table())?;
+    let mut done = done?;
+    done.gains_from = from.map(|(g, name)| (name, g.keys()));
+    out.finish(&done.outputs()?, ui, done.table())?;
     Ok(())
 }
 

@@ -5,12 +5,14 @@ use std::time::Instant;
 use serde::Serialize;
 
 use dh_core::experiments::TrackingResult;
-use dh_core::{Metrics, RunDiagnostics, RunObserver, Trace};
+use dh_core::{Metrics, RunDiagnostics, RunObserver, Trace, TraceRow, TraceSink};
+use indicatif::ProgressBar;
 
 use crate::cli::SimulateArgs;
 use crate::diagnostics::Report;
 use crate::error::dh_error;
-use crate::output::{trace_csv, Outputs};
+use crate::output::{trace_csv, Outputs, TraceFile};
+use crate::output_dir::OutputDir;
 use crate::plot::{decimate, Figure, Panel, Series};
 use crate::scenario::{parse_sets, Resolved};
 use crate::ui::{sig, table, Ui};
@@ -46,25 +48,69 @@ pub struct Summary {
 pub struct Simulated {
     /// The scenario as run.
     pub resolved: Resolved,
-    /// The trace and metrics.
+    /// The trace and metrics. The trace is the run's whole trace from [`simulate`] and
+    /// [`simulate_observed`]; from [`simulate_into`] it is empty (the rows went to the sink)
+    /// and `dh simulate` puts the rows it keeps for the plots there.
     pub result: TrackingResult,
     /// Timing.
     pub run: RunInfo,
     /// What the plug-ins reported at the end of the run.
     pub diagnostics: RunDiagnostics,
+    /// The chamber pressures' ranges over the recorded rows.
+    pub pressures: PressureRanges,
 }
+
+/// The smallest and largest chamber pressures (Pa) over the rows of a trace.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PressureRanges {
+    /// Chamber A: (min, max).
+    pub a: (f64, f64),
+    /// Chamber B: (min, max).
+    pub b: (f64, f64),
+}
+
+impl Default for PressureRanges {
+    fn default() -> Self {
+        let none = (f64::INFINITY, f64::NEG_INFINITY);
+        Self { a: none, b: none }
+    }
+}
+
+impl PressureRanges {
+    /// Widens the ranges by `row`.
+    pub fn push(&mut self, r: &TraceRow) {
+        let (a, b) = (&mut self.a, &mut self.b);
+        *a = (a.0.min(r.state.pressure_a), a.1.max(r.state.pressure_a));
+        *b = (b.0.min(r.state.pressure_b), b.1.max(r.state.pressure_b));
+    }
+}
+
+/// Passes the rows on to `inner`, taking the pressure ranges on the way.
+struct Ranging<'a> {
+    inner: &'a mut dyn TraceSink,
+    ranges: PressureRanges,
+}
+
+impl TraceSink for Ranging<'_> {
+    fn begin(&mut self, motion_reference: bool, rows: usize) -> dh_core::Result<()> {
+        self.inner.begin(motion_reference, rows)
+    }
+
+    fn record(&mut self, row: &TraceRow) -> dh_core::Result<()> {
+        self.ranges.push(row);
+        self.inner.record(row)
+    }
+}
+
+/// The observer that watches nothing.
+struct Unobserved;
+
+impl RunObserver for Unobserved {}
 
 /// Builds and runs `resolved` (validated, e.g. by [`crate::scenario::load`]): what
 /// `dh simulate` computes before it writes its files ([`Simulated::outputs`]).
 pub fn simulate(resolved: Resolved) -> anyhow::Result<Simulated> {
-    let mut sim = resolved.build()?;
-    let simulated_s = sim.duration();
-    let t0 = Instant::now();
-    let trace = sim
-        .run()
-        .map_err(|e| dh_error(&format!("scenario `{}`", resolved.name), e))?;
-    let wall_s = t0.elapsed().as_secs_f64();
-    finish(resolved, &sim, trace, simulated_s, wall_s)
+    simulate_observed(resolved, &mut Unobserved)
 }
 
 /// [`simulate`], calling `observer` around every force-controller step
@@ -73,32 +119,52 @@ pub fn simulate_observed(
     resolved: Resolved,
     observer: &mut dyn RunObserver,
 ) -> anyhow::Result<Simulated> {
-    let mut sim = resolved.build()?;
-    let simulated_s = sim.duration();
-    let t0 = Instant::now();
-    let trace = sim
-        .run_observed(observer)
-        .map_err(|e| dh_error(&format!("scenario `{}`", resolved.name), e))?;
-    let wall_s = t0.elapsed().as_secs_f64();
-    finish(resolved, &sim, trace, simulated_s, wall_s)
+    let mut trace = Trace::default();
+    let mut done = simulate_into(resolved, observer, &mut trace)?;
+    done.result.trace = trace;
+    Ok(done)
 }
 
-fn finish(
+/// [`simulate`] without keeping the trace ([`dh_core::trace::Discard`]): the metrics,
+/// diagnostics and timing of a run whose rows are not wanted (each run of a sweep).
+pub fn simulate_untraced(resolved: Resolved) -> anyhow::Result<Simulated> {
+    simulate_into(resolved, &mut Unobserved, &mut dh_core::trace::Discard)
+}
+
+/// [`simulate_observed`], handing every recorded row to `sink` as the run makes it
+/// ([`dh_core::Simulation::run_into`]) instead of keeping the trace: the result's trace is
+/// empty, its metrics, diagnostics and pressure ranges are those of the whole run. For a
+/// run whose trace is streamed to a file, or not wanted ([`dh_core::trace::Discard`]).
+pub fn simulate_into(
     resolved: Resolved,
-    sim: &dh_core::Simulation,
-    trace: Trace,
-    simulated_s: f64,
-    wall_s: f64,
+    observer: &mut dyn RunObserver,
+    sink: &mut dyn TraceSink,
 ) -> anyhow::Result<Simulated> {
-    let metrics = sim.metrics();
+    let mut sim = resolved.build()?;
+    let simulated_s = sim.duration();
+    let mut ranging = Ranging {
+        inner: sink,
+        ranges: PressureRanges::default(),
+    };
+    let t0 = Instant::now();
+    sim.run_into(observer, &mut ranging)
+        .map_err(|e| dh_error(&format!("scenario `{}`", resolved.name), e))?;
+    let wall_s = t0.elapsed().as_secs_f64();
     Ok(Simulated {
-        resolved,
-        result: TrackingResult { trace, metrics },
+        result: TrackingResult {
+            trace: Trace {
+                motion_reference: sim.outer_loop().is_some(),
+                rows: Vec::new(),
+            },
+            metrics: sim.metrics(),
+        },
         run: RunInfo {
             simulated_s,
             wall_s,
         },
         diagnostics: sim.diagnostics(),
+        pressures: ranging.ranges,
+        resolved,
     })
 }
 
@@ -122,9 +188,16 @@ impl Simulated {
     /// Every output file: summary.json, trace.csv, scenario.toml and (with `plots`) the
     /// SVG plots.
     pub fn outputs(&self, plots: bool) -> anyhow::Result<Outputs> {
+        let mut o = self.outputs_but_trace(plots)?;
+        o.add("trace.csv", trace_csv(&self.result.trace)?);
+        Ok(o)
+    }
+
+    /// [`outputs`](Self::outputs) without `trace.csv` (for a run that streamed it), the
+    /// plots drawn from the rows of the result's trace.
+    pub fn outputs_but_trace(&self, plots: bool) -> anyhow::Result<Outputs> {
         let mut o = Outputs::new();
         o.add_json("summary.json", &self.summary())?;
-        o.add("trace.csv", trace_csv(&self.result.trace)?);
         o.add(
             "scenario.toml",
             format!(
@@ -168,7 +241,7 @@ impl Simulated {
             "max force error".to_owned(),
             format!("{} kN", sig(m.max_force_error_n * 1e-3, 3)),
         ));
-        let (a, b) = pressure_ranges(&self.result.trace);
+        let PressureRanges { a, b } = self.pressures;
         rows.push((
             "pressure A".to_owned(),
             format!("{} ... {} MPa", sig(a.0 * 1e-6, 3), sig(a.1 * 1e-6, 3)),
@@ -197,16 +270,6 @@ impl Simulated {
             table(&rows)
         )
     }
-}
-
-fn pressure_ranges(trace: &Trace) -> ((f64, f64), (f64, f64)) {
-    let mut a = (f64::INFINITY, f64::NEG_INFINITY);
-    let mut b = a;
-    for r in &trace.rows {
-        a = (a.0.min(r.state.pressure_a), a.1.max(r.state.pressure_a));
-        b = (b.0.min(r.state.pressure_b), b.1.max(r.state.pressure_b));
-    }
-    (a, b)
 }
 
 const MAX_POINTS: usize = 2400;
@@ -326,12 +389,58 @@ pub fn trace_figures(trace: &Trace, name: &str) -> Vec<(&'static str, Figure)> {
     figs
 }
 
-/// Runs `dh simulate`.
+/// Runs longer than this many estimated integration steps (about 2 s) show a progress bar.
+const LONG_RUN_STEPS: u64 = 5_000_000;
+
+/// Moves a progress bar along the simulated time, every 64 control samples.
+struct Progress<'a> {
+    bar: &'a ProgressBar,
+    samples: u64,
+}
+
+impl RunObserver for Progress<'_> {
+    fn before_step(&mut self, measurements: &dh_core::Measurements, _force_reference: f64) {
+        self.samples += 1;
+        if self.samples % 64 == 0 {
+            self.bar.set_position((measurements.time * 1e3) as u64);
+        }
+    }
+}
+
+/// Runs `dh simulate`: validates, begins the output directory, streams `trace.csv` into
+/// it as the run goes (keeping at most [`crate::output::PLOT_ROWS`] rows for the plots),
+/// then writes the other files and swaps the directory in.
 pub fn run(args: SimulateArgs, ui: &Ui) -> anyhow::Result<()> {
     let sets = parse_sets(&args.overrides.set)?;
     let resolved = Resolved::load(&args.scenario, &sets)?;
-    let done = simulate(resolved)?;
-    let outputs = done.outputs(!args.no_plots)?;
-    outputs.write_and_report(&args.out, ui, done.table())?;
+    let sim = resolved.build()?;
+    let (duration, work) = (sim.duration(), sim.integration_steps());
+    drop(sim);
+    let out = OutputDir::begin(&args.out)?;
+    let mut trace = TraceFile::create(&out, "trace.csv")?;
+    let bar = if work > LONG_RUN_STEPS {
+        ui.bar((duration * 1e3) as u64, "ms simulated")
+    } else {
+        ProgressBar::hidden()
+    };
+    let mut progress = Progress {
+        bar: &bar,
+        samples: 0,
+    };
+    let done = simulate_into(resolved, &mut progress, &mut trace);
+    bar.finish_and_clear();
+    let mut done = done?;
+    done.result.trace = trace.finish()?;
+    let outputs = done.outputs_but_trace(!args.no_plots)?;
+    out.write(&outputs)?;
+    let dir = out.dir().to_path_buf();
+    out.commit()?;
+    ui.say(done.table());
+    // trace.csv is in place already.
+    ui.say(format!(
+        "wrote {} files to {}",
+        outputs.len() + 1,
+        dir.display()
+    ));
     Ok(())
 }

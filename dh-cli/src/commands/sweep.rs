@@ -17,7 +17,7 @@ use crate::plot::{Figure, Panel, Series};
 use crate::scenario::{parse_sets, Resolved, Source};
 use crate::ui::{sig, Ui};
 
-use super::simulate::{simulate, RunInfo};
+use super::simulate::{simulate_untraced, RunInfo};
 
 /// The most runs one sweep may have.
 pub const MAX_RUNS: usize = 100_000;
@@ -355,7 +355,7 @@ pub fn sweep(plan: SweepPlan, ui: &Ui) -> anyhow::Result<Sweep> {
                     .zip(&grid[index])
                     .map(|(v, &i)| (v.key.clone(), json_value(&v.values[i])))
                     .collect();
-                let out = match simulate(r) {
+                let out = match simulate_untraced(r) {
                     Ok(done) => SweepRun {
                         index,
                         values,
@@ -438,9 +438,9 @@ pub fn run(args: SweepArgs, ui: &Ui) -> anyhow::Result<()> {
         .collect::<anyhow::Result<_>>()?;
     let src = Source::load(&args.scenario)?;
     let plan = SweepPlan::new(&src, &sets, vary)?;
+    let out = crate::output_dir::OutputDir::begin(&args.out)?;
     let done = sweep(plan, ui)?;
-    done.outputs()?
-        .write_and_report(&args.out, ui, done.table())?;
+    out.finish(&done.outputs()?, ui, done.table())?;
     let failed = done.failures().count();
     if failed > 0 {
         let first = done

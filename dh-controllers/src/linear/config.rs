@@ -35,6 +35,23 @@ pub const MAX_SIMULATION_STEPS: f64 = 1e8;
 /// Largest number of samples of one returned step-response series.
 pub const MAX_OUTPUT_SAMPLES: f64 = 1e6;
 
+/// Largest number of plant frequency responses one analysis evaluates (plants of the grid
+/// times frequency points): 1,100 times the paper's 1,500 x 600.
+pub const MAX_RESPONSE_POINTS: u128 = 1_000_000_000;
+
+/// Largest number of RK4 steps of all the step-response simulations of one analysis
+/// (plants times the steps of a velocity and a position step): 67 times the paper's
+/// 1,500 x 100,000, about 10 minutes on 2 cores.
+pub const MAX_STEP_SIMULATION_STEPS: u128 = 10_000_000_000;
+
+/// Largest number of step-response samples one analysis keeps with `series = "all"`
+/// (plants times the samples of both series, 16 bytes each): 74 times the paper's.
+pub const MAX_KEPT_SAMPLES: u128 = 100_000_000;
+
+/// Most bisection steps of one gain search: a relative tolerance below about 6e-16 asks
+/// for more, and for more than a `f64` resolves (2.2e-16).
+pub const MAX_GAIN_BISECTIONS: u32 = 50;
+
 /// A closed interval `[min, max]` sampled at `points` linearly spaced values, both ends
 /// always included.
 ///
@@ -557,6 +574,79 @@ impl RobustConfig {
                 field: "gain_tolerance".into(),
                 value: self.gain_tolerance,
                 reason: "must lie in (0, 0.5)".into(),
+            });
+        }
+        self.check_work()
+    }
+
+    /// The bisection steps of one gain search at `gain_tolerance`: from a bracket [g, 2 g]
+    /// to one whose ends differ by at most the tolerance.
+    pub fn gain_bisections(&self) -> u32 {
+        let steps = (std::f64::consts::LN_2 / self.gain_tolerance.ln_1p())
+            .log2()
+            .ceil()
+            .max(0.0);
+        if steps.is_finite() {
+            steps.min(f64::from(u32::MAX)) as u32
+        } else {
+            u32::MAX
+        }
+    }
+
+    /// Checks the analysis's work against the limits: responses evaluated
+    /// ([`MAX_RESPONSE_POINTS`]), RK4 steps of the step responses
+    /// ([`MAX_STEP_SIMULATION_STEPS`]), samples kept ([`MAX_KEPT_SAMPLES`]) and bisection
+    /// steps per gain search ([`MAX_GAIN_BISECTIONS`]).
+    pub fn check_work(&self) -> Result<()> {
+        let plants = self.uncertainty.len() as u128;
+        let responses = plants.saturating_mul(self.frequency.points as u128);
+        if responses > MAX_RESPONSE_POINTS {
+            return Err(DhError::InvalidConfig {
+                field: "frequency.points".into(),
+                reason: format!(
+                    "{plants} plants x {} frequencies = {responses} responses to evaluate, \
+                     more than the limit of {MAX_RESPONSE_POINTS}",
+                    self.frequency.points
+                ),
+            });
+        }
+        let per_plant =
+            (self.velocity_step.steps() as u128).saturating_add(self.position_step.steps() as u128);
+        let steps = plants.saturating_mul(per_plant);
+        if steps > MAX_STEP_SIMULATION_STEPS {
+            return Err(DhError::InvalidConfig {
+                field: "uncertainty".into(),
+                reason: format!(
+                    "{plants} plants x {per_plant} RK4 steps of their velocity and position \
+                     steps = {steps}, more than the limit of {MAX_STEP_SIMULATION_STEPS}"
+                ),
+            });
+        }
+        if self.series == SeriesSelection::All {
+            let samples = |c: &StepConfig| (c.steps() / c.output_stride()) as u128 + 1;
+            let kept = plants.saturating_mul(
+                samples(&self.velocity_step).saturating_add(samples(&self.position_step)),
+            );
+            if kept > MAX_KEPT_SAMPLES {
+                return Err(DhError::InvalidConfig {
+                    field: "series".into(),
+                    reason: format!(
+                        "`all` would keep {kept} step-response samples of {plants} plants, \
+                         more than the limit of {MAX_KEPT_SAMPLES}; keep \
+                         `corners_and_worst`"
+                    ),
+                });
+            }
+        }
+        let bisections = self.gain_bisections();
+        if bisections > MAX_GAIN_BISECTIONS {
+            return Err(DhError::InvalidParameter {
+                field: "gain_tolerance".into(),
+                value: self.gain_tolerance,
+                reason: format!(
+                    "needs {bisections} bisection steps per gain search, more than the limit \
+                     of {MAX_GAIN_BISECTIONS}: at least 6.2e-16, what a 64-bit float resolves"
+                ),
             });
         }
         Ok(())

@@ -410,8 +410,13 @@ pub fn largest_passing(
             }
         }
     }
+    // Ends when the bracket is within `tol`, or when it cannot shrink any further (its
+    // ends are neighbouring floats: a tolerance finer than a `f64` resolves).
     while hi / lo - 1.0 > tol {
         let mid = (lo * hi).sqrt();
+        if mid <= lo || mid >= hi {
+            break;
+        }
         if passes(mid)? {
             lo = mid;
         } else {

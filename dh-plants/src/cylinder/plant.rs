@@ -3,7 +3,8 @@
 use dh_core::error::{DhError, Result};
 use dh_core::ode::{rk4_step, Derivative};
 use dh_core::{
-    Diagnostics, FrictionModel, LoadModel, Measurements, PerPath, Plant, PlantState, ValveCommand,
+    Diagnostics, FrictionModel, IntegrationSteps, LoadModel, Measurements, PerPath, Plant,
+    PlantState, ValveCommand,
 };
 use dh_valves::dynamics::{ValveDynamics, TIME_EPSILON};
 
@@ -167,6 +168,17 @@ impl Plant for Cylinder {
 
     fn diagnostics(&self) -> Diagnostics {
         vec![("integration_steps".to_owned(), self.steps as f64)]
+    }
+
+    fn integration_steps(&self, duration: f64) -> IntegrationSteps {
+        // As `advance` cuts an interval without break points (the cast saturates).
+        let n = ((duration / self.model.step) * (1.0 - 1e-9))
+            .ceil()
+            .max(1.0);
+        IntegrationSteps {
+            steps: n as u64,
+            field: "integration_step",
+        }
     }
 
     fn sense(&self) -> Measurements {

@@ -1,0 +1,649 @@
+//! Whole output directories: a command writes its result into a sibling temporary
+//! directory and swaps it in as a whole, so `--out DIR` holds either the previous result
+//! or the new one, never files of both.
+//!
+//! - **Marker.** Every directory dh writes holds a file [`MARKER`] (`.dh-output`). dh
+//!   replaces only a directory that holds it, or an empty one; a non-empty directory
+//!   without it (`--out .`, a folder of the user's) is refused as bad input, never wiped.
+//! - **Lock.** While a command runs it holds an advisory lock (`flock`) on `DIR.dh-lock`
+//!   beside the directory (not in it, since the directory is replaced): a second run into
+//!   the same directory is refused at once with a message naming the first one's process.
+//!   The lock file is removed when the run ends.
+//! - **Swap.** The result is written to `.dh-NAME-PID-N.tmp` beside `DIR` (the marker
+//!   first), then exchanged with `DIR` by `renameat2(RENAME_EXCHANGE)` on Linux, and the
+//!   old directory, now under the temporary name, is removed. Where the exchange is not
+//!   available (other systems; file systems without it, such as some network file
+//!   systems) the old directory is renamed aside, the new one renamed in and the old one
+//!   removed: a process killed outright (SIGKILL, power loss) between the two renames
+//!   leaves no `DIR`, only `.dh-NAME-...-old.tmp` beside it.
+//! - **Signals.** [`install_signal_cleanup`] (called by [`crate::run`]) catches SIGINT,
+//!   SIGTERM and SIGHUP: it waits for a swap in progress to finish, removes every
+//!   temporary directory and lock file of the process and exits with 128 + the signal
+//!   (130, 143, 129). Every step that creates or renames a temporary holds the same mutex
+//!   as the handler, so the handler sees either the old directory or the new one in place.
+//!
+//! Nothing is written before the inputs are validated: a command checks its inputs, then
+//! begins its [`OutputDir`] (which refuses a folder it may not replace and takes the lock,
+//! still before any work), runs, writes and commits.
+
+use std::fs::{self, File};
+use std::io::{self, Write};
+use std::path::{Component, Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Mutex, MutexGuard};
+
+use anyhow::Context;
+
+use crate::error::bad;
+use crate::output::Outputs;
+
+/// The file that marks a directory as dh's: only such a directory (or an empty one) is
+/// replaced by a command's output.
+pub const MARKER: &str = ".dh-output";
+
+/// The suffix of the lock file beside an output directory (`out/simulate.dh-lock`).
+pub const LOCK_SUFFIX: &str = ".dh-lock";
+
+/// The temporaries of this process, removed by the signal handler.
+struct Registry {
+    /// Directories to remove whole (staging directories, an old directory set aside).
+    dirs: Vec<PathBuf>,
+    /// Lock files to remove.
+    locks: Vec<PathBuf>,
+    /// Parent directories this process created for an output, removed if still empty.
+    created: Vec<PathBuf>,
+}
+
+static REGISTRY: Mutex<Registry> = Mutex::new(Registry {
+    dirs: Vec::new(),
+    locks: Vec::new(),
+    created: Vec::new(),
+});
+
+fn registry() -> MutexGuard<'static, Registry> {
+    REGISTRY.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+fn forget(list: &mut Vec<PathBuf>, path: &Path) {
+    list.retain(|p| p != path);
+}
+
+/// Removes a directory tree, retrying a few times if files appear while it is removed (a
+/// run still writing into it on another thread), and treating "not there" as done.
+fn remove_tree(path: &Path) -> io::Result<()> {
+    let mut last = Ok(());
+    for _ in 0..10 {
+        match fs::remove_dir_all(path) {
+            Ok(()) => return Ok(()),
+            Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(()),
+            Err(e) => last = Err(e),
+        }
+    }
+    last
+}
+
+/// Removes the parent directories in `created` that are empty, deepest first.
+fn remove_created(created: &[PathBuf]) {
+    for dir in created.iter().rev() {
+        let _ = fs::remove_dir(dir);
+    }
+}
+
+/// Removes every temporary of the registry: what the signal handler does before it exits.
+fn clean_up(reg: &mut Registry) {
+    for dir in reg.dirs.drain(..) {
+        let _ = remove_tree(&dir);
+    }
+    for lock in reg.locks.drain(..) {
+        let _ = fs::remove_file(&lock);
+    }
+    let created = std::mem::take(&mut reg.created);
+    remove_created(&created);
+}
+
+/// Installs the handler of SIGINT, SIGTERM and SIGHUP (once; on Unix): a thread that, on
+/// the first of them, waits for a swap in progress, removes this process's temporary
+/// directories and lock files ([`OutputDir`]) and exits with 128 + the signal number. The
+/// `dh` binary calls it through [`crate::run`]; [`crate::run_from`] does not, so that a
+/// program that runs `dh` in-process keeps its own signal handling.
+pub fn install_signal_cleanup() {
+    #[cfg(unix)]
+    {
+        use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
+        static ONCE: std::sync::Once = std::sync::Once::new();
+        ONCE.call_once(|| {
+            let Ok(mut signals) = signal_hook::iterator::Signals::new([SIGINT, SIGTERM, SIGHUP])
+            else {
+                return;
+            };
+            let _ = std::thread::Builder::new()
+                .name("dh-signals".into())
+                .spawn(move || {
+                    if let Some(signal) = signals.forever().next() {
+                        let mut reg = registry();
+                        clean_up(&mut reg);
+                        std::process::exit(128 + signal);
+                    }
+                });
+        });
+    }
+}
+
+/// What is at the place of an output directory.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Existing {
+    /// Nothing.
+    Absent,
+    /// An empty directory.
+    Empty,
+    /// A directory dh made (it holds the marker).
+    Marked,
+}
+
+/// Checks that `real` (the resolved `--out`, named `shown` in messages) is absent, empty or
+/// dh's; anything else is bad input.
+fn existing(real: &Path, shown: &Path) -> anyhow::Result<Existing> {
+    let meta = match fs::symlink_metadata(real) {
+        Ok(m) => m,
+        Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(Existing::Absent),
+        Err(e) => {
+            return Err(e)
+                .with_context(|| format!("cannot use the output directory `{}`", shown.display()))
+        }
+    };
+    if !meta.is_dir() {
+        return Err(bad(format!(
+            "invalid value for `--out`: `{}` exists and is not a directory",
+            shown.display()
+        )));
+    }
+    let mut empty = true;
+    for entry in fs::read_dir(real)
+        .with_context(|| format!("cannot read the output directory `{}`", shown.display()))?
+    {
+        let entry = entry?;
+        if entry.file_name() == MARKER && entry.file_type()?.is_file() {
+            return Ok(Existing::Marked);
+        }
+        empty = false;
+    }
+    if empty {
+        Ok(Existing::Empty)
+    } else {
+        Err(bad(format!(
+            "invalid value for `--out`: `{}` is not empty and was not made by dh (it has no \
+             `{MARKER}` file); dh replaces its output directory as a whole, so it writes only \
+             into a new or empty directory or one it made: choose another --out",
+            shown.display()
+        )))
+    }
+}
+
+/// `dir` made absolute, symbolic links and `..` resolved where it exists, so that the lock
+/// and the temporaries go beside the real directory.
+fn resolve(dir: &Path) -> anyhow::Result<PathBuf> {
+    let abs = std::path::absolute(dir)
+        .with_context(|| format!("cannot use the output directory `{}`", dir.display()))?;
+    if fs::symlink_metadata(&abs).is_ok() {
+        return fs::canonicalize(&abs)
+            .with_context(|| format!("cannot use the output directory `{}`", dir.display()));
+    }
+    Ok(abs)
+}
+
+/// Creates `dir` and its missing ancestors, returning those it created, outermost first.
+fn create_parents(dir: &Path) -> io::Result<Vec<PathBuf>> {
+    let mut missing = Vec::new();
+    let mut cur = Some(dir);
+    while let Some(d) = cur {
+        if fs::symlink_metadata(d).is_ok() {
+            break;
+        }
+        missing.push(d.to_path_buf());
+        cur = d.parent();
+    }
+    missing.reverse();
+    let mut created = Vec::new();
+    for d in missing {
+        match fs::create_dir(&d) {
+            Ok(()) => created.push(d),
+            Err(e) if e.kind() == io::ErrorKind::AlreadyExists => {}
+            Err(e) => {
+                remove_created(&created);
+                return Err(e);
+            }
+        }
+    }
+    Ok(created)
+}
+
+/// The advisory lock beside an output directory.
+#[derive(Debug)]
+struct Lock {
+    path: PathBuf,
+    _file: File,
+}
+
+impl Lock {
+    /// Takes the lock `path` for the output directory `shown`, or refuses: another run
+    /// holds it. The lock file's content is the holder's process id.
+    fn acquire(path: PathBuf, shown: &Path) -> anyhow::Result<Self> {
+        loop {
+            let mut file = fs::OpenOptions::new()
+                .read(true)
+                .write(true)
+                .create(true)
+                .truncate(false)
+                .open(&path)
+                .with_context(|| format!("cannot create the lock file `{}`", path.display()))?;
+            if !try_lock(&file).with_context(|| format!("cannot lock `{}`", path.display()))? {
+                let holder = fs::read_to_string(&path).unwrap_or_default();
+                let holder = match holder.trim() {
+                    "" => String::new(),
+                    pid => format!(" (process {pid})"),
+                };
+                return Err(bad(format!(
+                    "the output directory `{}` is being written by another dh run{holder} \
+                     (it holds `{}`); wait for it to finish, or choose another --out",
+                    shown.display(),
+                    path.display()
+                )));
+            }
+            // The run that held it may have removed the file between our open and our lock:
+            // then the lock is on a file no one else sees; try again.
+            if same_file(&file, &path) {
+                let _ = file
+                    .set_len(0)
+                    .and_then(|()| writeln!(file, "{}", std::process::id()));
+                return Ok(Self { path, _file: file });
+            }
+        }
+    }
+}
+
+#[cfg(unix)]
+fn try_lock(file: &File) -> io::Result<bool> {
+    use rustix::fs::{flock, FlockOperation};
+    match flock(file, FlockOperation::NonBlockingLockExclusive) {
+        Ok(()) => Ok(true),
+        Err(e) if e == rustix::io::Errno::WOULDBLOCK => Ok(false),
+        Err(e) => Err(e.into()),
+    }
+}
+
+/// Without Unix advisory locks, the lock is not taken (documented in `docs/cli.md`).
+#[cfg(not(unix))]
+fn try_lock(_file: &File) -> io::Result<bool> {
+    Ok(true)
+}
+
+#[cfg(unix)]
+fn same_file(file: &File, path: &Path) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    match (file.metadata(), fs::metadata(path)) {
+        (Ok(a), Ok(b)) => a.dev() == b.dev() && a.ino() == b.ino(),
+        _ => false,
+    }
+}
+
+#[cfg(not(unix))]
+fn same_file(_file: &File, path: &Path) -> bool {
+    path.exists()
+}
+
+/// Exchanges the directories `a` and `b` atomically; `Ok(false)` if the system or the file
+/// system cannot.
+#[cfg(any(target_os = "linux", target_os = "android"))]
+fn exchange(a: &Path, b: &Path) -> io::Result<bool> {
+    use rustix::fs::{renameat_with, RenameFlags, CWD};
+    use rustix::io::Errno;
+    match renameat_with(CWD, a, CWD, b, RenameFlags::EXCHANGE) {
+        Ok(()) => Ok(true),
+        // EINVAL: the file system does not support the flag; ENOSYS: a kernel before 3.15.
+        Err(e) if e == Errno::INVAL || e == Errno::NOSYS || e == Errno::OPNOTSUPP => Ok(false),
+        Err(e) => Err(e.into()),
+    }
+}
+
+#[cfg(not(any(target_os = "linux", target_os = "android")))]
+fn exchange(_a: &Path, _b: &Path) -> io::Result<bool> {
+    Ok(false)
+}
+
+/// Replaces the directory `target` by `new` without an exchange: `target` is renamed to
+/// `aside`, `new` to `target`, and `aside` removed; if the second rename fails, `aside` is
+/// renamed back.
+fn replace_by_renames(new: &Path, target: &Path, aside: &Path) -> io::Result<()> {
+    fs::rename(target, aside)?;
+    if let Err(e) = fs::rename(new, target) {
+        let _ = fs::rename(aside, target);
+        return Err(e);
+    }
+    remove_tree(aside)
+}
+
+static COUNTER: AtomicU64 = AtomicU64::new(0);
+
+/// An output directory being written: the sibling temporary directory that will replace
+/// `--out` as a whole ([`commit`](Self::commit)), and the lock beside it. Dropped without
+/// a commit, it removes the temporary directory, the lock and the parent directories it
+/// created: the previous output stays as it was.
+#[derive(Debug)]
+pub struct OutputDir {
+    shown: PathBuf,
+    target: PathBuf,
+    staging: PathBuf,
+    lock: Option<Lock>,
+    created: Vec<PathBuf>,
+}
+
+impl OutputDir {
+    /// Checks `dir` (absent, empty or dh's: anything else is bad input), creates its parent
+    /// directories, takes the lock beside it (a second run into it is refused as bad input)
+    /// and creates the temporary directory with the marker.
+    pub fn begin(dir: &Path) -> anyhow::Result<Self> {
+        let target = resolve(dir)?;
+        let name = match target.components().next_back() {
+            Some(Component::Normal(n)) => n.to_string_lossy().into_owned(),
+            _ => {
+                return Err(bad(format!(
+                    "invalid value for `--out`: `{}` cannot be replaced (choose a directory \
+                     of its own)",
+                    dir.display()
+                )))
+            }
+        };
+        let parent = target.parent().unwrap_or(Path::new("/")).to_path_buf();
+        existing(&target, dir)?;
+        let mut reg = registry();
+        let created = create_parents(&parent)
+            .with_context(|| format!("cannot create the output directory `{}`", dir.display()))?;
+        reg.created.extend(created.iter().cloned());
+        let mut this = Self {
+            shown: dir.to_path_buf(),
+            target,
+            staging: PathBuf::new(),
+            lock: None,
+            created,
+        };
+        let lock_path = parent.join(format!("{name}{LOCK_SUFFIX}"));
+        // Registered before it exists: the signal handler removes it if it does.
+        reg.locks.push(lock_path.clone());
+        let lock = Lock::acquire(lock_path.clone(), dir);
+        match lock {
+            Ok(l) => this.lock = Some(l),
+            Err(e) => {
+                // Not ours to remove: another run holds it.
+                forget(&mut reg.locks, &lock_path);
+                drop(reg);
+                return Err(e);
+            }
+        }
+        drop(reg);
+        // Checked again under the lock: another dh may have written it meanwhile.
+        existing(&this.target, dir)?;
+        let mut reg = registry();
+        let staging = loop {
+            let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+            let p = parent.join(format!(".dh-{name}-{}-{n}.tmp", std::process::id()));
+            match fs::create_dir(&p) {
+                Ok(()) => break p,
+                Err(e) if e.kind() == io::ErrorKind::AlreadyExists => continue,
+                Err(e) => {
+                    return Err(e)
+                        .with_context(|| format!("cannot write in `{}`", parent.display()))
+                }
+            }
+        };
+        reg.dirs.push(staging.clone());
+        this.staging = staging;
+        fs::write(
+            this.staging.join(MARKER),
+            format!(
+                "Written by dh {}. dh replaces this directory as a whole when a command \
+                 writes into it again; remove this file to keep it from doing so.\n",
+                env!("CARGO_PKG_VERSION")
+            ),
+        )
+        .with_context(|| format!("cannot write in `{}`", parent.display()))?;
+        Ok(this)
+    }
+
+    /// The output directory as given (`--out`).
+    pub fn dir(&self) -> &Path {
+        &self.shown
+    }
+
+    /// The temporary directory the result is written into until the commit.
+    pub fn staging(&self) -> &Path {
+        &self.staging
+    }
+
+    /// Creates the file `name` in the temporary directory, for a file written as the run
+    /// goes (`trace.csv`).
+    pub fn create_file(&self, name: &str) -> anyhow::Result<File> {
+        let _reg = registry();
+        File::create(self.staging.join(name))
+            .with_context(|| format!("cannot write `{}`", self.shown.join(name).display()))
+    }
+
+    /// Writes every file of `outputs` into the temporary directory.
+    pub fn write(&self, outputs: &Outputs) -> anyhow::Result<()> {
+        // Under the registry's mutex: the signal handler never removes the directory while
+        // a file is being created in it.
+        let _reg = registry();
+        for name in outputs.names() {
+            let path = self.staging.join(name);
+            if let Some(dir) = path.parent() {
+                fs::create_dir_all(dir).with_context(|| {
+                    format!("cannot write `{}`", self.shown.join(name).display())
+                })?;
+            }
+            let bytes = outputs.get(name).unwrap_or_default();
+            fs::write(&path, bytes)
+                .with_context(|| format!("cannot write `{}`", self.shown.join(name).display()))?;
+        }
+        Ok(())
+    }
+
+    /// Swaps the temporary directory in as the output directory (see the module docs),
+    /// removes the old one and releases the lock. On an error the previous output stays.
+    pub fn commit(mut self) -> anyhow::Result<()> {
+        let mut reg = registry();
+        let result = self.swap(&mut reg);
+        drop(reg);
+        result
+    }
+
+    fn swap(&mut self, reg: &mut Registry) -> anyhow::Result<()> {
+        let shown = self.shown.clone();
+        let context = || format!("cannot replace the output directory `{}`", shown.display());
+        match existing(&self.target, &self.shown)? {
+            Existing::Absent => fs::rename(&self.staging, &self.target).with_context(context)?,
+            Existing::Empty | Existing::Marked => {
+                if exchange(&self.staging, &self.target).with_context(context)? {
+                    // The old directory is now under the temporary name.
+                    if let Err(e) = remove_tree(&self.staging) {
+                        eprintln!(
+                            "warning: cannot remove the previous output `{}`: {e}",
+                            self.staging.display()
+                        );
+                    }
+                } else {
+                    let mut aside = self.staging.clone().into_os_string();
+                    aside.push("-old.tmp");
+                    let aside = PathBuf::from(aside);
+                    reg.dirs.push(aside.clone());
+                    let replaced = replace_by_renames(&self.staging, &self.target, &aside);
+                    forget(&mut reg.dirs, &aside);
+                    replaced.with_context(context)?;
+                }
+            }
+        }
+        forget(&mut reg.dirs, &self.staging);
+        for d in &self.created {
+            forget(&mut reg.created, d);
+        }
+        self.created.clear();
+        self.staging = PathBuf::new();
+        self.release(reg);
+        Ok(())
+    }
+
+    /// Writes `outputs`, commits, and prints `summary` and where the files went unless `ui`
+    /// is quiet.
+    pub fn finish(
+        self,
+        outputs: &Outputs,
+        ui: &crate::ui::Ui,
+        summary: impl AsRef<str>,
+    ) -> anyhow::Result<()> {
+        self.write(outputs)?;
+        let dir = self.shown.clone();
+        self.commit()?;
+        ui.say(summary);
+        let files = if outputs.len() == 1 { "file" } else { "files" };
+        ui.say(format!(
+            "wrote {} {files} to {}",
+            outputs.len(),
+            dir.display()
+        ));
+        Ok(())
+    }
+
+    fn release(&mut self, reg: &mut Registry) {
+        if let Some(lock) = self.lock.take() {
+            // Removed while still locked, then unlocked by closing it.
+            let _ = fs::remove_file(&lock.path);
+            forget(&mut reg.locks, &lock.path);
+            drop(lock);
+        }
+    }
+}
+
+impl Drop for OutputDir {
+    fn drop(&mut self) {
+        let mut reg = registry();
+        if !self.staging.as_os_str().is_empty() {
+            let _ = remove_tree(&self.staging);
+            forget(&mut reg.dirs, &self.staging);
+        }
+        self.release(&mut reg);
+        remove_created(&self.created);
+        for d in &self.created {
+            forget(&mut reg.created, d);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn names(dir: &Path) -> Vec<String> {
+        let mut v: Vec<String> = fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    }
+
+    fn outputs(files: &[(&str, &str)]) -> Outputs {
+        let mut o = Outputs::new();
+        for (n, b) in files {
+            o.add(*n, *b);
+        }
+        o
+    }
+
+    fn write(dir: &Path, files: &[(&str, &str)]) -> anyhow::Result<()> {
+        let out = OutputDir::begin(dir)?;
+        out.write(&outputs(files))?;
+        out.commit()
+    }
+
+    #[test]
+    fn a_directory_is_replaced_as_a_whole() {
+        let root = tempfile::tempdir().unwrap();
+        let dir = root.path().join("a/b/out");
+        write(&dir, &[("one.txt", "1"), ("sub/two.txt", "2")]).unwrap();
+        assert_eq!(names(&dir), [MARKER, "one.txt", "sub"]);
+        write(&dir, &[("three.txt", "3")]).unwrap();
+        assert_eq!(names(&dir), [MARKER, "three.txt"]);
+        // Nothing beside it but the directory itself.
+        assert_eq!(names(&root.path().join("a/b")), ["out"]);
+    }
+
+    #[test]
+    fn a_folder_not_made_by_dh_is_refused_and_kept() {
+        let root = tempfile::tempdir().unwrap();
+        fs::write(root.path().join("mine.txt"), "keep").unwrap();
+        let e = write(root.path(), &[("x", "y")]).unwrap_err();
+        assert_eq!(crate::error::exit_code(&e), 2);
+        assert!(e.to_string().contains(MARKER), "{e}");
+        assert_eq!(names(root.path()), ["mine.txt"]);
+        // A file in the way is refused too; an empty directory is fine.
+        let e = write(&root.path().join("mine.txt"), &[("x", "y")]).unwrap_err();
+        assert_eq!(crate::error::exit_code(&e), 2);
+        fs::create_dir(root.path().join("empty")).unwrap();
+        write(&root.path().join("empty"), &[("x", "y")]).unwrap();
+        assert_eq!(names(&root.path().join("empty")), [MARKER, "x"]);
+    }
+
+    #[test]
+    fn a_second_writer_is_refused_while_the_first_holds_the_lock() {
+        let root = tempfile::tempdir().unwrap();
+        let dir = root.path().join("out");
+        let first = OutputDir::begin(&dir).unwrap();
+        let e = OutputDir::begin(&dir).unwrap_err();
+        assert_eq!(crate::error::exit_code(&e), 2);
+        assert!(e.to_string().contains("another dh run"), "{e}");
+        first.write(&outputs(&[("a", "1")])).unwrap();
+        first.commit().unwrap();
+        // Released and removed: the next run goes ahead.
+        assert_eq!(names(root.path()), ["out"]);
+        write(&dir, &[("b", "2")]).unwrap();
+        assert_eq!(names(&dir), [MARKER, "b"]);
+    }
+
+    #[test]
+    fn an_abandoned_run_leaves_the_old_directory_and_no_temporaries() {
+        let root = tempfile::tempdir().unwrap();
+        let dir = root.path().join("out");
+        write(&dir, &[("old", "1")]).unwrap();
+        {
+            let run = OutputDir::begin(&dir).unwrap();
+            run.write(&outputs(&[("new", "2")])).unwrap();
+            // Dropped: a failure after the run began.
+        }
+        assert_eq!(names(&dir), [MARKER, "old"]);
+        assert_eq!(names(root.path()), ["out"]);
+        // Parents it created are removed again.
+        let deep = root.path().join("x/y/out");
+        drop(OutputDir::begin(&deep).unwrap());
+        assert_eq!(names(root.path()), ["out"]);
+    }
+
+    #[test]
+    fn the_fallback_replaces_by_two_renames() {
+        let root = tempfile::tempdir().unwrap();
+        let (new, target, aside) = (
+            root.path().join("new"),
+            root.path().join("target"),
+            root.path().join("aside"),
+        );
+        fs::create_dir(&new).unwrap();
+        fs::write(new.join("n"), "").unwrap();
+        fs::create_dir(&target).unwrap();
+        fs::write(target.join("o"), "").unwrap();
+        replace_by_renames(&new, &target, &aside).unwrap();
+        assert_eq!(names(root.path()), ["target"]);
+        assert_eq!(names(&target), ["n"]);
+        // A failing second rename puts the old directory back.
+        fs::create_dir(&new).unwrap();
+        let missing = root.path().join("missing");
+        assert!(replace_by_renames(&missing, &target, &aside).is_err());
+        assert_eq!(names(&target), ["n"]);
+    }
+}
