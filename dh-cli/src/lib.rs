@@ -30,12 +30,14 @@
 //! that names each plug-in by its typetag `type`; `--set KEY=VALUE` overrides any field by
 //! its dotted key, defaults included ([`scenario::load`], [`keys::apply_sets`]). Every
 //! number is in SI units. Each experiment's result renders its files as [`output::Outputs`],
-//! written only once everything is computed.
+//! written once everything is computed into a temporary directory that replaces the output
+//! directory as a whole ([`output_dir`]: marker, lock, exchange-rename, cleanup on signals).
 //!
 //! Exit status: 0 on success, 1 when a run fails (a simulation diverges, an output cannot
 //! be written), 2 on bad input (command line, scenario, `--set`, a value that fails
-//! validation, a plug-in tag registered twice); bad input writes nothing. See `docs/cli.md`
-//! and `docs/scenarios.md`.
+//! validation, work beyond a documented limit, an output directory dh may not replace or
+//! that another run is writing, a plug-in tag registered twice); bad input writes nothing;
+//! 128 + the signal on SIGINT, SIGTERM or SIGHUP. See `docs/cli.md` and `docs/scenarios.md`.
 //!
 //! # Example
 //!

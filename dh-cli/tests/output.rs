@@ -342,15 +342,25 @@ fn sigterm_leaves_the_old_or_the_new_directory() {
     let whole = t0.elapsed();
     assert!(dh(d.path(), &old).status.success());
     let mut seen = Vec::new();
-    // From before the handler is installed to after the run: 12 moments over 1.2 runs.
-    for k in 0..12u32 {
-        let delay = whole * k / 10;
-        let child = spawn(d.path(), &new);
-        std::thread::sleep(delay);
-        let killed = Command::new("kill")
-            .args(["-TERM", &child.id().to_string()])
-            .status()
-            .unwrap();
+    // From before the handler is installed to after the run: 12 moments over 1.4 runs,
+    // then one after the run has surely ended.
+    for k in 0..13u32 {
+        let delay = whole * k / 8;
+        let mut child = spawn(d.path(), &new);
+        if k < 12 {
+            std::thread::sleep(delay);
+        } else {
+            let t = Instant::now();
+            while child.try_wait().unwrap().is_none() && t.elapsed() < Duration::from_secs(60) {
+                std::thread::sleep(Duration::from_millis(5));
+            }
+        }
+        let killed = k < 12
+            && Command::new("kill")
+                .args(["-TERM", &child.id().to_string()])
+                .status()
+                .unwrap()
+                .success();
         let out = child.wait_with_output().unwrap();
         use std::os::unix::process::ExitStatusExt;
         let status = out.status;
@@ -358,7 +368,7 @@ fn sigterm_leaves_the_old_or_the_new_directory() {
             status.code() == Some(143)
                 || status.code() == Some(0)
                 || status.signal() == Some(15)
-                || !killed.success(),
+                || !killed,
             "{delay:?}: {status:?} {}",
             String::from_utf8_lossy(&out.stderr)
         );
@@ -377,7 +387,32 @@ fn sigterm_leaves_the_old_or_the_new_directory() {
             assert!(dh(d.path(), &old).status.success());
         }
     }
+    eprintln!("moments (delay, exit code, directory): {seen:?}");
     // Both outcomes occurred: the signal came before and after the swap.
     assert!(seen.iter().any(|s| s.2 == "run.duration=0.1"), "{seen:?}");
     assert!(seen.iter().any(|s| s.2 == "run.duration=0.8"), "{seen:?}");
 }
+
+#[test]
+fn the_work_estimate_is_the_work_of_the_run() {
+    // The paper's run: 4,000 sensor periods of 40 RK4 steps. The break points at valve
+    // switches add a few steps; the estimate leaves them out.
+    let resolved = dh_cli::scenario::load("paper-250kg", &["run.duration=1.5"]).unwrap();
+    let mut sim = resolved.build().unwrap();
+    assert_eq!(sim.integration_steps(), 1500 * 40);
+    sim.run_into(&mut NoObserver, &mut dh_core::trace::Discard)
+        .unwrap();
+    let taken = sim
+        .diagnostics()
+        .plant
+        .iter()
+        .find(|(n, _)| n == "integration_steps")
+        .unwrap()
+        .1 as u64;
+    assert!(taken >= sim.integration_steps(), "{taken}");
+    assert!(taken < sim.integration_steps() * 11 / 10, "{taken}");
+}
+
+struct NoObserver;
+
+impl dh_core::RunObserver for NoObserver {}
