@@ -210,7 +210,7 @@ impl FrequencyResponseConfig {
     /// [`crate::sim`]: the longest point (the lowest frequency: two periods of settling and
     /// `fit_periods` fitted) is a run that [`Scenario::build`] accepts, and all the points
     /// together, with the bisection, take at most
-    /// [`MAX_INTEGRATION_STEPS`](crate::sim::MAX_INTEGRATION_STEPS) integration steps.
+    /// [`MAX_INTEGRATION_STEPS`] integration steps.
     /// Errors name `bode.omegas`.
     pub fn check_work(&self, base: &Scenario) -> Result<()> {
         let Some(lowest) = self.omegas.iter().copied().reduce(f64::min) else {
