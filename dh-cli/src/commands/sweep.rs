@@ -20,7 +20,7 @@ use crate::output::{csv_header, Outputs};
 use crate::scenario::{parse_sets, Resolved, Source};
 use crate::ui::{sig, Ui};
 
-use super::simulate::{simulate, RunInfo};
+use super::simulate::{simulate_untraced, RunInfo};
 use super::sweep_plot::{self, check_metric, Layout, DEFAULT_METRIC};
 
 /// The most runs one sweep may have.
@@ -676,7 +676,7 @@ pub fn sweep(plan: SweepPlan, ui: &Ui) -> anyhow::Result<Sweep> {
                     Some(r) => Ok(r),
                     None => resolve_sample(&source, &sets, &vary, &grid[p.combo], sampled),
                 };
-                let done = scenario.and_then(simulate);
+                let done = scenario.and_then(simulate_untraced);
                 let out = match done {
                     Ok(done) => SweepRun {
                         index: p.index,
@@ -858,10 +858,10 @@ pub fn run(args: SweepArgs, ui: &Ui) -> anyhow::Result<()> {
         shard: args.shard,
     };
     let plan = SweepPlan::build(&src, &sets, spec)?;
+    let out = crate::output_dir::OutputDir::begin(&args.out)?;
     let mut done = sweep(plan, ui)?;
     done.metric = args.metric;
-    done.outputs()?
-        .write_and_report(&args.out, ui, done.table())?;
+    out.finish(&done.outputs()?, ui, done.table())?;
     let result = failed_runs(
         done.failures().count(),
         done.runs.len(),
