@@ -262,6 +262,8 @@ pub fn merge(dirs: &[PathBuf], metric: Option<&str>) -> anyhow::Result<Merged> {
     // i mod N + 1.
     let total = first.json.total_runs;
     let ordered: Vec<&ShardDir> = by_index.into_values().collect();
+    // The sweep's own fields from shard 1, whatever the order of the directories.
+    let first = ordered[0];
     let mut runs: Vec<&RawValue> = Vec::with_capacity(total);
     let mut rows: Vec<&csv::StringRecord> = Vec::with_capacity(total);
     for i in 0..total {
