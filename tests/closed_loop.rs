@@ -349,7 +349,7 @@ fn metrics_are_computed_at_the_full_rate_whatever_the_trace_keeps() {
         (
             trace.rows.len(),
             sim.metrics(),
-            dh::core::Metrics::of(&trace),
+            dh::core::Metrics::of_valves(&trace, PerPath::from_fn(|_| 16)),
         )
     };
     let (n_full, full, of_full) = run(1);
@@ -358,8 +358,16 @@ fn metrics_are_computed_at_the_full_rate_whatever_the_trace_keeps() {
     assert_eq!(n_thin, 2);
     // The simulation's metrics do not depend on the thinning, to the bit...
     assert_eq!(full, thin);
-    // ...and equal those of the full trace; the thinned trace's own would be wrong.
-    assert_eq!(full, of_full);
+    // ...and equal those of the full trace (which has no energy account: the plant
+    // integrates it); the thinned trace's own would be wrong.
+    assert!(full.energy.is_some() && of_full.energy.is_none());
+    assert_eq!(
+        dh::core::Metrics {
+            energy: None,
+            ..full.clone()
+        },
+        of_full
+    );
     assert!(of_thin.max_position_error_m.unwrap() < 0.5 * full.max_position_error_m.unwrap());
     assert!(full.total_switches() > 10 * of_thin.total_switches());
 }

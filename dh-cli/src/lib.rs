@@ -66,6 +66,7 @@ use clap::Parser;
 pub mod cli;
 pub mod commands;
 pub mod diagnostics;
+pub mod energy;
 pub mod error;
 pub mod keys;
 pub mod output;

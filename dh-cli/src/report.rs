@@ -158,6 +158,20 @@ pub struct ReportFigure {
     pub svg: String,
 }
 
+/// A table of the report below the notes (e.g. switching and energy), with a line of text
+/// above it.
+#[derive(Debug, Clone)]
+pub struct Section {
+    /// Heading.
+    pub title: String,
+    /// The text above the table.
+    pub text: String,
+    /// Column heads.
+    pub head: Vec<String>,
+    /// The rows, as many cells as heads.
+    pub rows: Vec<Vec<String>>,
+}
+
 /// Everything the report shows.
 #[derive(Debug, Clone)]
 pub struct Report {
@@ -171,6 +185,8 @@ pub struct Report {
     pub rows: Vec<Row>,
     /// Notes on the choices behind the numbers.
     pub notes: Vec<String>,
+    /// Further tables, after the notes.
+    pub sections: Vec<Section>,
     /// The figures.
     pub figures: Vec<ReportFigure>,
     /// The files written beside the report (path, what it holds).
@@ -216,6 +232,18 @@ impl Report {
         s.push_str("\n## Notes\n\n");
         for n in &self.notes {
             s.push_str(&format!("- {n}\n"));
+        }
+        for sec in &self.sections {
+            s.push_str(&format!("\n## {}\n\n{}\n\n", sec.title, sec.text));
+            let row = |cells: &[String]| {
+                let cells: Vec<String> = cells.iter().map(|c| md_escape(c)).collect();
+                format!("| {} |\n", cells.join(" | "))
+            };
+            s.push_str(&row(&sec.head));
+            s.push_str(&format!("|{}\n", "---|".repeat(sec.head.len())));
+            for r in &sec.rows {
+                s.push_str(&row(r));
+            }
         }
         s.push_str("\n## Figures\n\n");
         for f in &self.figures {
@@ -300,7 +328,27 @@ impl Report {
         for n in &self.notes {
             s.push_str(&format!("<li>{}</li>\n", html_escape(n)));
         }
-        s.push_str("</ul>\n<h2>Figures</h2>\n");
+        s.push_str("</ul>\n");
+        for sec in &self.sections {
+            s.push_str(&format!(
+                "<h2>{}</h2>\n<p>{}</p>\n<table>\n<tr>",
+                html_escape(&sec.title),
+                html_escape(&sec.text)
+            ));
+            for h in &sec.head {
+                s.push_str(&format!("<th>{}</th>", html_escape(h)));
+            }
+            s.push_str("</tr>\n");
+            for r in &sec.rows {
+                s.push_str("<tr>");
+                for c in r {
+                    s.push_str(&format!("<td>{}</td>", html_escape(c)));
+                }
+                s.push_str("</tr>\n");
+            }
+            s.push_str("</table>\n");
+        }
+        s.push_str("<h2>Figures</h2>\n");
         for f in &self.figures {
             s.push_str(&format!(
                 "<figure>\n<figcaption>{}</figcaption>\n{}\n</figure>\n",
@@ -347,6 +395,12 @@ mod tests {
             warning: Some("quick".into()),
             rows: vec![r],
             notes: vec!["n | m".into()],
+            sections: vec![Section {
+                title: "S".into(),
+                text: "t".into(),
+                head: vec!["a".into(), "b".into()],
+                rows: vec![vec!["1".into(), "2 & 3".into()]],
+            }],
             figures: vec![ReportFigure {
                 caption: "c".into(),
                 path: "a.svg".into(),
@@ -359,7 +413,9 @@ mod tests {
             md.contains("| Force bandwidth | -90 deg bandwidth | 228 rad/s | 240 rad/s | +5.3 % |")
         );
         assert!(md.contains("n \\| m") || md.contains("n | m"));
+        assert!(md.contains("## S\n\nt\n\n| a | b |\n|---|---|\n| 1 | 2 & 3 |\n"));
         let html = report.html();
+        assert!(html.contains("<tr><td>1</td><td>2 &amp; 3</td></tr>"));
         assert!(html.contains("T &lt;&amp;&gt;"));
         assert!(html.contains("<svg></svg>") && !html.contains("<?xml"));
     }

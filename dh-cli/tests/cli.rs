@@ -117,7 +117,7 @@ const BUILTINS: [&str; 6] = [
     "binary-4x4-exhaustive",
 ];
 
-const METRIC_KEYS: [&str; 8] = [
+const METRIC_KEYS: [&str; 12] = [
     "max_position_error_m",
     "rms_position_error_m",
     "peak_velocity_m_per_s",
@@ -126,6 +126,25 @@ const METRIC_KEYS: [&str; 8] = [
     "performance_index_simulated_peak_s",
     "max_force_error_n",
     "valve_switches",
+    "valve_switches_per_valve",
+    "max_valve_switching_frequency_hz",
+    "min_valve_switch_interval_s",
+    "energy",
+];
+
+const ENERGY_KEYS: [&str; 12] = [
+    "supply_j",
+    "returned_to_tank_j",
+    "throttling_loss_j",
+    "mechanical_work_j",
+    "mechanical_work_out_j",
+    "stored_change_j",
+    "cavitation_floor_j",
+    "friction_loss_j",
+    "load_work_j",
+    "balance_residual_j",
+    "balance_residual_relative",
+    "efficiency",
 ];
 
 const LOOP_KEYS: [&str; 6] = [
@@ -250,6 +269,20 @@ fn simulate_writes_summary_trace_and_plots() {
     let s = d.json("out/s/summary.json");
     assert_eq!(s["scenario"], "paper-250kg");
     has_keys(&s["metrics"], &METRIC_KEYS);
+    has_keys(&s["metrics"]["energy"], &ENERGY_KEYS);
+    has_keys(
+        &s["metrics"]["energy"]["throttling_loss_j"],
+        &["pa", "at", "pb", "bt"],
+    );
+    let per_valve = &s["metrics"]["valve_switches_per_valve"];
+    for p in ["pa", "at", "pb", "bt"] {
+        let counts = per_valve[p].as_array().unwrap();
+        assert_eq!(counts.len(), 16, "one count per valve of {p}");
+        let sum: u64 = counts.iter().map(|c| c.as_u64().unwrap()).sum();
+        assert_eq!(Some(sum), s["metrics"]["valve_switches"][p].as_u64());
+    }
+    assert!(stdout.contains("supply energy") && stdout.contains("efficiency"));
+    assert!(stdout.contains("max valve switching frequency"));
     has_keys(&s["run"], &["simulated_s", "wall_s"]);
     assert_eq!(s["run"]["simulated_s"].as_f64(), Some(0.3));
     assert!(s["metrics"]["max_position_error_m"].as_f64().unwrap() >= 0.0);
@@ -561,9 +594,15 @@ fn sweep_runs_the_whole_grid() {
         "reference_peak_velocity_m_per_s",
         "performance_index_s",
         "performance_index_simulated_peak_s",
+        "max_valve_switching_frequency_hz",
+        "supply_j",
+        "throttling_loss_j",
+        "efficiency",
     ] {
         assert!(header.contains(&c), "{c}");
     }
+    let svg = d.text("out/w/sweep-switches.svg");
+    assert!(svg.contains("valve switches") && svg.contains("</svg>"));
     assert!(lines[1].starts_with("0,250,2,"), "{}", lines[1]);
     assert!(lines[4].starts_with("3,500,6,"), "{}", lines[4]);
     let j = d.json("out/w/sweep.json");
@@ -863,6 +902,30 @@ fn unknown_plugin_types_list_the_known_ones() {
         &["simulate", "--set", "velocity_filter.type=kalman"],
         &["least_squares", "backward_difference"],
     );
+}
+
+#[test]
+fn the_switch_weight_is_a_controller_key() {
+    let d = Dir::new();
+    d.refuses(
+        &["simulate", "--set", "controller.switch_weight=-1"],
+        &["controller.switch_weight"],
+    );
+    let stdout = d.ok(&[
+        "simulate",
+        "binary-4x4-exhaustive",
+        "--set",
+        "controller.switch_weight=20",
+        "--set",
+        "run.duration=0.2",
+        "--no-plots",
+        "--out",
+        "out/w",
+    ]);
+    assert!(stdout.contains("valve switches"));
+    let toml_text = d.text("out/w/scenario.toml");
+    let doc: toml::Table = toml::from_str(&toml_text).unwrap();
+    assert_eq!(doc["controller"]["switch_weight"].as_float(), Some(20.0));
 }
 
 #[test]

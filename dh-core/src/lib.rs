@@ -19,6 +19,7 @@
 //! ```
 
 pub mod control;
+pub mod energy;
 pub mod error;
 pub mod experiments;
 pub mod flow;
@@ -39,6 +40,7 @@ pub use control::{
     ForceController, ForceControllerConfig, Measurements, OuterLoop, OuterLoopConfig, Prediction,
     SideCandidates, VelocityFilter, VelocityFilterConfig,
 };
+pub use energy::{EnergyIntegrals, EnergyMetrics};
 pub use error::{DhError, Result, Within};
 pub use flow::{orifice_flow, FlowClass};
 pub use geometry::{pressure_references, Chamber, ChamberModel, CylinderGeometry};

@@ -2,8 +2,9 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::energy::EnergyMetrics;
 use crate::trace::{Trace, TraceRow};
-use crate::valve::{Path, PerPath, ValveCommand};
+use crate::valve::{Path, PerPath, ValveCommand, MAX_VALVES};
 
 /// Summary figures of a trace. SI units; the field names carry them.
 ///
@@ -43,12 +44,40 @@ pub struct Metrics {
     pub max_force_error_n: f64,
     /// Individual valve switchings (openings plus closings) per path.
     pub valve_switches: PerPath<u64>,
+    /// The switchings of each valve, per path, in the order the valve description lists
+    /// its valves (bit `i` of the opening code is valve `i`): with the paper's equal-size
+    /// coding valve `i` is open exactly when the opening exceeds `i`. Each list sums to
+    /// the path's [`valve_switches`](Self::valve_switches).
+    pub valve_switches_per_valve: PerPath<Vec<u64>>,
+    /// The highest switching frequency of any one valve (Hz): the largest per-valve count
+    /// of [`valve_switches_per_valve`](Self::valve_switches_per_valve) divided by the
+    /// duration of the samples (first to last). Openings and closings both count, so a
+    /// valve opening and closing once a second has 2 Hz. 0 for a run of one sample.
+    pub max_valve_switching_frequency_hz: f64,
+    /// The shortest time between two successive switchings of one valve (s), over every
+    /// valve; `None` when no valve switched twice.
+    pub min_valve_switch_interval_s: Option<f64>,
+    /// The energy account of the run (`None` if the plant keeps none, and from
+    /// [`Metrics::of`], which sees only the trace): integrated at the plant's rate.
+    pub energy: Option<EnergyMetrics>,
 }
 
 impl Metrics {
-    /// Computes the metrics of `trace` (over its recorded rows).
+    /// Computes the metrics of `trace` (over its recorded rows). The trace does not say how
+    /// many valves each DFCU has, so each per-valve list runs up to the highest valve ever
+    /// commanded open ([`Metrics::of_valves`] gives whole lists); there is no energy
+    /// account.
     pub fn of(trace: &Trace) -> Self {
-        let mut acc = MetricsAccumulator::default();
+        Self::of_accumulated(trace, MetricsAccumulator::default())
+    }
+
+    /// [`Metrics::of`] with the number of valves of each DFCU, so that every per-valve
+    /// list has one entry per valve.
+    pub fn of_valves(trace: &Trace, valves: PerPath<usize>) -> Self {
+        Self::of_accumulated(trace, MetricsAccumulator::new(valves))
+    }
+
+    fn of_accumulated(trace: &Trace, mut acc: MetricsAccumulator) -> Self {
         for r in &trace.rows {
             acc.push(r);
         }
@@ -64,8 +93,9 @@ impl Metrics {
 
 /// The metrics of a run computed sample by sample, at the rate the rows are pushed:
 /// [`Simulation::run`](crate::Simulation::run) pushes every sensor sample, whatever
-/// `run.trace_every` keeps in the trace. No allocation.
-#[derive(Debug, Clone, Default, PartialEq)]
+/// `run.trace_every` keeps in the trace. No allocation per sample (the per-valve counts
+/// are fixed arrays of [`MAX_VALVES`] per path).
+#[derive(Debug, Clone, PartialEq)]
 pub struct MetricsAccumulator {
     max_err: f64,
     sum_sq: f64,
@@ -75,34 +105,107 @@ pub struct MetricsAccumulator {
     max_f: f64,
     switches: PerPath<u64>,
     last_command: Option<ValveCommand>,
+    /// The valves of each DFCU, if known.
+    valves: Option<PerPath<usize>>,
+    /// Every valve ever commanded open, per path.
+    seen: PerPath<u64>,
+    /// Switchings per valve, and the time of each valve's last switching (NaN: none yet).
+    per_valve: PerPath<[u64; MAX_VALVES]>,
+    last_switch: PerPath<[f64; MAX_VALVES]>,
+    min_interval: f64,
+    first_time: f64,
+    last_time: f64,
+}
+
+impl Default for MetricsAccumulator {
+    /// An accumulator that does not know the DFCUs' valve counts (see [`Metrics::of`]).
+    fn default() -> Self {
+        Self {
+            max_err: 0.0,
+            sum_sq: 0.0,
+            rows: 0,
+            peak_v: 0.0,
+            peak_ref_v: 0.0,
+            max_f: 0.0,
+            switches: PerPath::default(),
+            last_command: None,
+            valves: None,
+            seen: PerPath::default(),
+            per_valve: PerPath::from_fn(|_| [0; MAX_VALVES]),
+            last_switch: PerPath::from_fn(|_| [f64::NAN; MAX_VALVES]),
+            min_interval: f64::INFINITY,
+            first_time: 0.0,
+            last_time: 0.0,
+        }
+    }
 }
 
 impl MetricsAccumulator {
+    /// An empty accumulator for DFCUs of `valves` valves each (at most [`MAX_VALVES`]).
+    pub fn new(valves: PerPath<usize>) -> Self {
+        Self {
+            valves: Some(valves.map(|_, &n| n.min(MAX_VALVES))),
+            ..Self::default()
+        }
+    }
+
     /// Adds one sample.
     #[inline]
     pub fn push(&mut self, r: &TraceRow) {
         let e = r.reference - r.state.position;
         self.max_err = self.max_err.max(e.abs());
         self.sum_sq += e * e;
+        if self.rows == 0 {
+            self.first_time = r.time;
+        }
+        self.last_time = r.time;
         self.rows += 1;
         self.peak_v = self.peak_v.max(r.state.velocity.abs());
         self.peak_ref_v = self.peak_ref_v.max(r.reference_rate.abs());
         self.max_f = self.max_f.max((r.force_reference - r.state.force).abs());
         if let Some(last) = self.last_command {
             for p in Path::ALL {
-                *self.switches.get_mut(p) +=
-                    u64::from((last.get(p) ^ r.command.get(p)).count_ones());
+                let mut changed = last.get(p) ^ r.command.get(p);
+                *self.switches.get_mut(p) += u64::from(changed.count_ones());
+                let (counts, times) = (self.per_valve.get_mut(p), self.last_switch.get_mut(p));
+                while changed != 0 {
+                    let i = changed.trailing_zeros() as usize;
+                    changed &= changed - 1;
+                    counts[i] += 1;
+                    // NaN (no earlier switching) never lowers the minimum.
+                    let gap = r.time - times[i];
+                    if gap < self.min_interval {
+                        self.min_interval = gap;
+                    }
+                    times[i] = r.time;
+                }
             }
+        }
+        for p in Path::ALL {
+            *self.seen.get_mut(p) |= r.command.get(p);
         }
         self.last_command = Some(r.command);
     }
 
     /// The metrics of the samples pushed so far; `motion_reference` as
-    /// [`Trace::motion_reference`].
+    /// [`Trace::motion_reference`]. No energy account ([`Metrics::energy`] is `None`).
     pub fn finish(&self, motion_reference: bool) -> Metrics {
         let (max_err, peak_v, peak_ref_v) = (self.max_err, self.peak_v, self.peak_ref_v);
         let n = self.rows.max(1) as f64;
         let motion = motion_reference;
+        let per_valve = self.per_valve.map(|p, counts| {
+            let len = match self.valves {
+                Some(v) => *v.get(p),
+                None => (u64::BITS - self.seen.get(p).leading_zeros()) as usize,
+            };
+            counts[..len].to_vec()
+        });
+        let busiest = Path::ALL
+            .iter()
+            .flat_map(|&p| per_valve.get(p).iter().copied())
+            .max()
+            .unwrap_or(0);
+        let duration = self.last_time - self.first_time;
         Metrics {
             max_position_error_m: motion.then_some(max_err),
             rms_position_error_m: motion.then_some((self.sum_sq / n).sqrt()),
@@ -112,6 +215,14 @@ impl MetricsAccumulator {
             performance_index_simulated_peak_s: (motion && peak_v > 0.0).then(|| max_err / peak_v),
             max_force_error_n: self.max_f,
             valve_switches: self.switches,
+            valve_switches_per_valve: per_valve,
+            max_valve_switching_frequency_hz: if duration > 0.0 {
+                busiest as f64 / duration
+            } else {
+                0.0
+            },
+            min_valve_switch_interval_s: self.min_interval.is_finite().then_some(self.min_interval),
+            energy: None,
         }
     }
 }
@@ -152,6 +263,60 @@ mod tests {
         assert_eq!(m.performance_index_s, Some(max_err / 0.2));
         assert_eq!(m.performance_index_simulated_peak_s, Some(max_err / 0.25));
         assert!((m.performance_index_s.unwrap() - 0.01).abs() < 1e-12);
+    }
+
+    #[test]
+    fn switchings_are_counted_per_valve_with_frequency_and_interval() {
+        let at = |t: f64, pa: u64, bt: u64| {
+            let mut r = row(0.0, 0.0, 0.0, 0.0);
+            r.time = t;
+            r.command.pa = pa;
+            r.command.bt = bt;
+            r
+        };
+        // PA: 0 -> 0b011 (valves 0, 1 open) -> 0b001 (1 closes) -> 0b111 (1, 2 open);
+        // BT: valve 3 opens at 1 s.
+        let trace = Trace {
+            motion_reference: false,
+            rows: vec![
+                at(0.0, 0, 0),
+                at(0.5, 0b011, 0),
+                at(1.0, 0b001, 0b1000),
+                at(1.25, 0b111, 0b1000),
+                at(2.0, 0b111, 0b1000),
+            ],
+        };
+        let m = Metrics::of_valves(
+            &trace,
+            PerPath {
+                pa: 4,
+                at: 2,
+                pb: 1,
+                bt: 5,
+            },
+        );
+        assert_eq!(m.valve_switches.pa, 5);
+        assert_eq!(m.valve_switches_per_valve.pa, vec![1, 3, 1, 0]);
+        assert_eq!(m.valve_switches_per_valve.at, vec![0, 0]);
+        assert_eq!(m.valve_switches_per_valve.pb, vec![0]);
+        assert_eq!(m.valve_switches_per_valve.bt, vec![0, 0, 0, 1, 0]);
+        // The busiest valve (PA 1) switches 3 times in 2 s; its switchings 0.25 s apart
+        // are the closest.
+        assert_eq!(m.max_valve_switching_frequency_hz, 1.5);
+        assert_eq!(m.min_valve_switch_interval_s, Some(0.25));
+        // Without the valve counts the lists end at the highest valve ever open.
+        let m = Metrics::of(&trace);
+        assert_eq!(m.valve_switches_per_valve.pa, vec![1, 3, 1]);
+        assert_eq!(m.valve_switches_per_valve.at, Vec::<u64>::new());
+        assert_eq!(m.valve_switches_per_valve.bt, vec![0, 0, 0, 1]);
+        assert_eq!(m.energy, None);
+        // One switching per valve: no interval.
+        let once = Trace {
+            motion_reference: false,
+            rows: vec![at(0.0, 0, 0), at(1.0, 0b1, 0)],
+        };
+        assert_eq!(Metrics::of(&once).min_valve_switch_interval_s, None);
+        assert_eq!(Metrics::of(&once).max_valve_switching_frequency_hz, 1.0);
     }
 
     #[test]

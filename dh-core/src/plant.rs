@@ -6,6 +6,7 @@ use std::fmt::Debug;
 use serde::{Deserialize, Serialize};
 
 use crate::control::Measurements;
+use crate::energy::EnergyIntegrals;
 use crate::error::Result;
 use crate::geometry::CylinderGeometry;
 use crate::valve::{FourWayValve, PerPath, ValveCommand};
@@ -69,6 +70,13 @@ pub trait Plant: dyn_clone::DynClone + Send + Sync + Debug {
     /// under `diagnostics.plant`. The default reports nothing.
     fn diagnostics(&self) -> crate::control::Diagnostics {
         Vec::new()
+    }
+
+    /// The energy account since the plant was built, integrated at the plant's own rate
+    /// ([`EnergyIntegrals`]; `metrics.energy` of a run). The default: `None`, a plant that
+    /// keeps no account.
+    fn energy(&self) -> Option<EnergyIntegrals> {
+        None
     }
 }
 

@@ -17,6 +17,7 @@ use crate::control::{
     ControlContext, FilterContext, ForceController, ForceControllerConfig, Measurements, OuterLoop,
     OuterLoopConfig, Prediction, SideCandidates, VelocityFilter, VelocityFilterConfig,
 };
+use crate::energy::EnergyMetrics;
 use crate::error::{check_positive, DhError, Result, Within};
 use crate::geometry::{Chamber, CylinderGeometry};
 use crate::metrics::{Metrics, MetricsAccumulator};
@@ -100,6 +101,8 @@ pub struct Simulation {
     control_every: usize,
     /// The metrics of the last run, at the full sensor rate.
     metrics: MetricsAccumulator,
+    /// The number of valves of each DFCU (for the per-valve switch counts).
+    valve_counts: PerPath<usize>,
 }
 
 impl Scenario {
@@ -180,7 +183,8 @@ impl Scenario {
             trace_every: run.trace_every,
             sensor_steps,
             control_every,
-            metrics: MetricsAccumulator::default(),
+            metrics: MetricsAccumulator::new(tables.map(|_, t| t.elements.len())),
+            valve_counts: tables.map(|_, t| t.elements.len()),
         })
     }
 
@@ -258,9 +262,12 @@ impl Simulation {
     }
 
     /// The metrics of the run so far, computed at every sensor sample (not from the thinned
-    /// trace): the same as [`Metrics::of`] the trace when `run.trace_every` is 1.
+    /// trace): the same as [`Metrics::of_valves`] the trace when `run.trace_every` is 1,
+    /// with the plant's energy account ([`Plant::energy`], integrated at the plant's rate).
     pub fn metrics(&self) -> Metrics {
-        self.metrics.finish(self.outer_loop.is_some())
+        let mut m = self.metrics.finish(self.outer_loop.is_some());
+        m.energy = self.plant.energy().map(|e| EnergyMetrics::of(&e));
+        m
     }
 
     /// What every plug-in reports about its work so far.
@@ -294,7 +301,7 @@ impl Simulation {
             motion_reference: motion,
             rows: Vec::with_capacity(self.sensor_steps / trace_every + 1),
         };
-        self.metrics = MetricsAccumulator::default();
+        self.metrics = MetricsAccumulator::new(self.valve_counts);
         let mut command = ValveCommand::default();
         let mut force_reference = 0.0;
         let mut prediction = Prediction::default();

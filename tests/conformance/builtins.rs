@@ -36,12 +36,19 @@ fn estimators() -> Vec<Box<dyn EstimatorConfig>> {
     ]
 }
 
-/// The force controllers: both searches, with each estimator, N_cand from 1 to all.
+/// The force controllers: both searches, with each estimator, N_cand from 1 to all, and
+/// both with a switch weight.
 fn force_controllers() -> Vec<Box<dyn ForceControllerConfig>> {
+    let mut switching = NCandSearchConfig::paper();
+    switching.settings.switch_weight = 10.0;
+    let mut switching_exhaustive = ExhaustiveSearchConfig::paper();
+    switching_exhaustive.settings.switch_weight = 25.0;
     let mut v: Vec<Box<dyn ForceControllerConfig>> = vec![
         Box::new(NCandSearchConfig::paper()),
         Box::new(NCandSearchConfig::new(1)),
         Box::new(NCandSearchConfig::new(10_000)),
+        Box::new(switching),
+        Box::new(switching_exhaustive),
     ];
     for estimator in estimators() {
         let mut n_cand = NCandSearchConfig::new(3);
@@ -187,8 +194,13 @@ fn bad_descriptions_name_their_field() {
     let ctx = ctx(&g, &valve);
     let mut exhaustive = ExhaustiveSearchConfig::paper();
     exhaustive.settings.force_weight = -1.0;
-    let bad: Vec<Box<dyn ForceControllerConfig>> =
-        vec![Box::new(NCandSearchConfig::new(0)), Box::new(exhaustive)];
+    let mut switching = NCandSearchConfig::paper();
+    switching.settings.switch_weight = f64::NAN;
+    let bad: Vec<Box<dyn ForceControllerConfig>> = vec![
+        Box::new(NCandSearchConfig::new(0)),
+        Box::new(exhaustive),
+        Box::new(switching),
+    ];
     for c in &bad {
         testkit::force_controller::errors_name_field(c.as_ref(), &ctx).unwrap();
     }

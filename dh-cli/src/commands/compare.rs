@@ -384,11 +384,13 @@ impl Comparison {
             "name",
             "max error (mm)",
             "switches",
+            "max sw. freq. (Hz)",
+            "supply (kJ)",
             "step median (us)",
             "p99 (us)",
             "max (us)",
         ];
-        let rows: Vec<[String; 6]> = self
+        let rows: Vec<[String; 8]> = self
             .variants
             .iter()
             .map(|c| {
@@ -399,6 +401,10 @@ impl Comparison {
                     m.max_position_error_m
                         .map_or("-".to_owned(), |e| sig(e * 1e3, 3)),
                     m.total_switches().to_string(),
+                    sig(m.max_valve_switching_frequency_hz, 3),
+                    m.energy
+                        .as_ref()
+                        .map_or("-".to_owned(), |e| sig(e.supply_j * 1e-3, 3)),
                     sig(t.median_us, 3),
                     sig(t.p99_us, 3),
                     sig(t.max_us, 3),

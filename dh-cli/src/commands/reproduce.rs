@@ -22,7 +22,7 @@ use crate::cli::ReproduceArgs;
 use crate::error::dh_error;
 use crate::keys::Assignment;
 use crate::output::Outputs;
-use crate::report::{Agreement, Report, ReportFigure, Row};
+use crate::report::{Agreement, Report, ReportFigure, Row, Section};
 use crate::scenario::Resolved;
 use crate::ui::{sig, Ui};
 
@@ -502,6 +502,20 @@ impl Reproduction {
             }),
             rows: rows.clone(),
             notes: self.notes(),
+            sections: vec![Section {
+                title: "Switching and energy (not in the paper)".to_owned(),
+                text: "The tracking runs above: valve switchings counted on the commands \
+                       (per valve as the valve description lists them), the energy account \
+                       integrated at the plant's RK4 rate (docs/model.md, section Energy). \
+                       The balance supply - returned to tank = throttling + mechanical work \
+                       + stored change closes to the residual shown."
+                    .to_owned(),
+                head: vec!["quantity".into(), "250 kg".into(), "500 kg".into()],
+                rows: crate::energy::side_by_side(&[
+                    &self.tracking_250.result.metrics,
+                    &self.tracking_500.result.metrics,
+                ]),
+            }],
             figures,
             files: vec![
                 (

@@ -189,6 +189,7 @@ impl Simulated {
                 s.bt
             ),
         ));
+        rows.extend(crate::energy::rows(m));
         format!(
             "scenario {}: {} s simulated in {} s\n{}",
             self.resolved.name,

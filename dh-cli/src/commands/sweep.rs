@@ -197,6 +197,18 @@ struct SweepColumns<'a> {
     valve_switches_pb: Option<u64>,
     valve_switches_bt: Option<u64>,
     #[serde(serialize_with = "number::serialize_option")]
+    max_valve_switching_frequency_hz: Option<f64>,
+    #[serde(serialize_with = "number::serialize_option")]
+    supply_j: Option<f64>,
+    #[serde(serialize_with = "number::serialize_option")]
+    throttling_loss_j: Option<f64>,
+    #[serde(serialize_with = "number::serialize_option")]
+    mechanical_work_j: Option<f64>,
+    #[serde(serialize_with = "number::serialize_option")]
+    stored_change_j: Option<f64>,
+    #[serde(serialize_with = "number::serialize_option")]
+    efficiency: Option<f64>,
+    #[serde(serialize_with = "number::serialize_option")]
     simulated_s: Option<f64>,
     #[serde(serialize_with = "number::serialize_option")]
     wall_s: Option<f64>,
@@ -213,6 +225,7 @@ impl<'a> SweepColumns<'a> {
             };
         };
         let w = &m.valve_switches;
+        let e = m.energy.as_ref();
         Self {
             max_position_error_m: m.max_position_error_m,
             rms_position_error_m: m.rms_position_error_m,
@@ -226,6 +239,15 @@ impl<'a> SweepColumns<'a> {
             valve_switches_at: Some(w.at),
             valve_switches_pb: Some(w.pb),
             valve_switches_bt: Some(w.bt),
+            max_valve_switching_frequency_hz: Some(m.max_valve_switching_frequency_hz),
+            supply_j: e.map(|e| e.supply_j),
+            throttling_loss_j: e.map(|e| {
+                let t = &e.throttling_loss_j;
+                t.pa + t.at + t.pb + t.bt
+            }),
+            mechanical_work_j: e.map(|e| e.mechanical_work_j),
+            stored_change_j: e.map(|e| e.stored_change_j),
+            efficiency: e.and_then(|e| e.efficiency),
             simulated_s: Some(run.simulated_s),
             wall_s: Some(run.wall_s),
             error,
@@ -389,7 +411,9 @@ pub fn sweep(plan: SweepPlan, ui: &Ui) -> anyhow::Result<Sweep> {
 }
 
 impl Sweep {
-    /// `sweep.csv`, `sweep.json` and (if the first varied key is numeric) `sweep.svg`.
+    /// `sweep.csv`, `sweep.json`, (if the first varied key is numeric) `sweep.svg` and (if
+    /// the runs track a motion reference) `sweep-switches.svg`, the max position error
+    /// against the valve switches ([`crate::energy::sweep_tradeoff`]).
     pub fn outputs(&self) -> anyhow::Result<Outputs> {
         let mut outputs = Outputs::new();
         outputs.add("sweep.csv", sweep_csv(&self.vary, &self.runs, &self.grid)?);
@@ -406,6 +430,11 @@ impl Sweep {
         )?;
         if let Some(fig) = sweep_figure(&self.name, &self.vary, &self.runs, &self.grid) {
             outputs.add("sweep.svg", fig.to_svg()?);
+        }
+        if let Some(fig) =
+            crate::energy::sweep_tradeoff(&self.name, &self.vary, &self.runs, &self.grid)
+        {
+            outputs.add("sweep-switches.svg", fig.to_svg()?);
         }
         Ok(outputs)
     }
@@ -619,12 +648,16 @@ mod tests {
              reference_peak_velocity_m_per_s,performance_index_s,\
              performance_index_simulated_peak_s,max_force_error_n,valve_switches,\
              valve_switches_pa,valve_switches_at,valve_switches_pb,valve_switches_bt,\
-             simulated_s,wall_s,error"
+             max_valve_switching_frequency_hz,supply_j,throttling_loss_j,mechanical_work_j,\
+             stored_change_j,efficiency,simulated_s,wall_s,error"
         );
         assert!(lines[1].starts_with("0,1,0.5,"), "{}", lines[1]);
         assert!(lines[1].ends_with(",16,1.2e9,"), "{}", lines[1]);
         // The error stays in the error column: as many fields as the header.
-        assert_eq!(lines[2], "1,2,,,,,,,,,,,,,,,\"it failed, \"\"badly\"\"\"");
+        assert_eq!(
+            lines[2],
+            "1,2,,,,,,,,,,,,,,,,,,,,,\"it failed, \"\"badly\"\"\""
+        );
         let mut r = csv::Reader::from_reader(text.as_bytes());
         let n = r.headers().unwrap().len();
         assert!(r.records().all(|rec| rec.unwrap().len() == n));

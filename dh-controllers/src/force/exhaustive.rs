@@ -124,6 +124,7 @@ impl ForceController for ExhaustiveSearch {
         };
         if let Some((ia, ib)) = self.prune.search(sides, &inputs) {
             core.prediction = sides.apply(ia, ib, references, command);
+            core.note_command(command);
             return;
         }
         // Non-finite inputs: every pair, with its NaN rules.
@@ -143,6 +144,7 @@ impl ForceController for ExhaustiveSearch {
         );
         let nb = sides.b.len();
         core.prediction = sides.apply(flat / nb, flat % nb, references, command);
+        core.note_command(command);
     }
 
     fn prediction(&self) -> Prediction {

@@ -79,6 +79,8 @@ mod ncand;
 mod prune;
 mod select;
 #[cfg(test)]
+mod switching_tests;
+#[cfg(test)]
 mod tests;
 
 pub use exhaustive::{ExhaustiveSearch, ExhaustiveSearchConfig, MAX_EXHAUSTIVE_COMBINATIONS};
@@ -100,6 +102,10 @@ pub struct SearchSettings {
     pub pressure_weight: f64,
     /// Weight `W_uF` of the opening size in eq 8 (N per unit of `b^T u`, >= 0). Paper: 2.
     pub force_weight: f64,
+    /// Weight `W_s` of a valve switching (N per valve whose state differs from the previous
+    /// command, >= 0), added to eq 8's `J` through its per-side costs. Not in the paper;
+    /// default 0, the paper's controller bit for bit.
+    pub switch_weight: f64,
     /// The one-step pressure estimator. Default (and paper): [`HeunConfig`].
     pub estimator: Box<dyn EstimatorConfig>,
 }
@@ -111,6 +117,7 @@ impl SearchSettings {
             bulk_modulus_estimate: 1.5e9,
             pressure_weight: 1e4,
             force_weight: 2.0,
+            switch_weight: 0.0,
             estimator: Box::new(HeunConfig {}),
         }
     }
@@ -121,17 +128,29 @@ impl SearchSettings {
         check_positive("bulk_modulus_estimate", self.bulk_modulus_estimate)?;
         check_non_negative("pressure_weight", self.pressure_weight)?;
         check_non_negative("force_weight", self.force_weight)?;
+        check_non_negative("switch_weight", self.switch_weight)?;
         let estimator = self.estimator.build(ctx).within("estimator")?;
         let sides = Sides::build(ctx, self.bulk_modulus_estimate)?;
         let w = self.force_weight;
-        Ok(SearchCore {
+        let sized_a: Vec<f64> = sides.a.sizes.iter().map(|s| w * s).collect();
+        let sized_b: Vec<f64> = sides.b.sizes.iter().map(|s| w * s).collect();
+        let mut core = SearchCore {
             estimator,
             pressure_weight: self.pressure_weight,
-            weighted_a: sides.a.sizes.iter().map(|s| w * s).collect(),
-            weighted_b: sides.b.sizes.iter().map(|s| w * s).collect(),
+            weighted_a: sized_a.clone(),
+            weighted_b: sized_b.clone(),
+            switching: Switching {
+                weight: self.switch_weight,
+                sized_a,
+                sized_b,
+                previous: ValveCommand::default(),
+            },
             sides,
             prediction: Prediction::default(),
-        })
+        };
+        // The valves start closed: the first step's switchings count from there.
+        core.note_command(&ValveCommand::default());
+        Ok(core)
     }
 }
 
@@ -154,6 +173,7 @@ macro_rules! flat_search_file {
             bulk_modulus_estimate: f64,
             pressure_weight: f64,
             force_weight: f64,
+            switch_weight: f64,
             estimator: Box<dyn dh_core::EstimatorConfig>,
         }
 
@@ -165,6 +185,7 @@ macro_rules! flat_search_file {
                     bulk_modulus_estimate: s.bulk_modulus_estimate,
                     pressure_weight: s.pressure_weight,
                     force_weight: s.force_weight,
+                    switch_weight: s.switch_weight,
                     estimator: s.estimator,
                 }
             }
@@ -176,6 +197,7 @@ macro_rules! flat_search_file {
                     bulk_modulus_estimate: self.bulk_modulus_estimate,
                     pressure_weight: self.pressure_weight,
                     force_weight: self.force_weight,
+                    switch_weight: self.switch_weight,
                     estimator: self.estimator,
                 }
             }
@@ -186,6 +208,7 @@ macro_rules! flat_search_file {
                     bulk_modulus_estimate: s.bulk_modulus_estimate,
                     pressure_weight: s.pressure_weight,
                     force_weight: s.force_weight,
+                    switch_weight: s.switch_weight,
                     estimator: s.estimator,
                 }
             }
@@ -258,12 +281,28 @@ pub struct SearchCore {
     estimator: Box<dyn Estimator>,
     /// `W_up` of eq 7.
     pressure_weight: f64,
-    /// Weighted sizes `W_uF b^T u` per candidate.
+    /// Eq 8's per-side costs per candidate: the weighted sizes `W_uF b^T u`, plus `W_s`
+    /// times the candidate's switchings from the previous command when `W_s > 0`.
     weighted_a: Vec<f64>,
     weighted_b: Vec<f64>,
+    /// The switching penalty's state.
+    switching: Switching,
     sides: Sides,
     /// The prediction behind the last command.
     prediction: Prediction,
+}
+
+/// The switching penalty (`switch_weight`, not in the paper): its weight, the previous
+/// command and the static part of the per-side costs.
+#[derive(Debug, Clone)]
+struct Switching {
+    /// `W_s` (N per switching valve).
+    weight: f64,
+    /// `W_uF b^T u` per candidate.
+    sized_a: Vec<f64>,
+    sized_b: Vec<f64>,
+    /// The command the switchings count from.
+    previous: ValveCommand,
 }
 
 impl SearchCore {
@@ -348,7 +387,9 @@ impl SearchCore {
         self.sides.pred_b[j] * self.sides.area_b
     }
 
-    /// `W_uF b^T u` (N) of candidate `j` of `chamber`'s side: eq 8's size term.
+    /// Eq 8's per-side cost (N) of candidate `j` of `chamber`'s side: the size term
+    /// `W_uF b^T u`, plus `W_s` times the number of the side's valves whose state differs
+    /// from the previous command when the search has a switch weight.
     #[inline]
     pub fn weighted_size(&self, chamber: Chamber, j: usize) -> f64 {
         match chamber {
@@ -362,6 +403,52 @@ impl SearchCore {
     #[inline]
     pub fn apply(&mut self, ia: usize, ib: usize, refs: (f64, f64), command: &mut ValveCommand) {
         self.prediction = self.sides.apply(ia, ib, refs, command);
+        self.note_command(command);
+    }
+
+    /// Makes `command` the one the next step's switchings count from, and with a switch
+    /// weight recomputes every candidate's switching term in eq 8's per-side costs
+    /// ([`weighted_size`](Self::weighted_size)). [`apply`](Self::apply) calls it; a search
+    /// that writes its command another way calls it itself. Without a switch weight it
+    /// only records the command. No allocation.
+    pub fn note_command(&mut self, command: &ValveCommand) {
+        let sw = &mut self.switching;
+        sw.previous = *command;
+        if sw.weight <= 0.0 {
+            return;
+        }
+        let w = sw.weight;
+        for (side, prev, sized, weighted) in [
+            (
+                &self.sides.a,
+                (command.pa, command.at),
+                &sw.sized_a,
+                &mut self.weighted_a,
+            ),
+            (
+                &self.sides.b,
+                (command.pb, command.bt),
+                &sw.sized_b,
+                &mut self.weighted_b,
+            ),
+        ] {
+            for (j, (c, &s)) in weighted.iter_mut().zip(sized).enumerate() {
+                let (inlet, outlet) = side.codes(j);
+                let n = (inlet ^ prev.0).count_ones() + (outlet ^ prev.1).count_ones();
+                *c = s + w * f64::from(n);
+            }
+        }
+    }
+
+    /// The command the next step's switchings count from (the last one applied; all
+    /// closed before the first).
+    pub fn previous_command(&self) -> ValveCommand {
+        self.switching.previous
+    }
+
+    /// `W_s`, the switch weight (N per switching valve; 0: the paper's controller).
+    pub fn switch_weight(&self) -> f64 {
+        self.switching.weight
     }
 
     /// The prediction behind the last [`apply`](Self::apply).

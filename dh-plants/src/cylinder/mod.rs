@@ -74,7 +74,7 @@ mod plant;
 #[cfg(test)]
 mod tests;
 
-use model::Model;
+use model::{Model, Powers};
 pub use plant::Cylinder;
 
 /// The cylinder state `(x, v, pA, pB)` in m, m/s, Pa, Pa.
@@ -285,6 +285,7 @@ impl CylinderConfig {
             stroke: geometry.stroke,
             inverse_mass: 1.0 / self.mass,
             bulk_modulus: self.bulk_modulus,
+            inverse_bulk_modulus: 1.0 / self.bulk_modulus,
             supply: self.supply_pressure,
             tank: self.tank_pressure,
             floor,
@@ -307,6 +308,7 @@ impl CylinderConfig {
             state,
             time: 0.0,
             steps: 0,
+            energy: Powers::zeros(),
         })
     }
 }

@@ -3,11 +3,15 @@
 use dh_core::error::{DhError, Result};
 use dh_core::ode::{rk4_step, Derivative};
 use dh_core::{
-    Diagnostics, FrictionModel, LoadModel, Measurements, PerPath, Plant, PlantState, ValveCommand,
+    Diagnostics, EnergyIntegrals, FrictionModel, LoadModel, Measurements, PerPath, Plant,
+    PlantState, ValveCommand,
 };
 use dh_valves::dynamics::{ValveDynamics, TIME_EPSILON};
 
-use super::model::{check_state, quantise, rhs, Model};
+use super::model::{
+    check_state, quantise, rhs, rhs_powers, Model, Powers, CAVITATION, FRICTION, LOAD, MECHANICAL,
+    MECHANICAL_OUT, STORED, SUPPLY, TANK, THROTTLING,
+};
 use super::{State, POSITION, PRESSURE_A, PRESSURE_B, VELOCITY};
 
 /// The running cylinder plant, built by [`CylinderConfig`](super::CylinderConfig): the
@@ -23,6 +27,9 @@ pub struct Cylinder {
     pub(super) time: f64,
     /// RK4 steps taken since the plant was built.
     pub(super) steps: u64,
+    /// The energy integrals since the plant was built (J), by the indices of
+    /// [`Powers`]: the RK4 quadrature of the power terms at the stages of every step.
+    pub(super) energy: Powers,
 }
 
 impl Cylinder {
@@ -71,28 +78,57 @@ impl Cylinder {
     pub fn valves(&self) -> &ValveDynamics {
         &self.valves
     }
+
+    /// The energy account since the plant was built ([`Plant::energy`], never `None`).
+    pub fn energy_integrals(&self) -> EnergyIntegrals {
+        let e = &self.energy;
+        EnergyIntegrals {
+            supply: e[SUPPLY],
+            returned_to_tank: e[TANK],
+            throttling_loss: PerPath {
+                pa: e[THROTTLING],
+                at: e[THROTTLING + 1],
+                pb: e[THROTTLING + 2],
+                bt: e[THROTTLING + 3],
+            },
+            mechanical_work: e[MECHANICAL],
+            mechanical_work_out: e[MECHANICAL_OUT],
+            stored_change: e[STORED],
+            cavitation_floor: e[CAVITATION],
+            friction_loss: e[FRICTION],
+            load_work: e[LOAD],
+        }
+    }
 }
 
-/// Eq 1 at the four RK4 stages of one step, with the stage times precomputed.
+/// Eq 1 at the four RK4 stages of one step, with the stage times precomputed; sums the
+/// power terms of the stages with RK4's weights (1, 2, 2, 1) into `powers`.
 struct Stages<'a> {
     model: &'a Model,
     valves: &'a ValveDynamics,
     friction: &'a dyn FrictionModel,
     load: &'a dyn LoadModel,
     times: [f64; 4],
+    powers: &'a mut Powers,
 }
 
 impl Derivative<4> for Stages<'_> {
     #[inline(always)]
     fn at(&mut self, stage: usize, y: &State) -> State {
-        rhs(
+        let (d, p) = rhs_powers(
             self.model,
             self.valves,
             self.friction,
             self.load,
             self.times[stage],
             y,
-        )
+        );
+        if stage == 1 || stage == 2 {
+            *self.powers += p * 2.0;
+        } else {
+            *self.powers += p;
+        }
+        d
     }
 }
 
@@ -129,12 +165,14 @@ impl Plant for Cylinder {
             let valves = &self.valves;
             for k in 0..n as usize {
                 let t0 = t + k as f64 * h;
+                let mut powers = Powers::zeros();
                 let stages = Stages {
                     model: &m,
                     valves,
                     friction,
                     load,
                     times: [t0, t0 + 0.5 * h, t0 + 0.5 * h, t0 + h],
+                    powers: &mut powers,
                 };
                 let mut y = rk4_step(&self.state, h, stages);
                 if let Err(e) = check_state(&y, t0 + h) {
@@ -143,6 +181,8 @@ impl Plant for Cylinder {
                 }
                 m.constrain(&mut y, x_blocked);
                 self.state = y;
+                // The same quadrature as the state's: (k1 + 2 k2 + 2 k3 + k4) h / 6.
+                self.energy += powers * (h / 6.0);
             }
             self.steps += n as u64;
             t = seg_end;
@@ -167,6 +207,10 @@ impl Plant for Cylinder {
 
     fn diagnostics(&self) -> Diagnostics {
         vec![("integration_steps".to_owned(), self.steps as f64)]
+    }
+
+    fn energy(&self) -> Option<EnergyIntegrals> {
+        Some(self.energy_integrals())
     }
 
     fn sense(&self) -> Measurements {

@@ -1,0 +1,228 @@
+//! Switching and energy figures for people: the lines `dh simulate` and the reproduction
+//! report show for `metrics.valve_switches*` and `metrics.energy`, and the sweep's trade-off
+//! figure (max position error against valve switches, `sweep-switches.svg`).
+
+use dh_core::{Metrics, Path};
+
+use crate::plot::{Figure, Legend, Panel, Series};
+use crate::ui::sig;
+
+/// The busiest valve: (path, valve index, its switchings), the first on ties; `None`
+/// without per-valve counts.
+pub fn busiest_valve(m: &Metrics) -> Option<(Path, usize, u64)> {
+    let mut best: Option<(Path, usize, u64)> = None;
+    for p in Path::ALL {
+        for (i, &n) in m.valve_switches_per_valve.get(p).iter().enumerate() {
+            if best.map_or(true, |(_, _, b)| n > b) {
+                best = Some((p, i, n));
+            }
+        }
+    }
+    best
+}
+
+fn joules(x: f64) -> String {
+    if x.abs() >= 1e3 {
+        format!("{} kJ", sig(x * 1e-3, 4))
+    } else {
+        format!("{} J", sig(x, 3))
+    }
+}
+
+/// The switching and energy lines of `m` as (quantity, value) pairs, in human units.
+pub fn rows(m: &Metrics) -> Vec<(String, String)> {
+    let mut rows = Vec::new();
+    if let Some((p, i, n)) = busiest_valve(m) {
+        rows.push((
+            "busiest valve".to_owned(),
+            format!("{n} switches ({} valve {i})", p.name().to_uppercase()),
+        ));
+    }
+    rows.push((
+        "max valve switching frequency".to_owned(),
+        format!(
+            "{} Hz{}",
+            sig(m.max_valve_switching_frequency_hz, 3),
+            m.min_valve_switch_interval_s
+                .map_or(String::new(), |t| format!(
+                    " (shortest interval {} ms)",
+                    sig(t * 1e3, 3)
+                ))
+        ),
+    ));
+    let Some(e) = &m.energy else {
+        return rows;
+    };
+    let t = &e.throttling_loss_j;
+    rows.push(("supply energy".to_owned(), joules(e.supply_j)));
+    if e.returned_to_tank_j != 0.0 {
+        rows.push(("returned to tank".to_owned(), joules(e.returned_to_tank_j)));
+    }
+    rows.push((
+        "throttling losses".to_owned(),
+        format!(
+            "{} (PA {}, AT {}, PB {}, BT {})",
+            joules(t.pa + t.at + t.pb + t.bt),
+            joules(t.pa),
+            joules(t.at),
+            joules(t.pb),
+            joules(t.bt)
+        ),
+    ));
+    rows.push((
+        "mechanical work".to_owned(),
+        format!(
+            "{} (delivered {}; friction {}, load {})",
+            joules(e.mechanical_work_j),
+            joules(e.mechanical_work_out_j),
+            joules(e.friction_loss_j),
+            joules(e.load_work_j)
+        ),
+    ));
+    rows.push(("stored energy change".to_owned(), joules(e.stored_change_j)));
+    if e.cavitation_floor_j != 0.0 {
+        rows.push(("cavitation floor".to_owned(), joules(e.cavitation_floor_j)));
+    }
+    rows.push((
+        "efficiency".to_owned(),
+        e.efficiency.map_or("-".to_owned(), |x| {
+            format!("{} % (work delivered / supply)", sig(x * 100.0, 3))
+        }),
+    ));
+    rows.push((
+        "energy balance residual".to_owned(),
+        format!(
+            "{} J{}",
+            sig(e.balance_residual_j, 2),
+            e.balance_residual_relative
+                .map_or(String::new(), |r| format!(" ({} of supply)", sig(r, 2)))
+        ),
+    ));
+    rows
+}
+
+/// [`rows`] of several runs side by side: one row per quantity (those of any run, in the
+/// order they first appear), its label then one cell per run (`-` where a run has none),
+/// after a first row of the valve switches.
+pub fn side_by_side(runs: &[&Metrics]) -> Vec<Vec<String>> {
+    let mut out: Vec<Vec<String>> = vec![std::iter::once("valve switches".to_owned())
+        .chain(runs.iter().map(|m| {
+            let s = &m.valve_switches;
+            format!(
+                "{} (PA {}, AT {}, PB {}, BT {})",
+                m.total_switches(),
+                s.pa,
+                s.at,
+                s.pb,
+                s.bt
+            )
+        }))
+        .collect()];
+    for (k, m) in runs.iter().enumerate() {
+        for (label, value) in rows(m) {
+            let row = match out.iter().position(|r| r[0] == label) {
+                Some(i) => i,
+                None => {
+                    let mut r = vec!["-".to_owned(); runs.len() + 1];
+                    r[0] = label;
+                    out.push(r);
+                    out.len() - 1
+                }
+            };
+            out[row][k + 1] = value;
+        }
+    }
+    out
+}
+
+/// One point of [`tradeoff_figure`]: the line it belongs to, its position along it and
+/// the run's metrics.
+pub struct TradeoffPoint<'a> {
+    /// Legend text of its line (the values of the keys that do not vary along it).
+    pub line: String,
+    /// Its position along the line (the first varied value): points are joined in its
+    /// order.
+    pub along: f64,
+    /// The run's metrics.
+    pub metrics: &'a Metrics,
+}
+
+/// Max position error (mm) against total valve switches, one line per value of `line`
+/// (at most 8) joining its points in the order of `along`, titled with the varied key
+/// `key`; `None` when no run tracks a motion reference.
+pub fn tradeoff_figure(name: &str, key: &str, points: &[TradeoffPoint<'_>]) -> Option<Figure> {
+    let mut lines: Vec<(String, Vec<(f64, f64, f64)>)> = Vec::new();
+    for p in points {
+        let Some(e) = p.metrics.max_position_error_m else {
+            continue;
+        };
+        let pt = (p.along, p.metrics.total_switches() as f64, e * 1e3);
+        match lines.iter_mut().find(|(l, _)| *l == p.line) {
+            Some((_, pts)) => pts.push(pt),
+            None => lines.push((p.line.clone(), vec![pt])),
+        }
+    }
+    if lines.is_empty() {
+        return None;
+    }
+    let series = lines
+        .into_iter()
+        .take(8)
+        .enumerate()
+        .flat_map(|(i, (l, mut pts))| {
+            pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let xy: Vec<(f64, f64)> = pts.iter().map(|&(_, x, y)| (x, y)).collect();
+            let label = if l.is_empty() {
+                format!("along {key}")
+            } else {
+                l
+            };
+            [
+                Series::line(label, xy.clone(), i).width(1),
+                Series::line("", xy, i).points().width(0),
+            ]
+        })
+        .collect();
+    Some(Figure::single(Panel {
+        title: format!("{name}: max position error against valve switches ({key})"),
+        x_label: "valve switches (openings + closings, all paths)".into(),
+        y_label: "max position error (mm)".into(),
+        series,
+        legend: Legend::UpperRight,
+        ..Panel::default()
+    }))
+}
+
+/// [`tradeoff_figure`] of a sweep: along the first varied key (its values where they are
+/// numbers, else their order), one line per combination of the other keys.
+pub fn sweep_tradeoff(
+    name: &str,
+    vary: &[crate::commands::sweep::Vary],
+    runs: &[crate::commands::sweep::SweepRun],
+    grid: &[Vec<usize>],
+) -> Option<Figure> {
+    let first = vary.first()?;
+    let points: Vec<TradeoffPoint<'_>> = runs
+        .iter()
+        .zip(grid)
+        .filter_map(|(r, idx)| {
+            let metrics = r.metrics.as_ref()?;
+            let line: Vec<String> = vary[1..]
+                .iter()
+                .zip(&idx[1..])
+                .map(|(v, &i)| format!("{}={}", v.key, v.raw[i]))
+                .collect();
+            let along = match &first.values[idx[0]] {
+                toml::Value::Float(f) => *f,
+                toml::Value::Integer(i) => *i as f64,
+                _ => idx[0] as f64,
+            };
+            Some(TradeoffPoint {
+                line: line.join(", "),
+                along,
+                metrics,
+            })
+        })
+        .collect();
+    tradeoff_figure(name, &first.key, &points)
+}
