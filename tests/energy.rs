@@ -126,22 +126,40 @@ fn a_chamber_emptying_to_tank_matches_the_hand_calculation() {
     assert!(e.balance_residual().abs() < 1e-12 * released);
 }
 
-/// A tracking run's energy metrics, and its plant's final speed.
-fn tracking(mass: f64, seconds: f64) -> (Metrics, f64) {
+/// The compression energy `sum V p^2 / (2 B)` of the oil in both chambers in `state`
+/// (the paper's geometry, B = 1.2 GPa).
+fn compression_energy(state: &dh::core::PlantState) -> f64 {
+    let g = CylinderGeometry::paper();
+    let x = state.position;
+    (g.volume(Chamber::A, x) * state.pressure_a.powi(2)
+        + g.volume(Chamber::B, x) * state.pressure_b.powi(2))
+        / (2.0 * 1.2e9)
+}
+
+/// A tracking run's energy metrics, its plant's final speed and the change of the
+/// compression energy from the first state to the last.
+fn tracking(mass: f64, seconds: f64) -> (Metrics, f64, f64) {
     let mut s: Scenario = presets::paper_tracking(mass);
     s.run.duration = Some(seconds);
     let mut sim = s.build().unwrap();
+    let first = sim.plant().state();
     sim.run().unwrap();
-    (sim.metrics(), sim.plant().state().velocity)
+    let last = sim.plant().state();
+    (
+        sim.metrics(),
+        last.velocity,
+        compression_energy(&last) - compression_energy(&first),
+    )
 }
 
 /// The balance on the paper's tracking runs (shortened to the first move and a hold):
-/// supply - returned = throttling + mechanical work + stored change, far inside 0.1 %;
-/// and on the mechanical side the work equals friction plus the kinetic energy left.
+/// supply - returned = throttling + mechanical work + stored change, far inside 0.1 %,
+/// also with the stored change taken from the end states alone (`V p^2 / (2 B)`); and on
+/// the mechanical side the work equals friction plus the kinetic energy left.
 #[test]
 fn the_energy_balance_closes_on_tracking_runs() {
     for mass in [250.0, 500.0] {
-        let (m, v_end) = tracking(mass, 1.6);
+        let (m, v_end, compression) = tracking(mass, 1.6);
         let e = m.energy.expect("energy metrics");
         let t = &e.throttling_loss_j;
         let lhs = e.supply_j - e.returned_to_tank_j;
@@ -150,6 +168,11 @@ fn the_energy_balance_closes_on_tracking_runs() {
         assert!((lhs - rhs).abs() < 1e-3 * e.supply_j, "{lhs} vs {rhs}");
         assert!((lhs - rhs).abs() < 1e-9 * e.supply_j, "{lhs} vs {rhs}");
         assert_eq!(e.cavitation_floor_j, 0.0);
+        // The state function differs from the integrated compression work by
+        // integral p^2 dV / (2 B) and the quadrature: well inside 0.1 % of the supply.
+        let by_states = lhs - (rhs - e.stored_change_j + compression);
+        assert!(by_states.abs() < 1e-3 * e.supply_j, "{by_states}");
+        assert!(by_states != 0.0);
         assert!(e.balance_residual_relative.unwrap().abs() < 1e-9);
         // Every path throttles; no work is done against a load.
         assert!([t.pa, t.at, t.pb, t.bt].iter().all(|&l| l > 0.0), "{t:?}");

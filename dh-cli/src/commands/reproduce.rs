@@ -506,7 +506,7 @@ impl Reproduction {
                 title: "Switching and energy (not in the paper)".to_owned(),
                 text: "The tracking runs above: valve switchings counted on the commands \
                        (per valve as the valve description lists them), the energy account \
-                       integrated at the plant's RK4 rate (docs/model.md, section Energy). \
+                       integrated at the plant's RK4 rate (docs/model.md, section 9). \
                        The balance supply - returned to tank = throttling + mechanical work \
                        + stored change closes to the residual shown."
                     .to_owned(),
