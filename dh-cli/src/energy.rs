@@ -151,7 +151,9 @@ pub struct TradeoffPoint<'a> {
 /// (at most 8) joining its points in the order of `along`, titled with the varied key
 /// `key`; `None` when no run tracks a motion reference.
 pub fn tradeoff_figure(name: &str, key: &str, points: &[TradeoffPoint<'_>]) -> Option<Figure> {
-    let mut lines: Vec<(String, Vec<(f64, f64, f64)>)> = Vec::new();
+    // Per line: its label and its points (along, switches, error in mm).
+    type Line = (String, Vec<(f64, f64, f64)>);
+    let mut lines: Vec<Line> = Vec::new();
     for p in points {
         let Some(e) = p.metrics.max_position_error_m else {
             continue;

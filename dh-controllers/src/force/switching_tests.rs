@@ -4,7 +4,7 @@
 
 use super::exhaustive::all_pairs_min;
 use super::*;
-use dh_core::{CylinderGeometry, ForceController, ForceControllerConfig};
+use dh_core::{CylinderGeometry, ForceControllerConfig};
 
 use crate::estimators::Heun;
 
