@@ -1,5 +1,6 @@
-//! The per-sample methods of the built-in controllers do not allocate: many control steps
-//! with varying measurements, counted by the kit's allocator
+//! The per-sample methods of the built-in controllers (with and without the switching
+//! penalty) and the plant's steps with its energy account do not allocate: many control
+//! steps with varying measurements, counted by the kit's allocator
 //! ([`dh::testkit::allocations_during`]), make no allocation. The kit counts only the
 //! allocations of the thread that runs the steps: the test harness's own threads (output
 //! capture, the slow-test timer) may allocate at any time, as seen on CI.
@@ -37,9 +38,14 @@ fn control_steps_do_not_allocate() {
             initial_position: 0.2,
         })
         .unwrap();
-    // The same through the trait objects a simulator holds.
-    let mut boxed: Box<dyn ForceController> =
-        NCandSearchConfig::paper().build(&ctx(&equal)).unwrap();
+    // The same through the trait objects a simulator holds, with the switching penalty
+    // (its per-side costs are recomputed every step).
+    let mut switching = NCandSearchConfig::paper();
+    switching.settings.switch_weight = 10.0;
+    let mut boxed: Box<dyn ForceController> = switching.build(&ctx(&equal)).unwrap();
+    let mut switching = ExhaustiveSearchConfig::paper();
+    switching.settings.switch_weight = 10.0;
+    let mut switching_exhaustive = switching.build(&ctx(&binary)).unwrap();
 
     let mut command = ValveCommand::default();
     let mut checksum = 0u64;
@@ -74,10 +80,44 @@ fn control_steps_do_not_allocate() {
             checksum = checksum.wrapping_add(command.pb ^ command.at << 8);
             boxed.step(&m, f, &mut command);
             checksum = checksum.wrapping_add(command.pa);
+            switching_exhaustive.step(&m, f, &mut command);
+            checksum = checksum.wrapping_add(command.bt);
             checksum = checksum.wrapping_add(n_cand.prediction().force.to_bits() >> 40);
         }
     });
     assert_eq!(during, 0, "{during} allocations during the control steps");
     // The loop did real work (and the optimiser could not drop it).
     assert_ne!(std::hint::black_box(checksum), 0);
+}
+
+#[test]
+fn plant_steps_with_the_energy_account_do_not_allocate() {
+    use dh::core::{PerPath, PlantConfig, PlantContext};
+    let geometry = CylinderGeometry::paper();
+    let valve = paper_equal_4x16();
+    let mut plant = dh::plants::CylinderConfig::paper(250.0)
+        .build(&PlantContext {
+            geometry: &geometry,
+            valve: &valve,
+        })
+        .unwrap();
+    let mut supply = 0.0;
+    let during = dh::testkit::allocations_during(|| {
+        for k in 0..500u64 {
+            if k % 4 == 0 {
+                let n = (k / 4) % 17;
+                let code = (1u64 << n) - 1;
+                plant.command(&PerPath {
+                    pa: code,
+                    at: 0xffff >> n,
+                    pb: 0xffff >> (16 - n),
+                    bt: code >> 1,
+                });
+            }
+            plant.advance(1e-3).unwrap();
+            supply += plant.energy().map_or(0.0, |e| e.supply);
+        }
+    });
+    assert_eq!(during, 0, "{during} allocations during the plant steps");
+    assert!(std::hint::black_box(supply) > 0.0);
 }
