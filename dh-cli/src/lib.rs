@@ -69,6 +69,7 @@ use clap::Parser;
 pub mod cli;
 pub mod commands;
 pub mod diagnostics;
+pub mod energy;
 pub mod error;
 pub mod keys;
 pub mod montecarlo;
