@@ -215,6 +215,7 @@ pub struct TraceFile {
     seen: usize,
     keep_every: usize,
     kept: Trace,
+    writing: std::time::Duration,
 }
 
 impl TraceFile {
@@ -229,7 +230,14 @@ impl TraceFile {
             seen: 0,
             keep_every: 1,
             kept: Trace::default(),
+            writing: std::time::Duration::ZERO,
         })
+    }
+
+    /// The wall-clock time spent writing rows so far (s): `dh simulate` leaves it out of
+    /// the run's `wall_s`, which times the simulation.
+    pub fn writing_s(&self) -> f64 {
+        self.writing.as_secs_f64()
     }
 
     /// Flushes the file and returns the rows kept for the plots.
@@ -253,10 +261,12 @@ impl dh_core::TraceSink for TraceFile {
     }
 
     fn record(&mut self, row: &dh_core::TraceRow) -> dh_core::Result<()> {
-        if let Err(e) = self
+        let t0 = std::time::Instant::now();
+        let written = self
             .writer
-            .serialize(dh_core::TraceRecord::new(row, self.motion))
-        {
+            .serialize(dh_core::TraceRecord::new(row, self.motion));
+        self.writing += t0.elapsed();
+        if let Err(e) = written {
             return Err(dh_core::DhError::Stopped {
                 time: row.time,
                 reason: format!("cannot write `{}`: {e}", self.shown.display()),

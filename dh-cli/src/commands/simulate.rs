@@ -430,6 +430,8 @@ pub fn run(args: SimulateArgs, ui: &Ui) -> anyhow::Result<()> {
     let done = simulate_into(resolved, &mut progress, &mut trace);
     bar.finish_and_clear();
     let mut done = done?;
+    // `wall_s` times the simulation, as for a run whose trace is kept in memory.
+    done.run.wall_s = (done.run.wall_s - trace.writing_s()).max(0.0);
     done.result.trace = trace.finish()?;
     let outputs = done.outputs_but_trace(!args.no_plots)?;
     out.write(&outputs)?;
