@@ -21,7 +21,8 @@
 //! | `dh simulate [SCENARIO]` | one closed-loop simulation | `summary.json`, `trace.csv`, plots | [`commands::simulate::simulate`] |
 //! | `dh bode [SCENARIO]` | force-control frequency response, -90 degree bandwidth | `bode.json`, `bode.svg` | [`commands::bode::bode`] |
 //! | `dh robust [SCENARIO]` | linear robust analysis of the outer loops | `robust.json`, plots | [`commands::robust::robust`] |
-//! | `dh sweep SCENARIO --vary KEY=V1,V2` | a parameter grid, in parallel | `sweep.csv`, `sweep.json` | [`commands::sweep::sweep`] |
+//! | `dh sweep SCENARIO --vary KEY=V1,V2` | a parameter grid or Monte Carlo samples, in parallel, whole or one shard | `sweep.csv`, `sweep.json`, `sweep.svg` | [`commands::sweep::sweep`] |
+//! | `dh merge DIR... --out DIR` | the shards of a sweep joined | `sweep.csv`, `sweep.json`, `sweep.svg` | [`commands::merge::merge`] |
 //! | `dh compare A B [C ...]` | scenarios side by side, with the controller's step times | `compare.json`, `compare.svg` | [`commands::compare::compare`] |
 //! | `dh reproduce` | every experiment of the paper, with a report | `report.html`, `report.md`, `results.json` | [`commands::reproduce::reproduce`] |
 //! | `dh scenario list/show/keys/check` | the built-in scenarios and their keys | (stdout) | [`scenario`] |
@@ -30,12 +31,14 @@
 //! that names each plug-in by its typetag `type`; `--set KEY=VALUE` overrides any field by
 //! its dotted key, defaults included ([`scenario::load`], [`keys::apply_sets`]). Every
 //! number is in SI units. Each experiment's result renders its files as [`output::Outputs`],
-//! written only once everything is computed.
+//! written once everything is computed into a temporary directory that replaces the output
+//! directory as a whole ([`output_dir`]: marker, lock, exchange-rename, cleanup on signals).
 //!
 //! Exit status: 0 on success, 1 when a run fails (a simulation diverges, an output cannot
 //! be written), 2 on bad input (command line, scenario, `--set`, a value that fails
-//! validation, a plug-in tag registered twice); bad input writes nothing. See `docs/cli.md`
-//! and `docs/scenarios.md`.
+//! validation, work beyond a documented limit, an output directory dh may not replace or
+//! that another run is writing, a plug-in tag registered twice); bad input writes nothing;
+//! 128 + the signal on SIGINT, SIGTERM or SIGHUP. See `docs/cli.md` and `docs/scenarios.md`.
 //!
 //! # Example
 //!
@@ -66,17 +69,23 @@ use clap::Parser;
 pub mod cli;
 pub mod commands;
 pub mod diagnostics;
+pub mod energy;
 pub mod error;
 pub mod keys;
+pub mod montecarlo;
 pub mod output;
+pub mod output_dir;
 pub mod plot;
 pub mod report;
 pub mod scenario;
 pub mod ui;
 
 /// Runs the `dh` command line from [`std::env::args_os`] and returns its exit status: what
-/// the `dh` binary does. See [`run_from`].
+/// the `dh` binary does. See [`run_from`]; in addition, SIGINT, SIGTERM and SIGHUP remove
+/// the temporaries of an output being written and exit with 128 + the signal
+/// ([`output_dir::install_signal_cleanup`]).
 pub fn run() -> ExitCode {
+    output_dir::install_signal_cleanup();
     run_from(std::env::args_os())
 }
 

@@ -6,6 +6,7 @@ use std::fmt::Debug;
 use serde::{Deserialize, Serialize};
 
 use crate::control::Measurements;
+use crate::energy::EnergyIntegrals;
 use crate::error::Result;
 use crate::geometry::CylinderGeometry;
 use crate::valve::{FourWayValve, PerPath, ValveCommand};
@@ -70,6 +71,34 @@ pub trait Plant: dyn_clone::DynClone + Send + Sync + Debug {
     fn diagnostics(&self) -> crate::control::Diagnostics {
         Vec::new()
     }
+
+    /// The energy account since the plant was built, integrated at the plant's own rate
+    /// ([`EnergyIntegrals`]; `metrics.energy` of a run). The default: `None`, a plant that
+    /// keeps no account.
+    fn energy(&self) -> Option<EnergyIntegrals> {
+        None
+    }
+
+    /// The integration steps one [`advance`](Self::advance)`(duration)` takes when no valve
+    /// switches inside it, for the work limit a run is checked against before it starts
+    /// ([`crate::sim::MAX_INTEGRATION_STEPS`]). The default is one step per call.
+    fn integration_steps(&self, duration: f64) -> IntegrationSteps {
+        let _ = duration;
+        IntegrationSteps {
+            steps: 1,
+            field: "",
+        }
+    }
+}
+
+/// What [`Plant::integration_steps`] reports: the work of one [`Plant::advance`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct IntegrationSteps {
+    /// Integration steps per call (saturating).
+    pub steps: u64,
+    /// The plant's own field that sets the step (`integration_step`), named in the error
+    /// of a run that would take too many; empty if it has none.
+    pub field: &'static str,
 }
 
 dyn_clone::clone_trait_object!(Plant);

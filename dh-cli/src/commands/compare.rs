@@ -34,7 +34,7 @@ use crate::plot::{Figure, Legend, Panel, Series};
 use crate::scenario::{parse_sets, Resolved};
 use crate::ui::{sig, Ui};
 
-use super::simulate::{simulate_observed, RunInfo, Simulated};
+use super::simulate::{simulate_into, RunInfo, Simulated};
 
 /// One scenario to compare.
 #[derive(Debug, Clone)]
@@ -224,7 +224,8 @@ pub fn compare(variants: Vec<Variant>) -> anyhow::Result<Comparison> {
     let mut out = Vec::with_capacity(variants.len());
     for v in variants {
         let mut timer = StepTimer::for_scenario(&v.resolved.scenario);
-        let simulated = simulate_observed(v.resolved, &mut timer)?;
+        // The trace is not wanted: only the metrics and the step times.
+        let simulated = simulate_into(v.resolved, &mut timer, &mut dh_core::trace::Discard)?;
         out.push(Compared {
             source: v.source,
             simulated,
@@ -384,11 +385,13 @@ impl Comparison {
             "name",
             "max error (mm)",
             "switches",
+            "max sw. freq. (Hz)",
+            "supply (kJ)",
             "step median (us)",
             "p99 (us)",
             "max (us)",
         ];
-        let rows: Vec<[String; 6]> = self
+        let rows: Vec<[String; 8]> = self
             .variants
             .iter()
             .map(|c| {
@@ -399,6 +402,10 @@ impl Comparison {
                     m.max_position_error_m
                         .map_or("-".to_owned(), |e| sig(e * 1e3, 3)),
                     m.total_switches().to_string(),
+                    sig(m.max_valve_switching_frequency_hz, 3),
+                    m.energy
+                        .as_ref()
+                        .map_or("-".to_owned(), |e| sig(e.supply_j * 1e-3, 3)),
                     sig(t.median_us, 3),
                     sig(t.p99_us, 3),
                     sig(t.max_us, 3),
@@ -444,9 +451,9 @@ impl Comparison {
 pub fn run(args: CompareArgs, ui: &Ui) -> anyhow::Result<()> {
     let sets = parse_sets(&args.overrides.set)?;
     let variants = variants(&args.scenarios, &sets)?;
+    let out = crate::output_dir::OutputDir::begin(&args.out)?;
     let done = compare(variants)?;
-    done.outputs(!args.no_plots)?
-        .write_and_report(&args.out, ui, done.table())?;
+    out.finish(&done.outputs(!args.no_plots)?, ui, done.table())?;
     Ok(())
 }
 
