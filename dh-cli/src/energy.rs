@@ -101,22 +101,25 @@ pub fn rows(m: &Metrics) -> Vec<(String, String)> {
     rows
 }
 
+/// The valve switches of a run: the total, then per path.
+pub fn switches(m: &Metrics) -> String {
+    let s = &m.valve_switches;
+    format!(
+        "{} (PA {}, AT {}, PB {}, BT {})",
+        m.total_switches(),
+        s.pa,
+        s.at,
+        s.pb,
+        s.bt
+    )
+}
+
 /// [`rows`] of several runs side by side: one row per quantity (those of any run, in the
 /// order they first appear), its label then one cell per run (`-` where a run has none),
 /// after a first row of the valve switches.
 pub fn side_by_side(runs: &[&Metrics]) -> Vec<Vec<String>> {
     let mut out: Vec<Vec<String>> = vec![std::iter::once("valve switches".to_owned())
-        .chain(runs.iter().map(|m| {
-            let s = &m.valve_switches;
-            format!(
-                "{} (PA {}, AT {}, PB {}, BT {})",
-                m.total_switches(),
-                s.pa,
-                s.at,
-                s.pb,
-                s.bt
-            )
-        }))
+        .chain(runs.iter().map(|m| switches(m)))
         .collect()];
     for (k, m) in runs.iter().enumerate() {
         for (label, value) in rows(m) {

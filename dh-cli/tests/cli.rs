@@ -3,14 +3,12 @@
 //! files written) and `dh reproduce --quick`.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
 use serde_json::Value;
 
-/// The words of a command line, split at white space (no argument here contains any).
-fn words(line: &str) -> Vec<&str> {
-    line.split_whitespace().collect()
-}
+mod common;
+use common::words;
 
 /// A scratch directory that the binary runs in.
 struct Dir(tempfile::TempDir);
@@ -36,12 +34,7 @@ impl Dir {
 
     /// Runs `dh ARGS` here.
     fn dh(&self, args: &[&str]) -> Output {
-        Command::new(env!("CARGO_BIN_EXE_dh"))
-            .args(args)
-            .current_dir(self.path())
-            .env_remove("RUST_BACKTRACE")
-            .output()
-            .expect("the dh binary runs")
+        common::dh(self.path(), args)
     }
 
     /// Runs `dh ARGS` and expects success.

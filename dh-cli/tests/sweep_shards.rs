@@ -3,20 +3,11 @@
 //! fails validation is a row; `dh merge` refuses what is not one shard of each slice of one
 //! sweep.
 
-use std::path::Path;
-use std::process::{Command, Output};
-
 use serde_json::Value;
+use std::path::Path;
 
-/// Runs `dh ARGS` in `dir`.
-fn dh(dir: &Path, args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_dh"))
-        .args(args)
-        .current_dir(dir)
-        .env_remove("RUST_BACKTRACE")
-        .output()
-        .expect("the dh binary runs")
-}
+mod common;
+use common::{dh, words};
 
 /// Runs `dh ARGS` and expects exit code `code`.
 fn expect(dir: &Path, code: i32, args: &[&str]) -> String {
@@ -102,17 +93,10 @@ fn with<'a>(base: &[&'a str], more: &[&'a str]) -> Vec<&'a str> {
 fn three_shards_merge_into_the_whole_sweep() {
     let d = tempfile::tempdir().unwrap();
     let d = d.path();
-    let sweep = [
-        "-q",
-        "sweep",
-        "paper-250kg",
-        "--vary",
-        "plant.mass=250,375,500",
-        "--vary",
-        "controller.n_cand=2,6",
-        "--set",
-        "run.duration=0.8",
-    ];
+    let sweep = words(
+        "-q sweep paper-250kg --vary plant.mass=250,375,500 --vary controller.n_cand=2,6 \
+         --set run.duration=0.8",
+    );
     expect(d, 0, &with(&sweep, &["-j", "2", "--out", "whole"]));
     for k in 1..=3 {
         let shard = format!("{k}/3");
@@ -131,7 +115,7 @@ fn three_shards_merge_into_the_whole_sweep() {
         assert_eq!(j["runs"].as_array().unwrap().len(), 2);
     }
     // In any order.
-    expect(d, 0, &["-q", "merge", "s3", "s1", "s2", "--out", "merged"]);
+    expect(d, 0, &words("-q merge s3 s1 s2 --out merged"));
     let (whole, merged) = (d.join("whole"), d.join("merged"));
     assert_eq!(runs(&merged), runs(&whole));
     assert_eq!(runs(&whole).len(), 6);
@@ -155,17 +139,7 @@ fn three_shards_merge_into_the_whole_sweep() {
     expect(
         d,
         0,
-        &[
-            "-q",
-            "merge",
-            "s1",
-            "s2",
-            "s3",
-            "--metric",
-            "valve_switches",
-            "--out",
-            "m2",
-        ],
+        &words("-q merge s1 s2 s3 --metric valve_switches --out m2"),
     );
     let svg = std::fs::read_to_string(d.join("m2/sweep.svg")).unwrap();
     assert!(svg.contains("valve switches"), "the merge's --metric");
@@ -177,21 +151,10 @@ fn monte_carlo_is_the_same_for_any_jobs_and_shards_and_keeps_failed_samples() {
     let d = d.path();
     // A mass from -200 to 600 kg: some samples (2 of the 6 of seed 1) fail validation and
     // are rows with errors.
-    let sweep = [
-        "-q",
-        "sweep",
-        "paper-250kg",
-        "--vary",
-        "controller.n_cand=2,6",
-        "--vary",
-        "plant.mass=uniform:-200:600",
-        "--samples",
-        "6",
-        "--seed",
-        "1",
-        "--set",
-        "run.duration=0.8",
-    ];
+    let sweep = words(
+        "-q sweep paper-250kg --vary controller.n_cand=2,6 --vary plant.mass=uniform:-200:600 \
+         --samples 6 --seed 1 --set run.duration=0.8",
+    );
     let err = expect(d, 1, &with(&sweep, &["-j", "1", "--out", "j1"]));
     assert!(
         err.contains("runs failed") && err.contains("plant.mass"),
@@ -208,7 +171,7 @@ fn monte_carlo_is_the_same_for_any_jobs_and_shards_and_keeps_failed_samples() {
         );
         assert!(matches!(out.status.code(), Some(0 | 1)), "{out:?}");
     }
-    expect(d, 1, &["-q", "merge", "s2", "s1", "--out", "merged"]);
+    expect(d, 1, &words("-q merge s2 s1 --out merged"));
     let (j1, j2, merged) = (d.join("j1"), d.join("j2"), d.join("merged"));
     assert_eq!(runs(&j1), runs(&j2));
     assert_eq!(runs(&merged), runs(&j1));
@@ -272,15 +235,7 @@ fn monte_carlo_is_the_same_for_any_jobs_and_shards_and_keeps_failed_samples() {
 fn merge_refuses_what_is_not_one_sweep_whole() {
     let d = tempfile::tempdir().unwrap();
     let d = d.path();
-    let sweep = [
-        "-q",
-        "sweep",
-        "paper-250kg",
-        "--vary",
-        "plant.mass=250,300,350",
-        "--set",
-        "run.duration=0.05",
-    ];
+    let sweep = words("-q sweep paper-250kg --vary plant.mass=250,300,350 --set run.duration=0.05");
     for k in 1..=3 {
         expect(
             d,
@@ -297,14 +252,7 @@ fn merge_refuses_what_is_not_one_sweep_whole() {
         0,
         &with(
             &sweep,
-            &[
-                "--set",
-                "plant.bulk_modulus=1e9",
-                "--shard",
-                "2/3",
-                "--out",
-                "b2",
-            ],
+            &words("--set plant.bulk_modulus=1e9 --shard 2/3 --out b2"),
         ),
     );
     expect(d, 0, &with(&sweep, &["--shard", "1/2", "--out", "half1"]));
@@ -342,7 +290,7 @@ fn merge_refuses_what_is_not_one_sweep_whole() {
     );
     std::fs::write(d.join("a3/sweep.json"), "{}").unwrap();
     refused(d, &["merge", "a1", "a2", "a3"], &["a3/sweep.json"]);
-    let err = expect(d, 2, &["merge", "a1", "a2", "a1", "--out", "a1"]);
+    let err = expect(d, 2, &words("merge a1 a2 a1 --out a1"));
     assert!(err.contains("--out"), "{err}");
     refused(
         d,
@@ -382,28 +330,15 @@ fn bad_shards_and_monte_carlo_flags_are_refused_alike_in_every_shard() {
     // The run limit is the whole sweep's, not a shard's.
     refused(
         d,
-        &[
-            "sweep",
-            "paper-250kg",
-            "--vary",
-            "plant.mass=1:2:60000",
-            "--vary",
-            "controller.n_cand=1,2",
-            "--shard",
-            "1/1000",
-        ],
+        &words(
+            "sweep paper-250kg --vary plant.mass=1:2:60000 --vary controller.n_cand=1,2 \
+             --shard 1/1000",
+        ),
         &["100000 runs"],
     );
     refused(
         d,
-        &[
-            "sweep",
-            "paper-250kg",
-            "--vary",
-            "plant.mass=uniform:1:2",
-            "--samples",
-            "100001",
-        ],
+        &words("sweep paper-250kg --vary plant.mass=uniform:1:2 --samples 100001"),
         &["100000 runs"],
     );
     refused(
@@ -418,40 +353,20 @@ fn bad_shards_and_monte_carlo_flags_are_refused_alike_in_every_shard() {
     refused(d, &with(&random, &["--samples", "x"]), &["--samples"]);
     refused(
         d,
-        &[
-            "sweep",
-            "paper-250kg",
-            "--vary",
-            "controller.n_cand=uniform:1:5",
-            "--samples",
-            "2",
-        ],
+        &words("sweep paper-250kg --vary controller.n_cand=uniform:1:5 --samples 2"),
         &["controller.n_cand", "real number"],
     );
     refused(
         d,
-        &[
-            "sweep",
-            "paper-250kg",
-            "--vary",
-            "plant.mass=normal:250:-1",
-            "--samples",
-            "2",
-        ],
+        &words("sweep paper-250kg --vary plant.mass=normal:250:-1 --samples 2"),
         &["SD"],
     );
     refused(
         d,
-        &[
-            "sweep",
-            "paper-250kg",
-            "--vary",
-            "plant.mass=250,300",
-            "--vary",
-            "plant.mass=uniform:1:2",
-            "--samples",
-            "2",
-        ],
+        &words(
+            "sweep paper-250kg --vary plant.mass=250,300 --vary plant.mass=uniform:1:2 \
+             --samples 2",
+        ),
         &["varied twice"],
     );
 }

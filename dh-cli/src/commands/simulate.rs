@@ -250,18 +250,7 @@ impl Simulated {
             "pressure B".to_owned(),
             format!("{} ... {} MPa", sig(b.0 * 1e-6, 3), sig(b.1 * 1e-6, 3)),
         ));
-        let s = &m.valve_switches;
-        rows.push((
-            "valve switches".to_owned(),
-            format!(
-                "{} (PA {}, AT {}, PB {}, BT {})",
-                m.total_switches(),
-                s.pa,
-                s.at,
-                s.pb,
-                s.bt
-            ),
-        ));
+        rows.push(("valve switches".to_owned(), crate::energy::switches(m)));
         rows.extend(crate::energy::rows(m));
         format!(
             "scenario {}: {} s simulated in {} s\n{}",

@@ -3,42 +3,18 @@
 //! paper's controller.
 
 use super::exhaustive::all_pairs_min;
+use super::tests::{context_for, Unbounded};
 use super::*;
+use dh_core::fixtures::Lcg;
 use dh_core::{CylinderGeometry, ForceControllerConfig};
 
 use crate::estimators::Heun;
 
-/// Heun without bounds: the searches predict every candidate.
-#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
-struct UnboundedHeun;
-
-#[typetag::serde(name = "test_switching_unbounded_heun")]
-impl EstimatorConfig for UnboundedHeun {
-    fn build(&self, _ctx: &ControlContext<'_>) -> Result<Box<dyn Estimator>> {
-        Ok(Box::new(UnboundedHeun))
-    }
-}
-
-impl Estimator for UnboundedHeun {
-    fn predict(&self, step: &ChamberStep, candidates: &SideCandidates, out: &mut [f64]) {
-        Heun {}.predict(step, candidates, out);
-    }
-
-    fn order(&self) -> u32 {
-        2
-    }
-}
-
 /// A sequence of samples near the balanced pressures with small forces, as in a tracking
 /// run, where consecutive commands overlap and the switching term decides.
 fn samples(n: usize) -> Vec<(Measurements, f64)> {
-    let mut state = 0x5717c4_u64;
-    let mut unit = move || {
-        state = state
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (state >> 11) as f64 / (1u64 << 53) as f64
-    };
+    let mut r = Lcg(0x5717c4);
+    let mut unit = move || r.unit();
     (0..n)
         .map(|k| {
             let m = Measurements {
@@ -53,17 +29,6 @@ fn samples(n: usize) -> Vec<(Measurements, f64)> {
             (m, 2e3 * unit() - 1e3)
         })
         .collect()
-}
-
-fn context_for<'a>(
-    g: &'a CylinderGeometry,
-    valve: &'a dh_core::FourWayValve,
-) -> ControlContext<'a> {
-    ControlContext {
-        geometry: g,
-        valve,
-        sample_time: 4e-3,
-    }
 }
 
 /// Valves of side candidate `j` whose state differs from `previous` (inlet, outlet codes).
@@ -81,7 +46,7 @@ fn the_exhaustive_search_minimises_eq_8_with_the_switching_term_exactly() {
         let mut config = ExhaustiveSearchConfig::paper();
         config.settings.switch_weight = w;
         let mut fast = config.build(&ctx).unwrap();
-        config.settings.estimator = Box::new(UnboundedHeun);
+        config.settings.estimator = Box::new(Unbounded);
         let mut full = config.build(&ctx).unwrap();
         let mut all = NCandSearchConfig::new(usize::MAX);
         all.settings.switch_weight = w;
@@ -137,7 +102,7 @@ fn the_bounded_n_cand_search_with_a_switch_weight_equals_the_full_one() {
             let mut config = NCandSearchConfig::new(n);
             config.settings.switch_weight = 8.0;
             let mut fast = config.build(&ctx).unwrap();
-            config.settings.estimator = Box::new(UnboundedHeun);
+            config.settings.estimator = Box::new(Unbounded);
             let mut full = config.build(&ctx).unwrap();
             let (mut c1, mut c2) = (ValveCommand::default(), ValveCommand::default());
             for (k, (m, f)) in samples(200).iter().enumerate() {

@@ -7,7 +7,7 @@ use dh_core::{CylinderGeometry, DhError, ForceController, ForceControllerConfig,
 use crate::estimators::Heun;
 
 /// The control context of `g` and `valve` at the paper's 4 ms sample time.
-fn context_for<'a>(
+pub(super) fn context_for<'a>(
     g: &'a CylinderGeometry,
     valve: &'a dh_core::FourWayValve,
 ) -> ControlContext<'a> {
@@ -196,7 +196,7 @@ fn tracks_a_force_reference_in_the_right_direction() {
 
 /// Heun without bounds: the searches take their paths that predict every candidate.
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
-struct Unbounded;
+pub(super) struct Unbounded;
 
 #[typetag::serde(name = "test_unbounded_heun")]
 impl EstimatorConfig for Unbounded {

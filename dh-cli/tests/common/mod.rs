@@ -1,0 +1,22 @@
+//! What the binary's test files share: running `dh` and writing its command lines.
+
+// Each test file uses what it needs.
+#![allow(dead_code)]
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+/// Runs `dh ARGS` in `dir`.
+pub fn dh(dir: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_dh"))
+        .args(args)
+        .current_dir(dir)
+        .env_remove("RUST_BACKTRACE")
+        .output()
+        .expect("the dh binary runs")
+}
+
+/// The words of a command line, split at white space (no argument here contains any).
+pub fn words(line: &str) -> Vec<&str> {
+    line.split_whitespace().collect()
+}
