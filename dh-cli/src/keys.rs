@@ -93,6 +93,65 @@ pub fn is_finite(v: &Value) -> bool {
     }
 }
 
+/// `v` as text for messages and listings: TOML's text, except that a float much shorter in
+/// scientific notation is written so (`1e308`, not 309 digits), which reads back to the
+/// same number.
+pub fn display_value(v: &Value) -> String {
+    match v {
+        Value::Float(f) => short_float(*f).unwrap_or_else(|| v.to_string()),
+        Value::Array(a) => format!(
+            "[{}]",
+            a.iter().map(display_value).collect::<Vec<_>>().join(", ")
+        ),
+        Value::Table(t) => format!(
+            "{{ {} }}",
+            t.iter()
+                .map(|(k, x)| format!("{k} = {}", display_value(x)))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+        _ => v.to_string(),
+    }
+}
+
+/// The scientific text of `x` (`1e308`, `1e7`) if it is shorter than TOML's by more than
+/// two characters (`1e308` is 309 digits there; `0.004` stays); it is a TOML float and
+/// reads back to `x`. The rule of [`dh_core::error::Number`].
+fn short_float(x: f64) -> Option<String> {
+    if !x.is_finite() {
+        return None;
+    }
+    let toml = Value::Float(x).to_string();
+    let sci = format!("{x:e}");
+    (sci.len() + 2 < toml.len()).then_some(sci)
+}
+
+/// `value` as pretty TOML text (as `toml::to_string_pretty`), with every float much
+/// shorter in scientific notation written so ([`display_value`]): `mass = 1e300`, not 301
+/// digits.
+pub fn to_toml_pretty<T: Serialize + ?Sized>(value: &T) -> anyhow::Result<String> {
+    use toml_edit::visit_mut::VisitMut;
+    struct ShortFloats;
+    impl VisitMut for ShortFloats {
+        fn visit_value_mut(&mut self, node: &mut toml_edit::Value) {
+            if let toml_edit::Value::Float(f) = node {
+                let short =
+                    short_float(*f.value()).and_then(|text| text.parse::<toml_edit::Value>().ok());
+                if let Some(mut v) = short {
+                    *v.decor_mut() = f.decor().clone();
+                    *node = v;
+                }
+                return;
+            }
+            toml_edit::visit_mut::visit_value_mut(self, node);
+        }
+    }
+    let text = toml::to_string_pretty(value)?;
+    let mut doc: toml_edit::DocumentMut = text.parse()?;
+    ShortFloats.visit_document_mut(&mut doc);
+    Ok(doc.to_string())
+}
+
 /// Parses a dotted key into segments.
 pub fn parse_key(key: &str) -> Result<Vec<Segment>, String> {
     if key.is_empty() {
@@ -334,15 +393,63 @@ fn set_path(root: &mut Value, path: &[Segment], value: &Value) -> Result<Vec<Str
 /// Cleans a serde message: drops toml's "in `key`" context lines and blank lines, which
 /// typetag copies into the message of an error inside a plug-in. The key of the field at
 /// fault comes from [`deserialize_tracked`] instead.
+///
+/// typetag names a plug-in slot by its Rust trait ("invalid type: integer `5`, expected dyn
+/// ForceControllerConfig"), which is no key: that becomes what the slot takes, a table with
+/// a `type` and the registered tags ("expected a `controller` table with a `type`, one of
+/// `exhaustive_search`, `n_cand_search`"). A huge number serde quotes in full becomes
+/// `1e300`.
 pub fn clean_message(msg: &str) -> String {
-    msg.lines()
+    let joined = msg
+        .lines()
         .map(str::trim)
         .filter(|l| {
             let context = l.starts_with("in `") && l.ends_with('`');
             !l.is_empty() && !context
         })
         .collect::<Vec<_>>()
-        .join(" ")
+        .join(" ");
+    short_numbers(&plugin_slots(&joined))
+}
+
+/// Rewrites every quoted number of a serde message that runs to more than 20 characters
+/// (serde prints the float 1e300 as 301 digits, "invalid type: floating point `1000...0.0`")
+/// in the text of [`dh_core::error::Number`] (`1e300`).
+fn short_numbers(msg: &str) -> String {
+    let mut parts: Vec<String> = msg.split('`').map(str::to_owned).collect();
+    for part in parts.iter_mut().skip(1).step_by(2) {
+        if part.len() > 20 {
+            if let Ok(x) = part.parse::<f64>() {
+                *part = dh_core::error::Number(x).to_string();
+            }
+        }
+    }
+    parts.join("`")
+}
+
+/// Replaces typetag's "expected dyn TRAIT" by the plug-in slot and its registered tags.
+fn plugin_slots(msg: &str) -> String {
+    const MARK: &str = "expected dyn ";
+    let Some(i) = msg.find(MARK) else {
+        return msg.to_owned();
+    };
+    let rest = &msg[i + MARK.len()..];
+    let end = rest
+        .find(|c: char| !(c.is_alphanumeric() || c == '_'))
+        .unwrap_or(rest.len());
+    let what = match dh_core::registry::tags_of_trait(&rest[..end]) {
+        Some(k) if !k.tags.is_empty() => {
+            let tags: Vec<String> = k.tags.iter().map(|t| format!("`{t}`")).collect();
+            format!(
+                "expected a `{}` table with a `type`, one of {}",
+                k.kind,
+                tags.join(", ")
+            )
+        }
+        Some(k) => format!("expected a `{}` table with a `type`", k.kind),
+        None => "expected a plug-in table with a `type`".to_owned(),
+    };
+    format!("{}{what}{}", &msg[..i], &rest[end..])
 }
 
 /// A deserialisation error and the dotted key of the field at fault.
@@ -490,8 +597,14 @@ where
         for key in &keys {
             let path = parse_key(key).map_err(|e| bad(format!("--set {}: {e}", a.display())))?;
             let before = doc.clone();
-            let done = set_path(&mut doc, &path, &a.value)
-                .map_err(|e| bad(describe_set_error(a, key, &e, &before, &short)))?;
+            let done = set_path(&mut doc, &path, &a.value).map_err(|e| {
+                bad(describe_set_error(
+                    a,
+                    key,
+                    &e,
+                    &Context::new(&before, &short, what),
+                ))
+            })?;
             match deserialize_tracked::<T, _>(doc.clone()) {
                 Ok(t) => out = Some(t),
                 Err(e) => {
@@ -500,7 +613,11 @@ where
                         at: complete_key::<T>(&doc, e.key),
                     };
                     return Err(bad(describe_type_error(
-                        a, key, &done, &failed, &before, &short,
+                        a,
+                        key,
+                        &done,
+                        &failed,
+                        &Context::new(&before, &short, what),
                     )));
                 }
             }
@@ -519,27 +636,65 @@ where
     Ok((value, doc))
 }
 
-fn suggestion(target: &str, doc: &Value, extra: &[String]) -> String {
-    let leaves: Vec<String> = leaves(doc).into_iter().map(|(k, _)| k).collect();
-    let tables = tables(doc);
+/// The document an override failed on, for its message.
+struct Context<'a> {
+    /// The document before the override.
+    doc: &'a Value,
+    /// The short keys (aliases) it accepts.
+    short: &'a [String],
+    /// How messages name it ("scenario `paper-250kg`", "robust configuration").
+    what: &'a str,
+}
+
+impl<'a> Context<'a> {
+    fn new(doc: &'a Value, short: &'a [String], what: &'a str) -> Self {
+        Self { doc, short, what }
+    }
+}
+
+/// "; did you mean `k`?" for the key closest to `target` among the document's keys and
+/// `extra`; else where the keys are listed: `dh scenario keys` for a scenario, the
+/// document's own top-level keys and short keys for any other document (a robust
+/// configuration), whose keys that command does not list.
+fn suggestion(target: &str, cx: &Context<'_>, extra: &[String]) -> String {
+    let leaves: Vec<String> = leaves(cx.doc).into_iter().map(|(k, _)| k).collect();
+    let tables = tables(cx.doc);
     let candidates = leaves
         .iter()
         .chain(&tables)
         .chain(extra)
+        .chain(cx.short)
         .map(String::as_str);
-    match closest(target, candidates) {
-        Some(c) => format!("; did you mean `{c}`?"),
-        None => "; `dh scenario keys` lists the keys".to_owned(),
+    if let Some(c) = closest(target, candidates) {
+        return format!("; did you mean `{c}`?");
     }
+    if cx.what.starts_with("scenario") {
+        return "; `dh scenario keys` lists the keys".to_owned();
+    }
+    let top: Vec<String> = cx
+        .doc
+        .as_table()
+        .map(|t| {
+            t.iter()
+                .map(|(k, v)| {
+                    if v.is_table() {
+                        format!("`{k}.*`")
+                    } else {
+                        format!("`{k}`")
+                    }
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    let mut hint = format!("; the keys of the {} are {}", cx.what, top.join(", "));
+    if !cx.short.is_empty() {
+        let short: Vec<String> = cx.short.iter().map(|s| format!("`{s}`")).collect();
+        hint.push_str(&format!(" and the short keys {}", short.join(", ")));
+    }
+    hint
 }
 
-fn describe_set_error(
-    a: &Assignment,
-    key: &str,
-    e: &SetError,
-    doc: &Value,
-    short: &[String],
-) -> String {
+fn describe_set_error(a: &Assignment, key: &str, e: &SetError, cx: &Context<'_>) -> String {
     let alias = if key != a.key {
         format!(" (`{}` stands for `{key}`)", a.key)
     } else {
@@ -548,7 +703,7 @@ fn describe_set_error(
     match e {
         SetError::Missing { path, key: k } => {
             let full = join(path, k);
-            let hint = suggestion(key, doc, short);
+            let hint = suggestion(key, cx, &[]);
             if full != key && !hint.contains("did you mean") {
                 // A whole table is missing, e.g. `outer_loop` of a force-control scenario.
                 format!(
@@ -592,8 +747,7 @@ fn describe_type_error(
     key: &str,
     done: &[String],
     failed: &Failure,
-    doc: &Value,
-    short: &[String],
+    cx: &Context<'_>,
 ) -> String {
     let (main, at) = (&failed.message, failed.at.as_str());
     let own = at.is_empty() || at == key || done.iter().any(|d| d == at);
@@ -606,6 +760,16 @@ fn describe_type_error(
                 .map(|f| format!("`{f}`"))
                 .collect::<Vec<_>>()
                 .join(", ");
+            if accepted.is_empty() {
+                // The new type has no fields but `type` (e.g. friction `none`): the old
+                // fields cannot stay, and `--set` cannot remove them.
+                return format!(
+                    "--set {}: after this change `{table}` has a field `{field}` it does not \
+                     accept (its new type has no fields besides `type`); edit a copy of the \
+                     document and remove the old fields (`dh scenario show NAME > my.toml`)",
+                    a.display()
+                );
+            }
             return format!(
                 "--set {}: after this change `{table}` has an unknown field `{field}` (it \
                  accepts {accepted}); set the plug-in's other fields too, or edit a copy of the \
@@ -615,24 +779,27 @@ fn describe_type_error(
         }
         // The key was absent and the type does not know it: an unknown key.
         let parent = key.rsplit_once('.').map(|(p, _)| p).unwrap_or("");
-        let mut extra: Vec<String> = expected_fields(main)
+        let extra: Vec<String> = expected_fields(main)
             .iter()
             .map(|f| join(parent, f))
             .collect();
-        extra.extend_from_slice(short);
         return format!(
             "--set {}: unknown key `{key}`{}",
             a.display(),
-            suggestion(key, doc, &extra)
+            suggestion(key, cx, &extra)
         );
     }
     if own {
-        format!("--set {}: {main} (`{key}` = {})", a.display(), a.value)
+        format!(
+            "--set {}: {main} (`{key}` = {})",
+            a.display(),
+            display_value(&a.value)
+        )
     } else {
         format!(
             "--set {}: {main} at `{at}` (`{key}` = {})",
             a.display(),
-            a.value
+            display_value(&a.value)
         )
     }
 }

@@ -67,6 +67,7 @@ pub mod cli;
 pub mod commands;
 pub mod diagnostics;
 pub mod error;
+pub mod fuzzing;
 pub mod keys;
 pub mod output;
 pub mod plot;

@@ -361,7 +361,7 @@ impl Resolved {
     /// serialises them (toml's `preserve_order`): struct declaration order, a plug-in's
     /// `type` first.
     pub fn to_toml(&self) -> anyhow::Result<String> {
-        Ok(toml::to_string_pretty(&self.document)?)
+        crate::keys::to_toml_pretty(&self.document)
     }
 
     /// A value of the document by dotted key (no wildcards), if present.

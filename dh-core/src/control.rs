@@ -110,12 +110,16 @@ impl SideCandidates {
                 Chamber::A => ("pa", "at"),
                 Chamber::B => ("pb", "bt"),
             };
-            return Err(DhError::TooLarge {
-                field: format!(
-                    "valve.{inlet_path} x valve.{outlet_path} (the candidates of chamber {chamber:?})"
+            // The field is the key that holds both DFCUs; the reason names each.
+            return Err(DhError::InvalidConfig {
+                field: "valve".to_owned(),
+                reason: format!(
+                    "chamber {chamber:?} would have {n} candidates (the {} openings of \
+                     `valve.{inlet_path}` x the {} of `valve.{outlet_path}`), more than the \
+                     limit of {MAX_SIDE_CANDIDATES}",
+                    inlet.len(),
+                    outlet.len()
                 ),
-                count: n as u128,
-                limit: MAX_SIDE_CANDIDATES as u128,
             });
         }
         Ok(())

@@ -7,7 +7,7 @@ use crate::geometry::Chamber;
 #[non_exhaustive]
 pub enum DhError {
     /// A parameter is outside its valid range.
-    #[error("invalid value for `{field}`: {value} ({reason})")]
+    #[error("invalid value for `{field}`: {} ({reason})", Number(*.value))]
     InvalidParameter {
         /// Dotted path of the field, e.g. `plant.mass`.
         field: String,
@@ -41,6 +41,26 @@ pub enum DhError {
         time: f64,
         /// Which state (e.g. `position`, `velocity`).
         state: &'static str,
+    },
+    /// A state left the bounds of the model during a simulation (a pressure far above the
+    /// supply, a position far beyond the stroke): the integration is unstable, or the
+    /// inputs drive the model beyond its validity.
+    #[error(
+        "the {quantity} left its bounds at t = {} s: {} beyond the limit {} (an unstable \
+         integration, or inputs beyond the model's validity)",
+        Number(*.time),
+        Number(*.value),
+        Number(*.limit)
+    )]
+    StateOutOfBounds {
+        /// Simulated time of the failure (s).
+        time: f64,
+        /// Which state and its unit, e.g. `pressure in chamber A (Pa)`.
+        quantity: &'static str,
+        /// Its value.
+        value: f64,
+        /// The bound it crossed.
+        limit: f64,
     },
     /// A chamber pressure became NaN or infinite during a simulation.
     #[error("non-finite pressure in chamber {chamber:?} at t = {time} s")]
@@ -116,6 +136,39 @@ impl<T> Within for Result<T> {
     #[inline]
     fn within(self, prefix: &str) -> Self {
         self.map_err(|e| e.within(prefix))
+    }
+}
+
+/// A number for messages: its plain text (`0.004`, `1200`), or its scientific text
+/// (`1e308`, `2.5e-300`, `1e7`) where that is shorter by more than two characters; both
+/// read back to the same `f64`, and a huge or tiny value never prints as hundreds of
+/// digits (Rust's `{}` prints 1e308 as 309 of them). Non-finite numbers print as Rust does
+/// (`NaN`, `inf`).
+///
+/// ```
+/// use dh_core::error::Number;
+/// assert_eq!(Number(1e308).to_string(), "1e308");
+/// assert_eq!(Number(-2.5e-300).to_string(), "-2.5e-300");
+/// assert_eq!(Number(0.004).to_string(), "0.004");
+/// assert_eq!(Number(250.0).to_string(), "250");
+/// assert_eq!(Number(1e7).to_string(), "1e7");
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Number(pub f64);
+
+impl std::fmt::Display for Number {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let x = self.0;
+        if !x.is_finite() {
+            return write!(f, "{x}");
+        }
+        let plain = format!("{x}");
+        let sci = format!("{x:e}");
+        f.write_str(if sci.len() + 2 < plain.len() {
+            &sci
+        } else {
+            &plain
+        })
     }
 }
 
@@ -196,7 +249,7 @@ pub fn check_range(field: &str, value: f64, lo: f64, hi: f64, inclusive_hi: bool
         Err(DhError::InvalidParameter {
             field: field.to_owned(),
             value,
-            reason: format!("must lie in [{lo}, {hi}{close}"),
+            reason: format!("must lie in [{}, {}{close}", Number(lo), Number(hi)),
         })
     }
 }

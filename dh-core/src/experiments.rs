@@ -16,7 +16,7 @@
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
-use crate::error::{check_at_least_one, check_positive, DhError, Result};
+use crate::error::{check_at_least_one, check_positive, DhError, Number, Result};
 use crate::metrics::Metrics;
 use crate::sim::{Scenario, Trace};
 use crate::trajectory::Sine;
@@ -118,6 +118,33 @@ impl FrequencyResponseConfig {
         }
         Ok(())
     }
+
+    /// [`validate`](Self::validate), and checks every frequency against `scenario`: below
+    /// the Nyquist frequency `pi / run.sample_time` of its controller (785 rad/s for the
+    /// paper's 4 ms), above which the sampled controller cannot follow the reference at all
+    /// and the fit reports an aliased, meaningless response.
+    pub fn validate_for(&self, scenario: &Scenario) -> Result<()> {
+        self.validate()?;
+        let nyquist = nyquist_rad_per_s(scenario);
+        if let Some(&w) = self.omegas.iter().find(|&&w| w >= nyquist) {
+            return Err(DhError::InvalidParameter {
+                field: "bode.omegas".to_owned(),
+                value: w,
+                reason: format!(
+                    "must be below the Nyquist frequency pi / run.sample_time = {} rad/s of \
+                     the controller's sample (run.sample_time = {} s)",
+                    Number(nyquist),
+                    Number(scenario.run.sample_time)
+                ),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// The Nyquist frequency of `scenario`'s controller, `pi / run.sample_time` (rad/s).
+pub fn nyquist_rad_per_s(scenario: &Scenario) -> f64 {
+    std::f64::consts::PI / scenario.run.sample_time
 }
 
 /// Simulates one frequency: the gain and (wrapped, in (-180, 180]) phase of the hydraulic
@@ -159,7 +186,10 @@ pub fn frequency_point(
     }
     let sol = ata.lu().solve(&atb).ok_or_else(|| DhError::InvalidConfig {
         field: "bode".to_owned(),
-        reason: format!("the sine fit at {omega} rad/s is singular (too few samples per period)"),
+        reason: format!(
+            "the sine fit at {} rad/s is singular (too few samples per period)",
+            Number(omega)
+        ),
     })?;
     Ok(BodePoint {
         omega_rad_per_s: omega,
@@ -212,7 +242,7 @@ pub fn frequency_response_with<M>(
 where
     M: Fn(&[f64], &(dyn Fn(f64) -> Result<BodePoint> + Sync)) -> Vec<Result<BodePoint>>,
 {
-    cfg.validate()?;
+    cfg.validate_for(base)?;
     let mut omegas = cfg.omegas.clone();
     omegas.sort_by(f64::total_cmp);
     omegas.dedup();

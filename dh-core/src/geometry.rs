@@ -10,7 +10,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{check_positive, DhError, Result};
+use crate::error::{check_positive, DhError, Number, Result};
 
 /// One of the two cylinder chambers.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -62,7 +62,7 @@ impl CylinderGeometry {
                 value: self.rod_diameter,
                 reason: format!(
                     "must be smaller than the piston diameter {}",
-                    self.piston_diameter
+                    Number(self.piston_diameter)
                 ),
             });
         }

@@ -129,6 +129,24 @@ pub fn tags() -> Result<Vec<KindTags>> {
     ])
 }
 
+/// The kind and tags of the plug-in trait called `trait_name` in Rust
+/// (`ForceControllerConfig`, as typetag's "expected dyn ForceControllerConfig" names it),
+/// if it is one of dh's plug-in traits.
+pub fn tags_of_trait(trait_name: &str) -> Option<KindTags> {
+    Some(match trait_name {
+        "Valve" => kind::<dyn Valve>("valve"),
+        "PlantConfig" => kind::<dyn PlantConfig>("plant"),
+        "FrictionModel" => kind::<dyn FrictionModel>("friction"),
+        "LoadModel" => kind::<dyn LoadModel>("load"),
+        "EstimatorConfig" => kind::<dyn EstimatorConfig>("estimator"),
+        "ForceControllerConfig" => kind::<dyn ForceControllerConfig>("controller"),
+        "OuterLoopConfig" => kind::<dyn OuterLoopConfig>("outer_loop"),
+        "VelocityFilterConfig" => kind::<dyn VelocityFilterConfig>("velocity_filter"),
+        "Trajectory" => kind::<dyn Trajectory>("trajectory"),
+        _ => return None,
+    })
+}
+
 /// Checks that no tag of any plug-in trait is registered twice. The error names the kind
 /// and the tag, and for a dh tag the dh crate that registers it.
 pub fn check() -> Result<()> {

@@ -17,7 +17,7 @@ use crate::control::{
     ControlContext, FilterContext, ForceController, ForceControllerConfig, Measurements, OuterLoop,
     OuterLoopConfig, Prediction, SideCandidates, VelocityFilter, VelocityFilterConfig,
 };
-use crate::error::{check_positive, DhError, Result, Within};
+use crate::error::{check_positive, DhError, Number, Result, Within};
 use crate::geometry::{Chamber, CylinderGeometry};
 use crate::metrics::{Metrics, MetricsAccumulator};
 use crate::plant::{Plant, PlantConfig, PlantContext};
@@ -130,7 +130,7 @@ impl Scenario {
                 value: run.sensor_period,
                 reason: format!(
                     "must divide run.sample_time = {} s into a whole number of samples",
-                    run.sample_time
+                    Number(run.sample_time)
                 ),
             });
         }
@@ -146,6 +146,25 @@ impl Scenario {
             });
         }
         let sensor_steps = steps as usize;
+        if sensor_steps == 0 {
+            return Err(DhError::InvalidParameter {
+                field: "run.duration".to_owned(),
+                value: duration,
+                reason: format!(
+                    "must be at least one sensor period, run.sensor_period = {} s (nothing \
+                     would be simulated)",
+                    Number(run.sensor_period)
+                ),
+            });
+        }
+        // The run covers whole sensor periods: report the time it simulates, which differs
+        // from the duration asked for when that is no whole number of periods.
+        let simulated = sensor_steps as f64 * run.sensor_period;
+        let duration = if (simulated - duration).abs() <= 1e-9 * duration {
+            duration
+        } else {
+            simulated
+        };
         let plant_ctx = PlantContext {
             geometry: &self.cylinder,
             valve: &self.valve,
@@ -169,6 +188,12 @@ impl Scenario {
             .velocity_filter
             .build(&filter_ctx)
             .within("velocity_filter")?;
+        let reach = if outer_loop.is_some() {
+            ReferenceReach::stroke(&self.cylinder)
+        } else {
+            ReferenceReach::force(&self.cylinder, &plant.sense())
+        };
+        reach.check(self.trajectory.as_ref(), run.sensor_period, sensor_steps)?;
         Ok(Simulation {
             plant,
             velocity_filter,
@@ -187,6 +212,67 @@ impl Scenario {
     /// Builds and runs the scenario.
     pub fn simulate(&self) -> Result<Trace> {
         self.build()?.run()
+    }
+}
+
+/// What a reference may reach: the stroke for a motion reference, the force the cylinder
+/// can exert between the supply and tank pressures for a force reference. A reference
+/// outside it can never be tracked (`trajectory.start = 1e20` reported an error of 1e20 m).
+struct ReferenceReach {
+    lo: f64,
+    hi: f64,
+    what: &'static str,
+}
+
+/// The most samples of a reference [`ReferenceReach::check`] evaluates: every sensor sample
+/// of a run up to this long, evenly spread ones beyond.
+const MAX_REFERENCE_SAMPLES: usize = 1 << 17;
+
+impl ReferenceReach {
+    /// A position reference within `[0, stroke]`.
+    fn stroke(cylinder: &CylinderGeometry) -> Self {
+        Self {
+            lo: 0.0,
+            hi: cylinder.stroke,
+            what: "position (m) outside the stroke [0, cylinder.stroke]",
+        }
+    }
+
+    /// A force reference within what the pressures of `m` (supply and tank) can exert.
+    fn force(cylinder: &CylinderGeometry, m: &Measurements) -> Self {
+        let (aa, ab) = (cylinder.area_a(), cylinder.area_b());
+        let (ps, pt) = (m.supply_pressure, m.tank_pressure);
+        Self {
+            lo: pt * aa - ps * ab,
+            hi: ps * aa - pt * ab,
+            what: "force (N) outside what the cylinder can exert between the supply and tank \
+                   pressures",
+        }
+    }
+
+    /// Checks the reference at the sensor samples of a run of `steps` samples of `dt`
+    /// (every one, or [`MAX_REFERENCE_SAMPLES`] evenly spread, and the last).
+    fn check(&self, trajectory: &dyn Trajectory, dt: f64, steps: usize) -> Result<()> {
+        let stride = steps.div_ceil(MAX_REFERENCE_SAMPLES).max(1);
+        let samples = (0..=steps).step_by(stride).chain(std::iter::once(steps));
+        for i in samples {
+            let t = i as f64 * dt;
+            let value = trajectory.sample(t).value;
+            if !(self.lo..=self.hi).contains(&value) {
+                return Err(DhError::InvalidParameter {
+                    field: "trajectory".to_owned(),
+                    value,
+                    reason: format!(
+                        "the reference reaches this {} = [{}, {}] at t = {} s",
+                        self.what,
+                        Number(self.lo),
+                        Number(self.hi),
+                        Number(t)
+                    ),
+                });
+            }
+        }
+        Ok(())
     }
 }
 
@@ -232,7 +318,9 @@ pub struct RunDiagnostics {
 }
 
 impl Simulation {
-    /// Simulated duration (s).
+    /// Simulated duration (s): the duration asked for (`run.duration`, else the
+    /// trajectory's), rounded to whole sensor periods (`0.0015` s with 1 ms sensors
+    /// simulates, and reports, 0.002 s).
     pub fn duration(&self) -> f64 {
         self.duration
     }

@@ -6,8 +6,10 @@ use indicatif::ProgressBar;
 use rayon::prelude::*;
 use serde::Serialize;
 
+use dh_core::error::Number;
 use dh_core::experiments::{
-    frequency_response_with, log_space, FrequencyResponse, FrequencyResponseConfig,
+    frequency_response_with, log_space, nyquist_rad_per_s, FrequencyResponse,
+    FrequencyResponseConfig,
 };
 use dh_core::trace::number;
 
@@ -97,7 +99,7 @@ pub fn bode(
     bar: &ProgressBar,
 ) -> anyhow::Result<Bode> {
     config
-        .validate()
+        .validate_for(&resolved.scenario)
         .map_err(|e| dh_error("frequency response settings", e))?;
     let pool = ui.pool()?;
     let t0 = Instant::now();
@@ -268,6 +270,20 @@ pub fn figure(responses: &[(&str, &FrequencyResponse)]) -> Figure {
 /// The settings of `dh bode` from its flags.
 pub fn config_of(args: &BodeArgs, resolved: &Resolved) -> anyhow::Result<FrequencyResponseConfig> {
     let omegas = parse_omega(&args.omega)?;
+    let nyquist = nyquist_rad_per_s(&resolved.scenario);
+    let top = omegas.iter().copied().fold(0.0, f64::max);
+    if top >= nyquist {
+        return Err(bad(format!(
+            "--omega {}: its largest frequency, {} rad/s, is not below the Nyquist frequency \
+             of the controller's \
+             sample, pi / run.sample_time = {} rad/s (run.sample_time = {} s): the sampled \
+             controller cannot follow such a reference",
+            args.omega,
+            Number(top),
+            sig(nyquist, 4),
+            Number(resolved.scenario.run.sample_time)
+        )));
+    }
     let amplitude = args
         .amplitude
         .or_else(|| scenario_amplitude(resolved))
@@ -278,8 +294,24 @@ pub fn config_of(args: &BodeArgs, resolved: &Resolved) -> anyhow::Result<Frequen
         ("--fit-time", args.fit_time),
     ] {
         if !(v.is_finite() && v > 0.0) {
-            return Err(bad(format!("{flag} {v}: must be a finite number > 0")));
+            return Err(bad(format!(
+                "{flag} {}: must be a finite number > 0",
+                Number(v)
+            )));
         }
+    }
+    // The force the cylinder can exert both ways between the supply and tank pressures.
+    let sensed = resolved.build()?.plant().sense();
+    let c = &resolved.scenario.cylinder;
+    let (ps, pt) = (sensed.supply_pressure, sensed.tank_pressure);
+    let reach = (ps * c.area_a() - pt * c.area_b()).min(ps * c.area_b() - pt * c.area_a());
+    if amplitude > reach {
+        return Err(bad(format!(
+            "--amplitude {}: the force reference must stay within what the cylinder can exert \
+             both ways between the supply and tank pressures, {} N",
+            Number(amplitude),
+            sig(reach, 4)
+        )));
     }
     Ok(FrequencyResponseConfig {
         amplitude,

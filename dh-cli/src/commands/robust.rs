@@ -265,7 +265,7 @@ impl Robust {
             format!(
                 "# The robust analysis configuration as run (`dh robust --config FILE`).\n\
                  {origin}{}",
-                toml::to_string_pretty(&cfg)?
+                crate::keys::to_toml_pretty(&cfg)?
             ),
         );
         let c = &r.curves;

@@ -1,7 +1,7 @@
 //! `dh scenario list | show | keys | check`.
 
 use crate::cli::ScenarioCommand;
-use crate::keys::leaves;
+use crate::keys::{display_value, leaves};
 use crate::scenario::{builtin_description, parse_sets, Resolved, Source, BUILTINS};
 use crate::ui::{print_line, print_text, Ui};
 
@@ -43,7 +43,7 @@ pub fn run(cmd: ScenarioCommand, ui: &Ui) -> anyhow::Result<()> {
             let all = leaves(&r.document);
             let w = all.iter().map(|(k, _)| k.len()).max().unwrap_or(0);
             for (k, v) in all {
-                print_line(&format!("{k:<w$}  {v}"));
+                print_line(&format!("{k:<w$}  {}", display_value(&v)));
             }
         }
         ScenarioCommand::Check {

@@ -97,7 +97,9 @@ impl Vary {
                     if x.fract() == 0.0 && x.abs() < 1e15 {
                         format!("{}", x as i64)
                     } else {
-                        format!("{x}")
+                        // `1e300`, which TOML reads as a float (`{x}` would be 301 digits,
+                        // too large an integer for TOML).
+                        dh_core::error::Number(x).to_string()
                     }
                 })
                 .collect()

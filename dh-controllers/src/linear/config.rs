@@ -17,7 +17,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use dh_core::error::{check_finite, check_non_negative, check_positive};
+use dh_core::error::{check_finite, check_non_negative, check_positive, Number};
 use dh_core::{DhError, Result, Within};
 
 use super::response::PlantParams;
@@ -77,7 +77,7 @@ impl ParamRange {
             return Err(DhError::InvalidParameter {
                 field: "max".to_owned(),
                 value: self.max,
-                reason: format!("must be >= min = {}", self.min),
+                reason: format!("must be >= min = {}", Number(self.min)),
             });
         }
         if self.points == 0 || (self.max > self.min && self.points < 2) {
@@ -270,7 +270,7 @@ impl FrequencyGrid {
             return Err(DhError::InvalidParameter {
                 field: "max_rad_per_s".to_owned(),
                 value: self.max_rad_per_s,
-                reason: format!("must be > min_rad_per_s = {}", self.min_rad_per_s),
+                reason: format!("must be > min_rad_per_s = {}", Number(self.min_rad_per_s)),
             });
         }
         if self.points < 2 || self.points > MAX_FREQUENCY_POINTS {
@@ -413,7 +413,7 @@ impl StepConfig {
             return Err(DhError::InvalidParameter {
                 field: "step_s".to_owned(),
                 value: self.step_s,
-                reason: format!("must be <= duration_s = {}", self.duration_s),
+                reason: format!("must be <= duration_s = {}", Number(self.duration_s)),
             });
         }
         let steps = self.duration_s / self.step_s;
@@ -544,7 +544,8 @@ impl RobustConfig {
                     field: format!("{name}.step_s"),
                     value: step.step_s,
                     reason: format!(
-                        "must not exceed the smallest non-zero delay {d} s of the grid"
+                        "must not exceed the smallest non-zero delay {} s of the grid",
+                        Number(d)
                     ),
                 });
             }

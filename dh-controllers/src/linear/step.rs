@@ -19,7 +19,7 @@ use serde::{Deserialize, Serialize};
 
 use nalgebra::SVector;
 
-use dh_core::error::{check_non_negative, check_positive};
+use dh_core::error::{check_non_negative, check_positive, Number};
 use dh_core::ode::{rk4_step, RK4_STAGE_FRACTIONS};
 use dh_core::{DhError, Result, Within};
 
@@ -274,7 +274,7 @@ pub fn simulate_step_with(
         return Err(DhError::InvalidParameter {
             field: "plant.delay".into(),
             value: plant.delay,
-            reason: format!("must be 0 or at least the simulation step {h} s"),
+            reason: format!("must be 0 or at least the simulation step {} s", Number(h)),
         });
     }
     match spec.kind {

@@ -59,7 +59,7 @@
 use nalgebra::SVector;
 use serde::{Deserialize, Serialize};
 
-use dh_core::error::{check_finite, check_non_negative, check_positive, DhError, Result};
+use dh_core::error::{check_finite, check_non_negative, check_positive, DhError, Number, Result};
 use dh_core::{
     build_tables, pressure_references, Chamber, CylinderGeometry, FrictionModel, LoadModel, Plant,
     PlantConfig, PlantContext, Within,
@@ -69,11 +69,13 @@ use dh_valves::dynamics::ValveDynamics;
 use crate::friction::PaperFriction;
 use crate::load::ConstantLoad;
 
+pub mod limits;
 mod model;
 mod plant;
 #[cfg(test)]
 mod tests;
 
+use limits::{CylinderLimits, MAX_PRESSURE};
 use model::Model;
 pub use plant::Cylinder;
 
@@ -197,21 +199,28 @@ impl CylinderConfig {
         geometry.validate().within("cylinder")?;
         check_positive("mass", self.mass)?;
         check_positive("bulk_modulus", self.bulk_modulus)?;
-        check_finite("supply_pressure", self.supply_pressure)?;
-        check_finite("tank_pressure", self.tank_pressure)?;
+        for (field, p) in [
+            ("supply_pressure", self.supply_pressure),
+            ("tank_pressure", self.tank_pressure),
+            ("cavitation_pressure", self.cavitation_pressure),
+        ] {
+            check_pressure(field, p)?;
+        }
         if self.supply_pressure <= self.tank_pressure {
             return Err(DhError::InvalidParameter {
                 field: "supply_pressure".to_owned(),
                 value: self.supply_pressure,
-                reason: format!("must exceed tank_pressure = {}", self.tank_pressure),
+                reason: format!("must exceed tank_pressure = {}", Number(self.tank_pressure)),
             });
         }
-        check_finite("cavitation_pressure", self.cavitation_pressure)?;
         if self.cavitation_pressure > self.tank_pressure {
             return Err(DhError::InvalidParameter {
                 field: "cavitation_pressure".to_owned(),
                 value: self.cavitation_pressure,
-                reason: format!("must not exceed tank_pressure = {}", self.tank_pressure),
+                reason: format!(
+                    "must not exceed tank_pressure = {}",
+                    Number(self.tank_pressure)
+                ),
             });
         }
         let x0 = self.initial_position;
@@ -219,7 +228,7 @@ impl CylinderConfig {
             return Err(DhError::InvalidParameter {
                 field: "initial_position".to_owned(),
                 value: x0,
-                reason: format!("must lie in [0, stroke = {}]", geometry.stroke),
+                reason: format!("must lie in [0, stroke = {}]", Number(geometry.stroke)),
             });
         }
         check_finite("initial_velocity", self.initial_velocity)?;
@@ -235,13 +244,15 @@ impl CylinderConfig {
             ("initial_pressure_b", self.initial_pressure_b),
         ] {
             if let Some(p) = p {
-                if !(p.is_finite() && p >= self.cavitation_pressure) {
+                if !(p.is_finite() && p >= self.cavitation_pressure && p <= self.supply_pressure) {
                     return Err(DhError::InvalidParameter {
                         field: field.to_owned(),
                         value: p,
                         reason: format!(
-                            "must be finite and >= cavitation_pressure = {}",
-                            self.cavitation_pressure
+                            "must lie in [cavitation_pressure, supply_pressure] = [{}, {}]: \
+                             a chamber starts neither below the floor nor above the supply",
+                            Number(self.cavitation_pressure),
+                            Number(self.supply_pressure)
                         ),
                     });
                 }
@@ -252,6 +263,22 @@ impl CylinderConfig {
         self.friction.validate().within("friction")?;
         self.load.validate().within("load")
     }
+}
+
+/// Checks a configured pressure: finite and at most [`MAX_PRESSURE`] in magnitude.
+fn check_pressure(field: &str, p: f64) -> Result<()> {
+    if p.is_finite() && p.abs() <= MAX_PRESSURE {
+        return Ok(());
+    }
+    Err(DhError::InvalidParameter {
+        field: field.to_owned(),
+        value: p,
+        reason: format!(
+            "must be finite and at most {} Pa (1 GPa) in magnitude, about ten times the \
+             highest supply pressures of industrial hydraulics",
+            Number(MAX_PRESSURE)
+        ),
+    })
 }
 
 impl Default for CylinderConfig {
@@ -274,6 +301,8 @@ impl CylinderConfig {
         let geometry = *ctx.geometry;
         self.validate(&geometry)?;
         let tables = build_tables(ctx.valve).within("valve")?;
+        let limits = CylinderLimits::of(self, &geometry, &tables);
+        limits.check(self, &geometry)?;
         let (pa, pb) = self.initial_pressures(&geometry);
         let floor = self.cavitation_pressure;
         let model = Model {
@@ -291,6 +320,11 @@ impl CylinderConfig {
             blocked: self.blocked,
             step: self.integration_step,
             encoder: self.encoder_resolution,
+            run_pressure: limits.run_pressure_pa,
+            span_acceleration: limits.force_n / self.mass,
+            pressure_rate: limits.max_pressure_rate_per_s,
+            omega_squared: limits.omega_squared_per_s2,
+            span: self.supply_pressure - floor,
         };
         let mut state = State::new(
             self.initial_position,
@@ -307,6 +341,7 @@ impl CylinderConfig {
             state,
             time: 0.0,
             steps: 0,
+            sticks: 0,
         })
     }
 }

@@ -24,6 +24,16 @@ pub(super) struct Model {
     pub(super) blocked: bool,
     pub(super) step: f64,
     pub(super) encoder: f64,
+    /// A chamber pressure above this stops the run (Pa), [`CylinderLimits::run_pressure_pa`](super::limits::CylinderLimits::run_pressure_pa).
+    pub(super) run_pressure: f64,
+    /// The acceleration the supply span's largest force gives the mass (m/s^2).
+    pub(super) span_acceleration: f64,
+    /// The fastest pressure rate (1/s), [`CylinderLimits::max_pressure_rate_per_s`](super::limits::CylinderLimits::max_pressure_rate_per_s).
+    pub(super) pressure_rate: f64,
+    /// The square of the hydraulic natural frequency (1/s^2), [`CylinderLimits::natural_frequency_rad_per_s`](super::limits::CylinderLimits::natural_frequency_rad_per_s).
+    pub(super) omega_squared: f64,
+    /// The supply span, supply minus cavitation floor (Pa).
+    pub(super) span: f64,
 }
 
 impl Model {
@@ -79,8 +89,147 @@ pub(super) fn rhs(
     State::new(v, acceleration, dpa, dpb)
 }
 
+/// The acceleration (m/s^2) of every force but friction at `t` and `y` (pressures at the
+/// floor as in [`rhs`]): what drives the piston, whatever friction does.
+#[inline]
+pub(super) fn drive(m: &Model, load: &dyn LoadModel, t: f64, y: &State) -> f64 {
+    let pa = y[PRESSURE_A].max(m.floor);
+    let pb = y[PRESSURE_B].max(m.floor);
+    (pa * m.area_a - pb * m.area_b - load.force(t, y[POSITION], y[VELOCITY])) * m.inverse_mass
+}
+
+/// What [`check_step`] found.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) enum StepCheck {
+    /// The step is plausible.
+    Fine,
+    /// Friction too stiff for the step reversed or sped up the piston: hold it instead.
+    Stick,
+    /// The speed grew beyond what the forces can give while friction is resolved: the
+    /// integration is unstable. `limit` is the largest speed the step could reach.
+    Unstable {
+        /// The speed bound (m/s) the step broke.
+        limit: f64,
+    },
+}
+
+/// Checks the energy of the RK4 step from `y0` (at `t0`, length `h`) to `y1`. Friction
+/// only opposes the motion, so it can stop the piston within a step but never reverse it
+/// or speed it up; without friction the speed can grow within a step by at most `h` times
+/// the driving acceleration ([`drive`]) plus how much that changes within the step
+/// ([`drive_change`]); a reversal needs a driving force that points the new way. A step
+/// that breaks this (twice the bound, a margin for the variation inside the step) is
+/// [`StepCheck::Stick`] when friction is too stiff for the step there (its slope times
+/// `h / m` above 1, at the start velocity, at rest or between the two velocities), else
+/// [`StepCheck::Unstable`].
+///
+/// Cheap when nothing is wrong: a step that keeps the direction and does not speed up
+/// returns at once, so the driving force is evaluated only when the speed grows or the
+/// direction changes, and the friction slope only when the step fails.
+#[inline]
+pub(super) fn check_step(
+    m: &Model,
+    friction: &dyn FrictionModel,
+    load: &dyn LoadModel,
+    t0: f64,
+    h: f64,
+    y0: &State,
+    y1: &State,
+) -> StepCheck {
+    let (v0, v1) = (y0[VELOCITY], y1[VELOCITY]);
+    let same_direction = v0 * v1 > 0.0;
+    if v1 == 0.0 || (same_direction && v1.abs() <= v0.abs()) {
+        return StepCheck::Fine;
+    }
+    let a0 = drive(m, load, t0, y0);
+    let reach = 2.0 * h * (a0.abs() + drive_change(m, h, y0, a0));
+    let limit = if same_direction {
+        v0.abs() + reach
+    } else {
+        reach
+    };
+    // Reversed (or started from rest): the driving force must point the new way, at the
+    // start or the end of the step (else no speed that way is possible), and the new speed
+    // is what it gives from rest.
+    let limit = if same_direction || v1 * a0 > 0.0 || v1 * drive(m, load, t0 + h, y1) > 0.0 {
+        limit
+    } else {
+        0.0
+    };
+    if v1.abs() <= limit {
+        return StepCheck::Fine;
+    }
+    let slope = friction_slope(friction, v0)
+        .max(friction_slope(friction, 0.0))
+        .max(((friction.force(v1) - friction.force(v0)) / (v1 - v0)).abs());
+    if h * slope * m.inverse_mass > 1.0 {
+        StepCheck::Stick
+    } else {
+        StepCheck::Unstable { limit }
+    }
+}
+
+/// A bound on how much the driving acceleration can change within a step of `h` from
+/// `y0` (m/s^2): through the pressures, which move at most at the fastest pressure rate
+/// over the distance to the farther of supply and floor (in spans: at least 1), and
+/// through the chamber volumes the piston sweeps (the squared natural frequency times the
+/// speed it can reach in the step).
+#[inline]
+fn drive_change(m: &Model, h: f64, y0: &State, a0: f64) -> f64 {
+    let spans = [y0[PRESSURE_A], y0[PRESSURE_B]]
+        .iter()
+        .map(|&p| (p - m.floor).max(m.supply - p) / m.span)
+        .fold(1.0, f64::max);
+    let speed = y0[VELOCITY].abs() + h * (a0.abs() + m.span_acceleration);
+    h * (m.pressure_rate * m.span_acceleration * spans + m.omega_squared * speed)
+}
+
+/// The slope dF/dv (N s/m) of `friction` at `v`, by a central difference; 0 if not finite.
+fn friction_slope(friction: &dyn FrictionModel, v: f64) -> f64 {
+    let d = 1e-7 * v.abs().max(1e-3);
+    let s = ((friction.force(v + d) - friction.force(v - d)) / (2.0 * d)).abs();
+    if s.is_finite() {
+        s
+    } else {
+        0.0
+    }
+}
+
+/// Checks that every state is finite and within the model's bounds (the pressures at most
+/// `run_pressure`, the position at most [`RUN_POSITION_STROKES`] strokes beyond the end
+/// stops before they clamp it); `time` is when the check is made.
+///
+/// [`RUN_POSITION_STROKES`]: super::limits::RUN_POSITION_STROKES
+pub(super) fn check_state(m: &Model, y: &State, time: f64) -> Result<()> {
+    check_finite_state(y, time)?;
+    let reach = super::limits::RUN_POSITION_STROKES * m.stroke;
+    let x = y[POSITION];
+    if !m.blocked && !(-reach..=m.stroke + reach).contains(&x) {
+        return Err(DhError::StateOutOfBounds {
+            time,
+            quantity: "piston position (m)",
+            value: x,
+            limit: if x < 0.0 { -reach } else { m.stroke + reach },
+        });
+    }
+    for (quantity, p) in [
+        ("pressure in chamber A (Pa)", y[PRESSURE_A]),
+        ("pressure in chamber B (Pa)", y[PRESSURE_B]),
+    ] {
+        if p > m.run_pressure {
+            return Err(DhError::StateOutOfBounds {
+                time,
+                quantity,
+                value: p,
+                limit: m.run_pressure,
+            });
+        }
+    }
+    Ok(())
+}
+
 /// Checks that every state is finite; `time` is when the check is made.
-pub(super) fn check_state(y: &State, time: f64) -> Result<()> {
+fn check_finite_state(y: &State, time: f64) -> Result<()> {
     if !y[POSITION].is_finite() {
         return Err(DhError::NonFiniteState {
             time,

@@ -7,7 +7,7 @@ use dh_core::{
 };
 use dh_valves::dynamics::{ValveDynamics, TIME_EPSILON};
 
-use super::model::{check_state, quantise, rhs, Model};
+use super::model::{check_state, check_step, quantise, rhs, Model, StepCheck};
 use super::{State, POSITION, PRESSURE_A, PRESSURE_B, VELOCITY};
 
 /// The running cylinder plant, built by [`CylinderConfig`](super::CylinderConfig): the
@@ -23,6 +23,9 @@ pub struct Cylinder {
     pub(super) time: f64,
     /// RK4 steps taken since the plant was built.
     pub(super) steps: u64,
+    /// Steps in which friction would have reversed or sped up the piston, so that it was
+    /// held instead (see the module doc, "Friction").
+    pub(super) sticks: u64,
 }
 
 impl Cylinder {
@@ -137,7 +140,38 @@ impl Plant for Cylinder {
                     times: [t0, t0 + 0.5 * h, t0 + 0.5 * h, t0 + h],
                 };
                 let mut y = rk4_step(&self.state, h, stages);
-                if let Err(e) = check_state(&y, t0 + h) {
+                let check = if m.blocked || !y[VELOCITY].is_finite() {
+                    StepCheck::Fine
+                } else {
+                    check_step(&m, friction, load, t0, h, &self.state, &y)
+                };
+                if let StepCheck::Unstable { limit } = check {
+                    self.time = t0;
+                    return Err(DhError::StateOutOfBounds {
+                        time: t0 + h,
+                        quantity: "piston speed (m/s) after one integration step",
+                        value: y[VELOCITY].abs(),
+                        limit,
+                    });
+                }
+                if check == StepCheck::Stick {
+                    // Friction RK4 did not resolve: the piston sticks for this step (it is
+                    // held where it is, the pressures follow the flows).
+                    let mut held = m;
+                    held.blocked = true;
+                    let mut start = self.state;
+                    start[VELOCITY] = 0.0;
+                    let stages = Stages {
+                        model: &held,
+                        valves,
+                        friction,
+                        load,
+                        times: [t0, t0 + 0.5 * h, t0 + 0.5 * h, t0 + h],
+                    };
+                    y = rk4_step(&start, h, stages);
+                    self.sticks += 1;
+                }
+                if let Err(e) = check_state(&m, &y, t0 + h) {
                     self.time = t0;
                     return Err(e);
                 }
@@ -166,7 +200,10 @@ impl Plant for Cylinder {
     }
 
     fn diagnostics(&self) -> Diagnostics {
-        vec![("integration_steps".to_owned(), self.steps as f64)]
+        vec![
+            ("integration_steps".to_owned(), self.steps as f64),
+            ("friction_sticks".to_owned(), self.sticks as f64),
+        ]
     }
 
     fn sense(&self) -> Measurements {

@@ -150,3 +150,202 @@ fn sensing_quantises_the_position() {
     assert_eq!(m.supply_pressure, 1e7);
     assert_eq!(m.pressure_a, c.state().pressure_a);
 }
+
+/// Issue 13, section 4: finite values that no physical plant has are refused when the plant
+/// is built, naming the field; each was accepted before.
+#[test]
+fn absurd_but_finite_parameters_are_refused() {
+    type Change = Box<dyn Fn(&mut CylinderConfig)>;
+    let cases: Vec<(&str, &str, Change)> = vec![
+        (
+            "plant.supply_pressure",
+            "1e9 Pa",
+            Box::new(|c| c.supply_pressure = 1e308),
+        ),
+        (
+            "plant.cavitation_pressure",
+            "1e9 Pa",
+            Box::new(|c| c.cavitation_pressure = -1e300),
+        ),
+        (
+            "plant.initial_pressure_a",
+            "supply_pressure",
+            Box::new(|c| c.initial_pressure_a = Some(2e7)),
+        ),
+        (
+            "plant.initial_velocity",
+            "fastest the valve can drive",
+            Box::new(|c| c.initial_velocity = 1e6),
+        ),
+        (
+            "plant.initial_velocity",
+            "fastest the valve can drive",
+            Box::new(|c| c.initial_velocity = -0.6),
+        ),
+        (
+            "plant.load",
+            "largest force the cylinder can exert",
+            Box::new(|c| c.load = Box::new(ConstantLoad { force: 1e20 })),
+        ),
+        (
+            "plant.integration_step",
+            "RK4 would be unstable",
+            Box::new(|c| c.mass = 1e-9),
+        ),
+        (
+            "plant.integration_step",
+            "RK4 would be unstable",
+            Box::new(|c| c.bulk_modulus = 1e15),
+        ),
+    ];
+    for (field, why, change) in cases {
+        let mut c = CylinderConfig::paper(250.0);
+        change(&mut c);
+        let e = prepared(c).unwrap_err().within("plant");
+        let text = e.to_string();
+        assert!(text.contains(why), "{field}: {text}");
+        assert!(text.len() < 600, "{text}");
+        assert_eq!(field_of(e), field);
+    }
+    // The paper's plant and its 500 kg twin are far inside every limit.
+    let paper = CylinderConfig::paper(250.0);
+    let g = CylinderGeometry::paper();
+    let tables = dh_core::build_tables(&paper_equal_4x16()).unwrap();
+    let l = limits::CylinderLimits::of(&paper, &g, &tables);
+    assert!((l.speed_m_per_s - 0.531).abs() < 1e-3, "{l:?}");
+    assert!(paper.integration_step * l.eigenvalue_per_s < 0.01, "{l:?}");
+    assert!(prepared(CylinderConfig::paper(500.0)).is_ok());
+    // The largest valid values pass: the valve's top speed, pressures at the supply.
+    let mut c = CylinderConfig::paper(250.0);
+    c.initial_velocity = -l.speed_m_per_s;
+    c.initial_pressure_b = Some(c.supply_pressure);
+    assert!(prepared(c).is_ok());
+}
+
+/// A piston diameter of 40 m (instead of 40 mm) makes the 25 us step unstable: refused,
+/// with the longest step that passes, and that step does run.
+#[test]
+fn a_step_too_long_for_the_hydraulic_stiffness_is_refused() {
+    let g = CylinderGeometry {
+        piston_diameter: 40.0,
+        rod_diameter: 20.0,
+        ..CylinderGeometry::paper()
+    };
+    let v = paper_equal_4x16();
+    let ctx = PlantContext {
+        geometry: &g,
+        valve: &v,
+    };
+    let e = CylinderConfig::paper(250.0).build_plant(&ctx).unwrap_err();
+    let text = e.to_string();
+    assert_eq!(e.field(), Some("integration_step"), "{text}");
+    let hint: f64 = text
+        .split("integration_step <= ")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("{text}"));
+    let mut c = CylinderConfig::paper(250.0);
+    c.integration_step = hint;
+    let mut plant = c.build_plant(&ctx).unwrap();
+    plant.command(&PerPath {
+        pa: 0xffff,
+        at: 0,
+        pb: 0,
+        bt: 0xffff,
+    });
+    plant.advance(2e-4).unwrap();
+    let s = plant.state();
+    assert!(s.pressure_a <= 1e7 * 1.01 && s.pressure_a >= 0.0, "{s:?}");
+}
+
+/// Coulomb friction never adds energy: with 1e20 N the piston sticks (it accelerated to
+/// 2.3e10 m/s before), and a piston coasting against friction only slows down.
+#[test]
+fn friction_can_stop_the_piston_but_never_reverse_or_speed_it_up() {
+    let mut c = CylinderConfig::paper(250.0);
+    c.friction = Box::new(crate::PaperFriction {
+        coulomb_force: 1e20,
+        ..crate::PaperFriction::paper()
+    });
+    let mut plant = prepared(c).unwrap();
+    plant.command(&PerPath {
+        pa: 0xffff,
+        at: 0,
+        pb: 0,
+        bt: 0xffff,
+    });
+    for _ in 0..200 {
+        plant.advance(1e-3).unwrap();
+        let s = plant.state();
+        assert_eq!(s.velocity, 0.0, "{s:?}");
+        assert_eq!(s.position, 0.2);
+        assert!(s.pressure_a <= 1e7 && s.pressure_b >= 0.0, "{s:?}");
+    }
+    assert!(plant.sticks > 0);
+    // Coasting: closed valves, an initial speed, friction far too stiff for the step (a
+    // 10 g mass: 7e6 N s/m x 25 us / 0.01 kg = 17500): the speed never grows, the piston
+    // stops and stays.
+    let mut c = CylinderConfig::paper(0.01);
+    c.initial_velocity = 0.1;
+    // So soft an oil that the chambers push back with next to nothing.
+    c.bulk_modulus = 1.0;
+    let mut plant = prepared(c).unwrap();
+    let mut speed = 0.1_f64;
+    for _ in 0..100 {
+        plant.advance(1e-4).unwrap();
+        let v = plant.state().velocity;
+        assert!(v.abs() <= speed + 1e-12, "{v} after {speed}");
+        speed = v.abs();
+    }
+    assert!(speed < 1e-3, "{speed}");
+    // The paper's plant resolves its friction: no step sticks in a switching second.
+    let mut plant = prepared(CylinderConfig::paper(250.0)).unwrap();
+    for k in 0..250u64 {
+        let code = if k % 50 < 25 { 0x00ff } else { 0 };
+        plant.command(&PerPath {
+            pa: code,
+            at: 0xff00 ^ code,
+            pb: 0xff00 ^ code,
+            bt: code,
+        });
+        plant.advance(4e-3).unwrap();
+    }
+    assert_eq!(plant.sticks, 0);
+    assert!(plant.state().position != 0.2);
+}
+
+/// A state beyond the model's bounds stops the run with the time, the quantity and the
+/// value: a bulk modulus made unstable after the checks, a load made absurd after them.
+#[test]
+fn an_unstable_run_stops_at_the_bounds() {
+    let mut plant = prepared(CylinderConfig::paper(250.0)).unwrap();
+    plant.model.bulk_modulus = 1e17;
+    plant.command(&PerPath {
+        pa: 0xffff,
+        at: 0,
+        pb: 0,
+        bt: 0xffff,
+    });
+    let e = (0..100)
+        .find_map(|_| plant.advance(1e-3).err())
+        .expect("diverges");
+    match &e {
+        DhError::StateOutOfBounds {
+            quantity, value, ..
+        } => {
+            assert!(quantity.contains("speed"), "{e}");
+            assert!(value.is_finite());
+        }
+        other => panic!("{other}"),
+    }
+    assert!(!e.is_input());
+    let mut plant = prepared(CylinderConfig::paper(250.0)).unwrap();
+    plant.set_load_unchecked(Box::new(ConstantLoad { force: -1e25 }));
+    let e = plant.advance(1e-3).unwrap_err();
+    assert!(
+        matches!(e, DhError::StateOutOfBounds { quantity, .. } if quantity.contains("position")),
+        "{e}"
+    );
+    assert!(plant.state().position.is_finite());
+}

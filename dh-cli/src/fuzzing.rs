@@ -1,0 +1,88 @@
+//! The body of the cargo-fuzz target `fuzz/fuzz_targets/scenario.rs`, here so that the
+//! inputs it found are regression tests of the normal suite (`dh-cli/tests/fuzz_regressions.rs`)
+//! running exactly the same code. See docs/testing.md, "Fuzzing".
+
+use dh_core::Simulation;
+
+use crate::scenario::{Format, Resolved, Source};
+
+/// The longest simulated time (s) a fuzzed document runs for: 20 sensor samples of 1 ms.
+pub const MAX_FUZZ_DURATION: f64 = 0.02;
+
+/// How far a fuzzed document got.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Outcome {
+    /// Refused while parsing or applying overrides.
+    Unparsed,
+    /// Parsed, refused while building (validation).
+    Refused,
+    /// Built; the run stopped with an error (a state that left its bounds).
+    Failed,
+    /// Built and ran; every metric and trace number is finite.
+    Ran,
+}
+
+/// Parses `text` (TOML if `selector` is even, JSON if odd) as a scenario, builds it and runs
+/// it for at most [`MAX_FUZZ_DURATION`]. Panics (the fuzzer's finding) if anything panics,
+/// or if a run that succeeds has a non-finite number in its trace or metrics.
+pub fn scenario_document(selector: u8, text: &str) -> Outcome {
+    let src = Source {
+        label: "fuzz".to_owned(),
+        default_name: "fuzz".to_owned(),
+        text: text.to_owned(),
+        format: if selector % 2 == 0 {
+            Format::Toml
+        } else {
+            Format::Json
+        },
+        builtin: false,
+    };
+    let Ok(mut resolved) = Resolved::unchecked(&src, &[]) else {
+        return Outcome::Unparsed;
+    };
+    let run = &mut resolved.scenario.run;
+    let cap = match run.duration {
+        Some(d) if d.is_finite() && d > 0.0 => d.min(MAX_FUZZ_DURATION),
+        _ => MAX_FUZZ_DURATION,
+    };
+    run.duration = Some(cap);
+    let Ok(sim) = resolved.scenario.build() else {
+        return Outcome::Refused;
+    };
+    run_checked(sim)
+}
+
+/// Runs `sim` and checks that every number of a successful run is finite.
+fn run_checked(mut sim: Simulation) -> Outcome {
+    let Ok(trace) = sim.run() else {
+        return Outcome::Failed;
+    };
+    for row in &trace.rows {
+        let s = &row.state;
+        for (name, v) in [
+            ("position", s.position),
+            ("velocity", s.velocity),
+            ("pressure A", s.pressure_a),
+            ("pressure B", s.pressure_b),
+            ("force", s.force),
+            ("force reference", row.force_reference),
+            ("reference", row.reference),
+        ] {
+            assert!(v.is_finite(), "non-finite {name} {v} at t = {}", row.time);
+        }
+    }
+    let m = sim.metrics();
+    for v in [
+        m.max_position_error_m,
+        m.rms_position_error_m,
+        Some(m.peak_velocity_m_per_s),
+        m.performance_index_s,
+        Some(m.max_force_error_n),
+    ]
+    .into_iter()
+    .flatten()
+    {
+        assert!(v.is_finite(), "non-finite metric {v}");
+    }
+    Outcome::Ran
+}

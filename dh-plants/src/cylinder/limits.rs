@@ -1,0 +1,226 @@
+//! The physical and numerical limits a cylinder is checked against: when it is built
+//! ([`CylinderConfig::build_plant`](super::CylinderConfig::build_plant)) and while it runs
+//! (every RK4 step). Listed with their reasons in `docs/cli.md`, "Limits on inputs".
+
+use dh_core::error::{DhError, Number, Result};
+use dh_core::{CylinderGeometry, DfcuTable, LoadModel, Path, PerPath};
+
+use super::CylinderConfig;
+
+/// The largest magnitude of a configured pressure (supply, tank, cavitation floor, initial
+/// chamber pressures), Pa: 1 GPa, about ten times the highest supply pressures of
+/// industrial hydraulics and near the oil's own bulk modulus.
+pub const MAX_PRESSURE: f64 = 1e9;
+
+/// The largest `h |lambda|` accepted for the RK4 step `h` and the fastest eigenvalue
+/// estimate `|lambda|` of the linearised plant: three quarters of the smallest radius
+/// (about 2.6) of RK4's stability region in the left half-plane, a margin for the estimate.
+pub const MAX_STEP_EIGENVALUE: f64 = 2.0;
+
+/// How many times the largest force the cylinder can exert a load may reach (at x = 0,
+/// the initial position and the stroke, at rest): enough for a load that the end stops
+/// must hold, while a larger one would only drive the model to its runtime limits.
+pub const MAX_LOAD_FACTOR: f64 = 100.0;
+
+/// While running, a chamber pressure more than this many supply spans (supply minus the
+/// cavitation floor) above the supply stops the run: no valve can produce it, and a load
+/// within [`MAX_LOAD_FACTOR`] holds the piston with less than 140 spans (the load over
+/// the annulus area); an unstable integration, which grows without bound, crosses it
+/// within a few steps.
+pub const RUN_PRESSURE_SPANS: f64 = 1000.0;
+
+/// While running, a piston position more than this many strokes outside `[0, stroke]`
+/// within one step (before the end stop clamps it) stops the run: the velocity that moves
+/// it so far in one step is no physical one.
+pub const RUN_POSITION_STROKES: f64 = 1.0;
+
+/// What the plant's parameters imply, computed once when it is built.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CylinderLimits {
+    /// The fastest the valve can drive the piston (m/s): the largest flow of any DFCU with
+    /// every valve open, from the supply to the tank pressure, over the area of its
+    /// chamber. An initial velocity above it is refused.
+    pub speed_m_per_s: f64,
+    /// The largest force magnitude the cylinder can exert (N): the supply span times the
+    /// piston area.
+    pub force_n: f64,
+    /// Chamber pressures above this (Pa) stop a run: supply + [`RUN_PRESSURE_SPANS`] x
+    /// (supply - cavitation floor).
+    pub run_pressure_pa: f64,
+    /// The fastest eigenvalue estimate of the linearised plant (1/s): the hydraulic
+    /// natural frequency plus the fastest pressure rate, at the end of the stroke where
+    /// they are largest.
+    pub eigenvalue_per_s: f64,
+    /// Its hydraulic natural frequency part (rad/s).
+    pub natural_frequency_rad_per_s: f64,
+    /// Its pressure rate part (1/s): bulk modulus x flow gain / chamber volume.
+    pub pressure_rate_per_s: f64,
+    /// The largest square of the hydraulic natural frequency over the stroke, also for a
+    /// blocked plant (1/s^2).
+    pub omega_squared_per_s2: f64,
+    /// The largest pressure rate over the stroke (1/s).
+    pub max_pressure_rate_per_s: f64,
+}
+
+/// Every valve of a DFCU open (the largest code).
+fn all_open(table: &DfcuTable) -> u64 {
+    let n = table.elements.len();
+    if n >= 64 {
+        u64::MAX
+    } else {
+        (1u64 << n) - 1
+    }
+}
+
+impl CylinderLimits {
+    /// The limits of `config` on `geometry` with the valve `tables` (validated).
+    pub fn of(
+        config: &CylinderConfig,
+        geometry: &CylinderGeometry,
+        tables: &PerPath<DfcuTable>,
+    ) -> Self {
+        let (supply, tank) = (config.supply_pressure, config.tank_pressure);
+        let floor = config.cavitation_pressure.min(tank);
+        let span = supply - floor;
+        let full = PerPath::from_fn(|p| {
+            let t = tables.get(p);
+            t.code_flow(all_open(t), supply, tank)
+        });
+        let (area_a, area_b) = (geometry.area_a(), geometry.area_b());
+        let speed = [
+            (Path::PA, area_a),
+            (Path::AT, area_a),
+            (Path::PB, area_b),
+            (Path::BT, area_b),
+        ]
+        .iter()
+        .map(|&(p, a)| full.get(p) / a)
+        .fold(0.0, f64::max);
+        // Secant flow gains (m^3/s per Pa) of each chamber's two DFCUs over the span.
+        let supply_span = supply - tank;
+        let gain_a = (full.pa + full.at) / supply_span;
+        let gain_b = (full.pb + full.bt) / supply_span;
+        let b = config.bulk_modulus;
+        let m = config.mass;
+        let stroke = geometry.stroke;
+        let load_stiffness = secant_stiffness(config.load.as_ref(), stroke);
+        let mut worst = (0.0, 0.0, 0.0);
+        let mut omega_squared: f64 = 0.0;
+        let mut max_rate: f64 = 0.0;
+        for x in [0.0, stroke] {
+            let va = geometry.volume(dh_core::Chamber::A, x);
+            let vb = geometry.volume(dh_core::Chamber::B, x);
+            let w2 = (b / m) * (area_a * area_a / va + area_b * area_b / vb) + load_stiffness / m;
+            omega_squared = omega_squared.max(w2);
+            let omega = if config.blocked { 0.0 } else { w2.sqrt() };
+            let rate = b * (gain_a / va).max(gain_b / vb);
+            max_rate = max_rate.max(rate);
+            if omega + rate > worst.0 {
+                worst = (omega + rate, omega, rate);
+            }
+        }
+        Self {
+            speed_m_per_s: speed,
+            force_n: span * area_a.max(area_b),
+            run_pressure_pa: supply + RUN_PRESSURE_SPANS * span,
+            eigenvalue_per_s: worst.0,
+            natural_frequency_rad_per_s: worst.1,
+            pressure_rate_per_s: worst.2,
+            omega_squared_per_s2: omega_squared,
+            max_pressure_rate_per_s: max_rate,
+        }
+    }
+
+    /// Checks `config` against the limits: the initial velocity, the load and the RK4
+    /// step. Errors name the field (`initial_velocity`, `load`, `integration_step`) and, in
+    /// the reason, the parameters behind the limit.
+    pub fn check(&self, config: &CylinderConfig, geometry: &CylinderGeometry) -> Result<()> {
+        let v0 = config.initial_velocity;
+        if v0.abs() > self.speed_m_per_s {
+            return Err(DhError::InvalidParameter {
+                field: "initial_velocity".to_owned(),
+                value: v0,
+                reason: format!(
+                    "its magnitude must not exceed {} m/s, the fastest the valve can drive the \
+                     piston (every valve of a DFCU open from supply_pressure to tank_pressure, \
+                     over its chamber's area)",
+                    Number(self.speed_m_per_s)
+                ),
+            });
+        }
+        let cap = MAX_LOAD_FACTOR * self.force_n;
+        for x in [0.0, config.initial_position, geometry.stroke] {
+            let f = config.load.force(0.0, x, 0.0);
+            if !(f.is_finite() && f.abs() <= cap) {
+                return Err(DhError::InvalidParameter {
+                    field: "load".to_owned(),
+                    value: f,
+                    reason: format!(
+                        "the load force at x = {} m must be finite and at most {} N in \
+                         magnitude, {MAX_LOAD_FACTOR} x the largest force the cylinder can \
+                         exert ({} N: (supply_pressure - cavitation_pressure) x the piston \
+                         area)",
+                        Number(x),
+                        Number(cap),
+                        Number(self.force_n)
+                    ),
+                });
+            }
+        }
+        let h = config.integration_step;
+        let z = h * self.eigenvalue_per_s;
+        if !(z <= MAX_STEP_EIGENVALUE) {
+            return Err(DhError::InvalidParameter {
+                field: "integration_step".to_owned(),
+                value: h,
+                reason: format!(
+                    "too long for the plant's fastest dynamics, so RK4 would be unstable: the \
+                     hydraulic natural frequency {} rad/s plus the pressure rate {} 1/s (from \
+                     the cylinder's areas and dead volumes, bulk_modulus, mass, the load and \
+                     the valve's flow at supply_pressure) times the step is {}, above \
+                     {MAX_STEP_EIGENVALUE}; use integration_step <= {} s, or check those \
+                     parameters",
+                    Number(sig3(self.natural_frequency_rad_per_s)),
+                    Number(sig3(self.pressure_rate_per_s)),
+                    Number(sig3(z)),
+                    Number(sig3_down(MAX_STEP_EIGENVALUE / self.eigenvalue_per_s))
+                ),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// The secant stiffness (N/m) of `load` over the stroke at rest, t = 0.
+fn secant_stiffness(load: &dyn LoadModel, stroke: f64) -> f64 {
+    let k = (load.force(0.0, stroke, 0.0) - load.force(0.0, 0.0, 0.0)).abs() / stroke;
+    if k.is_finite() {
+        k
+    } else {
+        0.0
+    }
+}
+
+/// `x` rounded to 3 significant digits (for messages).
+fn sig3(x: f64) -> f64 {
+    if x == 0.0 || !x.is_finite() {
+        return x;
+    }
+    let scale = 10f64.powi(2 - x.abs().log10().floor() as i32);
+    if !scale.is_finite() || scale == 0.0 {
+        return x;
+    }
+    (x * scale).round() / scale
+}
+
+/// `x` rounded down to 3 significant digits (a step that passes).
+fn sig3_down(x: f64) -> f64 {
+    if x == 0.0 || !x.is_finite() {
+        return x;
+    }
+    let scale = 10f64.powi(2 - x.abs().log10().floor() as i32);
+    if !scale.is_finite() || scale == 0.0 {
+        return x;
+    }
+    (x * scale).floor() / scale
+}
