@@ -66,6 +66,36 @@ impl CylinderGeometry {
                 ),
             });
         }
+        // Diameters whose squares overflow (1e300 m) or underflow make no area.
+        for (field, value, what, area) in [
+            (
+                "piston_diameter",
+                self.piston_diameter,
+                "piston",
+                self.area_a(),
+            ),
+            ("rod_diameter", self.rod_diameter, "annulus", self.area_b()),
+        ] {
+            if !(area.is_finite() && area > 0.0) {
+                return Err(DhError::InvalidParameter {
+                    field: field.to_owned(),
+                    value,
+                    reason: format!(
+                        "the {what} area it gives, {} m^2, must be finite and > 0",
+                        Number(area)
+                    ),
+                });
+            }
+        }
+        if !(self.volume(Chamber::A, self.stroke).is_finite()
+            && self.volume(Chamber::B, 0.0).is_finite())
+        {
+            return Err(DhError::InvalidParameter {
+                field: "stroke".to_owned(),
+                value: self.stroke,
+                reason: "the chamber volumes it gives must be finite".to_owned(),
+            });
+        }
         Ok(())
     }
 

@@ -213,6 +213,20 @@ impl Valve for Binary {
             })
             .collect()
     }
+
+    /// Every code of `bits` bits; too many are refused naming `bits`, the key that sets
+    /// them (a binary DFCU has no `openings`).
+    fn openings(&self) -> Result<Vec<u64>> {
+        check_count("bits", self.bits)?;
+        all_codes(self.bits).map_err(|e| match e {
+            DhError::TooLarge { count, limit, .. } => DhError::TooLarge {
+                field: "bits".to_owned(),
+                count,
+                limit,
+            },
+            other => other,
+        })
+    }
 }
 
 /// One valve of a [`Custom`] DFCU: its spec and optionally its relative size.

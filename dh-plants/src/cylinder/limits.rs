@@ -13,9 +13,12 @@ use super::CylinderConfig;
 pub const MAX_PRESSURE: f64 = 1e9;
 
 /// The largest `h |lambda|` accepted for the RK4 step `h` and the fastest eigenvalue
-/// estimate `|lambda|` of the linearised plant: three quarters of the smallest radius
-/// (about 2.6) of RK4's stability region in the left half-plane, a margin for the estimate.
-pub const MAX_STEP_EIGENVALUE: f64 = 2.0;
+/// estimate `|lambda|` of the linearised plant: well inside RK4's stability region, whose
+/// smallest radius in the left half-plane is about 2.6. The margin is for the estimate (a
+/// linearisation, while the flow law, the cavitation floor and the end stops are not
+/// linear) and for the friction held in the same step: a 0.5 g piston at 1.5 ran away to
+/// 7700 m/s. The paper's plant is at 0.002.
+pub const MAX_STEP_EIGENVALUE: f64 = 1.0;
 
 /// How many times the largest force the cylinder can exert a load may reach (at x = 0,
 /// the initial position and the stroke, at rest): enough for a load that the end stops
@@ -60,6 +63,17 @@ pub struct CylinderLimits {
     pub omega_squared_per_s2: f64,
     /// The largest pressure rate over the stroke (1/s).
     pub max_pressure_rate_per_s: f64,
+    /// The speed the oil's elasticity can give the mass (m/s): twice that of both
+    /// chambers, at their largest, compressed by the supply span and their energy
+    /// `V span^2 / (2 B)` all turned into the mass's kinetic energy, `2 span sqrt(V / (B m))`
+    /// (twice: a step of the span's force on the hydraulic spring overshoots to twice its
+    /// static compression; the floor and the supply keep switching from pumping it up
+    /// further).
+    pub elastic_speed_m_per_s: f64,
+    /// The speed the load can give the mass over the stroke (m/s): its largest force (at
+    /// rest at x = 0, the initial position and the stroke) over the whole stroke,
+    /// `sqrt(2 F stroke / m)`.
+    pub load_speed_m_per_s: f64,
 }
 
 /// Every valve of a DFCU open (the largest code).
@@ -115,12 +129,22 @@ impl CylinderLimits {
             let omega = if config.blocked { 0.0 } else { w2.sqrt() };
             let rate = b * (gain_a / va).max(gain_b / vb);
             max_rate = max_rate.max(rate);
-            if omega + rate > worst.0 {
-                worst = (omega + rate, omega, rate);
+            // A NaN (an overflowed area) is kept, and refused by `check`.
+            let sum = omega + rate;
+            if sum.is_nan() || sum > worst.0 {
+                worst = (sum, omega, rate);
             }
         }
+        let volumes =
+            geometry.dead_volume_a + geometry.dead_volume_b + (area_a + area_b) * geometry.stroke;
+        let load = [0.0, config.initial_position, stroke]
+            .iter()
+            .map(|&x| config.load.force(0.0, x, 0.0).abs())
+            .fold(0.0, f64::max);
         Self {
             speed_m_per_s: speed,
+            elastic_speed_m_per_s: 2.0 * span * (volumes / (b * m)).sqrt(),
+            load_speed_m_per_s: (2.0 * load * stroke / m).sqrt(),
             force_n: span * area_a.max(area_b),
             run_pressure_pa: supply + RUN_PRESSURE_SPANS * span,
             eigenvalue_per_s: worst.0,
@@ -129,6 +153,14 @@ impl CylinderLimits {
             omega_squared_per_s2: omega_squared,
             max_pressure_rate_per_s: max_rate,
         }
+    }
+
+    /// A bound on the piston speed (m/s) for a plant that stays within these limits: what
+    /// the valve, the oil's elasticity and the load can each give the mass, summed. Not a
+    /// check of the plant's; the bound the mutation property test holds runs to
+    /// (docs/testing.md).
+    pub fn speed_bound_m_per_s(&self) -> f64 {
+        self.speed_m_per_s + self.elastic_speed_m_per_s + self.load_speed_m_per_s
     }
 
     /// Checks `config` against the limits: the initial velocity, the load and the RK4
@@ -169,7 +201,7 @@ impl CylinderLimits {
         }
         let h = config.integration_step;
         let z = h * self.eigenvalue_per_s;
-        if !(z <= MAX_STEP_EIGENVALUE) {
+        if z.is_nan() || z > MAX_STEP_EIGENVALUE {
             return Err(DhError::InvalidParameter {
                 field: "integration_step".to_owned(),
                 value: h,

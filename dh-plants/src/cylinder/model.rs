@@ -98,6 +98,10 @@ pub(super) fn drive(m: &Model, load: &dyn LoadModel, t: f64, y: &State) -> f64 {
     (pa * m.area_a - pb * m.area_b - load.force(t, y[POSITION], y[VELOCITY])) * m.inverse_mass
 }
 
+/// Speeds up to this (m/s) are rounding noise to [`check_step`]: a piston at rest whose
+/// forces balance to the last bit moves at 1e-300 m/s either way.
+const SPEED_NOISE: f64 = 1e-12;
+
 /// What [`check_step`] found.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(super) enum StepCheck {
@@ -137,8 +141,18 @@ pub(super) fn check_step(
     y1: &State,
 ) -> StepCheck {
     let (v0, v1) = (y0[VELOCITY], y1[VELOCITY]);
-    let same_direction = v0 * v1 > 0.0;
-    if v1 == 0.0 || (same_direction && v1.abs() <= v0.abs()) {
+    if !(v1.is_finite() && y1[POSITION].is_finite()) {
+        // Friction so stiff that the step overflowed (a viscous coefficient of 1e300)
+        // sticks too; anything else is left to the finite-state check.
+        return if friction_is_stiff(m, friction, h, v0, 0.0) {
+            StepCheck::Stick
+        } else {
+            StepCheck::Fine
+        };
+    }
+    // Signs, not products: a product of two tiny speeds underflows to 0.
+    let same_direction = (v0 > 0.0 && v1 > 0.0) || (v0 < 0.0 && v1 < 0.0);
+    if v1.abs() <= SPEED_NOISE || (same_direction && v1.abs() <= v0.abs()) {
         return StepCheck::Fine;
     }
     let a0 = drive(m, load, t0, y0);
@@ -151,7 +165,8 @@ pub(super) fn check_step(
     // Reversed (or started from rest): the driving force must point the new way, at the
     // start or the end of the step (else no speed that way is possible), and the new speed
     // is what it gives from rest.
-    let limit = if same_direction || v1 * a0 > 0.0 || v1 * drive(m, load, t0 + h, y1) > 0.0 {
+    let pushes = |a: f64| (v1 > 0.0 && a > 0.0) || (v1 < 0.0 && a < 0.0);
+    let limit = if same_direction || pushes(a0) || pushes(drive(m, load, t0 + h, y1)) {
         limit
     } else {
         0.0
@@ -159,14 +174,21 @@ pub(super) fn check_step(
     if v1.abs() <= limit {
         return StepCheck::Fine;
     }
-    let slope = friction_slope(friction, v0)
-        .max(friction_slope(friction, 0.0))
-        .max(((friction.force(v1) - friction.force(v0)) / (v1 - v0)).abs());
-    if h * slope * m.inverse_mass > 1.0 {
+    if friction_is_stiff(m, friction, h, v0, v1) {
         StepCheck::Stick
     } else {
         StepCheck::Unstable { limit }
     }
+}
+
+/// Whether `friction` is too stiff for a step of `h` from `v0` to `v1`: its slope times
+/// `h / m` above 1, at `v0`, at rest or between the two velocities.
+fn friction_is_stiff(m: &Model, friction: &dyn FrictionModel, h: f64, v0: f64, v1: f64) -> bool {
+    let secant = ((friction.force(v1) - friction.force(v0)) / (v1 - v0)).abs();
+    let slope = friction_slope(friction, v0)
+        .max(friction_slope(friction, 0.0))
+        .max(if secant.is_finite() { secant } else { 0.0 });
+    h * slope * m.inverse_mass > 1.0
 }
 
 /// A bound on how much the driving acceleration can change within a step of `h` from

@@ -140,7 +140,7 @@ impl Plant for Cylinder {
                     times: [t0, t0 + 0.5 * h, t0 + 0.5 * h, t0 + h],
                 };
                 let mut y = rk4_step(&self.state, h, stages);
-                let check = if m.blocked || !y[VELOCITY].is_finite() {
+                let check = if m.blocked {
                     StepCheck::Fine
                 } else {
                     check_step(&m, friction, load, t0, h, &self.state, &y)

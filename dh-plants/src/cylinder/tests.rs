@@ -349,3 +349,30 @@ fn an_unstable_run_stops_at_the_bounds() {
     );
     assert!(plant.state().position.is_finite());
 }
+
+/// Found by the mutation test: a 1e300 m piston overflowed its area to infinity and the
+/// stability estimate to NaN, which passed; a viscous coefficient of 1e300 overflowed the
+/// step instead of holding the piston.
+#[test]
+fn overflowing_parameters_are_refused_or_held() {
+    let g = CylinderGeometry {
+        piston_diameter: 1e300,
+        ..CylinderGeometry::paper()
+    };
+    let e = g.validate().unwrap_err();
+    assert_eq!(e.field(), Some("piston_diameter"), "{e}");
+    let mut c = CylinderConfig::paper(500.0);
+    c.friction = Box::new(crate::ViscousFriction { coefficient: 1e300 });
+    let mut plant = prepared(c).unwrap();
+    plant.command(&PerPath {
+        pa: 0xffff,
+        at: 0,
+        pb: 0,
+        bt: 0xffff,
+    });
+    for _ in 0..10 {
+        plant.advance(1e-3).unwrap();
+    }
+    assert_eq!(plant.state().position, 0.2);
+    assert!(plant.sticks > 0);
+}
