@@ -71,6 +71,7 @@ pub mod commands;
 pub mod diagnostics;
 pub mod energy;
 pub mod error;
+pub mod fuzzing;
 pub mod keys;
 pub mod montecarlo;
 pub mod output;

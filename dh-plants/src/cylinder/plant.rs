@@ -9,8 +9,8 @@ use dh_core::{
 use dh_valves::dynamics::{ValveDynamics, TIME_EPSILON};
 
 use super::model::{
-    check_state, quantise, rhs, rhs_powers, Model, Powers, CAVITATION, FRICTION, LOAD, MECHANICAL,
-    MECHANICAL_OUT, STORED, SUPPLY, TANK, THROTTLING,
+    check_state, check_step, quantise, rhs, rhs_powers, Model, Powers, StepCheck, CAVITATION,
+    FRICTION, LOAD, MECHANICAL, MECHANICAL_OUT, STORED, SUPPLY, TANK, THROTTLING,
 };
 use super::{State, POSITION, PRESSURE_A, PRESSURE_B, VELOCITY};
 
@@ -30,6 +30,9 @@ pub struct Cylinder {
     /// The energy integrals since the plant was built (J), by the indices of
     /// [`Powers`]: the RK4 quadrature of the power terms at the stages of every step.
     pub(super) energy: Powers,
+    /// Steps in which friction would have reversed or sped up the piston, so that it was
+    /// held instead (see the module doc, "Friction").
+    pub(super) sticks: u64,
 }
 
 impl Cylinder {
@@ -175,7 +178,41 @@ impl Plant for Cylinder {
                     powers: &mut powers,
                 };
                 let mut y = rk4_step(&self.state, h, stages);
-                if let Err(e) = check_state(&y, t0 + h) {
+                let check = if m.blocked {
+                    StepCheck::Fine
+                } else {
+                    check_step(&m, friction, load, t0, h, &self.state, &y)
+                };
+                if let StepCheck::Unstable { limit } = check {
+                    self.time = t0;
+                    return Err(DhError::StateOutOfBounds {
+                        time: t0 + h,
+                        quantity: "piston speed (m/s) after one integration step",
+                        value: y[VELOCITY].abs(),
+                        limit,
+                    });
+                }
+                if check == StepCheck::Stick {
+                    // Friction RK4 did not resolve: the piston sticks for this step (it is
+                    // held where it is, the pressures follow the flows).
+                    let mut held = m;
+                    held.blocked = true;
+                    let mut start = self.state;
+                    start[VELOCITY] = 0.0;
+                    // The step's energy account is the held step's.
+                    powers = Powers::zeros();
+                    let stages = Stages {
+                        model: &held,
+                        valves,
+                        friction,
+                        load,
+                        times: [t0, t0 + 0.5 * h, t0 + 0.5 * h, t0 + h],
+                        powers: &mut powers,
+                    };
+                    y = rk4_step(&start, h, stages);
+                    self.sticks += 1;
+                }
+                if let Err(e) = check_state(&m, &y, t0 + h) {
                     self.time = t0;
                     return Err(e);
                 }
@@ -206,7 +243,10 @@ impl Plant for Cylinder {
     }
 
     fn diagnostics(&self) -> Diagnostics {
-        vec![("integration_steps".to_owned(), self.steps as f64)]
+        vec![
+            ("integration_steps".to_owned(), self.steps as f64),
+            ("friction_sticks".to_owned(), self.sticks as f64),
+        ]
     }
 
     fn integration_steps(&self, duration: f64) -> IntegrationSteps {
