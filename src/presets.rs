@@ -5,7 +5,7 @@
 use dh_controllers::{
     ExhaustiveSearchConfig, LeastSquares6Config, NCandSearchConfig, PositionPidConfig,
 };
-use dh_core::{CylinderGeometry, QuinticSequence, RunSettings, Scenario, Sine};
+use dh_core::{CylinderGeometry, FaultHandling, QuinticSequence, RunSettings, Scenario, Sine};
 use dh_plants::CylinderConfig;
 
 /// Position tracking with the paper's controller (N_cand = 6, Heun, B_hat = 1500 MPa,
@@ -24,6 +24,8 @@ pub fn paper_tracking(mass: f64) -> Scenario {
         outer_loop: Some(Box::new(PositionPidConfig::paper())),
         trajectory: Box::new(QuinticSequence::default()),
         run: RunSettings::default(),
+        faults: Vec::new(),
+        fault_handling: FaultHandling::default(),
     }
 }
 

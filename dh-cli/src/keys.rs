@@ -30,6 +30,9 @@ pub enum Segment {
     Index(usize),
     /// Every key of a table (`*`).
     Any,
+    /// A new last element of an array (`[]`, last segment only): `faults[]={...}` appends
+    /// a fault, creating the array if the document has none.
+    Append,
 }
 
 /// A parsed `KEY=VALUE` override.
@@ -121,15 +124,22 @@ pub fn parse_key(key: &str) -> Result<Vec<Segment>, String> {
                 .find(']')
                 .ok_or_else(|| format!("unclosed `[` in key `{key}`"))?;
             let idx = &rest[1..close];
-            out.push(Segment::Index(
-                idx.parse()
-                    .map_err(|_| format!("bad index `[{idx}]` in key `{key}`"))?,
-            ));
+            out.push(if idx.is_empty() {
+                Segment::Append
+            } else {
+                Segment::Index(
+                    idx.parse()
+                        .map_err(|_| format!("bad index `[{idx}]` in key `{key}`"))?,
+                )
+            });
             rest = &rest[close + 1..];
             if !rest.is_empty() && !rest.starts_with('[') {
                 return Err(format!("unexpected `{rest}` after `]` in key `{key}`"));
             }
         }
+    }
+    if out[..out.len() - 1].contains(&Segment::Append) {
+        return Err(format!("`[]` (append) may only end the key `{key}`"));
     }
     Ok(out)
 }
@@ -272,6 +282,10 @@ fn set_path(root: &mut Value, path: &[Segment], value: &Value) -> Result<Vec<Str
                 let p = join(here, k);
                 if let Some(child) = t.get_mut(k) {
                     walk(child, rest, &p, value, done)
+                } else if rest == [Segment::Append] {
+                    t.insert(k.clone(), Value::Array(vec![value.clone()]));
+                    done.push(format!("{p}[0]"));
+                    Ok(())
                 } else if rest.is_empty() {
                     t.insert(k.clone(), value.clone());
                     done.push(p);
@@ -302,6 +316,11 @@ fn set_path(root: &mut Value, path: &[Segment], value: &Value) -> Result<Vec<Str
                         len,
                     }),
                 }
+            }
+            (Segment::Append, Value::Array(a)) if rest.is_empty() => {
+                done.push(format!("{here}[{}]", a.len()));
+                a.push(value.clone());
+                Ok(())
             }
             (Segment::Any, Value::Array(a)) => {
                 for (i, child) in a.iter_mut().enumerate() {
@@ -389,7 +408,7 @@ pub fn value_at<'a>(doc: &'a Value, key: &str) -> Option<&'a Value> {
         v = match seg {
             Segment::Key(k) => v.get(k.as_str())?,
             Segment::Index(i) => v.get(i)?,
-            Segment::Any => return None,
+            Segment::Any | Segment::Append => return None,
         };
     }
     Some(v)

@@ -384,6 +384,30 @@ pub fn parse_sets<S: AsRef<str>>(sets: &[S]) -> anyhow::Result<Vec<Assignment>> 
     sets.iter().map(|s| Assignment::parse(s.as_ref())).collect()
 }
 
+/// The override that appends the fault `text` (`PATH:VALVE:KIND[=FACTOR][@AT]`, the
+/// `--fault` form) to the scenario's `faults`: key `faults[]`, shown as
+/// `faults[]=pa:3:stuck_closed@1.0`.
+pub fn fault_assignment(text: &str) -> anyhow::Result<Assignment> {
+    let fault = dh_core::ValveFault::parse(text.trim()).map_err(|e| bad(format!("--fault {e}")))?;
+    let value = Value::try_from(fault).map_err(|e| bad(format!("--fault `{text}`: {e}")))?;
+    Ok(Assignment {
+        key: "faults[]".to_owned(),
+        raw: text.trim().to_owned(),
+        value,
+    })
+}
+
+impl crate::cli::ScenarioArgs {
+    /// The `--set` overrides, then one override per `--fault` ([`fault_assignment`]).
+    pub fn assignments(&self) -> anyhow::Result<Vec<Assignment>> {
+        let mut sets = parse_sets(&self.set)?;
+        for f in &self.fault {
+            sets.push(fault_assignment(f)?);
+        }
+        Ok(sets)
+    }
+}
+
 /// Loads a scenario as `dh` does: `name_or_path` is a built-in name ([`BUILTINS`]) or a path
 /// to a `.toml` or `.json` file; `sets` are `--set` overrides (`KEY=VALUE`, applied in
 /// order). The scenario is validated by building it once. An error is bad input (exit code

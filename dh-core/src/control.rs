@@ -17,6 +17,7 @@ use std::fmt::Debug;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{DhError, Result};
+use crate::faults::ValveConditions;
 use crate::flow::FlowClass;
 use crate::geometry::{Chamber, ChamberModel, CylinderGeometry};
 use crate::trajectory::Reference;
@@ -99,6 +100,25 @@ impl SideCandidates {
             outlet_coefficients,
             sizes,
         })
+    }
+
+    /// Recomputes the per-candidate tables (coefficients and sizes) from the inlet and
+    /// outlet tables, in place, after those were rewritten (e.g. by
+    /// [`DfcuRealisation::set_conditions`](crate::faults::DfcuRealisation::set_conditions)):
+    /// the values [`build`](Self::build) would compute from them. Does not allocate.
+    pub fn refresh(&mut self) {
+        let (ni, no) = (self.inlet.classes.len(), self.outlet.classes.len());
+        let n_out = self.outlet.len();
+        for i in 0..self.inlet.len() {
+            for o in 0..n_out {
+                let j = i * n_out + o;
+                self.inlet_coefficients[j * ni..(j + 1) * ni]
+                    .copy_from_slice(&self.inlet.coefficients[i * ni..(i + 1) * ni]);
+                self.outlet_coefficients[j * no..(j + 1) * no]
+                    .copy_from_slice(&self.outlet.coefficients[o * no..(o + 1) * no]);
+                self.sizes[j] = self.inlet.sizes[i] + self.outlet.sizes[o];
+            }
+        }
     }
 
     /// Checks that the side of `chamber` with these inlet and outlet tables has at most
@@ -362,6 +382,26 @@ pub trait ForceController: dyn_clone::DynClone + Send + Sync + Debug {
     /// outside the per-sample loop; the default reports nothing.
     fn diagnostics(&self) -> Diagnostics {
         Diagnostics::new()
+    }
+
+    /// Takes the condition of every valve into account from now on (the known or
+    /// identified faults, [`crate::faults`]): re-selects among the openings still possible
+    /// and realises them by the valves that work. Returns whether the controller can (the
+    /// default cannot, and ignores the call). The simulator calls it once when the run is
+    /// built, with every valve healthy (a controller may allocate its machinery then), and
+    /// again whenever the known conditions change; after the first call it must not
+    /// allocate. With every valve healthy the controller must choose as if never called.
+    fn set_valve_conditions(&mut self, conditions: &ValveConditions) -> bool {
+        let _ = conditions;
+        false
+    }
+
+    /// Turns the circulating assignment of identical valves (wear levelling,
+    /// [`crate::faults::DfcuRealisation`]) on or off. Returns whether the controller can
+    /// (the default cannot). Called when the run is built.
+    fn set_wear_levelling(&mut self, on: bool) -> bool {
+        let _ = on;
+        false
     }
 }
 

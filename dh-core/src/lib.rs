@@ -21,6 +21,7 @@
 pub mod control;
 pub mod error;
 pub mod experiments;
+pub mod faults;
 pub mod flow;
 pub mod geometry;
 pub mod metrics;
@@ -40,6 +41,11 @@ pub use control::{
     SideCandidates, VelocityFilter, VelocityFilterConfig,
 };
 pub use error::{DhError, Result, Within};
+pub use faults::{
+    DfcuConditions, DfcuRealisation, FaultHandling, FaultIdentifier, FaultIdentifierConfig,
+    FaultKind, FaultMode, FaultOutcome, FaultReport, IdentifiedFault, IdentifierContext,
+    ValveCondition, ValveConditions, ValveFault,
+};
 pub use flow::{orifice_flow, FlowClass};
 pub use geometry::{pressure_references, Chamber, ChamberModel, CylinderGeometry};
 pub use metrics::{Metrics, MetricsAccumulator};

@@ -7,6 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::control::Measurements;
 use crate::error::Result;
+use crate::faults::ValveFault;
 use crate::geometry::CylinderGeometry;
 use crate::valve::{FourWayValve, PerPath, ValveCommand};
 
@@ -69,6 +70,19 @@ pub trait Plant: dyn_clone::DynClone + Send + Sync + Debug {
     /// under `diagnostics.plant`. The default reports nothing.
     fn diagnostics(&self) -> crate::control::Diagnostics {
         Vec::new()
+    }
+
+    /// Makes one valve faulty from now on ([`crate::faults`]: stuck closed or open,
+    /// degraded, slow); the simulator calls it at the fault's onset, with the fault
+    /// validated against the valve. The default refuses: a plant that does not model
+    /// valve faults (the simulator asks once when the run is built, so a scenario with
+    /// faults and such a plant is refused before it runs).
+    fn apply_fault(&mut self, fault: &ValveFault) -> Result<()> {
+        let _ = fault;
+        Err(crate::DhError::InvalidConfig {
+            field: String::new(),
+            reason: "this plant does not model valve faults".to_owned(),
+        })
     }
 }
 

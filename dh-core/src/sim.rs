@@ -18,6 +18,7 @@ use crate::control::{
     OuterLoopConfig, Prediction, SideCandidates, VelocityFilter, VelocityFilterConfig,
 };
 use crate::error::{check_positive, DhError, Result, Within};
+use crate::faults::{FaultHandling, FaultReport, FaultRun, ValveFault};
 use crate::geometry::{Chamber, CylinderGeometry};
 use crate::metrics::{Metrics, MetricsAccumulator};
 use crate::plant::{Plant, PlantConfig, PlantContext};
@@ -83,6 +84,12 @@ pub struct Scenario {
     /// Rates and duration.
     #[serde(default)]
     pub run: RunSettings,
+    /// Valve faults the plant applies at their onsets (`[[faults]]`); none by default.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub faults: Vec<ValveFault>,
+    /// What the controller does about faults, and the valve assignment.
+    #[serde(default)]
+    pub fault_handling: FaultHandling,
 }
 
 /// A scenario made ready to run: every plug-in built, so every parameter validated.
@@ -100,6 +107,8 @@ pub struct Simulation {
     control_every: usize,
     /// The metrics of the last run, at the full sensor rate.
     metrics: MetricsAccumulator,
+    /// The scenario's faults, their handling and what became of them.
+    faults: FaultRun,
 }
 
 impl Scenario {
@@ -169,6 +178,8 @@ impl Scenario {
             .velocity_filter
             .build(&filter_ctx)
             .within("velocity_filter")?;
+        let mut controller = controller;
+        let faults = FaultRun::build(self, &tables, plant.as_ref(), controller.as_mut())?;
         Ok(Simulation {
             plant,
             velocity_filter,
@@ -181,6 +192,7 @@ impl Scenario {
             sensor_steps,
             control_every,
             metrics: MetricsAccumulator::default(),
+            faults,
         })
     }
 
@@ -263,6 +275,12 @@ impl Simulation {
         self.metrics.finish(self.outer_loop.is_some())
     }
 
+    /// The scenario's faults and what became of them in the last run: when each first
+    /// changed the flow, what the identifier found and when (see [`FaultReport`]).
+    pub fn fault_report(&self) -> FaultReport {
+        self.faults.report()
+    }
+
     /// What every plug-in reports about its work so far.
     pub fn diagnostics(&self) -> RunDiagnostics {
         RunDiagnostics {
@@ -295,11 +313,20 @@ impl Simulation {
             rows: Vec::with_capacity(self.sensor_steps / trace_every + 1),
         };
         self.metrics = MetricsAccumulator::default();
+        self.faults.restart();
         let mut command = ValveCommand::default();
         let mut force_reference = 0.0;
         let mut prediction = Prediction::default();
         for i in 0..=self.sensor_steps {
             let t = i as f64 * dt;
+            if self.faults.due(t) {
+                self.faults.apply_due(
+                    t,
+                    self.plant.as_mut(),
+                    self.controller.as_mut(),
+                    &command,
+                )?;
+            }
             let mut meas: Measurements = self.plant.sense();
             meas.time = t;
             meas.velocity = self.velocity_filter.update(meas.position);
@@ -322,6 +349,13 @@ impl Simulation {
                 self.plant.command(&command);
                 prediction = self.controller.prediction();
                 check_prediction(&prediction, t)?;
+                if self.faults.watching() {
+                    self.faults.after_command(t, &command);
+                }
+            }
+            if self.faults.identifying() {
+                self.faults
+                    .observe(&meas, &command, self.controller.as_mut());
             }
             {
                 let mut state = self.plant.state();
@@ -347,7 +381,16 @@ impl Simulation {
                 }
             }
             if i < self.sensor_steps {
-                self.plant.advance(dt)?;
+                match self.faults.onset_within(t, t + dt) {
+                    None => self.plant.advance(dt)?,
+                    Some(_) => self.faults.advance_across_onsets(
+                        t,
+                        dt,
+                        self.plant.as_mut(),
+                        self.controller.as_mut(),
+                        &command,
+                    )?,
+                }
             }
         }
         Ok(trace)

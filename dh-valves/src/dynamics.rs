@@ -47,7 +47,7 @@
 
 use std::collections::VecDeque;
 
-use dh_core::{DfcuTable, FlowClass, Path, PerPath, ValveCommand};
+use dh_core::{DfcuTable, FaultKind, FlowClass, Path, PerPath, ValveCommand, ValveFault};
 
 /// Instants closer than this (s) are treated as one: a command due within it of a
 /// settling time is applied at that time, and a motion ending within it has ended.
@@ -87,6 +87,11 @@ struct Track {
     target: f64,
     /// Sequence number of the last queued command this valve has taken.
     applied: u64,
+    /// A stuck valve's state (`true` open) whatever is commanded; `None`: it follows.
+    stuck: Option<bool>,
+    /// The healthy coefficient and delay (faults scale them).
+    nominal_coefficient: f64,
+    nominal_delay: f64,
 }
 
 impl Track {
@@ -100,7 +105,16 @@ impl Track {
             t0: 0.0,
             target: 0.0,
             applied: 0,
+            stuck: None,
+            nominal_coefficient: e.flow_coefficient,
+            nominal_delay: e.delay,
         }
+    }
+
+    /// Whether valve `i` (this one) goes open under `code`: its bit, unless it is stuck.
+    #[inline]
+    fn wants(&self, code: u64, i: usize) -> bool {
+        self.stuck.unwrap_or(code >> i & 1 == 1)
     }
 
     fn moving(&self) -> bool {
@@ -204,6 +218,9 @@ impl PathDynamics {
             t.t0 = 0.0;
             t.target = 0.0;
             t.applied = 0;
+            t.stuck = None;
+            t.coefficient = t.nominal_coefficient;
+            t.delay = t.nominal_delay;
         }
         self.queue.clear();
         self.next_seq = 1;
@@ -242,7 +259,8 @@ impl PathDynamics {
                 if at > t + TIME_EPSILON {
                     break;
                 }
-                track.take(at, cmd.code >> i & 1 == 1);
+                let open = track.wants(cmd.code, i);
+                track.take(at, open);
                 track.applied = cmd.seq;
             }
             if track.moving() && track.motion_end() <= t + TIME_EPSILON {
@@ -273,7 +291,7 @@ impl PathDynamics {
             }
             let mut target = track.target;
             for cmd in self.queue.iter().filter(|c| c.seq > track.applied) {
-                let open = if cmd.code >> i & 1 == 1 { 1.0 } else { 0.0 };
+                let open = if track.wants(cmd.code, i) { 1.0 } else { 0.0 };
                 if open != target {
                     next = next.min(cmd.time + track.delay);
                     break;
@@ -310,7 +328,37 @@ impl ValveDynamics {
         }
     }
 
-    /// Closes every valve instantly, forgets pending commands and restarts at t = 0.
+    /// Makes valve `fault.valve` of `fault.path` faulty from `time` (s) on, the time of the
+    /// present segment start (a plant applies faults between its integration steps):
+    /// a stuck valve moves to its stuck state over its ramp from `time` and ignores every
+    /// command after; a degraded one passes `flow_factor` times its flow; a slow one waits
+    /// `delay_factor` times its delay before each motion it has not started. Returns
+    /// `false` (changing nothing) if the path has no such valve. Does not allocate.
+    pub fn apply_fault(&mut self, time: f64, fault: &ValveFault) -> bool {
+        let time = time.max(self.segment_start);
+        self.settle(time);
+        let path = self.paths.get_mut(fault.path);
+        let Some(track) = path.tracks.get_mut(fault.valve) else {
+            return false;
+        };
+        match fault.kind {
+            FaultKind::StuckClosed | FaultKind::StuckOpen => {
+                let open = fault.kind == FaultKind::StuckOpen;
+                track.stuck = Some(open);
+                track.take(time, open);
+            }
+            FaultKind::Degraded => {
+                track.coefficient = track.nominal_coefficient * fault.flow_factor();
+            }
+            FaultKind::Slow => track.delay = track.nominal_delay * fault.delay_factor(),
+        }
+        path.at_rest = false;
+        self.settle(time);
+        true
+    }
+
+    /// Closes every valve instantly, forgets pending commands, heals every fault and
+    /// restarts at t = 0.
     pub fn reset(&mut self) {
         for p in Path::ALL {
             self.paths.get_mut(p).reset();
@@ -490,6 +538,69 @@ mod tests {
         d.settle(3.3e-3);
         assert!(d.is_idle());
         assert_eq!(d.valve_opening(Path::PA, 0, 3.3e-3), Some(0.0));
+    }
+
+    #[test]
+    fn stuck_valves_ignore_commands() {
+        let mut d = paper();
+        d.command(0.0, &cmd(0b11));
+        d.settle(0.0);
+        d.settle(3.5e-3);
+        assert_eq!(d.valve_opening(Path::PA, 1, 3.5e-3), Some(1.0));
+        // Valve 1 sticks closed at 5 ms: it closes over its ramp from there, no delay.
+        let closed = ValveFault::new(Path::PA, 1, FaultKind::StuckClosed, 5e-3);
+        assert!(d.apply_fault(5e-3, &closed));
+        assert!((d.next_break() - 6e-3).abs() < 1e-15);
+        d.settle(5.5e-3);
+        assert!((d.valve_opening(Path::PA, 1, 5.5e-3).unwrap() - 0.5).abs() < 1e-12);
+        d.settle(6e-3);
+        assert_eq!(d.valve_opening(Path::PA, 1, 6e-3), Some(0.0));
+        // Valve 2 sticks open at 7 ms; commands change neither.
+        assert!(d.apply_fault(
+            7e-3,
+            &ValveFault::new(Path::PA, 2, FaultKind::StuckOpen, 7e-3)
+        ));
+        d.command(8e-3, &cmd(0b10));
+        d.settle(20e-3);
+        assert_eq!(d.valve_opening(Path::PA, 0, 20e-3), Some(0.0));
+        assert_eq!(d.valve_opening(Path::PA, 1, 20e-3), Some(0.0));
+        assert_eq!(d.valve_opening(Path::PA, 2, 20e-3), Some(1.0));
+        assert!(!d.apply_fault(20e-3, &ValveFault::new(Path::PA, 16, FaultKind::Slow, 0.0)));
+        d.reset();
+        d.command(0.0, &cmd(0b10));
+        d.settle(3.5e-3);
+        assert_eq!(
+            d.valve_opening(Path::PA, 1, 3.5e-3),
+            Some(1.0),
+            "reset heals"
+        );
+    }
+
+    #[test]
+    fn degraded_and_slow_valves() {
+        let tables = build_tables(&paper_equal_4x16()).unwrap();
+        let unit = tables.pa.elements[0].flow_coefficient;
+        let mut d = ValveDynamics::new(&tables);
+        let degraded = ValveFault {
+            flow_factor: Some(0.25),
+            ..ValveFault::new(Path::PA, 0, FaultKind::Degraded, 0.0)
+        };
+        assert!(d.apply_fault(0.0, &degraded));
+        assert!(d.apply_fault(0.0, &ValveFault::new(Path::PA, 1, FaultKind::Slow, 0.0)));
+        d.command(0.0, &cmd(0b11));
+        d.settle(0.0);
+        assert_eq!(d.next_break(), 2.5e-3);
+        d.settle(3.5e-3);
+        let mut k = [0.0];
+        d.coefficients(Path::PA, 3.5e-3, &mut k);
+        assert!(
+            (k[0] - 0.25 * unit).abs() < 1e-20,
+            "the slow valve waits 7.5 ms"
+        );
+        d.settle(7.5e-3);
+        d.settle(8.5e-3);
+        d.coefficients(Path::PA, 8.5e-3, &mut k);
+        assert!((k[0] - 1.25 * unit).abs() < 1e-20);
     }
 
     #[test]

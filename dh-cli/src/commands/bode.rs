@@ -15,7 +15,7 @@ use crate::cli::BodeArgs;
 use crate::error::{bad, dh_error};
 use crate::output::{csv_table, Outputs};
 use crate::plot::{Figure, Legend, Panel, Series, GREY};
-use crate::scenario::{parse_sets, Resolved};
+use crate::scenario::Resolved;
 use crate::ui::{sig, Ui};
 
 /// Parses a `MIN:MAX:N` frequency grid (rad/s) into `N` log-spaced values.
@@ -293,7 +293,7 @@ pub fn config_of(args: &BodeArgs, resolved: &Resolved) -> anyhow::Result<Frequen
 
 /// Runs `dh bode`.
 pub fn run(args: BodeArgs, ui: &Ui) -> anyhow::Result<()> {
-    let sets = parse_sets(&args.overrides.set)?;
+    let sets = args.overrides.assignments()?;
     let resolved = Resolved::load(&args.scenario, &sets)?;
     let config = config_of(&args, &resolved)?;
     config

@@ -31,7 +31,7 @@ use crate::error::bad;
 use crate::keys::Assignment;
 use crate::output::Outputs;
 use crate::plot::{Figure, Legend, Panel, Series};
-use crate::scenario::{parse_sets, Resolved};
+use crate::scenario::Resolved;
 use crate::ui::{sig, Ui};
 
 use super::simulate::{simulate_observed, RunInfo, Simulated};
@@ -442,7 +442,7 @@ impl Comparison {
 
 /// Runs `dh compare`.
 pub fn run(args: CompareArgs, ui: &Ui) -> anyhow::Result<()> {
-    let sets = parse_sets(&args.overrides.set)?;
+    let sets = args.overrides.assignments()?;
     let variants = variants(&args.scenarios, &sets)?;
     let done = compare(variants)?;
     done.outputs(!args.no_plots)?

@@ -2,7 +2,7 @@
 
 use crate::cli::ScenarioCommand;
 use crate::keys::leaves;
-use crate::scenario::{builtin_description, parse_sets, Resolved, Source, BUILTINS};
+use crate::scenario::{builtin_description, Resolved, Source, BUILTINS};
 use crate::ui::{print_line, print_text, Ui};
 
 /// Runs a `dh scenario` command. These print to stdout even with `--quiet` (their output
@@ -20,7 +20,7 @@ pub fn run(cmd: ScenarioCommand, ui: &Ui) -> anyhow::Result<()> {
             resolved,
             overrides,
         } => {
-            let sets = parse_sets(&overrides.set)?;
+            let sets = overrides.assignments()?;
             let src = Source::load(&scenario)?;
             if resolved || !sets.is_empty() {
                 let r = Resolved::from_source(&src, &sets)?;
@@ -38,7 +38,7 @@ pub fn run(cmd: ScenarioCommand, ui: &Ui) -> anyhow::Result<()> {
             scenario,
             overrides,
         } => {
-            let sets = parse_sets(&overrides.set)?;
+            let sets = overrides.assignments()?;
             let r = Resolved::unchecked(&Source::load(&scenario)?, &sets)?;
             let all = leaves(&r.document);
             let w = all.iter().map(|(k, _)| k.len()).max().unwrap_or(0);
@@ -50,7 +50,7 @@ pub fn run(cmd: ScenarioCommand, ui: &Ui) -> anyhow::Result<()> {
             scenario,
             overrides,
         } => {
-            let sets = parse_sets(&overrides.set)?;
+            let sets = overrides.assignments()?;
             let r = Resolved::load(&scenario, &sets)?;
             let sim = r.build()?;
             ui.say(format!(

@@ -5,14 +5,14 @@ use std::time::Instant;
 use serde::Serialize;
 
 use dh_core::experiments::TrackingResult;
-use dh_core::{Metrics, RunDiagnostics, RunObserver, Trace};
+use dh_core::{FaultReport, Metrics, RunDiagnostics, RunObserver, Trace};
 
 use crate::cli::SimulateArgs;
 use crate::diagnostics::Report;
 use crate::error::dh_error;
 use crate::output::{trace_csv, Outputs};
 use crate::plot::{decimate, Figure, Panel, Series};
-use crate::scenario::{parse_sets, Resolved};
+use crate::scenario::Resolved;
 use crate::ui::{sig, table, Ui};
 
 /// How long a run took.
@@ -39,6 +39,11 @@ pub struct Summary {
     /// left out when `None` (the tracking summaries of `results.json`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub diagnostics: Option<Report>,
+    /// The scenario's valve faults and their handling: when each fault first changed the
+    /// flow, what the identifier found and when (see `docs/faults.md`); left out when the
+    /// scenario has no faults, `fault_handling.mode` is `none` and wear levelling is off.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub faults: Option<FaultReport>,
 }
 
 /// A finished simulation.
@@ -52,6 +57,8 @@ pub struct Simulated {
     pub run: RunInfo,
     /// What the plug-ins reported at the end of the run.
     pub diagnostics: RunDiagnostics,
+    /// The faults of the run and what became of them.
+    pub faults: FaultReport,
 }
 
 /// Builds and runs `resolved` (validated, e.g. by [`crate::scenario::load`]): what
@@ -99,6 +106,7 @@ fn finish(
             wall_s,
         },
         diagnostics: sim.diagnostics(),
+        faults: sim.fault_report(),
     })
 }
 
@@ -111,6 +119,7 @@ impl Simulated {
             run: self.run,
             overrides: self.resolved.sets.iter().map(|s| s.display()).collect(),
             diagnostics: Some(self.diagnostics_report()),
+            faults: (!self.faults.is_empty()).then(|| self.faults.clone()),
         }
     }
 
@@ -189,6 +198,9 @@ impl Simulated {
                 s.bt
             ),
         ));
+        if !self.faults.is_empty() {
+            rows.extend(fault_rows(&self.faults));
+        }
         format!(
             "scenario {}: {} s simulated in {} s\n{}",
             self.resolved.name,
@@ -197,6 +209,44 @@ impl Simulated {
             table(&rows)
         )
     }
+}
+
+/// The table rows of a run's faults: the handling, each fault with when it changed the
+/// flow and was identified, and any valve identified that the scenario does not list.
+fn fault_rows(r: &FaultReport) -> Vec<(String, String)> {
+    let ms = |t: Option<f64>| t.map_or("never".to_owned(), |t| format!("{} s", sig(t, 4)));
+    let mut rows = vec![(
+        "fault handling".to_owned(),
+        format!(
+            "{}{}",
+            r.mode.name(),
+            if r.wear_levelling {
+                ", wear levelling"
+            } else {
+                ""
+            }
+        ),
+    )];
+    for o in &r.faults {
+        let mut text = format!("effective {}", ms(o.fault_effective_at_s));
+        if r.mode == dh_core::FaultMode::Identify {
+            text.push_str(&format!(", identified {}", ms(o.identified_at_s)));
+        }
+        rows.push((format!("fault {}", o.fault.display()), text));
+    }
+    for i in &r.identified {
+        let listed = r
+            .faults
+            .iter()
+            .any(|o| o.fault.path == i.path && o.fault.valve == i.valve && o.fault.kind == i.kind);
+        if !listed {
+            rows.push((
+                format!("identified {}:{}:{}", i.path.name(), i.valve, i.kind.name()),
+                format!("at {} s (not a fault of the scenario)", sig(i.time_s, 4)),
+            ));
+        }
+    }
+    rows
 }
 
 fn pressure_ranges(trace: &Trace) -> ((f64, f64), (f64, f64)) {
@@ -328,7 +378,7 @@ pub fn trace_figures(trace: &Trace, name: &str) -> Vec<(&'static str, Figure)> {
 
 /// Runs `dh simulate`.
 pub fn run(args: SimulateArgs, ui: &Ui) -> anyhow::Result<()> {
-    let sets = parse_sets(&args.overrides.set)?;
+    let sets = args.overrides.assignments()?;
     let resolved = Resolved::load(&args.scenario, &sets)?;
     let done = simulate(resolved)?;
     let outputs = done.outputs(!args.no_plots)?;

@@ -14,7 +14,7 @@ use crate::error::bad;
 use crate::keys::{is_finite, parse_key, parse_value, Assignment};
 use crate::output::{csv_header, Outputs};
 use crate::plot::{Figure, Panel, Series};
-use crate::scenario::{parse_sets, Resolved, Source};
+use crate::scenario::{Resolved, Source};
 use crate::ui::{sig, Ui};
 
 use super::simulate::{simulate, RunInfo};
@@ -430,7 +430,7 @@ impl Sweep {
 
 /// Runs `dh sweep`.
 pub fn run(args: SweepArgs, ui: &Ui) -> anyhow::Result<()> {
-    let sets = parse_sets(&args.overrides.set)?;
+    let sets = args.overrides.assignments()?;
     let vary: Vec<Vary> = args
         .vary
         .iter()

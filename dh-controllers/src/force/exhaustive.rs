@@ -149,6 +149,16 @@ impl ForceController for ExhaustiveSearch {
         self.core.prediction
     }
 
+    fn set_valve_conditions(&mut self, conditions: &dh_core::ValveConditions) -> bool {
+        self.core.set_conditions(conditions);
+        true
+    }
+
+    fn set_wear_levelling(&mut self, on: bool) -> bool {
+        self.core.set_wear_levelling(on);
+        true
+    }
+
     fn diagnostics(&self) -> Diagnostics {
         let n = self.core.side(Chamber::A).len() * self.core.side(Chamber::B).len();
         vec![

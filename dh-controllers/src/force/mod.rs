@@ -67,8 +67,8 @@
 use dh_core::error::{check_non_negative, check_positive};
 use dh_core::{
     build_tables, pressure_references, Chamber, ChamberModel, ChamberStep, ControlContext,
-    Estimator, EstimatorConfig, Measurements, Prediction, Result, SideCandidates, ValveCommand,
-    Within,
+    DfcuRealisation, Estimator, EstimatorConfig, Measurements, Path, PerPath, Prediction, Result,
+    SideCandidates, ValveCommand, ValveConditions, Within,
 };
 
 use crate::estimators::HeunConfig;
@@ -127,6 +127,7 @@ impl SearchSettings {
         Ok(SearchCore {
             estimator,
             pressure_weight: self.pressure_weight,
+            force_weight: w,
             weighted_a: sides.a.sizes.iter().map(|s| w * s).collect(),
             weighted_b: sides.b.sizes.iter().map(|s| w * s).collect(),
             sides,
@@ -258,6 +259,8 @@ pub struct SearchCore {
     estimator: Box<dyn Estimator>,
     /// `W_up` of eq 7.
     pressure_weight: f64,
+    /// `W_uF` of eq 8.
+    force_weight: f64,
     /// Weighted sizes `W_uF b^T u` per candidate.
     weighted_a: Vec<f64>,
     weighted_b: Vec<f64>,
@@ -368,6 +371,44 @@ impl SearchCore {
     pub fn prediction(&self) -> Prediction {
         self.prediction
     }
+
+    /// Takes the condition of every valve into account from now on
+    /// ([`dh_core::faults`]): every candidate's coefficients and size become those of the
+    /// valves that realise it (stuck and slow valves never commanded, stuck-open valves in
+    /// every prediction, degraded ones with their factor), and [`apply`](Self::apply)
+    /// commands those valves. The first call (or [`set_wear_levelling`]
+    /// (Self::set_wear_levelling)) allocates the realisation's tables; later calls do not
+    /// allocate. With every valve healthy the search chooses bit for bit as before.
+    pub fn set_conditions(&mut self, conditions: &ValveConditions) {
+        let sides = &mut self.sides;
+        sides.realisation();
+        let Some(r) = sides.realise.as_deref_mut() else {
+            return;
+        };
+        r.pa.set_conditions(&mut sides.a.inlet, &conditions.pa);
+        r.at.set_conditions(&mut sides.a.outlet, &conditions.at);
+        r.pb.set_conditions(&mut sides.b.inlet, &conditions.pb);
+        r.bt.set_conditions(&mut sides.b.outlet, &conditions.bt);
+        sides.a.refresh();
+        sides.b.refresh();
+        let w = self.force_weight;
+        for (c, s) in self.weighted_a.iter_mut().zip(&sides.a.sizes) {
+            *c = w * s;
+        }
+        for (c, s) in self.weighted_b.iter_mut().zip(&sides.b.sizes) {
+            *c = w * s;
+        }
+    }
+
+    /// Turns the circulating assignment of identical valves (wear levelling,
+    /// [`DfcuRealisation`]) on or off: the same flows, the same number of switches, spread
+    /// over the valves.
+    pub fn set_wear_levelling(&mut self, on: bool) {
+        let r = self.sides.realisation();
+        for p in Path::ALL {
+            r.get_mut(p).set_rotation(on);
+        }
+    }
 }
 
 /// The candidate tables of the two sides, the chamber models and the prediction buffers.
@@ -385,6 +426,9 @@ struct Sides {
     /// Predicted pressures of every A-side / B-side candidate.
     pred_a: Vec<f64>,
     pred_b: Vec<f64>,
+    /// How each path's openings are realised, once valve conditions or wear levelling are
+    /// asked for; `None`: by their codes (the paper's assignment).
+    realise: Option<Box<PerPath<DfcuRealisation>>>,
 }
 
 impl Sides {
@@ -405,6 +449,20 @@ impl Sides {
             area_b: ctx.geometry.area_b(),
             sample_time: ctx.sample_time,
             bulk_modulus,
+            realise: None,
+        })
+    }
+
+    /// The realisation of every path's openings, built on first use (allocates then).
+    fn realisation(&mut self) -> &mut PerPath<DfcuRealisation> {
+        let (a, b) = (&self.a, &self.b);
+        self.realise.get_or_insert_with(|| {
+            Box::new(PerPath {
+                pa: DfcuRealisation::new(&a.inlet),
+                at: DfcuRealisation::new(&a.outlet),
+                pb: DfcuRealisation::new(&b.inlet),
+                bt: DfcuRealisation::new(&b.outlet),
+            })
         })
     }
 
@@ -439,17 +497,31 @@ impl Sides {
         estimator.predict(step_b, &self.b, &mut self.pred_b);
     }
 
-    /// Writes the codes of the pair (`ia`, `ib`) and returns its prediction.
+    /// Writes the codes of the pair (`ia`, `ib`) (as realised by the valves, once valve
+    /// conditions or wear levelling are asked for) and returns its prediction.
     fn apply(
-        &self,
+        &mut self,
         ia: usize,
         ib: usize,
         refs: (f64, f64),
         command: &mut ValveCommand,
     ) -> Prediction {
-        let (pa, at) = self.a.codes(ia);
-        let (pb, bt) = self.b.codes(ib);
-        *command = ValveCommand { pa, at, pb, bt };
+        *command = match self.realise.as_deref_mut() {
+            None => {
+                let (pa, at) = self.a.codes(ia);
+                let (pb, bt) = self.b.codes(ib);
+                ValveCommand { pa, at, pb, bt }
+            }
+            Some(r) => {
+                let (no_a, no_b) = (self.a.outlet.len(), self.b.outlet.len());
+                ValveCommand {
+                    pa: r.pa.realise(ia / no_a),
+                    at: r.at.realise(ia % no_a),
+                    pb: r.pb.realise(ib / no_b),
+                    bt: r.bt.realise(ib % no_b),
+                }
+            }
+        };
         let (p_a, p_b) = (self.pred_a[ia], self.pred_b[ib]);
         Prediction {
             pressure_a: p_a,

@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 use dh_core::error::check_at_least_one;
 use dh_core::{
     Chamber, ControlContext, Diagnostics, ForceController, Measurements, Prediction, Result,
-    ValveCommand,
+    ValveCommand, ValveConditions,
 };
 
 use super::select::SideSelection;
@@ -129,6 +129,16 @@ impl ForceController for NCandSearch {
 
     fn prediction(&self) -> Prediction {
         self.core.prediction()
+    }
+
+    fn set_valve_conditions(&mut self, conditions: &ValveConditions) -> bool {
+        self.core.set_conditions(conditions);
+        true
+    }
+
+    fn set_wear_levelling(&mut self, on: bool) -> bool {
+        self.core.set_wear_levelling(on);
+        true
     }
 
     fn diagnostics(&self) -> Diagnostics {

@@ -4,6 +4,7 @@ use dh_core::error::{DhError, Result};
 use dh_core::ode::{rk4_step, Derivative};
 use dh_core::{
     Diagnostics, FrictionModel, LoadModel, Measurements, PerPath, Plant, PlantState, ValveCommand,
+    ValveFault,
 };
 use dh_valves::dynamics::{ValveDynamics, TIME_EPSILON};
 
@@ -167,6 +168,18 @@ impl Plant for Cylinder {
 
     fn diagnostics(&self) -> Diagnostics {
         vec![("integration_steps".to_owned(), self.steps as f64)]
+    }
+
+    fn apply_fault(&mut self, fault: &ValveFault) -> Result<()> {
+        if self.valves.apply_fault(self.time, fault) {
+            Ok(())
+        } else {
+            Err(DhError::InvalidParameter {
+                field: "valve".to_owned(),
+                value: fault.valve as f64,
+                reason: format!("path {} has no such valve", fault.path.name()),
+            })
+        }
     }
 
     fn sense(&self) -> Measurements {

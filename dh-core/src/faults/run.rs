@@ -1,0 +1,342 @@
+//! The faults of one run: applying them to the plant at their onsets, telling the
+//! controller (`known`) or running the identifier (`identify`), and the record of when
+//! each fault first changed the flow and when it was identified.
+
+use serde::Serialize;
+
+use super::{
+    healthy_conditions, validate_faults, FaultIdentifier, FaultKind, FaultMode, IdentifiedFault,
+    IdentifierContext, ValveConditions, ValveFault,
+};
+use crate::control::{Diagnostics, ForceController, Measurements};
+use crate::error::{DhError, Result, Within};
+use crate::plant::Plant;
+use crate::sim::Scenario;
+use crate::valve::{DfcuTable, PerPath, ValveCommand};
+
+/// What became of one fault of the scenario in a run.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct FaultOutcome {
+    /// The fault.
+    #[serde(flatten)]
+    pub fault: ValveFault,
+    /// When the fault first changed the flow (s): the first command at or after the onset
+    /// that asks a stuck-closed or degraded valve to be open, a stuck-open one to be
+    /// closed, or a slow one to move (the onset itself if the command in force at the
+    /// onset does). `None` if that never happened in the run.
+    pub fault_effective_at_s: Option<f64>,
+    /// When the identifier first reported this valve with this kind (s); `None` if it did
+    /// not (or the mode is not `identify`).
+    pub identified_at_s: Option<f64>,
+    /// `identified_at_s - fault_effective_at_s` (s), when both are known.
+    pub identification_delay_s: Option<f64>,
+}
+
+/// The faults of a run and what the identifier found
+/// ([`Simulation::fault_report`](crate::Simulation::fault_report)).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct FaultReport {
+    /// How the controller learnt of faults.
+    pub mode: FaultMode,
+    /// Whether the circulating assignment was on.
+    pub wear_levelling: bool,
+    /// The scenario's faults, in the scenario's order.
+    pub faults: Vec<FaultOutcome>,
+    /// Every valve the identifier reported, in the order found (also those the scenario
+    /// does not list: false alarms).
+    pub identified: Vec<IdentifiedFault>,
+    /// What the identifier reported about its work.
+    pub identifier: Diagnostics,
+}
+
+impl FaultReport {
+    /// Whether the report says anything: faults, a mode other than `none`, or wear
+    /// levelling.
+    pub fn is_empty(&self) -> bool {
+        self.faults.is_empty() && self.mode == FaultMode::None && !self.wear_levelling
+    }
+}
+
+/// The faults of one run (inside [`Simulation`](crate::Simulation)).
+#[derive(Debug, Clone)]
+pub(crate) struct FaultRun {
+    /// The faults by onset (stable), with their index in the scenario.
+    faults: Vec<(usize, ValveFault)>,
+    /// Faults applied so far (a prefix of `faults`).
+    next: usize,
+    mode: FaultMode,
+    wear_levelling: bool,
+    /// What the controller has been told.
+    known: Box<ValveConditions>,
+    identifier: Option<Box<dyn FaultIdentifier>>,
+    /// Entries of the identifier's list taken so far.
+    seen: usize,
+    identified: Vec<IdentifiedFault>,
+    /// Per fault (by onset): the command bit in force at the onset, and when it first
+    /// changed the flow.
+    onset_bit: Vec<bool>,
+    effective: Vec<Option<f64>>,
+    /// Applied faults whose effective time is not known yet.
+    waiting: usize,
+    /// Time tolerance for onsets at sample instants (s).
+    epsilon: f64,
+}
+
+impl FaultRun {
+    /// Validates the scenario's faults and handling against the plant and controller it
+    /// built: the plant must model faults if there are any, the controller must take
+    /// valve conditions (and wear levelling) into account if asked to. Tells the
+    /// controller once that every valve is healthy (so it builds its machinery now).
+    pub(crate) fn build(
+        scenario: &Scenario,
+        tables: &PerPath<DfcuTable>,
+        plant: &dyn Plant,
+        controller: &mut dyn ForceController,
+    ) -> Result<Self> {
+        validate_faults(&scenario.faults, tables)?;
+        if !scenario.faults.is_empty() {
+            let mut probe = dyn_clone::clone_box(plant);
+            for (i, f) in scenario.faults.iter().enumerate() {
+                probe
+                    .apply_fault(f)
+                    .map_err(|e| e.within(&format!("faults[{i}]")))?;
+            }
+        }
+        let handling = &scenario.fault_handling;
+        if handling.mode != FaultMode::None
+            && !controller.set_valve_conditions(&healthy_conditions())
+        {
+            return Err(DhError::InvalidConfig {
+                field: "fault_handling.mode".to_owned(),
+                reason: format!(
+                    "`{}` needs a force controller that takes valve conditions into account, \
+                     and this one does not (the built-in searches do); use `none`",
+                    handling.mode.name()
+                ),
+            });
+        }
+        let wear_levelling = handling.wear_levelling();
+        if wear_levelling && !controller.set_wear_levelling(true) {
+            return Err(DhError::InvalidConfig {
+                field: "fault_handling.wear_levelling".to_owned(),
+                reason: "the force controller cannot circulate its valves (the built-in \
+                         searches can)"
+                    .to_owned(),
+            });
+        }
+        let identifier = if handling.mode == FaultMode::Identify {
+            let ctx = IdentifierContext {
+                geometry: &scenario.cylinder,
+                valve: &scenario.valve,
+                sample_time: scenario.run.sample_time,
+                sensor_period: scenario.run.sensor_period,
+            };
+            let config = handling.identifier_config().within("fault_handling")?;
+            Some(config.build(&ctx).within("fault_handling.identifier")?)
+        } else {
+            None
+        };
+        let mut faults: Vec<(usize, ValveFault)> =
+            scenario.faults.iter().copied().enumerate().collect();
+        faults.sort_by(|a, b| a.1.at.total_cmp(&b.1.at));
+        let n = faults.len();
+        Ok(Self {
+            faults,
+            next: 0,
+            mode: handling.mode,
+            wear_levelling,
+            known: Box::new(healthy_conditions()),
+            identifier,
+            seen: 0,
+            identified: Vec::with_capacity(4 * crate::valve::MAX_VALVES),
+            onset_bit: vec![false; n],
+            effective: vec![None; n],
+            waiting: 0,
+            epsilon: 1e-6 * scenario.run.sensor_period,
+        })
+    }
+
+    /// Forgets the record of a previous run.
+    pub(crate) fn restart(&mut self) {
+        self.effective.fill(None);
+        self.waiting = self.next;
+        self.identified.clear();
+        self.seen = 0;
+    }
+
+    /// Whether a fault not applied yet has its onset at or before `t`.
+    #[inline]
+    pub(crate) fn due(&self, t: f64) -> bool {
+        self.faults
+            .get(self.next)
+            .is_some_and(|(_, f)| f.at <= t + self.epsilon)
+    }
+
+    /// The onset of the next fault if it lies strictly inside `(t0, t1)`.
+    #[inline]
+    pub(crate) fn onset_within(&self, t0: f64, t1: f64) -> Option<f64> {
+        let (_, f) = self.faults.get(self.next)?;
+        (f.at > t0 + self.epsilon && f.at < t1 - self.epsilon).then_some(f.at)
+    }
+
+    /// Applies every fault due by `t` to the plant (and, under `known`, tells the
+    /// controller), given the command in force.
+    pub(crate) fn apply_due(
+        &mut self,
+        t: f64,
+        plant: &mut dyn Plant,
+        controller: &mut dyn ForceController,
+        command: &ValveCommand,
+    ) -> Result<()> {
+        let mut told = false;
+        while self.due(t) {
+            let k = self.next;
+            let (_, f) = self.faults[k];
+            plant.apply_fault(&f)?;
+            let bit = command.get(f.path) >> f.valve & 1 == 1;
+            self.onset_bit[k] = bit;
+            self.effective[k] = None;
+            self.waiting += 1;
+            if changes_flow(f.kind, bit, bit, true) {
+                self.effective[k] = Some(f.at);
+                self.waiting -= 1;
+            }
+            if self.mode == FaultMode::Known {
+                self.known.get_mut(f.path).valves[f.valve] = f.condition();
+                told = true;
+            }
+            self.next += 1;
+        }
+        if told {
+            controller.set_valve_conditions(&self.known);
+        }
+        Ok(())
+    }
+
+    /// Advances the plant over `dt` from `t`, stopping at each onset inside to apply it.
+    pub(crate) fn advance_across_onsets(
+        &mut self,
+        t: f64,
+        dt: f64,
+        plant: &mut dyn Plant,
+        controller: &mut dyn ForceController,
+        command: &ValveCommand,
+    ) -> Result<()> {
+        let end = t + dt;
+        let mut now = t;
+        while let Some(at) = self.onset_within(now, end) {
+            plant.advance(at - now)?;
+            now = at;
+            self.apply_due(at, plant, controller, command)?;
+        }
+        plant.advance(end - now)
+    }
+
+    /// Whether an applied fault still waits for the command that makes it change the flow.
+    #[inline]
+    pub(crate) fn watching(&self) -> bool {
+        self.waiting > 0
+    }
+
+    /// Notes the command issued at `t` against the applied faults that have not changed
+    /// the flow yet.
+    pub(crate) fn after_command(&mut self, t: f64, command: &ValveCommand) {
+        for k in 0..self.next {
+            if self.effective[k].is_some() {
+                continue;
+            }
+            let (_, f) = self.faults[k];
+            let bit = command.get(f.path) >> f.valve & 1 == 1;
+            if changes_flow(f.kind, bit, self.onset_bit[k], false) {
+                self.effective[k] = Some(t);
+                self.waiting -= 1;
+            }
+        }
+    }
+
+    /// Whether an identifier runs.
+    #[inline]
+    pub(crate) fn identifying(&self) -> bool {
+        self.identifier.is_some()
+    }
+
+    /// Gives the identifier one sensor sample, and tells the controller what it found.
+    pub(crate) fn observe(
+        &mut self,
+        m: &Measurements,
+        command: &ValveCommand,
+        controller: &mut dyn ForceController,
+    ) {
+        let Some(identifier) = self.identifier.as_mut() else {
+            return;
+        };
+        identifier.observe(m, command);
+        let found = identifier.identified();
+        if found.len() > self.seen {
+            for f in &found[self.seen..] {
+                self.known.get_mut(f.path).valves[f.valve] = f.condition();
+                if self.identified.len() < self.identified.capacity() {
+                    self.identified.push(*f);
+                }
+            }
+            self.seen = found.len();
+            controller.set_valve_conditions(&self.known);
+        }
+    }
+
+    /// The report of the run so far.
+    pub(crate) fn report(&self) -> FaultReport {
+        let mut faults: Vec<(usize, FaultOutcome)> = self
+            .faults
+            .iter()
+            .enumerate()
+            .map(|(k, &(index, fault))| {
+                let effective = self.effective[k];
+                let identified_at = self
+                    .identified
+                    .iter()
+                    .find(|i| {
+                        i.path == fault.path && i.valve == fault.valve && i.kind == fault.kind
+                    })
+                    .map(|i| i.time_s);
+                let delay = match (effective, identified_at) {
+                    (Some(e), Some(i)) => Some(i - e),
+                    _ => None,
+                };
+                (
+                    index,
+                    FaultOutcome {
+                        fault,
+                        fault_effective_at_s: effective,
+                        identified_at_s: identified_at,
+                        identification_delay_s: delay,
+                    },
+                )
+            })
+            .collect();
+        faults.sort_by_key(|(i, _)| *i);
+        FaultReport {
+            mode: self.mode,
+            wear_levelling: self.wear_levelling,
+            faults: faults.into_iter().map(|(_, o)| o).collect(),
+            identified: self.identified.clone(),
+            identifier: self
+                .identifier
+                .as_ref()
+                .map(|i| i.diagnostics())
+                .unwrap_or_default(),
+        }
+    }
+}
+
+/// Whether a valve of fault `kind`, commanded `bit` (open) now and `onset_bit` at the
+/// onset, has its flow changed by the fault: a stuck-closed or degraded valve commanded
+/// open, a stuck-open one commanded closed, a slow one commanded to move (at the onset, a
+/// slow valve has not been asked to move yet).
+fn changes_flow(kind: FaultKind, bit: bool, onset_bit: bool, at_onset: bool) -> bool {
+    match kind {
+        FaultKind::StuckClosed | FaultKind::Degraded => bit,
+        FaultKind::StuckOpen => !bit,
+        FaultKind::Slow => !at_onset && bit != onset_bit,
+    }
+}
