@@ -25,6 +25,8 @@ Examples:
   dh robust --set mass_max=600                   linear robust analysis, heavier load range
   dh sweep paper-250kg --vary plant.mass=250,375,500 --vary controller.n_cand=2,6 -j 2
   dh compare binary-4x4-ncand binary-4x4-exhaustive   metrics and controller step times
+  dh simulate --fault pa:3:stuck_closed@0.5 --set fault_handling.mode=known
+  dh faults paper-250kg --kind stuck_closed --handling none,known   fault-tolerance map
   dh scenario list                               the built-in scenarios
   dh scenario show paper-250kg > my.toml         a scenario to copy and edit
   dh scenario keys paper-250kg                   every settable key with its value
@@ -51,7 +53,7 @@ pub struct Cli {
     #[arg(long, global = true)]
     pub no_progress: bool,
 
-    /// Worker threads for the parallel commands (bode, sweep, robust, reproduce).
+    /// Worker threads for the parallel commands (bode, sweep, robust, reproduce, faults).
     /// Default: every core.
     #[arg(short, long, global = true, value_name = "N")]
     pub jobs: Option<NonZeroUsize>,
@@ -132,6 +134,22 @@ step is timed with a monotonic clock. Variants are named by their scenario's `na
 must differ. Writes compare.json (per variant: metrics, step times in microseconds,
 diagnostics) and compare.svg; prints a table. Time a release build (cargo build --release).")]
     Compare(CompareArgs),
+
+    /// Map fault tolerance: every single-valve fault under each fault-handling mode.
+    #[command(after_help = "\
+Examples:
+  dh faults paper-250kg
+  dh faults paper-250kg --kind stuck_closed --handling none,known -j 2
+  dh faults binary-4x4-exhaustive --at 1.0 --set run.duration=2
+
+Runs the scenario healthy under each mode, then with each single valve fault: every path
+x every valve x each KIND, from the onset AT, under each MODE (none: the controller is not
+told; known: told at the onset; identify: the online identifier finds it). In parallel,
+with a progress bar. Writes faults.json (one row per run: path, valve, kind, handling,
+metrics, the error relative to the healthy run, fault_effective_at_s and, for identify,
+identified and identification_delay_s) and heatmap-KIND-MODE.svg (path x valve, colour =
+max tracking error / the healthy run's).")]
+    Faults(FaultsArgs),
 
     /// Reproduce every experiment of the paper (sections 2.5-2.6 and 3) and write a report.
     #[command(after_help = "\
@@ -266,6 +284,29 @@ pub struct CompareArgs {
     /// Do not write compare.svg.
     #[arg(long)]
     pub no_plots: bool,
+}
+
+/// `dh faults`.
+#[derive(Debug, Clone, Args)]
+pub struct FaultsArgs {
+    /// A built-in scenario name or a .toml / .json file, without faults.
+    #[arg(default_value = "paper-250kg")]
+    pub scenario: String,
+    /// The fault kinds, comma-separated: stuck_closed, stuck_open, degraded, slow.
+    #[arg(long, value_name = "KINDS", default_value = "stuck_closed,stuck_open")]
+    pub kind: String,
+    /// The handling modes, comma-separated: none, known, identify.
+    #[arg(long, value_name = "MODES", default_value = "none,known,identify")]
+    pub handling: String,
+    /// The onset of every fault (s).
+    #[arg(long, value_name = "S", default_value_t = 0.5)]
+    pub at: f64,
+    /// Overrides applied to every run.
+    #[command(flatten)]
+    pub overrides: ScenarioArgs,
+    /// Output directory.
+    #[arg(short, long, value_name = "DIR", default_value = "out/faults")]
+    pub out: PathBuf,
 }
 
 /// `dh reproduce`.

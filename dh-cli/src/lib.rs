@@ -23,6 +23,7 @@
 //! | `dh robust [SCENARIO]` | linear robust analysis of the outer loops | `robust.json`, plots | [`commands::robust::robust`] |
 //! | `dh sweep SCENARIO --vary KEY=V1,V2` | a parameter grid, in parallel | `sweep.csv`, `sweep.json` | [`commands::sweep::sweep`] |
 //! | `dh compare A B [C ...]` | scenarios side by side, with the controller's step times | `compare.json`, `compare.svg` | [`commands::compare::compare`] |
+//! | `dh faults [SCENARIO]` | every single-valve fault under each fault-handling mode | `faults.json`, heat maps | [`commands::faults::fault_map`] |
 //! | `dh reproduce` | every experiment of the paper, with a report | `report.html`, `report.md`, `results.json` | [`commands::reproduce::reproduce`] |
 //! | `dh scenario list/show/keys/check` | the built-in scenarios and their keys | (stdout) | [`scenario`] |
 //!

@@ -12,6 +12,7 @@
 //! | [`force`] | [`NCandSearchConfig`] (`n_cand_search`) -> [`NCandSearch`], [`ExhaustiveSearchConfig`] (`exhaustive_search`) -> [`ExhaustiveSearch`] | eq 6-8 |
 //! | [`outer`] | [`VelocityLoopConfig`] (`velocity_p`) -> [`VelocityLoop`], [`PositionPidConfig`] (`position_pid`) -> [`PositionPid`] | eq 20, 24, 28, 29 |
 //! | [`filter`] | [`LeastSquares6Config`] (`least_squares`) -> [`LeastSquares6`], [`BackwardDifferenceConfig`] (`backward_difference`) -> [`BackwardDifference`] | eq 27 |
+//! | [`identify`] | [`FlowBalanceConfig`] (`flow_balance`) -> [`FlowBalance`] | (Ersfolk et al. 2018) |
 //!
 //! [`ModifiedPid`] (eq 24) holds the position loop's gains, shared with [`linear`].
 //!
@@ -70,6 +71,7 @@ macro_rules! parameterless_config {
 pub mod estimators;
 pub mod filter;
 pub mod force;
+pub mod identify;
 pub mod linear;
 pub mod outer;
 pub mod pid;
@@ -86,6 +88,7 @@ pub use force::{
     ExhaustiveSearch, ExhaustiveSearchConfig, NCandSearch, NCandSearchConfig, SearchSettings,
     MAX_EXHAUSTIVE_COMBINATIONS,
 };
+pub use identify::{FlowBalance, FlowBalanceConfig};
 pub use outer::{
     DerivativeInput, Discretisation, PositionPid, PositionPidConfig, TrajectoryEntry, VelocityLoop,
     VelocityLoopConfig,

@@ -24,6 +24,7 @@ use crate::control::{
     EstimatorConfig, ForceControllerConfig, OuterLoopConfig, VelocityFilterConfig,
 };
 use crate::error::{DhError, Result};
+use crate::faults::FaultIdentifierConfig;
 use crate::plant::{FrictionModel, LoadModel, PlantConfig};
 use crate::trajectory::Trajectory;
 use crate::valve::Valve;
@@ -62,6 +63,7 @@ pub const BUILT_IN_TAGS: &[(&str, &str, &str)] = &[
     ("trajectory", "quintic_sequence", "dh-core"),
     ("trajectory", "sine", "dh-core"),
     ("trajectory", "step", "dh-core"),
+    ("identifier", "flow_balance", "dh-controllers"),
 ];
 
 /// A tag no plug-in uses: asking for it makes typetag list the tags it knows.
@@ -126,6 +128,7 @@ pub fn tags() -> Result<Vec<KindTags>> {
         kind::<dyn OuterLoopConfig>("outer_loop"),
         kind::<dyn VelocityFilterConfig>("velocity_filter"),
         kind::<dyn Trajectory>("trajectory"),
+        kind::<dyn FaultIdentifierConfig>("identifier"),
     ])
 }
 

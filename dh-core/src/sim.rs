@@ -349,7 +349,7 @@ impl Simulation {
                 self.plant.command(&command);
                 prediction = self.controller.prediction();
                 check_prediction(&prediction, t)?;
-                if self.faults.watching() {
+                if self.faults.active() {
                     self.faults.after_command(t, &command);
                 }
             }

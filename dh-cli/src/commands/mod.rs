@@ -3,6 +3,7 @@
 
 pub mod bode;
 pub mod compare;
+pub mod faults;
 pub mod reproduce;
 pub mod robust;
 pub mod scenario;
@@ -20,6 +21,7 @@ pub fn run(command: Command, ui: &Ui) -> anyhow::Result<()> {
         Command::Robust(a) => robust::run(a, ui),
         Command::Sweep(a) => sweep::run(a, ui),
         Command::Compare(a) => compare::run(a, ui),
+        Command::Faults(a) => faults::run(a, ui),
         Command::Reproduce(a) => reproduce::run(a, ui),
         Command::Scenario(c) => scenario::run(c, ui),
     }

@@ -5,7 +5,7 @@ use std::time::Instant;
 use serde::Serialize;
 
 use dh_core::experiments::TrackingResult;
-use dh_core::{FaultReport, Metrics, RunDiagnostics, RunObserver, Trace};
+use dh_core::{FaultReport, Metrics, Path, RunDiagnostics, RunObserver, Trace};
 
 use crate::cli::SimulateArgs;
 use crate::diagnostics::Report;
@@ -227,6 +227,22 @@ fn fault_rows(r: &FaultReport) -> Vec<(String, String)> {
             }
         ),
     )];
+    let w = &r.wear;
+    rows.push((
+        "valve switches, most / mean".to_owned(),
+        Path::ALL
+            .iter()
+            .map(|&p| {
+                format!(
+                    "{} {}/{}",
+                    p.name().to_uppercase(),
+                    w.max_valve_switches.get(p),
+                    sig(*w.mean_valve_switches.get(p), 3)
+                )
+            })
+            .collect::<Vec<_>>()
+            .join(", "),
+    ));
     for o in &r.faults {
         let mut text = format!("effective {}", ms(o.fault_effective_at_s));
         if r.mode == dh_core::FaultMode::Identify {

@@ -50,7 +50,10 @@
 //!   assignment opens is kept, but which ones circulates: first opened, first closed.
 //!   The open valves of such a set are always a run of consecutive valves (cyclically) of
 //!   the set: opening more extends the run at its end (the valves closed longest ago),
-//!   closing fewer drops valves at its start (the valves opened longest ago). The flow
+//!   closing fewer drops valves at its start (the valves opened longest ago); opening from
+//!   all closed starts one valve past the last run's end (that valve waits one turn more),
+//!   so that the runs do not keep the same boundaries and an identifier can tell
+//!   neighbouring valves apart. The flow
 //!   realised is the paper assignment's, and each sample switches exactly as many valves
 //!   of the set as the paper assignment would (the difference of the counts), so the
 //!   switches are spread over the set with none added.
@@ -67,7 +70,7 @@ use crate::valve::{DfcuTable, FourWayValve, Path, PerPath, ValveCommand, MAX_VAL
 mod run;
 
 pub(crate) use run::FaultRun;
-pub use run::{FaultOutcome, FaultReport};
+pub use run::{FaultOutcome, FaultReport, Wear};
 
 /// The default `flow_factor` of a `degraded` fault: half the nominal flow.
 pub const DEFAULT_FLOW_FACTOR: f64 = 0.5;
@@ -296,15 +299,14 @@ impl ValveFault {
             _ => {}
         }
         match (self.kind, self.delay_factor) {
-            (FaultKind::Slow, Some(d)) => {
-                if !(d.is_finite() && d >= 1.0) {
-                    return Err(DhError::InvalidParameter {
-                        field: "delay_factor".to_owned(),
-                        value: d,
-                        reason: "must be finite and >= 1".to_owned(),
-                    });
-                }
+            (FaultKind::Slow, Some(d)) if !(d.is_finite() && d >= 1.0) => {
+                return Err(DhError::InvalidParameter {
+                    field: "delay_factor".to_owned(),
+                    value: d,
+                    reason: "must be finite and >= 1".to_owned(),
+                });
             }
+            (FaultKind::Slow, Some(_)) => {}
             (k, Some(_)) => {
                 return Err(DhError::InvalidConfig {
                     field: "delay_factor".to_owned(),
@@ -636,6 +638,12 @@ pub trait FaultIdentifier: dyn_clone::DynClone + Send + Sync + Debug {
 
 dyn_clone::clone_trait_object!(FaultIdentifier);
 
+/// The size `b^T u` given to an opening that the valves realise exactly as an earlier
+/// opening of the table (its code is the same once faulty valves are replaced): so large
+/// that no search keeps or chooses it (1e6 valves: 1e10 Pa in eq 7 and 2e6 N in eq 8 at
+/// the paper's weights), finite so that the searches' bounds stay usable.
+pub const DUPLICATE_SIZE: f64 = 1e6;
+
 /// One set of interchangeable valves under the circulating assignment: its members are
 /// `members[offset..offset + len]`; the open ones are the `open` members from `start` on,
 /// cyclically.
@@ -659,6 +667,8 @@ pub struct DfcuRealisation {
     codes: Vec<u64>,
     /// Realised code of each opening under the paper assignment with the present faults.
     realised: Vec<u64>,
+    /// Scratch for finding openings realised alike: (realised code, opening).
+    order: Vec<(u64, usize)>,
     /// Valves with identical descriptions, as masks (one per valve: the mask of its set).
     identical: Vec<u64>,
     /// Flow class index of each valve in the table's classes.
@@ -700,6 +710,7 @@ impl DfcuRealisation {
         let mut r = Self {
             codes: table.codes.clone(),
             realised: table.codes.clone(),
+            order: Vec::with_capacity(table.codes.len()),
             identical,
             class_of,
             conditions: DfcuConditions::default(),
@@ -748,6 +759,17 @@ impl DfcuRealisation {
             }
             table.sizes[j] = size;
         }
+        // An opening realised by the same valves as an earlier one is the same candidate
+        // twice: it keeps its place in the table, with a size no search chooses.
+        self.order.clear();
+        self.order
+            .extend(self.realised.iter().copied().zip(0..self.codes.len()));
+        self.order.sort_unstable();
+        for w in 1..self.order.len() {
+            if self.order[w].0 == self.order[w - 1].0 {
+                table.sizes[self.order[w].1] = DUPLICATE_SIZE;
+            }
+        }
         self.build_rings();
     }
 
@@ -781,6 +803,10 @@ impl DfcuRealisation {
             let m = (paper & ring.mask).count_ones() as usize;
             if m < ring.open {
                 ring.start = (ring.start + ring.open - m) % ring.len;
+            } else if ring.open == 0 && m > 0 {
+                // Opening from all closed: one valve further on, so that the runs of open
+                // valves do not keep the same boundaries (neighbours are told apart).
+                ring.start = (ring.start + 1) % ring.len;
             }
             ring.open = m;
             for k in 0..m {
@@ -933,7 +959,8 @@ mod tests {
             let code = r.paper(k);
             assert_eq!(code >> 3 & 1, 0, "valve 3 is never commanded");
             assert_eq!(code.count_ones() as usize, k.min(15));
-            assert_eq!(t.sizes[k], k.min(15) as f64);
+            let size = if k == 16 { DUPLICATE_SIZE } else { k as f64 };
+            assert_eq!(t.sizes[k], size, "opening 16 is opening 15 again");
             assert!((t.coefficients[k] - k.min(15) as f64 * unit).abs() < 1e-20);
         }
         // Opening 5: valves 0, 1, 2, 4, 5.
@@ -942,7 +969,8 @@ mod tests {
         r.set_conditions(&mut t, &fault(FaultKind::StuckOpen, 0));
         for k in 0..=16usize {
             assert_eq!(r.paper(k) & 1, 0);
-            assert_eq!(t.sizes[k], k.min(15) as f64);
+            let size = if k == 16 { DUPLICATE_SIZE } else { k as f64 };
+            assert_eq!(t.sizes[k], size, "opening 16 is opening 15 again");
             let flows = (k.min(15) + 1) as f64 * unit;
             assert!((t.coefficients[k] - flows).abs() < 1e-20);
         }
@@ -958,7 +986,12 @@ mod tests {
             let j = code as usize;
             assert_eq!(r.paper(j), code & 0b0111);
             assert!((t.coefficients[j] - (code & 7) as f64 * unit).abs() < 1e-20);
-            assert_eq!(t.sizes[j], (code & 7) as f64);
+            let size = if code < 8 {
+                code as f64
+            } else {
+                DUPLICATE_SIZE
+            };
+            assert_eq!(t.sizes[j], size);
         }
         let mut c = DfcuConditions::default();
         c.valves[1] = ValveFault {
@@ -980,7 +1013,7 @@ mod tests {
         r.set_rotation(true);
         // Openings 2, 1, 2, 0, 3: the counts of the paper, the valves circulating.
         let codes: Vec<u64> = [2, 1, 2, 0, 3, 1].iter().map(|&k| r.realise(k)).collect();
-        assert_eq!(codes, [0b0011, 0b0010, 0b0110, 0b0000, 0b1011, 0b0010]);
+        assert_eq!(codes, [0b0110, 0b0100, 0b1100, 0b0000, 0b1110, 0b1000]);
         for (c, k) in codes.iter().zip([2u32, 1, 2, 0, 3, 1]) {
             assert_eq!(c.count_ones(), k);
         }
@@ -996,8 +1029,9 @@ mod tests {
             .collect();
         assert_eq!(switches(&codes), switches(&paper));
         // A stuck valve leaves the ring; the ring restarts from the valves open now.
+        assert_eq!(r.realise(2), 0b1001);
         r.set_conditions(&mut t, &fault(FaultKind::StuckClosed, 3));
-        assert_eq!(r.realise(2), 0b0011, "valve 1, open before, stays open");
+        assert_eq!(r.realise(2), 0b0011, "valve 0, open before, stays open");
         assert_eq!(r.realise(3), 0b0111);
         assert_eq!(r.realise(1), 0b0100, "valve 2 opened last");
     }

@@ -12,7 +12,7 @@ use crate::control::{Diagnostics, ForceController, Measurements};
 use crate::error::{DhError, Result, Within};
 use crate::plant::Plant;
 use crate::sim::Scenario;
-use crate::valve::{DfcuTable, PerPath, ValveCommand};
+use crate::valve::{DfcuTable, Path, PerPath, ValveCommand, MAX_VALVES};
 
 /// What became of one fault of the scenario in a run.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -36,6 +36,9 @@ pub struct FaultOutcome {
 /// ([`Simulation::fault_report`](crate::Simulation::fault_report)).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct FaultReport {
+    /// Whether the scenario has faults or sets `fault_handling` (else the report is empty).
+    #[serde(skip)]
+    pub active: bool,
     /// How the controller learnt of faults.
     pub mode: FaultMode,
     /// Whether the circulating assignment was on.
@@ -47,13 +50,50 @@ pub struct FaultReport {
     pub identified: Vec<IdentifiedFault>,
     /// What the identifier reported about its work.
     pub identifier: Diagnostics,
+    /// How the switches spread over the valves.
+    pub wear: Wear,
+}
+
+/// How the valve switches (an opening or a closing of one valve, counted from the
+/// commands) spread over the valves of each DFCU: the wear-levelling figures.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Wear {
+    /// Switches of each valve, per path (valve `i` at index `i`).
+    pub valve_switches: PerPath<Vec<u64>>,
+    /// The most switches of any one valve, per path.
+    pub max_valve_switches: PerPath<u64>,
+    /// The mean switches per valve, per path.
+    pub mean_valve_switches: PerPath<f64>,
+    /// The most switches of any valve over the mean of its DFCU, the worst path (1: evenly
+    /// spread; 0 without switches).
+    pub max_over_mean: f64,
+}
+
+impl Wear {
+    fn of(counts: &PerPath<[u64; MAX_VALVES]>, valves: &PerPath<usize>) -> Self {
+        let valve_switches = counts.map(|p, c| c[..*valves.get(p)].to_vec());
+        let max_valve_switches = valve_switches.map(|_, v| v.iter().copied().max().unwrap_or(0));
+        let mean_valve_switches =
+            valve_switches.map(|_, v| v.iter().sum::<u64>() as f64 / v.len().max(1) as f64);
+        let max_over_mean = Path::ALL
+            .iter()
+            .filter(|&&p| *mean_valve_switches.get(p) > 0.0)
+            .map(|&p| *max_valve_switches.get(p) as f64 / mean_valve_switches.get(p))
+            .fold(0.0, f64::max);
+        Self {
+            valve_switches,
+            max_valve_switches,
+            mean_valve_switches,
+            max_over_mean,
+        }
+    }
 }
 
 impl FaultReport {
-    /// Whether the report says anything: faults, a mode other than `none`, or wear
-    /// levelling.
+    /// Whether there is nothing to report: the scenario has no faults and leaves
+    /// `fault_handling` at its defaults.
     pub fn is_empty(&self) -> bool {
-        self.faults.is_empty() && self.mode == FaultMode::None && !self.wear_levelling
+        !self.active
     }
 }
 
@@ -80,6 +120,12 @@ pub(crate) struct FaultRun {
     waiting: usize,
     /// Time tolerance for onsets at sample instants (s).
     epsilon: f64,
+    /// The scenario has faults or sets `fault_handling`: commands are followed.
+    active: bool,
+    /// Switches of each valve so far, the last command, the valves per path.
+    switches: Box<PerPath<[u64; MAX_VALVES]>>,
+    last: Option<ValveCommand>,
+    valves: PerPath<usize>,
 }
 
 impl FaultRun {
@@ -153,6 +199,10 @@ impl FaultRun {
             effective: vec![None; n],
             waiting: 0,
             epsilon: 1e-6 * scenario.run.sensor_period,
+            active: !scenario.faults.is_empty() || !handling.is_default(),
+            switches: Box::new(PerPath::from_fn(|_| [0; MAX_VALVES])),
+            last: None,
+            valves: tables.map(|_, t| t.elements.len()),
         })
     }
 
@@ -162,6 +212,8 @@ impl FaultRun {
         self.waiting = self.next;
         self.identified.clear();
         self.seen = 0;
+        *self.switches = PerPath::from_fn(|_| [0; MAX_VALVES]);
+        self.last = None;
     }
 
     /// Whether a fault not applied yet has its onset at or before `t`.
@@ -232,15 +284,29 @@ impl FaultRun {
         plant.advance(end - now)
     }
 
-    /// Whether an applied fault still waits for the command that makes it change the flow.
+    /// Whether the commands are followed (faults, or `fault_handling` set).
     #[inline]
-    pub(crate) fn watching(&self) -> bool {
-        self.waiting > 0
+    pub(crate) fn active(&self) -> bool {
+        self.active
     }
 
-    /// Notes the command issued at `t` against the applied faults that have not changed
-    /// the flow yet.
+    /// Notes the command issued at `t`: the valves it switches, and the applied faults
+    /// whose flow it changes first.
     pub(crate) fn after_command(&mut self, t: f64, command: &ValveCommand) {
+        if let Some(last) = self.last {
+            for p in Path::ALL {
+                let mut changed = last.get(p) ^ command.get(p);
+                let counts = self.switches.get_mut(p);
+                while changed != 0 {
+                    counts[changed.trailing_zeros() as usize] += 1;
+                    changed &= changed - 1;
+                }
+            }
+        }
+        self.last = Some(*command);
+        if self.waiting == 0 {
+            return;
+        }
         for k in 0..self.next {
             if self.effective[k].is_some() {
                 continue;
@@ -316,6 +382,7 @@ impl FaultRun {
             .collect();
         faults.sort_by_key(|(i, _)| *i);
         FaultReport {
+            active: self.active,
             mode: self.mode,
             wear_levelling: self.wear_levelling,
             faults: faults.into_iter().map(|(_, o)| o).collect(),
@@ -325,6 +392,7 @@ impl FaultRun {
                 .as_ref()
                 .map(|i| i.diagnostics())
                 .unwrap_or_default(),
+            wear: Wear::of(&self.switches, &self.valves),
         }
     }
 }
