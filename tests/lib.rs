@@ -3,6 +3,7 @@
 mod benchkit;
 mod closed_loop;
 mod controllers;
+mod faults;
 mod plant;
 mod robust;
 mod valves;

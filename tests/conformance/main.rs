@@ -11,3 +11,4 @@ dh::testkit::counting_allocator!();
 mod broken;
 mod builtins;
 mod control_steps;
+mod fault_steps;

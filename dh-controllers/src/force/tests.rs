@@ -318,3 +318,56 @@ fn bounded_exhaustive_search_equals_the_scan_of_every_pair() {
         }
     }
 }
+
+/// Under valve faults (re-coded tables, duplicates of openings) the bounded searches still
+/// choose bit for bit what predicting every candidate chooses, and never command a valve
+/// that may not be commanded.
+#[test]
+fn fault_aware_searches_stay_exact() {
+    use dh_core::faults::conditions_of;
+    use dh_core::{FaultKind, Path, ValveFault};
+    let g = CylinderGeometry::paper();
+    let conditions = conditions_of(&[
+        ValveFault::new(Path::PA, 3, FaultKind::StuckClosed, 0.0),
+        ValveFault::new(Path::BT, 0, FaultKind::StuckOpen, 0.0),
+        ValveFault {
+            flow_factor: Some(0.3),
+            ..ValveFault::new(Path::AT, 1, FaultKind::Degraded, 0.0)
+        },
+    ]);
+    for valve in [dh_valves::paper_equal_4x16(), dh_valves::binary_4x4()] {
+        let ctx = context_for(&g, &valve);
+        let mut searches: Vec<(Box<dyn ForceController>, Box<dyn ForceController>)> = Vec::new();
+        for n in [1, 6] {
+            let mut full = NCandSearchConfig::new(n);
+            full.settings.estimator = Box::new(Unbounded);
+            searches.push((
+                Box::new(NCandSearchConfig::new(n).build_search(&ctx).unwrap()),
+                Box::new(full.build_search(&ctx).unwrap()),
+            ));
+        }
+        let mut full = ExhaustiveSearchConfig::paper();
+        full.settings.estimator = Box::new(Unbounded);
+        searches.push((
+            Box::new(ExhaustiveSearchConfig::paper().build_search(&ctx).unwrap()),
+            Box::new(full.build_search(&ctx).unwrap()),
+        ));
+        for (fast, full) in &mut searches {
+            assert!(fast.set_valve_conditions(&conditions));
+            assert!(full.set_valve_conditions(&conditions));
+            let (mut c1, mut c2) = (ValveCommand::default(), ValveCommand::default());
+            for (k, (m, f)) in samples(60).iter().enumerate() {
+                fast.step(m, *f, &mut c1);
+                full.step(m, *f, &mut c2);
+                assert_eq!(c1, c2, "sample {k}");
+                assert_eq!(fast.prediction(), full.prediction(), "sample {k}");
+                assert_eq!(
+                    c1.pa & 0b1000,
+                    0,
+                    "the stuck-closed valve is never commanded"
+                );
+                assert_eq!(c1.bt & 1, 0, "nor the stuck-open one");
+            }
+        }
+    }
+}

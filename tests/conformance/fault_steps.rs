@@ -1,0 +1,87 @@
+//! The fault machinery does not allocate per sample: the fault-aware searches with the
+//! circulating assignment (their step, and new valve conditions after the first), and the
+//! flow-balance identifier's observation (its periodic solve included), counted by the
+//! kit's allocator.
+
+use dh::controllers::{ExhaustiveSearchConfig, FlowBalanceConfig, NCandSearchConfig};
+use dh::core::{
+    faults::{conditions_of, healthy_conditions},
+    ControlContext, CylinderGeometry, FaultIdentifier, FaultKind, ForceController,
+    IdentifierContext, Measurements, Path, ValveCommand, ValveFault,
+};
+use dh::valves::{binary_4x4, paper_equal_4x16};
+
+#[test]
+fn fault_aware_steps_and_the_identifier_do_not_allocate() {
+    let geometry = CylinderGeometry::paper();
+    let equal = paper_equal_4x16();
+    let binary = binary_4x4();
+    let ctx = |valve| ControlContext {
+        geometry: &geometry,
+        valve,
+        sample_time: 4e-3,
+    };
+    let mut n_cand = NCandSearchConfig::new(6)
+        .build_search(&ctx(&equal))
+        .unwrap();
+    let mut exhaustive = ExhaustiveSearchConfig::paper()
+        .build_search(&ctx(&binary))
+        .unwrap();
+    let mut identifier = FlowBalanceConfig::default()
+        .build_identifier(&IdentifierContext {
+            geometry: &geometry,
+            valve: &equal,
+            sample_time: 4e-3,
+            sensor_period: 1e-3,
+        })
+        .unwrap();
+    // The first call builds the machinery (it may allocate).
+    let healthy = healthy_conditions();
+    assert!(n_cand.set_valve_conditions(&healthy) && n_cand.set_wear_levelling(true));
+    assert!(exhaustive.set_valve_conditions(&healthy));
+    let faulty = conditions_of(&[
+        ValveFault::new(Path::PA, 3, FaultKind::StuckClosed, 0.0),
+        ValveFault::new(Path::BT, 0, FaultKind::StuckOpen, 0.0),
+    ]);
+
+    let mut command = ValveCommand::default();
+    let mut checksum = 0u64;
+    let during = dh::testkit::allocations_during(|| {
+        for k in 0..3000 {
+            if k == 1000 {
+                n_cand.set_valve_conditions(&faulty);
+                exhaustive.set_valve_conditions(&faulty);
+            }
+            let t = k as f64 * 4e-3;
+            let s = (7.0 * t).sin();
+            let m = Measurements {
+                time: t,
+                position: ((0.2 + 0.05 * s) / 1e-5).round() * 1e-5,
+                velocity: 0.35 * (7.0 * t).cos(),
+                pressure_a: 5e6 + 4e6 * s,
+                pressure_b: 5e6 - 3e6 * (3.0 * t).cos(),
+                supply_pressure: 10e6,
+                tank_pressure: 0.0,
+            };
+            let f = 3e3 * s;
+            n_cand.step(&m, f, &mut command);
+            checksum = checksum.wrapping_add(command.pa ^ command.bt << 8);
+            for sub in 0..4 {
+                let mut ms = m;
+                ms.time = t + sub as f64 * 1e-3;
+                identifier.observe(&ms, &command);
+            }
+            exhaustive.step(&m, -f, &mut command);
+            checksum = checksum.wrapping_add(command.pb ^ command.at << 8);
+        }
+    });
+    assert_eq!(
+        during, 0,
+        "{during} allocations during the fault-aware steps"
+    );
+    assert_ne!(std::hint::black_box(checksum), 0);
+    assert!(identifier
+        .diagnostics()
+        .iter()
+        .any(|(k, v)| k == "solves" && *v > 100.0));
+}
