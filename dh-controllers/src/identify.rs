@@ -569,6 +569,14 @@ impl FlowBalance {
         self.chambers[chamber_index(chamber)].scale
     }
 
+    /// The periodic solve, now (what [`FaultIdentifier::observe`] does every
+    /// `solve_every` rows): both chambers' candidate deviations are tested and a valve
+    /// that passes is flagged (reported at `confirmations` solves in a row, with `time`).
+    /// For benchmarks and tests; does not allocate.
+    pub fn solve(&mut self, time: f64) {
+        self.solve_and_flag(time);
+    }
+
     /// Solves both chambers' fits and flags, per chamber, the candidate deviation that
     /// passes the tests.
     fn solve_and_flag(&mut self, time: f64) {
@@ -718,5 +726,87 @@ impl FaultIdentifier for FlowBalance {
             ),
             ("unit_volume_m3".to_owned(), self.unit),
         ]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_documented_example_is_the_default_and_round_trips() {
+        let doc = r#"
+type = "flow_balance"
+bulk_modulus_estimate = 1.5e9
+memory = 0.25
+solve_every = 5
+evidence = 50.0
+margin = 10.0
+band = 0.5
+confirmations = 2
+min_information = 0.3
+noise_floor = 0.02
+change_points = 16
+change_interval = 10
+"#;
+        let c: Box<dyn FaultIdentifierConfig> = toml::from_str(doc).unwrap();
+        let text = toml::to_string(&c).unwrap();
+        let back: FlowBalanceConfig =
+            toml::from_str(&text.replace("type = \"flow_balance\"\n", "")).unwrap();
+        assert_eq!(back, FlowBalanceConfig::default());
+        assert!(toml::from_str::<FlowBalanceConfig>("memroy = 1.0").is_err());
+    }
+
+    #[test]
+    fn bad_settings_name_the_field() {
+        let geometry = dh_core::CylinderGeometry::paper();
+        let valve = dh_valves::paper_equal_4x16();
+        let ctx = IdentifierContext {
+            geometry: &geometry,
+            valve: &valve,
+            sample_time: 4e-3,
+            sensor_period: 1e-3,
+        };
+        for (c, field) in [
+            (
+                FlowBalanceConfig {
+                    memory: 0.0,
+                    ..Default::default()
+                },
+                "memory",
+            ),
+            (
+                FlowBalanceConfig {
+                    band: 0.8,
+                    ..Default::default()
+                },
+                "band",
+            ),
+            (
+                FlowBalanceConfig {
+                    margin: -1.0,
+                    ..Default::default()
+                },
+                "margin",
+            ),
+            (
+                FlowBalanceConfig {
+                    solve_every: 0,
+                    ..Default::default()
+                },
+                "solve_every",
+            ),
+            (
+                FlowBalanceConfig {
+                    change_points: 65,
+                    ..Default::default()
+                },
+                "change_points",
+            ),
+        ] {
+            let e = c.build_identifier(&ctx).unwrap_err();
+            assert_eq!(e.field(), Some(field), "{e}");
+        }
+        assert!(FlowBalanceConfig::default().build_identifier(&ctx).is_ok());
     }
 }
