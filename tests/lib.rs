@@ -4,6 +4,7 @@ mod benchkit;
 mod closed_loop;
 mod controllers;
 mod energy;
+mod faults;
 mod plant;
 mod robust;
 mod valves;

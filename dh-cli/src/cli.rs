@@ -27,6 +27,8 @@ Examples:
   dh sweep paper-250kg --vary plant.mass=uniform:200:600 --samples 500 --shard 1/4
   dh merge out/shard-1 out/shard-2 out/shard-3 out/shard-4 --out out/sweep
   dh compare binary-4x4-ncand binary-4x4-exhaustive   metrics and controller step times
+  dh simulate --fault pa:3:stuck_closed@0.5 --set fault_handling.mode=known
+  dh faults paper-250kg --kind stuck_closed --handling none,known   fault-tolerance map
   dh scenario list                               the built-in scenarios
   dh scenario show paper-250kg > my.toml         a scenario to copy and edit
   dh scenario keys paper-250kg                   every settable key with its value
@@ -53,7 +55,7 @@ pub struct Cli {
     #[arg(long, global = true)]
     pub no_progress: bool,
 
-    /// Worker threads for the parallel commands (bode, sweep, robust, reproduce).
+    /// Worker threads for the parallel commands (bode, sweep, robust, reproduce, faults).
     /// Default: every core.
     #[arg(short, long, global = true, value_name = "N")]
     pub jobs: Option<NonZeroUsize>,
@@ -155,6 +157,22 @@ must differ. Writes compare.json (per variant: metrics, step times in microsecon
 diagnostics) and compare.svg; prints a table. Time a release build (cargo build --release).")]
     Compare(CompareArgs),
 
+    /// Map fault tolerance: every single-valve fault under each fault-handling mode.
+    #[command(after_help = "\
+Examples:
+  dh faults paper-250kg
+  dh faults paper-250kg --kind stuck_closed --handling none,known -j 2
+  dh faults binary-4x4-exhaustive --at 1.0 --set run.duration=2
+
+Runs the scenario healthy under each mode, then with each single valve fault: every path
+x every valve x each KIND, from the onset AT, under each MODE (none: the controller is not
+told; known: told at the onset; identify: the online identifier finds it). In parallel,
+with a progress bar. Writes faults.json (one row per run: path, valve, kind, handling,
+metrics, the error relative to the healthy run, fault_effective_at_s and, for identify,
+identified and identification_delay_s) and heatmap-KIND-MODE.svg (path x valve, colour =
+max tracking error / the healthy run's).")]
+    Faults(FaultsArgs),
+
     /// Reproduce every experiment of the paper (sections 2.5-2.6 and 3) and write a report.
     #[command(after_help = "\
 Examples:
@@ -179,6 +197,13 @@ pub struct ScenarioArgs {
     /// is a TOML value (number, boolean, string; a bare word is a string). SI units.
     #[arg(short, long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
+    /// Make a valve faulty (repeatable): PATH:VALVE:KIND[=FACTOR][@AT], e.g.
+    /// `--fault pa:3:stuck_closed@1.0` (valve 3 of PA, 0-based, never opens from 1 s on).
+    /// KIND: stuck_closed, stuck_open, degraded[=FLOW_FACTOR] (default 0.5) or
+    /// slow[=DELAY_FACTOR] (default 3); AT defaults to 0. Appended to the scenario's
+    /// `faults`, after the --set overrides.
+    #[arg(long = "fault", value_name = "PATH:VALVE:KIND[@AT]")]
+    pub fault: Vec<String>,
 }
 
 /// `dh simulate`.
@@ -310,6 +335,29 @@ pub struct CompareArgs {
     /// Do not write compare.svg.
     #[arg(long)]
     pub no_plots: bool,
+}
+
+/// `dh faults`.
+#[derive(Debug, Clone, Args)]
+pub struct FaultsArgs {
+    /// A built-in scenario name or a .toml / .json file, without faults.
+    #[arg(default_value = "paper-250kg")]
+    pub scenario: String,
+    /// The fault kinds, comma-separated: stuck_closed, stuck_open, degraded, slow.
+    #[arg(long, value_name = "KINDS", default_value = "stuck_closed,stuck_open")]
+    pub kind: String,
+    /// The handling modes, comma-separated: none, known, identify.
+    #[arg(long, value_name = "MODES", default_value = "none,known,identify")]
+    pub handling: String,
+    /// The onset of every fault (s).
+    #[arg(long, value_name = "S", default_value_t = 0.5)]
+    pub at: f64,
+    /// Overrides applied to every run.
+    #[command(flatten)]
+    pub overrides: ScenarioArgs,
+    /// Output directory.
+    #[arg(short, long, value_name = "DIR", default_value = "out/faults")]
+    pub out: PathBuf,
 }
 
 /// `dh reproduce`.

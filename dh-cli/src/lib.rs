@@ -24,6 +24,7 @@
 //! | `dh sweep SCENARIO --vary KEY=V1,V2` | a parameter grid or Monte Carlo samples, in parallel, whole or one shard | `sweep.csv`, `sweep.json`, `sweep.svg` | [`commands::sweep::sweep`] |
 //! | `dh merge DIR... --out DIR` | the shards of a sweep joined | `sweep.csv`, `sweep.json`, `sweep.svg` | [`commands::merge::merge`] |
 //! | `dh compare A B [C ...]` | scenarios side by side, with the controller's step times | `compare.json`, `compare.svg` | [`commands::compare::compare`] |
+//! | `dh faults [SCENARIO]` | every single-valve fault under each fault-handling mode | `faults.json`, heat maps | [`commands::faults::fault_map`] |
 //! | `dh reproduce` | every experiment of the paper, with a report | `report.html`, `report.md`, `results.json` | [`commands::reproduce::reproduce`] |
 //! | `dh scenario list/show/keys/check` | the built-in scenarios and their keys | (stdout) | [`scenario`] |
 //!

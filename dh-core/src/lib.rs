@@ -22,6 +22,7 @@ pub mod control;
 pub mod energy;
 pub mod error;
 pub mod experiments;
+pub mod faults;
 pub mod fixtures;
 pub mod flow;
 pub mod geometry;
@@ -43,6 +44,11 @@ pub use control::{
 };
 pub use energy::{EnergyIntegrals, EnergyMetrics};
 pub use error::{DhError, Result, Within};
+pub use faults::{
+    DfcuConditions, DfcuRealisation, FaultHandling, FaultIdentifier, FaultIdentifierConfig,
+    FaultKind, FaultMode, FaultOutcome, FaultReport, IdentifiedFault, IdentifierContext,
+    ValveCondition, ValveConditions, ValveFault,
+};
 pub use flow::{orifice_flow, FlowClass};
 pub use geometry::{pressure_references, Chamber, ChamberModel, CylinderGeometry};
 pub use metrics::{Metrics, MetricsAccumulator};

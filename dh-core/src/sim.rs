@@ -19,6 +19,7 @@ use crate::control::{
 };
 use crate::energy::EnergyMetrics;
 use crate::error::{check_positive, DhError, Number, Result, Within};
+use crate::faults::{FaultHandling, FaultReport, FaultRun, ValveFault};
 use crate::geometry::{Chamber, CylinderGeometry};
 use crate::metrics::{Metrics, MetricsAccumulator};
 use crate::plant::{Plant, PlantConfig, PlantContext};
@@ -85,6 +86,12 @@ pub struct Scenario {
     /// Rates and duration.
     #[serde(default)]
     pub run: RunSettings,
+    /// Valve faults the plant applies at their onsets (`[[faults]]`); none by default.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub faults: Vec<ValveFault>,
+    /// What the controller does about faults, and the valve assignment.
+    #[serde(default)]
+    pub fault_handling: FaultHandling,
 }
 
 /// The most sensor samples one run may take (`run.duration / run.sensor_period`), checked
@@ -121,6 +128,8 @@ pub struct Simulation {
     metrics: MetricsAccumulator,
     /// The number of valves of each DFCU (for the per-valve switch counts).
     valve_counts: PerPath<usize>,
+    /// The scenario's faults, their handling and what became of them.
+    faults: FaultRun,
 }
 
 impl Scenario {
@@ -270,6 +279,8 @@ impl Scenario {
             ReferenceReach::force(&self.cylinder, &plant.sense())
         };
         reach.check(self.trajectory.as_ref(), run.sensor_period, sensor_steps)?;
+        let mut controller = controller;
+        let faults = FaultRun::build(self, &tables, plant.as_ref(), controller.as_mut())?;
         Ok(Simulation {
             plant,
             velocity_filter,
@@ -284,6 +295,7 @@ impl Scenario {
             integration_steps: total as u64,
             metrics: MetricsAccumulator::new(tables.map(|_, t| t.elements.len())),
             valve_counts: tables.map(|_, t| t.elements.len()),
+            faults,
         })
     }
 
@@ -432,6 +444,12 @@ impl Simulation {
         m
     }
 
+    /// The scenario's faults and what became of them in the last run: when each first
+    /// changed the flow, what the identifier found and when (see [`FaultReport`]).
+    pub fn fault_report(&self) -> FaultReport {
+        self.faults.report()
+    }
+
     /// What every plug-in reports about its work so far.
     pub fn diagnostics(&self) -> RunDiagnostics {
         RunDiagnostics {
@@ -492,11 +510,20 @@ impl Simulation {
         let motion = self.outer_loop.is_some();
         sink.begin(motion, self.trace_rows())?;
         self.metrics = MetricsAccumulator::new(self.valve_counts);
+        self.faults.restart();
         let mut command = ValveCommand::default();
         let mut force_reference = 0.0;
         let mut prediction = Prediction::default();
         for i in 0..=self.sensor_steps {
             let t = i as f64 * dt;
+            if self.faults.due(t) {
+                self.faults.apply_due(
+                    t,
+                    self.plant.as_mut(),
+                    self.controller.as_mut(),
+                    &command,
+                )?;
+            }
             let mut meas: Measurements = self.plant.sense();
             meas.time = t;
             meas.velocity = self.velocity_filter.update(meas.position);
@@ -519,6 +546,13 @@ impl Simulation {
                 self.plant.command(&command);
                 prediction = self.controller.prediction();
                 check_prediction(&prediction, t)?;
+                if self.faults.active() {
+                    self.faults.after_command(t, &command);
+                }
+            }
+            if self.faults.identifying() {
+                self.faults
+                    .observe(&meas, &command, self.controller.as_mut());
             }
             {
                 let mut state = self.plant.state();
@@ -544,7 +578,16 @@ impl Simulation {
                 }
             }
             if i < self.sensor_steps {
-                self.plant.advance(dt)?;
+                match self.faults.onset_within(t, t + dt) {
+                    None => self.plant.advance(dt)?,
+                    Some(_) => self.faults.advance_across_onsets(
+                        t,
+                        dt,
+                        self.plant.as_mut(),
+                        self.controller.as_mut(),
+                        &command,
+                    )?,
+                }
             }
         }
         Ok(())

@@ -31,7 +31,7 @@ use crate::error::bad;
 use crate::keys::Assignment;
 use crate::output::Outputs;
 use crate::plot::{Figure, Legend, Panel, Series};
-use crate::scenario::{parse_sets, Resolved};
+use crate::scenario::Resolved;
 use crate::ui::{sig, Ui};
 
 use super::simulate::{simulate_into, RunInfo, Simulated};
@@ -449,7 +449,7 @@ impl Comparison {
 
 /// Runs `dh compare`.
 pub fn run(args: CompareArgs, ui: &Ui) -> anyhow::Result<()> {
-    let sets = parse_sets(&args.overrides.set)?;
+    let sets = args.overrides.assignments()?;
     let variants = variants(&args.scenarios, &sets)?;
     let out = crate::output_dir::OutputDir::begin(&args.out)?;
     let done = compare(variants)?;

@@ -3,6 +3,7 @@
 
 pub mod bode;
 pub mod compare;
+pub mod faults;
 pub mod merge;
 pub mod reproduce;
 pub mod robust;
@@ -23,6 +24,7 @@ pub fn run(command: Command, ui: &Ui) -> anyhow::Result<()> {
         Command::Sweep(a) => sweep::run(a, ui),
         Command::Merge(a) => merge::run(a, ui),
         Command::Compare(a) => compare::run(a, ui),
+        Command::Faults(a) => faults::run(a, ui),
         Command::Reproduce(a) => reproduce::run(a, ui),
         Command::Scenario(c) => scenario::run(c, ui),
     }

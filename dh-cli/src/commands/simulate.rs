@@ -5,7 +5,9 @@ use std::time::Instant;
 use serde::Serialize;
 
 use dh_core::experiments::TrackingResult;
-use dh_core::{Metrics, RunDiagnostics, RunObserver, Trace, TraceRow, TraceSink};
+use dh_core::{
+    FaultReport, Metrics, Path, RunDiagnostics, RunObserver, Trace, TraceRow, TraceSink,
+};
 use indicatif::ProgressBar;
 
 use crate::cli::SimulateArgs;
@@ -14,7 +16,7 @@ use crate::error::dh_error;
 use crate::output::{trace_csv, Outputs, TraceFile};
 use crate::output_dir::OutputDir;
 use crate::plot::{decimate, Figure, Panel, Series};
-use crate::scenario::{parse_sets, Resolved};
+use crate::scenario::Resolved;
 use crate::ui::{sig, table, Ui};
 
 /// How long a run took.
@@ -41,6 +43,11 @@ pub struct Summary {
     /// left out when `None` (the tracking summaries of `results.json`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub diagnostics: Option<Report>,
+    /// The scenario's valve faults and their handling: when each fault first changed the
+    /// flow, what the identifier found and when (see `docs/faults.md`); left out when the
+    /// scenario has no faults, `fault_handling.mode` is `none` and wear levelling is off.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub faults: Option<FaultReport>,
 }
 
 /// A finished simulation.
@@ -58,6 +65,8 @@ pub struct Simulated {
     pub diagnostics: RunDiagnostics,
     /// The chamber pressures' ranges over the recorded rows.
     pub pressures: PressureRanges,
+    /// The faults of the run and what became of them.
+    pub faults: FaultReport,
 }
 
 /// The smallest and largest chamber pressures (Pa) over the rows of a trace.
@@ -165,6 +174,7 @@ pub fn simulate_into(
         diagnostics: sim.diagnostics(),
         pressures: ranging.ranges,
         resolved,
+        faults: sim.fault_report(),
     })
 }
 
@@ -177,6 +187,7 @@ impl Simulated {
             run: self.run,
             overrides: self.resolved.sets.iter().map(|s| s.display()).collect(),
             diagnostics: Some(self.diagnostics_report()),
+            faults: (!self.faults.is_empty()).then(|| self.faults.clone()),
         }
     }
 
@@ -252,6 +263,9 @@ impl Simulated {
         ));
         rows.push(("valve switches".to_owned(), crate::energy::switches(m)));
         rows.extend(crate::energy::rows(m));
+        if !self.faults.is_empty() {
+            rows.extend(fault_rows(&self.faults));
+        }
         format!(
             "scenario {}: {} s simulated in {} s\n{}",
             self.resolved.name,
@@ -260,6 +274,60 @@ impl Simulated {
             table(&rows)
         )
     }
+}
+
+/// The table rows of a run's faults: the handling, each fault with when it changed the
+/// flow and was identified, and any valve identified that the scenario does not list.
+fn fault_rows(r: &FaultReport) -> Vec<(String, String)> {
+    let ms = |t: Option<f64>| t.map_or("never".to_owned(), |t| format!("{} s", sig(t, 4)));
+    let mut rows = vec![(
+        "fault handling".to_owned(),
+        format!(
+            "{}{}",
+            r.mode.name(),
+            if r.wear_levelling {
+                ", wear levelling"
+            } else {
+                ""
+            }
+        ),
+    )];
+    let w = &r.wear;
+    rows.push((
+        "valve switches, most / mean".to_owned(),
+        Path::ALL
+            .iter()
+            .map(|&p| {
+                format!(
+                    "{} {}/{}",
+                    p.name().to_uppercase(),
+                    w.max_valve_switches.get(p),
+                    sig(*w.mean_valve_switches.get(p), 3)
+                )
+            })
+            .collect::<Vec<_>>()
+            .join(", "),
+    ));
+    for o in &r.faults {
+        let mut text = format!("effective {}", ms(o.fault_effective_at_s));
+        if r.mode == dh_core::FaultMode::Identify {
+            text.push_str(&format!(", identified {}", ms(o.identified_at_s)));
+        }
+        rows.push((format!("fault {}", o.fault.display()), text));
+    }
+    for i in &r.identified {
+        let listed = r
+            .faults
+            .iter()
+            .any(|o| o.fault.path == i.path && o.fault.valve == i.valve && o.fault.kind == i.kind);
+        if !listed {
+            rows.push((
+                format!("identified {}:{}:{}", i.path.name(), i.valve, i.kind.name()),
+                format!("at {} s (not a fault of the scenario)", sig(i.time_s, 4)),
+            ));
+        }
+    }
+    rows
 }
 
 const MAX_POINTS: usize = 2400;
@@ -387,7 +455,7 @@ impl RunObserver for Progress<'_> {
 /// it as the run goes (keeping at most [`crate::output::PLOT_ROWS`] rows for the plots),
 /// then writes the other files and swaps the directory in.
 pub fn run(args: SimulateArgs, ui: &Ui) -> anyhow::Result<()> {
-    let sets = parse_sets(&args.overrides.set)?;
+    let sets = args.overrides.assignments()?;
     let resolved = Resolved::load(&args.scenario, &sets)?;
     let sim = resolved.build()?;
     let (duration, work) = (sim.duration(), sim.integration_steps());

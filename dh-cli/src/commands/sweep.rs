@@ -17,7 +17,7 @@ use crate::error::bad;
 use crate::keys::{is_finite, parse_value, split_key, Assignment};
 use crate::montecarlo::RandomVary;
 use crate::output::{csv_header, Outputs};
-use crate::scenario::{parse_sets, Resolved, Source};
+use crate::scenario::{Resolved, Source};
 use crate::ui::{sig, Ui};
 
 use super::simulate::{simulate_untraced, RunInfo};
@@ -878,7 +878,7 @@ pub fn parse_varies(texts: &[String]) -> anyhow::Result<(Vec<Vary>, Vec<RandomVa
 /// Runs `dh sweep`.
 pub fn run(args: SweepArgs, ui: &Ui) -> anyhow::Result<()> {
     check_metric(&args.metric)?;
-    let sets = parse_sets(&args.overrides.set)?;
+    let sets = args.overrides.assignments()?;
     let (vary, random) = parse_varies(&args.vary)?;
     let src = Source::load(&args.scenario)?;
     let spec = SweepSpec {
