@@ -95,11 +95,13 @@ fn plants() -> Vec<Box<dyn PlantConfig>> {
     let mut blocked = CylinderConfig::paper(250.0);
     blocked.blocked = true;
     blocked.load = Box::new(ConstantLoad { force: 1000.0 });
-    vec![
-        Box::new(CylinderConfig::paper(250.0)),
-        Box::new(loaded),
-        Box::new(blocked),
-    ]
+    let mut paper = CylinderConfig::paper(250.0);
+    // The strategies' valves reach several times the paper's flow: a finer step keeps RK4
+    // within its stability limit for them (the plant refuses a step that is not).
+    for c in [&mut paper, &mut loaded, &mut blocked] {
+        c.integration_step = 5e-6;
+    }
+    vec![Box::new(paper), Box::new(loaded), Box::new(blocked)]
 }
 
 /// Runs `check` on every plug-in of `list`, naming the plug-in that fails.
