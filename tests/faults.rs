@@ -377,3 +377,39 @@ fn faults_in_scenario_files() {
     assert!(e.contains("melted") && e.contains("stuck_closed"), "{e}");
     let _: ValveConditions = dh::core::faults::conditions_of(&s.faults);
 }
+
+/// The identifier is a plain function of what it observes: a clone of a fresh one, fed
+/// the recorded samples of a run, reports what the run's own identifier reported, when.
+#[test]
+fn a_replayed_clone_identifies_as_the_run() {
+    use dh::controllers::FlowBalanceConfig;
+    use dh::core::{FaultIdentifier, IdentifierContext};
+    let s = with(
+        paper(1.0),
+        FaultMode::Identify,
+        &[ValveFault::new(Path::AT, 4, FaultKind::StuckOpen, 0.5)],
+    );
+    let (trace, _, report) = run(&s);
+    assert_eq!(report.identified.len(), 1);
+    let ctx = IdentifierContext {
+        geometry: &s.cylinder,
+        valve: &s.valve,
+        sample_time: 4e-3,
+        sensor_period: 1e-3,
+    };
+    let fresh = FlowBalanceConfig::default().build_identifier(&ctx).unwrap();
+    let mut replay = fresh.clone();
+    for r in &trace.rows {
+        let m = Measurements {
+            time: r.time,
+            position: r.measured_position,
+            velocity: r.estimated_velocity,
+            pressure_a: r.measured_pressure_a,
+            pressure_b: r.measured_pressure_b,
+            supply_pressure: r.supply_pressure,
+            tank_pressure: r.tank_pressure,
+        };
+        replay.observe(&m, &r.command);
+    }
+    assert_eq!(replay.identified(), report.identified.as_slice());
+}

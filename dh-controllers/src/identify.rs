@@ -87,8 +87,8 @@ use dh_core::error::{
 };
 use dh_core::{
     build_tables, Chamber, ChamberModel, Diagnostics, FaultIdentifier, FaultIdentifierConfig,
-    FaultKind, FlowClass, IdentifiedFault, IdentifierContext, Measurements, Path, ValveCommand,
-    Within,
+    FaultKind, FlowClass, IdentifiedFault, IdentifiedList, IdentifierContext, Measurements, Path,
+    ValveCommand, Within,
 };
 use dh_valves::dynamics::{ValveDynamics, TIME_EPSILON};
 
@@ -229,7 +229,7 @@ impl FlowBalanceConfig {
             rows: 0,
             solves: 0,
             last: None,
-            identified: Vec::with_capacity(4 * dh_core::valve::MAX_VALVES),
+            identified: IdentifiedList::new(),
             largest_evidence: 0.0,
         })
     }
@@ -558,7 +558,7 @@ pub struct FlowBalance {
     solves: u64,
     /// The last sample: time, position, pressures, and the command in force.
     last: Option<(f64, f64, f64, f64, ValveCommand)>,
-    identified: Vec<IdentifiedFault>,
+    identified: IdentifiedList,
     /// The largest gain of a candidate not reported, in residual variances.
     largest_evidence: f64,
 }
@@ -619,16 +619,14 @@ impl FlowBalance {
             c.reported[i] = true;
             c.open_flow[i] = open_flow;
             c.closed_flow[i] = closed_flow;
-            if self.identified.len() < self.identified.capacity() {
-                self.identified.push(IdentifiedFault {
-                    path: c.valves[i].path,
-                    valve: c.valves[i].index,
-                    kind: best.kind,
-                    time_s: time,
-                    open_flow,
-                    closed_flow,
-                });
-            }
+            self.identified.push(IdentifiedFault {
+                path: c.valves[i].path,
+                valve: c.valves[i].index,
+                kind: best.kind,
+                time_s: time,
+                open_flow,
+                closed_flow,
+            });
             c.restart();
         }
     }
@@ -711,7 +709,7 @@ impl FaultIdentifier for FlowBalance {
     }
 
     fn identified(&self) -> &[IdentifiedFault] {
-        &self.identified
+        self.identified.as_slice()
     }
 
     fn diagnostics(&self) -> Diagnostics {

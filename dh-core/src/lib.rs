@@ -43,8 +43,8 @@ pub use control::{
 pub use error::{DhError, Result, Within};
 pub use faults::{
     DfcuConditions, DfcuRealisation, FaultHandling, FaultIdentifier, FaultIdentifierConfig,
-    FaultKind, FaultMode, FaultOutcome, FaultReport, IdentifiedFault, IdentifierContext,
-    ValveCondition, ValveConditions, ValveFault,
+    FaultKind, FaultMode, FaultOutcome, FaultReport, IdentifiedFault, IdentifiedList,
+    IdentifierContext, ValveCondition, ValveConditions, ValveFault,
 };
 pub use flow::{orifice_flow, FlowClass};
 pub use geometry::{pressure_references, Chamber, ChamberModel, CylinderGeometry};

@@ -619,6 +619,54 @@ impl IdentifiedFault {
     }
 }
 
+/// The most faults an identifier or a run records: one per valve of the four DFCUs.
+pub const MAX_IDENTIFIED: usize = 4 * MAX_VALVES;
+
+/// A list of identified faults with room for [`MAX_IDENTIFIED`], reserved once: pushing
+/// never allocates, and a clone keeps the room (a plain `Vec` clone would not).
+#[derive(Debug, PartialEq)]
+pub struct IdentifiedList(Vec<IdentifiedFault>);
+
+impl IdentifiedList {
+    /// An empty list with room for [`MAX_IDENTIFIED`] faults.
+    pub fn new() -> Self {
+        Self(Vec::with_capacity(MAX_IDENTIFIED))
+    }
+
+    /// Appends `fault`; returns `false` (dropping it) if the list is full.
+    pub fn push(&mut self, fault: IdentifiedFault) -> bool {
+        if self.0.len() >= MAX_IDENTIFIED {
+            return false;
+        }
+        self.0.push(fault);
+        true
+    }
+
+    /// Forgets every fault, keeping the room.
+    pub fn clear(&mut self) {
+        self.0.clear();
+    }
+
+    /// The faults, in the order pushed.
+    pub fn as_slice(&self) -> &[IdentifiedFault] {
+        &self.0
+    }
+}
+
+impl Default for IdentifiedList {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Clone for IdentifiedList {
+    fn clone(&self) -> Self {
+        let mut v = Vec::with_capacity(MAX_IDENTIFIED.max(self.0.len()));
+        v.extend_from_slice(&self.0);
+        Self(v)
+    }
+}
+
 /// Estimates the condition of the valves from what the controller sees (the runtime
 /// built by a [`FaultIdentifierConfig`]).
 pub trait FaultIdentifier: dyn_clone::DynClone + Send + Sync + Debug {
@@ -668,7 +716,7 @@ pub struct DfcuRealisation {
     /// Realised code of each opening under the paper assignment with the present faults.
     realised: Vec<u64>,
     /// Scratch for finding openings realised alike: (realised code, opening).
-    order: Vec<(u64, usize)>,
+    order: Reserved<(u64, usize)>,
     /// Valves with identical descriptions, as masks (one per valve: the mask of its set).
     identical: Vec<u64>,
     /// Flow class index of each valve in the table's classes.
@@ -678,8 +726,8 @@ pub struct DfcuRealisation {
     /// The circulating assignment: on, its rings, their members, and the mask of every
     /// valve in a ring.
     rotate: bool,
-    rings: Vec<Ring>,
-    members: Vec<usize>,
+    rings: Reserved<Ring>,
+    members: Reserved<usize>,
     ring_mask: u64,
     /// The last code realised (the valves commanded open now).
     last: u64,
@@ -710,14 +758,14 @@ impl DfcuRealisation {
         let mut r = Self {
             codes: table.codes.clone(),
             realised: table.codes.clone(),
-            order: Vec::with_capacity(table.codes.len()),
+            order: Reserved::with_capacity(table.codes.len()),
             identical,
             class_of,
             conditions: DfcuConditions::default(),
             usable: all_valves(n),
             rotate: false,
-            rings: Vec::with_capacity(n),
-            members: Vec::with_capacity(n),
+            rings: Reserved::with_capacity(n),
+            members: Reserved::with_capacity(n),
             ring_mask: 0,
             last: 0,
         };
@@ -799,7 +847,7 @@ impl DfcuRealisation {
             return paper;
         }
         let mut code = paper & !self.ring_mask;
-        for ring in &mut self.rings {
+        for ring in self.rings.iter_mut() {
             let m = (paper & ring.mask).count_ones() as usize;
             if m < ring.open {
                 ring.start = (ring.start + ring.open - m) % ring.len;
@@ -879,6 +927,38 @@ impl DfcuRealisation {
             });
             self.ring_mask |= mask;
         }
+    }
+}
+
+/// A `Vec` whose clone keeps its capacity (a plain `Vec` clone has only its length), so
+/// that a cloned realisation does not allocate where the original would not.
+#[derive(Debug, PartialEq)]
+struct Reserved<T>(Vec<T>);
+
+impl<T> Reserved<T> {
+    fn with_capacity(n: usize) -> Self {
+        Self(Vec::with_capacity(n))
+    }
+}
+
+impl<T: Clone> Clone for Reserved<T> {
+    fn clone(&self) -> Self {
+        let mut v = Vec::with_capacity(self.0.capacity());
+        v.extend_from_slice(&self.0);
+        Self(v)
+    }
+}
+
+impl<T> std::ops::Deref for Reserved<T> {
+    type Target = Vec<T>;
+    fn deref(&self) -> &Vec<T> {
+        &self.0
+    }
+}
+
+impl<T> std::ops::DerefMut for Reserved<T> {
+    fn deref_mut(&mut self) -> &mut Vec<T> {
+        &mut self.0
     }
 }
 

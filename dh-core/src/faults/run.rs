@@ -6,7 +6,7 @@ use serde::Serialize;
 
 use super::{
     healthy_conditions, validate_faults, FaultIdentifier, FaultKind, FaultMode, IdentifiedFault,
-    IdentifierContext, ValveConditions, ValveFault,
+    IdentifiedList, IdentifierContext, ValveConditions, ValveFault,
 };
 use crate::control::{Diagnostics, ForceController, Measurements};
 use crate::error::{DhError, Result, Within};
@@ -111,7 +111,7 @@ pub(crate) struct FaultRun {
     identifier: Option<Box<dyn FaultIdentifier>>,
     /// Entries of the identifier's list taken so far.
     seen: usize,
-    identified: Vec<IdentifiedFault>,
+    identified: IdentifiedList,
     /// Per fault (by onset): the command bit in force at the onset, and when it first
     /// changed the flow.
     onset_bit: Vec<bool>,
@@ -194,7 +194,7 @@ impl FaultRun {
             known: Box::new(healthy_conditions()),
             identifier,
             seen: 0,
-            identified: Vec::with_capacity(4 * crate::valve::MAX_VALVES),
+            identified: IdentifiedList::new(),
             onset_bit: vec![false; n],
             effective: vec![None; n],
             waiting: 0,
@@ -341,9 +341,7 @@ impl FaultRun {
         if found.len() > self.seen {
             for f in &found[self.seen..] {
                 self.known.get_mut(f.path).valves[f.valve] = f.condition();
-                if self.identified.len() < self.identified.capacity() {
-                    self.identified.push(*f);
-                }
+                self.identified.push(*f);
             }
             self.seen = found.len();
             controller.set_valve_conditions(&self.known);
@@ -360,6 +358,7 @@ impl FaultRun {
                 let effective = self.effective[k];
                 let identified_at = self
                     .identified
+                    .as_slice()
                     .iter()
                     .find(|i| {
                         i.path == fault.path && i.valve == fault.valve && i.kind == fault.kind
@@ -386,7 +385,7 @@ impl FaultRun {
             mode: self.mode,
             wear_levelling: self.wear_levelling,
             faults: faults.into_iter().map(|(_, o)| o).collect(),
-            identified: self.identified.clone(),
+            identified: self.identified.as_slice().to_vec(),
             identifier: self
                 .identifier
                 .as_ref()
