@@ -24,6 +24,8 @@ mod docs {
     struct Cli;
     #[doc = include_str!("../docs/controllers.md")]
     struct Controllers;
+    #[doc = include_str!("../docs/faults.md")]
+    struct Faults;
     #[doc = include_str!("../docs/model.md")]
     struct Model;
     #[doc = include_str!("../docs/plant.md")]
