@@ -299,7 +299,7 @@ impl ForceController for Blind {
 }
 
 fn build_error(s: &Scenario) -> DhError {
-    s.build().err().expect("refused")
+    s.build().expect_err("refused")
 }
 
 /// Bad faults and handling are refused when the scenario is built, naming the field.

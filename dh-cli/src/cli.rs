@@ -175,7 +175,7 @@ pub struct ScenarioArgs {
     /// is a TOML value (number, boolean, string; a bare word is a string). SI units.
     #[arg(short, long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
-    /// Make a valve faulty (repeatable): PATH:VALVE:KIND[=FACTOR][@AT], e.g.
+    /// Make a valve faulty (repeatable): `PATH:VALVE:KIND[=FACTOR][@AT]`, e.g.
     /// `--fault pa:3:stuck_closed@1.0` (valve 3 of PA, 0-based, never opens from 1 s on).
     /// KIND: stuck_closed, stuck_open, degraded[=FLOW_FACTOR] (default 0.5) or
     /// slow[=DELAY_FACTOR] (default 3); AT defaults to 0. Appended to the scenario's

@@ -376,9 +376,10 @@ impl SearchCore {
     /// ([`dh_core::faults`]): every candidate's coefficients and size become those of the
     /// valves that realise it (stuck and slow valves never commanded, stuck-open valves in
     /// every prediction, degraded ones with their factor), and [`apply`](Self::apply)
-    /// commands those valves. The first call (or [`set_wear_levelling`]
-    /// (Self::set_wear_levelling)) allocates the realisation's tables; later calls do not
-    /// allocate. With every valve healthy the search chooses bit for bit as before.
+    /// commands those valves. The first call (or
+    /// [`set_wear_levelling`](Self::set_wear_levelling)) allocates the realisation's
+    /// tables; later calls do not allocate. With every valve healthy the search chooses bit
+    /// for bit as before.
     pub fn set_conditions(&mut self, conditions: &ValveConditions) {
         let sides = &mut self.sides;
         sides.realisation();

@@ -707,8 +707,8 @@ struct Ring {
 /// How the openings of one DFCU are realised by its physical valves: the paper assignment
 /// re-coded around the known faults, optionally circulating (see the [module](self)).
 ///
-/// Built once per DFCU ([`new`](Self::new), which allocates); [`set_conditions`]
-/// (Self::set_conditions) and [`realise`](Self::realise) do not allocate.
+/// Built once per DFCU ([`new`](Self::new), which allocates);
+/// [`set_conditions`](Self::set_conditions) and [`realise`](Self::realise) do not allocate.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DfcuRealisation {
     /// Nominal codes of the openings.
