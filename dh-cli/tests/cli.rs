@@ -1231,6 +1231,10 @@ fn faults_maps_every_single_valve_fault() {
     );
     d.refuses(&["faults", "--at=-1"], &["--at -1", "finite and >= 0"]);
     d.refuses(
+        &["faults", "--set", "run.duration=0.3"],
+        &["--at 0.5", "end of the run (0.3 s)"],
+    );
+    d.refuses(
         &["faults", "--fault", "pa:0:stuck_open"],
         &["already has faults"],
     );

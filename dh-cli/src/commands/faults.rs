@@ -204,9 +204,16 @@ impl FaultsPlan {
         };
         for &mode in &plan.handling {
             let probe = plan.scenario(mode, Some(ValveFault::new(Path::PA, 0, plan.kinds[0], at)));
-            probe
+            let sim = probe
                 .build()
                 .map_err(|e| dh_error(&format!("scenario `{}`", plan.base.name), e))?;
+            if at >= sim.duration() {
+                return Err(bad(format!(
+                    "--at {at}: the onset is not before the end of the run ({} s), so no \
+                     fault would happen",
+                    sim.duration()
+                )));
+            }
         }
         Ok(plan)
     }
