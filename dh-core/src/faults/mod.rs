@@ -114,6 +114,52 @@ impl FaultKind {
     pub fn from_name(name: &str) -> Option<Self> {
         Self::ALL.into_iter().find(|k| k.name() == name)
     }
+
+    /// What a controller that knows of a fault of this kind knows of the valve:
+    /// `degraded_open_flow` is the open flow relative to nominal of a `degraded` valve (the
+    /// fault's flow factor, or an identifier's estimate); the other kinds ignore it. A
+    /// stuck valve is not commanded, a degraded one enters the predictions with that flow,
+    /// and a slow one is treated as unavailable: never commanded, so it never moves.
+    pub fn condition(self, degraded_open_flow: f64) -> ValveCondition {
+        match self {
+            FaultKind::StuckClosed => ValveCondition {
+                open_flow: 0.0,
+                closed_flow: 0.0,
+                usable: false,
+            },
+            FaultKind::StuckOpen => ValveCondition {
+                open_flow: 1.0,
+                closed_flow: 1.0,
+                usable: false,
+            },
+            FaultKind::Degraded => ValveCondition {
+                open_flow: degraded_open_flow,
+                closed_flow: 0.0,
+                usable: true,
+            },
+            FaultKind::Slow => ValveCondition {
+                open_flow: 1.0,
+                closed_flow: 0.0,
+                usable: false,
+            },
+        }
+    }
+}
+
+/// Splits `text` at the first `sep` into what stands before it and the number after it
+/// (`None` without `sep`); `not_a_number` words the error from the text after `sep`.
+fn split_number(
+    text: &str,
+    sep: char,
+    not_a_number: impl FnOnce(&str) -> String,
+) -> std::result::Result<(&str, Option<f64>), String> {
+    match text.split_once(sep) {
+        Some((before, number)) => match number.trim().parse() {
+            Ok(n) => Ok((before, Some(n))),
+            Err(_) => Err(not_a_number(number)),
+        },
+        None => Ok((text, None)),
+    }
 }
 
 /// A path by its scenario-file name (`pa`), for serde.
@@ -194,16 +240,10 @@ impl ValveFault {
     /// checks the values against the valve.
     pub fn parse(text: &str) -> std::result::Result<Self, String> {
         let form = "expected PATH:VALVE:KIND[=FACTOR][@AT], e.g. `pa:3:stuck_closed@1.0`";
-        let (body, at) = match text.split_once('@') {
-            Some((b, a)) => {
-                let at: f64 = a
-                    .trim()
-                    .parse()
-                    .map_err(|_| format!("`{text}`: the onset `{a}` is not a number; {form}"))?;
-                (b, at)
-            }
-            None => (text, 0.0),
-        };
+        let (body, at) = split_number(text, '@', |a| {
+            format!("`{text}`: the onset `{a}` is not a number; {form}")
+        })?;
+        let at = at.unwrap_or(0.0);
         let parts: Vec<&str> = body.split(':').map(str::trim).collect();
         let [path, valve, kind] = parts[..] else {
             return Err(format!("`{text}`: {form}"));
@@ -214,16 +254,10 @@ impl ValveFault {
         let valve: usize = valve
             .parse()
             .map_err(|_| format!("`{text}`: the valve `{valve}` is not a 0-based index; {form}"))?;
-        let (kind, factor) = match kind.split_once('=') {
-            Some((k, f)) => {
-                let f: f64 = f
-                    .trim()
-                    .parse()
-                    .map_err(|_| format!("`{text}`: the factor `{f}` is not a number"))?;
-                (k.trim(), Some(f))
-            }
-            None => (kind, None),
-        };
+        let (kind, factor) = split_number(kind, '=', |f| {
+            format!("`{text}`: the factor `{f}` is not a number")
+        })?;
+        let kind = kind.trim();
         let kind = FaultKind::from_name(kind).ok_or_else(|| {
             format!(
                 "`{text}`: unknown kind `{kind}`, expected one of stuck_closed, stuck_open, \
@@ -285,67 +319,49 @@ impl ValveFault {
                 reason: "the onset must be finite and >= 0 s".to_owned(),
             });
         }
-        match (self.kind, self.flow_factor) {
-            (FaultKind::Degraded, Some(f)) => check_range("flow_factor", f, 0.0, 1.0, false)?,
-            (k, Some(_)) => {
-                return Err(DhError::InvalidConfig {
-                    field: "flow_factor".to_owned(),
-                    reason: format!(
-                        "only a `degraded` fault has a flow factor, not a `{}` one",
-                        k.name()
-                    ),
-                })
-            }
-            _ => {}
-        }
-        match (self.kind, self.delay_factor) {
-            (FaultKind::Slow, Some(d)) if !(d.is_finite() && d >= 1.0) => {
-                return Err(DhError::InvalidParameter {
+        self.check_factor("flow_factor", self.flow_factor, FaultKind::Degraded, |f| {
+            check_range("flow_factor", f, 0.0, 1.0, false)
+        })?;
+        self.check_factor("delay_factor", self.delay_factor, FaultKind::Slow, |d| {
+            if d.is_finite() && d >= 1.0 {
+                Ok(())
+            } else {
+                Err(DhError::InvalidParameter {
                     field: "delay_factor".to_owned(),
                     value: d,
                     reason: "must be finite and >= 1".to_owned(),
-                });
-            }
-            (FaultKind::Slow, Some(_)) => {}
-            (k, Some(_)) => {
-                return Err(DhError::InvalidConfig {
-                    field: "delay_factor".to_owned(),
-                    reason: format!(
-                        "only a `slow` fault has a delay factor, not a `{}` one",
-                        k.name()
-                    ),
                 })
             }
-            _ => {}
+        })
+    }
+
+    /// Checks the factor `field` (`flow_factor`), which only a fault of kind `owner` may
+    /// give: refused on another kind, checked by `check` on `owner`.
+    fn check_factor(
+        &self,
+        field: &str,
+        factor: Option<f64>,
+        owner: FaultKind,
+        check: impl FnOnce(f64) -> Result<()>,
+    ) -> Result<()> {
+        match factor {
+            None => Ok(()),
+            Some(f) if self.kind == owner => check(f),
+            Some(_) => Err(DhError::InvalidConfig {
+                field: field.to_owned(),
+                reason: format!(
+                    "only a `{}` fault has a {}, not a `{}` one",
+                    owner.name(),
+                    field.replace('_', " "),
+                    self.kind.name()
+                ),
+            }),
         }
-        Ok(())
     }
 
     /// What a controller told of this fault knows of the valve.
     pub fn condition(&self) -> ValveCondition {
-        match self.kind {
-            FaultKind::StuckClosed => ValveCondition {
-                open_flow: 0.0,
-                closed_flow: 0.0,
-                usable: false,
-            },
-            FaultKind::StuckOpen => ValveCondition {
-                open_flow: 1.0,
-                closed_flow: 1.0,
-                usable: false,
-            },
-            FaultKind::Degraded => ValveCondition {
-                open_flow: self.flow_factor(),
-                closed_flow: 0.0,
-                usable: true,
-            },
-            // Treated as unavailable: never commanded, so it never moves.
-            FaultKind::Slow => ValveCondition {
-                open_flow: 1.0,
-                closed_flow: 0.0,
-                usable: false,
-            },
-        }
+        self.kind.condition(self.flow_factor())
     }
 
     /// The fault as `PATH:VALVE:KIND[=FACTOR]@AT`, the command-line form.
@@ -594,28 +610,7 @@ impl IdentifiedFault {
     /// What a controller told of it knows of the valve: a valve found stuck is not
     /// commanded, one found degraded enters the predictions with its estimated flow.
     pub fn condition(&self) -> ValveCondition {
-        match self.kind {
-            FaultKind::StuckClosed => ValveCondition {
-                open_flow: 0.0,
-                closed_flow: 0.0,
-                usable: false,
-            },
-            FaultKind::StuckOpen => ValveCondition {
-                open_flow: 1.0,
-                closed_flow: 1.0,
-                usable: false,
-            },
-            FaultKind::Degraded => ValveCondition {
-                open_flow: self.open_flow,
-                closed_flow: 0.0,
-                usable: true,
-            },
-            FaultKind::Slow => ValveCondition {
-                open_flow: 1.0,
-                closed_flow: 0.0,
-                usable: false,
-            },
-        }
+        self.kind.condition(self.open_flow)
     }
 }
 
@@ -1136,44 +1131,44 @@ mod tests {
         assert!(ValveFault::parse("pa:1:stuck_open=2").is_err());
         let valve = crate::valve::PerPath::from_fn(|_| Box::new(Equal(16)) as Box<dyn Valve>);
         let tables = crate::valve::build_tables(&valve).unwrap();
-        let e = validate_faults(
-            &[ValveFault::new(Path::PB, 16, FaultKind::Slow, 0.0)],
-            &tables,
-        )
-        .unwrap_err();
-        assert_eq!(e.field(), Some("faults[0].valve"));
-        let bad = ValveFault {
-            flow_factor: Some(1.0),
-            ..ValveFault::new(Path::PA, 0, FaultKind::Degraded, 0.0)
+        // Each list is refused, the error naming the field.
+        let with = |flow_factor, delay_factor, kind| ValveFault {
+            flow_factor,
+            delay_factor,
+            ..ValveFault::new(Path::PA, 0, kind, 0.0)
         };
-        let e = validate_faults(&[bad], &tables).unwrap_err();
-        assert_eq!(e.field(), Some("faults[0].flow_factor"));
-        let bad = ValveFault {
-            delay_factor: Some(0.5),
-            ..ValveFault::new(Path::PA, 0, FaultKind::Slow, 0.0)
-        };
-        let e = validate_faults(&[bad], &tables).unwrap_err();
-        assert_eq!(e.field(), Some("faults[0].delay_factor"));
-        let bad = ValveFault {
-            flow_factor: Some(0.5),
-            ..ValveFault::new(Path::PA, 0, FaultKind::StuckOpen, 0.0)
-        };
-        let e = validate_faults(&[bad], &tables).unwrap_err();
-        assert_eq!(e.field(), Some("faults[0].flow_factor"));
-        let e = validate_faults(
-            &[
-                ValveFault::new(Path::PA, 0, FaultKind::StuckOpen, 0.0),
-                ValveFault::new(Path::PA, 0, FaultKind::Slow, 1.0),
-            ],
-            &tables,
-        )
-        .unwrap_err();
-        assert_eq!(e.field(), Some("faults[1]"));
-        let e = validate_faults(
-            &[ValveFault::new(Path::PA, 0, FaultKind::StuckOpen, -1.0)],
-            &tables,
-        )
-        .unwrap_err();
-        assert_eq!(e.field(), Some("faults[0].at"));
+        let refused = [
+            (
+                vec![ValveFault::new(Path::PB, 16, FaultKind::Slow, 0.0)],
+                "faults[0].valve",
+            ),
+            (
+                vec![with(Some(1.0), None, FaultKind::Degraded)],
+                "faults[0].flow_factor",
+            ),
+            (
+                vec![with(None, Some(0.5), FaultKind::Slow)],
+                "faults[0].delay_factor",
+            ),
+            (
+                vec![with(Some(0.5), None, FaultKind::StuckOpen)],
+                "faults[0].flow_factor",
+            ),
+            (
+                vec![
+                    ValveFault::new(Path::PA, 0, FaultKind::StuckOpen, 0.0),
+                    ValveFault::new(Path::PA, 0, FaultKind::Slow, 1.0),
+                ],
+                "faults[1]",
+            ),
+            (
+                vec![ValveFault::new(Path::PA, 0, FaultKind::StuckOpen, -1.0)],
+                "faults[0].at",
+            ),
+        ];
+        for (faults, field) in refused {
+            let e = validate_faults(&faults, &tables).unwrap_err();
+            assert_eq!(e.field(), Some(field), "{faults:?}");
+        }
     }
 }
