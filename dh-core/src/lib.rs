@@ -51,7 +51,7 @@ pub use faults::{
 };
 pub use flow::{orifice_flow, FlowClass};
 pub use geometry::{pressure_references, Chamber, ChamberModel, CylinderGeometry};
-pub use metrics::{Metrics, MetricsAccumulator};
+pub use metrics::{Metrics, MetricsAccumulator, SwitchCounter};
 pub use plant::{
     FrictionModel, IntegrationSteps, LoadModel, Plant, PlantConfig, PlantContext, PlantState,
 };

@@ -103,14 +103,12 @@ pub struct MetricsAccumulator {
     peak_v: f64,
     peak_ref_v: f64,
     max_f: f64,
-    switches: PerPath<u64>,
-    last_command: Option<ValveCommand>,
     /// The valves of each DFCU, if known.
     valves: Option<PerPath<usize>>,
     /// Every valve ever commanded open, per path.
     seen: PerPath<u64>,
     /// Switchings per valve, and the time of each valve's last switching (NaN: none yet).
-    per_valve: PerPath<[u64; MAX_VALVES]>,
+    switches: SwitchCounter,
     last_switch: PerPath<[f64; MAX_VALVES]>,
     min_interval: f64,
     first_time: f64,
@@ -127,11 +125,9 @@ impl Default for MetricsAccumulator {
             peak_v: 0.0,
             peak_ref_v: 0.0,
             max_f: 0.0,
-            switches: PerPath::default(),
-            last_command: None,
             valves: None,
             seen: PerPath::default(),
-            per_valve: PerPath::from_fn(|_| [0; MAX_VALVES]),
+            switches: SwitchCounter::default(),
             last_switch: PerPath::from_fn(|_| [f64::NAN; MAX_VALVES]),
             min_interval: f64::INFINITY,
             first_time: 0.0,
@@ -163,28 +159,19 @@ impl MetricsAccumulator {
         self.peak_v = self.peak_v.max(r.state.velocity.abs());
         self.peak_ref_v = self.peak_ref_v.max(r.reference_rate.abs());
         self.max_f = self.max_f.max((r.force_reference - r.state.force).abs());
-        if let Some(last) = self.last_command {
-            for p in Path::ALL {
-                let mut changed = last.get(p) ^ r.command.get(p);
-                *self.switches.get_mut(p) += u64::from(changed.count_ones());
-                let (counts, times) = (self.per_valve.get_mut(p), self.last_switch.get_mut(p));
-                while changed != 0 {
-                    let i = changed.trailing_zeros() as usize;
-                    changed &= changed - 1;
-                    counts[i] += 1;
-                    // NaN (no earlier switching) never lowers the minimum.
-                    let gap = r.time - times[i];
-                    if gap < self.min_interval {
-                        self.min_interval = gap;
-                    }
-                    times[i] = r.time;
-                }
+        let (times, min_interval) = (&mut self.last_switch, &mut self.min_interval);
+        self.switches.record(&r.command, |p, i| {
+            let last = &mut times.get_mut(p)[i];
+            // NaN (no earlier switching) never lowers the minimum.
+            let gap = r.time - *last;
+            if gap < *min_interval {
+                *min_interval = gap;
             }
-        }
+            *last = r.time;
+        });
         for p in Path::ALL {
             *self.seen.get_mut(p) |= r.command.get(p);
         }
-        self.last_command = Some(r.command);
     }
 
     /// The metrics of the samples pushed so far; `motion_reference` as
@@ -193,12 +180,11 @@ impl MetricsAccumulator {
         let (max_err, peak_v, peak_ref_v) = (self.max_err, self.peak_v, self.peak_ref_v);
         let n = self.rows.max(1) as f64;
         let motion = motion_reference;
-        let per_valve = self.per_valve.map(|p, counts| {
-            let len = match self.valves {
-                Some(v) => *v.get(p),
-                None => (u64::BITS - self.seen.get(p).leading_zeros()) as usize,
-            };
-            counts[..len].to_vec()
+        let per_valve = self.switches.per_valve(&match self.valves {
+            Some(v) => v,
+            None => self
+                .seen
+                .map(|_, seen| (u64::BITS - seen.leading_zeros()) as usize),
         });
         let busiest = Path::ALL
             .iter()
@@ -214,7 +200,7 @@ impl MetricsAccumulator {
             performance_index_s: (motion && peak_ref_v > 0.0).then(|| max_err / peak_ref_v),
             performance_index_simulated_peak_s: (motion && peak_v > 0.0).then(|| max_err / peak_v),
             max_force_error_n: self.max_f,
-            valve_switches: self.switches,
+            valve_switches: self.switches.per_path(),
             valve_switches_per_valve: per_valve,
             max_valve_switching_frequency_hz: if duration > 0.0 {
                 busiest as f64 / duration
@@ -224,6 +210,63 @@ impl MetricsAccumulator {
             min_valve_switch_interval_s: self.min_interval.is_finite().then_some(self.min_interval),
             energy: None,
         }
+    }
+}
+
+/// Counts the switchings (an opening or a closing) of each valve from the successive
+/// commands: one counter for the metrics ([`Metrics::valve_switches_per_valve`]) and the
+/// wear figures of a fault run. Fixed arrays of [`MAX_VALVES`] per path: recording never
+/// allocates.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SwitchCounter {
+    last: Option<ValveCommand>,
+    counts: PerPath<[u64; MAX_VALVES]>,
+}
+
+impl Default for SwitchCounter {
+    /// No command seen yet, no switching counted.
+    fn default() -> Self {
+        Self {
+            last: None,
+            counts: PerPath::from_fn(|_| [0; MAX_VALVES]),
+        }
+    }
+}
+
+impl SwitchCounter {
+    /// Notes `command`: each valve whose bit differs from the previous command's (none for
+    /// the first command) counts one switching, and `switched(path, valve)` is called for
+    /// it, valves in increasing order, paths in [`Path::ALL`] order.
+    #[inline]
+    pub fn record(&mut self, command: &ValveCommand, mut switched: impl FnMut(Path, usize)) {
+        if let Some(last) = self.last {
+            for p in Path::ALL {
+                let mut changed = last.get(p) ^ command.get(p);
+                let counts = self.counts.get_mut(p);
+                while changed != 0 {
+                    let i = changed.trailing_zeros() as usize;
+                    changed &= changed - 1;
+                    counts[i] += 1;
+                    switched(p, i);
+                }
+            }
+        }
+        self.last = Some(*command);
+    }
+
+    /// The switchings of each valve (valve `i` at index `i`), all [`MAX_VALVES`] per path.
+    pub fn counts(&self) -> &PerPath<[u64; MAX_VALVES]> {
+        &self.counts
+    }
+
+    /// The switchings of the first `valves` valves of each path (at most [`MAX_VALVES`]).
+    pub fn per_valve(&self, valves: &PerPath<usize>) -> PerPath<Vec<u64>> {
+        self.counts.map(|p, c| c[..*valves.get(p)].to_vec())
+    }
+
+    /// The switchings per path (the sum over its valves).
+    pub fn per_path(&self) -> PerPath<u64> {
+        self.counts.map(|_, c| c.iter().sum())
     }
 }
 

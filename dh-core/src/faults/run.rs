@@ -10,9 +10,10 @@ use super::{
 };
 use crate::control::{Diagnostics, ForceController, Measurements};
 use crate::error::{DhError, Result, Within};
+use crate::metrics::SwitchCounter;
 use crate::plant::Plant;
 use crate::sim::Scenario;
-use crate::valve::{DfcuTable, Path, PerPath, ValveCommand, MAX_VALVES};
+use crate::valve::{DfcuTable, Path, PerPath, ValveCommand};
 
 /// What became of one fault of the scenario in a run.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -70,8 +71,8 @@ pub struct Wear {
 }
 
 impl Wear {
-    fn of(counts: &PerPath<[u64; MAX_VALVES]>, valves: &PerPath<usize>) -> Self {
-        let valve_switches = counts.map(|p, c| c[..*valves.get(p)].to_vec());
+    fn of(switches: &SwitchCounter, valves: &PerPath<usize>) -> Self {
+        let valve_switches = switches.per_valve(valves);
         let max_valve_switches = valve_switches.map(|_, v| v.iter().copied().max().unwrap_or(0));
         let mean_valve_switches =
             valve_switches.map(|_, v| v.iter().sum::<u64>() as f64 / v.len().max(1) as f64);
@@ -122,9 +123,8 @@ pub(crate) struct FaultRun {
     epsilon: f64,
     /// The scenario has faults or sets `fault_handling`: commands are followed.
     active: bool,
-    /// Switches of each valve so far, the last command, the valves per path.
-    switches: Box<PerPath<[u64; MAX_VALVES]>>,
-    last: Option<ValveCommand>,
+    /// Switches of each valve so far, the valves per path.
+    switches: Box<SwitchCounter>,
     valves: PerPath<usize>,
 }
 
@@ -200,8 +200,7 @@ impl FaultRun {
             waiting: 0,
             epsilon: 1e-6 * scenario.run.sensor_period,
             active: !scenario.faults.is_empty() || !handling.is_default(),
-            switches: Box::new(PerPath::from_fn(|_| [0; MAX_VALVES])),
-            last: None,
+            switches: Box::default(),
             valves: tables.map(|_, t| t.elements.len()),
         })
     }
@@ -212,8 +211,7 @@ impl FaultRun {
         self.waiting = self.next;
         self.identified.clear();
         self.seen = 0;
-        *self.switches = PerPath::from_fn(|_| [0; MAX_VALVES]);
-        self.last = None;
+        *self.switches = SwitchCounter::default();
     }
 
     /// Whether a fault not applied yet has its onset at or before `t`.
@@ -293,17 +291,7 @@ impl FaultRun {
     /// Notes the command issued at `t`: the valves it switches, and the applied faults
     /// whose flow it changes first.
     pub(crate) fn after_command(&mut self, t: f64, command: &ValveCommand) {
-        if let Some(last) = self.last {
-            for p in Path::ALL {
-                let mut changed = last.get(p) ^ command.get(p);
-                let counts = self.switches.get_mut(p);
-                while changed != 0 {
-                    counts[changed.trailing_zeros() as usize] += 1;
-                    changed &= changed - 1;
-                }
-            }
-        }
-        self.last = Some(*command);
+        self.switches.record(command, |_, _| {});
         if self.waiting == 0 {
             return;
         }
