@@ -22,16 +22,7 @@ fn records_what_the_controller_saw_at_every_control_sample() {
     let rows: Vec<_> = trace.rows.iter().step_by(4).collect();
     assert_eq!(rows.len(), samples.len());
     for (s, r) in samples.iter().zip(rows) {
-        let seen = Measurements {
-            time: r.time,
-            position: r.measured_position,
-            velocity: r.estimated_velocity,
-            pressure_a: r.measured_pressure_a,
-            pressure_b: r.measured_pressure_b,
-            supply_pressure: r.supply_pressure,
-            tank_pressure: r.tank_pressure,
-        };
-        assert_eq!(s.measurements, seen);
+        assert_eq!(s.measurements, r.measurements());
         assert_eq!(s.force_reference, r.force_reference);
         assert_eq!(s.command, r.command);
     }

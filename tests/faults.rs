@@ -71,22 +71,30 @@ fn rate_of(plant: &Cylinder, open: f64) -> f64 {
     model.pressure_rate(1.2e9, open * k * unit, s.position, 0.0)
 }
 
-/// A stuck-closed valve passes nothing whatever is commanded, a stuck-open one passes its
-/// flow commanded closed, a degraded one its factor: checked on the pressure rate of the
-/// blocked piston against eq 1a with the valves' flows.
-#[test]
-fn faulty_valves_in_the_plant() {
-    // All 16 PA valves commanded open, valve 3 stuck closed at 0: 15 flow.
+/// Checks that the blocked paper cylinder with `fault` and all 16 PA valves commanded open
+/// from t = 0 has, at 4 ms, chamber A's pressure rate of `open` fully open valves.
+fn all_open_flow(fault: &ValveFault, open: f64) {
     let mut p = cylinder(true);
-    p.apply_fault(&ValveFault::new(Path::PA, 3, FaultKind::StuckClosed, 0.0))
-        .unwrap();
+    p.apply_fault(fault).unwrap();
     p.command(&PerPath {
         pa: 0xffff,
         ..PerPath::default()
     });
     p.advance(4e-3).unwrap();
     let rate = p.derivative()[2];
-    assert!((rate - rate_of(&p, 15.0)).abs() < 1e-9 * rate, "{rate}");
+    assert!((rate - rate_of(&p, open)).abs() < 1e-9 * rate, "{rate}");
+}
+
+/// A stuck-closed valve passes nothing whatever is commanded, a stuck-open one passes its
+/// flow commanded closed, a degraded one its factor: checked on the pressure rate of the
+/// blocked piston against eq 1a with the valves' flows.
+#[test]
+fn faulty_valves_in_the_plant() {
+    // All 16 PA valves commanded open, valve 3 stuck closed at 0: 15 flow.
+    all_open_flow(
+        &ValveFault::new(Path::PA, 3, FaultKind::StuckClosed, 0.0),
+        15.0,
+    );
     // Nothing commanded, valve 5 stuck open at 1 ms: it opens over its 1 ms ramp at once.
     let mut p = cylinder(true);
     p.advance(1e-3).unwrap();
@@ -101,19 +109,11 @@ fn faulty_valves_in_the_plant() {
         "{rate}"
     );
     // Degraded to a quarter: 15.25 valves' flow with all open.
-    let mut p = cylinder(true);
     let degraded = ValveFault {
         flow_factor: Some(0.25),
         ..ValveFault::new(Path::PA, 0, FaultKind::Degraded, 0.0)
     };
-    p.apply_fault(&degraded).unwrap();
-    p.command(&PerPath {
-        pa: 0xffff,
-        ..PerPath::default()
-    });
-    p.advance(4e-3).unwrap();
-    let rate = p.derivative()[2];
-    assert!((rate - rate_of(&p, 15.25)).abs() < 1e-9 * rate, "{rate}");
+    all_open_flow(&degraded, 15.25);
     // A valve the DFCU does not have is refused.
     let e = cylinder(true)
         .apply_fault(&ValveFault::new(Path::BT, 16, FaultKind::Slow, 0.0))
@@ -400,16 +400,7 @@ fn a_replayed_clone_identifies_as_the_run() {
     let fresh = FlowBalanceConfig::default().build_identifier(&ctx).unwrap();
     let mut replay = fresh.clone();
     for r in &trace.rows {
-        let m = Measurements {
-            time: r.time,
-            position: r.measured_position,
-            velocity: r.estimated_velocity,
-            pressure_a: r.measured_pressure_a,
-            pressure_b: r.measured_pressure_b,
-            supply_pressure: r.supply_pressure,
-            tank_pressure: r.tank_pressure,
-        };
-        replay.observe(&m, &r.command);
+        replay.observe(&r.measurements(), &r.command);
     }
     assert_eq!(replay.identified(), report.identified.as_slice());
 }

@@ -8,7 +8,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::control::Prediction;
+use crate::control::{Measurements, Prediction};
 use crate::plant::PlantState;
 use crate::valve::ValveCommand;
 
@@ -41,6 +41,22 @@ pub struct TraceRow {
     pub prediction: Prediction,
     /// Command of the last control sample.
     pub command: ValveCommand,
+}
+
+impl TraceRow {
+    /// What the controller saw at this sample: the measured (quantised) position and
+    /// pressures and the filtered velocity, at the row's time.
+    pub fn measurements(&self) -> Measurements {
+        Measurements {
+            time: self.time,
+            position: self.measured_position,
+            velocity: self.estimated_velocity,
+            pressure_a: self.measured_pressure_a,
+            pressure_b: self.measured_pressure_b,
+            supply_pressure: self.supply_pressure,
+            tank_pressure: self.tank_pressure,
+        }
+    }
 }
 
 /// The time series of a simulation.
