@@ -409,14 +409,19 @@ const ESTIMATOR_DOCS: [&str; 3] = [
     "type = \"rk4\"\n",
 ];
 
+/// The keys of a velocity loop with friction compensation: of `velocity_p` on its own, and
+/// of the `[velocity]` table of a position loop (a macro, so that `concat!` can join it into
+/// the constant documents).
+macro_rules! velocity_p_keys {
+    () => {
+        "gain = 19000.0\nfriction_compensation = 250.0\nfriction_compensation_gain = 20000.0\n"
+    };
+}
+
 const OUTER_DOCS: [&str; 3] = [
-    r#"
-type = "velocity_p"
-gain = 19000.0
-friction_compensation = 250.0
-friction_compensation_gain = 20000.0
-"#,
-    r#"
+    concat!("type = \"velocity_p\"\n", velocity_p_keys!()),
+    concat!(
+        r#"
 type = "position_pid"
 kp = 32.0
 tau_p = 0.015
@@ -427,10 +432,9 @@ integrator_dead_zone = 0.0003
 entry = "velocity_feed_forward"
 mass_estimate = 250.0
 [velocity]
-gain = 19000.0
-friction_compensation = 250.0
-friction_compensation_gain = 20000.0
 "#,
+        velocity_p_keys!()
+    ),
     r#"
 type = "position_pid"
 entry = "velocity_acceleration_feed_forward"

@@ -4,6 +4,7 @@
 
 use dh::core::{
     Chamber, CylinderGeometry, EnergyIntegrals, Metrics, PerPath, Plant, PlantContext, Scenario,
+    ValveCommand,
 };
 use dh::plants::{Cylinder, CylinderConfig};
 use dh::presets;
@@ -17,6 +18,21 @@ fn prepare(plant: &CylinderConfig) -> Cylinder {
             valve: &paper_equal_4x16(),
         })
         .unwrap()
+}
+
+/// The plant of `plant` with the valves of `open` commanded open at t = 0.
+fn commanded(plant: &CylinderConfig, open: ValveCommand) -> Cylinder {
+    let mut plant = prepare(plant);
+    plant.command(&open);
+    plant
+}
+
+/// The paper's cylinder (250 kg) with its piston blocked and chamber A at `pressure_a`.
+fn blocked(pressure_a: f64) -> CylinderConfig {
+    let mut c = CylinderConfig::paper(250.0);
+    c.blocked = true;
+    c.initial_pressure_a = Some(pressure_a);
+    c
 }
 
 /// The paper valve's coefficient by hand: 1.3 l/min at 3.5 MPa, exponent 0.53 (eq 2).
@@ -56,16 +72,12 @@ fn run_plant(plant: &mut Cylinder, seconds: f64) -> EnergyIntegrals {
 fn a_steady_through_flow_matches_the_hand_calculation() {
     let ps = 10e6;
     let p_star = ps / 1.7;
-    let mut c = CylinderConfig::paper(250.0);
-    c.blocked = true;
-    c.initial_pressure_a = Some(p_star);
-    let mut plant = prepare(&c);
-    plant.command(&PerPath {
+    let open = PerPath {
         pa: 1,
         at: 1,
-        pb: 0,
-        bt: 0,
-    });
+        ..PerPath::default()
+    };
+    let mut plant = commanded(&blocked(p_star), open);
     let e = run_plant(&mut plant, 0.1);
     let q = paper_k() * (0.7 * p_star).powf(0.53);
     let t = open_time(0.1);
@@ -98,17 +110,13 @@ fn a_steady_through_flow_matches_the_hand_calculation() {
 #[test]
 fn a_chamber_emptying_to_tank_matches_the_hand_calculation() {
     let (p0, pt, b) = (8e6, 0.5e6, 1.2e9);
-    let mut c = CylinderConfig::paper(250.0);
-    c.blocked = true;
+    let mut c = blocked(p0);
     c.tank_pressure = pt;
-    c.initial_pressure_a = Some(p0);
-    let mut plant = prepare(&c);
-    plant.command(&PerPath {
-        pa: 0,
+    let open = PerPath {
         at: 1,
-        pb: 0,
-        bt: 0,
-    });
+        ..PerPath::default()
+    };
+    let mut plant = commanded(&c, open);
     let e = run_plant(&mut plant, 0.2);
     let g = CylinderGeometry::paper();
     let v = g.volume(Chamber::A, 0.2);
@@ -232,13 +240,12 @@ fn the_balance_closes_at_an_end_stop() {
     let mut c = CylinderConfig::paper(250.0);
     c.initial_position = 0.002;
     c.initial_velocity = -0.3;
-    let mut plant = prepare(&c);
-    plant.command(&PerPath {
-        pa: 0,
+    let open = PerPath {
         at: 0xffff,
         pb: 0b11,
-        bt: 0,
-    });
+        ..PerPath::default()
+    };
+    let mut plant = commanded(&c, open);
     let e = run_plant(&mut plant, 0.1);
     assert_eq!(plant.state().position, 0.0);
     let scale = e.supply + e.mechanical_work.abs();

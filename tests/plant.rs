@@ -13,6 +13,40 @@ fn closed() -> PerPath<u64> {
     PerPath::default()
 }
 
+/// P to A and B to T open by `code`: the piston extends.
+fn extend(code: u64) -> PerPath<u64> {
+    PerPath {
+        pa: code,
+        bt: code,
+        ..closed()
+    }
+}
+
+/// P to B and A to T open by `code`: the piston retracts.
+fn retract(code: u64) -> PerPath<u64> {
+    PerPath {
+        pb: code,
+        at: code,
+        ..closed()
+    }
+}
+
+/// A to T and B to T open by `code`: both chambers drain.
+fn drain(code: u64) -> PerPath<u64> {
+    PerPath {
+        at: code,
+        bt: code,
+        ..closed()
+    }
+}
+
+/// Advances `plant` by `ms` steps of 1 ms.
+fn run_ms(plant: &mut Cylinder, ms: usize) {
+    for _ in 0..ms {
+        plant.advance(1e-3).unwrap();
+    }
+}
+
 fn prepare(plant: CylinderConfig) -> Cylinder {
     prepare_with(&plant, &paper_equal_4x16()).unwrap()
 }
@@ -35,9 +69,7 @@ fn closed_chamber_pressure(p0: f64, bulk: f64, v0: f64, v: f64) -> f64 {
 fn closed_valves_and_rest_stay_at_rest() {
     let mut plant = prepare(CylinderConfig::paper(250.0));
     let s0 = plant.state();
-    for _ in 0..1000 {
-        plant.advance(1e-3).unwrap();
-    }
+    run_ms(&mut plant, 1000);
     let s = plant.state();
     assert!((s.time - 1.0).abs() < 1e-12);
     assert!((s.position - s0.position).abs() < 1e-12, "{}", s.position);
@@ -114,9 +146,7 @@ fn external_force_settles_at_the_quasi_static_equilibrium() {
     c.friction = Box::new(ViscousFriction { coefficient: 5e4 });
     let mut plant = prepare(c);
     let s0 = plant.state();
-    for _ in 0..1000 {
-        plant.advance(1e-3).unwrap();
-    }
+    run_ms(&mut plant, 1000);
     let s = plant.state();
     // Oracle: the position where the closed chambers' pressures balance the load.
     let force_at = |x: f64| {
@@ -158,47 +188,11 @@ fn external_force_settles_at_the_quasi_static_equilibrium() {
 fn end_stops_hold_against_a_huge_force() {
     let stroke = CylinderGeometry::paper().stroke;
     for (load, command, stop) in [
-        (
-            -1e6,
-            PerPath {
-                pa: ALL,
-                at: 0,
-                pb: 0,
-                bt: ALL,
-            },
-            stroke,
-        ),
-        (
-            1e6,
-            PerPath {
-                pa: 0,
-                at: ALL,
-                pb: ALL,
-                bt: 0,
-            },
-            0.0,
-        ),
+        (-1e6, extend(ALL), stroke),
+        (1e6, retract(ALL), 0.0),
         // The valves against the force: the force wins, the stop holds.
-        (
-            -1e6,
-            PerPath {
-                pa: 0,
-                at: ALL,
-                pb: ALL,
-                bt: 0,
-            },
-            stroke,
-        ),
-        (
-            1e6,
-            PerPath {
-                pa: ALL,
-                at: 0,
-                pb: 0,
-                bt: ALL,
-            },
-            0.0,
-        ),
+        (-1e6, retract(ALL), stroke),
+        (1e6, extend(ALL), 0.0),
     ] {
         let mut c = CylinderConfig::paper(250.0);
         c.load = Box::new(ConstantLoad { force: load });
@@ -222,24 +216,12 @@ fn end_stops_hold_against_a_huge_force() {
         // Release: the valves alone pull the piston off the stop again (after a delay).
         plant.set_load(Box::new(ConstantLoad::default())).unwrap();
         let away = if stop == 0.0 {
-            PerPath {
-                pa: ALL,
-                at: 0,
-                pb: 0,
-                bt: ALL,
-            }
+            extend(ALL)
         } else {
-            PerPath {
-                pa: 0,
-                at: ALL,
-                pb: ALL,
-                bt: 0,
-            }
+            retract(ALL)
         };
         plant.command(&away);
-        for _ in 0..100 {
-            plant.advance(1e-3).unwrap();
-        }
+        run_ms(&mut plant, 100);
         let s = plant.state();
         assert!(s.position > 0.0 && s.position < stroke, "{}", s.position);
     }
@@ -323,15 +305,8 @@ fn runs_are_deterministic() {
 #[test]
 fn non_finite_load_stops_with_time_and_state() {
     let mut plant = prepare(CylinderConfig::paper(250.0));
-    plant.command(&PerPath {
-        pa: 0xff,
-        at: 0,
-        pb: 0,
-        bt: 0xff,
-    });
-    for _ in 0..500 {
-        plant.advance(1e-3).unwrap();
-    }
+    plant.command(&extend(0xff));
+    run_ms(&mut plant, 500);
     let before = plant.state();
     assert!(plant
         .set_load(Box::new(ConstantLoad { force: f64::NAN }))
@@ -369,12 +344,7 @@ fn blocked_piston_pressure_responds_position_stays() {
     c.blocked = true;
     let mut plant = prepare(c);
     let s0 = plant.state();
-    plant.command(&PerPath {
-        pa: ALL,
-        at: 0,
-        pb: 0,
-        bt: ALL,
-    });
+    plant.command(&extend(ALL));
     let tables = dh::core::build_tables(&paper_equal_4x16()).unwrap();
     let mut last_pa = s0.pressure_a;
     for k in 0..200 {
@@ -411,12 +381,7 @@ fn cavitation_floor_holds() {
     c.cavitation_pressure = -5e4;
     c.load = Box::new(ConstantLoad { force: -3e4 });
     let mut plant = prepare(c);
-    plant.command(&PerPath {
-        pa: 0,
-        at: ALL,
-        pb: 0,
-        bt: ALL,
-    });
+    plant.command(&drain(ALL));
     let mut floored = false;
     for _ in 0..300 {
         plant.advance(1e-3).unwrap();
@@ -445,12 +410,7 @@ fn invalid_configuration_is_refused_by_field() {
 #[test]
 fn a_command_before_the_first_advance_is_honoured() {
     let mut plant = prepare(CylinderConfig::paper(250.0));
-    plant.command(&PerPath {
-        pa: ALL,
-        at: 0,
-        pb: 0,
-        bt: ALL,
-    });
+    plant.command(&extend(ALL));
     plant.advance(2.5e-3).unwrap();
     assert_eq!(plant.state().opening.pa, 0.0);
     assert_eq!(plant.state().velocity, 0.0);

@@ -558,47 +558,21 @@ fn cylinder_plant_round_trips() {
 
 #[test]
 fn registry_knows_every_tag() {
+    // The paper valve's exponent, choke ratio and timing, with either form of its size.
+    let timing = "exponent = 0.53, choke_ratio = 0.3, delay = 0.0025, ramp = 0.001";
     let valves = [
-        r#"
-type = "equal_size"
-count = 16
-[unit]
-nominal_flow_l_per_min = 1.3
-nominal_pressure_drop_mpa = 3.5
-exponent = 0.53
-choke_ratio = 0.3
-delay = 0.0025
-ramp = 0.001
-"#,
-        r#"
-type = "binary"
-bits = 4
-[unit]
-flow_coefficient = 7.4e-9
-exponent = 0.53
-choke_ratio = 0.3
-delay = 0.0025
-ramp = 0.001
-"#,
-        r#"
-type = "custom"
-openings = [0, 1, 2, 3]
-[[valves]]
-flow_coefficient = 7.4e-9
-exponent = 0.53
-choke_ratio = 0.3
-delay = 0.0025
-ramp = 0.001
-[[valves]]
-flow_coefficient = 1.5e-8
-exponent = 0.53
-choke_ratio = 0.3
-delay = 0.0025
-ramp = 0.001
-size = 2.0
-"#,
+        format!(
+            "type = \"equal_size\"\ncount = 16\n\
+             unit = {{ nominal_flow_l_per_min = 1.3, nominal_pressure_drop_mpa = 3.5, {timing} }}"
+        ),
+        format!("type = \"binary\"\nbits = 4\nunit = {{ flow_coefficient = 7.4e-9, {timing} }}"),
+        format!(
+            "type = \"custom\"\nopenings = [0, 1, 2, 3]\nvalves = [\n\
+             {{ flow_coefficient = 7.4e-9, {timing} }},\n\
+             {{ flow_coefficient = 1.5e-8, {timing}, size = 2.0 }},\n]"
+        ),
     ];
-    for doc in valves {
+    for doc in &valves {
         let v: Box<dyn Valve> = toml::from_str(doc).unwrap_or_else(|e| panic!("{doc}: {e}"));
         DfcuTable::build(v.as_ref()).unwrap();
     }

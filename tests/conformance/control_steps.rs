@@ -9,29 +9,16 @@ use dh::controllers::{
     ExhaustiveSearchConfig, ForceController, ForceControllerConfig, LeastSquares6Config,
     NCandSearchConfig, OuterLoopConfig, PositionPidConfig, VelocityFilterConfig,
 };
-use dh::core::{
-    ControlContext, CylinderGeometry, FilterContext, Measurements, Reference, ValveCommand,
-};
-use dh::valves::{binary_4x4, paper_equal_4x16};
+use dh::core::{FilterContext, Measurements, Reference, ValveCommand};
+
+use crate::paper_setup::PaperSetup;
 
 #[test]
 fn control_steps_do_not_allocate() {
-    let geometry = CylinderGeometry::paper();
-    let equal = paper_equal_4x16();
-    let binary = binary_4x4();
-    let ctx = |valve| ControlContext {
-        geometry: &geometry,
-        valve,
-        sample_time: 4e-3,
-    };
-
-    let mut n_cand = NCandSearchConfig::new(6)
-        .build_search(&ctx(&equal))
-        .unwrap();
-    let mut exhaustive = ExhaustiveSearchConfig::paper()
-        .build_search(&ctx(&binary))
-        .unwrap();
-    let mut pid = PositionPidConfig::paper().build(&ctx(&equal)).unwrap();
+    let setup = PaperSetup::new();
+    let (equal, binary) = (&setup.equal, &setup.binary);
+    let (mut n_cand, mut exhaustive) = setup.searches();
+    let mut pid = PositionPidConfig::paper().build(&setup.ctx(equal)).unwrap();
     let mut filter = LeastSquares6Config::default()
         .build(&FilterContext {
             sample_time: 1e-3,
@@ -42,10 +29,10 @@ fn control_steps_do_not_allocate() {
     // (its per-side costs are recomputed every step).
     let mut switching = NCandSearchConfig::paper();
     switching.settings.switch_weight = 10.0;
-    let mut boxed: Box<dyn ForceController> = switching.build(&ctx(&equal)).unwrap();
+    let mut boxed: Box<dyn ForceController> = switching.build(&setup.ctx(equal)).unwrap();
     let mut switching = ExhaustiveSearchConfig::paper();
     switching.settings.switch_weight = 10.0;
-    let mut switching_exhaustive = switching.build(&ctx(&binary)).unwrap();
+    let mut switching_exhaustive = switching.build(&setup.ctx(binary)).unwrap();
 
     let mut command = ValveCommand::default();
     let mut checksum = 0u64;
@@ -93,12 +80,11 @@ fn control_steps_do_not_allocate() {
 #[test]
 fn plant_steps_with_the_energy_account_do_not_allocate() {
     use dh::core::{PerPath, PlantConfig, PlantContext};
-    let geometry = CylinderGeometry::paper();
-    let valve = paper_equal_4x16();
+    let setup = PaperSetup::new();
     let mut plant = dh::plants::CylinderConfig::paper(250.0)
         .build(&PlantContext {
-            geometry: &geometry,
-            valve: &valve,
+            geometry: &setup.geometry,
+            valve: &setup.equal,
         })
         .unwrap();
     let mut supply = 0.0;

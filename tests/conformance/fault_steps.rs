@@ -3,34 +3,23 @@
 //! flow-balance identifier's observation (its periodic solve included), counted by the
 //! kit's allocator.
 
-use dh::controllers::{ExhaustiveSearchConfig, FlowBalanceConfig, NCandSearchConfig};
+use dh::controllers::FlowBalanceConfig;
 use dh::core::{
     faults::{conditions_of, healthy_conditions},
-    ControlContext, CylinderGeometry, FaultIdentifier, FaultKind, ForceController,
-    IdentifierContext, Measurements, Path, ValveCommand, ValveFault,
+    FaultIdentifier, FaultKind, ForceController, IdentifierContext, Measurements, Path,
+    ValveCommand, ValveFault,
 };
-use dh::valves::{binary_4x4, paper_equal_4x16};
+
+use crate::paper_setup::PaperSetup;
 
 #[test]
 fn fault_aware_steps_and_the_identifier_do_not_allocate() {
-    let geometry = CylinderGeometry::paper();
-    let equal = paper_equal_4x16();
-    let binary = binary_4x4();
-    let ctx = |valve| ControlContext {
-        geometry: &geometry,
-        valve,
-        sample_time: 4e-3,
-    };
-    let mut n_cand = NCandSearchConfig::new(6)
-        .build_search(&ctx(&equal))
-        .unwrap();
-    let mut exhaustive = ExhaustiveSearchConfig::paper()
-        .build_search(&ctx(&binary))
-        .unwrap();
+    let setup = PaperSetup::new();
+    let (mut n_cand, mut exhaustive) = setup.searches();
     let mut identifier = FlowBalanceConfig::default()
         .build_identifier(&IdentifierContext {
-            geometry: &geometry,
-            valve: &equal,
+            geometry: &setup.geometry,
+            valve: &setup.equal,
             sample_time: 4e-3,
             sensor_period: 1e-3,
         })

@@ -12,3 +12,4 @@ mod broken;
 mod builtins;
 mod control_steps;
 mod fault_steps;
+mod paper_setup;
