@@ -4,7 +4,7 @@
 
 use dh_core::{Metrics, Path};
 
-use crate::plot::{Figure, Legend, Panel, Series};
+use crate::plot::{group_by_label, marked_lines, Figure, Legend, Panel};
 use crate::ui::sig;
 
 /// The busiest valve: (path, valve index, its switchings), the first on ties; `None`
@@ -155,39 +155,15 @@ pub struct TradeoffPoint<'a> {
 /// `key`; `None` when no run tracks a motion reference.
 pub fn tradeoff_figure(name: &str, key: &str, points: &[TradeoffPoint<'_>]) -> Option<Figure> {
     // Per line: its label and its points (along, switches, error in mm).
-    type Line = (String, Vec<(f64, f64, f64)>);
-    let mut lines: Vec<Line> = Vec::new();
-    for p in points {
-        let Some(e) = p.metrics.max_position_error_m else {
-            continue;
-        };
+    let lines = group_by_label(points.iter().filter_map(|p| {
+        let e = p.metrics.max_position_error_m?;
         let pt = (p.along, p.metrics.total_switches() as f64, e * 1e3);
-        match lines.iter_mut().find(|(l, _)| *l == p.line) {
-            Some((_, pts)) => pts.push(pt),
-            None => lines.push((p.line.clone(), vec![pt])),
-        }
-    }
+        Some((p.line.clone(), pt))
+    }));
     if lines.is_empty() {
         return None;
     }
-    let series = lines
-        .into_iter()
-        .take(8)
-        .enumerate()
-        .flat_map(|(i, (l, mut pts))| {
-            pts.sort_by(|a, b| a.0.total_cmp(&b.0));
-            let xy: Vec<(f64, f64)> = pts.iter().map(|&(_, x, y)| (x, y)).collect();
-            let label = if l.is_empty() {
-                format!("along {key}")
-            } else {
-                l
-            };
-            [
-                Series::line(label, xy.clone(), i).width(1),
-                Series::line("", xy, i).points().width(0),
-            ]
-        })
-        .collect();
+    let series = marked_lines(lines, &format!("along {key}"), 1);
     Some(Figure::single(Panel {
         title: format!("{name}: max position error against valve switches ({key})"),
         x_label: "valve switches (openings + closings, all paths)".into(),

@@ -98,6 +98,47 @@ impl Series {
     }
 }
 
+/// Points grouped by their label, the groups in the order of their first point.
+pub fn group_by_label<P>(points: impl IntoIterator<Item = (String, P)>) -> Vec<(String, Vec<P>)> {
+    let mut groups: Vec<(String, Vec<P>)> = Vec::new();
+    for (label, p) in points {
+        match groups.iter_mut().find(|(g, _)| *g == label) {
+            Some((_, pts)) => pts.push(p),
+            None => groups.push((label, vec![p])),
+        }
+    }
+    groups
+}
+
+/// One line `width` px wide per group, its points marked, for the first groups that have
+/// a colour of [`COLORS`] each: a group is `(label, points)`, each point `(order, x, y)`
+/// drawn at (x, y), joined in increasing `order`; a group with an empty label is called
+/// `unlabelled`.
+pub fn marked_lines(
+    groups: Vec<(String, Vec<(f64, f64, f64)>)>,
+    unlabelled: &str,
+    width: u32,
+) -> Vec<Series> {
+    groups
+        .into_iter()
+        .take(COLORS.len())
+        .enumerate()
+        .flat_map(|(i, (l, mut pts))| {
+            pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let xy: Vec<(f64, f64)> = pts.iter().map(|&(_, x, y)| (x, y)).collect();
+            let label = if l.is_empty() {
+                unlabelled.to_owned()
+            } else {
+                l
+            };
+            [
+                Series::line(label, xy.clone(), i).width(width),
+                Series::line("", xy, i).points().width(0),
+            ]
+        })
+        .collect()
+}
+
 /// One chart: axes, labels and series.
 #[derive(Debug, Clone, Default)]
 pub struct Panel {

@@ -8,7 +8,7 @@
 //!   grid combination, up to 8), then the metric's distribution (a histogram).
 
 use crate::error::bad;
-use crate::plot::{Figure, HeatMap, Panel, Series};
+use crate::plot::{group_by_label, marked_lines, Figure, HeatMap, Panel, Series};
 
 /// The metrics a sweep can plot (`--metric`): the numeric columns of `sweep.csv`.
 pub const METRICS: [&str; 13] = [
@@ -194,29 +194,13 @@ fn lines(layout: &Layout, rows: &[Row], label: &str) -> Option<Panel> {
         .iter()
         .map(|v| v.parse::<f64>().ok().filter(|x| x.is_finite()))
         .collect::<Option<_>>()?;
-    let mut groups: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
-    for r in rows {
-        let Some(m) = r.metric else { continue };
-        let l = combo_label(layout, &r.idx, 1);
-        let p = (xs[r.idx[0]], m);
-        match groups.iter_mut().find(|(g, _)| *g == l) {
-            Some((_, pts)) => pts.push(p),
-            None => groups.push((l, vec![p])),
-        }
-    }
-    let series = groups
-        .into_iter()
-        .take(8)
-        .enumerate()
-        .flat_map(|(i, (l, mut pts))| {
-            pts.sort_by(|a, b| a.0.total_cmp(&b.0));
-            let l = if l.is_empty() { label.to_owned() } else { l };
-            [
-                Series::line(l, pts.clone(), i),
-                Series::line("", pts, i).points().width(0),
-            ]
-        })
-        .collect();
+    let groups = group_by_label(rows.iter().filter_map(|r| {
+        let m = r.metric?;
+        let x = xs[r.idx[0]];
+        Some((combo_label(layout, &r.idx, 1), (x, x, m)))
+    }));
+    // Lines of the default width 2.
+    let series = marked_lines(groups, label, 2);
     Some(Panel {
         title: format!("{}: {label} over {key}", layout.name),
         x_label: key.clone(),
