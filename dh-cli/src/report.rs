@@ -137,7 +137,29 @@ impl Row {
         self.deviation_percent
             .map_or("-".to_owned(), |d| format!("{d:+.1} %"))
     }
+
+    /// The row's cells as text, in the order of [`COMPARISON_HEAD`].
+    fn cells(&self) -> [String; 6] {
+        [
+            self.experiment.clone(),
+            self.quantity.clone(),
+            self.paper_text.clone(),
+            self.measured_text.clone(),
+            self.deviation_text(),
+            self.agreement.text().to_owned(),
+        ]
+    }
 }
+
+/// The columns of the comparison table.
+const COMPARISON_HEAD: [&str; 6] = [
+    "experiment",
+    "quantity",
+    "paper",
+    "measured",
+    "deviation",
+    "agreement",
+];
 
 fn with_unit(v: &str, unit: &str) -> String {
     if unit.is_empty() {
@@ -204,6 +226,32 @@ fn html_escape(s: &str) -> String {
         .replace('"', "&quot;")
 }
 
+/// A Markdown table: the head, the rule and the rows, every cell escaped.
+fn md_table(head: &[String], rows: impl IntoIterator<Item = impl AsRef<[String]>>) -> String {
+    let row = |cells: &[String]| {
+        let cells: Vec<String> = cells.iter().map(|c| md_escape(c)).collect();
+        format!("| {} |\n", cells.join(" | "))
+    };
+    let mut s = row(head);
+    s.push_str(&format!("|{}\n", "---|".repeat(head.len())));
+    for r in rows {
+        s.push_str(&row(r.as_ref()));
+    }
+    s
+}
+
+/// An HTML table row `<tr{attrs}>`: each cell `(tag, text)` as `<tag>text</tag>`, the text
+/// escaped (a tag may carry attributes: `td class="num"`).
+fn html_row<'a>(attrs: &str, cells: impl IntoIterator<Item = (&'a str, &'a str)>) -> String {
+    let mut s = format!("<tr{attrs}>");
+    for (tag, text) in cells {
+        let name = tag.split(' ').next().unwrap_or(tag);
+        s.push_str(&format!("<{tag}>{}</{name}>", html_escape(text)));
+    }
+    s.push_str("</tr>\n");
+    s
+}
+
 impl Report {
     /// The report as Markdown; figures are linked as files beside it.
     pub fn markdown(&self) -> String {
@@ -215,19 +263,8 @@ impl Report {
             s.push_str(&format!("\n> **{w}**\n"));
         }
         s.push_str("\n## Paper vs measured\n\n");
-        s.push_str("| experiment | quantity | paper | measured | deviation | agreement |\n");
-        s.push_str("|---|---|---|---|---|---|\n");
-        for r in &self.rows {
-            s.push_str(&format!(
-                "| {} | {} | {} | {} | {} | {} |\n",
-                md_escape(&r.experiment),
-                md_escape(&r.quantity),
-                md_escape(&r.paper_text),
-                md_escape(&r.measured_text),
-                r.deviation_text(),
-                r.agreement.text()
-            ));
-        }
+        let head = COMPARISON_HEAD.map(str::to_owned);
+        s.push_str(&md_table(&head, self.rows.iter().map(Row::cells)));
         s.push_str(&format!("\n{}\n", Agreement::LEGEND));
         s.push_str("\n## Notes\n\n");
         for n in &self.notes {
@@ -235,15 +272,7 @@ impl Report {
         }
         for sec in &self.sections {
             s.push_str(&format!("\n## {}\n\n{}\n\n", sec.title, sec.text));
-            let row = |cells: &[String]| {
-                let cells: Vec<String> = cells.iter().map(|c| md_escape(c)).collect();
-                format!("| {} |\n", cells.join(" | "))
-            };
-            s.push_str(&row(&sec.head));
-            s.push_str(&format!("|{}\n", "---|".repeat(sec.head.len())));
-            for r in &sec.rows {
-                s.push_str(&row(r));
-            }
+            s.push_str(&md_table(&sec.head, &sec.rows));
         }
         s.push_str("\n## Figures\n\n");
         for f in &self.figures {
@@ -298,10 +327,16 @@ impl Report {
         if let Some(w) = &self.warning {
             s.push_str(&format!("<p class=\"warning\">{}</p>\n", html_escape(w)));
         }
-        s.push_str(
-            "<h2>Paper vs measured</h2>\n<table>\n<tr><th>experiment</th><th>quantity</th>\
-             <th>paper</th><th>measured</th><th>deviation</th><th>agreement</th></tr>\n",
-        );
+        s.push_str("<h2>Paper vs measured</h2>\n<table>\n");
+        s.push_str(&html_row("", COMPARISON_HEAD.iter().map(|h| ("th", *h))));
+        let tags = [
+            "td",
+            "td",
+            "td class=\"num\"",
+            "td class=\"num\"",
+            "td class=\"num\"",
+            "td class=\"agreement\"",
+        ];
         for r in &self.rows {
             let class = match r.agreement {
                 Agreement::Agrees | Agreement::Holds => "agrees",
@@ -309,17 +344,9 @@ impl Report {
                 Agreement::Differs | Agreement::DoesNotHold => "differs",
                 Agreement::NotCompared => "none",
             };
-            s.push_str(&format!(
-                "<tr class=\"{class}\"><td>{}</td><td>{}</td><td class=\"num\">{}</td>\
-                 <td class=\"num\">{}</td><td class=\"num\">{}</td>\
-                 <td class=\"agreement\">{}</td></tr>\n",
-                html_escape(&r.experiment),
-                html_escape(&r.quantity),
-                html_escape(&r.paper_text),
-                html_escape(&r.measured_text),
-                html_escape(&r.deviation_text()),
-                r.agreement.text()
-            ));
+            let cells = r.cells();
+            let cells = tags.iter().zip(&cells).map(|(t, c)| (*t, c.as_str()));
+            s.push_str(&html_row(&format!(" class=\"{class}\""), cells));
         }
         s.push_str(&format!(
             "</table>\n<p><small>{}</small></p>\n<h2>Notes</h2>\n<ul>\n",
@@ -331,20 +358,13 @@ impl Report {
         s.push_str("</ul>\n");
         for sec in &self.sections {
             s.push_str(&format!(
-                "<h2>{}</h2>\n<p>{}</p>\n<table>\n<tr>",
+                "<h2>{}</h2>\n<p>{}</p>\n<table>\n",
                 html_escape(&sec.title),
                 html_escape(&sec.text)
             ));
-            for h in &sec.head {
-                s.push_str(&format!("<th>{}</th>", html_escape(h)));
-            }
-            s.push_str("</tr>\n");
+            s.push_str(&html_row("", sec.head.iter().map(|h| ("th", h.as_str()))));
             for r in &sec.rows {
-                s.push_str("<tr>");
-                for c in r {
-                    s.push_str(&format!("<td>{}</td>", html_escape(c)));
-                }
-                s.push_str("</tr>\n");
+                s.push_str(&html_row("", r.iter().map(|c| ("td", c.as_str()))));
             }
             s.push_str("</table>\n");
         }
