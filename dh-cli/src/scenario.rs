@@ -436,54 +436,47 @@ mod tests {
         }
     }
 
-    /// Every registered plug-in tag, in three documents (with the built-ins' tags): an empty
+    /// Every registered plug-in tag, in two documents (with the built-ins' tags): an empty
     /// typetag registry (a plug-in crate not linked) would fail here.
-    const EVERY_TAG: [&str; 2] = [
-        r#"
+    fn every_tag() -> [String; 2] {
+        // The paper's valve in both forms a valve takes: the coefficient and the nominal flow.
+        let k = "flow_coefficient = 7.4e-9, exponent = 0.53, choke_ratio = 0.3, delay = 0.0025, \
+                 ramp = 0.001";
+        let nominal = |flow: f64| {
+            format!(
+                "nominal_flow_l_per_min = {flow}, nominal_pressure_drop_mpa = 3.5, \
+                 exponent = 0.53, choke_ratio = 0.3, delay = 0.0025, ramp = 0.001"
+            )
+        };
+        let n = nominal(1.3);
+        let tags_a = format!(
+            r#"
 name = "tags-a"
 [valve.pa]
 type = "custom"
-[[valve.pa.valves]]
-flow_coefficient = 7.4e-9
-exponent = 0.53
-choke_ratio = 0.3
-delay = 0.0025
-ramp = 0.001
-[[valve.pa.valves]]
-nominal_flow_l_per_min = 2.6
-nominal_pressure_drop_mpa = 3.5
-exponent = 0.53
-choke_ratio = 0.3
-delay = 0.0025
-ramp = 0.001
-size = 2.0
+valves = [{{ {k} }}, {{ {}, size = 2.0 }}]
 [valve.at]
 type = "binary"
 bits = 2
-unit = { nominal_flow_l_per_min = 1.3, nominal_pressure_drop_mpa = 3.5, exponent = 0.53, choke_ratio = 0.3, delay = 0.0025, ramp = 0.001 }
+unit = {{ {n} }}
 [valve.pb]
 type = "equal_size"
 count = 3
-unit = { nominal_flow_l_per_min = 1.3, nominal_pressure_drop_mpa = 3.5, exponent = 0.53, choke_ratio = 0.3, delay = 0.0025, ramp = 0.001 }
+unit = {{ {n} }}
 [valve.bt]
 type = "custom"
 openings = [0, 1]
-[[valve.bt.valves]]
-flow_coefficient = 7.4e-9
-exponent = 0.53
-choke_ratio = 0.3
-delay = 0.0025
-ramp = 0.001
+valves = [{{ {k} }}]
 [plant]
 type = "cylinder"
 mass = 250.0
-friction = { type = "viscous", coefficient = 100.0 }
-load = { type = "spring", stiffness = 1e4, rest_position = 0.2 }
+friction = {{ type = "viscous", coefficient = 100.0 }}
+load = {{ type = "spring", stiffness = 1e4, rest_position = 0.2 }}
 [velocity_filter]
 type = "backward_difference"
 [controller]
 type = "exhaustive_search"
-estimator = { type = "euler" }
+estimator = {{ type = "euler" }}
 [outer_loop]
 type = "velocity_p"
 gain = 19000.0
@@ -494,47 +487,40 @@ final_value = 0.01
 time = 0.01
 length = 0.05
 "#,
-        r#"
+            nominal(2.6)
+        );
+        let valves: String = ["pa", "at", "pb", "bt"]
+            .iter()
+            .map(|p| format!("[valve.{p}]\ntype = \"equal_size\"\ncount = 4\nunit = {{ {k} }}\n"))
+            .collect();
+        let tags_b = format!(
+            r#"
 name = "tags-b"
-[valve.pa]
-type = "equal_size"
-count = 4
-unit = { flow_coefficient = 7.4e-9, exponent = 0.53, choke_ratio = 0.3, delay = 0.0025, ramp = 0.001 }
-[valve.at]
-type = "equal_size"
-count = 4
-unit = { flow_coefficient = 7.4e-9, exponent = 0.53, choke_ratio = 0.3, delay = 0.0025, ramp = 0.001 }
-[valve.pb]
-type = "equal_size"
-count = 4
-unit = { flow_coefficient = 7.4e-9, exponent = 0.53, choke_ratio = 0.3, delay = 0.0025, ramp = 0.001 }
-[valve.bt]
-type = "equal_size"
-count = 4
-unit = { flow_coefficient = 7.4e-9, exponent = 0.53, choke_ratio = 0.3, delay = 0.0025, ramp = 0.001 }
-[plant]
+{valves}[plant]
 type = "cylinder"
-friction = { type = "none" }
+friction = {{ type = "none" }}
 [velocity_filter]
 type = "least_squares"
 [controller]
 type = "n_cand_search"
-estimator = { type = "rk4" }
+estimator = {{ type = "rk4" }}
 [trajectory]
 type = "sine"
 amplitude = 500.0
 angular_frequency = 50.0
 length = 0.05
-"#,
-    ];
+"#
+        );
+        [tags_a, tags_b]
+    }
 
     #[test]
     fn every_plugin_tag_deserialises_builds_and_runs() {
-        for doc in EVERY_TAG {
+        for doc in every_tag() {
             let src = Source {
                 label: "doc".into(),
                 default_name: "doc".into(),
-                text: doc.to_owned(),
+                text: doc,
                 format: Format::Toml,
                 builtin: false,
             };
