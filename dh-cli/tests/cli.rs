@@ -75,6 +75,11 @@ impl Dir {
         }
     }
 
+    /// `dh simulate --set SET` (on the default scenario) is refused with `needles`.
+    fn refuses_set(&self, set: &str, needles: &[&str]) {
+        self.refuses(&["simulate", "--set", set], needles);
+    }
+
     fn json(&self, p: &str) -> Value {
         let text = std::fs::read_to_string(self.join(p)).unwrap_or_else(|e| panic!("{p}: {e}"));
         serde_json::from_str(&text).unwrap_or_else(|e| panic!("{p}: {e}"))
@@ -145,14 +150,13 @@ const ENERGY_KEYS: [&str; 12] = [
     "efficiency",
 ];
 
-const LOOP_KEYS: [&str; 6] = [
-    "criterion_holds",
-    "criterion_margin",
-    "margin_omega_rad_per_s",
-    "max_gain_passing",
-    "max_overshoot_percent",
-    "worst_settling_time_s",
-];
+/// `v` is exactly a loop summary of the library's robust report (whose keys the facade's
+/// `tests/robust.rs` pins): it reads back as one and writes back unchanged.
+fn is_loop_summary(v: &Value) {
+    let summary: dh_controllers::linear::LoopSummary =
+        serde_json::from_value(v.clone()).unwrap_or_else(|e| panic!("{e}: {v}"));
+    assert_eq!(&serde_json::to_value(summary).unwrap(), v);
+}
 
 #[test]
 fn help_and_version() {
@@ -505,8 +509,8 @@ fn robust_writes_both_loops() {
             "delta_envelope_over_bound_max",
         ],
     );
-    has_keys(&r["velocity_loop"], &LOOP_KEYS);
-    has_keys(&r["position_loop"], &LOOP_KEYS);
+    is_loop_summary(&r["velocity_loop"]);
+    is_loop_summary(&r["position_loop"]);
     assert_eq!(r["plant_count"], 16);
     assert_eq!(
         r["config"]["uncertainty"]["mass"]["max"].as_f64(),
@@ -839,12 +843,12 @@ fn unknown_plugin_types_list_the_known_ones() {
             "exhaustive_search",
         ],
     );
-    d.refuses(
-        &["simulate", "--set", "plant.friction.type=coulomb"],
+    d.refuses_set(
+        "plant.friction.type=coulomb",
         &["`paper`", "`viscous`", "`none`"],
     );
-    d.refuses(
-        &["simulate", "--set", "velocity_filter.type=kalman"],
+    d.refuses_set(
+        "velocity_filter.type=kalman",
         &["least_squares", "backward_difference"],
     );
 }
@@ -852,10 +856,7 @@ fn unknown_plugin_types_list_the_known_ones() {
 #[test]
 fn the_switch_weight_is_a_controller_key() {
     let d = Dir::new();
-    d.refuses(
-        &["simulate", "--set", "controller.switch_weight=-1"],
-        &["controller.switch_weight"],
-    );
+    d.refuses_set("controller.switch_weight=-1", &["controller.switch_weight"]);
     let stdout = d.ok(&[
         "simulate",
         "binary-4x4-exhaustive",
@@ -944,7 +945,7 @@ fn non_physical_values_name_the_field() {
     ] {
         let value = set.split('=').nth(1).unwrap();
         let value = value.trim_start_matches('-').trim_end_matches(".0");
-        d.refuses(&["simulate", "--set", set], &[field, value]);
+        d.refuses_set(set, &[field, value]);
     }
 }
 
@@ -1172,8 +1173,8 @@ fn bad_faults_are_named() {
     run("pa:1:degraded=1.5", &["faults[0].flow_factor", "[0, 1)"]);
     run("pa:1:slow=0.5", &["faults[0].delay_factor", ">= 1"]);
     run("pa:1", &["PATH:VALVE:KIND"]);
-    d.refuses(
-        &["simulate", "--set", "fault_handling.mode=guess"],
+    d.refuses_set(
+        "fault_handling.mode=guess",
         &["fault_handling.mode", "guess"],
     );
 }
