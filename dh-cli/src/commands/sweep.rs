@@ -417,22 +417,15 @@ pub struct SweepPlan {
     pub source: Source,
     /// The scenario without the varied values (its name names the sweep).
     pub base: Resolved,
-    /// The grid keys and their values.
-    pub vary: Vec<Vary>,
-    /// The random keys.
-    pub random: Vec<RandomVary>,
-    /// Samples per grid combination (Monte Carlo).
-    pub samples: Option<usize>,
-    /// The seed of the samples (Monte Carlo).
-    pub seed: Option<u64>,
+    /// What the sweep varies and the slice that runs here, checked; the seed is set (0 by
+    /// default) exactly when there are samples.
+    pub spec: SweepSpec,
     /// The overrides applied to every run.
     pub sets: Vec<Assignment>,
     /// The value indices of each grid combination, in grid order ([`grid`]).
     pub grid: Vec<Vec<usize>>,
     /// Runs of the whole sweep.
     pub total: usize,
-    /// The slice that runs here.
-    pub shard: Option<Shard>,
     /// The sweep's identity ([`SweepFile::sweep_id`]).
     pub id: String,
     /// The runs to do here, in order.
@@ -585,14 +578,16 @@ impl SweepPlan {
         Ok(Self {
             source: src.clone(),
             base,
-            vary,
-            random,
-            samples,
-            seed,
+            spec: SweepSpec {
+                vary,
+                random,
+                samples,
+                seed,
+                shard,
+            },
             sets: sets.to_vec(),
             grid,
             total,
-            shard,
             id,
             runs,
         })
@@ -617,20 +612,12 @@ fn with_grid(sets: &[Assignment], vary: &[Vary], idx: &[usize]) -> Vec<Assignmen
 pub struct Sweep {
     /// The scenario's name.
     pub name: String,
-    /// The grid keys and their values.
-    pub vary: Vec<Vary>,
-    /// The random keys.
-    pub random: Vec<RandomVary>,
-    /// Samples per grid combination (Monte Carlo).
-    pub samples: Option<usize>,
-    /// The seed of the samples (Monte Carlo).
-    pub seed: Option<u64>,
+    /// What the sweep varied and the slice that ran ([`SweepPlan::spec`]).
+    pub spec: SweepSpec,
     /// The overrides applied to every run.
     pub sets: Vec<Assignment>,
     /// Runs of the whole sweep.
     pub total: usize,
-    /// The slice that ran.
-    pub shard: Option<Shard>,
     /// The sweep's identity.
     pub id: String,
     /// The metric of `sweep.svg`.
@@ -652,17 +639,14 @@ pub fn sweep(plan: SweepPlan, ui: &Ui) -> anyhow::Result<Sweep> {
     let SweepPlan {
         source,
         base,
-        vary,
-        random,
-        samples,
-        seed,
+        spec,
         sets,
         grid,
         total,
-        shard,
         id,
         runs: planned,
     } = plan;
+    let (vary, random, seed) = (&spec.vary, &spec.random, spec.seed);
     let pool = ui.pool()?;
     let bar = ui.bar(planned.len() as u64, "runs");
     let failed = AtomicUsize::new(0);
@@ -679,7 +663,7 @@ pub fn sweep(plan: SweepPlan, ui: &Ui) -> anyhow::Result<Sweep> {
                 }
                 let mut sampled = Vec::with_capacity(random.len());
                 if let (Some(s), Some(seed)) = (p.sample, seed) {
-                    for r in &random {
+                    for r in random {
                         let x = r.sample(seed, s as u64);
                         values.insert(r.key.clone(), serde_json::Value::from(x));
                         columns.push(number::format(x));
@@ -692,7 +676,7 @@ pub fn sweep(plan: SweepPlan, ui: &Ui) -> anyhow::Result<Sweep> {
                 }
                 let scenario = match p.scenario {
                     Some(r) => Ok(r),
-                    None => resolve_sample(&source, &sets, &vary, &grid[p.combo], sampled),
+                    None => resolve_sample(&source, &sets, vary, &grid[p.combo], sampled),
                 };
                 let done = scenario.and_then(simulate_untraced);
                 let out = match done {
@@ -727,13 +711,9 @@ pub fn sweep(plan: SweepPlan, ui: &Ui) -> anyhow::Result<Sweep> {
     bar.finish_and_clear();
     Ok(Sweep {
         name: base.name,
-        vary,
-        random,
-        samples,
-        seed,
+        spec,
         sets,
         total,
-        shard,
         id,
         metric: DEFAULT_METRIC.to_owned(),
         runs,
@@ -765,12 +745,13 @@ impl Sweep {
         Layout {
             name: self.name.clone(),
             grid: self
+                .spec
                 .vary
                 .iter()
                 .map(|v| (v.key.clone(), v.raw.clone()))
                 .collect(),
-            random: self.random.iter().map(|r| r.key.clone()).collect(),
-            samples: self.samples.unwrap_or(1),
+            random: self.spec.random.iter().map(|r| r.key.clone()).collect(),
+            samples: self.spec.samples.unwrap_or(1),
         }
     }
 
@@ -779,23 +760,23 @@ impl Sweep {
     /// position error against the valve switches ([`crate::energy::sweep_tradeoff`]).
     pub fn outputs(&self) -> anyhow::Result<Outputs> {
         let mut outputs = Outputs::new();
-        let csv = sweep_csv(&self.vary, &self.random, &self.runs)?;
+        let csv = sweep_csv(&self.spec.vary, &self.spec.random, &self.runs)?;
         let svg = sweep_plot::svg(&self.layout(), &csv, &self.metric)?;
         outputs.add("sweep.csv", csv);
         outputs.add_json(
             "sweep.json",
             &SweepFile {
                 scenario: self.name.clone(),
-                vary: &self.vary,
-                random: &self.random,
+                vary: &self.spec.vary,
+                random: &self.spec.random,
                 overrides: self.sets.iter().map(|s| s.display()).collect(),
-                samples: self.samples,
-                seed: self.seed,
+                samples: self.spec.samples,
+                seed: self.spec.seed,
                 metric: self.metric.clone(),
                 sweep_id: self.id.clone(),
                 dh_version: VERSION.to_owned(),
                 total_runs: self.total,
-                shard: self.shard.map(|s| ShardFile {
+                shard: self.spec.shard.map(|s| ShardFile {
                     index: s.index,
                     count: s.count,
                     runs: self.runs.iter().map(|r| r.index).collect(),
@@ -809,14 +790,14 @@ impl Sweep {
             outputs.add("sweep.svg", svg);
         }
         // Each run's grid indices (a shard holds some of the runs; samples share a combination).
-        let full = grid(&self.vary)?;
+        let full = grid(&self.spec.vary)?;
         let per_run: Vec<Vec<usize>> = self
             .runs
             .iter()
-            .map(|r| full[r.index / self.samples.unwrap_or(1)].clone())
+            .map(|r| full[r.index / self.spec.samples.unwrap_or(1)].clone())
             .collect();
         if let Some(fig) =
-            crate::energy::sweep_tradeoff(&self.name, &self.vary, &self.runs, &per_run)
+            crate::energy::sweep_tradeoff(&self.name, &self.spec.vary, &self.runs, &per_run)
         {
             outputs.add("sweep-switches.svg", fig.to_svg()?);
         }
@@ -832,19 +813,19 @@ impl Sweep {
             self.jobs,
             sig(self.wall_s, 3)
         );
-        if let Some(sh) = self.shard {
+        if let Some(sh) = self.spec.shard {
             s.push_str(&format!(
                 " (shard {sh} of sweep {}, {} runs in all)",
                 self.id, self.total
             ));
         }
         s.push('\n');
-        if self.random.is_empty() {
-            s.push_str(&grid_table(&self.vary, &self.runs));
+        if self.spec.random.is_empty() {
+            s.push_str(&grid_table(&self.spec.vary, &self.runs));
         } else {
             s.push_str(&spread(
-                self.samples.unwrap_or(0),
-                self.seed.unwrap_or(0),
+                self.spec.samples.unwrap_or(0),
+                self.spec.seed.unwrap_or(0),
                 &self.metric,
                 &self.runs,
             ));
