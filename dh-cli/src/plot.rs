@@ -110,15 +110,14 @@ pub fn group_by_label<P>(points: impl IntoIterator<Item = (String, P)>) -> Vec<(
     groups
 }
 
+/// A group of points of [`marked_lines`]: its label and its points `(order, x, y)`.
+pub type LabelledPoints = (String, Vec<(f64, f64, f64)>);
+
 /// One line `width` px wide per group, its points marked, for the first groups that have
 /// a colour of [`COLORS`] each: a group is `(label, points)`, each point `(order, x, y)`
 /// drawn at (x, y), joined in increasing `order`; a group with an empty label is called
 /// `unlabelled`.
-pub fn marked_lines(
-    groups: Vec<(String, Vec<(f64, f64, f64)>)>,
-    unlabelled: &str,
-    width: u32,
-) -> Vec<Series> {
+pub fn marked_lines(groups: Vec<LabelledPoints>, unlabelled: &str, width: u32) -> Vec<Series> {
     groups
         .into_iter()
         .take(COLORS.len())
