@@ -198,7 +198,8 @@ pub(super) enum StepCheck {
 /// only opposes the motion, so it can stop the piston within a step but never reverse it
 /// or speed it up; without friction the speed can grow within a step by at most `h` times
 /// the driving acceleration ([`drive`]) plus how much that changes within the step
-/// ([`drive_change`]); a reversal needs a driving force that points the new way. A step
+/// ([`drive_change`]); a reversal needs a driving force that points the new way at some time within the
+/// step (at the start, the end, or in between by at most that change). A step
 /// that breaks this (twice the bound, a margin for the variation inside the step) is
 /// [`StepCheck::Stick`] when friction is too stiff for the step there (its slope times
 /// `h / m` above 1, at the start velocity, at rest or between the two velocities), else
@@ -233,20 +234,21 @@ pub(super) fn check_step(
         return StepCheck::Fine;
     }
     let a0 = drive(m, load, t0, y0);
-    let reach = 2.0 * h * (a0.abs() + drive_change(m, h, y0, a0));
+    let change = 2.0 * h * drive_change(m, h, y0, a0);
+    let reach = 2.0 * h * a0.abs() + change;
     let limit = if same_direction {
         v0.abs() + reach
     } else {
         reach
     };
-    // Reversed (or started from rest): the driving force must point the new way, at the
-    // start or the end of the step (else no speed that way is possible), and the new speed
-    // is what it gives from rest.
+    // Reversed (or started from rest): unless the driving force points the new way at the
+    // start or the end of the step, the new speed can come only from how much the driving
+    // acceleration changes within the step (it may point the new way in between).
     let pushes = |a: f64| (v1 > 0.0 && a > 0.0) || (v1 < 0.0 && a < 0.0);
     let limit = if same_direction || pushes(a0) || pushes(drive(m, load, t0 + h, y1)) {
         limit
     } else {
-        0.0
+        change
     };
     if v1.abs() <= limit {
         return StepCheck::Fine;
