@@ -290,6 +290,96 @@ const BOUND_CELLS: usize = 16;
 /// Relative widening of [`Heun`]'s bounds.
 const BOUND_MARGIN: f64 = 1e-9;
 
+/// The range of the predictors `p~` and the largest magnitudes of the first stage and of
+/// the coefficients of one side, for [`heun_bounds`].
+struct Extremes {
+    lo: f64,
+    hi: f64,
+    f1_max: f64,
+    k_in_max: f64,
+    k_out_max: f64,
+}
+
+impl Extremes {
+    /// From the first stages `f1`, the predictors `p_tilde` and the side's coefficients
+    /// (as far as the shortest of them goes, as a zip would); `None` if a predictor is not
+    /// finite. The values are those of `f64::min` / `f64::max` folds: with no NaN among
+    /// the predictors (else `None`) and non-negative coefficients and magnitudes, a
+    /// comparison picks the same value (up to the sign of a zero, which no later use
+    /// distinguishes). Two lanes, so that the folds overlap.
+    #[inline]
+    fn of(f1: &[f64], p_tilde: &[f64], candidates: &SideCandidates) -> Option<Self> {
+        #[inline(always)]
+        fn lt(a: f64, b: f64) -> f64 {
+            if a < b {
+                a
+            } else {
+                b
+            }
+        }
+        #[inline(always)]
+        fn gt(a: f64, b: f64) -> f64 {
+            if a > b {
+                a
+            } else {
+                b
+            }
+        }
+        let n = p_tilde
+            .len()
+            .min(f1.len())
+            .min(candidates.inlet_coefficients.len())
+            .min(candidates.outlet_coefficients.len());
+        let (f1, pt) = (&f1[..n], &p_tilde[..n]);
+        let (k_in, k_out) = (
+            &candidates.inlet_coefficients[..n],
+            &candidates.outlet_coefficients[..n],
+        );
+        let (mut lo0, mut lo1) = (f64::INFINITY, f64::INFINITY);
+        let (mut hi0, mut hi1) = (f64::NEG_INFINITY, f64::NEG_INFINITY);
+        let (mut f0, mut f1m) = (0.0f64, 0.0f64);
+        let (mut i0, mut i1) = (0.0f64, 0.0f64);
+        let (mut o0, mut o1) = (0.0f64, 0.0f64);
+        // `x - x` is 0 for a finite `x`, NaN otherwise; the sums stay 0 while all are.
+        let (mut z0, mut z1) = (0.0f64, 0.0f64);
+        let pairs = n / 2;
+        for j in 0..pairs {
+            let (a, b) = (2 * j, 2 * j + 1);
+            lo0 = lt(pt[a], lo0);
+            lo1 = lt(pt[b], lo1);
+            hi0 = gt(pt[a], hi0);
+            hi1 = gt(pt[b], hi1);
+            f0 = gt(f1[a].abs(), f0);
+            f1m = gt(f1[b].abs(), f1m);
+            i0 = gt(k_in[a], i0);
+            i1 = gt(k_in[b], i1);
+            o0 = gt(k_out[a], o0);
+            o1 = gt(k_out[b], o1);
+            z0 += pt[a] - pt[a];
+            z1 += pt[b] - pt[b];
+        }
+        if n % 2 == 1 {
+            let a = n - 1;
+            lo0 = lt(pt[a], lo0);
+            hi0 = gt(pt[a], hi0);
+            f0 = gt(f1[a].abs(), f0);
+            i0 = gt(k_in[a], i0);
+            o0 = gt(k_out[a], o0);
+            z0 += pt[a] - pt[a];
+        }
+        if z0 + z1 != 0.0 {
+            return None;
+        }
+        Some(Self {
+            lo: lt(lo1, lo0),
+            hi: gt(hi1, hi0),
+            f1_max: gt(f1m, f0),
+            k_in_max: gt(i1, i0),
+            k_out_max: gt(o1, o0),
+        })
+    }
+}
+
 fn heun_bounds(
     step: &ChamberStep,
     candidates: &SideCandidates,
@@ -315,27 +405,22 @@ fn heun_bounds(
     // The exact first stage, as `predict` computes it, into `lower`; the predictors p~
     // into `upper`, with their range and the magnitudes that set the margin.
     step.rates(candidates, p, step.position, lower);
-    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    let (mut f1_max, mut k_in_max, mut k_out_max) = (0.0f64, 0.0f64, 0.0f64);
-    let mut finite = true;
-    for (((&f1, pt), &k_in), &k_out) in lower
-        .iter()
-        .zip(upper.iter_mut())
-        .zip(&candidates.inlet_coefficients)
-        .zip(&candidates.outlet_coefficients)
-    {
-        let p_tilde = p + ts * f1;
-        *pt = p_tilde;
-        finite &= p_tilde.is_finite();
-        lo = lo.min(p_tilde);
-        hi = hi.max(p_tilde);
-        f1_max = f1_max.max(f1.abs());
-        k_in_max = k_in_max.max(k_in);
-        k_out_max = k_out_max.max(k_out);
-    }
-    if !finite || lower.is_empty() {
+    if lower.is_empty() {
         return false;
     }
+    for (pt, &f1) in upper.iter_mut().zip(lower.iter()) {
+        *pt = p + ts * f1;
+    }
+    let Some(Extremes {
+        lo,
+        hi,
+        f1_max,
+        k_in_max,
+        k_out_max,
+    }) = Extremes::of(lower, upper, candidates)
+    else {
+        return false;
+    };
     // The grid `g[k] = lo + k delta`, ending exactly at `hi`, and the unit flows there.
     let delta = (hi - lo) / BOUND_CELLS as f64;
     let scale = if delta > 0.0 { 1.0 / delta } else { 0.0 };
@@ -371,13 +456,17 @@ fn heun_bounds(
     {
         let (f1, p_tilde) = (*l, *u);
         // The cell [g[k], g[k + 1]] holding p~.
-        let mut k = (((p_tilde - lo) * scale) as usize).min(BOUND_CELLS - 1);
+        // `(e as usize).min(BOUND_CELLS - 1)`, bit for bit (NaN and negatives to 0, the
+        // cast saturating), through the cheaper signed cast.
+        let mut k = (((p_tilde - lo) * scale) as i64).clamp(0, BOUND_CELLS as i64 - 1) as usize;
         while k > 0 && p_tilde < grid[k] {
             k -= 1;
         }
         while k + 1 < BOUND_CELLS && p_tilde > grid[k + 1] {
             k += 1;
         }
+        // No change (k < BOUND_CELLS already); it spares the bounds checks below.
+        let k = k.min(BOUND_CELLS - 1);
         // Inflow falls and outflow rises with the chamber pressure.
         let q_hi = k_in * u_in[k] - k_out * u_out[k];
         let q_lo = k_in * u_in[k + 1] - k_out * u_out[k + 1];
@@ -698,5 +787,149 @@ mod tests {
         assert!(Heun {}.predict_subset(&s, &c, &[1, n - 1], &mut some));
         assert_eq!(some[1].to_bits(), out[1].to_bits());
         assert_eq!(some[n - 1].to_bits(), out[n - 1].to_bits());
+    }
+
+    /// [`heun_bounds`] as it was before its folds were split out and its cast made signed:
+    /// the reference the faster one must equal bit for bit.
+    fn reference_bounds(
+        step: &ChamberStep,
+        candidates: &SideCandidates,
+        lower: &mut [f64],
+        upper: &mut [f64],
+    ) -> bool {
+        let ([inlet], [outlet]) = (
+            candidates.inlet.classes.as_slice(),
+            candidates.outlet.classes.as_slice(),
+        ) else {
+            return false;
+        };
+        let (p, ts, v) = (step.pressure, step.sample_time, step.velocity);
+        let x_end = step.position + ts * v;
+        let half = 0.5 * ts;
+        let gain = step.bulk_modulus / step.model.volume(x_end);
+        let volume_flow = step.model.volume_slope * v;
+        if !(p.is_finite()
+            && half > 0.0
+            && gain > 0.0
+            && gain.is_finite()
+            && volume_flow.is_finite())
+        {
+            return false;
+        }
+        step.rates(candidates, p, step.position, lower);
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        let (mut f1_max, mut k_in_max, mut k_out_max) = (0.0f64, 0.0f64, 0.0f64);
+        let mut finite = true;
+        for (((&f1, pt), &k_in), &k_out) in lower
+            .iter()
+            .zip(upper.iter_mut())
+            .zip(&candidates.inlet_coefficients)
+            .zip(&candidates.outlet_coefficients)
+        {
+            let p_tilde = p + ts * f1;
+            *pt = p_tilde;
+            finite &= p_tilde.is_finite();
+            lo = lo.min(p_tilde);
+            hi = hi.max(p_tilde);
+            f1_max = f1_max.max(f1.abs());
+            k_in_max = k_in_max.max(k_in);
+            k_out_max = k_out_max.max(k_out);
+        }
+        if !finite || lower.is_empty() {
+            return false;
+        }
+        let delta = (hi - lo) / BOUND_CELLS as f64;
+        let scale = if delta > 0.0 { 1.0 / delta } else { 0.0 };
+        let mut grid = [0.0; BOUND_CELLS + 1];
+        let mut u_in = [0.0; BOUND_CELLS + 1];
+        let mut u_out = [0.0; BOUND_CELLS + 1];
+        let (mut u_in_max, mut u_out_max) = (0.0f64, 0.0f64);
+        for k in 0..=BOUND_CELLS {
+            let g = if k == BOUND_CELLS {
+                hi
+            } else {
+                lo + k as f64 * delta
+            };
+            grid[k] = g;
+            u_in[k] = inlet.unit_flow(step.supply_pressure, g);
+            u_out[k] = outlet.unit_flow(g, step.tank_pressure);
+            u_in_max = u_in_max.max(u_in[k].abs());
+            u_out_max = u_out_max.max(u_out[k].abs());
+        }
+        let flows = k_in_max * u_in_max + k_out_max * u_out_max + volume_flow.abs();
+        let margin = BOUND_MARGIN * (p.abs() + half * (f1_max + gain * flows));
+        if !margin.is_finite() {
+            return false;
+        }
+        for (((l, u), &k_in), &k_out) in lower
+            .iter_mut()
+            .zip(upper.iter_mut())
+            .zip(&candidates.inlet_coefficients)
+            .zip(&candidates.outlet_coefficients)
+        {
+            let (f1, p_tilde) = (*l, *u);
+            let mut k = (((p_tilde - lo) * scale) as usize).min(BOUND_CELLS - 1);
+            while k > 0 && p_tilde < grid[k] {
+                k -= 1;
+            }
+            while k + 1 < BOUND_CELLS && p_tilde > grid[k + 1] {
+                k += 1;
+            }
+            let q_hi = k_in * u_in[k] - k_out * u_out[k];
+            let q_lo = k_in * u_in[k + 1] - k_out * u_out[k + 1];
+            let f2_hi = gain * (q_hi - volume_flow);
+            let f2_lo = gain * (q_lo - volume_flow);
+            *l = p + half * (f1 + f2_lo) - margin;
+            *u = p + half * (f1 + f2_hi) + margin;
+        }
+        true
+    }
+
+    #[test]
+    fn heun_bounds_are_bitwise_those_of_the_reference() {
+        let mut r = Lcg(29);
+        let binary = build_tables(&dh_valves::binary_4x4()).unwrap();
+        let sides = [
+            side(Chamber::A),
+            side(Chamber::B),
+            SideCandidates::build(Chamber::A, binary.pa, binary.at).unwrap(),
+            SideCandidates::build(Chamber::B, binary.pb, binary.bt).unwrap(),
+        ];
+        for case in 0..2000 {
+            let c = &sides[case % sides.len()];
+            let mut s = step(c.chamber, r.range(0.0, 12e6), r.range(-0.4, 0.4), 4e-3);
+            s.position = r.range(0.0, 0.5);
+            s.supply_pressure = r.range(5e6, 21e6);
+            s.tank_pressure = if case % 5 == 0 {
+                r.range(0.0, 5e5)
+            } else {
+                0.0
+            };
+            match case % 11 {
+                // Grid edge cases: every candidate at rest at one pressure, the floor,
+                // supply, a tiny step.
+                0 => s.velocity = 0.0,
+                1 => s.pressure = 0.0,
+                2 => s.pressure = s.supply_pressure,
+                3 => s.sample_time = 1e-12,
+                4 => s.pressure = f64::NAN,
+                _ => {}
+            }
+            let n = c.len();
+            let (mut lo, mut hi, mut lo2, mut hi2) =
+                (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+            let ok = Heun {}.predict_bounds(&s, c, &mut lo, &mut hi);
+            assert_eq!(
+                ok,
+                reference_bounds(&s, c, &mut lo2, &mut hi2),
+                "case {case}"
+            );
+            if ok {
+                for j in 0..n {
+                    assert_eq!(lo[j].to_bits(), lo2[j].to_bits(), "case {case}, {j}");
+                    assert_eq!(hi[j].to_bits(), hi2[j].to_bits(), "case {case}, {j}");
+                }
+            }
+        }
     }
 }

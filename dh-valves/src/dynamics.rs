@@ -181,6 +181,11 @@ struct PathDynamics {
     /// No valve moving and no command pending: `base` holds the constant coefficients and
     /// `slope` is zero, so settling changes nothing.
     at_rest: bool,
+    /// The class of a path with one flow class (`classes[0]`), else `None`; then
+    /// `single_base` and `single_slope` are `base[0]` and `slope[0]`, at hand for `flow`.
+    single: Option<FlowClass>,
+    single_base: f64,
+    single_slope: f64,
 }
 
 impl PathDynamics {
@@ -209,6 +214,9 @@ impl PathDynamics {
             base: vec![0.0; nc],
             slope: vec![0.0; nc],
             at_rest: true,
+            single: (nc == 1).then(|| table.classes[0]),
+            single_base: 0.0,
+            single_slope: 0.0,
         }
     }
 
@@ -228,6 +236,8 @@ impl PathDynamics {
         self.base.fill(0.0);
         self.slope.fill(0.0);
         self.at_rest = true;
+        self.single_base = 0.0;
+        self.single_slope = 0.0;
     }
 
     fn command(&mut self, time: f64, code: u64) {
@@ -277,6 +287,9 @@ impl PathDynamics {
         for track in &self.tracks {
             self.base[track.class] += track.opening(t) * track.coefficient;
             self.slope[track.class] += track.rate() * track.coefficient;
+        }
+        if self.single.is_some() {
+            (self.single_base, self.single_slope) = (self.base[0], self.slope[0]);
         }
         self.at_rest = self.queue.is_empty() && !self.tracks.iter().any(Track::moving);
         self.next_break(t)
@@ -428,10 +441,20 @@ impl ValveDynamics {
     /// Flow (m^3/s) of `path` from X at `p_x` to Y at `p_y` (Pa) at time `t` in the present
     /// segment: `sum_c C_c(t) unit_flow_c(p_x, p_y)`, one flow-law evaluation per class;
     /// a class with no open valve costs nothing.
-    #[inline]
+    #[inline(always)]
     pub fn flow(&self, path: Path, t: f64, p_x: f64, p_y: f64) -> f64 {
         let p = self.paths.get(path);
         let dt = t - self.segment_start;
+        if let Some(class) = p.single {
+            // One class (every built-in valve): the loop below for one class, bit for bit
+            // (`0.0 + ...` as the loop's sum from zero), without its bookkeeping.
+            let k = p.single_base + p.single_slope * dt;
+            return if k > 0.0 {
+                0.0 + k * class.unit_flow(p_x, p_y)
+            } else {
+                0.0
+            };
+        }
         let mut q = 0.0;
         for ((b, s), class) in p.base.iter().zip(&p.slope).zip(&p.classes) {
             let k = b + s * dt;
@@ -601,6 +624,33 @@ mod tests {
         d.settle(8.5e-3);
         d.coefficients(Path::PA, 8.5e-3, &mut k);
         assert!((k[0] - 1.25 * unit).abs() < 1e-20);
+    }
+
+    #[test]
+    fn one_class_flow_is_the_summed_coefficient_times_the_law() {
+        let mut d = paper();
+        let tables = build_tables(&paper_equal_4x16()).unwrap();
+        let class = tables.pa.classes[0];
+        d.command(0.0, &cmd(0b1011));
+        let mut c = [0.0];
+        for k in 0..200 {
+            let t = k as f64 * 2.5e-5;
+            d.settle(t);
+            for (p_x, p_y) in [(1e7, 5e6), (3e6, 8e6), (0.0, 0.0), (1e7, 0.0)] {
+                d.coefficients(Path::PA, t, &mut c);
+                let expect = if c[0] > 0.0 {
+                    0.0 + c[0] * class.unit_flow(p_x, p_y)
+                } else {
+                    0.0
+                };
+                assert_eq!(
+                    d.flow(Path::PA, t, p_x, p_y).to_bits(),
+                    expect.to_bits(),
+                    "{t}"
+                );
+                assert_eq!(d.flow(Path::AT, t, p_x, p_y).to_bits(), 0.0f64.to_bits());
+            }
+        }
     }
 
     #[test]
