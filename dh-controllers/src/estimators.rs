@@ -317,6 +317,12 @@ impl Extremes {
                 b
             }
         }
+        /// 0 for a finite `x`, NaN otherwise.
+        #[inline(always)]
+        #[allow(clippy::eq_op)]
+        fn unless_finite(x: f64) -> f64 {
+            x - x
+        }
         #[inline(always)]
         fn gt(a: f64, b: f64) -> f64 {
             if a > b {
@@ -340,7 +346,7 @@ impl Extremes {
         let (mut f0, mut f1m) = (0.0f64, 0.0f64);
         let (mut i0, mut i1) = (0.0f64, 0.0f64);
         let (mut o0, mut o1) = (0.0f64, 0.0f64);
-        // `x - x` is 0 for a finite `x`, NaN otherwise; the sums stay 0 while all are.
+        // The sums stay 0 while every predictor is finite.
         let (mut z0, mut z1) = (0.0f64, 0.0f64);
         let pairs = n / 2;
         for j in 0..pairs {
@@ -355,8 +361,8 @@ impl Extremes {
             i1 = gt(k_in[b], i1);
             o0 = gt(k_out[a], o0);
             o1 = gt(k_out[b], o1);
-            z0 += pt[a] - pt[a];
-            z1 += pt[b] - pt[b];
+            z0 += unless_finite(pt[a]);
+            z1 += unless_finite(pt[b]);
         }
         if n % 2 == 1 {
             let a = n - 1;
@@ -365,7 +371,7 @@ impl Extremes {
             f0 = gt(f1[a].abs(), f0);
             i0 = gt(k_in[a], i0);
             o0 = gt(k_out[a], o0);
-            z0 += pt[a] - pt[a];
+            z0 += unless_finite(pt[a]);
         }
         if z0 + z1 != 0.0 {
             return None;
