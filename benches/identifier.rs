@@ -45,6 +45,7 @@ fn identifier(c: &mut Criterion) {
         valve: &scenario.valve,
         sample_time: 4e-3,
         sensor_period: 1e-3,
+        wear_levelling: true,
     };
     let fresh = FlowBalanceConfig::default()
         .build_identifier(&ctx)

@@ -242,6 +242,66 @@ fn the_identifier_finds_stuck_valves_and_no_healthy_one() {
     }
 }
 
+/// The greedy fit (`fit = "greedy"`) finds the same two faults.
+#[test]
+fn the_greedy_fit_finds_them_too() {
+    use dh::controllers::{identify::Fit, FlowBalanceConfig};
+    for fault in [
+        ValveFault::new(Path::PA, 3, FaultKind::StuckClosed, 0.5),
+        ValveFault::new(Path::BT, 6, FaultKind::StuckOpen, 0.5),
+    ] {
+        let mut s = with(paper(1.2), FaultMode::Identify, &[fault]);
+        s.fault_handling.identifier = Some(Box::new(FlowBalanceConfig {
+            fit: Fit::Greedy,
+            ..Default::default()
+        }));
+        let (_, _, report) = run(&s);
+        let o = &report.faults[0];
+        let delay = o.identification_delay_s.unwrap_or(f64::INFINITY);
+        assert!(delay <= 0.5, "{fault:?}: {o:?} {:?}", report.identified);
+        assert_eq!(report.identified.len(), 1, "{:?}", report.identified);
+    }
+}
+
+/// Without the circulating assignment the paper's coding never opens PA valves 12-15 in
+/// this run (at most 12 valves), so a stuck-open one among them cannot be told from the
+/// others: the detection is reported unresolved with exactly those four valves, and the
+/// controller commands none of them afterwards.
+#[test]
+fn indistinguishable_valves_are_reported_as_a_set() {
+    let mut s = with(
+        paper(1.5),
+        FaultMode::Identify,
+        &[ValveFault::new(Path::PA, 13, FaultKind::StuckOpen, 0.5)],
+    );
+    s.fault_handling.wear_levelling = Some(false);
+    let (trace, _, report) = run(&s);
+    assert_eq!(report.identified.len(), 1, "{:?}", report.identified);
+    let found = &report.identified[0];
+    let mut set: Vec<(Path, usize, FaultKind)> = found
+        .consistent_with
+        .as_slice()
+        .iter()
+        .map(|m| (m.path, m.valve, m.kind))
+        .collect();
+    assert_eq!(
+        set[0],
+        (found.path, found.valve, found.kind),
+        "this one first"
+    );
+    set.sort_by_key(|m| m.1);
+    let expected: Vec<_> = (12..16)
+        .map(|v| (Path::PA, v, FaultKind::StuckOpen))
+        .collect();
+    assert_eq!(set, expected);
+    assert!(report.faults[0].suspected_at_s.is_some());
+    assert!(trace
+        .rows
+        .iter()
+        .filter(|r| r.time > found.time_s + 4e-3)
+        .all(|r| r.command.pa & 0xf000 == 0));
+}
+
 /// A plant that does not model valve faults (the trait's default).
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 struct NoFaultPlant;
@@ -396,6 +456,7 @@ fn a_replayed_clone_identifies_as_the_run() {
         valve: &s.valve,
         sample_time: 4e-3,
         sensor_period: 1e-3,
+        wear_levelling: true,
     };
     let fresh = FlowBalanceConfig::default().build_identifier(&ctx).unwrap();
     let mut replay = fresh.clone();

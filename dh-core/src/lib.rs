@@ -45,9 +45,10 @@ pub use control::{
 pub use energy::{EnergyIntegrals, EnergyMetrics};
 pub use error::{DhError, Result, Within};
 pub use faults::{
-    DfcuConditions, DfcuRealisation, FaultHandling, FaultIdentifier, FaultIdentifierConfig,
-    FaultKind, FaultMode, FaultOutcome, FaultReport, IdentifiedFault, IdentifiedList,
-    IdentifierContext, ValveCondition, ValveConditions, ValveFault,
+    ConsistentSet, DfcuConditions, DfcuRealisation, FaultHandling, FaultIdentifier,
+    FaultIdentifierConfig, FaultKind, FaultMode, FaultOutcome, FaultReport, IdentifiedFault,
+    IdentifiedList, IdentifierContext, Suspect, ValveCondition, ValveConditions, ValveFault,
+    MAX_CONSISTENT,
 };
 pub use flow::{orifice_flow, FlowClass};
 pub use geometry::{pressure_references, Chamber, ChamberModel, CylinderGeometry};

@@ -33,6 +33,7 @@ fn fault_aware_steps_and_the_identifier_do_not_allocate() {
             valve: &equal,
             sample_time: 4e-3,
             sensor_period: 1e-3,
+            wear_levelling: true,
         })
         .unwrap();
     // The first call builds the machinery (it may allocate).

@@ -8,7 +8,8 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use dh_core::{
-    build_tables, FaultKind, FaultMode, IdentifiedFault, Metrics, Path, Scenario, ValveFault,
+    build_tables, ConsistentSet, FaultKind, FaultMode, IdentifiedFault, Metrics, Path, Scenario,
+    ValveFault,
 };
 
 use crate::cli::FaultsArgs;
@@ -58,6 +59,10 @@ pub struct Identified {
     pub kind: FaultKind,
     /// When (s).
     pub time_s: f64,
+    /// Empty if the data single this valve out; otherwise (an unresolved detection,
+    /// without the circulating assignment) every valve consistent with the data, this one
+    /// first.
+    pub consistent_with: ConsistentSet,
 }
 
 impl From<&IdentifiedFault> for Identified {
@@ -67,6 +72,7 @@ impl From<&IdentifiedFault> for Identified {
             valve: f.valve,
             kind: f.kind,
             time_s: f.time_s,
+            consistent_with: f.consistent_with,
         }
     }
 }

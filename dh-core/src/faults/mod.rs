@@ -560,6 +560,11 @@ pub struct IdentifierContext<'a> {
     pub sample_time: f64,
     /// Sensor sampling period (s): the identifier observes at every sensor sample.
     pub sensor_period: f64,
+    /// Whether the circulating assignment is on (`fault_handling.wear_levelling`): without
+    /// it, valves the commands never tell apart stay indistinguishable, and an identifier
+    /// may report the set of valves consistent with the data
+    /// ([`IdentifiedFault::consistent_with`]).
+    pub wear_levelling: bool,
 }
 
 /// The description of an online fault identifier (`[fault_handling.identifier]`, named by
@@ -588,9 +593,130 @@ pub struct IdentifiedFault {
     pub open_flow: f64,
     /// The flow relative to nominal it estimated when commanded closed (1 stuck open).
     pub closed_flow: f64,
+    /// Empty when the data single this valve out. Otherwise the detection is unresolved:
+    /// the smallest set of valves (with the fault each would have) that explain the data
+    /// as well as this one, this one first; the controller is then told this valve's
+    /// condition and not to command the others ([`IdentifiedFault::member_condition`]).
+    #[serde(default)]
+    pub consistent_with: ConsistentSet,
+}
+
+/// A valve and a fault it may have: a member of a [`ConsistentSet`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Suspect {
+    /// The valve's path.
+    #[serde(with = "path_name")]
+    pub path: Path,
+    /// The valve's index in its DFCU.
+    pub valve: usize,
+    /// The fault it would have.
+    pub kind: FaultKind,
+}
+
+/// The most members a [`ConsistentSet`] lists.
+pub const MAX_CONSISTENT: usize = 16;
+
+/// The valves an unresolved detection cannot tell apart: up to [`MAX_CONSISTENT`]
+/// [`Suspect`]s in a fixed array (copying or filling it never allocates); serialized as a
+/// list.
+#[derive(Debug, Clone, Copy)]
+pub struct ConsistentSet {
+    len: usize,
+    members: [Suspect; MAX_CONSISTENT],
+}
+
+impl ConsistentSet {
+    /// The empty set (a resolved detection).
+    pub const EMPTY: ConsistentSet = ConsistentSet {
+        len: 0,
+        members: [Suspect {
+            path: Path::PA,
+            valve: 0,
+            kind: FaultKind::StuckClosed,
+        }; MAX_CONSISTENT],
+    };
+
+    /// Appends `s` unless its valve is already listed; returns `false` if it was not
+    /// added (listed, or the set full).
+    pub fn push(&mut self, s: Suspect) -> bool {
+        if self.len >= MAX_CONSISTENT || self.contains(s.path, s.valve) {
+            return false;
+        }
+        self.members[self.len] = s;
+        self.len += 1;
+        true
+    }
+
+    /// Whether the valve `valve` of `path` is listed (with any kind).
+    pub fn contains(&self, path: Path, valve: usize) -> bool {
+        self.as_slice()
+            .iter()
+            .any(|m| m.path == path && m.valve == valve)
+    }
+
+    /// The members, in the order added.
+    pub fn as_slice(&self) -> &[Suspect] {
+        &self.members[..self.len]
+    }
+
+    /// Whether nothing is listed.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// How many are listed.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+}
+
+impl Default for ConsistentSet {
+    fn default() -> Self {
+        Self::EMPTY
+    }
+}
+
+impl PartialEq for ConsistentSet {
+    fn eq(&self, other: &Self) -> bool {
+        self.as_slice() == other.as_slice()
+    }
+}
+
+impl Serialize for ConsistentSet {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        s.collect_seq(self.as_slice())
+    }
+}
+
+impl<'de> Deserialize<'de> for ConsistentSet {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        let list = Vec::<Suspect>::deserialize(d)?;
+        if list.len() > MAX_CONSISTENT {
+            return Err(serde::de::Error::custom(format!(
+                "at most {MAX_CONSISTENT} valves in `consistent_with`"
+            )));
+        }
+        let mut set = Self::EMPTY;
+        for m in list {
+            set.push(m);
+        }
+        Ok(set)
+    }
 }
 
 impl IdentifiedFault {
+    /// What a controller told of an unresolved detection knows of a valve of its set
+    /// (`consistent_with`) other than the reported one: that it is not to be commanded
+    /// (so that whichever member is faulty, the predictions stay right: the reported one
+    /// carries the fault's flow, the others stay closed), with its nominal flow.
+    pub fn member_condition() -> ValveCondition {
+        ValveCondition {
+            open_flow: 1.0,
+            closed_flow: 0.0,
+            usable: false,
+        }
+    }
+
     /// What a controller told of it knows of the valve: a valve found stuck is not
     /// commanded, one found degraded enters the predictions with its estimated flow.
     pub fn condition(&self) -> ValveCondition {

@@ -30,6 +30,9 @@ pub struct FaultOutcome {
     pub identified_at_s: Option<f64>,
     /// `identified_at_s - fault_effective_at_s` (s), when both are known.
     pub identification_delay_s: Option<f64>,
+    /// When the identifier first reported this valve with this kind either alone or as a
+    /// member of an unresolved detection's `consistent_with` set (s); `None` if never.
+    pub suspected_at_s: Option<f64>,
 }
 
 /// The faults of a run and what the identifier found
@@ -176,6 +179,7 @@ impl FaultRun {
                 valve: &scenario.valve,
                 sample_time: scenario.run.sample_time,
                 sensor_period: scenario.run.sensor_period,
+                wear_levelling,
             };
             let config = handling.identifier_config().within("fault_handling")?;
             Some(config.build(&ctx).within("fault_handling.identifier")?)
@@ -340,6 +344,10 @@ impl FaultRun {
         let found = identifier.identified();
         if found.len() > self.seen {
             for f in &found[self.seen..] {
+                for m in f.consistent_with.as_slice() {
+                    self.known.get_mut(m.path).valves[m.valve] =
+                        IdentifiedFault::member_condition();
+                }
                 self.known.get_mut(f.path).valves[f.valve] = f.condition();
                 self.identified.push(*f);
             }
@@ -368,6 +376,19 @@ impl FaultRun {
                     (Some(e), Some(i)) => Some(i - e),
                     _ => None,
                 };
+                let suspected_at = self
+                    .identified
+                    .as_slice()
+                    .iter()
+                    .find(|i| {
+                        (i.path == fault.path && i.valve == fault.valve && i.kind == fault.kind)
+                            || i.consistent_with.as_slice().iter().any(|m| {
+                                m.path == fault.path
+                                    && m.valve == fault.valve
+                                    && m.kind == fault.kind
+                            })
+                    })
+                    .map(|i| i.time_s);
                 (
                     index,
                     FaultOutcome {
@@ -375,6 +396,7 @@ impl FaultRun {
                         fault_effective_at_s: effective,
                         identified_at_s: identified_at,
                         identification_delay_s: delay,
+                        suspected_at_s: suspected_at,
                     },
                 )
             })

@@ -86,11 +86,29 @@ use dh_core::error::{
     check_at_least_one, check_at_most, check_positive, check_range, DhError, Result,
 };
 use dh_core::{
-    build_tables, Chamber, ChamberModel, Diagnostics, FaultIdentifier, FaultIdentifierConfig,
-    FaultKind, FlowClass, IdentifiedFault, IdentifiedList, IdentifierContext, Measurements, Path,
-    ValveCommand, Within,
+    build_tables, Chamber, ChamberModel, ConsistentSet, Diagnostics, FaultIdentifier,
+    FaultIdentifierConfig, FaultKind, FlowClass, IdentifiedFault, IdentifiedList,
+    IdentifierContext, Measurements, Path, Suspect, ValveCommand, Within,
 };
 use dh_valves::dynamics::{ValveDynamics, TIME_EPSILON};
+
+mod lasso;
+
+use lasso::{Columns, Lasso, Refit};
+
+/// How the flow-balance identifier fits the deviations (`fit`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Fit {
+    /// The non-negative lasso over every deviation of a chamber and its scale, from
+    /// running sums of the Gram matrix, by coordinate descent (the [module](self)'s
+    /// "The L1 fit").
+    #[default]
+    L1,
+    /// One deviation at a time, as orthogonal matching pursuit (the [module](self)'s
+    /// "The greedy fit").
+    Greedy,
+}
 
 /// The deviation from which a valve counts as stuck (closed for `delta`, open for
 /// `epsilon`); below it and above `band`, a `delta` is a degraded valve.
@@ -101,6 +119,8 @@ pub const STUCK_DEVIATION: f64 = 0.75;
 ///
 /// ```toml
 /// type = "flow_balance"
+/// fit = "l1"
+/// penalty = 25.0
 /// bulk_modulus_estimate = 1.5e9
 /// memory = 0.25
 /// solve_every = 5
@@ -112,10 +132,17 @@ pub const STUCK_DEVIATION: f64 = 0.75;
 /// noise_floor = 0.02
 /// change_points = 16
 /// change_interval = 10
+/// unresolved_after = 0.5
 /// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct FlowBalanceConfig {
+    /// How the deviations are fitted: `"l1"` (default) or `"greedy"`.
+    pub fit: Fit,
+    /// The L1 penalty of `fit = "l1"`, in residual variances (> 0): a deviation enters
+    /// the lasso when, alone, it would lower the residual by more than `penalty` times the
+    /// residual variance (its weight is `sqrt(penalty variance G_jj)`).
+    pub penalty: f64,
     /// The bulk modulus assumed in the balance, `B_hat` (Pa, > 0). Default 1.5e9, the
     /// paper's controller's; the per-chamber scale absorbs its error.
     pub bulk_modulus_estimate: f64,
@@ -141,11 +168,17 @@ pub struct FlowBalanceConfig {
     pub change_points: usize,
     /// Rows between two candidate change times.
     pub change_interval: usize,
+    /// Without the circulating assignment only: how long (s, > 0) a detection may pass
+    /// every test but the margin before it is reported unresolved, with the set of valves
+    /// consistent with the data (`consistent_with`).
+    pub unresolved_after: f64,
 }
 
 impl Default for FlowBalanceConfig {
     fn default() -> Self {
         Self {
+            fit: Fit::L1,
+            penalty: 25.0,
             bulk_modulus_estimate: 1.5e9,
             memory: 0.25,
             solve_every: 5,
@@ -157,6 +190,7 @@ impl Default for FlowBalanceConfig {
             noise_floor: 0.02,
             change_points: 16,
             change_interval: 10,
+            unresolved_after: 0.5,
         }
     }
 }
@@ -168,6 +202,7 @@ impl FlowBalanceConfig {
         check_positive("memory", self.memory)?;
         check_at_least_one("solve_every", self.solve_every)?;
         check_positive("evidence", self.evidence)?;
+        check_positive("penalty", self.penalty)?;
         if !(self.margin.is_finite() && self.margin >= 0.0) {
             return Err(DhError::InvalidParameter {
                 field: "margin".to_owned(),
@@ -186,6 +221,7 @@ impl FlowBalanceConfig {
         check_at_least_one("confirmations", self.confirmations)?;
         check_positive("min_information", self.min_information)?;
         check_positive("noise_floor", self.noise_floor)?;
+        check_positive("unresolved_after", self.unresolved_after)?;
         check_at_least_one("change_points", self.change_points)?;
         check_at_least_one("change_interval", self.change_interval)?;
         check_at_most("change_points", self.change_points, 64)?;
@@ -216,6 +252,7 @@ impl FlowBalanceConfig {
                 [(inlet, tables.get(inlet)), (outlet, tables.get(outlet))],
                 unit,
                 self.change_points,
+                self.fit,
             )
         });
         Ok(FlowBalance {
@@ -231,6 +268,8 @@ impl FlowBalanceConfig {
             last: None,
             identified: IdentifiedList::new(),
             largest_evidence: 0.0,
+            report_sets: !ctx.wear_levelling,
+            passes: 0,
         })
     }
 }
@@ -262,7 +301,7 @@ struct Sums {
     rhs: f64,
 }
 
-/// The best single-deviation model of a solve.
+/// The best single-deviation model of a solve (greedy), or of one valve.
 #[derive(Debug, Clone, Copy)]
 struct Candidate {
     /// How much it lowers the residual.
@@ -272,6 +311,34 @@ struct Candidate {
     valve: usize,
     kind: FaultKind,
     deviation: f64,
+}
+
+/// What a chamber's solve proposes, for either fit: the deviation that explains the most,
+/// and how well it is told from any other valve's.
+#[derive(Debug, Clone, Copy)]
+struct Detection {
+    valve: usize,
+    kind: FaultKind,
+    deviation: f64,
+    /// How much it lowers the residual (valve-rows^2).
+    gain: f64,
+    /// How much less the best deviation of another valve would lower it instead.
+    margin: f64,
+}
+
+/// The kind of a deviation `deviation` of the closed side (`open = false`: a loss when
+/// open, `delta`) or the open side (`epsilon`), if it is a fault's: stuck (from
+/// [`STUCK_DEVIATION`]), degraded (closed side, from `band`).
+fn kind_of(open: bool, deviation: f64, band: f64) -> Option<FaultKind> {
+    if open {
+        (deviation >= STUCK_DEVIATION).then_some(FaultKind::StuckOpen)
+    } else if deviation >= STUCK_DEVIATION {
+        Some(FaultKind::StuckClosed)
+    } else if deviation >= band {
+        Some(FaultKind::Degraded)
+    } else {
+        None
+    }
 }
 
 /// The fit of one chamber: its valves, the present row and the running sums.
@@ -315,6 +382,22 @@ struct ChamberFit {
     scale: f64,
     /// Scale: one nominal valve over a row (m^3).
     unit: f64,
+    /// `fit = "l1"`: per change-point bank, the lasso's sums over the rows since the bank
+    /// started and its solution (columns: the scale, then `a_i` of every valve, then
+    /// `b_i`); empty under `greedy`.
+    lassos: Vec<Lasso>,
+    /// `fit = "l1"`: the present row's regressors.
+    xrow: Vec<f64>,
+    /// Greedy: the best model of each valve at the last solve.
+    valve_best: Vec<Option<Candidate>>,
+    /// The valves (and kinds) that explain the data within `margin` of the detection's,
+    /// the detection's first (room for every valve: pushing does not allocate).
+    suspects: Vec<(usize, FaultKind)>,
+    /// Since when (s) detections have passed every test but the margin, solve after solve.
+    ambiguous_since: Option<f64>,
+    /// `fit = "l1"`: the largest removal gain of any deviation the lasso selected at the
+    /// last solve, before pruning, in residual variances.
+    peak: f64,
 }
 
 impl ChamberFit {
@@ -323,6 +406,7 @@ impl ChamberFit {
         dfcus: [(Path, &dh_core::DfcuTable); 2],
         unit: f64,
         banks: usize,
+        fit: Fit,
     ) -> Self {
         let mut valves = Vec::new();
         let mut classes: Vec<(FlowClass, bool)> = Vec::new();
@@ -349,6 +433,12 @@ impl ChamberFit {
             }
         }
         let n = valves.len();
+        let banks = banks + 1;
+        // Greedy: sums per bank and deviation; L1: a lasso per bank.
+        let (sums, lassos) = match fit {
+            Fit::Greedy => (n * banks, 0),
+            Fit::L1 => (0, banks),
+        };
         Self {
             model,
             valves,
@@ -368,12 +458,18 @@ impl ChamberFit {
             g00: 0.0,
             h0: 0.0,
             zz: 0.0,
-            a: vec![Sums::default(); n * (banks + 1)],
-            b: vec![Sums::default(); n * (banks + 1)],
-            live: vec![false; banks + 1],
+            a: vec![Sums::default(); sums],
+            b: vec![Sums::default(); sums],
+            live: vec![false; banks],
             next_bank: 0,
             scale: 1.0,
             unit,
+            lassos: vec![Lasso::new(1 + 2 * n); lassos],
+            xrow: vec![0.0; 1 + 2 * n],
+            valve_best: vec![None; n],
+            suspects: Vec::with_capacity(2 * n),
+            peak: 0.0,
+            ambiguous_since: None,
         }
     }
 
@@ -423,8 +519,21 @@ impl ChamberFit {
         self.g00 = forget * self.g00 + x0 * x0;
         self.h0 = forget * self.h0 + x0 * z;
         self.zz = forget * self.zz + z * z;
+        if !self.lassos.is_empty() {
+            self.xrow[0] = x0;
+            for i in 0..n {
+                let free = !self.reported[i];
+                self.xrow[1 + i] = if free { -self.phi_on[i] * scale } else { 0.0 };
+                self.xrow[1 + n + i] = if free { self.phi_off[i] * scale } else { 0.0 };
+            }
+            for (l, &live) in self.lassos.iter_mut().zip(&self.live) {
+                if live {
+                    l.add_row(&self.xrow, forget, z);
+                }
+            }
+        }
         for (bank, &live) in self.live.iter().enumerate() {
-            if !live {
+            if !live || self.a.is_empty() {
                 continue;
             }
             for i in 0..n {
@@ -451,8 +560,12 @@ impl ChamberFit {
     fn start_bank(&mut self) {
         let n = self.valves.len();
         let k = self.next_bank;
-        self.a[k * n..(k + 1) * n].fill(Sums::default());
-        self.b[k * n..(k + 1) * n].fill(Sums::default());
+        if let Some(l) = self.lassos.get_mut(k) {
+            l.clear();
+        } else {
+            self.a[k * n..(k + 1) * n].fill(Sums::default());
+            self.b[k * n..(k + 1) * n].fill(Sums::default());
+        }
         self.live[k] = true;
         let banks = self.live.len();
         self.next_bank = if banks == 1 { 0 } else { 1 + k % (banks - 1) };
@@ -469,6 +582,7 @@ impl ChamberFit {
         let mut best: Option<Candidate> = None;
         let mut second = 0.0f64;
         let n = self.valves.len();
+        self.valve_best.fill(None);
         for i in 0..n {
             if self.reported[i] {
                 continue;
@@ -511,6 +625,7 @@ impl ChamberFit {
                     });
                 }
             }
+            self.valve_best[i] = valve_best;
             let Some(v) = valve_best else { continue };
             match best {
                 Some(b) if v.gain <= b.gain => second = second.max(v.gain),
@@ -525,8 +640,173 @@ impl ChamberFit {
         (best, second, healthy)
     }
 
+    /// The greedy fit's detection: the best single deviation, its margin over the best of
+    /// another valve; the suspects are the valves whose best deviation, of a fault's kind,
+    /// comes within `margin` residual variances of it.
+    fn greedy_detection(&mut self, cfg: &FlowBalanceConfig) -> Option<(Detection, f64)> {
+        let (best, second, _) = self.candidates(cfg);
+        let best = best?;
+        let variance = (best.residual / self.weight.max(1.0)).max(cfg.noise_floor.powi(2));
+        self.suspects.clear();
+        self.suspects.push((best.valve, best.kind));
+        for v in self.valve_best.iter().flatten() {
+            let open = v.kind == FaultKind::StuckOpen;
+            if v.valve != best.valve
+                && best.gain - v.gain < cfg.margin * variance
+                && kind_of(open, v.deviation, cfg.band).is_some()
+            {
+                self.suspects.push((v.valve, v.kind));
+            }
+        }
+        let d = Detection {
+            valve: best.valve,
+            kind: best.kind,
+            deviation: best.deviation,
+            gain: best.gain,
+            margin: best.gain - second,
+        };
+        Some((d, variance))
+    }
+
+    /// The L1 fit's detection. The lasso (penalty in residual variances, the variance
+    /// re-estimated from the refit on the lasso's support, at most three rounds) selects
+    /// the deviations; the refit on its support (unshrunk) gives their values; the
+    /// detection is the deviation whose removal raises the refit's residual most, its
+    /// margin how much less the best deviation of another valve in its place would
+    /// explain, and the suspects the other valves within `margin` residual variances.
+    /// Returns the detection with the variance, and the passes of coordinate descent.
+    fn l1_detection(&mut self, cfg: &FlowBalanceConfig) -> (Option<(Detection, f64)>, usize) {
+        let n = self.valves.len();
+        let floor = cfg.noise_floor.powi(2);
+        let (g00, h0, zz, weight) = (self.g00, self.h0, self.zz, self.weight);
+        if g00 <= 0.0 || self.lassos.is_empty() {
+            return (None, 0);
+        }
+        let mut passes = 0;
+        self.peak = 0.0;
+        // Per live bank: the lasso, its refit, the deviation whose removal costs the most;
+        // the bank where that costs the most wins: (bank, column, gain, deviation, refit,
+        // variance).
+        let mut best: Option<(usize, usize, f64, f64, Refit, f64)> = None;
+        let mut scale = h0 / g00;
+        for (k, l) in self.lassos.iter_mut().enumerate() {
+            if !self.live[k] {
+                continue;
+            }
+            l.set_scale_sums(g00, h0);
+            for i in 0..n {
+                let free = !self.reported[i];
+                l.free[1 + i] = free;
+                l.free[1 + n + i] = free;
+            }
+            // The variance: the last solve's to start with (the floor at first), then the
+            // refit's.
+            let mut variance = floor;
+            let mut fit: Refit = l.refit(Columns::scale_only(), zz);
+            for _ in 0..8 {
+                passes += l.descend(cfg.penalty, variance);
+                fit = l.refit(l.support(), zz);
+                let next = (fit.residual / weight.max(1.0)).max(floor);
+                let settled = (next / variance - 1.0).abs() < 0.1;
+                variance = next;
+                if settled {
+                    break;
+                }
+            }
+            // Backward pruning: a deviation whose removal costs less than the penalty
+            // leaves (one fault's deviation spread over columns the data do not yet tell
+            // apart gathers on one of them).
+            let mut first = true;
+            loop {
+                let mut weakest: Option<(usize, f64)> = None;
+                for &j in &fit.columns.as_slice()[1..] {
+                    let gain = l.refit(fit.columns.without(j), zz).residual - fit.residual;
+                    if first {
+                        self.peak = self.peak.max(gain / variance);
+                    }
+                    if weakest.map_or(true, |(_, g)| gain < g) {
+                        weakest = Some((j, gain));
+                    }
+                }
+                first = false;
+                match weakest {
+                    Some((j, gain)) if gain < cfg.penalty * variance => {
+                        fit = l.refit(fit.columns.without(j), zz);
+                    }
+                    _ => break,
+                }
+            }
+            variance = (fit.residual / weight.max(1.0)).max(floor);
+            let s = fit.coef_of(0);
+            if k == 0 {
+                scale = s;
+            }
+            if s <= 0.0 {
+                continue;
+            }
+            for &j in &fit.columns.as_slice()[1..] {
+                let c = fit.coef_of(j);
+                if c <= 0.0 || l.diagonal(j) < cfg.min_information {
+                    continue;
+                }
+                let without = l.refit(fit.columns.without(j), zz);
+                let gain = without.residual - fit.residual;
+                if best.map_or(true, |b| gain / variance > b.2 / b.5) {
+                    best = Some((k, j, gain, c / s, fit, variance));
+                }
+            }
+        }
+        self.scale = scale;
+        let Some((k, j, gain, deviation, fit, variance)) = best else {
+            return (None, passes);
+        };
+        let l = &self.lassos[k];
+        let valve_of = |col: usize| (col - 1) % n;
+        let open_of = |col: usize| col > n;
+        // Not a fault's deviation yet: the tests refuse it, but it is the candidate.
+        let kind = kind_of(open_of(j), deviation, cfg.band).unwrap_or(if open_of(j) {
+            FaultKind::StuckOpen
+        } else {
+            FaultKind::Degraded
+        });
+        // Another valve's deviation in its place.
+        let rest = fit.columns.without(j);
+        let mut margin = f64::INFINITY;
+        self.suspects.clear();
+        self.suspects.push((valve_of(j), kind));
+        for k in 1..l.columns() {
+            if valve_of(k) == valve_of(j) || !l.free[k] || l.diagonal(k) < cfg.min_information {
+                continue;
+            }
+            let mut alt = rest;
+            alt.push(k);
+            let r = l.refit(alt, zz);
+            let worse = r.residual - fit.residual;
+            margin = margin.min(worse);
+            if worse < cfg.margin * variance {
+                let ck = r.coef_of(k) / r.coef_of(0).max(f64::MIN_POSITIVE);
+                if let Some(kk) = kind_of(open_of(k), ck, cfg.band) {
+                    if !self.suspects.iter().any(|(v, _)| *v == valve_of(k)) {
+                        self.suspects.push((valve_of(k), kk));
+                    }
+                }
+            }
+        }
+        let d = Detection {
+            valve: valve_of(j),
+            kind,
+            deviation,
+            gain,
+            margin,
+        };
+        (Some((d, variance)), passes)
+    }
+
     /// Restarts the sums (after a valve is reported).
     fn restart(&mut self) {
+        for l in &mut self.lassos {
+            l.clear();
+        }
         self.weight = 0.0;
         self.g00 = 0.0;
         self.h0 = 0.0;
@@ -561,6 +841,11 @@ pub struct FlowBalance {
     identified: IdentifiedList,
     /// The largest gain of a candidate not reported, in residual variances.
     largest_evidence: f64,
+    /// Report unresolved detections with their consistent sets (no circulating
+    /// assignment).
+    report_sets: bool,
+    /// Coordinate-descent passes so far (`fit = "l1"`).
+    passes: u64,
 }
 
 impl FlowBalance {
@@ -577,38 +862,62 @@ impl FlowBalance {
         self.solve_and_flag(time);
     }
 
-    /// Solves both chambers' fits and flags, per chamber, the candidate deviation that
-    /// passes the tests.
+    /// Solves both chambers' fits and flags, per chamber, the detection that passes the
+    /// tests; reports it at `confirmations` solves in a row. Without the circulating
+    /// assignment, a detection that passes every test but the margin is reported as
+    /// unresolved, with the valves it cannot be told from (`consistent_with`).
     fn solve_and_flag(&mut self, time: f64) {
         self.solves += 1;
         let cfg = &self.config;
         for c in &mut self.chambers {
-            let (best, second, _) = c.candidates(cfg);
-            let Some(best) = best else {
+            let found = match cfg.fit {
+                Fit::Greedy => c.greedy_detection(cfg),
+                Fit::L1 => {
+                    let (d, passes) = c.l1_detection(cfg);
+                    self.passes += passes as u64;
+                    d
+                }
+            };
+            let Some((best, variance)) = found else {
+                self.largest_evidence = self.largest_evidence.max(c.peak);
                 c.flagged = None;
                 c.streak = 0;
                 continue;
             };
-            let variance = (best.residual / c.weight.max(1.0)).max(cfg.noise_floor.powi(2));
             let evidence = best.gain / variance;
-            let passes = evidence >= cfg.evidence
-                && (best.gain - second) / variance >= cfg.margin
-                && best.deviation >= cfg.band
-                && (best.kind != FaultKind::StuckOpen || best.deviation >= STUCK_DEVIATION);
-            if !passes {
-                self.largest_evidence = self.largest_evidence.max(evidence);
+            let open = best.kind == FaultKind::StuckOpen;
+            let fault =
+                evidence >= cfg.evidence && kind_of(open, best.deviation, cfg.band).is_some();
+            let resolved = best.margin / variance >= cfg.margin;
+            if !fault || !resolved {
                 c.flagged = None;
                 c.streak = 0;
+            }
+            if !fault {
+                self.largest_evidence = self.largest_evidence.max(evidence).max(c.peak);
+                c.ambiguous_since = None;
                 continue;
             }
-            if c.flagged == Some((best.valve, best.kind)) {
-                c.streak += 1;
+            if resolved {
+                c.ambiguous_since = None;
+                if c.flagged == Some((best.valve, best.kind)) {
+                    c.streak += 1;
+                } else {
+                    c.flagged = Some((best.valve, best.kind));
+                    c.streak = 1;
+                }
+                if c.streak < cfg.confirmations {
+                    continue;
+                }
             } else {
-                c.flagged = Some((best.valve, best.kind));
-                c.streak = 1;
-            }
-            if c.streak < cfg.confirmations {
-                continue;
+                // Unresolved: reported with its set once it has lasted (without the
+                // circulating assignment only; with it, the commands tell the valves
+                // apart in time).
+                self.largest_evidence = self.largest_evidence.max(evidence);
+                let since = *c.ambiguous_since.get_or_insert(time);
+                if !self.report_sets || time - since < cfg.unresolved_after - 1e-9 {
+                    continue;
+                }
             }
             let i = best.valve;
             let (open_flow, closed_flow) = match best.kind {
@@ -616,6 +925,19 @@ impl FlowBalance {
                 FaultKind::StuckClosed => (0.0, 0.0),
                 _ => ((1.0 - best.deviation).clamp(0.0, 1.0), 0.0),
             };
+            let mut consistent_with = ConsistentSet::EMPTY;
+            if !resolved {
+                for &(v, kind) in &c.suspects {
+                    consistent_with.push(Suspect {
+                        path: c.valves[v].path,
+                        valve: c.valves[v].index,
+                        kind,
+                    });
+                    // The other members are not commanded from now on: modelled nominal,
+                    // their deviations fixed.
+                    c.reported[v] = true;
+                }
+            }
             c.reported[i] = true;
             c.open_flow[i] = open_flow;
             c.closed_flow[i] = closed_flow;
@@ -626,8 +948,10 @@ impl FlowBalance {
                 time_s: time,
                 open_flow,
                 closed_flow,
+                consistent_with,
             });
             c.restart();
+            c.ambiguous_since = None;
         }
     }
 }
@@ -723,6 +1047,7 @@ impl FaultIdentifier for FlowBalance {
                 self.largest_evidence,
             ),
             ("unit_volume_m3".to_owned(), self.unit),
+            ("descent_passes".to_owned(), self.passes as f64),
         ]
     }
 }
@@ -735,6 +1060,8 @@ mod tests {
     fn the_documented_example_is_the_default_and_round_trips() {
         let doc = r#"
 type = "flow_balance"
+fit = "l1"
+penalty = 25.0
 bulk_modulus_estimate = 1.5e9
 memory = 0.25
 solve_every = 5
@@ -746,6 +1073,7 @@ min_information = 0.3
 noise_floor = 0.02
 change_points = 16
 change_interval = 10
+unresolved_after = 0.5
 "#;
         let c: Box<dyn FaultIdentifierConfig> = toml::from_str(doc).unwrap();
         let text = toml::to_string(&c).unwrap();
@@ -764,6 +1092,7 @@ change_interval = 10
             valve: &valve,
             sample_time: 4e-3,
             sensor_period: 1e-3,
+            wear_levelling: true,
         };
         for (c, field) in [
             (
