@@ -1,7 +1,8 @@
 //! Benchmark of the flow-balance fault identifier (`fault_handling.mode = "identify"`) on
-//! the paper's 4 x 16 equal valve: its observation of one sensor sample (1 ms: the valve
-//! flows between the modelled break points and the running sums of every deviation, with
-//! the periodic solve every 5 rows amortised), and the periodic solve alone.
+//! the paper's 4 x 16 equal valve, for both fits (`l1`, the default, and `greedy`): its
+//! observation of one sensor sample (1 ms: the valve flows between the modelled break
+//! points and the running sums, with the periodic solve every 5 rows amortised), and the
+//! periodic solve alone.
 //!
 //! The samples are those of a simulated `identify` run of `paper_tracking(250)` with valve
 //! PA 3 stuck closed at 0.5 s; before timing, the bench replays them through a fresh
@@ -12,7 +13,7 @@
 use std::hint::black_box;
 
 use criterion::{BatchSize, Criterion};
-use dh::controllers::FlowBalanceConfig;
+use dh::controllers::{identify::Fit, FlowBalanceConfig};
 use dh::core::{
     FaultIdentifier, FaultKind, FaultMode, IdentifierContext, Measurements, Path, ValveCommand,
     ValveFault,
@@ -47,26 +48,45 @@ fn identifier(c: &mut Criterion) {
         sensor_period: 1e-3,
         wear_levelling: true,
     };
-    let fresh = FlowBalanceConfig::default()
-        .build_identifier(&ctx)
-        .expect("the identifier builds");
+    let mut group = c.benchmark_group("identifier");
+    for (suffix, fit) in [("", Fit::L1), ("_greedy", Fit::Greedy)] {
+        let config = FlowBalanceConfig {
+            fit,
+            ..Default::default()
+        };
+        bench_fit(&mut group, suffix, &config, &ctx, &samples);
+    }
+    group.finish();
+}
+
+/// The two benchmarks of one fit, after checking that it finds the run's fault.
+fn bench_fit(
+    group: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+    suffix: &str,
+    config: &FlowBalanceConfig,
+    ctx: &IdentifierContext<'_>,
+    samples: &[(Measurements, ValveCommand)],
+) {
+    let fresh = config.build_identifier(ctx).expect("the identifier builds");
     let mut replay = fresh.clone();
-    for (m, cmd) in &samples {
+    for (m, cmd) in samples {
         replay.observe(m, cmd);
     }
     let found = replay.identified();
-    eprintln!("identified {found:?} over {} samples", samples.len());
+    eprintln!(
+        "{config:?}: identified {found:?} over {} samples",
+        samples.len()
+    );
     assert!(
         found
             .iter()
             .any(|f| f.path == Path::PA && f.valve == 3 && f.kind == FaultKind::StuckClosed),
         "{found:?}"
     );
-    let mut group = c.benchmark_group("identifier");
     // One sample at a time, cycling through the run (restarting from a fresh identifier).
     let mut running = fresh.clone();
     let mut k = 0;
-    group.bench_function("observe_equal_4x16", |b| {
+    group.bench_function(format!("observe_equal_4x16{suffix}"), |b| {
         b.iter(|| {
             if k == samples.len() {
                 k = 0;
@@ -82,14 +102,13 @@ fn identifier(c: &mut Criterion) {
     for (m, cmd) in samples.iter().take(1000) {
         warm.observe(m, cmd);
     }
-    group.bench_function("solve_equal_4x16", |b| {
+    group.bench_function(format!("solve_equal_4x16{suffix}"), |b| {
         b.iter_batched_ref(
             || warm.clone(),
             |id| id.solve(black_box(1.0)),
             BatchSize::SmallInput,
         )
     });
-    group.finish();
 }
 
 // What `criterion_group!` and `criterion_main!` expand to, without their undocumented

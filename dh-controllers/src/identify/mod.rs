@@ -38,23 +38,57 @@
 //! with `F = sum_i Phi_on,i` the nominal flow (valves already identified enter `F` with
 //! their identified flows, and their own deviations are fixed at zero).
 //!
-//! ## The sparse fit
+//! All flows are scaled to one nominal valve's flow over a row (1.3 l/min at 3.5 MPa for
+//! 4 ms: 87 mm^3), so the excitation counts "valve-rows". The sums over the rows are
+//! running sums with exponential forgetting (time constant `memory`); so that rows before
+//! a fault do not dilute it, a deviation may start at any of the last `change_points`
+//! candidate change times (one every `change_interval` rows, a *bank* of sums each) or with
+//! the fit (bank 0), while `s` is fitted over every row. Faults are few, so the fit is
+//! sparse, in one of two ways (`fit`).
 //!
-//! Faults are few (Ersfolk et al. 2018 fit the deviations L1-regularised for that reason).
-//! We fit them sparse greedily, one valve at a time, as orthogonal matching pursuit does:
-//! the least squares over the rows with exponential forgetting (time constant `memory`)
-//! of the healthy model (`s` alone) is compared with every model of one deviation
-//! (`s` and one `a_i`, or `s` and one `b_i`, with `a_i, b_i >= 0`); the deviation that
-//! lowers the residual the most is the candidate. Each comparison is a 2 x 2 least squares
-//! from running sums, so the sums cost `O(N)` per row and a solve `O(N)` for a chamber of
-//! `N` valves, and there is no penalty weight to tune: the tests below are in units of the
-//! residual variance. All flows are scaled to one nominal valve's flow over a row
-//! (1.3 l/min at 3.5 MPa for 4 ms: 87 mm^3), so the excitation counts "valve-rows".
+//! ## The L1 fit (`fit = "l1"`, the default)
 //!
-//! The candidate of a chamber is flagged when (at a solve every `solve_every` rows)
+//! As Ersfolk et al. (2018): per chamber and bank, the non-negative lasso over all `2N`
+//! deviations of the chamber's `N` valves plus the unpenalised scale `s`,
+//!
+//! ```text
+//! minimise  1/2 |z - X beta|^2  +  sum_j lambda_j beta_j,   beta_j >= 0 (j > 0),
+//! lambda_j  =  sqrt(penalty  sigma^2  G_jj)
+//! ```
+//!
+//! from running sums of the Gram matrix `G = X^T X` (`(2N + 1)^2` entries per bank, updated
+//! once per row) and the cross term `X^T z`, solved at each periodic solve by cyclic
+//! coordinate descent warm-started from the last solution. The weight `lambda_j` puts the
+//! penalty in units of the residual variance `sigma^2`: a deviation alone enters when it
+//! would lower the residual by more than `penalty` variances, whatever the scenario's
+//! scale, so it needs no per-scenario tuning.
+//! `sigma^2` is re-estimated from the fit (as the scaled lasso, Sun and Zhang 2012),
+//! starting from `noise_floor^2` at each solve, so that a large unexplained fault cannot
+//! hold the penalty up. The lasso's support is then refitted by plain non-negative least
+//! squares (the relaxed lasso: unshrunk deviations) and pruned backwards: a deviation whose
+//! removal costs less than `penalty` variances leaves (one fault's deviation spread over
+//! columns the data do not yet tell apart gathers on one). The detection of the bank is
+//! the deviation whose removal costs the most (its *gain*); the chamber's is that of the
+//! bank where the gain is largest in variances. Its margin is how much less the best
+//! deviation of any other valve in its place (a refit with that column instead) would
+//! explain. Cost per row: one `(2N + 1)^2` update per live bank; per solve, the descent
+//! and a few refits of at most 12 columns per bank, and up to `2N` refits for the margin.
+//!
+//! ## The greedy fit (`fit = "greedy"`)
+//!
+//! One valve at a time, as orthogonal matching pursuit does: the least squares of the
+//! healthy model (`s` alone) is compared with every model of one deviation (`s` and one
+//! `a_i`, or `s` and one `b_i`, with `a_i, b_i >= 0`) in every bank; the deviation that
+//! lowers the residual the most is the detection, its margin the difference to the best
+//! deviation of another valve. Each comparison is a 2 x 2 least squares from running
+//! sums, so the sums cost `O(N)` per row and bank and a solve `O(N)` per bank.
+//!
+//! ## Flagging (both fits)
+//!
+//! A chamber's detection is flagged when (at a solve every `solve_every` rows)
 //!
 //! * it lowers the residual by at least `evidence` times the residual variance (that of
-//!   the candidate's model per row, at least `noise_floor^2`),
+//!   the detection's model per row, at least `noise_floor^2`),
 //! * by at least `margin` times the variance more than the best deviation of any other
 //!   valve (so two valves the data do not yet tell apart are left until they do),
 //! * its excitation (the sum of its squared regressor) is at least `min_information`,
@@ -65,6 +99,14 @@
 //! at `confirmations` consecutive solves. The chamber's sums then restart with the valve's
 //! identified flow in `F`, so a second fault is found the same way.
 //!
+//! Without the circulating assignment ([`IdentifierContext::wear_levelling`] false), a
+//! detection that passes every test but the margin for `unresolved_after` seconds is
+//! reported *unresolved*: [`IdentifiedFault::consistent_with`] lists the valves (and the
+//! fault each would have) whose deviation in its place explains the data within `margin`
+//! variances, the smallest set the data cannot split. The other members are then not
+//! commanded (modelled nominal, their deviations fixed), so that whichever member is
+//! faulty the model stays right.
+//!
 //! What cannot be identified: a fault that never changes the flow (a stuck-closed valve
 //! never commanded open); under the paper's fixed assignment, valves that the commands
 //! never tell apart (so `identify` turns the circulating assignment on by default); a
@@ -74,9 +116,11 @@
 //! ## Reference
 //! Ersfolk, Linjama et al. (2018), *Online fault identification of digital hydraulic
 //! valves using a combined model-based and data-driven approach*: a flow-balance model,
-//! pressure measurements in normal operation, a sparse fit because faults are few. The
-//! per-chamber scale, the open/closed deviations, the greedy (one valve at a time) fit
-//! instead of their L1 penalty, the forgetting and the tests are our reading.
+//! pressure measurements in normal operation, an L1-regularised fit because faults are
+//! few. The per-chamber scale, the open/closed deviations, the change-point banks, the
+//! penalty in residual variances, the relaxed refit and pruning, the greedy alternative,
+//! the forgetting and the tests are our reading. Sun, Zhang (2012), *Scaled sparse linear
+//! regression*, for estimating the noise level with the lasso.
 //!
 //! [`ValveDynamics`]: dh_valves::dynamics::ValveDynamics
 
