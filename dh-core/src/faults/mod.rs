@@ -619,7 +619,7 @@ pub const MAX_CONSISTENT: usize = 16;
 /// The valves an unresolved detection cannot tell apart: up to [`MAX_CONSISTENT`]
 /// [`Suspect`]s in a fixed array (copying or filling it never allocates); serialized as a
 /// list.
-#[derive(Debug, Clone, Copy)]
+#[derive(Clone, Copy)]
 pub struct ConsistentSet {
     len: usize,
     members: [Suspect; MAX_CONSISTENT],
@@ -667,6 +667,12 @@ impl ConsistentSet {
     /// How many are listed.
     pub fn len(&self) -> usize {
         self.len
+    }
+}
+
+impl std::fmt::Debug for ConsistentSet {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_list().entries(self.as_slice()).finish()
     }
 }
 
