@@ -9,6 +9,13 @@ use crate::scenario::{Format, Resolved, Source};
 /// The longest simulated time (s) a fuzzed document runs for: 20 sensor samples of 1 ms.
 pub const MAX_FUZZ_DURATION: f64 = 0.02;
 
+/// The most plant integration steps a fuzzed run may take (`Simulation::integration_steps`):
+/// about half a second, well inside libFuzzer's `-timeout=10`. A document that asks for
+/// more (a 20 ms run at `plant.integration_step = 2.5e-10` is 8e7 steps, legal and about a
+/// minute) is built but not run: long legal work is the work limits' concern (docs/cli.md,
+/// "Limits on the work of a run"), not a fault the fuzzer should report as a timeout.
+pub const MAX_FUZZ_STEPS: u64 = 1_000_000;
+
 /// How far a fuzzed document got.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Outcome {
@@ -16,6 +23,8 @@ pub enum Outcome {
     Unparsed,
     /// Parsed, refused while building (validation).
     Refused,
+    /// Built; not run, as it would take more than [`MAX_FUZZ_STEPS`] integration steps.
+    TooLong,
     /// Built; the run stopped with an error (a state that left its bounds).
     Failed,
     /// Built and ran; every metric and trace number is finite.
@@ -23,8 +32,9 @@ pub enum Outcome {
 }
 
 /// Parses `text` (TOML if `selector` is even, JSON if odd) as a scenario, builds it and runs
-/// it for at most [`MAX_FUZZ_DURATION`]. Panics (the fuzzer's finding) if anything panics,
-/// or if a run that succeeds has a non-finite number in its trace or metrics.
+/// it for at most [`MAX_FUZZ_DURATION`] (if that takes at most [`MAX_FUZZ_STEPS`]). Panics
+/// (the fuzzer's finding) if anything panics, or if a run that succeeds has a non-finite
+/// number in its trace or metrics.
 pub fn scenario_document(selector: u8, text: &str) -> Outcome {
     let src = Source {
         label: "fuzz".to_owned(),
@@ -49,6 +59,9 @@ pub fn scenario_document(selector: u8, text: &str) -> Outcome {
     let Ok(sim) = resolved.scenario.build() else {
         return Outcome::Refused;
     };
+    if sim.integration_steps() > MAX_FUZZ_STEPS {
+        return Outcome::TooLong;
+    }
     run_checked(sim)
 }
 

@@ -4,6 +4,7 @@
 //! document), run through the target's own body, `dh_cli::fuzzing::scenario_document`.
 
 use std::path::Path;
+use std::time::Instant;
 
 use dh_cli::fuzzing::{scenario_document, Outcome};
 
@@ -47,4 +48,27 @@ fn every_input_the_fuzzer_found_is_handled() {
         let outcome = run(&bytes);
         println!("{name}: {outcome:?}");
     }
+}
+
+/// The only finding of a 27-minute fuzz run (a libFuzzer timeout, not a panic):
+/// `binary-4x4-ncand` at `plant.integration_step = 2.5e-10`, whose 20 ms are 8e7 RK4 steps,
+/// within the work limits and about a minute long. Minimised by hand: the seed of
+/// `paper-250kg` with only the step changed does the same. The target now builds such a
+/// document and does not run it (`MAX_FUZZ_STEPS`).
+#[test]
+fn a_legal_but_long_run_is_built_and_not_run() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let found = std::fs::read(
+        dir.join("fuzz/regressions/timeout-7feca0db717f610803b5beb4da536c33f97aa7e4"),
+    )
+    .unwrap();
+    let seed = std::fs::read_to_string(dir.join("fuzz/seeds/scenario/paper-250kg.toml.seed"))
+        .unwrap();
+    let minimal = seed.replace("integration_step = 2.5e-5", "integration_step = 2.5e-10");
+    assert_ne!(minimal, seed);
+    let t0 = Instant::now();
+    assert_eq!(run(&found), Some(Outcome::TooLong));
+    assert_eq!(run(minimal.as_bytes()), Some(Outcome::TooLong));
+    let wall = t0.elapsed().as_secs_f64();
+    assert!(wall < 5.0, "{wall} s");
 }

@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use dh_core::error::check_positive;
+use dh_core::error::{check_positive, Number};
 use dh_core::{DhError, Result};
 
 use super::config::RobustConfig;
@@ -177,7 +177,8 @@ impl RobustProblem {
     }
 
     /// Whether Delta_M covers the envelope of |Delta|: the largest ratio envelope/Delta_M.
-    pub fn bound_check(&self) -> BoundCheck {
+    /// An error naming `frequency` if the ratio is NaN somewhere (see [`Self::velocity_margin`]).
+    pub fn bound_check(&self) -> Result<BoundCheck> {
         let b = self.config.delta_bound;
         let grid: Vec<f64> = self
             .omega
@@ -191,21 +192,30 @@ impl RobustProblem {
             |w| self.delta_envelope_at(w) / b.at(w),
             -1.0,
         );
-        BoundCheck {
+        let ext = finite_verdict(ext, "the ratio of the |Delta| envelope to Delta_M")?;
+        Ok(BoundCheck {
             covers: ext.value < 1.0,
             max_ratio: ext.value,
             omega_rad_per_s: ext.omega_rad_per_s,
             interior: ext.interior,
-        }
+        })
     }
 
     /// The velocity-loop margin at gain `k_pvel` (N s/m): min over w of
     /// |(1 + G_N K)/(G_N K)| / bound, with Delta_M (eq 19) or the grid envelope (eq 17).
+    ///
+    /// A margin that is NaN somewhere (a response that overflows a 64-bit float, such as
+    /// the integrators' `1/omega` at `frequency.min_rad_per_s = 1e-300`) is an error naming
+    /// `frequency` and the frequency: no verdict, nor a gain search, is built on a NaN.
     pub fn velocity_margin(&self, k_pvel: f64, bound: VelocityBound) -> Result<Extremum> {
         check_positive("velocity_gain", k_pvel)?;
         let b = self.config.delta_bound;
         let ratio_at = |w: f64, env: f64| self.velocity_inverse_complementary(k_pvel, w) / env;
-        Ok(match bound {
+        let what = match bound {
+            VelocityBound::DeltaM => "the velocity-loop criterion (eq 19)",
+            VelocityBound::GridEnvelope => "the velocity-loop criterion (eq 17)",
+        };
+        let ext = match bound {
             VelocityBound::DeltaM => {
                 let grid: Vec<f64> = self.omega.iter().map(|&w| ratio_at(w, b.at(w))).collect();
                 extremum(&self.omega, &grid, |w| ratio_at(w, b.at(w)), 1.0)
@@ -224,12 +234,14 @@ impl RobustProblem {
                     1.0,
                 )
             }
-        })
+        };
+        finite_verdict(ext, what)
     }
 
     /// The position-loop margin with the PID's gains scaled by `scale`: min over w of
     /// |(1 + G_N,pos G_p)/(G_N,pos G_p)| / envelope of |Delta_pos| (eq 17 applied to the
-    /// position loop, as in the paper's Fig. 7).
+    /// position loop, as in the paper's Fig. 7). A NaN is an error, as in
+    /// [`Self::velocity_margin`].
     pub fn position_margin(&self, scale: f64) -> Result<Extremum> {
         check_positive("position_pid scale", scale)?;
         let grid: Vec<f64> = self
@@ -238,12 +250,13 @@ impl RobustProblem {
             .zip(&self.delta_pos_envelope)
             .map(|(&w, &e)| self.position_inverse_complementary(scale, w) / e)
             .collect();
-        Ok(extremum(
+        let ext = extremum(
             &self.omega,
             &grid,
             |w| self.position_inverse_complementary(scale, w) / self.delta_pos_envelope_at(w),
             1.0,
-        ))
+        );
+        finite_verdict(ext, "the position-loop criterion (eq 17)")
     }
 
     /// The velocity-loop criterion at the configured K_Pvel and the largest passing K_Pvel.
@@ -289,6 +302,22 @@ impl RobustProblem {
     }
 }
 
+/// `ext` if its value is a number; else an error naming `frequency` and where `what` is NaN.
+fn finite_verdict(ext: Extremum, what: &str) -> Result<Extremum> {
+    if ext.value.is_nan() {
+        return Err(DhError::InvalidConfig {
+            field: "frequency".into(),
+            reason: format!(
+                "{what} is NaN at omega = {} rad/s: a frequency response overflows a 64-bit \
+                 float there, so no verdict can be given; keep the grid where the responses \
+                 are finite (raise `frequency.min_rad_per_s` or lower `frequency.max_rad_per_s`)",
+                Number(ext.omega_rad_per_s)
+            ),
+        });
+    }
+    Ok(ext)
+}
+
 fn nan_max(a: f64, b: f64) -> f64 {
     if b.is_nan() || a.is_nan() {
         f64::NAN
@@ -300,7 +329,7 @@ fn nan_max(a: f64, b: f64) -> f64 {
 /// The extremum of `f` over the grid (`grid[i] = f(omega[i])`): its minimum for
 /// `sign = 1`, its maximum for `sign = -1`, refined by a golden-section search in ln omega
 /// between the neighbours of the best grid point. A NaN counts as the worst value (it is
-/// returned, so a criterion built on it fails).
+/// returned, and [`finite_verdict`] turns it into an error).
 fn extremum(omega: &[f64], grid: &[f64], f: impl Fn(f64) -> f64, sign: f64) -> Extremum {
     // Minimise key = sign * f; NaN maps to -inf so it wins and is reported.
     let key = |v: f64| {

@@ -170,7 +170,7 @@ pub struct RobustReport {
 /// ```
 pub fn analyse(config: &RobustConfig) -> Result<RobustReport> {
     let problem = RobustProblem::new(config)?;
-    let bound = problem.bound_check();
+    let bound = problem.bound_check()?;
     let eq19 = problem.velocity_criterion(VelocityBound::DeltaM)?;
     let eq17 = problem.velocity_criterion(VelocityBound::GridEnvelope)?;
     let pos = problem.position_criterion()?;
@@ -378,6 +378,21 @@ mod tests {
         c.position_step.duration_s = 1.0;
         c.position_step.step_s = 50e-6;
         c
+    }
+
+    /// Issue 13: at `frequency.min_rad_per_s = 1e-300` the integrators' responses overflow
+    /// and the margins are NaN; the analysis used to report `criterion_holds = false` and
+    /// null margins with exit 0.
+    #[test]
+    fn a_nan_margin_is_an_error_naming_the_frequency_grid() {
+        for (min, max) in [(1e-300, 1e4), (0.1, 1e300)] {
+            let mut c = tiny();
+            c.frequency.min_rad_per_s = min;
+            c.frequency.max_rad_per_s = max;
+            let e = analyse(&c).unwrap_err();
+            assert_eq!(e.field(), Some("frequency"), "{e}");
+            assert!(e.to_string().contains("NaN at omega"), "{e}");
+        }
     }
 
     #[test]
