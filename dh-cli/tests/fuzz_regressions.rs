@@ -62,8 +62,8 @@ fn a_legal_but_long_run_is_built_and_not_run() {
         dir.join("fuzz/regressions/timeout-7feca0db717f610803b5beb4da536c33f97aa7e4"),
     )
     .unwrap();
-    let seed = std::fs::read_to_string(dir.join("fuzz/seeds/scenario/paper-250kg.toml.seed"))
-        .unwrap();
+    let seed =
+        std::fs::read_to_string(dir.join("fuzz/seeds/scenario/paper-250kg.toml.seed")).unwrap();
     let minimal = seed.replace("integration_step = 2.5e-5", "integration_step = 2.5e-10");
     assert_ne!(minimal, seed);
     let t0 = Instant::now();

@@ -178,10 +178,11 @@ struct Counts {
 }
 
 /// Whether `message` names one of the keys (or a prefix of one) of `doc` or `mutated`,
-/// as `` `key` ``.
+/// as `` `key` ``: a leaf, or a table (an empty one has no leaves: `run.sample_timex = {}`).
 fn names_a_key(message: &str, docs: &[&Value]) -> bool {
     let mut keys: Vec<String> = Vec::new();
     for d in docs {
+        tables(d, "", &mut keys);
         for (k, _) in leaves(d) {
             let segs = segments(&k);
             for n in 1..=segs.len() {

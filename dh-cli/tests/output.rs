@@ -33,12 +33,14 @@ fn names(dir: &Path) -> Vec<String> {
 fn work_beyond_the_limits_is_refused_at_once() {
     let d = tempfile::tempdir().unwrap();
     let cases: &[(&[&str], &[&str])] = &[
-        // The step count of 4 s at 1e-308 s saturated, and the run never ended.
+        // The step count of 4 s at 1e-308 s saturated, and the run never ended; the
+        // saturated count is a lower bound, and says so.
         (
             &["simulate", "--set", "plant.integration_step=1e-308"],
             &[
                 "`plant.integration_step`",
-                "integration steps",
+                "at least 7.378697629483821e22 integration steps",
+                "at least 18446744073709552000 plant steps each",
                 "1000000000",
             ],
         ),

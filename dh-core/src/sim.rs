@@ -228,12 +228,19 @@ impl Scenario {
             } else {
                 samples_key.to_owned()
             };
+            // The plant's count saturates (a step of 1e-308 s is 1e305 per sample): then
+            // it and the total are lower bounds.
+            let at_least = if per_sample.steps == u64::MAX {
+                "at least "
+            } else {
+                ""
+            };
             return Err(DhError::InvalidConfig {
                 field,
                 reason: format!(
-                    "the run would take {} integration steps ({what} of {} s: \
-                     {sensor_steps} sensor samples of {} s, {} plant steps each), more than \
-                     the limit of {MAX_INTEGRATION_STEPS} per run",
+                    "the run would take {at_least}{} integration steps ({what} of {} s: \
+                     {sensor_steps} sensor samples of {} s, {at_least}{} plant steps each), \
+                     more than the limit of {MAX_INTEGRATION_STEPS} per run",
                     number::format(total as f64),
                     number::format(duration),
                     number::format(run.sensor_period),
