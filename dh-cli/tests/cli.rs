@@ -854,6 +854,17 @@ fn unknown_plugin_types_list_the_known_ones() {
 }
 
 #[test]
+fn an_identifier_is_checked_whatever_the_mode() {
+    // Mode `none` (the default) does not run the identifier, but a bad setting of one the
+    // scenario describes is refused all the same.
+    let d = Dir::new();
+    d.refuses_set(
+        "fault_handling.identifier={type=\"flow_balance\", change_points=65}",
+        &["fault_handling.identifier", "change_points"],
+    );
+}
+
+#[test]
 fn the_switch_weight_is_a_controller_key() {
     let d = Dir::new();
     d.refuses_set("controller.switch_weight=-1", &["controller.switch_weight"]);

@@ -173,17 +173,22 @@ impl FaultRun {
                     .to_owned(),
             });
         }
+        let ctx = IdentifierContext {
+            geometry: &scenario.cylinder,
+            valve: &scenario.valve,
+            sample_time: scenario.run.sample_time,
+            sensor_period: scenario.run.sensor_period,
+            wear_levelling,
+        };
         let identifier = if handling.mode == FaultMode::Identify {
-            let ctx = IdentifierContext {
-                geometry: &scenario.cylinder,
-                valve: &scenario.valve,
-                sample_time: scenario.run.sample_time,
-                sensor_period: scenario.run.sensor_period,
-                wear_levelling,
-            };
             let config = handling.identifier_config().within("fault_handling")?;
             Some(config.build(&ctx).within("fault_handling.identifier")?)
         } else {
+            // A described identifier that this mode does not run is still checked, so a
+            // bad setting is refused whatever the mode.
+            if let Some(config) = &handling.identifier {
+                config.build(&ctx).within("fault_handling.identifier")?;
+            }
             None
         };
         let mut faults: Vec<(usize, ValveFault)> =
