@@ -312,6 +312,9 @@ fn fault_rows(r: &FaultReport) -> Vec<(String, String)> {
         let mut text = format!("effective {}", ms(o.fault_effective_at_s));
         if r.mode == dh_core::FaultMode::Identify {
             text.push_str(&format!(", identified {}", ms(o.identified_at_s)));
+            if o.identified_at_s.is_none() && o.suspected_at_s.is_some() {
+                text.push_str(&format!(", in a consistent set {}", ms(o.suspected_at_s)));
+            }
         }
         rows.push((format!("fault {}", o.fault.display()), text));
     }
@@ -321,9 +324,20 @@ fn fault_rows(r: &FaultReport) -> Vec<(String, String)> {
             .iter()
             .any(|o| o.fault.path == i.path && o.fault.valve == i.valve && o.fault.kind == i.kind);
         if !listed {
+            let members = i.consistent_with.as_slice();
+            let note = if members.is_empty() {
+                "not a fault of the scenario".to_owned()
+            } else {
+                // An unresolved detection: the data cannot tell these valves apart.
+                let list: Vec<String> = members
+                    .iter()
+                    .map(|m| format!("{}:{}", m.path.name(), m.valve))
+                    .collect();
+                format!("consistent with {}", list.join(", "))
+            };
             rows.push((
                 format!("identified {}:{}:{}", i.path.name(), i.valve, i.kind.name()),
-                format!("at {} s (not a fault of the scenario)", sig(i.time_s, 4)),
+                format!("at {} s ({note})", sig(i.time_s, 4)),
             ));
         }
     }
