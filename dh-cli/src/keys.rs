@@ -735,9 +735,9 @@ fn describe_set_error(a: &Assignment, key: &str, e: &SetError, cx: &Context<'_>)
             if full != key && !hint.contains("did you mean") {
                 // A whole table is missing, e.g. `outer_loop` of a force-control scenario.
                 format!(
-                    "--set {}: there is no `{full}` here, so `{key}` cannot be set{alias} (an \
-                     optional part that this document leaves out can only be added by editing \
-                     a copy of it){hint}",
+                    "--set {}: there is no `{full}` here, so `{key}` cannot be set{alias} (add \
+                     the missing table whole, as an inline table: `--set '{full}={{...}}'` with \
+                     its `type` and keys, or edit a copy of the document){hint}",
                     a.display()
                 )
             } else {
