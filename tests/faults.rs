@@ -230,11 +230,21 @@ fn the_identifier_finds_stuck_valves_and_no_healthy_one() {
         report.wear_levelling,
         "identify circulates the valves by default"
     );
+    finds_each_stuck_valve(|_| {});
+}
+
+/// Runs the paper's tracking under `identify` (1.2 s, `configure`d) once with PA valve 3
+/// stuck closed and once with BT valve 6 stuck open, both from 0.5 s, and checks that each
+/// is identified within 0.5 s (its identification delay is that valve's with that kind)
+/// and is the only valve reported.
+fn finds_each_stuck_valve(configure: impl Fn(&mut Scenario)) {
     for fault in [
         ValveFault::new(Path::PA, 3, FaultKind::StuckClosed, 0.5),
         ValveFault::new(Path::BT, 6, FaultKind::StuckOpen, 0.5),
     ] {
-        let (_, _, report) = run(&with(paper(1.2), FaultMode::Identify, &[fault]));
+        let mut s = with(paper(1.2), FaultMode::Identify, &[fault]);
+        configure(&mut s);
+        let (_, _, report) = run(&s);
         let o = &report.faults[0];
         let delay = o.identification_delay_s.unwrap_or(f64::INFINITY);
         assert!(delay <= 0.5, "{fault:?}: {o:?} {:?}", report.identified);
@@ -246,21 +256,12 @@ fn the_identifier_finds_stuck_valves_and_no_healthy_one() {
 #[test]
 fn the_greedy_fit_finds_them_too() {
     use dh::controllers::{identify::Fit, FlowBalanceConfig};
-    for fault in [
-        ValveFault::new(Path::PA, 3, FaultKind::StuckClosed, 0.5),
-        ValveFault::new(Path::BT, 6, FaultKind::StuckOpen, 0.5),
-    ] {
-        let mut s = with(paper(1.2), FaultMode::Identify, &[fault]);
+    finds_each_stuck_valve(|s| {
         s.fault_handling.identifier = Some(Box::new(FlowBalanceConfig {
             fit: Fit::Greedy,
             ..Default::default()
         }));
-        let (_, _, report) = run(&s);
-        let o = &report.faults[0];
-        let delay = o.identification_delay_s.unwrap_or(f64::INFINITY);
-        assert!(delay <= 0.5, "{fault:?}: {o:?} {:?}", report.identified);
-        assert_eq!(report.identified.len(), 1, "{:?}", report.identified);
-    }
+    });
 }
 
 /// Without the circulating assignment the paper's coding never opens PA valves 12-15 in
