@@ -23,10 +23,12 @@ pub(super) struct Sums {
     pub(super) rhs: f64,
 }
 
-/// The best single-deviation model of a solve (greedy), or of one valve.
+/// A single-deviation model: one valve's deviation of one kind, how much it explains and
+/// what it leaves. The greedy fit's best of a solve or of one valve; the L1 fit's
+/// detected deviation.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct Candidate {
-    /// How much it lowers the residual.
+    /// How much it lowers the residual (valve-rows^2).
     pub(super) gain: f64,
     /// Its residual.
     pub(super) residual: f64,
@@ -39,12 +41,9 @@ pub(super) struct Candidate {
 /// and how well it is told from any other valve's.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct Detection {
-    pub(super) valve: usize,
-    pub(super) kind: FaultKind,
-    pub(super) deviation: f64,
-    /// How much it lowers the residual (valve-rows^2).
-    pub(super) gain: f64,
-    /// How much less the best deviation of another valve would lower it instead.
+    /// The deviation that explains the most.
+    pub(super) best: Candidate,
+    /// How much less the best deviation of another valve would lower the residual instead.
     pub(super) margin: f64,
 }
 
@@ -388,10 +387,7 @@ impl ChamberFit {
             }
         }
         let d = Detection {
-            valve: best.valve,
-            kind: best.kind,
-            deviation: best.deviation,
-            gain: best.gain,
+            best,
             margin: best.gain - second,
         };
         Some((d, variance))
@@ -525,10 +521,13 @@ impl ChamberFit {
             }
         }
         let d = Detection {
-            valve: valve_of(j),
-            kind,
-            deviation,
-            gain,
+            best: Candidate {
+                gain,
+                residual: fit.residual,
+                valve: valve_of(j),
+                kind,
+                deviation,
+            },
             margin,
         };
         (Some((d, variance)), passes)

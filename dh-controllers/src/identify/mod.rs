@@ -139,7 +139,7 @@ use dh_valves::dynamics::{ValveDynamics, TIME_EPSILON};
 mod chamber;
 mod lasso;
 
-use chamber::{kind_of, ChamberFit};
+use chamber::{kind_of, ChamberFit, Detection};
 use lasso::{Columns, Lasso, Refit};
 
 /// How the flow-balance identifier fits the deviations (`fit`).
@@ -385,7 +385,7 @@ impl FlowBalance {
                     d
                 }
             };
-            let Some((best, variance)) = found else {
+            let Some((Detection { best, margin }, variance)) = found else {
                 self.largest_evidence = self.largest_evidence.max(c.peak);
                 c.flagged = None;
                 c.streak = 0;
@@ -395,7 +395,7 @@ impl FlowBalance {
             let open = best.kind == FaultKind::StuckOpen;
             let fault =
                 evidence >= cfg.evidence && kind_of(open, best.deviation, cfg.band).is_some();
-            let resolved = best.margin / variance >= cfg.margin;
+            let resolved = margin / variance >= cfg.margin;
             if !fault || !resolved {
                 c.flagged = None;
                 c.streak = 0;
@@ -601,43 +601,16 @@ unresolved_after = 0.5
             sensor_period: 1e-3,
             wear_levelling: true,
         };
-        for (c, field) in [
-            (
-                FlowBalanceConfig {
-                    memory: 0.0,
-                    ..Default::default()
-                },
-                "memory",
-            ),
-            (
-                FlowBalanceConfig {
-                    band: 0.8,
-                    ..Default::default()
-                },
-                "band",
-            ),
-            (
-                FlowBalanceConfig {
-                    margin: -1.0,
-                    ..Default::default()
-                },
-                "margin",
-            ),
-            (
-                FlowBalanceConfig {
-                    solve_every: 0,
-                    ..Default::default()
-                },
-                "solve_every",
-            ),
-            (
-                FlowBalanceConfig {
-                    change_points: 65,
-                    ..Default::default()
-                },
-                "change_points",
-            ),
-        ] {
+        let cases: [(fn(&mut FlowBalanceConfig), &str); 5] = [
+            (|c| c.memory = 0.0, "memory"),
+            (|c| c.band = 0.8, "band"),
+            (|c| c.margin = -1.0, "margin"),
+            (|c| c.solve_every = 0, "solve_every"),
+            (|c| c.change_points = 65, "change_points"),
+        ];
+        for (spoil, field) in cases {
+            let mut c = FlowBalanceConfig::default();
+            spoil(&mut c);
             let e = c.build_identifier(&ctx).unwrap_err();
             assert_eq!(e.field(), Some(field), "{e}");
         }
