@@ -2,7 +2,7 @@
 //! inputs it found are regression tests of the normal suite (`dh-cli/tests/fuzz_regressions.rs`)
 //! running exactly the same code. See docs/testing.md, "Fuzzing".
 
-use dh_core::Simulation;
+use dh_core::{Metrics, Simulation, Trace};
 
 use crate::scenario::{Format, Resolved, Source};
 
@@ -70,32 +70,87 @@ fn run_checked(mut sim: Simulation) -> Outcome {
     let Ok(trace) = sim.run() else {
         return Outcome::Failed;
     };
+    if let Some(what) = non_finite(&trace, &sim.metrics()) {
+        panic!("non-finite {what}");
+    }
+    Outcome::Ran
+}
+
+/// The first number of a run that is not finite, with its name and, for a trace row, its
+/// time (`pressure A = NaN at t = 0.012`, `metric rms_position_error_m = inf`); `None` if
+/// every one is finite. It reads each row's time, references, states, measurements, force
+/// reference and prediction, then every metric. The check of the fuzz target and of the
+/// mutation property test (docs/testing.md).
+pub fn non_finite(trace: &Trace, metrics: &Metrics) -> Option<String> {
     for row in &trace.rows {
-        let s = &row.state;
+        let (s, p) = (&row.state, &row.prediction);
         for (name, v) in [
+            ("time", row.time),
+            ("reference", row.reference),
+            ("reference rate", row.reference_rate),
             ("position", s.position),
             ("velocity", s.velocity),
             ("pressure A", s.pressure_a),
             ("pressure B", s.pressure_b),
             ("force", s.force),
+            ("measured position", row.measured_position),
+            ("estimated velocity", row.estimated_velocity),
+            ("measured pressure A", row.measured_pressure_a),
+            ("measured pressure B", row.measured_pressure_b),
             ("force reference", row.force_reference),
-            ("reference", row.reference),
+            ("predicted pressure A", p.pressure_a),
+            ("predicted pressure B", p.pressure_b),
+            ("predicted force", p.force),
+            ("pressure reference A", p.pressure_a_ref),
+            ("pressure reference B", p.pressure_b_ref),
         ] {
-            assert!(v.is_finite(), "non-finite {name} {v} at t = {}", row.time);
+            if !v.is_finite() {
+                return Some(format!("{name} = {v} at t = {}", row.time));
+            }
         }
     }
-    let m = sim.metrics();
-    for v in [
-        m.max_position_error_m,
-        m.rms_position_error_m,
-        Some(m.peak_velocity_m_per_s),
-        m.performance_index_s,
-        Some(m.max_force_error_n),
+    let m = metrics;
+    [
+        ("max_position_error_m", m.max_position_error_m),
+        ("rms_position_error_m", m.rms_position_error_m),
+        ("performance_index_s", m.performance_index_s),
+        (
+            "performance_index_simulated_peak_s",
+            m.performance_index_simulated_peak_s,
+        ),
+        (
+            "reference_peak_velocity_m_per_s",
+            m.reference_peak_velocity_m_per_s,
+        ),
+        ("peak_velocity_m_per_s", Some(m.peak_velocity_m_per_s)),
+        ("max_force_error_n", Some(m.max_force_error_n)),
     ]
     .into_iter()
-    .flatten()
-    {
-        assert!(v.is_finite(), "non-finite metric {v}");
+    .find_map(|(name, v)| {
+        v.filter(|v| !v.is_finite())
+            .map(|v| format!("metric {name} = {v}"))
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn non_finite_names_the_first_such_number() {
+        let resolved = crate::scenario::load("paper-250kg", &["run.duration=0.005"]).unwrap();
+        let mut sim = resolved.scenario.build().unwrap();
+        let mut trace = sim.run().unwrap();
+        let mut metrics = sim.metrics();
+        assert_eq!(non_finite(&trace, &metrics), None);
+        metrics.rms_position_error_m = Some(f64::INFINITY);
+        assert_eq!(
+            non_finite(&trace, &metrics).as_deref(),
+            Some("metric rms_position_error_m = inf")
+        );
+        let row = &mut trace.rows[2];
+        row.prediction.force = f64::NAN;
+        let expected = format!("predicted force = NaN at t = {}", row.time);
+        assert_eq!(non_finite(&trace, &metrics), Some(expected));
     }
-    Outcome::Ran
 }

@@ -13,6 +13,7 @@ use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::time::Instant;
 
 use dh_cli::error::{exit_code, EXIT_BAD_INPUT};
+use dh_cli::fuzzing::non_finite;
 use dh_cli::keys::leaves;
 use dh_cli::scenario::{Format, Resolved, Source, BUILTINS};
 use dh_core::{build_tables, DhError};
@@ -294,53 +295,16 @@ fn case(seed: u64, counts: &mut Counts) -> Result<(), String> {
     counts.simulated += 1;
     let trace = &done.result.trace;
     let stroke = s.cylinder.stroke;
+    if let Some(what) = non_finite(trace, &done.result.metrics) {
+        return Err(describe(&what));
+    }
     for row in &trace.rows {
         let st = &row.state;
-        let p = &row.prediction;
-        for (name, v) in [
-            ("time", row.time),
-            ("reference", row.reference),
-            ("reference rate", row.reference_rate),
-            ("position", st.position),
-            ("velocity", st.velocity),
-            ("pressure A", st.pressure_a),
-            ("pressure B", st.pressure_b),
-            ("force", st.force),
-            ("measured position", row.measured_position),
-            ("estimated velocity", row.estimated_velocity),
-            ("force reference", row.force_reference),
-            ("predicted pressure A", p.pressure_a),
-            ("predicted pressure B", p.pressure_b),
-            ("predicted force", p.force),
-            ("pressure reference A", p.pressure_a_ref),
-            ("pressure reference B", p.pressure_b_ref),
-        ] {
-            if !v.is_finite() {
-                return Err(describe(&format!("{name} = {v} at t = {}", row.time)));
-            }
-        }
         if !(0.0..=stroke).contains(&st.position) {
             return Err(describe(&format!(
                 "position {} outside [0, {stroke}] at t = {}",
                 st.position, row.time
             )));
-        }
-    }
-    let m = &done.result.metrics;
-    for v in [
-        m.max_position_error_m,
-        m.rms_position_error_m,
-        m.performance_index_s,
-        m.performance_index_simulated_peak_s,
-        m.reference_peak_velocity_m_per_s,
-        Some(m.peak_velocity_m_per_s),
-        Some(m.max_force_error_n),
-    ]
-    .into_iter()
-    .flatten()
-    {
-        if !v.is_finite() {
-            return Err(describe(&format!("a metric is {v}")));
         }
     }
     // The cylinder's bounds.
