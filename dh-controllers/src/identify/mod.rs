@@ -601,7 +601,9 @@ unresolved_after = 0.5
             sensor_period: 1e-3,
             wear_levelling: true,
         };
-        let cases: [(fn(&mut FlowBalanceConfig), &str); 5] = [
+        // Each case spoils one setting of the default.
+        type Spoil = fn(&mut FlowBalanceConfig);
+        let cases: [(Spoil, &str); 5] = [
             (|c| c.memory = 0.0, "memory"),
             (|c| c.band = 0.8, "band"),
             (|c| c.margin = -1.0, "margin"),
