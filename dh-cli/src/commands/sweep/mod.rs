@@ -1,0 +1,74 @@
+//! `dh sweep`: a scenario over the full grid of varied values, or over Monte Carlo samples,
+//! in parallel; the whole sweep or one shard of it (`--shard K/N`, joined by `dh merge`).
+//!
+//! ## Where the code is
+//!
+//! | file | what |
+//! |---|---|
+//! | `sweep/mod.rs` | `dh sweep` itself: parse, plan, run, write |
+//! | `sweep/vary.rs` | the grid keys (`--vary`) and their combinations |
+//! | `sweep/shard.rs` | one slice of a sweep (`--shard K/N`) |
+//! | `sweep/plan.rs` | the plan: every combination validated, the sweep's identity, this shard's runs |
+//! | `sweep/run.rs` | running the plan on the worker pool; the summary table |
+//! | `sweep/files.rs` | `sweep.csv`, `sweep.json`, the figures |
+
+use crate::cli::SweepArgs;
+use crate::scenario::Source;
+use crate::ui::Ui;
+
+use super::sweep_plot::check_metric;
+
+mod files;
+mod plan;
+mod run;
+mod shard;
+mod vary;
+
+pub use files::SweepFile;
+pub use plan::{PlannedRun, SweepPlan, SweepSpec};
+pub use run::{sweep, Sweep, SweepRun};
+pub use shard::{Shard, ShardFile};
+pub use vary::{grid, json_value, parse_varies, Vary};
+
+/// The most runs one sweep may have.
+pub const MAX_RUNS: usize = 100_000;
+
+/// The dh version written in `sweep.json`.
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");
+
+/// Runs `dh sweep`.
+pub fn run(args: SweepArgs, ui: &Ui) -> anyhow::Result<()> {
+    check_metric(&args.metric)?;
+    let sets = args.overrides.assignments()?;
+    let (vary, random) = parse_varies(&args.vary)?;
+    let src = Source::load(&args.scenario)?;
+    let spec = SweepSpec {
+        vary,
+        random,
+        samples: args.samples,
+        seed: args.seed,
+        shard: args.shard,
+    };
+    let plan = SweepPlan::build(&src, &sets, spec)?;
+    let out = crate::output_dir::OutputDir::begin(&args.out)?;
+    let mut done = sweep(plan, ui)?;
+    done.metric = args.metric;
+    out.finish(&done.outputs()?, ui, done.table())?;
+    let result = failed_runs(
+        done.failures().count(),
+        done.runs.len(),
+        done.failures().find_map(|r| r.error.as_deref()),
+    );
+    result
+}
+
+/// The error of a sweep (or merge) some of whose runs failed, after its files are written.
+pub fn failed_runs(failed: usize, runs: usize, first: Option<&str>) -> anyhow::Result<()> {
+    if failed > 0 {
+        anyhow::bail!(
+            "{failed} of {runs} runs failed (see the error column of sweep.csv); the first: {}",
+            first.unwrap_or_default()
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,242 @@
+//! Planning a sweep: the whole grid checked and validated the same way in every shard,
+//! the sweep's identity, and the runs of this shard.
+
+use serde::Serialize;
+use sha2::{Digest, Sha256};
+use toml::Value;
+
+use dh_core::trace::number;
+
+use crate::error::bad;
+use crate::keys::Assignment;
+use crate::montecarlo::RandomVary;
+use crate::scenario::{Resolved, Source};
+
+use super::{grid, Shard, Vary, MAX_RUNS};
+
+/// What a sweep varies and which part of it runs here.
+#[derive(Debug, Clone, Default)]
+pub struct SweepSpec {
+    /// The grid keys (every combination runs).
+    pub vary: Vec<Vary>,
+    /// The random keys (Monte Carlo).
+    pub random: Vec<RandomVary>,
+    /// Samples per grid combination; required with random keys, refused without.
+    pub samples: Option<usize>,
+    /// The seed of the samples (default 0).
+    pub seed: Option<u64>,
+    /// The slice to run; `None`: the whole sweep.
+    pub shard: Option<Shard>,
+}
+
+/// One run of a plan: where it sits in the sweep, and its scenario if it was resolved (and
+/// validated) while planning.
+#[derive(Debug, Clone)]
+pub struct PlannedRun {
+    /// Index in the whole sweep.
+    pub index: usize,
+    /// Index of its grid combination ([`SweepPlan::grid`]).
+    pub combo: usize,
+    /// Its sample index (Monte Carlo).
+    pub sample: Option<usize>,
+    /// The scenario of a grid run; a Monte Carlo run is resolved when it runs, so that a
+    /// sample that fails validation is a row with its error.
+    pub scenario: Option<Resolved>,
+}
+
+/// A sweep made ready to run: the whole grid validated, this shard's runs listed.
+#[derive(Debug, Clone)]
+pub struct SweepPlan {
+    /// The scenario document.
+    pub source: Source,
+    /// The scenario without the varied values (its name names the sweep).
+    pub base: Resolved,
+    /// What the sweep varies and the slice that runs here, checked; the seed is set (0 by
+    /// default) exactly when there are samples.
+    pub spec: SweepSpec,
+    /// The overrides applied to every run.
+    pub sets: Vec<Assignment>,
+    /// The value indices of each grid combination, in grid order ([`grid`]).
+    pub grid: Vec<Vec<usize>>,
+    /// Runs of the whole sweep.
+    pub total: usize,
+    /// The sweep's identity ([`SweepFile::sweep_id`]).
+    pub id: String,
+    /// The runs to do here, in order.
+    pub runs: Vec<PlannedRun>,
+}
+
+/// What the sweep identity hashes.
+#[derive(Serialize)]
+struct Identity<'a> {
+    algorithm: &'static str,
+    scenario: &'a str,
+    document: String,
+    vary: &'a [Vary],
+    random: &'a [RandomVary],
+    overrides: Vec<String>,
+    samples: Option<usize>,
+    seed: Option<u64>,
+}
+
+impl SweepPlan {
+    /// A whole grid sweep of `vary` on the scenario `src` with `sets` (see [`build`](Self::build)).
+    pub fn new(src: &Source, sets: &[Assignment], vary: Vec<Vary>) -> anyhow::Result<Self> {
+        Self::build(
+            src,
+            sets,
+            SweepSpec {
+                vary,
+                ..SweepSpec::default()
+            },
+        )
+    }
+
+    /// Checks the whole sweep before anything runs, the same way in every shard: a key
+    /// varied twice, random keys without `--samples` (or the reverse), more than
+    /// [`MAX_RUNS`] runs in the whole sweep, a random key that does not take a real number,
+    /// and every grid combination resolved and validated (a value that does not fit is
+    /// bad input). Keeps the runs of `spec.shard`.
+    pub fn build(src: &Source, sets: &[Assignment], spec: SweepSpec) -> anyhow::Result<Self> {
+        let SweepSpec {
+            vary,
+            random,
+            samples,
+            seed,
+            shard,
+        } = spec;
+        let keys: Vec<&str> = vary
+            .iter()
+            .map(|v| v.key.as_str())
+            .chain(random.iter().map(|r| r.key.as_str()))
+            .collect();
+        for (i, k) in keys.iter().enumerate() {
+            if keys[..i].contains(k) {
+                return Err(bad(format!("--vary {k}: the key is varied twice")));
+            }
+        }
+        match (random.first(), samples) {
+            (Some(r), None) => {
+                return Err(bad(format!(
+                    "--vary {}: a random value needs --samples N (and --seed S)",
+                    r.key
+                )))
+            }
+            (None, Some(_)) => {
+                return Err(bad(
+                    "--samples: no --vary key has a distribution (uniform:LO:HI, \
+                     normal:MEAN:SD or loguniform:LO:HI)",
+                ))
+            }
+            (_, Some(0)) => return Err(bad("--samples 0: a Monte Carlo sweep needs at least 1")),
+            _ => {}
+        }
+        if seed.is_some() && samples.is_none() {
+            return Err(bad(
+                "--seed: only a Monte Carlo sweep (--samples N) has a seed",
+            ));
+        }
+        let seed = samples.map(|_| seed.unwrap_or(0));
+        let base = Resolved::from_source(src, sets)?;
+        let grid = grid(&vary)?;
+        let per = samples.unwrap_or(1);
+        let total = grid
+            .len()
+            .checked_mul(per)
+            .filter(|&n| n <= MAX_RUNS)
+            .ok_or_else(|| {
+                bad(format!(
+                    "the sweep would need {} grid combinations x {per} samples, more than the \
+                     {MAX_RUNS} runs a sweep may have",
+                    grid.len()
+                ))
+            })?;
+        if !random.is_empty() {
+            // Every random key must take a real number: checked once, at a value near the
+            // centre that is not a whole number (which an integer key would take).
+            let mut all = sets.to_vec();
+            all.extend(random.iter().map(|r| {
+                let c = r.distribution.centre();
+                let x = if c.fract() == 0.0 { c + 0.5 } else { c };
+                Assignment {
+                    key: r.key.clone(),
+                    raw: number::format(x),
+                    value: Value::Float(x),
+                }
+            }));
+            Resolved::unchecked(src, &all).map_err(|e| {
+                let keys: Vec<&str> = random.iter().map(|r| r.key.as_str()).collect();
+                e.context(format!(
+                    "--vary {}: a random key must take a real number",
+                    keys.join(", ")
+                ))
+            })?;
+        }
+        let mut kept: Vec<Option<Resolved>> = Vec::with_capacity(grid.len());
+        for (c, idx) in grid.iter().enumerate() {
+            let r = Resolved::from_source(src, &with_grid(sets, &vary, idx)).map_err(|e| {
+                let combo: Vec<String> = vary
+                    .iter()
+                    .zip(idx)
+                    .map(|(v, &i)| format!("{}={}", v.key, v.raw[i]))
+                    .collect();
+                e.context(format!("sweep run {}", combo.join(" ")))
+            })?;
+            kept.push((samples.is_none() && shard.map_or(true, |s| s.holds(c))).then_some(r));
+        }
+        let runs = match shard {
+            Some(s) => s.runs(total).collect::<Vec<_>>(),
+            None => (0..total).collect(),
+        }
+        .into_iter()
+        .map(|index| PlannedRun {
+            index,
+            combo: index / per,
+            sample: samples.map(|_| index % per),
+            scenario: kept[index / per].take(),
+        })
+        .collect();
+        let document = base.to_toml()?;
+        let identity = Identity {
+            algorithm: "dh-sweep-id-v1",
+            scenario: &base.name,
+            document,
+            vary: &vary,
+            random: &random,
+            overrides: sets.iter().map(Assignment::display).collect(),
+            samples,
+            seed,
+        };
+        let digest = Sha256::digest(serde_json::to_vec(&identity)?);
+        let id = digest[..8].iter().map(|b| format!("{b:02x}")).collect();
+        Ok(Self {
+            source: src.clone(),
+            base,
+            spec: SweepSpec {
+                vary,
+                random,
+                samples,
+                seed,
+                shard,
+            },
+            sets: sets.to_vec(),
+            grid,
+            total,
+            id,
+            runs,
+        })
+    }
+}
+
+/// `sets` and the grid values `idx` of `vary`, as overrides.
+pub(super) fn with_grid(sets: &[Assignment], vary: &[Vary], idx: &[usize]) -> Vec<Assignment> {
+    let mut all = sets.to_vec();
+    for (v, &i) in vary.iter().zip(idx) {
+        all.push(Assignment {
+            key: v.key.clone(),
+            raw: v.raw[i].clone(),
+            value: v.values[i].clone(),
+        });
+    }
+    all
+}

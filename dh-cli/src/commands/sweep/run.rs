@@ -1,0 +1,280 @@
+//! Running a planned sweep on the worker pool, and the finished sweep's summary.
+
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::Instant;
+
+use rayon::prelude::*;
+use serde::Serialize;
+use toml::Value;
+
+use dh_core::trace::number;
+use dh_core::Metrics;
+
+use crate::keys::{is_finite, Assignment};
+use crate::scenario::{Resolved, Source};
+use crate::ui::{sig, Ui};
+
+use super::plan::with_grid;
+use super::{json_value, SweepPlan, SweepSpec, Vary};
+use crate::commands::simulate::{simulate_untraced, RunInfo};
+use crate::commands::sweep_plot::DEFAULT_METRIC;
+
+/// One run of a sweep.
+#[derive(Debug, Clone, Serialize)]
+pub struct SweepRun {
+    /// Index of the run in the whole sweep (0-based; grid combination times samples plus
+    /// sample).
+    pub index: usize,
+    /// The sample index of a Monte Carlo run (absent without samples).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sample: Option<usize>,
+    /// The varied keys and their values in this run.
+    pub values: serde_json::Map<String, serde_json::Value>,
+    /// The metrics, `null` if the run failed.
+    pub metrics: Option<Metrics>,
+    /// Simulated and wall time, `null` if the run failed.
+    pub run: Option<RunInfo>,
+    /// Why the run failed, `null` if it did not.
+    pub error: Option<String>,
+    /// The varied values as written in `sweep.csv`: the grid keys', then the random keys'.
+    #[serde(skip)]
+    pub columns: Vec<String>,
+}
+
+/// A finished sweep (or shard).
+#[derive(Debug, Clone)]
+pub struct Sweep {
+    /// The scenario's name.
+    pub name: String,
+    /// What the sweep varied and the slice that ran ([`SweepPlan::spec`]).
+    pub spec: SweepSpec,
+    /// The overrides applied to every run.
+    pub sets: Vec<Assignment>,
+    /// Runs of the whole sweep.
+    pub total: usize,
+    /// The sweep's identity.
+    pub id: String,
+    /// The metric of `sweep.svg`.
+    pub metric: String,
+    /// The runs, in order; a run that failed holds its error.
+    pub runs: Vec<SweepRun>,
+    /// Worker threads.
+    pub jobs: usize,
+    /// Wall-clock time of the whole sweep (s).
+    pub wall_s: f64,
+}
+
+/// Runs every run of `plan` on the worker pool of `ui` (in parallel, with a progress bar of
+/// runs done, failures and ETA): what `dh sweep` computes before it writes its files
+/// ([`Sweep::outputs`]). A run that fails, while running or (a Monte Carlo sample) while
+/// validating, is recorded with its error ([`Sweep::failures`]). The plot is of the
+/// default metric; set [`Sweep::metric`] for another.
+pub fn sweep(plan: SweepPlan, ui: &Ui) -> anyhow::Result<Sweep> {
+    let SweepPlan {
+        source,
+        base,
+        spec,
+        sets,
+        grid,
+        total,
+        id,
+        runs: planned,
+    } = plan;
+    let (vary, random, seed) = (&spec.vary, &spec.random, spec.seed);
+    let pool = ui.pool()?;
+    let bar = ui.bar(planned.len() as u64, "runs");
+    let failed = AtomicUsize::new(0);
+    let t0 = Instant::now();
+    let runs: Vec<SweepRun> = pool.install(|| {
+        planned
+            .into_par_iter()
+            .map(|p| {
+                let mut values = serde_json::Map::new();
+                let mut columns = Vec::with_capacity(vary.len() + random.len());
+                for (v, &i) in vary.iter().zip(&grid[p.combo]) {
+                    values.insert(v.key.clone(), json_value(&v.values[i]));
+                    columns.push(v.raw[i].clone());
+                }
+                let mut sampled = Vec::with_capacity(random.len());
+                if let (Some(s), Some(seed)) = (p.sample, seed) {
+                    for r in random {
+                        let x = r.sample(seed, s as u64);
+                        values.insert(r.key.clone(), serde_json::Value::from(x));
+                        columns.push(number::format(x));
+                        sampled.push(Assignment {
+                            key: r.key.clone(),
+                            raw: number::format(x),
+                            value: Value::Float(x),
+                        });
+                    }
+                }
+                let scenario = match p.scenario {
+                    Some(r) => Ok(r),
+                    None => resolve_sample(&source, &sets, vary, &grid[p.combo], sampled),
+                };
+                let done = scenario.and_then(simulate_untraced);
+                let out = match done {
+                    Ok(done) => SweepRun {
+                        index: p.index,
+                        sample: p.sample,
+                        values,
+                        metrics: Some(done.result.metrics),
+                        run: Some(done.run),
+                        error: None,
+                        columns,
+                    },
+                    Err(e) => {
+                        let n = failed.fetch_add(1, Ordering::Relaxed) + 1;
+                        bar.set_message(format!("runs, {n} failed"));
+                        SweepRun {
+                            index: p.index,
+                            sample: p.sample,
+                            values,
+                            metrics: None,
+                            run: None,
+                            error: Some(format!("{e:#}")),
+                            columns,
+                        }
+                    }
+                };
+                bar.inc(1);
+                out
+            })
+            .collect()
+    });
+    bar.finish_and_clear();
+    Ok(Sweep {
+        name: base.name,
+        spec,
+        sets,
+        total,
+        id,
+        metric: DEFAULT_METRIC.to_owned(),
+        runs,
+        jobs: ui.jobs,
+        wall_s: t0.elapsed().as_secs_f64(),
+    })
+}
+
+/// The scenario of a Monte Carlo run: `sets`, the grid values and the sampled values,
+/// validated; a sampled value that is not finite or does not validate is the run's error.
+fn resolve_sample(
+    src: &Source,
+    sets: &[Assignment],
+    vary: &[Vary],
+    idx: &[usize],
+    sampled: Vec<Assignment>,
+) -> anyhow::Result<Resolved> {
+    if let Some(a) = sampled.iter().find(|a| !is_finite(&a.value)) {
+        anyhow::bail!("the sampled value of {} is not finite", a.key);
+    }
+    let mut all = with_grid(sets, vary, idx);
+    all.extend(sampled);
+    Resolved::from_source(src, &all)
+}
+
+impl Sweep {
+    /// The human summary: one line per run of a grid; the metric's spread for Monte Carlo.
+    pub fn table(&self) -> String {
+        let mut s = format!(
+            "sweep of {}: {} runs on {} threads in {} s",
+            self.name,
+            self.runs.len(),
+            self.jobs,
+            sig(self.wall_s, 3)
+        );
+        if let Some(sh) = self.spec.shard {
+            s.push_str(&format!(
+                " (shard {sh} of sweep {}, {} runs in all)",
+                self.id, self.total
+            ));
+        }
+        s.push('\n');
+        if self.spec.random.is_empty() {
+            s.push_str(&grid_table(&self.spec.vary, &self.runs));
+        } else {
+            s.push_str(&spread(
+                self.spec.samples.unwrap_or(0),
+                self.spec.seed.unwrap_or(0),
+                &self.metric,
+                &self.runs,
+            ));
+        }
+        s.trim_end().to_owned()
+    }
+
+    /// The runs that failed.
+    pub fn failures(&self) -> impl Iterator<Item = &SweepRun> {
+        self.runs.iter().filter(|r| r.error.is_some())
+    }
+}
+
+fn grid_table(vary: &[Vary], runs: &[SweepRun]) -> String {
+    let widths: Vec<usize> = vary
+        .iter()
+        .map(|v| {
+            v.key
+                .len()
+                .max(v.raw.iter().map(String::len).max().unwrap_or(0))
+        })
+        .collect();
+    let mut s = "  ".to_owned();
+    for (v, w) in vary.iter().zip(&widths) {
+        s.push_str(&format!("{:<w$}  ", v.key));
+    }
+    s.push_str("max error (mm)  perf. index (s)  switches\n");
+    for r in runs {
+        s.push_str("  ");
+        for (c, w) in r.columns.iter().zip(&widths) {
+            s.push_str(&format!("{c:<w$}  "));
+        }
+        match &r.metrics {
+            Some(m) => s.push_str(&format!(
+                "{:<14}  {:<15}  {}\n",
+                m.max_position_error_m
+                    .map_or("-".to_owned(), |e| sig(e * 1e3, 3)),
+                m.performance_index_s.map_or("-".to_owned(), |p| sig(p, 3)),
+                m.total_switches()
+            )),
+            None => s.push_str("failed\n"),
+        }
+    }
+    s
+}
+
+/// The Monte Carlo summary: samples, seed, failures and the metric's quantiles (SI units).
+fn spread(samples: usize, seed: u64, metric: &str, runs: &[SweepRun]) -> String {
+    let mut v: Vec<f64> = runs
+        .iter()
+        .filter_map(|r| {
+            let m = serde_json::to_value(r.metrics.as_ref()?).ok()?;
+            match metric {
+                "valve_switches" => r.metrics.as_ref().map(|m| m.total_switches() as f64),
+                "simulated_s" => r.run.map(|x| x.simulated_s),
+                _ => match metric.strip_prefix("valve_switches_") {
+                    Some(p) => m["valve_switches"][p].as_f64(),
+                    None => m[metric].as_f64(),
+                },
+            }
+        })
+        .filter(|x| x.is_finite())
+        .collect();
+    v.sort_by(f64::total_cmp);
+    let failed = runs.iter().filter(|r| r.error.is_some()).count();
+    let mut s = format!("  {samples} samples per grid combination, seed {seed}; {failed} failed\n");
+    if v.is_empty() {
+        s.push_str(&format!("  {metric}: no run has it\n"));
+        return s;
+    }
+    let q = |p: f64| v[((p * (v.len() - 1) as f64).round() as usize).min(v.len() - 1)];
+    s.push_str(&format!(
+        "  {metric} over {} runs: min {}, 5 % {}, median {}, 95 % {}, max {}\n",
+        v.len(),
+        sig(v[0], 4),
+        sig(q(0.05), 4),
+        sig(q(0.5), 4),
+        sig(q(0.95), 4),
+        sig(v[v.len() - 1], 4)
+    ));
+    s
+}

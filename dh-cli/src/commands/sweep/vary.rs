@@ -1,0 +1,168 @@
+//! The grid keys of a sweep (`--vary KEY=V1,V2,...` or `KEY=START:STOP:N`) and every
+//! combination of their values.
+
+use serde::Serialize;
+use toml::Value;
+
+use crate::error::bad;
+use crate::keys::{is_finite, parse_value, split_key};
+use crate::montecarlo::RandomVary;
+
+use super::MAX_RUNS;
+
+/// One varied key and its values.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Vary {
+    /// The dotted key.
+    pub key: String,
+    /// The values, as TOML values.
+    #[serde(serialize_with = "serialize_values")]
+    pub values: Vec<Value>,
+    /// The values as written (for the CSV).
+    #[serde(skip)]
+    pub raw: Vec<String>,
+}
+
+fn serialize_values<S: serde::Serializer>(v: &[Value], s: S) -> Result<S::Ok, S::Error> {
+    s.collect_seq(v.iter().map(json_value))
+}
+
+/// A TOML value as JSON.
+pub fn json_value(v: &Value) -> serde_json::Value {
+    serde_json::to_value(v).unwrap_or(serde_json::Value::Null)
+}
+
+impl Vary {
+    /// Parses `KEY=V1,V2,...` or `KEY=START:STOP:N`.
+    pub fn parse(text: &str) -> anyhow::Result<Self> {
+        let (key, list) = split_key("--vary", text, "KEY=V1,V2,... or KEY=START:STOP:N")?;
+        let raw: Vec<String> = if list.matches(':').count() == 2 && !list.contains(',') {
+            let p: Vec<&str> = list.split(':').collect();
+            let err = |why: &str| bad(format!("--vary {key}={list}: {why} (START:STOP:N)"));
+            let a: f64 = p[0]
+                .trim()
+                .parse()
+                .map_err(|_| err("START is not a number"))?;
+            let b: f64 = p[1]
+                .trim()
+                .parse()
+                .map_err(|_| err("STOP is not a number"))?;
+            let n: usize = p[2]
+                .trim()
+                .parse()
+                .map_err(|_| err("N is not a whole number"))?;
+            if !(a.is_finite() && b.is_finite()) {
+                return Err(err("START and STOP must be finite"));
+            }
+            if n == 0 {
+                return Err(err("N must be at least 1"));
+            }
+            // Refused before the values are built: a range alone may not exceed the cap on
+            // the runs of the whole sweep.
+            if n > MAX_RUNS {
+                return Err(err(&format!(
+                    "N = {n} is more than the {MAX_RUNS} runs a sweep may have"
+                )));
+            }
+            (0..n)
+                .map(|i| {
+                    // Exact values: the ends are START and STOP as given, the points
+                    // between them unrounded (1e-10:4e-10:4 is 1e-10, 2e-10, 3e-10, 4e-10).
+                    let x = if n == 1 || i == 0 {
+                        a
+                    } else if i == n - 1 {
+                        b
+                    } else {
+                        a + (b - a) * i as f64 / (n - 1) as f64
+                    };
+                    // Whole numbers as integers (counts), others in their shortest exact text.
+                    if x.fract() == 0.0 && x.abs() < 1e15 {
+                        format!("{}", x as i64)
+                    } else {
+                        // `1e300`, which TOML reads as a float (`{x}` would be 301 digits,
+                        // too large an integer for TOML).
+                        dh_core::error::Number(x).to_string()
+                    }
+                })
+                .collect()
+        } else {
+            list.split(',').map(|s| s.trim().to_owned()).collect()
+        };
+        if raw.iter().any(String::is_empty) {
+            return Err(bad(format!("--vary {key}={list}: an empty value")));
+        }
+        let values: Vec<Value> = raw.iter().map(|r| parse_value(r)).collect();
+        if let Some(i) = values.iter().position(|v| !is_finite(v)) {
+            return Err(bad(format!(
+                "--vary {key}={list}: `{}` is not a finite number",
+                raw[i]
+            )));
+        }
+        Ok(Self {
+            key: key.to_owned(),
+            values,
+            raw,
+        })
+    }
+}
+
+/// Every combination of the values (the first key varies slowest), as indices.
+pub fn grid(vary: &[Vary]) -> anyhow::Result<Vec<Vec<usize>>> {
+    let count = vary
+        .iter()
+        .try_fold(1usize, |n, v| n.checked_mul(v.values.len()))
+        .filter(|&n| n <= MAX_RUNS)
+        .ok_or_else(|| bad(format!("the sweep would need more than {MAX_RUNS} runs")))?;
+    let mut out = Vec::with_capacity(count);
+    for mut i in 0..count {
+        let mut idx = vec![0; vary.len()];
+        for (k, v) in vary.iter().enumerate().rev() {
+            idx[k] = i % v.values.len();
+            i /= v.values.len();
+        }
+        out.push(idx);
+    }
+    Ok(out)
+}
+
+/// Reads `--vary` texts: distributions (`KEY=normal:...`) are random keys, the rest grid
+/// keys, each in the order given.
+pub fn parse_varies(texts: &[String]) -> anyhow::Result<(Vec<Vary>, Vec<RandomVary>)> {
+    let (mut vary, mut random) = (Vec::new(), Vec::new());
+    for t in texts {
+        if RandomVary::is_random(t) {
+            random.push(RandomVary::parse(t)?);
+        } else {
+            vary.push(Vary::parse(t)?);
+        }
+    }
+    Ok((vary, random))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn vary_lists_and_ranges() {
+        let v = Vary::parse("plant.mass=250, 375,500").unwrap();
+        assert_eq!(v.raw, vec!["250", "375", "500"]);
+        let v = Vary::parse("plant.mass=250:500:3").unwrap();
+        assert_eq!(v.raw, vec!["250", "375", "500"]);
+        assert_eq!(v.values[1], Value::Integer(375));
+        let v = Vary::parse("x=0:1:3").unwrap();
+        assert_eq!(v.values[1], Value::Float(0.5));
+        for bad in ["x", "x=", "x=1,,2", "x=1:2:0", "x=a:2:3", "x=1,nan", "=1,2"] {
+            assert!(Vary::parse(bad).is_err(), "{bad}");
+        }
+        let g = grid(&[
+            Vary::parse("a=1,2").unwrap(),
+            Vary::parse("b=1,2,3").unwrap(),
+        ])
+        .unwrap();
+        assert_eq!(g.len(), 6);
+        assert_eq!(g[0], vec![0, 0]);
+        assert_eq!(g[1], vec![0, 1]);
+        assert_eq!(g[5], vec![1, 2]);
+    }
+}
