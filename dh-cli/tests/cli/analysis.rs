@@ -1,0 +1,187 @@
+//! `dh bode` and `dh robust`: the frequency response and the robust analysis.
+
+use serde_json::Value;
+
+use crate::common::words;
+use crate::{has_keys, shipped, Dir};
+
+#[test]
+fn bode_writes_the_response_and_bandwidth() {
+    let d = Dir::new();
+    let stdout = d.ok(&words(
+        "bode --omega 150:320:3 --bisection-steps 2 -j 2 --out out/b",
+    ));
+    assert!(stdout.contains("-90 deg bandwidth"));
+    let b = d.json("out/b/bode.json");
+    has_keys(&b, &["points", "bandwidth_minus90_rad_per_s", "scenario"]);
+    assert_eq!(b["scenario"], "paper-force-1200mpa");
+    let points = b["points"].as_array().unwrap();
+    assert_eq!(points.len(), 3);
+    for p in points {
+        has_keys(p, &["omega_rad_per_s", "gain", "phase_deg"]);
+    }
+    let bw = b["bandwidth_minus90_rad_per_s"].as_f64().unwrap();
+    assert!((150.0..320.0).contains(&bw), "bandwidth {bw}");
+    assert!(d.text("out/b/bode.svg").starts_with("<svg"));
+    assert_eq!(d.text("out/b/bode.csv").lines().count(), 4);
+}
+
+/// A coarse robust grid (16 plants, 120 frequencies, short steps) for the tests.
+const COARSE_ROBUST: [&str; 12] = [
+    "--set",
+    "mass_points=2",
+    "--set",
+    "tau_points=2",
+    "--set",
+    "delay_points=2",
+    "--set",
+    "frequency.points=120",
+    "--set",
+    "velocity_step.duration_s=0.3",
+    "--set",
+    "position_step.duration_s=1.0",
+];
+
+/// `robust.json` without its wall time.
+fn robust_json(d: &Dir, dir: &str) -> Value {
+    let mut r = d.json(&format!("{dir}/robust.json"));
+    r.as_object_mut().unwrap().remove("wall_s").unwrap();
+    r
+}
+
+/// `v` is exactly a loop summary of the library's robust report (whose keys the facade's
+/// `tests/robust.rs` pins): it reads back as one and writes back unchanged.
+fn is_loop_summary(v: &Value) {
+    let summary: dh_controllers::linear::LoopSummary =
+        serde_json::from_value(v.clone()).unwrap_or_else(|e| panic!("{e}: {v}"));
+    assert_eq!(&serde_json::to_value(summary).unwrap(), v);
+}
+
+#[test]
+fn robust_analyses_the_controller_of_a_scenario() {
+    let d = Dir::new();
+    let run = |args: &[&str], out: &str| {
+        let mut a = vec!["robust", "-q"];
+        a.extend_from_slice(args);
+        a.extend_from_slice(&COARSE_ROBUST);
+        a.extend_from_slice(&["--out", out]);
+        d.ok(&a);
+    };
+    run(&[], "out/paper");
+    // paper-250kg holds the paper's controller: the very same analysis.
+    run(&["paper-250kg"], "out/250");
+    assert_eq!(robust_json(&d, "out/paper"), robust_json(&d, "out/250"));
+    for f in ["robust_curves.csv", "robust_steps.csv"] {
+        assert_eq!(
+            d.text(&format!("out/paper/{f}")),
+            d.text(&format!("out/250/{f}"))
+        );
+    }
+    assert!(d
+        .text("out/250/robust_config.toml")
+        .contains("scenario paper-250kg,"));
+
+    // Other position gains change the position loop and leave the velocity loop alone.
+    let paper = shipped("paper-250kg");
+    assert!(paper.contains("\nkp = 32.0\n"));
+    d.write(
+        "kp20.toml",
+        &paper.replace("\nkp = 32.0\n", "\nkp = 20.0\n"),
+    );
+    run(&["kp20.toml"], "out/kp20");
+    assert!(d
+        .text("out/kp20/robust_config.toml")
+        .contains("scenario paper-250kg (kp20.toml),"));
+    let (a, b) = (robust_json(&d, "out/paper"), robust_json(&d, "out/kp20"));
+    assert_eq!(b["config"]["position_pid"]["kp"].as_f64(), Some(20.0));
+    assert_eq!(
+        b["config"]["position_pid"]["ki"],
+        a["config"]["position_pid"]["ki"]
+    );
+    assert_eq!(b["velocity_loop"], a["velocity_loop"]);
+    assert_ne!(
+        b["position_loop"]["criterion_margin"],
+        a["position_loop"]["criterion_margin"]
+    );
+    assert_ne!(
+        d.text("out/kp20/robust_steps.csv"),
+        d.text("out/paper/robust_steps.csv")
+    );
+
+    // --set addresses the robust configuration and comes after the scenario's gains.
+    run(&["kp20.toml", "--set", "kp=25"], "out/kp25");
+    let c = robust_json(&d, "out/kp25");
+    assert_eq!(c["config"]["position_pid"]["kp"].as_f64(), Some(25.0));
+
+    // A velocity_p loop gives K_Pvel only; the position loop stays the configuration's.
+    let start = paper.find("[outer_loop]").unwrap();
+    let end = paper.find("[trajectory]").unwrap();
+    let velocity = format!(
+        "{}[outer_loop]\ntype = \"velocity_p\"\ngain = 15000.0\n\n{}",
+        &paper[..start],
+        &paper[end..]
+    );
+    d.write("velocity.toml", &velocity);
+    run(&["velocity.toml"], "out/v");
+    let v = robust_json(&d, "out/v");
+    assert_eq!(v["config"]["velocity_gain"].as_f64(), Some(15000.0));
+    assert_eq!(v["config"]["position_pid"], a["config"]["position_pid"]);
+    assert_ne!(v["velocity_loop"], a["velocity_loop"]);
+}
+
+#[test]
+fn robust_needs_an_outer_loop_it_knows() {
+    let d = Dir::new();
+    d.refuses(
+        &["robust", "paper-force-700mpa"],
+        &["paper-force-700mpa", "`outer_loop`"],
+    );
+    d.refuses(&["robust", "no-such-scenario"], &["no-such-scenario"]);
+    // --set keys are the robust configuration's, not the scenario's.
+    d.refuses(
+        &["robust", "paper-250kg", "--set", "plant.mass=300"],
+        &["plant.mass", "robust configuration"],
+    );
+    // The scenario's gains are validated with the rest of the configuration.
+    let paper = shipped("paper-250kg");
+    d.write("bad.toml", &paper.replace("\nkp = 32.0\n", "\nkp = -1.0\n"));
+    d.refuses(&["robust", "bad.toml"], &["kp"]);
+}
+
+#[test]
+fn robust_writes_both_loops() {
+    let d = Dir::new();
+    let mut args = vec!["robust", "--set", "mass_max=600"];
+    args.extend_from_slice(&COARSE_ROBUST);
+    args.extend_from_slice(&["--out", "out/r"]);
+    let stdout = d.ok(&args);
+    assert!(stdout.contains("velocity loop") && stdout.contains("position loop"));
+    let r = d.json("out/r/robust.json");
+    has_keys(
+        &r,
+        &[
+            "velocity_loop",
+            "position_loop",
+            "delta_envelope_over_bound_max",
+        ],
+    );
+    is_loop_summary(&r["velocity_loop"]);
+    is_loop_summary(&r["position_loop"]);
+    assert_eq!(r["plant_count"], 16);
+    assert_eq!(
+        r["config"]["uncertainty"]["mass"]["max"].as_f64(),
+        Some(600.0)
+    );
+    for svg in [
+        "robust_delta",
+        "robust_velocity",
+        "robust_position",
+        "steps_velocity",
+        "steps_position",
+    ] {
+        assert!(
+            d.text(&format!("out/r/{svg}.svg")).starts_with("<svg"),
+            "{svg}"
+        );
+    }
+}

@@ -1,0 +1,275 @@
+//! Bad input: exit code 2, a message naming the problem, no files written (exit 1 for
+//! an output directory that cannot be written).
+
+use crate::Dir;
+
+#[test]
+fn missing_scenarios_are_named() {
+    let d = Dir::new();
+    // The near miss, and the list of the built-ins.
+    d.refuses(
+        &["simulate", "paper-250k"],
+        &[
+            "paper-250k",
+            "did you mean `paper-250kg`",
+            "paper-force-700mpa",
+        ],
+    );
+    d.refuses(
+        &["simulate", "nowhere/mine.toml"],
+        &["nowhere/mine.toml", "does not exist"],
+    );
+    d.refuses(&["bode", "missing.json"], &["missing.json"]);
+}
+
+#[test]
+fn malformed_files_name_file_and_line() {
+    let d = Dir::new();
+    let good = d.ok(&["scenario", "show", "paper-250kg"]);
+    let line_of = |l: &str| good.lines().position(|g| g == l).unwrap() + 1;
+    // Each file: its name, how it is broken and what the error says.
+    let cases = [
+        (
+            "broken.toml",
+            good.replace("[plant]", "[plant"),
+            vec![format!("broken.toml:{}:", line_of("[plant]"))],
+        ),
+        // A value of the wrong type in the file: the line of the key.
+        (
+            "typed.toml",
+            good.replace("mass = 250.0", "mass = \"heavy\""),
+            vec![
+                format!("typed.toml:{}:", line_of("mass = 250.0")),
+                "plant.mass".into(),
+                "heavy".into(),
+            ],
+        ),
+        // An unknown field in the file.
+        (
+            "field.toml",
+            good.replace("mass = 250.0", "masss = 250.0"),
+            vec!["unknown field `masss`".into(), "`mass`".into()],
+        ),
+        // Malformed JSON.
+        (
+            "broken.json",
+            "{\"name\": \"x\",\n \"plant\": }".into(),
+            vec!["broken.json:2:".into()],
+        ),
+    ];
+    for (name, text, needles) in &cases {
+        let p = d.write(name, text);
+        let needles: Vec<&str> = needles.iter().map(String::as_str).collect();
+        d.refuses(&["simulate", p.to_str().unwrap()], &needles);
+    }
+}
+
+#[test]
+fn unknown_plugin_types_list_the_known_ones() {
+    let d = Dir::new();
+    let good = d.ok(&["scenario", "show", "paper-250kg"]);
+    let p = d.write(
+        "t.toml",
+        &good.replace("type = \"n_cand_search\"", "type = \"ncand\""),
+    );
+    d.refuses(
+        &["simulate", p.to_str().unwrap()],
+        &[
+            "unknown variant `ncand`",
+            "n_cand_search",
+            "exhaustive_search",
+        ],
+    );
+    d.refuses_set(
+        "plant.friction.type=coulomb",
+        &["`paper`", "`viscous`", "`none`"],
+    );
+    d.refuses_set(
+        "velocity_filter.type=kalman",
+        &["least_squares", "backward_difference"],
+    );
+}
+
+#[test]
+fn an_identifier_is_checked_whatever_the_mode() {
+    // Mode `none` (the default) does not run the identifier, but a bad setting of one the
+    // scenario describes is refused all the same.
+    let d = Dir::new();
+    d.refuses_set(
+        "fault_handling.identifier={type=\"flow_balance\", change_points=65}",
+        &["fault_handling.identifier", "change_points"],
+    );
+}
+
+#[test]
+fn bad_set_keys_and_values() {
+    let d = Dir::new();
+    for (command, set, needles) in [
+        (
+            "simulate",
+            "plant.mas=300",
+            &["unknown key `plant.mas`", "did you mean `plant.mass`"][..],
+        ),
+        (
+            "simulate",
+            "controller.ncand=3",
+            &["did you mean `controller.n_cand`"],
+        ),
+        (
+            "simulate",
+            "plant.mass=heavy",
+            &["plant.mass=heavy", "invalid type"],
+        ),
+        (
+            "simulate",
+            "controller.n_cand=2.5",
+            &["controller.n_cand", "2.5"],
+        ),
+        ("simulate", "plant.mass", &["KEY=VALUE"]),
+        (
+            "simulate",
+            "plant.bulk_modulus=nan",
+            &["plant.bulk_modulus=nan", "finite"],
+        ),
+        (
+            "simulate",
+            "plant.bulk_modulus=inf",
+            &["plant.bulk_modulus=inf", "finite"],
+        ),
+        (
+            "simulate",
+            "plant.bulk_modulus=-inf",
+            &["plant.bulk_modulus=-inf", "finite"],
+        ),
+        ("robust", "mass_maxx=600", &["did you mean `mass_max`"]),
+        (
+            "robust",
+            "uncertainty.mass.min=-5",
+            &["uncertainty.mass.min", "-5"],
+        ),
+    ] {
+        d.refuses(&[command, "--set", set], needles);
+    }
+}
+
+#[test]
+fn non_physical_values_name_the_field() {
+    let d = Dir::new();
+    for (set, field) in [
+        ("plant.mass=-250", "plant.mass"),
+        ("plant.mass=0", "plant.mass"),
+        ("plant.bulk_modulus=0", "plant.bulk_modulus"),
+        ("plant.bulk_modulus=-7", "plant.bulk_modulus"),
+        (
+            "controller.bulk_modulus_estimate=0",
+            "controller.bulk_modulus_estimate",
+        ),
+        ("cylinder.dead_volume_a=0", "cylinder.dead_volume_a"),
+        ("cylinder.dead_volume_b=-0.001", "cylinder.dead_volume_b"),
+        ("plant.supply_pressure=0", "plant.supply_pressure"),
+        ("controller.n_cand=0", "controller.n_cand"),
+        ("trajectory.move_time=0", "trajectory.move_time"),
+    ] {
+        let value = set.split('=').nth(1).unwrap();
+        let value = value.trim_start_matches('-').trim_end_matches(".0");
+        d.refuses_set(set, &[field, value]);
+    }
+}
+
+#[test]
+fn valve_layouts_too_large_to_search_are_refused() {
+    let d = Dir::new();
+    for (scenario, set, needles) in [
+        (
+            "binary-4x4-exhaustive",
+            "valve.*.bits=8",
+            ["would need", "limit"],
+        ),
+        (
+            "binary-4x4-ncand",
+            "valve.pa.bits=24",
+            ["valve.pa", "limit"],
+        ),
+    ] {
+        d.refuses(&["simulate", scenario, "--set", set], &needles);
+    }
+}
+
+#[test]
+fn bad_command_options() {
+    let d = Dir::new();
+    for omega in ["0:100:3", "100:10:3", "10:100", "10:100:x"] {
+        d.refuses(&["bode", "--omega", omega], &["--omega"]);
+    }
+    for (vary, needles) in [
+        ("plant.mass=250,-1", &["plant.mass=-1", "plant.mass"][..]),
+        ("plant.mas=1,2", &["did you mean `plant.mass`"]),
+        ("plant.mass=1,nan", &["finite"]),
+    ] {
+        d.refuses(&["sweep", "paper-250kg", "--vary", vary], needles);
+    }
+    d.refuses(&["robust", "--config", "nope.toml"], &["nope.toml"]);
+}
+
+#[test]
+fn an_unwritable_output_directory_fails_with_exit_code_1() {
+    let d = Dir::new();
+    d.write("file", "not a directory");
+    let out = d.dh(&[
+        "simulate",
+        "-q",
+        "--set",
+        "run.duration=0.01",
+        "--out",
+        "file/sub",
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("file/sub") && !err.contains("panicked"),
+        "{err}"
+    );
+}
+
+#[test]
+fn unbounded_inputs_are_refused_before_any_work() {
+    // A device that reads forever, a FIFO that blocks, far too many threads: exit 2 at once.
+    let dir = tempfile::tempdir().unwrap();
+    let fifo = dir.path().join("fifo.toml");
+    let made = std::process::Command::new("mkfifo").arg(&fifo).status();
+    let mut cases: Vec<(Vec<String>, &str)> = vec![
+        (
+            vec!["simulate".into(), "/dev/zero".into()],
+            "not a regular file",
+        ),
+        (
+            vec![
+                "sweep".into(),
+                "paper-250kg".into(),
+                "-j".into(),
+                "10000".into(),
+                "--vary".into(),
+                "plant.mass=250,300".into(),
+            ],
+            "--jobs",
+        ),
+    ];
+    if made.map(|s| s.success()).unwrap_or(false) {
+        cases.push((
+            vec!["simulate".into(), fifo.display().to_string()],
+            "not a regular file",
+        ));
+    }
+    for (args, phrase) in cases {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_dh"))
+            .args(&args)
+            .arg("--out")
+            .arg(dir.path().join("out"))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(phrase), "{args:?}: {err}");
+        assert!(!dir.path().join("out").exists());
+    }
+}

@@ -1,0 +1,187 @@
+//! Valve faults: `--fault`, its errors, `dh faults` and the `identify` mode.
+
+use crate::{has_keys, Dir};
+
+#[test]
+fn simulate_takes_faults_on_the_command_line() {
+    let d = Dir::new();
+    d.ok(&[
+        "simulate",
+        "paper-250kg",
+        "--set",
+        "run.duration=0.6",
+        "--fault",
+        "pa:1:stuck_closed@0.5",
+        "--fault",
+        "bt:2:degraded=0.3",
+        "--set",
+        "fault_handling.mode=known",
+        "--no-plots",
+        "--out",
+        "out/f",
+    ]);
+    let s = d.json("out/f/summary.json");
+    let f = &s["faults"];
+    assert_eq!(f["mode"], "known");
+    let faults = f["faults"].as_array().unwrap();
+    assert_eq!(faults.len(), 2);
+    assert_eq!(faults[0]["path"], "pa");
+    assert_eq!(faults[0]["kind"], "stuck_closed");
+    assert_eq!(faults[0]["at"], 0.5);
+    assert_eq!(faults[1]["flow_factor"], 0.3);
+    has_keys(&faults[0], &["fault_effective_at_s", "identified_at_s"]);
+    has_keys(
+        &f["wear"],
+        &["valve_switches", "max_valve_switches", "max_over_mean"],
+    );
+    assert_eq!(
+        f["wear"]["valve_switches"]["pa"].as_array().unwrap().len(),
+        16
+    );
+    let overrides = s["overrides"].as_array().unwrap();
+    assert!(overrides.contains(&"faults[]=pa:1:stuck_closed@0.5".into()));
+    // The scenario as run lists them as [[faults]] tables.
+    let toml = d.text("out/f/scenario.toml");
+    assert!(
+        toml.contains("[[faults]]") && toml.contains("mode = \"known\""),
+        "{toml}"
+    );
+    // Without faults and handling the summary has no `faults`.
+    d.ok(&[
+        "simulate",
+        "--set",
+        "run.duration=0.05",
+        "--no-plots",
+        "--out",
+        "out/h",
+    ]);
+    assert!(d.json("out/h/summary.json").get("faults").is_none());
+}
+
+#[test]
+fn bad_faults_are_named() {
+    let d = Dir::new();
+    let sim = |f: &str| ["simulate", "--set", "run.duration=0.05", "--fault", f].map(str::to_owned);
+    let run = |f: &str, needles: &[&str]| {
+        let args = sim(f);
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        d.refuses(&args, needles);
+    };
+    run("pa:16:stuck_closed", &["faults[0].valve", "16 valves"]);
+    run(
+        "pa:1:stuk",
+        &["--fault", "unknown kind `stuk`", "stuck_closed"],
+    );
+    run("px:1:slow", &["unknown path `px`"]);
+    run("pa:1:degraded=1.5", &["faults[0].flow_factor", "[0, 1)"]);
+    run("pa:1:slow=0.5", &["faults[0].delay_factor", ">= 1"]);
+    run("pa:1", &["PATH:VALVE:KIND"]);
+    d.refuses_set(
+        "fault_handling.mode=guess",
+        &["fault_handling.mode", "guess"],
+    );
+}
+
+#[test]
+fn faults_maps_every_single_valve_fault() {
+    let d = Dir::new();
+    let stdout = d.ok(&[
+        "faults",
+        "binary-4x4-exhaustive",
+        "--kind",
+        "stuck_closed",
+        "--handling",
+        "none,known",
+        "--at",
+        "0.5",
+        "--set",
+        "run.duration=0.6",
+        "-j",
+        "2",
+        "--out",
+        "out/m",
+    ]);
+    assert!(stdout.contains("34 runs"), "{stdout}");
+    let j = d.json("out/m/faults.json");
+    let runs = j["runs"].as_array().unwrap();
+    // Two healthy runs, then 4 paths x 4 valves x 1 kind x 2 modes.
+    assert_eq!(runs.len(), 34);
+    for r in &runs[2..] {
+        has_keys(
+            r,
+            &[
+                "path",
+                "valve",
+                "kind",
+                "handling",
+                "metrics",
+                "relative_max_error",
+            ],
+        );
+        assert!(r["error"].is_null());
+        assert!(r.get("identified").is_none());
+    }
+    let known_pa3 = runs
+        .iter()
+        .find(|r| r["path"] == "pa" && r["valve"] == 3 && r["handling"] == "known")
+        .unwrap();
+    assert!(known_pa3["relative_max_error"].as_f64().unwrap() > 0.0);
+    for name in [
+        "heatmap-stuck_closed-none.svg",
+        "heatmap-stuck_closed-known.svg",
+    ] {
+        assert!(d.text(&format!("out/m/{name}")).starts_with("<svg"));
+    }
+    let d = Dir::new();
+    d.refuses(
+        &["faults", "--kind", "melted"],
+        &["--kind", "melted", "stuck_open"],
+    );
+    d.refuses(
+        &["faults", "--handling", "pray"],
+        &["--handling", "pray", "identify"],
+    );
+    d.refuses(&["faults", "--at=-1"], &["--at -1", "finite and >= 0"]);
+    d.refuses(
+        &["faults", "--set", "run.duration=0.3"],
+        &["--at 0.5", "end of the run (0.3 s)"],
+    );
+    d.refuses(
+        &["faults", "--fault", "pa:0:stuck_open"],
+        &["already has faults"],
+    );
+}
+
+#[test]
+fn faults_identify_reports_what_it_found() {
+    let d = Dir::new();
+    d.ok(&[
+        "faults",
+        "binary-4x4-ncand",
+        "--kind",
+        "stuck_open",
+        "--handling",
+        "identify",
+        "--set",
+        "run.duration=0.7",
+        "--out",
+        "out/i",
+    ]);
+    let j = d.json("out/i/faults.json");
+    let runs = j["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 17);
+    for r in runs {
+        has_keys(
+            r,
+            &[
+                "identified",
+                "identification_delay_s",
+                "fault_effective_at_s",
+            ],
+        );
+    }
+    assert!(
+        runs[0]["identified"].as_array().unwrap().is_empty(),
+        "healthy: nothing"
+    );
+}

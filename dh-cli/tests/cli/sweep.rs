@@ -1,0 +1,97 @@
+//! `dh sweep`: the whole grid, exact ranges, a range too large.
+
+use crate::common::words;
+use crate::{has_keys, Dir, METRIC_KEYS};
+
+#[test]
+fn sweep_runs_the_whole_grid() {
+    let d = Dir::new();
+    let stdout = d.ok(&words(
+        "sweep paper-250kg --vary plant.mass=250,500 --vary controller.n_cand=2:6:2 \
+         --set run.duration=0.2 -j 2 --out out/w",
+    ));
+    assert!(stdout.contains("4 runs"));
+    let csv = d.text("out/w/sweep.csv");
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines.len(), 5);
+    let header: Vec<&str> = lines[0].split(',').collect();
+    for c in [
+        "plant.mass",
+        "controller.n_cand",
+        "max_position_error_m",
+        "reference_peak_velocity_m_per_s",
+        "performance_index_s",
+        "performance_index_simulated_peak_s",
+        "max_valve_switching_frequency_hz",
+        "supply_j",
+        "throttling_loss_j",
+        "efficiency",
+    ] {
+        assert!(header.contains(&c), "{c}");
+    }
+    let svg = d.text("out/w/sweep-switches.svg");
+    assert!(svg.contains("valve switches") && svg.contains("</svg>"));
+    assert!(lines[1].starts_with("0,250,2,"), "{}", lines[1]);
+    assert!(lines[4].starts_with("3,500,6,"), "{}", lines[4]);
+    let j = d.json("out/w/sweep.json");
+    let runs = j["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 4);
+    for r in runs {
+        has_keys(&r["metrics"], &METRIC_KEYS);
+        has_keys(&r["values"], &["plant.mass", "controller.n_cand"]);
+        assert!(r["error"].is_null());
+    }
+    assert_eq!(runs[3]["values"]["plant.mass"], 500);
+}
+
+#[test]
+fn sweep_ranges_are_exact() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("sweep");
+    let status = std::process::Command::new(env!("CARGO_BIN_EXE_dh"))
+        .args([
+            "-q",
+            "sweep",
+            "paper-force-700mpa",
+            "--set",
+            "run.duration=0.02",
+        ])
+        .args(["--vary", "plant.encoder_resolution=1e-10:4e-10:4", "--out"])
+        .arg(&out)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let csv = std::fs::read_to_string(out.join("sweep.csv")).unwrap();
+    let values: Vec<f64> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(1).unwrap().parse().unwrap())
+        .collect();
+    // Four distinct values, not four zeros rounded to 9 decimals.
+    assert_eq!(values, [1e-10, 2e-10, 3e-10, 4e-10]);
+}
+
+#[test]
+fn a_huge_range_is_refused_before_it_is_built() {
+    let dir = tempfile::tempdir().unwrap();
+    let t0 = std::time::Instant::now();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_dh"))
+        .args([
+            "sweep",
+            "paper-250kg",
+            "--vary",
+            "plant.mass=250:500:100000000",
+            "--out",
+        ])
+        .arg(dir.path().join("out"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("100000000") && err.contains("100000 runs"),
+        "{err}"
+    );
+    // No gigabytes of values first: the refusal is immediate.
+    assert!(t0.elapsed().as_secs_f64() < 5.0);
+}
