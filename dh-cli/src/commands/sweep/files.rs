@@ -4,11 +4,11 @@ use serde::{Deserialize, Serialize};
 
 use dh_core::trace::number;
 
+use crate::commands::sweep_plot::{self, Layout};
 use crate::montecarlo::RandomVary;
 use crate::output::{csv_header, Outputs};
 
 use super::{grid, ShardFile, Sweep, SweepRun, Vary, VERSION};
-use crate::commands::sweep_plot::{self, Layout};
 
 /// The content of `sweep.json`, generic over how the varied keys and the runs are held (as
 /// values when a sweep writes it, as their JSON text when `dh merge` copies them).

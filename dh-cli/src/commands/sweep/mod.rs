@@ -5,7 +5,7 @@
 //!
 //! | file | what |
 //! |---|---|
-//! | `sweep/mod.rs` | `dh sweep` itself: parse, plan, run, write |
+//! | `sweep/mod.rs` | `dh sweep` itself (parse, plan, run, write), what it varies ([`SweepSpec`]) and what it made ([`Sweep`]) |
 //! | `sweep/vary.rs` | the grid keys (`--vary`) and their combinations |
 //! | `sweep/shard.rs` | one slice of a sweep (`--shard K/N`) |
 //! | `sweep/plan.rs` | the plan: every combination validated, the sweep's identity, this shard's runs |
@@ -13,6 +13,8 @@
 //! | `sweep/files.rs` | `sweep.csv`, `sweep.json`, the figures |
 
 use crate::cli::SweepArgs;
+use crate::keys::Assignment;
+use crate::montecarlo::RandomVary;
 use crate::scenario::Source;
 use crate::ui::Ui;
 
@@ -25,8 +27,8 @@ mod shard;
 mod vary;
 
 pub use files::SweepFile;
-pub use plan::{PlannedRun, SweepPlan, SweepSpec};
-pub use run::{sweep, Sweep, SweepRun};
+pub use plan::{PlannedRun, SweepPlan};
+pub use run::{sweep, SweepRun};
 pub use shard::{Shard, ShardFile};
 pub use vary::{grid, json_value, parse_varies, Vary};
 
@@ -35,6 +37,44 @@ pub const MAX_RUNS: usize = 100_000;
 
 /// The dh version written in `sweep.json`.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");
+
+/// What a sweep varies and which part of it runs here.
+#[derive(Debug, Clone, Default)]
+pub struct SweepSpec {
+    /// The grid keys (every combination runs).
+    pub vary: Vec<Vary>,
+    /// The random keys (Monte Carlo).
+    pub random: Vec<RandomVary>,
+    /// Samples per grid combination; required with random keys, refused without.
+    pub samples: Option<usize>,
+    /// The seed of the samples (default 0).
+    pub seed: Option<u64>,
+    /// The slice to run; `None`: the whole sweep.
+    pub shard: Option<Shard>,
+}
+
+/// A finished sweep (or shard).
+#[derive(Debug, Clone)]
+pub struct Sweep {
+    /// The scenario's name.
+    pub name: String,
+    /// What the sweep varied and the slice that ran ([`SweepPlan::spec`]).
+    pub spec: SweepSpec,
+    /// The overrides applied to every run.
+    pub sets: Vec<Assignment>,
+    /// Runs of the whole sweep.
+    pub total: usize,
+    /// The sweep's identity.
+    pub id: String,
+    /// The metric of `sweep.svg`.
+    pub metric: String,
+    /// The runs, in order; a run that failed holds its error.
+    pub runs: Vec<SweepRun>,
+    /// Worker threads.
+    pub jobs: usize,
+    /// Wall-clock time of the whole sweep (s).
+    pub wall_s: f64,
+}
 
 /// Runs `dh sweep`.
 pub fn run(args: SweepArgs, ui: &Ui) -> anyhow::Result<()> {

@@ -12,37 +12,7 @@ use crate::keys::Assignment;
 use crate::montecarlo::RandomVary;
 use crate::scenario::{Resolved, Source};
 
-use super::{grid, Shard, Vary, MAX_RUNS};
-
-/// What a sweep varies and which part of it runs here.
-#[derive(Debug, Clone, Default)]
-pub struct SweepSpec {
-    /// The grid keys (every combination runs).
-    pub vary: Vec<Vary>,
-    /// The random keys (Monte Carlo).
-    pub random: Vec<RandomVary>,
-    /// Samples per grid combination; required with random keys, refused without.
-    pub samples: Option<usize>,
-    /// The seed of the samples (default 0).
-    pub seed: Option<u64>,
-    /// The slice to run; `None`: the whole sweep.
-    pub shard: Option<Shard>,
-}
-
-/// One run of a plan: where it sits in the sweep, and its scenario if it was resolved (and
-/// validated) while planning.
-#[derive(Debug, Clone)]
-pub struct PlannedRun {
-    /// Index in the whole sweep.
-    pub index: usize,
-    /// Index of its grid combination ([`SweepPlan::grid`]).
-    pub combo: usize,
-    /// Its sample index (Monte Carlo).
-    pub sample: Option<usize>,
-    /// The scenario of a grid run; a Monte Carlo run is resolved when it runs, so that a
-    /// sample that fails validation is a row with its error.
-    pub scenario: Option<Resolved>,
-}
+use super::{grid, SweepSpec, Vary, MAX_RUNS};
 
 /// A sweep made ready to run: the whole grid validated, this shard's runs listed.
 #[derive(Debug, Clone)]
@@ -226,6 +196,21 @@ impl SweepPlan {
             runs,
         })
     }
+}
+
+/// One run of a plan: where it sits in the sweep, and its scenario if it was resolved (and
+/// validated) while planning.
+#[derive(Debug, Clone)]
+pub struct PlannedRun {
+    /// Index in the whole sweep.
+    pub index: usize,
+    /// Index of its grid combination ([`SweepPlan::grid`]).
+    pub combo: usize,
+    /// Its sample index (Monte Carlo).
+    pub sample: Option<usize>,
+    /// The scenario of a grid run; a Monte Carlo run is resolved when it runs, so that a
+    /// sample that fails validation is a row with its error.
+    pub scenario: Option<Resolved>,
 }
 
 /// `sets` and the grid values `idx` of `vary`, as overrides.

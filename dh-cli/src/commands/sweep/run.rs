@@ -10,59 +10,14 @@ use toml::Value;
 use dh_core::trace::number;
 use dh_core::Metrics;
 
+use crate::commands::simulate::{simulate_untraced, RunInfo};
+use crate::commands::sweep_plot::DEFAULT_METRIC;
 use crate::keys::{is_finite, Assignment};
 use crate::scenario::{Resolved, Source};
 use crate::ui::{sig, Ui};
 
 use super::plan::with_grid;
-use super::{json_value, SweepPlan, SweepSpec, Vary};
-use crate::commands::simulate::{simulate_untraced, RunInfo};
-use crate::commands::sweep_plot::DEFAULT_METRIC;
-
-/// One run of a sweep.
-#[derive(Debug, Clone, Serialize)]
-pub struct SweepRun {
-    /// Index of the run in the whole sweep (0-based; grid combination times samples plus
-    /// sample).
-    pub index: usize,
-    /// The sample index of a Monte Carlo run (absent without samples).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub sample: Option<usize>,
-    /// The varied keys and their values in this run.
-    pub values: serde_json::Map<String, serde_json::Value>,
-    /// The metrics, `null` if the run failed.
-    pub metrics: Option<Metrics>,
-    /// Simulated and wall time, `null` if the run failed.
-    pub run: Option<RunInfo>,
-    /// Why the run failed, `null` if it did not.
-    pub error: Option<String>,
-    /// The varied values as written in `sweep.csv`: the grid keys', then the random keys'.
-    #[serde(skip)]
-    pub columns: Vec<String>,
-}
-
-/// A finished sweep (or shard).
-#[derive(Debug, Clone)]
-pub struct Sweep {
-    /// The scenario's name.
-    pub name: String,
-    /// What the sweep varied and the slice that ran ([`SweepPlan::spec`]).
-    pub spec: SweepSpec,
-    /// The overrides applied to every run.
-    pub sets: Vec<Assignment>,
-    /// Runs of the whole sweep.
-    pub total: usize,
-    /// The sweep's identity.
-    pub id: String,
-    /// The metric of `sweep.svg`.
-    pub metric: String,
-    /// The runs, in order; a run that failed holds its error.
-    pub runs: Vec<SweepRun>,
-    /// Worker threads.
-    pub jobs: usize,
-    /// Wall-clock time of the whole sweep (s).
-    pub wall_s: f64,
-}
+use super::{json_value, Sweep, SweepPlan, Vary};
 
 /// Runs every run of `plan` on the worker pool of `ui` (in parallel, with a progress bar of
 /// runs done, failures and ETA): what `dh sweep` computes before it writes its files
@@ -154,6 +109,28 @@ pub fn sweep(plan: SweepPlan, ui: &Ui) -> anyhow::Result<Sweep> {
         jobs: ui.jobs,
         wall_s: t0.elapsed().as_secs_f64(),
     })
+}
+
+/// One run of a sweep.
+#[derive(Debug, Clone, Serialize)]
+pub struct SweepRun {
+    /// Index of the run in the whole sweep (0-based; grid combination times samples plus
+    /// sample).
+    pub index: usize,
+    /// The sample index of a Monte Carlo run (absent without samples).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sample: Option<usize>,
+    /// The varied keys and their values in this run.
+    pub values: serde_json::Map<String, serde_json::Value>,
+    /// The metrics, `null` if the run failed.
+    pub metrics: Option<Metrics>,
+    /// Simulated and wall time, `null` if the run failed.
+    pub run: Option<RunInfo>,
+    /// Why the run failed, `null` if it did not.
+    pub error: Option<String>,
+    /// The varied values as written in `sweep.csv`: the grid keys', then the random keys'.
+    #[serde(skip)]
+    pub columns: Vec<String>,
 }
 
 /// The scenario of a Monte Carlo run: `sets`, the grid values and the sampled values,
