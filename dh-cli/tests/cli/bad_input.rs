@@ -1,6 +1,7 @@
 //! Bad input: exit code 2, a message naming the problem, no files written (exit 1 for
 //! an output directory that cannot be written).
 
+use crate::common::words;
 use crate::Dir;
 
 #[test]
@@ -103,6 +104,7 @@ fn an_identifier_is_checked_whatever_the_mode() {
 
 #[test]
 fn bad_set_keys_and_values() {
+    // Each row: a command line, its `--set` and what the refusal must say.
     let d = Dir::new();
     for (command, set, needles) in [
         (
@@ -147,8 +149,21 @@ fn bad_set_keys_and_values() {
             "uncertainty.mass.min=-5",
             &["uncertainty.mass.min", "-5"],
         ),
+        // Valve layouts too large to search.
+        (
+            "simulate binary-4x4-exhaustive",
+            "valve.*.bits=8",
+            &["would need", "limit"],
+        ),
+        (
+            "simulate binary-4x4-ncand",
+            "valve.pa.bits=24",
+            &["valve.pa", "limit"],
+        ),
     ] {
-        d.refuses(&[command, "--set", set], needles);
+        let mut args = words(command);
+        args.extend(["--set", set]);
+        d.refuses(&args, needles);
     }
 }
 
@@ -173,25 +188,6 @@ fn non_physical_values_name_the_field() {
         let value = set.split('=').nth(1).unwrap();
         let value = value.trim_start_matches('-').trim_end_matches(".0");
         d.refuses_set(set, &[field, value]);
-    }
-}
-
-#[test]
-fn valve_layouts_too_large_to_search_are_refused() {
-    let d = Dir::new();
-    for (scenario, set, needles) in [
-        (
-            "binary-4x4-exhaustive",
-            "valve.*.bits=8",
-            ["would need", "limit"],
-        ),
-        (
-            "binary-4x4-ncand",
-            "valve.pa.bits=24",
-            ["valve.pa", "limit"],
-        ),
-    ] {
-        d.refuses(&["simulate", scenario, "--set", set], &needles);
     }
 }
 
