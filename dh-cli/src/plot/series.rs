@@ -27,7 +27,7 @@ pub enum Style {
     /// Markers only.
     Points,
     /// Vertical bars from 0 to each point's y, centred on its x, `bar_width` wide (in x
-    /// units); for charts over [`Panel::categories`].
+    /// units); for charts over [`Panel::categories`](super::Panel::categories).
     Bars {
         /// Bar width in x units (a category is 1 wide).
         bar_width: f64,

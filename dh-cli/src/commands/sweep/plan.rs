@@ -30,7 +30,7 @@ pub struct SweepPlan {
     pub grid: Vec<Vec<usize>>,
     /// Runs of the whole sweep.
     pub total: usize,
-    /// The sweep's identity ([`SweepFile::sweep_id`]).
+    /// The sweep's identity ([`SweepFile::sweep_id`](super::SweepFile::sweep_id)).
     pub id: String,
     /// The runs to do here, in order.
     pub runs: Vec<PlannedRun>,
