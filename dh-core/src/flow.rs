@@ -54,6 +54,21 @@ impl FlowClass {
     /// (positive from X to Y). Multiply by `K` for the valve's flow in m^3/s.
     #[inline]
     pub fn unit_flow(&self, p_x: f64, p_y: f64) -> f64 {
+        self.law(p_x, p_y, |dp| pow(dp, self.exponent))
+    }
+
+    /// [`unit_flow`](Self::unit_flow) with the fractional power taken by `power` (a
+    /// [`FastPower`] of this class's exponent) instead of the libm `pow`: the opt-in fast
+    /// flow law ([`FlowLaw::Fast`]), within [`FastPower::MAX_RELATIVE_ERROR`] of the exact
+    /// law (the choking and the signs are the same; only the power differs).
+    #[inline]
+    pub fn unit_flow_fast(&self, power: &FastPower, p_x: f64, p_y: f64) -> f64 {
+        self.law(p_x, p_y, |dp| power.pow(dp))
+    }
+
+    /// Eq 2 for a unit coefficient with the power `dp^x` taken by `power` (for `dp >= 0`).
+    #[inline(always)]
+    fn law(&self, p_x: f64, p_y: f64, power: impl Fn(f64) -> f64) -> f64 {
         let px = p_x.max(0.0);
         let py = p_y.max(0.0);
         if px >= py {
@@ -62,14 +77,14 @@ impl FlowClass {
             } else {
                 (1.0 - self.choke_ratio) * px
             };
-            pow(dp, self.exponent)
+            power(dp)
         } else {
             let dp = if px > self.choke_ratio * py {
                 py - px
             } else {
                 (1.0 - self.choke_ratio) * py
             };
-            -pow(dp, self.exponent)
+            -power(dp)
         }
     }
 
@@ -97,6 +112,145 @@ fn pow(base: f64, exponent: f64) -> f64 {
 #[inline]
 pub fn orifice_flow(k: f64, class: &FlowClass, p_x: f64, p_y: f64) -> f64 {
     k * class.unit_flow(p_x, p_y)
+}
+
+/// How a plant evaluates the fractional power of the flow law (eq 2): a scenario choice
+/// (`plant.flow_law`), exact by default.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FlowLaw {
+    /// The libm `pow` ([`FlowClass::unit_flow`]): the reference results, bit for bit.
+    #[default]
+    Exact,
+    /// A table-and-polynomial power ([`FastPower`], [`FlowClass::unit_flow_fast`]) within a
+    /// relative error of [`FastPower::MAX_RELATIVE_ERROR`] of the exact law, several times
+    /// cheaper than `pow`. Results differ from the exact run's in the last bits of each flow,
+    /// and so slightly over a run (measured in `docs/PERFORMANCE.md`).
+    Fast,
+}
+
+impl FlowLaw {
+    /// Whether this is the default, [`FlowLaw::Exact`] (for `skip_serializing_if`).
+    pub fn is_exact(&self) -> bool {
+        *self == FlowLaw::Exact
+    }
+}
+
+/// Bits of the mantissa that index [`FastPower`]'s table of `m_j^x`.
+const FAST_BITS: u32 = 8;
+/// Entries of that table.
+const FAST_ENTRIES: usize = 1 << FAST_BITS;
+/// Degree of the binomial polynomial of `(1 + r)^x`.
+const FAST_DEGREE: usize = 5;
+
+/// A fast `base^x` for one exponent `x` in (0, 1], for the opt-in fast flow law
+/// ([`FlowLaw::Fast`]).
+///
+/// A finite normal `base = 2^e m` (`m` in [1, 2)) is split by its exponent and the top
+/// 8 bits `j` of its mantissa: `m = m_j (1 + r)` with `m_j` the midpoint of the j-th of 256
+/// equal parts of [1, 2), so `|r| <= 2^-9`, and
+///
+/// ```text
+/// base^x = (2^e)^x  m_j^x  (1 + r)^x,   (1 + r)^x ~ sum_{k=0..5} C(x, k) r^k
+/// ```
+///
+/// with `(2^e)^x` and `m_j^x` from tables made once by the libm `pow`. The error bound
+/// ([`MAX_RELATIVE_ERROR`](Self::MAX_RELATIVE_ERROR)): the binomial series' terms are at
+/// most `x/k |r|^k` (`|C(x, k)| <= x/k` for x in (0, 1]), so the truncation after k = 5 is
+/// below `x/6 2^-54 / (1 - 2^-9) < 5e-18`; the two table entries (libm `pow`, within
+/// 1 ulp each) add at most `2 * 2^-52`, the two products `2 * 2^-53`, the polynomial's
+/// roundings (the last addition `2^-53`, the rest scaled by `|r| <= 2^-9`) under
+/// `1.1 * 2^-53`, and `r` itself (the exact difference `m - m_j` times a rounded
+/// `1 / m_j`, relative error below `2^-52`) changes the result by under
+/// `x |r| 2^-52 < 2^-61`. In all under `5.2 * 2^-53 < 6e-16` of `base^x`, within 1 ulp of
+/// the libm `pow` itself: `MAX_RELATIVE_ERROR` (1e-15) against libm holds with a margin.
+/// Zero, negative, subnormal and non-finite bases, and the exponents 0.5 and 1 (a square
+/// root, the identity), are taken as the exact law takes them.
+///
+/// ```
+/// use dh_core::flow::FastPower;
+///
+/// let p = FastPower::new(0.53);
+/// let (fast, exact) = (p.pow(3.5e6), 3.5e6f64.powf(0.53));
+/// assert!(((fast - exact) / exact).abs() <= FastPower::MAX_RELATIVE_ERROR);
+/// assert_eq!(p.pow(0.0), 0.0);
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+pub struct FastPower {
+    exponent: f64,
+    /// `(2^e)^x` by biased exponent (index 1 ..= 2046; 0 and 2047 unused).
+    scale: Box<[f64]>,
+    /// `m_j^x` by mantissa part `j`.
+    part: Box<[f64]>,
+    /// `m_j` by mantissa part `j`.
+    midpoint: Box<[f64]>,
+    /// `1 / m_j` by mantissa part `j`.
+    inverse: Box<[f64]>,
+    /// `C(x, k)` for k = 1 ..= 5.
+    binomial: [f64; FAST_DEGREE],
+}
+
+impl FastPower {
+    /// The bound on `|fast - pow| / pow` against the libm `pow` for any positive finite
+    /// base (derived in the type's doc, checked by its tests).
+    pub const MAX_RELATIVE_ERROR: f64 = 1e-15;
+
+    /// The tables for `base^exponent`, `exponent` in (0, 1] (as [`FlowClass::validate`]
+    /// checks); made once (about 20 kB), never in a step.
+    pub fn new(exponent: f64) -> Self {
+        let scale = (0..2048)
+            .map(|b| {
+                if (1..=2046).contains(&b) {
+                    f64::from_bits((b as u64) << 52).powf(exponent)
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let midpoint: Box<[f64]> = (0..FAST_ENTRIES)
+            .map(|j| 1.0 + (j as f64 + 0.5) / FAST_ENTRIES as f64)
+            .collect();
+        let part = midpoint.iter().map(|m| m.powf(exponent)).collect();
+        let inverse = midpoint.iter().map(|m| 1.0 / m).collect();
+        let mut binomial = [0.0; FAST_DEGREE];
+        let mut c = 1.0;
+        for (k, b) in binomial.iter_mut().enumerate() {
+            c *= (exponent - k as f64) / (k as f64 + 1.0);
+            *b = c;
+        }
+        Self {
+            exponent,
+            scale,
+            part,
+            midpoint,
+            inverse,
+            binomial,
+        }
+    }
+
+    /// The exponent `x`.
+    pub fn exponent(&self) -> f64 {
+        self.exponent
+    }
+
+    /// `base^x` within [`MAX_RELATIVE_ERROR`](Self::MAX_RELATIVE_ERROR) of the libm `pow`;
+    /// 0 for `base <= 0`, as the exact law.
+    #[inline]
+    pub fn pow(&self, base: f64) -> f64 {
+        let bits = base.to_bits();
+        let biased = (bits >> 52) as usize;
+        // Positive normal bases only (the sign bit makes `biased` exceed 2047): the rest,
+        // and the exponents the exact law takes without `pow`, as the exact law.
+        if !(1..=2046).contains(&biased) || self.exponent == 0.5 || self.exponent == 1.0 {
+            return pow(base, self.exponent);
+        }
+        let j = ((bits >> (52 - FAST_BITS)) as usize) & (FAST_ENTRIES - 1);
+        let m = f64::from_bits((bits & ((1 << 52) - 1)) | (1023 << 52));
+        let r = (m - self.midpoint[j]) * self.inverse[j];
+        let c = &self.binomial;
+        let series = 1.0 + r * (c[0] + r * (c[1] + r * (c[2] + r * (c[3] + r * c[4]))));
+        self.scale[biased] * self.part[j] * series
+    }
 }
 
 #[cfg(test)]
@@ -132,6 +286,56 @@ mod tests {
         assert!(c.unit_flow(-1e5, -2e5).is_finite());
         assert_eq!(c.unit_flow(-1e5, -2e5), 0.0);
         assert!(c.unit_flow(mpa(10.0), -1e6) > 0.0);
+    }
+
+    #[test]
+    fn fast_power_is_within_its_bound() {
+        // Dense over the pressures of a run (1 Pa to 1 GPa) and sparse over the whole
+        // normal range, for the paper's exponent and others.
+        for x in [0.53, 0.5, 0.6, 0.9, 1.0, 0.1] {
+            let p = FastPower::new(x);
+            let mut worst = 0.0f64;
+            let mut check = |b: f64| {
+                let exact = b.powf(x);
+                let e = ((p.pow(b) - exact) / exact).abs();
+                worst = worst.max(e);
+            };
+            let mut b = 1.0f64;
+            while b < 1e9 {
+                check(b);
+                b *= 1.0 + 1.0 / 4096.0 + 1e-7;
+            }
+            for e in -1020..1020 {
+                for k in 0..64 {
+                    check(2f64.powi(e) * (1.0 + k as f64 / 64.0 + 1e-9));
+                }
+            }
+            assert!(worst <= FastPower::MAX_RELATIVE_ERROR, "x = {x}: {worst:e}");
+        }
+        let p = FastPower::new(0.53);
+        for b in [0.0, -0.0, -1.0, f64::MIN_POSITIVE / 4.0] {
+            assert_eq!(p.pow(b).to_bits(), pow(b, 0.53).to_bits(), "{b}");
+        }
+        assert!(p.pow(f64::NAN).is_nan());
+        assert_eq!(p.pow(f64::INFINITY), f64::INFINITY);
+    }
+
+    #[test]
+    fn fast_flow_law_chokes_as_the_exact_one() {
+        let c = FlowClass::PAPER;
+        let p = FastPower::new(c.exponent);
+        for (px, py) in [
+            (1e7, 6.5e6),
+            (1e7, 1e6),
+            (2e6, 9e6),
+            (4e6, 0.0),
+            (-1.0, 3e6),
+            (5e6, 5e6),
+        ] {
+            let (fast, exact) = (c.unit_flow_fast(&p, px, py), c.unit_flow(px, py));
+            assert!((fast - exact).abs() <= FastPower::MAX_RELATIVE_ERROR * exact.abs());
+            assert_eq!(fast.signum(), exact.signum());
+        }
     }
 
     #[test]

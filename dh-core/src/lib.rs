@@ -50,7 +50,7 @@ pub use faults::{
     IdentifiedList, IdentifierContext, Suspect, ValveCondition, ValveConditions, ValveFault,
     MAX_CONSISTENT,
 };
-pub use flow::{orifice_flow, FlowClass};
+pub use flow::{orifice_flow, FastPower, FlowClass, FlowLaw};
 pub use geometry::{pressure_references, Chamber, ChamberModel, CylinderGeometry};
 pub use metrics::{Metrics, MetricsAccumulator, SwitchCounter};
 pub use plant::{

@@ -47,7 +47,9 @@
 
 use std::collections::VecDeque;
 
-use dh_core::{DfcuTable, FaultKind, FlowClass, Path, PerPath, ValveCommand, ValveFault};
+use dh_core::{
+    DfcuTable, FastPower, FaultKind, FlowClass, FlowLaw, Path, PerPath, ValveCommand, ValveFault,
+};
 
 /// Instants closer than this (s) are treated as one: a command due within it of a
 /// settling time is applied at that time, and a motion ending within it has ended.
@@ -186,6 +188,8 @@ struct PathDynamics {
     single: Option<FlowClass>,
     single_base: f64,
     single_slope: f64,
+    /// The fast powers of `classes` under [`FlowLaw::Fast`], else `None` (the exact law).
+    fast: Option<Box<[FastPower]>>,
 }
 
 impl PathDynamics {
@@ -217,6 +221,16 @@ impl PathDynamics {
             single: (nc == 1).then(|| table.classes[0]),
             single_base: 0.0,
             single_slope: 0.0,
+            fast: None,
+        }
+    }
+
+    /// The unit flow of class `c` (`class`) under the path's flow law.
+    #[inline(always)]
+    fn unit_flow(&self, c: usize, class: &FlowClass, p_x: f64, p_y: f64) -> f64 {
+        match &self.fast {
+            None => class.unit_flow(p_x, p_y),
+            Some(powers) => class.unit_flow_fast(&powers[c], p_x, p_y),
         }
     }
 
@@ -329,6 +343,9 @@ pub struct ValveDynamics {
     paths: PerPath<PathDynamics>,
     segment_start: f64,
     next_break: f64,
+    /// Nothing changed since the last [`settle`](Self::settle) (at `segment_start`): settling
+    /// again at that time would change nothing (settling is idempotent), so it is skipped.
+    settled: bool,
 }
 
 impl ValveDynamics {
@@ -338,6 +355,35 @@ impl ValveDynamics {
             paths: tables.map(|_, t| PathDynamics::new(t)),
             segment_start: 0.0,
             next_break: f64::INFINITY,
+            settled: false,
+        }
+    }
+
+    /// The dynamics of the valves of `tables` with the flow law `law` (the power of eq 2
+    /// exact, or fast within [`FastPower::MAX_RELATIVE_ERROR`]): [`new`](Self::new) with
+    /// [`FlowLaw::Exact`].
+    pub fn with_flow_law(tables: &PerPath<DfcuTable>, law: FlowLaw) -> Self {
+        let mut d = Self::new(tables);
+        if law == FlowLaw::Fast {
+            for p in Path::ALL {
+                let path = d.paths.get_mut(p);
+                path.fast = Some(
+                    path.classes
+                        .iter()
+                        .map(|c| FastPower::new(c.exponent))
+                        .collect(),
+                );
+            }
+        }
+        d
+    }
+
+    /// The flow law the valves' flows are evaluated with.
+    pub fn flow_law(&self) -> FlowLaw {
+        if self.paths.pa.fast.is_some() {
+            FlowLaw::Fast
+        } else {
+            FlowLaw::Exact
         }
     }
 
@@ -350,6 +396,7 @@ impl ValveDynamics {
     pub fn apply_fault(&mut self, time: f64, fault: &ValveFault) -> bool {
         let time = time.max(self.segment_start);
         self.settle(time);
+        self.settled = false;
         let path = self.paths.get_mut(fault.path);
         let Some(track) = path.tracks.get_mut(fault.valve) else {
             return false;
@@ -378,6 +425,7 @@ impl ValveDynamics {
         }
         self.segment_start = 0.0;
         self.next_break = f64::INFINITY;
+        self.settled = false;
     }
 
     /// Issues `command` at `time` (s). Paths whose code did not change are left alone;
@@ -385,6 +433,7 @@ impl ValveDynamics {
     /// the start of the present segment.
     pub fn command(&mut self, time: f64, command: &ValveCommand) {
         let time = time.max(self.segment_start);
+        self.settled = false;
         for p in Path::ALL {
             self.paths.get_mut(p).command(time, *command.get(p));
         }
@@ -397,12 +446,18 @@ impl ValveDynamics {
     /// Applies every command due by `time` (s), ends every motion finished by then, and
     /// starts a linear segment at `time`. Times must not decrease.
     pub fn settle(&mut self, time: f64) {
+        if self.settled && time == self.segment_start {
+            // Settled at this very time and nothing commanded since (an integrator's
+            // `advance` starts where the last one settled): the same segment.
+            return;
+        }
         let mut next = f64::INFINITY;
         for p in Path::ALL {
             next = next.min(self.paths.get_mut(p).settle(time));
         }
         self.segment_start = time;
         self.next_break = next;
+        self.settled = true;
     }
 
     /// Start of the present segment (s): the time of the last [`settle`](Self::settle).
@@ -450,16 +505,16 @@ impl ValveDynamics {
             // (`0.0 + ...` as the loop's sum from zero), without its bookkeeping.
             let k = p.single_base + p.single_slope * dt;
             return if k > 0.0 {
-                0.0 + k * class.unit_flow(p_x, p_y)
+                0.0 + k * p.unit_flow(0, &class, p_x, p_y)
             } else {
                 0.0
             };
         }
         let mut q = 0.0;
-        for ((b, s), class) in p.base.iter().zip(&p.slope).zip(&p.classes) {
+        for (c, ((b, s), class)) in p.base.iter().zip(&p.slope).zip(&p.classes).enumerate() {
             let k = b + s * dt;
             if k > 0.0 {
-                q += k * class.unit_flow(p_x, p_y);
+                q += k * p.unit_flow(c, class, p_x, p_y);
             }
         }
         q

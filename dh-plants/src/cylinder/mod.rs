@@ -61,8 +61,8 @@ use serde::{Deserialize, Serialize};
 
 use dh_core::error::{check_finite, check_non_negative, check_positive, DhError, Number, Result};
 use dh_core::{
-    build_tables, pressure_references, Chamber, CylinderGeometry, FrictionModel, LoadModel, Plant,
-    PlantConfig, PlantContext, Within,
+    build_tables, pressure_references, Chamber, CylinderGeometry, FlowLaw, FrictionModel,
+    LoadModel, Plant, PlantConfig, PlantContext, Within,
 };
 use dh_valves::dynamics::ValveDynamics;
 
@@ -153,6 +153,11 @@ pub struct CylinderConfig {
     pub friction: Box<dyn FrictionModel>,
     /// External load model. Default: zero force ([`ConstantLoad`]).
     pub load: Box<dyn LoadModel>,
+    /// How the valves' flow law takes its fractional power: `"exact"` (default, the libm
+    /// `pow`, the reference results) or `"fast"` (opt-in: within a relative error of 1e-15
+    /// of it per flow, [`dh_core::FastPower`], a faster run whose results differ slightly).
+    #[serde(skip_serializing_if = "FlowLaw::is_exact")]
+    pub flow_law: FlowLaw,
 }
 
 impl CylinderConfig {
@@ -175,6 +180,7 @@ impl CylinderConfig {
             blocked: false,
             friction: Box::new(PaperFriction::paper()),
             load: Box::new(ConstantLoad::default()),
+            flow_law: FlowLaw::Exact,
         }
     }
 
@@ -338,7 +344,7 @@ impl CylinderConfig {
             model,
             friction: self.friction.clone(),
             load: self.load.clone(),
-            valves: ValveDynamics::new(&tables),
+            valves: ValveDynamics::with_flow_law(&tables, self.flow_law),
             state,
             time: 0.0,
             steps: 0,
