@@ -178,14 +178,12 @@ const FAST_DEGREE: usize = 5;
 #[derive(Debug, Clone, PartialEq)]
 pub struct FastPower {
     exponent: f64,
+    /// The exponent is one the exact law takes without `pow` (0.5, 1): take it so.
+    exact: bool,
     /// `(2^e)^x` by biased exponent (index 1 ..= 2046; 0 and 2047 unused).
-    scale: Box<[f64]>,
-    /// `m_j^x` by mantissa part `j`.
-    part: Box<[f64]>,
-    /// `m_j` by mantissa part `j`.
-    midpoint: Box<[f64]>,
-    /// `1 / m_j` by mantissa part `j`.
-    inverse: Box<[f64]>,
+    scale: Box<[f64; 2048]>,
+    /// By mantissa part `j`: `m_j^x`, `m_j` and `1 / m_j`.
+    parts: Box<[[f64; 3]; FAST_ENTRIES]>,
     /// `C(x, k)` for k = 1 ..= 5.
     binomial: [f64; FAST_DEGREE],
 }
@@ -198,20 +196,15 @@ impl FastPower {
     /// The tables for `base^exponent`, `exponent` in (0, 1] (as [`FlowClass::validate`]
     /// checks); made once (about 20 kB), never in a step.
     pub fn new(exponent: f64) -> Self {
-        let scale = (0..2048)
-            .map(|b| {
-                if (1..=2046).contains(&b) {
-                    f64::from_bits((b as u64) << 52).powf(exponent)
-                } else {
-                    0.0
-                }
-            })
-            .collect();
-        let midpoint: Box<[f64]> = (0..FAST_ENTRIES)
-            .map(|j| 1.0 + (j as f64 + 0.5) / FAST_ENTRIES as f64)
-            .collect();
-        let part = midpoint.iter().map(|m| m.powf(exponent)).collect();
-        let inverse = midpoint.iter().map(|m| 1.0 / m).collect();
+        let mut scale = Box::new([0.0; 2048]);
+        for (b, s) in scale.iter_mut().enumerate().take(2047).skip(1) {
+            *s = f64::from_bits((b as u64) << 52).powf(exponent);
+        }
+        let mut parts = Box::new([[0.0; 3]; FAST_ENTRIES]);
+        for (j, part) in parts.iter_mut().enumerate() {
+            let m = 1.0 + (j as f64 + 0.5) / FAST_ENTRIES as f64;
+            *part = [m.powf(exponent), m, 1.0 / m];
+        }
         let mut binomial = [0.0; FAST_DEGREE];
         let mut c = 1.0;
         for (k, b) in binomial.iter_mut().enumerate() {
@@ -220,10 +213,9 @@ impl FastPower {
         }
         Self {
             exponent,
+            exact: exponent == 0.5 || exponent == 1.0,
             scale,
-            part,
-            midpoint,
-            inverse,
+            parts,
             binomial,
         }
     }
@@ -235,21 +227,22 @@ impl FastPower {
 
     /// `base^x` within [`MAX_RELATIVE_ERROR`](Self::MAX_RELATIVE_ERROR) of the libm `pow`;
     /// 0 for `base <= 0`, as the exact law.
-    #[inline]
+    #[inline(always)]
     pub fn pow(&self, base: f64) -> f64 {
         let bits = base.to_bits();
         let biased = (bits >> 52) as usize;
         // Positive normal bases only (the sign bit makes `biased` exceed 2047): the rest,
         // and the exponents the exact law takes without `pow`, as the exact law.
-        if !(1..=2046).contains(&biased) || self.exponent == 0.5 || self.exponent == 1.0 {
+        if biased.wrapping_sub(1) >= 2046 || self.exact {
             return pow(base, self.exponent);
         }
-        let j = ((bits >> (52 - FAST_BITS)) as usize) & (FAST_ENTRIES - 1);
+        let [part, midpoint, inverse] =
+            self.parts[((bits >> (52 - FAST_BITS)) as usize) & (FAST_ENTRIES - 1)];
         let m = f64::from_bits((bits & ((1 << 52) - 1)) | (1023 << 52));
-        let r = (m - self.midpoint[j]) * self.inverse[j];
+        let r = (m - midpoint) * inverse;
         let c = &self.binomial;
         let series = 1.0 + r * (c[0] + r * (c[1] + r * (c[2] + r * (c[3] + r * c[4]))));
-        self.scale[biased] * self.part[j] * series
+        self.scale[biased & 2047] * part * series
     }
 }
 

@@ -225,12 +225,13 @@ impl PathDynamics {
         }
     }
 
-    /// The unit flow of class `c` (`class`) under the path's flow law.
+    /// The unit flow of class `c` (`class`): the fast law if `FAST` and the path has it,
+    /// else the exact one.
     #[inline(always)]
-    fn unit_flow(&self, c: usize, class: &FlowClass, p_x: f64, p_y: f64) -> f64 {
+    fn unit_flow<const FAST: bool>(&self, c: usize, class: &FlowClass, p_x: f64, p_y: f64) -> f64 {
         match &self.fast {
-            None => class.unit_flow(p_x, p_y),
-            Some(powers) => class.unit_flow_fast(&powers[c], p_x, p_y),
+            Some(powers) if FAST => class.unit_flow_fast(&powers[c], p_x, p_y),
+            _ => class.unit_flow(p_x, p_y),
         }
     }
 
@@ -498,6 +499,18 @@ impl ValveDynamics {
     /// a class with no open valve costs nothing.
     #[inline(always)]
     pub fn flow(&self, path: Path, t: f64, p_x: f64, p_y: f64) -> f64 {
+        match self.flow_law() {
+            FlowLaw::Exact => self.flow_with::<false>(path, t, p_x, p_y),
+            FlowLaw::Fast => self.flow_with::<true>(path, t, p_x, p_y),
+        }
+    }
+
+    /// [`flow`](Self::flow) with the law fixed at compile time, for an integrator that
+    /// instantiates its loop per law ([`flow_law`](Self::flow_law)): `FAST = false`, the
+    /// exact law whatever the dynamics were built with; `true`, the fast law if they were
+    /// built with it.
+    #[inline(always)]
+    pub fn flow_with<const FAST: bool>(&self, path: Path, t: f64, p_x: f64, p_y: f64) -> f64 {
         let p = self.paths.get(path);
         let dt = t - self.segment_start;
         if let Some(class) = p.single {
@@ -505,7 +518,7 @@ impl ValveDynamics {
             // (`0.0 + ...` as the loop's sum from zero), without its bookkeeping.
             let k = p.single_base + p.single_slope * dt;
             return if k > 0.0 {
-                0.0 + k * p.unit_flow(0, &class, p_x, p_y)
+                0.0 + k * p.unit_flow::<FAST>(0, &class, p_x, p_y)
             } else {
                 0.0
             };
@@ -514,7 +527,7 @@ impl ValveDynamics {
         for (c, ((b, s), class)) in p.base.iter().zip(&p.slope).zip(&p.classes).enumerate() {
             let k = b + s * dt;
             if k > 0.0 {
-                q += k * p.unit_flow(c, class, p_x, p_y);
+                q += k * p.unit_flow::<FAST>(c, class, p_x, p_y);
             }
         }
         q

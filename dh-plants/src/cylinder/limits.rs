@@ -235,18 +235,16 @@ fn secant_stiffness(load: &dyn LoadModel, stroke: f64) -> f64 {
 
 /// `x` rounded to 3 significant digits (for messages).
 fn sig3(x: f64) -> f64 {
-    if x == 0.0 || !x.is_finite() {
-        return x;
-    }
-    let scale = 10f64.powi(2 - x.abs().log10().floor() as i32);
-    if !scale.is_finite() || scale == 0.0 {
-        return x;
-    }
-    (x * scale).round() / scale
+    sig3_by(x, f64::round)
 }
 
 /// `x` rounded down to 3 significant digits (a step that passes).
 fn sig3_down(x: f64) -> f64 {
+    sig3_by(x, f64::floor)
+}
+
+/// `x` to 3 significant digits, its scaled value rounded by `round`.
+fn sig3_by(x: f64, round: fn(f64) -> f64) -> f64 {
     if x == 0.0 || !x.is_finite() {
         return x;
     }
@@ -254,5 +252,5 @@ fn sig3_down(x: f64) -> f64 {
     if !scale.is_finite() || scale == 0.0 {
         return x;
     }
-    (x * scale).floor() / scale
+    round(x * scale) / scale
 }

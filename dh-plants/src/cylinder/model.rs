@@ -72,26 +72,13 @@ pub(super) const FRICTION: usize = 10;
 /// `F_load v`.
 pub(super) const LOAD: usize = 11;
 
-/// The right-hand side of eq 1 with the end-stop and cavitation rules. The hot path:
-/// no allocation, one flow-law evaluation per class per open path.
+/// The right-hand side of eq 1 with the end-stop and cavitation rules, and the power terms
+/// of the energy account at the same state, from the same flows, pressures and velocity
+/// (the velocity the chambers see: zero at a stop), so that the balance holds at every
+/// evaluation. The hot path: no allocation, one flow-law evaluation per class per open
+/// path. `FAST`: the valves' fast flow law if they have it ([`ValveDynamics::flow_with`]).
 #[inline(always)]
-pub(super) fn rhs(
-    m: &Model,
-    valves: &ValveDynamics,
-    friction: &dyn FrictionModel,
-    load: &dyn LoadModel,
-    t: f64,
-    y: &State,
-) -> State {
-    rhs_powers(m, valves, friction, load, t, y).0
-}
-
-/// [`rhs`] and the power terms of the energy account at the same state, from the same
-/// flows, pressures and velocity (the velocity the chambers see: zero at a stop), so that
-/// the balance holds at every evaluation. The derivative is computed exactly as without
-/// the powers.
-#[inline(always)]
-pub(super) fn rhs_powers(
+pub(super) fn rhs_powers<const FAST: bool>(
     m: &Model,
     valves: &ValveDynamics,
     friction: &dyn FrictionModel,
@@ -110,12 +97,12 @@ pub(super) fn rhs_powers(
         y[VELOCITY]
     };
     let (q_pa, q_at) = (
-        valves.flow(Path::PA, t, m.supply, pa),
-        valves.flow(Path::AT, t, pa, m.tank),
+        valves.flow_with::<FAST>(Path::PA, t, m.supply, pa),
+        valves.flow_with::<FAST>(Path::AT, t, pa, m.tank),
     );
     let (q_pb, q_bt) = (
-        valves.flow(Path::PB, t, m.supply, pb),
-        valves.flow(Path::BT, t, pb, m.tank),
+        valves.flow_with::<FAST>(Path::PB, t, m.supply, pb),
+        valves.flow_with::<FAST>(Path::BT, t, pb, m.tank),
     );
     let q_a = q_pa - q_at;
     let q_b = q_pb - q_bt;
@@ -167,7 +154,7 @@ pub(super) fn rhs_powers(
 }
 
 /// The acceleration (m/s^2) of every force but friction at `t` and `y` (pressures at the
-/// floor as in [`rhs`]): what drives the piston, whatever friction does.
+/// floor as in [`rhs_powers`]): what drives the piston, whatever friction does.
 #[inline]
 pub(super) fn drive(m: &Model, load: &dyn LoadModel, t: f64, y: &State) -> f64 {
     let pa = y[PRESSURE_A].max(m.floor);
@@ -208,7 +195,7 @@ pub(super) enum StepCheck {
 /// Cheap when nothing is wrong: a step that keeps the direction and does not speed up
 /// returns at once, so the driving force is evaluated only when the speed grows or the
 /// direction changes, and the friction slope only when the step fails.
-#[inline]
+#[inline(always)]
 pub(super) fn check_step(
     m: &Model,
     friction: &dyn FrictionModel,

@@ -3,14 +3,14 @@
 use dh_core::error::{DhError, Result};
 use dh_core::ode::{rk4_step, Derivative};
 use dh_core::{
-    Diagnostics, EnergyIntegrals, FrictionModel, IntegrationSteps, LoadModel, Measurements,
-    PerPath, Plant, PlantState, ValveCommand, ValveFault,
+    Diagnostics, EnergyIntegrals, FlowLaw, FrictionModel, IntegrationSteps, LoadModel,
+    Measurements, PerPath, Plant, PlantState, ValveCommand, ValveFault,
 };
 use dh_valves::dynamics::{ValveDynamics, TIME_EPSILON};
 
 use super::model::{
-    check_state, check_step, quantise, rhs, rhs_powers, Model, Powers, StepCheck, CAVITATION,
-    FRICTION, LOAD, MECHANICAL, MECHANICAL_OUT, STORED, SUPPLY, TANK, THROTTLING,
+    check_state, check_step, quantise, rhs_powers, Model, Powers, StepCheck, CAVITATION, FRICTION,
+    LOAD, MECHANICAL, MECHANICAL_OUT, STORED, SUPPLY, TANK, THROTTLING,
 };
 use super::{State, POSITION, PRESSURE_A, PRESSURE_B, VELOCITY};
 
@@ -48,14 +48,20 @@ impl Cylinder {
 
     /// The time derivative of the state now (eq 1 with the end-stop and cavitation rules).
     pub fn derivative(&self) -> State {
-        rhs(
+        let (m, valves, friction, load) = (
             &self.model,
             &self.valves,
             self.friction.as_ref(),
             self.load.as_ref(),
-            self.time,
-            &self.state,
-        )
+        );
+        match self.valves.flow_law() {
+            FlowLaw::Exact => {
+                rhs_powers::<false>(m, valves, friction, load, self.time, &self.state).0
+            }
+            FlowLaw::Fast => {
+                rhs_powers::<true>(m, valves, friction, load, self.time, &self.state).0
+            }
+        }
     }
 
     /// Number of RK4 steps taken since the plant was built.
@@ -105,8 +111,9 @@ impl Cylinder {
 }
 
 /// Eq 1 at the four RK4 stages of one step, with the stage times precomputed; sums the
-/// power terms of the stages with RK4's weights (1, 2, 2, 1) into `powers`.
-struct Stages<'a> {
+/// power terms of the stages with RK4's weights (1, 2, 2, 1) into `powers`. `FAST`: the
+/// valves' fast flow law ([`rhs_powers`]).
+struct Stages<'a, const FAST: bool> {
     model: &'a Model,
     valves: &'a ValveDynamics,
     friction: &'a dyn FrictionModel,
@@ -115,10 +122,38 @@ struct Stages<'a> {
     powers: &'a mut Powers,
 }
 
-impl Derivative<4> for Stages<'_> {
+impl<'a, const FAST: bool> Stages<'a, FAST> {
+    /// One RK4 step of `h` from `y` at `t0` for `model`, its power terms summed into
+    /// `powers` (set to zero first).
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn step(
+        model: &'a Model,
+        valves: &'a ValveDynamics,
+        friction: &'a dyn FrictionModel,
+        load: &'a dyn LoadModel,
+        t0: f64,
+        h: f64,
+        y: &State,
+        powers: &'a mut Powers,
+    ) -> State {
+        *powers = Powers::zeros();
+        let stages = Self {
+            model,
+            valves,
+            friction,
+            load,
+            times: [t0, t0 + 0.5 * h, t0 + 0.5 * h, t0 + h],
+            powers,
+        };
+        rk4_step(y, h, stages)
+    }
+}
+
+impl<const FAST: bool> Derivative<4> for Stages<'_, FAST> {
     #[inline(always)]
     fn at(&mut self, stage: usize, y: &State) -> State {
-        let (d, p) = rhs_powers(
+        let (d, p) = rhs_powers::<FAST>(
             self.model,
             self.valves,
             self.friction,
@@ -135,19 +170,10 @@ impl Derivative<4> for Stages<'_> {
     }
 }
 
-impl Plant for Cylinder {
-    fn command(&mut self, command: &ValveCommand) {
-        self.valves.command(self.time, command);
-    }
-
-    fn advance(&mut self, duration: f64) -> Result<()> {
-        if !(duration.is_finite() && duration >= 0.0) {
-            return Err(DhError::InvalidParameter {
-                field: "duration".to_owned(),
-                value: duration,
-                reason: "must be finite and >= 0".to_owned(),
-            });
-        }
+impl Cylinder {
+    /// [`Plant::advance`] for a finite `duration >= 0`, with the valves' fast flow law if
+    /// `FAST` ([`Stages`]).
+    fn advance_with<const FAST: bool>(&mut self, duration: f64) -> Result<()> {
         let friction = self.friction.as_ref();
         let load = self.load.as_ref();
         let m = self.model;
@@ -169,15 +195,16 @@ impl Plant for Cylinder {
             for k in 0..n as usize {
                 let t0 = t + k as f64 * h;
                 let mut powers = Powers::zeros();
-                let stages = Stages {
-                    model: &m,
+                let mut y = Stages::<FAST>::step(
+                    &m,
                     valves,
                     friction,
                     load,
-                    times: [t0, t0 + 0.5 * h, t0 + 0.5 * h, t0 + h],
-                    powers: &mut powers,
-                };
-                let mut y = rk4_step(&self.state, h, stages);
+                    t0,
+                    h,
+                    &self.state,
+                    &mut powers,
+                );
                 let check = if m.blocked {
                     StepCheck::Fine
                 } else {
@@ -200,16 +227,16 @@ impl Plant for Cylinder {
                     let mut start = self.state;
                     start[VELOCITY] = 0.0;
                     // The step's energy account is the held step's.
-                    powers = Powers::zeros();
-                    let stages = Stages {
-                        model: &held,
+                    y = Stages::<FAST>::step(
+                        &held,
                         valves,
                         friction,
                         load,
-                        times: [t0, t0 + 0.5 * h, t0 + 0.5 * h, t0 + h],
-                        powers: &mut powers,
-                    };
-                    y = rk4_step(&start, h, stages);
+                        t0,
+                        h,
+                        &start,
+                        &mut powers,
+                    );
                     self.sticks += 1;
                 }
                 if let Err(e) = check_state(&m, &y, t0 + h) {
@@ -227,6 +254,27 @@ impl Plant for Cylinder {
         self.time = t_end;
         self.valves.settle(t_end);
         Ok(())
+    }
+}
+
+impl Plant for Cylinder {
+    fn command(&mut self, command: &ValveCommand) {
+        self.valves.command(self.time, command);
+    }
+
+    fn advance(&mut self, duration: f64) -> Result<()> {
+        if !(duration.is_finite() && duration >= 0.0) {
+            return Err(DhError::InvalidParameter {
+                field: "duration".to_owned(),
+                value: duration,
+                reason: "must be finite and >= 0".to_owned(),
+            });
+        }
+        // The loop instantiated per flow law, so the exact one's carries nothing of the fast.
+        match self.valves.flow_law() {
+            FlowLaw::Exact => self.advance_with::<false>(duration),
+            FlowLaw::Fast => self.advance_with::<true>(duration),
+        }
     }
 
     fn state(&self) -> PlantState {

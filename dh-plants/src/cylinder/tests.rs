@@ -155,48 +155,35 @@ fn sensing_quantises_the_position() {
 /// is built, naming the field; each was accepted before.
 #[test]
 fn absurd_but_finite_parameters_are_refused() {
-    type Change = Box<dyn Fn(&mut CylinderConfig)>;
-    let cases: Vec<(&str, &str, Change)> = vec![
+    let cases: [(&str, &str, fn(&mut CylinderConfig)); 8] = [
+        ("plant.supply_pressure", "1e9 Pa", |c| {
+            c.supply_pressure = 1e308
+        }),
+        ("plant.cavitation_pressure", "1e9 Pa", |c| {
+            c.cavitation_pressure = -1e300
+        }),
+        ("plant.initial_pressure_a", "supply_pressure", |c| {
+            c.initial_pressure_a = Some(2e7)
+        }),
         (
-            "plant.supply_pressure",
-            "1e9 Pa",
-            Box::new(|c| c.supply_pressure = 1e308),
-        ),
-        (
-            "plant.cavitation_pressure",
-            "1e9 Pa",
-            Box::new(|c| c.cavitation_pressure = -1e300),
-        ),
-        (
-            "plant.initial_pressure_a",
-            "supply_pressure",
-            Box::new(|c| c.initial_pressure_a = Some(2e7)),
+            "plant.initial_velocity",
+            "fastest the valve can drive",
+            |c| c.initial_velocity = 1e6,
         ),
         (
             "plant.initial_velocity",
             "fastest the valve can drive",
-            Box::new(|c| c.initial_velocity = 1e6),
+            |c| c.initial_velocity = -0.6,
         ),
-        (
-            "plant.initial_velocity",
-            "fastest the valve can drive",
-            Box::new(|c| c.initial_velocity = -0.6),
-        ),
-        (
-            "plant.load",
-            "largest force the cylinder can exert",
-            Box::new(|c| c.load = Box::new(ConstantLoad { force: 1e20 })),
-        ),
-        (
-            "plant.integration_step",
-            "RK4 would be unstable",
-            Box::new(|c| c.mass = 1e-9),
-        ),
-        (
-            "plant.integration_step",
-            "RK4 would be unstable",
-            Box::new(|c| c.bulk_modulus = 1e15),
-        ),
+        ("plant.load", "largest force the cylinder can exert", |c| {
+            c.load = Box::new(ConstantLoad { force: 1e20 })
+        }),
+        ("plant.integration_step", "RK4 would be unstable", |c| {
+            c.mass = 1e-9
+        }),
+        ("plant.integration_step", "RK4 would be unstable", |c| {
+            c.bulk_modulus = 1e15
+        }),
     ];
     for (field, why, change) in cases {
         let mut c = CylinderConfig::paper(250.0);
