@@ -155,7 +155,8 @@ fn sensing_quantises_the_position() {
 /// is built, naming the field; each was accepted before.
 #[test]
 fn absurd_but_finite_parameters_are_refused() {
-    let cases: [(&str, &str, fn(&mut CylinderConfig)); 8] = [
+    type Case = (&'static str, &'static str, fn(&mut CylinderConfig));
+    let cases: [Case; 8] = [
         ("plant.supply_pressure", "1e9 Pa", |c| {
             c.supply_pressure = 1e308
         }),
