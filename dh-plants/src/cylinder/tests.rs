@@ -364,3 +364,41 @@ fn overflowing_parameters_are_refused_or_held() {
     assert_eq!(plant.state().position, 0.2);
     assert!(plant.sticks > 0);
 }
+
+/// The opt-in fast flow law follows the exact run within rounding over a switching second,
+/// and is a scenario choice that a scenario leaves out by default.
+#[test]
+fn the_fast_flow_law_follows_the_exact_one() {
+    let mut exact = prepared(CylinderConfig::paper(250.0)).unwrap();
+    let mut fast = prepared(CylinderConfig {
+        flow_law: FlowLaw::Fast,
+        ..CylinderConfig::paper(250.0)
+    })
+    .unwrap();
+    assert_eq!(fast.valves().flow_law(), FlowLaw::Fast);
+    for k in 0..250u64 {
+        let code = if k % 50 < 25 { 0x00ff } else { 0x000f };
+        let command = PerPath {
+            pa: code,
+            at: 0xff00 ^ code,
+            pb: 0xff00 ^ code,
+            bt: code,
+        };
+        for plant in [&mut exact, &mut fast] {
+            plant.command(&command);
+            plant.advance(4e-3).unwrap();
+        }
+        let (e, f) = (exact.state_vector(), fast.state_vector());
+        assert!((e[POSITION] - f[POSITION]).abs() <= 1e-12, "{k}: {e} {f}");
+        for i in [PRESSURE_A, PRESSURE_B] {
+            assert!((e[i] - f[i]).abs() <= 1e-9 * e[i].abs().max(1.0), "{k}: {e} {f}");
+        }
+    }
+    assert!(exact.state_vector() != fast.state_vector(), "the laws differ");
+    let text = toml::to_string(&CylinderConfig::paper(250.0)).unwrap();
+    assert!(!text.contains("flow_law"), "{text}");
+    let c: CylinderConfig = toml::from_str("flow_law = \"fast\"").unwrap();
+    assert_eq!(c.flow_law, FlowLaw::Fast);
+    let e = toml::from_str::<CylinderConfig>("flow_law = \"quick\"").unwrap_err();
+    assert!(e.to_string().contains("exact"), "{e}");
+}
