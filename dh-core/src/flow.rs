@@ -303,6 +303,7 @@ mod tests {
                     check(2f64.powi(e) * (1.0 + k as f64 / 64.0 + 1e-9));
                 }
             }
+            eprintln!("x = {x}: largest relative error {worst:e}");
             assert!(worst <= FastPower::MAX_RELATIVE_ERROR, "x = {x}: {worst:e}");
         }
         let p = FastPower::new(0.53);
