@@ -11,6 +11,14 @@ fn prepared(c: CylinderConfig) -> Result<Cylinder> {
     })
 }
 
+/// Every valve of PA and BT open: the piston extends at full speed.
+const EXTEND: PerPath<u64> = PerPath {
+    pa: 0xffff,
+    at: 0,
+    pb: 0,
+    bt: 0xffff,
+};
+
 fn field_of(e: DhError) -> String {
     match e {
         DhError::InvalidParameter { field, .. } | DhError::InvalidConfig { field, .. } => field,
@@ -236,12 +244,7 @@ fn a_step_too_long_for_the_hydraulic_stiffness_is_refused() {
     let mut c = CylinderConfig::paper(250.0);
     c.integration_step = hint;
     let mut plant = c.build_plant(&ctx).unwrap();
-    plant.command(&PerPath {
-        pa: 0xffff,
-        at: 0,
-        pb: 0,
-        bt: 0xffff,
-    });
+    plant.command(&EXTEND);
     plant.advance(2e-4).unwrap();
     let s = plant.state();
     assert!(s.pressure_a <= 1e7 * 1.01 && s.pressure_a >= 0.0, "{s:?}");
@@ -257,12 +260,7 @@ fn friction_can_stop_the_piston_but_never_reverse_or_speed_it_up() {
         ..crate::PaperFriction::paper()
     });
     let mut plant = prepared(c).unwrap();
-    plant.command(&PerPath {
-        pa: 0xffff,
-        at: 0,
-        pb: 0,
-        bt: 0xffff,
-    });
+    plant.command(&EXTEND);
     for _ in 0..200 {
         plant.advance(1e-3).unwrap();
         let s = plant.state();
@@ -309,12 +307,7 @@ fn friction_can_stop_the_piston_but_never_reverse_or_speed_it_up() {
 fn an_unstable_run_stops_at_the_bounds() {
     let mut plant = prepared(CylinderConfig::paper(250.0)).unwrap();
     plant.model.bulk_modulus = 1e17;
-    plant.command(&PerPath {
-        pa: 0xffff,
-        at: 0,
-        pb: 0,
-        bt: 0xffff,
-    });
+    plant.command(&EXTEND);
     let e = (0..100)
         .find_map(|_| plant.advance(1e-3).err())
         .expect("diverges");
@@ -352,12 +345,7 @@ fn overflowing_parameters_are_refused_or_held() {
     let mut c = CylinderConfig::paper(500.0);
     c.friction = Box::new(crate::ViscousFriction { coefficient: 1e300 });
     let mut plant = prepared(c).unwrap();
-    plant.command(&PerPath {
-        pa: 0xffff,
-        at: 0,
-        pb: 0,
-        bt: 0xffff,
-    });
+    plant.command(&EXTEND);
     for _ in 0..10 {
         plant.advance(1e-3).unwrap();
     }
@@ -391,10 +379,16 @@ fn the_fast_flow_law_follows_the_exact_one() {
         let (e, f) = (exact.state_vector(), fast.state_vector());
         assert!((e[POSITION] - f[POSITION]).abs() <= 1e-12, "{k}: {e} {f}");
         for i in [PRESSURE_A, PRESSURE_B] {
-            assert!((e[i] - f[i]).abs() <= 1e-9 * e[i].abs().max(1.0), "{k}: {e} {f}");
+            assert!(
+                (e[i] - f[i]).abs() <= 1e-9 * e[i].abs().max(1.0),
+                "{k}: {e} {f}"
+            );
         }
     }
-    assert!(exact.state_vector() != fast.state_vector(), "the laws differ");
+    assert!(
+        exact.state_vector() != fast.state_vector(),
+        "the laws differ"
+    );
     let text = toml::to_string(&CylinderConfig::paper(250.0)).unwrap();
     assert!(!text.contains("flow_law"), "{text}");
     let c: CylinderConfig = toml::from_str("flow_law = \"fast\"").unwrap();
