@@ -194,7 +194,7 @@ impl FastPower {
     pub const MAX_RELATIVE_ERROR: f64 = 1e-15;
 
     /// The tables for `base^exponent`, `exponent` in (0, 1] (as [`FlowClass::validate`]
-    /// checks); made once (about 20 kB), never in a step.
+    /// checks); made once (about 22 kB), never in a step.
     pub fn new(exponent: f64) -> Self {
         let mut scale = Box::new([0.0; 2048]);
         for (b, s) in scale.iter_mut().enumerate().take(2047).skip(1) {
