@@ -11,6 +11,14 @@ fn prepared(c: CylinderConfig) -> Result<Cylinder> {
     })
 }
 
+/// Every valve of PA and BT open: the piston extends at full speed.
+const EXTEND: PerPath<u64> = PerPath {
+    pa: 0xffff,
+    at: 0,
+    pb: 0,
+    bt: 0xffff,
+};
+
 fn field_of(e: DhError) -> String {
     match e {
         DhError::InvalidParameter { field, .. } | DhError::InvalidConfig { field, .. } => field,
@@ -155,48 +163,36 @@ fn sensing_quantises_the_position() {
 /// is built, naming the field; each was accepted before.
 #[test]
 fn absurd_but_finite_parameters_are_refused() {
-    type Change = Box<dyn Fn(&mut CylinderConfig)>;
-    let cases: Vec<(&str, &str, Change)> = vec![
+    type Case = (&'static str, &'static str, fn(&mut CylinderConfig));
+    let cases: [Case; 8] = [
+        ("plant.supply_pressure", "1e9 Pa", |c| {
+            c.supply_pressure = 1e308
+        }),
+        ("plant.cavitation_pressure", "1e9 Pa", |c| {
+            c.cavitation_pressure = -1e300
+        }),
+        ("plant.initial_pressure_a", "supply_pressure", |c| {
+            c.initial_pressure_a = Some(2e7)
+        }),
         (
-            "plant.supply_pressure",
-            "1e9 Pa",
-            Box::new(|c| c.supply_pressure = 1e308),
-        ),
-        (
-            "plant.cavitation_pressure",
-            "1e9 Pa",
-            Box::new(|c| c.cavitation_pressure = -1e300),
-        ),
-        (
-            "plant.initial_pressure_a",
-            "supply_pressure",
-            Box::new(|c| c.initial_pressure_a = Some(2e7)),
+            "plant.initial_velocity",
+            "fastest the valve can drive",
+            |c| c.initial_velocity = 1e6,
         ),
         (
             "plant.initial_velocity",
             "fastest the valve can drive",
-            Box::new(|c| c.initial_velocity = 1e6),
+            |c| c.initial_velocity = -0.6,
         ),
-        (
-            "plant.initial_velocity",
-            "fastest the valve can drive",
-            Box::new(|c| c.initial_velocity = -0.6),
-        ),
-        (
-            "plant.load",
-            "largest force the cylinder can exert",
-            Box::new(|c| c.load = Box::new(ConstantLoad { force: 1e20 })),
-        ),
-        (
-            "plant.integration_step",
-            "RK4 would be unstable",
-            Box::new(|c| c.mass = 1e-9),
-        ),
-        (
-            "plant.integration_step",
-            "RK4 would be unstable",
-            Box::new(|c| c.bulk_modulus = 1e15),
-        ),
+        ("plant.load", "largest force the cylinder can exert", |c| {
+            c.load = Box::new(ConstantLoad { force: 1e20 })
+        }),
+        ("plant.integration_step", "RK4 would be unstable", |c| {
+            c.mass = 1e-9
+        }),
+        ("plant.integration_step", "RK4 would be unstable", |c| {
+            c.bulk_modulus = 1e15
+        }),
     ];
     for (field, why, change) in cases {
         let mut c = CylinderConfig::paper(250.0);
@@ -248,12 +244,7 @@ fn a_step_too_long_for_the_hydraulic_stiffness_is_refused() {
     let mut c = CylinderConfig::paper(250.0);
     c.integration_step = hint;
     let mut plant = c.build_plant(&ctx).unwrap();
-    plant.command(&PerPath {
-        pa: 0xffff,
-        at: 0,
-        pb: 0,
-        bt: 0xffff,
-    });
+    plant.command(&EXTEND);
     plant.advance(2e-4).unwrap();
     let s = plant.state();
     assert!(s.pressure_a <= 1e7 * 1.01 && s.pressure_a >= 0.0, "{s:?}");
@@ -269,12 +260,7 @@ fn friction_can_stop_the_piston_but_never_reverse_or_speed_it_up() {
         ..crate::PaperFriction::paper()
     });
     let mut plant = prepared(c).unwrap();
-    plant.command(&PerPath {
-        pa: 0xffff,
-        at: 0,
-        pb: 0,
-        bt: 0xffff,
-    });
+    plant.command(&EXTEND);
     for _ in 0..200 {
         plant.advance(1e-3).unwrap();
         let s = plant.state();
@@ -321,12 +307,7 @@ fn friction_can_stop_the_piston_but_never_reverse_or_speed_it_up() {
 fn an_unstable_run_stops_at_the_bounds() {
     let mut plant = prepared(CylinderConfig::paper(250.0)).unwrap();
     plant.model.bulk_modulus = 1e17;
-    plant.command(&PerPath {
-        pa: 0xffff,
-        at: 0,
-        pb: 0,
-        bt: 0xffff,
-    });
+    plant.command(&EXTEND);
     let e = (0..100)
         .find_map(|_| plant.advance(1e-3).err())
         .expect("diverges");
@@ -364,15 +345,54 @@ fn overflowing_parameters_are_refused_or_held() {
     let mut c = CylinderConfig::paper(500.0);
     c.friction = Box::new(crate::ViscousFriction { coefficient: 1e300 });
     let mut plant = prepared(c).unwrap();
-    plant.command(&PerPath {
-        pa: 0xffff,
-        at: 0,
-        pb: 0,
-        bt: 0xffff,
-    });
+    plant.command(&EXTEND);
     for _ in 0..10 {
         plant.advance(1e-3).unwrap();
     }
     assert_eq!(plant.state().position, 0.2);
     assert!(plant.sticks > 0);
+}
+
+/// The opt-in fast flow law follows the exact run within rounding over a switching second,
+/// and is a scenario choice that a scenario leaves out by default.
+#[test]
+fn the_fast_flow_law_follows_the_exact_one() {
+    let mut exact = prepared(CylinderConfig::paper(250.0)).unwrap();
+    let mut fast = prepared(CylinderConfig {
+        flow_law: FlowLaw::Fast,
+        ..CylinderConfig::paper(250.0)
+    })
+    .unwrap();
+    assert_eq!(fast.valves().flow_law(), FlowLaw::Fast);
+    for k in 0..250u64 {
+        let code = if k % 50 < 25 { 0x00ff } else { 0x000f };
+        let command = PerPath {
+            pa: code,
+            at: 0xff00 ^ code,
+            pb: 0xff00 ^ code,
+            bt: code,
+        };
+        for plant in [&mut exact, &mut fast] {
+            plant.command(&command);
+            plant.advance(4e-3).unwrap();
+        }
+        let (e, f) = (exact.state_vector(), fast.state_vector());
+        assert!((e[POSITION] - f[POSITION]).abs() <= 1e-12, "{k}: {e} {f}");
+        for i in [PRESSURE_A, PRESSURE_B] {
+            assert!(
+                (e[i] - f[i]).abs() <= 1e-9 * e[i].abs().max(1.0),
+                "{k}: {e} {f}"
+            );
+        }
+    }
+    assert!(
+        exact.state_vector() != fast.state_vector(),
+        "the laws differ"
+    );
+    let text = toml::to_string(&CylinderConfig::paper(250.0)).unwrap();
+    assert!(!text.contains("flow_law"), "{text}");
+    let c: CylinderConfig = toml::from_str("flow_law = \"fast\"").unwrap();
+    assert_eq!(c.flow_law, FlowLaw::Fast);
+    let e = toml::from_str::<CylinderConfig>("flow_law = \"quick\"").unwrap_err();
+    assert!(e.to_string().contains("exact"), "{e}");
 }
