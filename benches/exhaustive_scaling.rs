@@ -16,7 +16,10 @@
 //! pair, the tables built beforehand), for the scaling plot (`docs/perf/`).
 //!
 //! Run with `cargo bench -p dh --bench exhaustive_scaling` (add `-- --quick` for a fast
-//! look; the checks of the 4 x 6 valve take some seconds).
+//! look; the checks of the 4 x 6 valve take some seconds). `DH_BENCH_CASES=binary_4x4,...`
+//! records, checks and times only the cases whose names contain one of the given words
+//! (e.g. to profile one case under callgrind, where the checks of the others would take
+//! long).
 
 mod common;
 
@@ -123,6 +126,9 @@ fn exhaustive_scaling(c: &mut Criterion) {
         .map(|b| (format!("binary_4x{b}"), binary(b)))
         .collect();
     cases.push(("equal_4x16".to_owned(), dh::valves::paper_equal_4x16()));
+    if let Ok(only) = std::env::var("DH_BENCH_CASES") {
+        cases.retain(|(name, _)| only.split(',').any(|w| name.contains(w.trim())));
+    }
     let mut recorded: Vec<(String, FourWayValve, Vec<ControlSample>)> = Vec::new();
     for (name, valve) in cases {
         let samples = benchkit::record(&scenario(&name, valve.clone())).expect("the run runs");

@@ -24,8 +24,10 @@
 //! [`Heun`] also gives guaranteed bounds on its predictions cheaply
 //! ([`Estimator::predict_bounds`]): the first stage exactly, the second stage's flow law at
 //! only 17 pressures spanning all candidates' predictors `p~`, each candidate's flows at
-//! `p~` bracketed by the values at the ends of its grid cell (the flow law is monotone in
-//! the chamber pressure). The searches then predict exactly
+//! `p~` bracketed on its grid cell by the chord and the tangents at the cell's ends (where
+//! no kink of the flow law lies in the cell, so that the law is convex or concave there:
+//! a width of the order of the cell squared), else by the values at the cell's ends (the
+//! flow law is monotone in the chamber pressure). The searches then predict exactly
 //! ([`Estimator::predict_subset`], bit for bit as [`Estimator::predict`]) only the few
 //! candidates the bounds cannot rule out.
 //!
@@ -213,11 +215,12 @@ impl Estimator for Heun {
     }
 
     /// Bounds from a pressure grid. The first stage is exact (batched); the second stage's
-    /// flow law is evaluated only at `BOUND_CELLS + 1` pressures spanning the predictors
-    /// `p~` of all candidates, and each candidate's inlet and outlet flows at `p~` are
-    /// bracketed by their values at the ends of its grid cell (the flow law is monotone in
-    /// the chamber pressure, and every later operation is monotone in the flows). The
-    /// bounds are widened by 1e-9 of the magnitudes involved, far above any rounding of
+    /// flow law is evaluated (with its derivative) only at `BOUND_CELLS + 1` pressures
+    /// spanning the predictors `p~` of all candidates, and each candidate's inlet and
+    /// outlet flows at `p~` are bracketed on its grid cell by the chord and tangents of the
+    /// law (a cell free of kinks) or by the law's values at the cell's ends (the law is
+    /// monotone in the chamber pressure); every later operation is monotone in the flows.
+    /// The bounds are widened by 1e-9 of the magnitudes involved, far above any rounding of
     /// the exact evaluation. Only for sides whose two DFCUs each have one flow class.
     fn predict_bounds(
         &self,
@@ -427,12 +430,13 @@ fn heun_bounds(
     else {
         return false;
     };
-    // The grid `g[k] = lo + k delta`, ending exactly at `hi`, and the unit flows there.
+    // The grid `g[k] = lo + k delta`, ending exactly at `hi`, and on each cell the bounds
+    // of the two unit flows.
     let delta = (hi - lo) / BOUND_CELLS as f64;
     let scale = if delta > 0.0 { 1.0 / delta } else { 0.0 };
     let mut grid = [0.0; BOUND_CELLS + 1];
-    let mut u_in = [0.0; BOUND_CELLS + 1];
-    let mut u_out = [0.0; BOUND_CELLS + 1];
+    let mut at_in = [(0.0, 0.0); BOUND_CELLS + 1];
+    let mut at_out = [(0.0, 0.0); BOUND_CELLS + 1];
     let (mut u_in_max, mut u_out_max) = (0.0f64, 0.0f64);
     for k in 0..=BOUND_CELLS {
         let g = if k == BOUND_CELLS {
@@ -441,14 +445,38 @@ fn heun_bounds(
             lo + k as f64 * delta
         };
         grid[k] = g;
-        u_in[k] = inlet.unit_flow(step.supply_pressure, g);
-        u_out[k] = outlet.unit_flow(g, step.tank_pressure);
-        u_in_max = u_in_max.max(u_in[k].abs());
-        u_out_max = u_out_max.max(u_out[k].abs());
+        // The inlet's chamber port is Y, the outlet's X.
+        let (u, _, d) = inlet.unit_flow_with_slopes(step.supply_pressure, g);
+        at_in[k] = (u, d);
+        let (v, d, _) = outlet.unit_flow_with_slopes(g, step.tank_pressure);
+        at_out[k] = (v, d);
+        u_in_max = u_in_max.max(u.abs());
+        u_out_max = u_out_max.max(v.abs());
+    }
+    let kinks_in = inlet.kinks(step.supply_pressure);
+    let kinks_out = outlet.kinks(step.tank_pressure);
+    let mut cells = [Cell::default(); BOUND_CELLS];
+    for (k, cell) in cells.iter_mut().enumerate() {
+        let (g0, g1) = (grid[k], grid[k + 1]);
+        let (u_in, s_in, in_lo, in_hi) = UnitBound::of(g0, g1, at_in[k], at_in[k + 1], &kinks_in);
+        let (u_out, s_out, out_lo, out_hi) =
+            UnitBound::of(g0, g1, at_out[k], at_out[k + 1], &kinks_out);
+        *cell = Cell {
+            start: g0,
+            u_in,
+            s_in,
+            in_lo,
+            in_hi,
+            u_out,
+            s_out,
+            out_lo,
+            out_hi,
+        };
     }
     // One margin for the side, from the largest magnitude of every term of the
-    // prediction: it covers any rounding of the exact evaluation (of the order of 1e-16 of
-    // these magnitudes) with a wide reserve.
+    // prediction: it covers any rounding of the exact evaluation and of the bounds (of the
+    // order of 1e-16 of these magnitudes; a cell's offsets are at most twice the largest
+    // unit flow, see `UnitBound`) with a wide reserve.
     let flows = k_in_max * u_in_max + k_out_max * u_out_max + volume_flow.abs();
     let margin = BOUND_MARGIN * (p.abs() + half * (f1_max + gain * flows));
     if !margin.is_finite() {
@@ -472,10 +500,13 @@ fn heun_bounds(
             k += 1;
         }
         // No change (k < BOUND_CELLS already); it spares the bounds checks below.
-        let k = k.min(BOUND_CELLS - 1);
-        // Inflow falls and outflow rises with the chamber pressure.
-        let q_hi = k_in * u_in[k] - k_out * u_out[k];
-        let q_lo = k_in * u_in[k + 1] - k_out * u_out[k + 1];
+        let c = &cells[k.min(BOUND_CELLS - 1)];
+        let dt = p_tilde - c.start;
+        let u_in = c.u_in + c.s_in * dt;
+        let u_out = c.u_out + c.s_out * dt;
+        // The net flow is increasing in the inflow, decreasing in the outflow.
+        let q_hi = k_in * (u_in + c.in_hi) - k_out * (u_out + c.out_lo);
+        let q_lo = k_in * (u_in + c.in_lo) - k_out * (u_out + c.out_hi);
         let f2_hi = gain * (q_hi - volume_flow);
         let f2_lo = gain * (q_lo - volume_flow);
         *l = p + half * (f1 + f2_lo) - margin;
@@ -483,6 +514,80 @@ fn heun_bounds(
     }
     true
 }
+
+/// One grid cell of [`heun_bounds`]: each unit flow at a pressure `p~` of the cell lies in
+/// `[u + s (p~ - start) + lo, u + s (p~ - start) + hi]` (see [`UnitBound::of`]).
+#[derive(Debug, Clone, Copy, Default)]
+struct Cell {
+    /// The cell's first grid pressure.
+    start: f64,
+    /// The inlet's line (value at `start`, slope) and offsets.
+    u_in: f64,
+    s_in: f64,
+    in_lo: f64,
+    in_hi: f64,
+    /// The outlet's.
+    u_out: f64,
+    s_out: f64,
+    out_lo: f64,
+    out_hi: f64,
+}
+
+/// The bounds of a unit flow on one grid cell.
+struct UnitBound;
+
+impl UnitBound {
+    /// For the unit flow `u(p)` of one DFCU on the cell `[g0, g1]`, from its values and
+    /// derivatives at the ends (`(u0, d0)`, `(u1, d1)`) and the law's kinks: a line
+    /// `(a, s)` (value at `g0`, slope) and offsets `lo <= 0 <= hi` with
+    /// `a + s (p - g0) + lo <= u(p) <= a + s (p - g0) + hi` on the cell, up to rounding of
+    /// the order of 1e-16 of the largest `|u|` (which the margin of [`heun_bounds`]
+    /// covers). The narrower of:
+    ///
+    /// * monotone: `s = 0`, `a = u0`, `[a + lo, a + hi] = [min(u0, u1), max(u0, u1)]`.
+    ///   Valid on every cell: the flow law is monotone in the chamber pressure.
+    /// * chord: `s = (u1 - u0) / h` (`h = g1 - g0`), `a = u0`, only on a cell that no kink
+    ///   touches (the kinks widened by 1e-12 of their magnitude, so that rounding of the
+    ///   kinks or of the grid never puts one just outside). There `u` is smooth with one
+    ///   sign of curvature ([`FlowClass::kinks`](dh_core::FlowClass::kinks)): concave
+    ///   where the flow is positive, convex where it is negative (the sign of `u0`, one
+    ///   sign on the whole cell since equal pressures are a kink). A concave `u` lies above
+    ///   its chord `c` and below each tangent, so `0 <= u - c <= (d0 - s) (p - g0)` and
+    ///   `<= (s - d1) (g1 - p)`, both at most `E = h min(|s - d0|, |d1 - s|)`: `[lo, hi] =
+    ///   [0, E]`. A convex `u` mirrors it: `[-E, 0]`. `E` is `O(h^2)` where the monotone
+    ///   width `|u1 - u0|` is `O(h)`. The chord is taken only when `E < |u1 - u0|`, so
+    ///   every offset is at most `|u1 - u0| <= 2 max |u|`, and only when every term is
+    ///   finite. The derivatives are computed from the values (`x u / dp`), exact to a few
+    ///   units of rounding, which moves `E` by less than 1e-15 of `|u1 - u0|`.
+    #[inline]
+    fn of(
+        g0: f64,
+        g1: f64,
+        (u0, d0): (f64, f64),
+        (u1, d1): (f64, f64),
+        kinks: &[f64; 4],
+    ) -> (f64, f64, f64, f64) {
+        let width = (u1 - u0).abs();
+        let monotone = (u0, 0.0, u0.min(u1) - u0, u0.max(u1) - u0);
+        let h = g1 - g0;
+        let slack = KINK_SLACK * g0.abs().max(g1.abs());
+        let touched = kinks.iter().any(|&z| g0 - slack <= z && z <= g1 + slack);
+        let s = (u1 - u0) / h;
+        let e = h * (s - d0).abs().min((d1 - s).abs());
+        // With `h <= 0` or a NaN, `s` is not finite or `e < width` fails.
+        if touched || !(h > 0.0 && s.is_finite() && e < width) {
+            return monotone;
+        }
+        if u0 > 0.0 {
+            (u0, s, 0.0, e)
+        } else {
+            (u0, s, -e, 0.0)
+        }
+    }
+}
+
+/// Relative widening of the kinks in [`UnitBound::of`].
+const KINK_SLACK: f64 = 1e-12;
 
 /// The classical fourth-order Runge-Kutta step over one sample, with the position advancing
 /// at the constant velocity inside the step. Fourth order, four evaluations per candidate
@@ -702,40 +807,71 @@ mod tests {
         }
     }
 
+    /// Sides of the paper's equal valves and of binary valves of `bits` bits whose every
+    /// valve has the flow class (`exponent`, `choke_ratio`).
+    fn classed_side(
+        chamber: Chamber,
+        bits: usize,
+        exponent: f64,
+        choke_ratio: f64,
+    ) -> SideCandidates {
+        let unit = dh_valves::ValveSpec {
+            exponent,
+            choke_ratio,
+            ..dh_valves::ValveSpec::paper()
+        };
+        let t = build_tables(&dh_core::PerPath::from_fn(|_| {
+            Box::new(dh_valves::Binary {
+                bits,
+                unit: unit.clone(),
+            }) as Box<dyn dh_core::Valve>
+        }))
+        .unwrap();
+        match chamber {
+            Chamber::A => SideCandidates::build(Chamber::A, t.pa, t.at).unwrap(),
+            Chamber::B => SideCandidates::build(Chamber::B, t.pb, t.bt).unwrap(),
+        }
+    }
+
     #[test]
     fn heun_bounds_hold_and_subsets_are_bitwise_equal() {
         let mut r = Lcg(11);
-        let binary = build_tables(&dh_valves::binary_4x4()).unwrap();
-        let binary_b = SideCandidates::build(Chamber::B, binary.pb, binary.bt).unwrap();
+        let sides = [
+            side(Chamber::A),
+            side(Chamber::B),
+            classed_side(Chamber::A, 4, 0.53, 0.3),
+            classed_side(Chamber::B, 5, 0.53, 0.3),
+            classed_side(Chamber::A, 3, 0.5, 0.3),
+            classed_side(Chamber::B, 3, 1.0, 0.3),
+            classed_side(Chamber::A, 3, 0.53, 0.0),
+            classed_side(Chamber::B, 3, 0.2, 0.8),
+        ];
         let (mut widths, mut count) = (0.0, 0);
-        for case in 0..400 {
-            let chamber = if case % 2 == 0 {
-                Chamber::A
-            } else {
-                Chamber::B
-            };
-            let c = if case % 3 == 0 && chamber == Chamber::B {
-                binary_b.clone()
-            } else {
-                side(chamber)
-            };
-            let mut s = step(chamber, r.range(0.0, 10e6), r.range(-0.3, 0.3), 4e-3);
+        for case in 0..3000 {
+            let c = &sides[case % sides.len()];
+            let mut s = step(c.chamber, r.range(0.0, 10e6), r.range(-0.3, 0.3), 4e-3);
             s.position = r.range(0.0, 0.5);
             s.supply_pressure = r.range(9e6, 21e6);
-            s.tank_pressure = if case % 5 == 0 {
-                r.range(0.0, 5e5)
+            s.tank_pressure = if case % 3 == 0 {
+                r.range(0.0, 3e6)
             } else {
                 0.0
             };
-            // Now and then extreme pressures: chokes, reverse flow, the floor.
-            if case % 7 == 0 {
-                s.pressure = [0.0, s.supply_pressure, 1.5 * s.supply_pressure][case % 3];
+            s.sample_time = [4e-3, 1e-3, 1e-2, 1e-5][case % 4];
+            // Now and then extreme pressures: chokes, reverse flow, the floor, and a
+            // predictor range holding kinks.
+            match case % 9 {
+                0 => s.pressure = [0.0, s.supply_pressure, 1.5 * s.supply_pressure][case % 3],
+                1 => s.pressure = r.range(1.0, 2.5) * s.supply_pressure,
+                2 => s.pressure = r.range(-1e6, 1e6),
+                3 => s.pressure = s.supply_pressure * c.inlet.classes[0].choke_ratio,
+                _ => {}
             }
             let n = c.len();
             let (mut exact, mut lower, mut upper) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
-            Heun {}.predict(&s, &c, &mut exact);
+            Heun {}.predict(&s, c, &mut exact);
             assert!(
-                Heun {}.predict_bounds(&s, &c, &mut lower, &mut upper),
+                Heun {}.predict_bounds(&s, c, &mut lower, &mut upper),
                 "case {case}"
             );
             for j in 0..n {
@@ -746,19 +882,23 @@ mod tests {
                     exact[j],
                     upper[j]
                 );
-                widths += upper[j] - lower[j];
-                count += 1;
+                if s.sample_time == 4e-3 && case % sides.len() < 2 {
+                    widths += upper[j] - lower[j];
+                    count += 1;
+                }
             }
             let subset: Vec<usize> = (0..n).filter(|j| (j * 7 + case) % 5 == 0).collect();
             let mut some = vec![f64::NAN; n];
-            assert!(Heun {}.predict_subset(&s, &c, &subset, &mut some));
+            assert!(Heun {}.predict_subset(&s, c, &subset, &mut some));
             for &j in &subset {
                 assert_eq!(some[j].to_bits(), exact[j].to_bits(), "case {case}, {j}");
             }
         }
-        // The bounds are useful: on average far narrower than the spread of predictions.
+        // The bounds are useful: on average far narrower than the spread of predictions
+        // (the paper's valves, Ts = 4 ms: ~23 kPa with the values at the cells' ends
+        // alone).
         let mean = widths / count as f64;
-        assert!(mean < 1e5, "mean width {mean} Pa");
+        assert!(mean < 5e3, "mean width {mean} Pa");
     }
 
     #[test]
@@ -793,149 +933,5 @@ mod tests {
         assert!(Heun {}.predict_subset(&s, &c, &[1, n - 1], &mut some));
         assert_eq!(some[1].to_bits(), out[1].to_bits());
         assert_eq!(some[n - 1].to_bits(), out[n - 1].to_bits());
-    }
-
-    /// [`heun_bounds`] as it was before its folds were split out and its cast made signed:
-    /// the reference the faster one must equal bit for bit.
-    fn reference_bounds(
-        step: &ChamberStep,
-        candidates: &SideCandidates,
-        lower: &mut [f64],
-        upper: &mut [f64],
-    ) -> bool {
-        let ([inlet], [outlet]) = (
-            candidates.inlet.classes.as_slice(),
-            candidates.outlet.classes.as_slice(),
-        ) else {
-            return false;
-        };
-        let (p, ts, v) = (step.pressure, step.sample_time, step.velocity);
-        let x_end = step.position + ts * v;
-        let half = 0.5 * ts;
-        let gain = step.bulk_modulus / step.model.volume(x_end);
-        let volume_flow = step.model.volume_slope * v;
-        if !(p.is_finite()
-            && half > 0.0
-            && gain > 0.0
-            && gain.is_finite()
-            && volume_flow.is_finite())
-        {
-            return false;
-        }
-        step.rates(candidates, p, step.position, lower);
-        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-        let (mut f1_max, mut k_in_max, mut k_out_max) = (0.0f64, 0.0f64, 0.0f64);
-        let mut finite = true;
-        for (((&f1, pt), &k_in), &k_out) in lower
-            .iter()
-            .zip(upper.iter_mut())
-            .zip(&candidates.inlet_coefficients)
-            .zip(&candidates.outlet_coefficients)
-        {
-            let p_tilde = p + ts * f1;
-            *pt = p_tilde;
-            finite &= p_tilde.is_finite();
-            lo = lo.min(p_tilde);
-            hi = hi.max(p_tilde);
-            f1_max = f1_max.max(f1.abs());
-            k_in_max = k_in_max.max(k_in);
-            k_out_max = k_out_max.max(k_out);
-        }
-        if !finite || lower.is_empty() {
-            return false;
-        }
-        let delta = (hi - lo) / BOUND_CELLS as f64;
-        let scale = if delta > 0.0 { 1.0 / delta } else { 0.0 };
-        let mut grid = [0.0; BOUND_CELLS + 1];
-        let mut u_in = [0.0; BOUND_CELLS + 1];
-        let mut u_out = [0.0; BOUND_CELLS + 1];
-        let (mut u_in_max, mut u_out_max) = (0.0f64, 0.0f64);
-        for k in 0..=BOUND_CELLS {
-            let g = if k == BOUND_CELLS {
-                hi
-            } else {
-                lo + k as f64 * delta
-            };
-            grid[k] = g;
-            u_in[k] = inlet.unit_flow(step.supply_pressure, g);
-            u_out[k] = outlet.unit_flow(g, step.tank_pressure);
-            u_in_max = u_in_max.max(u_in[k].abs());
-            u_out_max = u_out_max.max(u_out[k].abs());
-        }
-        let flows = k_in_max * u_in_max + k_out_max * u_out_max + volume_flow.abs();
-        let margin = BOUND_MARGIN * (p.abs() + half * (f1_max + gain * flows));
-        if !margin.is_finite() {
-            return false;
-        }
-        for (((l, u), &k_in), &k_out) in lower
-            .iter_mut()
-            .zip(upper.iter_mut())
-            .zip(&candidates.inlet_coefficients)
-            .zip(&candidates.outlet_coefficients)
-        {
-            let (f1, p_tilde) = (*l, *u);
-            let mut k = (((p_tilde - lo) * scale) as usize).min(BOUND_CELLS - 1);
-            while k > 0 && p_tilde < grid[k] {
-                k -= 1;
-            }
-            while k + 1 < BOUND_CELLS && p_tilde > grid[k + 1] {
-                k += 1;
-            }
-            let q_hi = k_in * u_in[k] - k_out * u_out[k];
-            let q_lo = k_in * u_in[k + 1] - k_out * u_out[k + 1];
-            let f2_hi = gain * (q_hi - volume_flow);
-            let f2_lo = gain * (q_lo - volume_flow);
-            *l = p + half * (f1 + f2_lo) - margin;
-            *u = p + half * (f1 + f2_hi) + margin;
-        }
-        true
-    }
-
-    #[test]
-    fn heun_bounds_are_bitwise_those_of_the_reference() {
-        let mut r = Lcg(29);
-        let binary = build_tables(&dh_valves::binary_4x4()).unwrap();
-        let sides = [
-            side(Chamber::A),
-            side(Chamber::B),
-            SideCandidates::build(Chamber::A, binary.pa, binary.at).unwrap(),
-            SideCandidates::build(Chamber::B, binary.pb, binary.bt).unwrap(),
-        ];
-        for case in 0..2000 {
-            let c = &sides[case % sides.len()];
-            let mut s = step(c.chamber, r.range(0.0, 12e6), r.range(-0.4, 0.4), 4e-3);
-            s.position = r.range(0.0, 0.5);
-            s.supply_pressure = r.range(5e6, 21e6);
-            s.tank_pressure = if case % 5 == 0 {
-                r.range(0.0, 5e5)
-            } else {
-                0.0
-            };
-            match case % 11 {
-                // Grid edge cases: every candidate at rest at one pressure, the floor,
-                // supply, a tiny step.
-                0 => s.velocity = 0.0,
-                1 => s.pressure = 0.0,
-                2 => s.pressure = s.supply_pressure,
-                3 => s.sample_time = 1e-12,
-                4 => s.pressure = f64::NAN,
-                _ => {}
-            }
-            let n = c.len();
-            let (mut lo, mut hi, mut lo2, mut hi2) =
-                (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]);
-            let ok = Heun {}.predict_bounds(&s, c, &mut lo, &mut hi);
-            assert_eq!(
-                ok,
-                reference_bounds(&s, c, &mut lo2, &mut hi2),
-                "case {case}"
-            );
-            if ok {
-                for j in 0..n {
-                    assert_eq!(lo[j].to_bits(), lo2[j].to_bits(), "case {case}, {j}");
-                    assert_eq!(hi[j].to_bits(), hi2[j].to_bits(), "case {case}, {j}");
-                }
-            }
-        }
     }
 }
