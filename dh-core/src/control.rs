@@ -321,6 +321,25 @@ pub trait Estimator: dyn_clone::DynClone + Send + Sync + Debug {
         false
     }
 
+    /// [`predict_bounds`](Self::predict_bounds) of the candidates `indices` only (ascending,
+    /// each below `candidates.len()`): writes `lower[j] <= p(k+1) <= upper[j]` for every `j`
+    /// of `indices`, leaving the other entries alone, and returns `true`; `false` (the
+    /// default) as `predict_bounds` would, leaving the outputs unspecified. Returning
+    /// `true` also promises that [`predict`](Self::predict) writes a finite value for
+    /// every candidate of the side, in `indices` or not. For searches that can rule out
+    /// most candidates without any bound (by their sizes). Must not allocate.
+    fn predict_bounds_subset(
+        &self,
+        step: &ChamberStep,
+        candidates: &SideCandidates,
+        indices: &[usize],
+        lower: &mut [f64],
+        upper: &mut [f64],
+    ) -> bool {
+        let _ = (step, candidates, indices, lower, upper);
+        false
+    }
+
     /// The predictions of the candidates `indices` only (ascending, each below
     /// `candidates.len()`), each written into `out[j]` bitwise equal to what
     /// [`predict`](Self::predict) writes there; the other entries of `out` are left alone.

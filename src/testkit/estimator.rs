@@ -1,6 +1,7 @@
 //! Conformance checks of one-step estimators ([`EstimatorConfig`] and the [`Estimator`] it
-//! builds): their fast path, [`Estimator::predict_subset`] and
-//! [`Estimator::predict_bounds`], must agree with [`Estimator::predict`].
+//! builds): their fast path, [`Estimator::predict_subset`],
+//! [`Estimator::predict_bounds`] and [`Estimator::predict_bounds_subset`], must agree with
+//! [`Estimator::predict`].
 //!
 //! Each check builds the estimator against `ctx`, tabulates both chamber sides of
 //! `ctx.valve` ([`SideCandidates`]) and, for each of `inputs` (e.g. from
@@ -27,8 +28,11 @@ super::checks! {
     /// other entry alone. An estimator that always returns false passes.
     fn subset_matches_predict;
     /// Whenever [`Estimator::predict_bounds`] returns true, `lower[j] <= p[j] <= upper[j]`
-    /// for every candidate `j`, where `p` is what [`Estimator::predict`] writes. An
-    /// estimator that always returns false passes.
+    /// for every candidate `j`, where `p` is what [`Estimator::predict`] writes; and
+    /// whenever [`Estimator::predict_bounds_subset`] returns true for one of the index
+    /// sets of [`subset_matches_predict`], the same for every chosen `j`, every other entry
+    /// left alone, and every prediction finite. An estimator that always returns false
+    /// passes.
     fn bounds_bracket;
 }
 
@@ -166,21 +170,50 @@ impl Run<'_, dyn EstimatorConfig + '_, ControlContext<'_>, Measurements> {
 
     fn bounds_bracket(&self) -> Conformance {
         self.each_prediction(|p| {
-            let mut lower = vec![f64::NAN; p.side.len()];
-            let mut upper = vec![f64::NAN; p.side.len()];
-            if !p
-                .estimator
+            let n = p.side.len();
+            let bracket = |what: &str, lower: &[f64], upper: &[f64], chosen: &[usize]| {
+                let mut chosen = chosen.iter().peekable();
+                for (j, ((&lo, &want), &hi)) in lower.iter().zip(&p.full).zip(upper).enumerate() {
+                    if chosen.next_if_eq(&&j).is_none() {
+                        if lo.to_bits() != UNTOUCHED.to_bits()
+                            || hi.to_bits() != UNTOUCHED.to_bits()
+                        {
+                            return Err(self.fail(p.at(format!(
+                                "{what} wrote candidate {j}, which it was not asked for"
+                            ))));
+                        }
+                        continue;
+                    }
+                    // Also false for NaN, which brackets nothing.
+                    if !(lo <= want && want <= hi) {
+                        return Err(self.fail(p.at(format!(
+                            "candidate {j}: the bounds [{lo:e}, {hi:e}] of {what} do not \
+                             bracket the prediction {want:e}"
+                        ))));
+                    }
+                }
+                Ok(())
+            };
+            let mut lower = vec![f64::NAN; n];
+            let mut upper = vec![f64::NAN; n];
+            if p.estimator
                 .predict_bounds(&p.step, p.side, &mut lower, &mut upper)
             {
-                return Ok(());
+                let all: Vec<usize> = (0..n).collect();
+                bracket("predict_bounds", &lower, &upper, &all)?;
             }
-            for (j, ((&lo, &want), &hi)) in lower.iter().zip(&p.full).zip(&upper).enumerate() {
-                // Also false for NaN, which brackets nothing.
-                if !(lo <= want && want <= hi) {
-                    return Err(self.fail(p.at(format!(
-                        "candidate {j}: the bounds [{lo:e}, {hi:e}] do not bracket the \
-                         prediction {want:e}"
-                    ))));
+            for indices in subsets(n, p.k as u64) {
+                let (mut lower, mut upper) = (vec![UNTOUCHED; n], vec![UNTOUCHED; n]);
+                if p.estimator
+                    .predict_bounds_subset(&p.step, p.side, &indices, &mut lower, &mut upper)
+                {
+                    if let Some(j) = p.full.iter().position(|v| !v.is_finite()) {
+                        return Err(self.fail(p.at(format!(
+                            "predict_bounds_subset returned true, but candidate {j}'s \
+                             prediction is not finite"
+                        ))));
+                    }
+                    bracket("predict_bounds_subset", &lower, &upper, &indices)?;
                 }
             }
             Ok(())

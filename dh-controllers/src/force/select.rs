@@ -17,6 +17,37 @@ pub(super) fn side_cost(p_ref: f64, p_hat: f64, weight: f64, size: f64) -> f64 {
     (p_ref - p_hat).abs() + weight * size
 }
 
+/// The least and greatest eq 7 cost of a candidate whose prediction lies in `[lo, hi]`:
+/// the cost is monotone in the prediction on each side of the reference, so its extremes
+/// are at the ends (or zero distance inside).
+#[inline(always)]
+fn cost_range(p_ref: f64, lo: f64, hi: f64, weight: f64, size: f64) -> (f64, f64) {
+    let (c_lo, c_hi) = (
+        side_cost(p_ref, lo, weight, size),
+        side_cost(p_ref, hi, weight, size),
+    );
+    let least = if lo <= p_ref && p_ref <= hi {
+        side_cost(p_ref, p_ref, weight, size)
+    } else {
+        c_lo.min(c_hi)
+    };
+    (least, c_lo.max(c_hi))
+}
+
+/// Inserts `greatest` into the ascending `worst` (its least entries so far, fixed size).
+#[inline(always)]
+fn insert_worst(worst: &mut [f64], greatest: f64) {
+    let n = worst.len();
+    if greatest < worst[n - 1] {
+        let mut pos = n - 1;
+        while pos > 0 && worst[pos - 1] > greatest {
+            worst[pos] = worst[pos - 1];
+            pos -= 1;
+        }
+        worst[pos] = greatest;
+    }
+}
+
 /// The `keep.len()` least costs offered so far, sorted by cost and, on equal cost, by
 /// offering order (candidates are offered in ascending index order). Fixed-size insertion:
 /// no allocation.
@@ -98,6 +129,8 @@ pub struct SideSelection {
     pub(super) least: Vec<f64>,
     /// The candidates the bounds could not rule out, ascending.
     pub(super) open: Vec<usize>,
+    /// The candidates whose size term does not rule them out (warm start), ascending.
+    sized: Vec<usize>,
     /// Selections made, and those the bounds settled (the fast path).
     selections: u64,
     bounded: u64,
@@ -117,6 +150,7 @@ impl SideSelection {
             upper: vec![0.0; n],
             least: vec![0.0; n],
             open: Vec::with_capacity(n),
+            sized: Vec::with_capacity(n),
             selections: 0,
             bounded: 0,
             predicted: 0,
@@ -156,6 +190,11 @@ impl SideSelection {
             self.predicted += n as u64;
             return;
         }
+        if let Some(predicted) = self.select_warm(q, pred) {
+            self.bounded += 1;
+            self.predicted += predicted as u64;
+            return;
+        }
         if q.estimator
             .predict_bounds(q.step, q.side, &mut self.lower, &mut self.upper)
             && self.select_bounded(q, pred)
@@ -190,6 +229,100 @@ impl SideSelection {
         true
     }
 
+    /// The selection from a warm start: the candidates kept last (any `keep.len()` distinct
+    /// candidates would do) are predicted exactly, and the greatest of their costs, `t0`,
+    /// bounds the `keep.len()`-th least cost. A candidate whose size term `W_up b^T u`
+    /// alone exceeds `t0` costs more than `keep.len()` candidates (`|p_ref - p_hat| >= 0`,
+    /// and the rounded sum is at least the rounded size term), so only the others are
+    /// bounded ([`Estimator::predict_bounds_subset`], whose `true` also promises that
+    /// every prediction is finite, so that no candidate left out has a NaN cost) and the
+    /// selection proceeds as [`select_bounded`](Self::select_bounded) does among them.
+    /// Returns the number of candidates predicted exactly, or `None` (nothing selected) if
+    /// the estimator cannot bound or predict a subset or an input is not finite.
+    fn select_warm(&mut self, q: &SideProblem<'_>, pred: &mut [f64]) -> Option<usize> {
+        let &SideProblem {
+            estimator,
+            step,
+            side,
+            p_ref,
+            weight,
+        } = q;
+        if !(p_ref.is_finite() && weight.is_finite()) {
+            return None;
+        }
+        let warm = &mut self.sized;
+        warm.clear();
+        warm.extend_from_slice(&self.keep);
+        warm.sort_unstable();
+        if !estimator.predict_subset(step, side, warm, pred) {
+            return None;
+        }
+        let mut t0 = f64::NEG_INFINITY;
+        for &j in warm.iter() {
+            t0 = t0.max(side_cost(p_ref, pred[j], weight, side.sizes[j]));
+        }
+        if !t0.is_finite() {
+            return None;
+        }
+        // `open` holds the warm start (predicted) while `sized` is built.
+        std::mem::swap(&mut self.open, &mut self.sized);
+        self.sized.clear();
+        self.sized
+            .extend((0..side.len()).filter(|&j| weight * side.sizes[j] <= t0));
+        if !estimator.predict_bounds_subset(
+            step,
+            side,
+            &self.sized,
+            &mut self.lower,
+            &mut self.upper,
+        ) {
+            return None;
+        }
+        let n_keep = self.keep.len();
+        let worst = &mut self.cost;
+        worst.fill(f64::INFINITY);
+        for &j in &self.sized {
+            let (least, greatest) =
+                cost_range(p_ref, self.lower[j], self.upper[j], weight, side.sizes[j]);
+            self.least[j] = least;
+            insert_worst(worst, greatest);
+        }
+        let bound = worst[n_keep - 1].min(t0);
+        if !bound.is_finite() {
+            return None;
+        }
+        // The open candidates not yet predicted (the warm start, ascending, in `open`).
+        let mut warm = self.open.iter().peekable();
+        let mut todo = 0;
+        for k in 0..self.sized.len() {
+            let j = self.sized[k];
+            if may_reach(self.least[j], bound) & warm.next_if_eq(&&j).is_none() {
+                self.sized[todo] = j;
+                todo += 1;
+            }
+        }
+        self.sized.truncate(todo);
+        if !estimator.predict_subset(step, side, &self.sized, pred) {
+            return None;
+        }
+        let predicted = self.open.len() + self.sized.len();
+        let mut best = Best::new(&mut self.keep, &mut self.cost);
+        // Both lists ascending; merged, every candidate that may be kept is offered in
+        // ascending index order, as the full selection offers them.
+        let (mut a, mut b) = (self.open.iter().peekable(), self.sized.iter().peekable());
+        loop {
+            let j = match (a.peek(), b.peek()) {
+                (Some(&&x), Some(&&y)) if x < y => a.next(),
+                (Some(_), Some(_)) | (None, Some(_)) => b.next(),
+                (Some(_), None) => a.next(),
+                (None, None) => break,
+            };
+            let Some(&j) = j else { break };
+            best.offer(j, side_cost(p_ref, pred[j], weight, side.sizes[j]));
+        }
+        Some(predicted)
+    }
+
     /// From the bounds, finds the candidates that may be kept and predicts them exactly.
     /// Returns `false` if the bounds are unusable or the estimator cannot predict a subset.
     fn predict_open(&mut self, q: &SideProblem<'_>, pred: &mut [f64]) -> bool {
@@ -212,24 +345,9 @@ impl SideSelection {
             .zip(&self.upper)
             .zip(&side.sizes)
         {
-            let (c_lo, c_hi) = (
-                side_cost(p_ref, lo, weight, size),
-                side_cost(p_ref, hi, weight, size),
-            );
-            let greatest = c_lo.max(c_hi);
-            *least = if lo <= p_ref && p_ref <= hi {
-                side_cost(p_ref, p_ref, weight, size)
-            } else {
-                c_lo.min(c_hi)
-            };
-            if greatest < worst[n_keep - 1] {
-                let mut pos = n_keep - 1;
-                while pos > 0 && worst[pos - 1] > greatest {
-                    worst[pos] = worst[pos - 1];
-                    pos -= 1;
-                }
-                worst[pos] = greatest;
-            }
+            let greatest;
+            (*least, greatest) = cost_range(p_ref, lo, hi, weight, size);
+            insert_worst(worst, greatest);
         }
         let bound = worst[n_keep - 1];
         if !bound.is_finite() {
