@@ -179,7 +179,7 @@ pub fn orifice_flow(k: f64, class: &FlowClass, p_x: f64, p_y: f64) -> f64 {
 /// How a plant evaluates the fractional power of the flow law (eq 2): a scenario choice
 /// (`plant.flow_law`), exact by default.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
+#[serde(rename_all = "lowercase", try_from = "String")]
 pub enum FlowLaw {
     /// The libm `pow` ([`FlowClass::unit_flow`]): the reference results, bit for bit.
     #[default]
@@ -191,10 +191,19 @@ pub enum FlowLaw {
     Fast,
 }
 
-impl FlowLaw {
-    /// Whether this is the default, [`FlowLaw::Exact`] (for `skip_serializing_if`).
-    pub fn is_exact(&self) -> bool {
-        *self == FlowLaw::Exact
+/// A flow law is written as its name alone (`"exact"`, `"fast"`): any other value, a number
+/// or a table, is refused with the names it may take.
+impl TryFrom<String> for FlowLaw {
+    type Error = String;
+
+    fn try_from(name: String) -> Result<Self, String> {
+        match name.as_str() {
+            "exact" => Ok(FlowLaw::Exact),
+            "fast" => Ok(FlowLaw::Fast),
+            _ => Err(format!(
+                "unknown variant `{name}`, expected `exact` or `fast`"
+            )),
+        }
     }
 }
 

@@ -156,7 +156,6 @@ pub struct CylinderConfig {
     /// How the valves' flow law takes its fractional power: `"exact"` (default, the libm
     /// `pow`, the reference results) or `"fast"` (opt-in: within a relative error of 1e-15
     /// of it per flow, [`dh_core::FastPower`], a faster run whose results differ slightly).
-    #[serde(skip_serializing_if = "FlowLaw::is_exact")]
     pub flow_law: FlowLaw,
 }
 

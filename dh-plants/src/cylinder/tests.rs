@@ -390,9 +390,17 @@ fn the_fast_flow_law_follows_the_exact_one() {
         "the laws differ"
     );
     let text = toml::to_string(&CylinderConfig::paper(250.0)).unwrap();
-    assert!(!text.contains("flow_law"), "{text}");
+    // Written out like every other default (`--resolved`, `scenario.toml`).
+    assert!(text.contains("flow_law = \"exact\""), "{text}");
     let c: CylinderConfig = toml::from_str("flow_law = \"fast\"").unwrap();
     assert_eq!(c.flow_law, FlowLaw::Fast);
     let e = toml::from_str::<CylinderConfig>("flow_law = \"quick\"").unwrap_err();
     assert!(e.to_string().contains("exact"), "{e}");
+    // A number or a table is not a flow law's name.
+    for bad in ["flow_law = 1", "flow_law = { fast = {} }"] {
+        let e = toml::from_str::<CylinderConfig>(bad)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("string"), "{bad}: {e}");
+    }
 }
