@@ -1,0 +1,547 @@
+//! Heun's cheap bounds on its predictions ([`super::Heun`]'s `predict_bounds` and
+//! `predict_bounds_subset`) and its batched first stage: the pressure grid, the flow law's
+//! chord-and-tangent brackets on the grid's cells, the margins and their proofs.
+
+use dh_core::{ChamberStep, FlowClass, SideCandidates};
+/// The first Heun stage of single candidates, bitwise equal to [`ChamberStep::rates`]:
+/// with one flow class per DFCU the two unit flows at the measured pressure are shared.
+pub(super) struct FirstStage {
+    units: Option<(f64, f64)>,
+}
+
+impl FirstStage {
+    pub(super) fn new(step: &ChamberStep, candidates: &SideCandidates) -> Self {
+        let units = match (
+            candidates.inlet.classes.as_slice(),
+            candidates.outlet.classes.as_slice(),
+        ) {
+            ([inlet], [outlet]) => Some((
+                inlet.unit_flow(step.supply_pressure, step.pressure),
+                outlet.unit_flow(step.pressure, step.tank_pressure),
+            )),
+            _ => None,
+        };
+        Self { units }
+    }
+
+    #[inline(always)]
+    pub(super) fn rate(&self, step: &ChamberStep, candidates: &SideCandidates, j: usize) -> f64 {
+        match self.units {
+            Some((u_in, u_out)) => {
+                let q = candidates.inlet_coefficients[j] * u_in
+                    - candidates.outlet_coefficients[j] * u_out;
+                step.model
+                    .pressure_rate(step.bulk_modulus, q, step.position, step.velocity)
+            }
+            None => step.rate(candidates, j, step.pressure, step.position),
+        }
+    }
+}
+
+/// Cells of the pressure grid of [`Heun`]'s bounds.
+const BOUND_CELLS: usize = 16;
+
+/// Cells of the grid of [`Heun`]'s bounds for at most `SMALL_SIDE` candidates: fewer
+/// evaluations of the flow law, where their cost is not shared by many candidates.
+const SMALL_SIDE_CELLS: usize = 8;
+
+/// See [`SMALL_SIDE_CELLS`].
+const SMALL_SIDE: usize = 400;
+
+/// Relative widening of [`Heun`]'s bounds.
+const BOUND_MARGIN: f64 = 1e-9;
+
+/// The range of the predictors `p~` and the largest magnitudes of the first stage and of
+/// the coefficients of the candidates bounded, for [`heun_bounds`].
+struct Extremes {
+    lo: f64,
+    hi: f64,
+    f1_max: f64,
+    k_in_max: f64,
+    k_out_max: f64,
+}
+
+#[inline(always)]
+fn lt(a: f64, b: f64) -> f64 {
+    if a < b {
+        a
+    } else {
+        b
+    }
+}
+
+#[inline(always)]
+fn gt(a: f64, b: f64) -> f64 {
+    if a > b {
+        a
+    } else {
+        b
+    }
+}
+
+/// 0 for a finite `x`, NaN otherwise.
+#[inline(always)]
+#[allow(clippy::eq_op)]
+fn unless_finite(x: f64) -> f64 {
+    x - x
+}
+
+/// Lanes of the folds of [`Extremes::of`], so that they vectorise.
+const FOLD_LANES: usize = 4;
+
+impl Extremes {
+    /// From the first stages `f1`, the predictors `p_tilde` and the side's coefficients
+    /// (as far as the shortest of them goes, as a zip would); `None` if a predictor is not
+    /// finite. The values are those of `f64::min` / `f64::max` folds: with no NaN among
+    /// the predictors (else `None`) and non-negative coefficients and magnitudes, a
+    /// comparison picks the same value (up to the sign of a zero, which no later use
+    /// distinguishes). In `FOLD_LANES` independent lanes, so that the folds vectorise.
+    #[inline]
+    fn of(f1: &[f64], p_tilde: &[f64], candidates: &SideCandidates) -> Option<Self> {
+        const L: usize = FOLD_LANES;
+        let n = p_tilde
+            .len()
+            .min(f1.len())
+            .min(candidates.inlet_coefficients.len())
+            .min(candidates.outlet_coefficients.len());
+        let (f1, pt) = (&f1[..n], &p_tilde[..n]);
+        let (k_in, k_out) = (
+            &candidates.inlet_coefficients[..n],
+            &candidates.outlet_coefficients[..n],
+        );
+        let (mut lo, mut hi) = ([f64::INFINITY; L], [f64::NEG_INFINITY; L]);
+        let (mut fm, mut im, mut om, mut z) = ([0.0f64; L], [0.0f64; L], [0.0f64; L], [0.0f64; L]);
+        // The sums stay 0 while every predictor is finite.
+        for (((f, p), i), o) in f1
+            .chunks_exact(L)
+            .zip(pt.chunks_exact(L))
+            .zip(k_in.chunks_exact(L))
+            .zip(k_out.chunks_exact(L))
+        {
+            for l in 0..L {
+                lo[l] = lt(p[l], lo[l]);
+                hi[l] = gt(p[l], hi[l]);
+                fm[l] = gt(f[l].abs(), fm[l]);
+                im[l] = gt(i[l], im[l]);
+                om[l] = gt(o[l], om[l]);
+                z[l] += unless_finite(p[l]);
+            }
+        }
+        let tail = n / L * L;
+        let mut e = Self {
+            lo: f64::INFINITY,
+            hi: f64::NEG_INFINITY,
+            f1_max: 0.0,
+            k_in_max: 0.0,
+            k_out_max: 0.0,
+        };
+        let mut zero = 0.0;
+        for j in tail..n {
+            zero += e.add(f1[j], pt[j], k_in[j], k_out[j]);
+        }
+        for l in 0..L {
+            e.lo = lt(lo[l], e.lo);
+            e.hi = gt(hi[l], e.hi);
+            e.f1_max = gt(fm[l], e.f1_max);
+            e.k_in_max = gt(im[l], e.k_in_max);
+            e.k_out_max = gt(om[l], e.k_out_max);
+            zero += z[l];
+        }
+        (zero == 0.0).then_some(e)
+    }
+
+    /// Takes one candidate into the folds; 0 if its predictor is finite, else NaN.
+    #[inline(always)]
+    fn add(&mut self, f1: f64, p_tilde: f64, k_in: f64, k_out: f64) -> f64 {
+        self.lo = lt(p_tilde, self.lo);
+        self.hi = gt(p_tilde, self.hi);
+        self.f1_max = gt(f1.abs(), self.f1_max);
+        self.k_in_max = gt(k_in, self.k_in_max);
+        self.k_out_max = gt(k_out, self.k_out_max);
+        unless_finite(p_tilde)
+    }
+}
+
+/// What [`heun_bounds`] needs of one step: the second stage's gain (`pressure_rate` at
+/// the end of the step is `gain * (q - volume_flow)`, bit for bit), and the step's terms.
+#[derive(Clone, Copy)]
+struct SecondStage {
+    p: f64,
+    ts: f64,
+    half: f64,
+    gain: f64,
+    volume_flow: f64,
+}
+
+impl SecondStage {
+    /// `None` when the bounds cannot be computed: the pressure or the rate not finite, a
+    /// step that is not positive, or a chamber volume at the end of the step that is not
+    /// positive (the rate is monotone in the flow only for a positive volume).
+    fn new(step: &ChamberStep) -> Option<Self> {
+        let (p, ts, v) = (step.pressure, step.sample_time, step.velocity);
+        let x_end = step.position + ts * v;
+        let half = 0.5 * ts;
+        let gain = step.bulk_modulus / step.model.volume(x_end);
+        let volume_flow = step.model.volume_slope * v;
+        (p.is_finite() && half > 0.0 && gain > 0.0 && gain.is_finite() && volume_flow.is_finite())
+            .then_some(Self {
+                p,
+                ts,
+                half,
+                gain,
+                volume_flow,
+            })
+    }
+}
+
+/// The grid of [`heun_bounds`] over the range of the predictors, its cells' bounds of the
+/// unit flows, and the margin.
+struct Grid {
+    second: SecondStage,
+    lo: f64,
+    scale: f64,
+    /// The number of cells used, at most `BOUND_CELLS`.
+    n: usize,
+    grid: [f64; BOUND_CELLS + 1],
+    cells: [Cell; BOUND_CELLS],
+    margin: f64,
+}
+
+impl Grid {
+    /// The grid of `n` cells (at most `BOUND_CELLS`) for the extremes `e`; `None` if the
+    /// margin is not finite.
+    fn new(
+        n: usize,
+        step: &ChamberStep,
+        classes: (&FlowClass, &FlowClass),
+        second: SecondStage,
+        e: &Extremes,
+    ) -> Option<Self> {
+        let (inlet, outlet) = classes;
+        let (lo, hi) = (e.lo, e.hi);
+        // The grid `g[k] = lo + k delta`, ending exactly at `hi`, and on each cell the
+        // bounds of the two unit flows.
+        let n = n.clamp(1, BOUND_CELLS);
+        let delta = (hi - lo) / n as f64;
+        let scale = if delta > 0.0 { 1.0 / delta } else { 0.0 };
+        let mut grid = [0.0; BOUND_CELLS + 1];
+        let mut at_in = [(0.0, 0.0); BOUND_CELLS + 1];
+        let mut at_out = [(0.0, 0.0); BOUND_CELLS + 1];
+        let (mut u_in_max, mut u_out_max) = (0.0f64, 0.0f64);
+        for k in 0..=n {
+            let g = if k == n { hi } else { lo + k as f64 * delta };
+            grid[k] = g;
+            // The inlet's chamber port is Y, the outlet's X.
+            let (u, _, d) = inlet.unit_flow_with_slopes(step.supply_pressure, g);
+            at_in[k] = (u, d);
+            let (v, d, _) = outlet.unit_flow_with_slopes(g, step.tank_pressure);
+            at_out[k] = (v, d);
+            u_in_max = u_in_max.max(u.abs());
+            u_out_max = u_out_max.max(v.abs());
+        }
+        let kinks_in = inlet.kinks(step.supply_pressure);
+        let kinks_out = outlet.kinks(step.tank_pressure);
+        let mut cells = [Cell::default(); BOUND_CELLS];
+        for (k, cell) in cells.iter_mut().enumerate().take(n) {
+            let (g0, g1) = (grid[k], grid[k + 1]);
+            let (u_in, s_in, in_lo, in_hi) =
+                UnitBound::of(g0, g1, at_in[k], at_in[k + 1], &kinks_in);
+            let (u_out, s_out, out_lo, out_hi) =
+                UnitBound::of(g0, g1, at_out[k], at_out[k + 1], &kinks_out);
+            *cell = Cell {
+                start: g0,
+                u_in,
+                s_in,
+                in_lo,
+                in_hi,
+                u_out,
+                s_out,
+                out_lo,
+                out_hi,
+            };
+        }
+        // One margin for the side, from the largest magnitude of every term of the
+        // prediction: it covers any rounding of the exact evaluation and of the bounds (of
+        // the order of 1e-16 of these magnitudes; a cell's offsets are at most twice the
+        // largest unit flow, see `UnitBound`) with a wide reserve.
+        let SecondStage {
+            p,
+            half,
+            gain,
+            volume_flow,
+            ..
+        } = second;
+        let flows = e.k_in_max * u_in_max + e.k_out_max * u_out_max + volume_flow.abs();
+        let margin = BOUND_MARGIN * (p.abs() + half * (e.f1_max + gain * flows));
+        margin.is_finite().then_some(Self {
+            second,
+            n,
+            lo,
+            scale,
+            grid,
+            cells,
+            margin,
+        })
+    }
+
+    /// The bounds `(lower, upper)` of the prediction of a candidate of coefficients
+    /// `k_in`, `k_out`, first stage `f1` and predictor `p_tilde` (within the grid's range).
+    #[inline(always)]
+    fn bound(&self, f1: f64, p_tilde: f64, k_in: f64, k_out: f64) -> (f64, f64) {
+        let grid = &self.grid;
+        // The cell [g[k], g[k + 1]] holding p~.
+        // `(e as usize).min(n - 1)`, bit for bit (NaN and negatives to 0, the cast
+        // saturating), through the cheaper signed cast.
+        let n = self.n;
+        let mut k = (((p_tilde - self.lo) * self.scale) as i64).clamp(0, n as i64 - 1) as usize;
+        while k > 0 && p_tilde < grid[k] {
+            k -= 1;
+        }
+        while k + 1 < n && p_tilde > grid[k + 1] {
+            k += 1;
+        }
+        // No change (k < n <= BOUND_CELLS already); it spares the bounds checks below.
+        let c = &self.cells[k.min(BOUND_CELLS - 1)];
+        let dt = p_tilde - c.start;
+        let u_in = c.u_in + c.s_in * dt;
+        let u_out = c.u_out + c.s_out * dt;
+        // The net flow is increasing in the inflow, decreasing in the outflow.
+        let q_hi = k_in * (u_in + c.in_hi) - k_out * (u_out + c.out_lo);
+        let q_lo = k_in * (u_in + c.in_lo) - k_out * (u_out + c.out_hi);
+        let SecondStage {
+            p,
+            half,
+            gain,
+            volume_flow,
+            ..
+        } = self.second;
+        let f2_hi = gain * (q_hi - volume_flow);
+        let f2_lo = gain * (q_lo - volume_flow);
+        (
+            p + half * (f1 + f2_lo) - self.margin,
+            p + half * (f1 + f2_hi) + self.margin,
+        )
+    }
+}
+
+/// The cells of the grid for bounding `m` candidates.
+fn cells_for(m: usize) -> usize {
+    if m <= SMALL_SIDE {
+        SMALL_SIDE_CELLS
+    } else {
+        BOUND_CELLS
+    }
+}
+
+/// The single flow classes of the side's two DFCUs, if each has one.
+fn single_classes(candidates: &SideCandidates) -> Option<(&FlowClass, &FlowClass)> {
+    match (
+        candidates.inlet.classes.as_slice(),
+        candidates.outlet.classes.as_slice(),
+    ) {
+        ([inlet], [outlet]) => Some((inlet, outlet)),
+        _ => None,
+    }
+}
+
+/// [`Heun::predict_bounds`].
+pub(super) fn heun_bounds(
+    step: &ChamberStep,
+    candidates: &SideCandidates,
+    lower: &mut [f64],
+    upper: &mut [f64],
+) -> bool {
+    let (Some(classes), Some(second)) = (single_classes(candidates), SecondStage::new(step)) else {
+        return false;
+    };
+    let (p, ts) = (second.p, second.ts);
+    // The exact first stage, as `predict` computes it, into `lower`; the predictors p~
+    // into `upper`, with their range and the magnitudes that set the margin.
+    step.rates(candidates, p, step.position, lower);
+    if lower.is_empty() {
+        return false;
+    }
+    for (pt, &f1) in upper.iter_mut().zip(lower.iter()) {
+        *pt = p + ts * f1;
+    }
+    let Some(grid) = Extremes::of(lower, upper, candidates)
+        .and_then(|e| Grid::new(cells_for(lower.len()), step, classes, second, &e))
+    else {
+        return false;
+    };
+    for (((l, u), &k_in), &k_out) in lower
+        .iter_mut()
+        .zip(upper.iter_mut())
+        .zip(&candidates.inlet_coefficients)
+        .zip(&candidates.outlet_coefficients)
+    {
+        (*l, *u) = grid.bound(*l, *u, k_in, k_out);
+    }
+    true
+}
+
+/// Whether every candidate's prediction is surely finite (the promise of
+/// [`Estimator::predict_bounds_subset`]), from the largest coefficients of the side's DFCU
+/// tables (those of its candidates): with finite inputs, `|f1| <= gain_1 (K_in |u_in| +
+/// K_out |u_out| + |V' v|)` at the measured pressure, so `|p~| <= |p| + Ts |f1|`; a unit
+/// flow at `p~` is at most `max(|p~|, p_S, p_T, 1)` (`x <= 1`), so the second stage is
+/// bounded likewise. Every bound below `1e100` leaves no room for an overflow.
+fn every_prediction_finite(
+    step: &ChamberStep,
+    candidates: &SideCandidates,
+    second: &SecondStage,
+) -> bool {
+    const LIMIT: f64 = 1e100;
+    let max_of = |v: &[f64]| v.iter().fold(0.0f64, |m, &k| m.max(k.abs()));
+    let (k_in, k_out) = (
+        max_of(&candidates.inlet.coefficients),
+        max_of(&candidates.outlet.coefficients),
+    );
+    let (p, ts) = (second.p, second.ts);
+    let (ps, pt) = (step.supply_pressure.abs(), step.tank_pressure.abs());
+    let gain_1 = step.bulk_modulus / step.model.volume(step.position);
+    let flow_at = |pressure: f64| {
+        let u = pressure.max(ps).max(pt).max(1.0);
+        k_in * u + k_out * u + second.volume_flow.abs()
+    };
+    let f1 = gain_1.abs() * flow_at(p.abs());
+    let p_tilde = p.abs() + ts * f1;
+    let f2 = second.gain * flow_at(p_tilde);
+    let all = [
+        k_in,
+        k_out,
+        ps,
+        pt,
+        gain_1,
+        f1,
+        p_tilde,
+        f2,
+        p.abs() + ts * (f1 + f2),
+    ];
+    all.iter().all(|&v| v < LIMIT)
+}
+
+/// [`Heun::predict_bounds_subset`]: [`heun_bounds`] of the candidates `indices` only, with
+/// the grid over their predictors.
+pub(super) fn heun_bounds_subset(
+    step: &ChamberStep,
+    candidates: &SideCandidates,
+    indices: &[usize],
+    lower: &mut [f64],
+    upper: &mut [f64],
+) -> bool {
+    let (Some(classes), Some(second)) = (single_classes(candidates), SecondStage::new(step)) else {
+        return false;
+    };
+    let (p, ts) = (second.p, second.ts);
+    if !every_prediction_finite(step, candidates, &second) {
+        return false;
+    }
+    if indices.is_empty() {
+        return true;
+    }
+    let first = FirstStage::new(step, candidates);
+    let (k_in, k_out) = (
+        &candidates.inlet_coefficients,
+        &candidates.outlet_coefficients,
+    );
+    let mut e = Extremes {
+        lo: f64::INFINITY,
+        hi: f64::NEG_INFINITY,
+        f1_max: 0.0,
+        k_in_max: 0.0,
+        k_out_max: 0.0,
+    };
+    let mut zero = 0.0;
+    for &j in indices {
+        // `rate` of the first stage is bitwise `rates`' (see `FirstStage`).
+        let f1 = first.rate(step, candidates, j);
+        let pt = p + ts * f1;
+        (lower[j], upper[j]) = (f1, pt);
+        zero += e.add(f1, pt, k_in[j], k_out[j]);
+    }
+    if zero != 0.0 {
+        return false;
+    }
+    let Some(grid) = Grid::new(cells_for(indices.len()), step, classes, second, &e) else {
+        return false;
+    };
+    for &j in indices {
+        (lower[j], upper[j]) = grid.bound(lower[j], upper[j], k_in[j], k_out[j]);
+    }
+    true
+}
+
+/// One grid cell of [`heun_bounds`]: each unit flow at a pressure `p~` of the cell lies in
+/// `[u + s (p~ - start) + lo, u + s (p~ - start) + hi]` (see [`UnitBound::of`]).
+#[derive(Debug, Clone, Copy, Default)]
+struct Cell {
+    /// The cell's first grid pressure.
+    start: f64,
+    /// The inlet's line (value at `start`, slope) and offsets.
+    u_in: f64,
+    s_in: f64,
+    in_lo: f64,
+    in_hi: f64,
+    /// The outlet's.
+    u_out: f64,
+    s_out: f64,
+    out_lo: f64,
+    out_hi: f64,
+}
+
+/// The bounds of a unit flow on one grid cell.
+struct UnitBound;
+
+impl UnitBound {
+    /// For the unit flow `u(p)` of one DFCU on the cell `[g0, g1]`, from its values and
+    /// derivatives at the ends (`(u0, d0)`, `(u1, d1)`) and the law's kinks: a line
+    /// `(a, s)` (value at `g0`, slope) and offsets `lo <= 0 <= hi` with
+    /// `a + s (p - g0) + lo <= u(p) <= a + s (p - g0) + hi` on the cell, up to rounding of
+    /// the order of 1e-16 of the largest `|u|` (which the margin of [`heun_bounds`]
+    /// covers). The narrower of:
+    ///
+    /// * monotone: `s = 0`, `a = u0`, `[a + lo, a + hi] = [min(u0, u1), max(u0, u1)]`.
+    ///   Valid on every cell: the flow law is monotone in the chamber pressure.
+    /// * chord: `s = (u1 - u0) / h` (`h = g1 - g0`), `a = u0`, only on a cell that no kink
+    ///   touches (the kinks widened by 1e-12 of their magnitude, so that rounding of the
+    ///   kinks or of the grid never puts one just outside). There `u` is smooth with one
+    ///   sign of curvature ([`FlowClass::kinks`](dh_core::FlowClass::kinks)): concave
+    ///   where the flow is positive, convex where it is negative (the sign of `u0`, one
+    ///   sign on the whole cell since equal pressures are a kink). A concave `u` lies above
+    ///   its chord `c` and below each tangent, so `0 <= u - c <= (d0 - s) (p - g0)` and
+    ///   `<= (s - d1) (g1 - p)`, both at most `E = h min(|s - d0|, |d1 - s|)`: `[lo, hi] =
+    ///   [0, E]`. A convex `u` mirrors it: `[-E, 0]`. `E` is `O(h^2)` where the monotone
+    ///   width `|u1 - u0|` is `O(h)`. The chord is taken only when `E < |u1 - u0|`, so
+    ///   every offset is at most `|u1 - u0| <= 2 max |u|`, and only when every term is
+    ///   finite. The derivatives are computed from the values (`x u / dp`), exact to a few
+    ///   units of rounding, which moves `E` by less than 1e-15 of `|u1 - u0|`.
+    #[inline]
+    fn of(
+        g0: f64,
+        g1: f64,
+        (u0, d0): (f64, f64),
+        (u1, d1): (f64, f64),
+        kinks: &[f64; 4],
+    ) -> (f64, f64, f64, f64) {
+        let width = (u1 - u0).abs();
+        let monotone = (u0, 0.0, u0.min(u1) - u0, u0.max(u1) - u0);
+        let h = g1 - g0;
+        let slack = KINK_SLACK * g0.abs().max(g1.abs());
+        let touched = kinks.iter().any(|&z| g0 - slack <= z && z <= g1 + slack);
+        let s = (u1 - u0) / h;
+        let e = h * (s - d0).abs().min((d1 - s).abs());
+        // With `h <= 0` or a NaN, `s` is not finite or `e < width` fails.
+        if touched || !(h > 0.0 && s.is_finite() && e < width) {
+            return monotone;
+        }
+        if u0 > 0.0 {
+            (u0, s, 0.0, e)
+        } else {
+            (u0, s, -e, 0.0)
+        }
+    }
+}
+
+/// Relative widening of the kinks in [`UnitBound::of`].
+const KINK_SLACK: f64 = 1e-12;
