@@ -90,6 +90,14 @@ fn unless_finite(x: f64) -> f64 {
 const FOLD_LANES: usize = 4;
 
 impl Extremes {
+    /// The start of the folds: no candidate yet.
+    const EMPTY: Self = Self {
+        lo: f64::INFINITY,
+        hi: f64::NEG_INFINITY,
+        f1_max: 0.0,
+        k_in_max: 0.0,
+        k_out_max: 0.0,
+    };
     /// From the first stages `f1`, the predictors `p_tilde` and the side's coefficients
     /// (as far as the shortest of them goes, as a zip would); `None` if a predictor is not
     /// finite. The values are those of `f64::min` / `f64::max` folds: with no NaN among
@@ -128,13 +136,7 @@ impl Extremes {
             }
         }
         let tail = n / L * L;
-        let mut e = Self {
-            lo: f64::INFINITY,
-            hi: f64::NEG_INFINITY,
-            f1_max: 0.0,
-            k_in_max: 0.0,
-            k_out_max: 0.0,
-        };
+        let mut e = Self::EMPTY;
         let mut zero = 0.0;
         for j in tail..n {
             zero += e.add(f1[j], pt[j], k_in[j], k_out[j]);
@@ -445,13 +447,7 @@ pub(super) fn heun_bounds_subset(
         &candidates.inlet_coefficients,
         &candidates.outlet_coefficients,
     );
-    let mut e = Extremes {
-        lo: f64::INFINITY,
-        hi: f64::NEG_INFINITY,
-        f1_max: 0.0,
-        k_in_max: 0.0,
-        k_out_max: 0.0,
-    };
+    let mut e = Extremes::EMPTY;
     let mut zero = 0.0;
     for &j in indices {
         // `rate` of the first stage is bitwise `rates`' (see `FirstStage`).
