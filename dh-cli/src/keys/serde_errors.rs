@@ -112,6 +112,12 @@ pub fn clean_message(msg: &str) -> String {
         })
         .collect::<Vec<_>>()
         .join(" ");
+    // The toml crate reports a number or a boolean given for a name (an enum such as
+    // `fault_handling.mode`) as if a unit variant had been found: say what is expected.
+    let joined = joined.replace(
+        "invalid type: unit variant, expected string only",
+        "invalid type: expected a name (a string)",
+    );
     short_numbers(&plugin_slots(&joined))
 }
 

@@ -128,4 +128,8 @@ fn suggestions() {
         vec!["a".to_string(), "b".to_string()]
     );
     assert_eq!(clean_message("bad\n\nin `mass`\n\nin `plant`\n"), "bad");
+    assert_eq!(
+        clean_message("invalid type: unit variant, expected string only"),
+        "invalid type: expected a name (a string)"
+    );
 }
