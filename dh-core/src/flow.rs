@@ -69,22 +69,31 @@ impl FlowClass {
     /// Eq 2 for a unit coefficient with the power `dp^x` taken by `power` (for `dp >= 0`).
     #[inline(always)]
     fn law(&self, p_x: f64, p_y: f64, power: impl Fn(f64) -> f64) -> f64 {
+        let piece = self.piece(p_x, p_y);
+        if piece.forward {
+            power(piece.base)
+        } else {
+            -power(piece.base)
+        }
+    }
+
+    /// The smooth piece of eq 2 holding `(p_x, p_y)`: the base `dp` of the power, the
+    /// direction, and the derivatives of the base in each port's (clamped) pressure.
+    #[inline(always)]
+    fn piece(&self, p_x: f64, p_y: f64) -> Piece {
         let px = p_x.max(0.0);
         let py = p_y.max(0.0);
+        let b = self.choke_ratio;
         if px >= py {
-            let dp = if py > self.choke_ratio * px {
-                px - py
+            if py > b * px {
+                Piece::new(px - py, true, 1.0, -1.0)
             } else {
-                (1.0 - self.choke_ratio) * px
-            };
-            power(dp)
+                Piece::new((1.0 - b) * px, true, 1.0 - b, 0.0)
+            }
+        } else if px > b * py {
+            Piece::new(py - px, false, -1.0, 1.0)
         } else {
-            let dp = if px > self.choke_ratio * py {
-                py - px
-            } else {
-                (1.0 - self.choke_ratio) * py
-            };
-            -power(dp)
+            Piece::new((1.0 - b) * py, false, 0.0, 1.0 - b)
         }
     }
 
@@ -96,43 +105,31 @@ impl FlowClass {
     /// of the two pieces meeting there (infinite for `x < 1` at equal pressures).
     #[inline]
     pub fn unit_flow_with_slopes(&self, p_x: f64, p_y: f64) -> (f64, f64, f64) {
-        let px = p_x.max(0.0);
-        let py = p_y.max(0.0);
-        let b = self.choke_ratio;
+        let piece = self.piece(p_x, p_y);
+        let u = pow(piece.base, self.exponent);
         // d/d(base) of base^x, from the value.
-        let slope = |base: f64, value: f64| {
-            if base > 0.0 {
-                self.exponent * value / base
-            } else if self.exponent == 1.0 {
-                1.0
-            } else {
-                f64::INFINITY
-            }
-        };
-        let (u, d_x, d_y) = if px >= py {
-            if py > b * px {
-                let base = px - py;
-                let u = pow(base, self.exponent);
-                let d = slope(base, u);
-                (u, d, -d)
-            } else {
-                let base = (1.0 - b) * px;
-                let u = pow(base, self.exponent);
-                (u, (1.0 - b) * slope(base, u), 0.0)
-            }
-        } else if px > b * py {
-            let base = py - px;
-            let u = pow(base, self.exponent);
-            let d = slope(base, u);
-            (-u, d, -d)
+        let slope = if piece.base > 0.0 {
+            self.exponent * u / piece.base
+        } else if self.exponent == 1.0 {
+            1.0
         } else {
-            let base = (1.0 - b) * py;
-            let u = pow(base, self.exponent);
-            (-u, 0.0, -(1.0 - b) * slope(base, u))
+            f64::INFINITY
         };
-        let d_x = if p_x < 0.0 { 0.0 } else { d_x };
-        let d_y = if p_y < 0.0 { 0.0 } else { d_y };
-        (u, d_x, d_y)
+        let (u, slope) = if piece.forward {
+            (u, slope)
+        } else {
+            (-u, -slope)
+        };
+        // A port whose pressure does not enter (choked, or below zero) has no slope, even
+        // where the slope of the power is infinite.
+        let d = |d_base: f64, p: f64| {
+            if d_base == 0.0 || p < 0.0 {
+                0.0
+            } else {
+                slope * d_base
+            }
+        };
+        (u, d(piece.d_x, p_x), d(piece.d_y, p_y))
     }
 
     /// The pressures of one port at which the law, with the other port held at `fixed`,
@@ -174,6 +171,28 @@ fn pow(base: f64, exponent: f64) -> f64 {
 #[inline]
 pub fn orifice_flow(k: f64, class: &FlowClass, p_x: f64, p_y: f64) -> f64 {
     k * class.unit_flow(p_x, p_y)
+}
+
+/// One smooth piece of eq 2 ([`FlowClass::piece`]): the flow is `base^x`, from X to Y if
+/// `forward` (else its negative), and `d_x`, `d_y` are `d base / d p_x` and `d base / d p_y`.
+#[derive(Debug, Clone, Copy)]
+struct Piece {
+    base: f64,
+    forward: bool,
+    d_x: f64,
+    d_y: f64,
+}
+
+impl Piece {
+    #[inline(always)]
+    fn new(base: f64, forward: bool, d_x: f64, d_y: f64) -> Self {
+        Self {
+            base,
+            forward,
+            d_x,
+            d_y,
+        }
+    }
 }
 
 /// How a plant evaluates the fractional power of the flow law (eq 2): a scenario choice
