@@ -12,11 +12,16 @@
 /// The most buckets [`least_pair_costs`] uses.
 const BUCKETS: usize = 256;
 
-/// The scratch of [`least_pair_costs`] for up to `n` sites, allocated once.
+/// The scratch of [`least_pair_costs`] for up to `n` sites, allocated once at its full
+/// length (a clone keeps the length, where it would drop a spare capacity).
 #[derive(Debug, Clone)]
 pub(crate) struct Buckets {
     geometry: Geometry,
+    /// The sites by bucket; its length is the most sites.
     order: Vec<usize>,
+    /// Per bucket, of which the first `buckets (+ 1)` are in use: where its sites start in
+    /// `order`, a fill cursor, and the least of `c - s_hi` before it, of `c + s_lo` from it
+    /// on and of `c` in it, with the site.
     start: Vec<usize>,
     fill: Vec<usize>,
     below: Vec<(f64, usize)>,
@@ -40,12 +45,12 @@ impl Buckets {
     pub(crate) fn new(n: usize) -> Self {
         Self {
             geometry: Geometry::default(),
-            order: Vec::with_capacity(n),
-            start: Vec::with_capacity(BUCKETS + 1),
-            fill: Vec::with_capacity(BUCKETS + 1),
-            below: Vec::with_capacity(BUCKETS + 1),
-            above: Vec::with_capacity(BUCKETS + 1),
-            inside: Vec::with_capacity(BUCKETS),
+            order: vec![0; n],
+            start: vec![0; BUCKETS + 1],
+            fill: vec![0; BUCKETS + 1],
+            below: vec![(f64::INFINITY, 0); BUCKETS + 1],
+            above: vec![(f64::INFINITY, 0); BUCKETS + 1],
+            inside: vec![(f64::INFINITY, 0); BUCKETS],
         }
     }
 }
@@ -100,8 +105,8 @@ impl Intervals<'_> {
 /// over the site intervals `i`, lowered by a margin that covers the rounding both of this
 /// bound and of the pair costs `|d + f| + (c_a + c_b)` it bounds, and into `arg[j]` the site
 /// that gave it (a good partner for the query). Returns `false` (leaving the outputs
-/// unspecified) when an input is not finite, an interval is reversed, a cost is negative,
-/// there are no sites, or every site lies at one point. Intervals of zero width are points.
+/// unspecified) when an input is not finite, an interval is reversed, a cost is negative or
+/// there are no sites. Intervals of zero width are points.
 ///
 /// The sites are sorted into equal buckets by their lower ends (at most `BUCKETS`; the
 /// bucket of a point is a monotone function of it). With `W` the widest site, a query
@@ -137,8 +142,8 @@ pub(crate) fn least_pair_costs(
 
 impl Buckets {
     /// Sorts the sites `s` into the buckets. Returns `false` when an input is not finite,
-    /// an interval is reversed, a cost is negative, there are no sites or more than this
-    /// scratch was made for, or every site lies at one point.
+    /// an interval is reversed, a cost is negative, or there are no sites or more than this
+    /// scratch was made for. Sites all at one point share one bucket.
     pub(crate) fn build(&mut self, s: Intervals<'_>) -> bool {
         let n = s.lo.len();
         let Some((s_end, s_cost)) = s.check() else {
@@ -150,13 +155,19 @@ impl Buckets {
             s.lo.iter()
                 .zip(s.hi)
                 .fold(0.0f64, |w, (&l, &h)| w.max(h - l));
-        // About two sites per bucket.
-        let buckets = (n / 2).next_power_of_two().clamp(8, BUCKETS);
+        // About two sites per bucket; one bucket (every point in it) if the sites span no
+        // range.
+        let mut buckets = (n / 2).next_power_of_two().clamp(8, BUCKETS);
         let width = (hi - lo) / buckets as f64;
-        if n == 0 || !(width > 0.0 && width.is_finite()) || self.order.capacity() < n {
+        if n == 0 || !(width >= 0.0 && width.is_finite()) || self.order.len() < n {
             return false;
         }
-        let scale = 1.0 / width;
+        let scale = if width > 0.0 {
+            1.0 / width
+        } else {
+            buckets = 1;
+            0.0
+        };
         let bucket = |z: f64| (((z - lo) * scale) as usize).min(buckets - 1);
         let none = (f64::INFINITY, 0usize);
         let Self {
@@ -168,14 +179,15 @@ impl Buckets {
             inside,
             ..
         } = self;
-        start.clear();
-        start.resize(buckets + 1, 0);
-        below.clear();
-        below.resize(buckets + 1, none);
-        above.clear();
-        above.resize(buckets + 1, none);
-        inside.clear();
-        inside.resize(buckets, none);
+        let start = &mut start[..buckets + 1];
+        let fill = &mut fill[..buckets + 1];
+        let below = &mut below[..buckets + 1];
+        let above = &mut above[..buckets + 1];
+        let inside = &mut inside[..buckets];
+        start.fill(0);
+        below.fill(none);
+        above.fill(none);
+        inside.fill(none);
         // Counting sort of the sites by the bucket of their lower end.
         for &l in s.lo {
             start[bucket(l) + 1] += 1;
@@ -183,10 +195,7 @@ impl Buckets {
         for k in 0..buckets {
             start[k + 1] += start[k];
         }
-        order.clear();
-        order.resize(n, 0);
-        fill.clear();
-        fill.extend_from_slice(start);
+        fill.copy_from_slice(start);
         // Per bucket, with the site: least (c - s_hi) over the buckets before k
         // (`below[k]`), least (c + s_lo) over the buckets from k on (`above[k]`), least c
         // in bucket k (`inside[k]`).
@@ -313,10 +322,6 @@ mod tests {
                 &mut out,
                 &mut arg,
             );
-            if n == 1 && width == 0.0 {
-                assert!(!ok, "a single point site has no range");
-                continue;
-            }
             assert!(ok, "case {case}");
             for (j, &q) in queries.iter().enumerate() {
                 let exact = sites
@@ -375,6 +380,57 @@ mod tests {
             &[0.0, 0.0],
             (0.5, f64::INFINITY)
         ));
-        assert!(!run(&[2.0, 2.0], &[2.0, 2.0], &[0.0, 0.0], (0.5, 0.5)));
+    }
+
+    /// Sites all at one point (after pruning, often a single column) are bounded exactly,
+    /// also by a scratch cloned before its first use (a clone drops spare capacity).
+    #[test]
+    fn bounds_sites_at_one_point() {
+        let scratch = Buckets::new(3).clone();
+        for n in 1..=3 {
+            let mut order = scratch.clone();
+            let (lo, c) = (vec![2.0; n], vec![0.5; n]);
+            let (mut out, mut arg) = ([0.0; 2], [9; 2]);
+            let ok = least_pair_costs(
+                Intervals {
+                    lo: &lo,
+                    hi: &lo,
+                    cost: &c,
+                },
+                Intervals {
+                    lo: &[0.5, 2.5],
+                    hi: &[1.0, 3.0],
+                    cost: &[1.0, 0.0],
+                },
+                f64::INFINITY,
+                &mut order,
+                &mut out,
+                &mut arg,
+            );
+            assert!(ok, "{n} sites");
+            for (o, exact) in out.iter().zip([1.0 + 0.5 + 1.0, 0.5 + 0.5]) {
+                assert!(
+                    *o <= exact && *o > exact - 1e-6,
+                    "{n} sites: {o} vs {exact}"
+                );
+            }
+            assert_eq!(arg, [0, 0]);
+        }
+        let mut order = Buckets::new(2);
+        let (mut out, mut arg) = ([0.0; 1], [0; 1]);
+        let three = [0.0; 3];
+        let s = Intervals {
+            lo: &three,
+            hi: &three,
+            cost: &three,
+        };
+        let q = Intervals {
+            lo: &[0.0],
+            hi: &[0.0],
+            cost: &[0.0],
+        };
+        let more_than_made_for =
+            least_pair_costs(s, q, f64::INFINITY, &mut order, &mut out, &mut arg);
+        assert!(!more_than_made_for);
     }
 }
