@@ -12,13 +12,18 @@
 /// The most buckets [`least_pair_costs`] uses.
 const BUCKETS: usize = 256;
 
+/// Up to this many sites [`least_pair_costs`] measures every site for every query, without
+/// buckets.
+const FEW_SITES: usize = 8;
+
 /// The scratch of [`least_pair_costs`] for up to `n` sites, allocated once at its full
 /// length (a clone keeps the length, where it would drop a spare capacity).
 #[derive(Debug, Clone)]
 pub(crate) struct Buckets {
     geometry: Geometry,
-    /// The sites by bucket; its length is the most sites.
+    /// The sites by bucket, and each site's bucket; their length is the most sites.
     order: Vec<usize>,
+    key: Vec<usize>,
     /// Per bucket, of which the first `buckets (+ 1)` are in use: where its sites start in
     /// `order`, a fill cursor, and the least of `c - s_hi` before it, of `c + s_lo` from it
     /// on and of `c` in it, with the site.
@@ -46,6 +51,7 @@ impl Buckets {
         Self {
             geometry: Geometry::default(),
             order: vec![0; n],
+            key: vec![0; n],
             start: vec![0; BUCKETS + 1],
             fill: vec![0; BUCKETS + 1],
             below: vec![(f64::INFINITY, 0); BUCKETS + 1],
@@ -77,23 +83,56 @@ pub(crate) struct Intervals<'a> {
     pub cost: &'a [f64],
 }
 
+/// The extent of some intervals: least lower end, greatest upper end, widest interval and
+/// greatest cost.
+#[derive(Debug, Clone, Copy)]
+struct Extent {
+    lo: f64,
+    hi: f64,
+    widest: f64,
+    cost: f64,
+}
+
 impl Intervals<'_> {
-    /// Whether every value is finite, every interval in order and every cost >= 0, and the
-    /// largest magnitude of an end and of a cost.
-    fn check(&self) -> Option<(f64, f64)> {
+    /// The extent of the intervals, if every value is finite, every interval in order and
+    /// every cost >= 0 (`None` otherwise). One pass, without branches.
+    fn extent(&self) -> Option<Extent> {
         let n = self.lo.len();
         if self.hi.len() != n || self.cost.len() != n {
             return None;
         }
+        let (lo, hi, cost) = (&self.lo[..n], &self.hi[..n], &self.cost[..n]);
         let mut valid = true;
-        let (mut end, mut cost) = (0.0f64, 0.0f64);
-        for ((&l, &h), &c) in self.lo.iter().zip(self.hi).zip(self.cost) {
-            valid &= l.is_finite() && h.is_finite() && c.is_finite() && l <= h && c >= 0.0;
-            end = end.max(l.abs()).max(h.abs());
-            cost = cost.max(c);
+        let mut e = Extent {
+            lo: f64::INFINITY,
+            hi: f64::NEG_INFINITY,
+            widest: 0.0,
+            cost: 0.0,
+        };
+        for i in 0..n {
+            let (l, h, c) = (lo[i], hi[i], cost[i]);
+            // With l <= h, l > -inf and h < inf make both finite (and NaN fails every
+            // comparison); is_finite and >= 0 check the cost.
+            valid &= (l > f64::NEG_INFINITY)
+                & (h < f64::INFINITY)
+                & (l <= h)
+                & c.is_finite()
+                & (c >= 0.0);
+            e.lo = if l < e.lo { l } else { e.lo };
+            e.hi = if h > e.hi { h } else { e.hi };
+            e.widest = if h - l > e.widest { h - l } else { e.widest };
+            e.cost = if c > e.cost { c } else { e.cost };
         }
-        valid.then_some((end, cost))
+        valid.then_some(e)
     }
+}
+
+/// The bucket of `z` among `buckets` of `1 / scale` from `lo`: a monotone function of `z`,
+/// 0 below `lo` (and for NaN), `buckets - 1` above the last.
+#[inline(always)]
+fn bucket_of(z: f64, lo: f64, scale: f64, buckets: usize) -> usize {
+    // `as u32` saturates (and is cheaper than `as usize`); there are at most BUCKETS.
+    (((z - lo) * scale) as u32 as usize).min(buckets - 1)
 }
 
 /// For every query interval `j` writes into `out[j]` a lower bound of
@@ -128,8 +167,23 @@ pub(crate) fn least_pair_costs(
     out: &mut [f64],
     arg: &mut [usize],
 ) -> bool {
-    if q.check().is_none() || out.len() != q.lo.len() || arg.len() != q.lo.len() {
+    if q.extent().is_none() || out.len() != q.lo.len() || arg.len() != q.lo.len() {
         return false;
+    }
+    if s.lo.len() <= FEW_SITES {
+        // Few sites: every query measures every site, without buckets.
+        let (Some(e), false) = (s.extent(), s.lo.is_empty()) else {
+            return false;
+        };
+        let magnitude = e.hi.max(-e.lo) + e.cost + e.widest;
+        let sites = 0..s.lo.len();
+        for (j, (o, a)) in out.iter_mut().zip(arg.iter_mut()).enumerate() {
+            let (ql, qh, qc) = (q.lo[j], q.hi[j], q.cost[j]);
+            let (least, site) = nearest(s, sites.clone(), ql, qh, (f64::INFINITY, 0));
+            *o = least + qc - MARGIN * (magnitude + ql.abs() + qh.abs() + qc);
+            *a = site;
+        }
+        return true;
     }
     if !scratch.build(s) {
         return false;
@@ -140,23 +194,46 @@ pub(crate) fn least_pair_costs(
     true
 }
 
+/// The least `dist([ql, qh], site) + cost` over `sites` (indices into `s`) and `start`, with
+/// its site (the first on ties, `start`'s if none is less).
+#[inline(always)]
+fn nearest(
+    s: Intervals<'_>,
+    sites: impl Iterator<Item = usize>,
+    ql: f64,
+    qh: f64,
+    start: (f64, usize),
+) -> (f64, usize) {
+    let (mut least, mut site) = start;
+    for i in sites {
+        let gap = (s.lo[i] - qh).max(ql - s.hi[i]).max(0.0);
+        let v = gap + s.cost[i];
+        if v < least {
+            (least, site) = (v, i);
+        }
+    }
+    (least, site)
+}
+
 impl Buckets {
     /// Sorts the sites `s` into the buckets. Returns `false` when an input is not finite,
     /// an interval is reversed, a cost is negative, or there are no sites or more than this
     /// scratch was made for. Sites all at one point share one bucket.
     pub(crate) fn build(&mut self, s: Intervals<'_>) -> bool {
         let n = s.lo.len();
-        let Some((s_end, s_cost)) = s.check() else {
+        let Some(Extent {
+            lo,
+            hi,
+            widest,
+            cost: s_cost,
+        }) = s.extent()
+        else {
             return false;
         };
-        let lo = s.lo.iter().fold(f64::INFINITY, |a, &b| a.min(b));
-        let hi = s.hi.iter().fold(f64::NEG_INFINITY, |a, &b| a.max(b));
-        let widest =
-            s.lo.iter()
-                .zip(s.hi)
-                .fold(0.0f64, |w, (&l, &h)| w.max(h - l));
-        // About two sites per bucket; one bucket (every point in it) if the sites span no
-        // range.
+        // The largest magnitude of an end.
+        let s_end = hi.max(-lo);
+        // About two sites per bucket; one bucket (every site measured) for a few sites or
+        // if they span no range.
         let mut buckets = (n / 2).next_power_of_two().clamp(8, BUCKETS);
         let width = (hi - lo) / buckets as f64;
         if n == 0 || !(width >= 0.0 && width.is_finite()) || self.order.len() < n {
@@ -168,10 +245,10 @@ impl Buckets {
             buckets = 1;
             0.0
         };
-        let bucket = |z: f64| (((z - lo) * scale) as usize).min(buckets - 1);
         let none = (f64::INFINITY, 0usize);
         let Self {
             order,
+            key,
             start,
             fill,
             below,
@@ -189,8 +266,10 @@ impl Buckets {
         above.fill(none);
         inside.fill(none);
         // Counting sort of the sites by the bucket of their lower end.
-        for &l in s.lo {
-            start[bucket(l) + 1] += 1;
+        let key = &mut key[..n];
+        for (k, &l) in key.iter_mut().zip(s.lo) {
+            *k = bucket_of(l, lo, scale, buckets);
+            start[*k + 1] += 1;
         }
         for k in 0..buckets {
             start[k + 1] += start[k];
@@ -199,8 +278,7 @@ impl Buckets {
         // Per bucket, with the site: least (c - s_hi) over the buckets before k
         // (`below[k]`), least (c + s_lo) over the buckets from k on (`above[k]`), least c
         // in bucket k (`inside[k]`).
-        for (i, ((&l, &h), &c)) in s.lo.iter().zip(s.hi).zip(s.cost).enumerate() {
-            let k = bucket(l);
+        for (i, (((&l, &h), &c), &k)) in s.lo.iter().zip(s.hi).zip(s.cost).zip(&*key).enumerate() {
             order[fill[k]] = i;
             fill[k] += 1;
             below[k + 1] = least_of(below[k + 1], (c - h, i));
@@ -238,14 +316,14 @@ impl Buckets {
         cutoff: f64,
     ) -> (f64, usize) {
         let g = &self.geometry;
-        let bucket = |z: f64| (((z - g.lo) * g.scale) as usize).min(g.buckets - 1);
+        let bucket = |z: f64| bucket_of(z, g.lo, g.scale, g.buckets);
         let margin = MARGIN * (g.magnitude + ql.abs() + qh.abs() + qc);
         // Buckets before kb: wholly below the query (a site there ends before ql, as no
         // site is wider than `widest`); after kh: wholly above it; kb ..= kh: measured.
         let (kb, kh) = (bucket(ql - g.widest), bucket(qh));
         let (vb, ib) = self.below[kb];
         let (va, ia) = self.above[kh + 1];
-        let (mut least, mut site) = if ql + vb <= va - qh {
+        let (least, site) = if ql + vb <= va - qh {
             (ql + vb, ib)
         } else {
             (va - qh, ia)
@@ -255,19 +333,13 @@ impl Buckets {
             // A measured site costs at least its c.
             let cheapest = self.inside[kb..=kh]
                 .iter()
-                .fold(f64::INFINITY, |m, &(c, _)| m.min(c));
+                .fold(f64::INFINITY, |m, &(c, _)| if c < m { c } else { m });
             let cheap = least.min(cheapest) + qc - margin;
             if cheap > cutoff {
                 return (cheap, site);
             }
         }
-        for &i in measured {
-            let gap = (s.lo[i] - qh).max(ql - s.hi[i]).max(0.0);
-            let v = gap + s.cost[i];
-            if v < least {
-                (least, site) = (v, i);
-            }
-        }
+        let (least, site) = nearest(s, measured.iter().copied(), ql, qh, (least, site));
         (least + qc - margin, site)
     }
 }
@@ -418,11 +490,11 @@ mod tests {
         }
         let mut order = Buckets::new(2);
         let (mut out, mut arg) = ([0.0; 1], [0; 1]);
-        let three = [0.0; 3];
+        let many = [0.0; FEW_SITES + 1];
         let s = Intervals {
-            lo: &three,
-            hi: &three,
-            cost: &three,
+            lo: &many,
+            hi: &many,
+            cost: &many,
         };
         let q = Intervals {
             lo: &[0.0],

@@ -128,9 +128,10 @@ impl PairPrune {
     /// 1. Bounds on every prediction ([`Estimator::predict_bounds`]; without them, the exact
     ///    predictions, as intervals of zero width). `U`: the best exact pair of the
     ///    candidates an N_cand search (eq 7, `HEURISTIC_KEEP` per side) keeps.
-    /// 2. A lower bound of the least eq 8 of every row over all columns and of every column
-    ///    over all rows ([`least_pair_costs`]), with the partners that gave them, whose
-    ///    exact pairs may lower `U`. Rows and columns above `U` are dropped.
+    /// 2. A lower bound of the least eq 8 of every row over all columns
+    ///    ([`least_pair_costs`]), with the partner that gave it; the exact pair of the row
+    ///    of least bound may lower `U`, and the rows above `U` are dropped. Then the same for
+    ///    every column over the rows left (an optimal pair's row is among them).
     /// 3. The rows are predicted exactly and the columns bounded again against them alone;
     ///    then the columns exactly, the rows against them (now nearly their exact least
     ///    costs; each row's partner lowers `U` to about the optimum), and the columns again.
@@ -195,38 +196,70 @@ impl PairPrune {
             self.f_hi.push(sb.upper[b] * area_b);
             self.col_c.push(x.weighted_b[b]);
         }
-        let rows = Intervals {
-            lo: &self.y_lo,
-            hi: &self.y_hi,
-            cost: &self.row_c,
-        };
+        // Rows against every column, with their partners (measured only where they may
+        // reach U); the partner of the row of least bound may lower U.
+        let nr = self.rows.len();
         let cols = Intervals {
             lo: &self.f_lo,
             hi: &self.f_hi,
             cost: &self.col_c,
         };
-        // Bounds of every row against the columns and of every column against the rows,
-        // with their partners (measured only where they may reach U). Too few distinct
-        // sites to bucket: keep them all.
-        let (nr, nc) = (self.rows.len(), self.cols.len());
+        let rows = Intervals {
+            lo: &self.y_lo,
+            hi: &self.y_hi,
+            cost: &self.row_c,
+        };
         let (least_a, arg_a) = (&mut self.least_a[..nr], &mut self.arg_a[..nr]);
-        let (least_b, arg_b) = (&mut self.least_b[..nc], &mut self.arg_b[..nc]);
-        let bounded_pairs = least_pair_costs(cols, rows, bound, &mut self.sites_b, least_a, arg_a)
-            && least_pair_costs(rows, cols, bound, &mut self.sites_a, least_b, arg_b);
-        if bounded_pairs {
-            // The partners of the row and of the column of least bound may lower U.
-            let k0 = first_min(&self.least_a[..nr]);
-            let k1 = first_min(&self.least_b[..nc]);
-            let (a0, b0) = (self.rows[k0], self.cols[self.arg_a[k0]]);
-            let (a1, b1) = (self.rows[self.arg_b[k1]], self.cols[k1]);
+        if least_pair_costs(cols, rows, bound, &mut self.sites_b, least_a, arg_a) {
+            let k = first_min(&self.least_a[..nr]);
+            let (a, b) = (self.rows[k], self.cols[self.arg_a[k]]);
             if bounded
-                && !(x.predict_pair(sides, Chamber::A, [a0, a1])
-                    && x.predict_pair(sides, Chamber::B, [b0, b1]))
+                && !(x.predict_pair(sides, Chamber::A, [a, a])
+                    && x.predict_pair(sides, Chamber::B, [b, b]))
             {
                 return None;
             }
-            bound = bound.min(cost(sides, a0, b0)).min(cost(sides, a1, b1));
-            keep_reaching(&mut self.rows, &self.least_a, bound);
+            bound = bound.min(cost(sides, a, b));
+            // The rows that may reach U, with their intervals.
+            let mut kept = 0;
+            for k in 0..nr {
+                if may_reach(self.least_a[k], bound) {
+                    self.rows[kept] = self.rows[k];
+                    self.y_lo[kept] = self.y_lo[k];
+                    self.y_hi[kept] = self.y_hi[k];
+                    self.row_c[kept] = self.row_c[k];
+                    kept += 1;
+                }
+            }
+            self.rows.truncate(kept);
+            for v in [&mut self.y_lo, &mut self.y_hi, &mut self.row_c] {
+                v.truncate(kept);
+            }
+        }
+        // The columns against the rows left (an optimal pair's row is among them), and
+        // the partner of the column of least bound.
+        let nc = self.cols.len();
+        let cols = Intervals {
+            lo: &self.f_lo,
+            hi: &self.f_hi,
+            cost: &self.col_c,
+        };
+        let rows = Intervals {
+            lo: &self.y_lo,
+            hi: &self.y_hi,
+            cost: &self.row_c,
+        };
+        let (least_b, arg_b) = (&mut self.least_b[..nc], &mut self.arg_b[..nc]);
+        if least_pair_costs(rows, cols, bound, &mut self.sites_a, least_b, arg_b) {
+            let k = first_min(&self.least_b[..nc]);
+            let (a, b) = (self.rows[self.arg_b[k]], self.cols[k]);
+            if bounded
+                && !(x.predict_pair(sides, Chamber::A, [a, a])
+                    && x.predict_pair(sides, Chamber::B, [b, b]))
+            {
+                return None;
+            }
+            bound = bound.min(cost(sides, a, b));
             keep_reaching(&mut self.cols, &self.least_b, bound);
         }
 
