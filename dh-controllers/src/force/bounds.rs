@@ -12,6 +12,13 @@
 /// The most buckets [`least_pair_costs`] uses.
 const BUCKETS: usize = 256;
 
+/// The bucket key of a site measured by every query instead (see [`Buckets::build`]).
+const WIDE: usize = usize::MAX;
+
+/// Site widths are counted in this many steps of one bucket's width (the last step holds
+/// every wider site) to choose which sites are too wide for the buckets.
+const WIDTH_STEPS: usize = 64;
+
 /// Up to this many sites [`least_pair_costs`] measures every site for every query, without
 /// buckets.
 const FEW_SITES: usize = 8;
@@ -21,9 +28,11 @@ const FEW_SITES: usize = 8;
 #[derive(Debug, Clone)]
 pub(crate) struct Buckets {
     geometry: Geometry,
-    /// The sites by bucket, and each site's bucket; their length is the most sites.
+    /// The sites by bucket, each site's bucket ([`WIDE`] for a wide site) and the wide
+    /// sites; their length is the most sites.
     order: Vec<usize>,
     key: Vec<usize>,
+    wide: Vec<usize>,
     /// Per bucket, of which the first `buckets (+ 1)` are in use: where its sites start in
     /// `order`, a fill cursor, and the least of `c - s_hi` before it, of `c + s_lo` from it
     /// on and of `c` in it, with the site.
@@ -40,8 +49,11 @@ struct Geometry {
     lo: f64,
     scale: f64,
     buckets: usize,
-    /// The widest site.
+    /// The widest site kept in the buckets.
     widest: f64,
+    /// How many sites are too wide for the buckets (in `wide`), and their least cost.
+    wide: usize,
+    wide_cheapest: f64,
     /// Largest magnitude of a site's end plus largest site cost.
     magnitude: f64,
 }
@@ -52,6 +64,7 @@ impl Buckets {
             geometry: Geometry::default(),
             order: vec![0; n],
             key: vec![0; n],
+            wide: vec![0; n],
             start: vec![0; BUCKETS + 1],
             fill: vec![0; BUCKETS + 1],
             below: vec![(f64::INFINITY, 0); BUCKETS + 1],
@@ -154,7 +167,9 @@ fn bucket_of(z: f64, lo: f64, scale: f64, buckets: usize) -> usize {
 /// between. The distance to any site is at least `lo - s_hi` and at least `s_lo - hi`, so
 /// the first group costs at least `lo + min (c - s_hi)` and the second at least
 /// `min (c + s_lo) - hi` (a prefix and a suffix minimum over the buckets, exact for sites
-/// wholly below or above); the sites in between are measured exactly. The grouping only
+/// wholly below or above); the sites in between are measured exactly. The few sites much
+/// wider than a bucket are left out of the buckets (so that `W` stays small) and measured
+/// exactly by every query; with at most `FEW_SITES` sites every site is. The grouping only
 /// decides how tight the bound is, never whether it holds; with the sites as points the
 /// bound is the exact minimum less the margin. Queries whose bound is sure to exceed
 /// `cutoff` get a cheaper (still valid) bound above it. `scratch` must have been made for
@@ -224,7 +239,7 @@ impl Buckets {
         let Some(Extent {
             lo,
             hi,
-            widest,
+            widest: all_widest,
             cost: s_cost,
         }) = s.extent()
         else {
@@ -245,10 +260,28 @@ impl Buckets {
             buckets = 1;
             0.0
         };
+        // A query measures the sites of the buckets within the widest site of its ends, so
+        // a few wide sites would make every query measure many. Sites wider than `steps`
+        // bucket widths are measured by every query instead, with `steps` chosen to
+        // minimise about 2 sites a bucket times (steps + 2) plus the wide sites.
+        let step = |l: f64, h: f64| (((h - l) * scale) as u32 as usize).min(WIDTH_STEPS - 1);
+        let mut counts = [0usize; WIDTH_STEPS];
+        for (&l, &h) in s.lo.iter().zip(s.hi) {
+            counts[step(l, h)] += 1;
+        }
+        let (mut least, mut steps, mut wider) = (usize::MAX, WIDTH_STEPS - 1, 0);
+        for k in (0..WIDTH_STEPS).rev() {
+            let work = 2 * (k + 2) + wider;
+            if work < least {
+                (least, steps) = (work, k);
+            }
+            wider += counts[k];
+        }
         let none = (f64::INFINITY, 0usize);
         let Self {
             order,
             key,
+            wide,
             start,
             fill,
             below,
@@ -267,9 +300,22 @@ impl Buckets {
         inside.fill(none);
         // Counting sort of the sites by the bucket of their lower end.
         let key = &mut key[..n];
-        for (k, &l) in key.iter_mut().zip(s.lo) {
-            *k = bucket_of(l, lo, scale, buckets);
-            start[*k + 1] += 1;
+        let (mut n_wide, mut wide_cheapest, mut widest) = (0, f64::INFINITY, 0.0f64);
+        for (i, (k, ((&l, &h), &c))) in key
+            .iter_mut()
+            .zip(s.lo.iter().zip(s.hi).zip(s.cost))
+            .enumerate()
+        {
+            if step(l, h) > steps {
+                *k = WIDE;
+                wide[n_wide] = i;
+                n_wide += 1;
+                wide_cheapest = wide_cheapest.min(c);
+            } else {
+                *k = bucket_of(l, lo, scale, buckets);
+                start[*k + 1] += 1;
+                widest = widest.max(h - l);
+            }
         }
         for k in 0..buckets {
             start[k + 1] += start[k];
@@ -279,6 +325,9 @@ impl Buckets {
         // (`below[k]`), least (c + s_lo) over the buckets from k on (`above[k]`), least c
         // in bucket k (`inside[k]`).
         for (i, (((&l, &h), &c), &k)) in s.lo.iter().zip(s.hi).zip(s.cost).zip(&*key).enumerate() {
+            if k == WIDE {
+                continue;
+            }
             order[fill[k]] = i;
             fill[k] += 1;
             below[k + 1] = least_of(below[k + 1], (c - h, i));
@@ -296,7 +345,9 @@ impl Buckets {
             scale,
             buckets,
             widest,
-            magnitude: s_end + s_cost + widest,
+            wide: n_wide,
+            wide_cheapest,
+            magnitude: s_end + s_cost + all_widest,
         };
         true
     }
@@ -319,7 +370,8 @@ impl Buckets {
         let bucket = |z: f64| bucket_of(z, g.lo, g.scale, g.buckets);
         let margin = MARGIN * (g.magnitude + ql.abs() + qh.abs() + qc);
         // Buckets before kb: wholly below the query (a site there ends before ql, as no
-        // site is wider than `widest`); after kh: wholly above it; kb ..= kh: measured.
+        // bucketed site is wider than `widest`); after kh: wholly above it; kb ..= kh and
+        // the wide sites: measured.
         let (kb, kh) = (bucket(ql - g.widest), bucket(qh));
         let (vb, ib) = self.below[kb];
         let (va, ia) = self.above[kh + 1];
@@ -333,13 +385,15 @@ impl Buckets {
             // A measured site costs at least its c.
             let cheapest = self.inside[kb..=kh]
                 .iter()
-                .fold(f64::INFINITY, |m, &(c, _)| if c < m { c } else { m });
+                .fold(g.wide_cheapest, |m, &(c, _)| if c < m { c } else { m });
             let cheap = least.min(cheapest) + qc - margin;
             if cheap > cutoff {
                 return (cheap, site);
             }
         }
         let (least, site) = nearest(s, measured.iter().copied(), ql, qh, (least, site));
+        let wide = self.wide[..g.wide].iter().copied();
+        let (least, site) = nearest(s, wide, ql, qh, (least, site));
         (least + qc - margin, site)
     }
 }
@@ -361,9 +415,12 @@ mod tests {
             let (n, m) = (1 + case % 40, 1 + (case * 7) % 50);
             let spread = [1.0, 1e3, 1e-3][case % 3];
             let width = if case % 4 == 0 { 0.0 } else { 0.05 * spread };
+            // Every fifth case has some sites ten times wider, which the buckets leave out.
+            let wide = if case % 5 == 1 { 0.15 } else { 0.0 };
             let interval = |r: &mut Lcg| {
                 let a = spread * (r.unit() - 0.5);
-                (a, a + width * r.unit())
+                let w = if r.unit() < wide { 10.0 * width } else { width };
+                (a, a + w * r.unit())
             };
             let sites: Vec<(f64, f64)> = (0..n).map(|_| interval(&mut r)).collect();
             let s_c: Vec<f64> = (0..n).map(|_| (r.unit() * 4.0).floor()).collect();
@@ -376,46 +433,54 @@ mod tests {
             let q_c: Vec<f64> = (0..m).map(|_| r.unit()).collect();
             let (s_lo, s_hi): (Vec<f64>, Vec<f64>) = sites.iter().copied().unzip();
             let (q_lo, q_hi): (Vec<f64>, Vec<f64>) = queries.iter().copied().unzip();
-            let mut out = vec![0.0; m];
-            let mut arg = vec![0; m];
-            let ok = least_pair_costs(
-                Intervals {
-                    lo: &s_lo,
-                    hi: &s_hi,
-                    cost: &s_c,
-                },
-                Intervals {
-                    lo: &q_lo,
-                    hi: &q_hi,
-                    cost: &q_c,
-                },
-                f64::INFINITY,
-                &mut order,
-                &mut out,
-                &mut arg,
-            );
-            assert!(ok, "case {case}");
-            for (j, &q) in queries.iter().enumerate() {
-                let exact = sites
-                    .iter()
-                    .zip(&s_c)
-                    .map(|(&s, &c)| dist(q, s) + c)
-                    .fold(f64::INFINITY, f64::min)
-                    + q_c[j];
-                let tol = 1e-6 * (spread + 4.0);
-                assert!(
-                    out[j] <= exact,
-                    "case {case}, query {j}: {} > {exact}",
-                    out[j]
+            // With no cutoff, and with one that some queries exceed.
+            for cutoff in [f64::INFINITY, 1.5] {
+                let mut out = vec![0.0; m];
+                let mut arg = vec![0; m];
+                let ok = least_pair_costs(
+                    Intervals {
+                        lo: &s_lo,
+                        hi: &s_hi,
+                        cost: &s_c,
+                    },
+                    Intervals {
+                        lo: &q_lo,
+                        hi: &q_hi,
+                        cost: &q_c,
+                    },
+                    cutoff,
+                    &mut order,
+                    &mut out,
+                    &mut arg,
                 );
-                // Tight: the exact minimum up to the margin, and attained by `arg`.
-                assert!(
-                    out[j] >= exact - tol,
-                    "case {case}, query {j}: {} vs {exact}",
-                    out[j]
-                );
-                let via = dist(q, sites[arg[j]]) + s_c[arg[j]] + q_c[j];
-                assert!((via - exact).abs() <= tol, "case {case}, query {j}");
+                assert!(ok, "case {case}, cutoff {cutoff}");
+                for (j, &q) in queries.iter().enumerate() {
+                    let exact = sites
+                        .iter()
+                        .zip(&s_c)
+                        .map(|(&s, &c)| dist(q, s) + c)
+                        .fold(f64::INFINITY, f64::min)
+                        + q_c[j];
+                    let tol = 1e-6 * (spread + 4.0);
+                    assert!(
+                        out[j] <= exact,
+                        "case {case}, query {j}: {} > {exact}",
+                        out[j]
+                    );
+                    // Tight where it may reach the cutoff: the exact minimum up to the margin,
+                    // and attained by `arg`.
+                    if exact > cutoff {
+                        assert!(out[j] > cutoff - tol, "case {case}, query {j}");
+                        continue;
+                    }
+                    assert!(
+                        out[j] >= exact - tol,
+                        "case {case}, query {j}: {} vs {exact}",
+                        out[j]
+                    );
+                    let via = dist(q, sites[arg[j]]) + s_c[arg[j]] + q_c[j];
+                    assert!((via - exact).abs() <= tol, "case {case}, query {j}");
+                }
             }
         }
     }
