@@ -48,6 +48,14 @@ const SMALL_SIDE_CELLS: usize = 8;
 /// See [`SMALL_SIDE_CELLS`].
 const SMALL_SIDE: usize = 400;
 
+/// Cells of the grid of [`Heun`]'s bounds of a subset ([`heun_bounds_subset`]): the
+/// N_cand search's warm start bounds only the candidates its size terms leave (about 120
+/// of the paper's 289 a side), whose bounds need to settle only the few near the kept
+/// ones. Each grid point costs two evaluations of the flow law (more than an exact
+/// prediction); on the paper's 250 kg tracking run 4 cells predict 6.89 candidates a side
+/// and step exactly, 8 cells 6.86.
+const SUBSET_CELLS: usize = 4;
+
 /// Relative widening of [`Heun`]'s bounds.
 const BOUND_MARGIN: f64 = 1e-9;
 
@@ -294,7 +302,8 @@ impl Grid {
         // The cell [g[k], g[k + 1]] holding p~.
         // `(e as usize).min(n - 1)`, bit for bit (NaN and negatives to 0, the cast
         // saturating), through the cheaper signed cast.
-        let n = self.n;
+        // No change (`n <= BOUND_CELLS` already); it spares the bounds checks below.
+        let n = self.n.min(BOUND_CELLS);
         let mut k = (((p_tilde - self.lo) * self.scale) as i64).clamp(0, n as i64 - 1) as usize;
         while k > 0 && p_tilde < grid[k] {
             k -= 1;
@@ -302,7 +311,6 @@ impl Grid {
         while k + 1 < n && p_tilde > grid[k + 1] {
             k += 1;
         }
-        // No change (k < n <= BOUND_CELLS already); it spares the bounds checks below.
         let c = &self.cells[k.min(BOUND_CELLS - 1)];
         let dt = p_tilde - c.start;
         let u_in = c.u_in + c.s_in * dt;
@@ -459,7 +467,13 @@ pub(super) fn heun_bounds_subset(
     if zero != 0.0 {
         return false;
     }
-    let Some(grid) = Grid::new(cells_for(indices.len()), step, classes, second, &e) else {
+    let Some(grid) = Grid::new(
+        SUBSET_CELLS.min(cells_for(indices.len())),
+        step,
+        classes,
+        second,
+        &e,
+    ) else {
         return false;
     };
     for &j in indices {

@@ -123,14 +123,19 @@ pub struct SideSelection {
     /// Kept candidate indices (sorted by cost, then index) and their costs.
     pub(super) keep: Vec<usize>,
     pub(super) cost: Vec<f64>,
-    /// Bounds on every candidate's prediction, and on its cost.
+    /// Bounds on every candidate's prediction, and on its cost (`least`: by candidate
+    /// after [`select_bounded`](Self::select_bounded); the warm start keeps it by position
+    /// in its list of bounded candidates).
     pub(super) lower: Vec<f64>,
     pub(super) upper: Vec<f64>,
     pub(super) least: Vec<f64>,
     /// The candidates the bounds could not rule out, ascending.
     pub(super) open: Vec<usize>,
-    /// The candidates whose size term does not rule them out (warm start), ascending.
+    /// The candidates whose size term does not rule them out (warm start), ascending, in
+    /// a prefix (one entry per candidate).
     sized: Vec<usize>,
+    /// Per candidate, the stamp (selection count) of the last warm start that held it.
+    warm: Vec<u64>,
     /// Selections made, and those the bounds settled (the fast path).
     selections: u64,
     bounded: u64,
@@ -150,7 +155,8 @@ impl SideSelection {
             upper: vec![0.0; n],
             least: vec![0.0; n],
             open: Vec::with_capacity(n),
-            sized: Vec::with_capacity(n),
+            sized: vec![0; n],
+            warm: vec![u64::MAX; n],
             selections: 0,
             bounded: 0,
             predicted: 0,
@@ -247,77 +253,80 @@ impl SideSelection {
             p_ref,
             weight,
         } = q;
-        if !(p_ref.is_finite() && weight.is_finite()) {
+        let n = side.len();
+        if !(p_ref.is_finite() && weight.is_finite()) || self.sized.len() != n {
             return None;
         }
-        let warm = &mut self.sized;
-        warm.clear();
-        warm.extend_from_slice(&self.keep);
-        warm.sort_unstable();
-        if !estimator.predict_subset(step, side, warm, pred) {
+        // The warm start, ascending, in `open`; marked in `warm` with this selection's
+        // stamp (no clearing needed).
+        let stamp = self.selections;
+        self.open.clear();
+        self.open.extend_from_slice(&self.keep);
+        self.open.sort_unstable();
+        if !estimator.predict_subset(step, side, &self.open, pred) {
             return None;
         }
         let mut t0 = f64::NEG_INFINITY;
-        for &j in warm.iter() {
+        for &j in &self.open {
             t0 = t0.max(side_cost(p_ref, pred[j], weight, side.sizes[j]));
+            self.warm[j] = stamp;
         }
         if !t0.is_finite() {
             return None;
         }
-        // `open` holds the warm start (predicted) while `sized` is built.
-        std::mem::swap(&mut self.open, &mut self.sized);
-        self.sized.clear();
-        self.sized
-            .extend((0..side.len()).filter(|&j| weight * side.sizes[j] <= t0));
-        if !estimator.predict_bounds_subset(
-            step,
-            side,
-            &self.sized,
-            &mut self.lower,
-            &mut self.upper,
-        ) {
+        // The candidates whose size term does not rule them out, ascending, into the
+        // first `m` entries of `sized` (branchless compaction; `sized` has one entry per
+        // candidate).
+        let sized = &mut self.sized[..n];
+        let mut m = 0;
+        for (j, &size) in side.sizes.iter().enumerate().take(n) {
+            sized[m] = j;
+            m += usize::from(weight * size <= t0);
+        }
+        let sized = &mut sized[..m];
+        if !estimator.predict_bounds_subset(step, side, sized, &mut self.lower, &mut self.upper) {
             return None;
         }
         let n_keep = self.keep.len();
         let worst = &mut self.cost;
         worst.fill(f64::INFINITY);
-        for &j in &self.sized {
-            let (least, greatest) =
-                cost_range(p_ref, self.lower[j], self.upper[j], weight, side.sizes[j]);
-            self.least[j] = least;
+        // `least` by position in `sized`, not by candidate.
+        let least = &mut self.least[..m];
+        for (l, &j) in least.iter_mut().zip(sized.iter()) {
+            let greatest;
+            (*l, greatest) = cost_range(p_ref, self.lower[j], self.upper[j], weight, side.sizes[j]);
             insert_worst(worst, greatest);
         }
         let bound = worst[n_keep - 1].min(t0);
         if !bound.is_finite() {
             return None;
         }
-        // The open candidates not yet predicted (the warm start, ascending, in `open`).
-        let mut warm = self.open.iter().peekable();
+        // The open candidates not yet predicted (not in the warm start), ascending, to the
+        // front of `sized` (in place: the write position never passes the read one).
         let mut todo = 0;
-        for k in 0..self.sized.len() {
-            let j = self.sized[k];
-            if may_reach(self.least[j], bound) & warm.next_if_eq(&&j).is_none() {
-                self.sized[todo] = j;
-                todo += 1;
-            }
+        for k in 0..m {
+            let j = sized[k];
+            sized[todo] = j;
+            todo += usize::from(may_reach(least[k], bound) & (self.warm[j] != stamp));
         }
-        self.sized.truncate(todo);
-        if !estimator.predict_subset(step, side, &self.sized, pred) {
+        let todo = &sized[..todo];
+        if !todo.is_empty() && !estimator.predict_subset(step, side, todo, pred) {
             return None;
         }
-        let predicted = self.open.len() + self.sized.len();
+        let predicted = self.open.len() + todo.len();
         let mut best = Best::new(&mut self.keep, &mut self.cost);
         // Both lists ascending; merged, every candidate that may be kept is offered in
         // ascending index order, as the full selection offers them.
-        let (mut a, mut b) = (self.open.iter().peekable(), self.sized.iter().peekable());
-        loop {
-            let j = match (a.peek(), b.peek()) {
-                (Some(&&x), Some(&&y)) if x < y => a.next(),
-                (Some(_), Some(_)) | (None, Some(_)) => b.next(),
-                (Some(_), None) => a.next(),
-                (None, None) => break,
+        let (a, b) = (&self.open[..], todo);
+        let (mut x, mut y) = (0, 0);
+        while x < a.len() || y < b.len() {
+            let j = if y == b.len() || (x < a.len() && a[x] < b[y]) {
+                x += 1;
+                a[x - 1]
+            } else {
+                y += 1;
+                b[y - 1]
             };
-            let Some(&j) = j else { break };
             best.offer(j, side_cost(p_ref, pred[j], weight, side.sizes[j]));
         }
         Some(predicted)
