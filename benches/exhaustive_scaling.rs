@@ -13,13 +13,17 @@
 //! winning.
 //!
 //! The group `exhaustive_brute_force` times that brute force itself (predictions and every
-//! pair, the tables built beforehand), for the scaling plot (`docs/perf/`).
+//! pair, the tables built beforehand), for the scaling plot (`docs/perf/`, drawn from
+//! criterion's results by `cargo run -p dh-perf-plot`; docs/PERFORMANCE.md).
 //!
 //! Run with `cargo bench -p dh --bench exhaustive_scaling` (add `-- --quick` for a fast
 //! look; the checks of the 4 x 6 valve take some seconds). `DH_BENCH_CASES=binary_4x4,...`
 //! records, checks and times only the cases whose names contain one of the given words
 //! (e.g. to profile one case under callgrind, where the checks of the others would take
-//! long).
+//! long). Only then may the cases include the larger binary valves `binary_4x7` (2^28
+//! openings) and `binary_4x8` (2^32): their brute force checks every sample too, some
+//! minutes for the 4 x 7 valve and 16 times that for the 4 x 8 one
+//! (`DH_BENCH_CASES=binary_4x7`).
 
 mod common;
 
@@ -35,6 +39,10 @@ use dh::core::{
 };
 use dh::presets;
 use dh::valves::{Binary, ValveSpec};
+
+/// The bits per path of the larger binary valves, benched only when `DH_BENCH_CASES` names
+/// them: 4 x 7 (2^28 openings) and 4 x 8 (2^32, `MAX_EXHAUSTIVE_COMBINATIONS`).
+const LARGE_BITS: [usize; 2] = [7, 8];
 
 /// The paper's W_uF = 2 N.
 const FORCE_WEIGHT: f64 = 2.0;
@@ -127,6 +135,8 @@ fn exhaustive_scaling(c: &mut Criterion) {
         .collect();
     cases.push(("equal_4x16".to_owned(), dh::valves::paper_equal_4x16()));
     if let Ok(only) = std::env::var("DH_BENCH_CASES") {
+        // The larger valves only when named: their brute-force checks take minutes.
+        cases.extend(LARGE_BITS.map(|b| (format!("binary_4x{b}"), binary(b))));
         cases.retain(|(name, _)| only.split(',').any(|w| name.contains(w.trim())));
     }
     let mut recorded: Vec<(String, FourWayValve, Vec<ControlSample>)> = Vec::new();
