@@ -28,7 +28,9 @@ fn main() {
 }
 
 fn run(args: Vec<String>) -> Result<()> {
-    let workspace = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    // examples/perf-plot's grandparent.
+    let manifest = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let workspace = manifest.ancestors().nth(2).unwrap_or(manifest);
     let mut criterion = match std::env::var_os("CARGO_TARGET_DIR") {
         Some(t) => PathBuf::from(t).join("criterion"),
         None => workspace.join("target/criterion"),
