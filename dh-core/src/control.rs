@@ -24,6 +24,13 @@ use crate::trajectory::Reference;
 use crate::valve::{DfcuTable, FourWayValve, ValveCommand};
 
 /// The largest number of candidate openings one chamber side may tabulate (2^22).
+///
+/// Bounded by the memory and build time of the per-side tables and by the per-step work,
+/// which grow with the candidates: with a side of 2^22 (an 11-bit PA and an 11-bit AT
+/// DFCU) a run took 272 MB, 0.6 s of CPU to build and about 0.1 s of CPU a control step
+/// (25 times Ts = 4 ms) with the exhaustive search, 174 MB, 0.3 s and about 6 ms a step
+/// with the N_cand search. Raising it would only admit slower and larger layouts:
+/// docs/PERFORMANCE.md, "Layout limits".
 pub const MAX_SIDE_CANDIDATES: usize = 1 << 22;
 
 /// What the controller sees at one sample. SI units.

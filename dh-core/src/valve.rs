@@ -15,8 +15,18 @@ use crate::error::{check_at_most, check_non_negative, check_positive, DhError, R
 use crate::flow::FlowClass;
 
 /// The largest number of openings a single DFCU may tabulate (2^20).
+///
+/// Bounded by the chamber sides rather than by this table: the built-in searches pair a
+/// DFCU's openings with those of the other DFCU of its chamber, at most
+/// [`MAX_SIDE_CANDIDATES`](crate::control::MAX_SIDE_CANDIDATES) = 2^22 candidates, and that
+/// DFCU has at least two openings (one valve), so a DFCU of more than 2^21 openings could
+/// not be searched. At the limit (a 20-bit PA DFCU with a 2-bit AT one) building the
+/// scenario took about 1 s of CPU and 222 MB (N_cand search) or 321 MB (exhaustive
+/// search): docs/PERFORMANCE.md, "Layout limits".
 pub const MAX_OPENINGS: usize = 1 << 20;
-/// The largest number of valves in one DFCU (opening codes are `u64` masks).
+/// The largest number of valves in one DFCU: an opening code is a `u64` mask of the valves
+/// open (and per-valve state is kept in fixed arrays of this size), so it cannot be raised
+/// without a wider code type.
 pub const MAX_VALVES: usize = 64;
 
 /// One on/off valve of a DFCU, in SI units.

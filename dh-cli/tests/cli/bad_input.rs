@@ -149,11 +149,15 @@ fn bad_set_keys_and_values() {
             "uncertainty.mass.min=-5",
             &["uncertainty.mass.min", "-5"],
         ),
-        // Valve layouts too large to search.
+        // Valve layouts too large to search: 4 x 9 bits, 2^36 combinations, above
+        // MAX_EXHAUSTIVE_COMBINATIONS = 2^32 (4 x 8 bits is accepted: below).
         (
             "simulate binary-4x4-exhaustive",
-            "valve.*.bits=8",
-            &["would need", "limit"],
+            "valve.*.bits=9",
+            &[
+                "`controller` would need 68719476736 entries",
+                "more than the limit of 4294967296",
+            ],
         ),
         (
             "simulate binary-4x4-ncand",
@@ -165,6 +169,26 @@ fn bad_set_keys_and_values() {
         args.extend(["--set", set]);
         d.refuses(&args, needles);
     }
+}
+
+#[test]
+fn the_largest_exhaustive_layout_is_accepted() {
+    // 4 x 8 bits: 2^32 combinations, MAX_EXHAUSTIVE_COMBINATIONS itself (one bit more is
+    // refused in `bad_set_keys_and_values`); one control sample is enough to build and run.
+    let d = Dir::new();
+    d.ok(&[
+        "simulate",
+        "-q",
+        "binary-4x4-exhaustive",
+        "--set",
+        "valve.*.bits=8",
+        "--set",
+        "run.duration=0.004",
+        "--no-plots",
+        "--out",
+        "out",
+    ]);
+    assert!(d.join("out/summary.json").exists());
 }
 
 #[test]

@@ -11,10 +11,16 @@ use super::prune::{PairInputs, PairPrune};
 use super::{flat_search_file, pair_cost, search_controller_config, SearchCore, SearchSettings};
 
 /// The largest number of four-way combinations (A-side x B-side candidates) an
-/// [`ExhaustiveSearch`] may evaluate per sample: 2^26 (about 67 million, some tens of
-/// milliseconds per sample). Larger valves are refused when building with
-/// [`DhError::TooLarge`].
-pub const MAX_EXHAUSTIVE_COMBINATIONS: u128 = 1 << 26;
+/// [`ExhaustiveSearch`] may evaluate per sample: 2^32 (about 4.3 billion, the 4 x 8-bit
+/// binary valve). Larger valves are refused when building with [`DhError::TooLarge`].
+///
+/// What bounds it is the time per control step (memory grows with the candidates of each
+/// side, not with their combinations, and those are bounded by
+/// [`MAX_SIDE_CANDIDATES`](dh_core::control::MAX_SIDE_CANDIDATES)): a 4-s `dh simulate`
+/// of the 4 x 8 binary valve (2^32) took about 2.2 ms of CPU a step, within the paper's
+/// Ts = 4 ms, and 20 MB; the 4 x 9 one (2^36) about 11 ms a step, beyond Ts. Figures and
+/// commands: docs/PERFORMANCE.md, "Layout limits".
+pub const MAX_EXHAUSTIVE_COMBINATIONS: u128 = 1 << 32;
 
 /// Exhaustive search: minimises eq 8 over every four-way combination, every A-side
 /// candidate with every B-side candidate (2^16 for the 4 x 4 binary valve, 289^2 = 83521 for

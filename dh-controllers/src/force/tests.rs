@@ -157,16 +157,29 @@ type = \"rk4\"\n",
 #[test]
 fn exhaustive_refuses_too_many_combinations() {
     let g = CylinderGeometry::paper();
-    // 7-bit binary DFCUs: 2^7 x 2^7 = 2^14 candidates per side.
+    // 9-bit binary DFCUs: 2^9 x 2^9 = 2^18 candidates per side.
     let big = dh_valves::Binary {
-        bits: 7,
+        bits: 9,
         unit: dh_valves::ValveSpec::paper(),
     };
     let valve = dh_core::PerPath::from_fn(|_| Box::new(big.clone()) as Box<dyn Valve>);
     let ctx = context_for(&g, &valve);
-    // 2^14 x 2^14 = 2^28 four-way combinations.
+    // 2^18 x 2^18 = 2^36 four-way combinations, above MAX_EXHAUSTIVE_COMBINATIONS = 2^32.
     let err = ExhaustiveSearchConfig::paper().build(&ctx).unwrap_err();
-    assert!(matches!(err, DhError::TooLarge { ref field, .. } if field.is_empty()));
+    assert!(matches!(
+        err,
+        DhError::TooLarge { ref field, count, limit }
+            if field.is_empty() && count == 1 << 36 && limit == MAX_EXHAUSTIVE_COMBINATIONS
+    ));
+    // 8-bit DFCUs, 2^32 combinations: the limit itself is accepted.
+    let eight = dh_valves::Binary {
+        bits: 8,
+        unit: dh_valves::ValveSpec::paper(),
+    };
+    let valve8 = dh_core::PerPath::from_fn(|_| Box::new(eight.clone()) as Box<dyn Valve>);
+    assert!(ExhaustiveSearchConfig::paper()
+        .build(&context_for(&g, &valve8))
+        .is_ok());
     // The N_cand search handles it.
     let mut n = NCandSearchConfig::paper().build(&ctx).unwrap();
     let mut cmd = ValveCommand::default();
