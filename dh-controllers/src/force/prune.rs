@@ -11,7 +11,7 @@ use super::select::{may_reach, select_best, SideProblem, SideSelection};
 use super::{pair_cost, Sides};
 
 /// Candidates kept per side by the eq 7 selection whose best pair gives the exhaustive
-/// search its first upper bound.
+/// search its first upper bound at its first step.
 pub(super) const HEURISTIC_KEEP: usize = 6;
 
 /// What [`PairPrune::search`] needs besides its buffers.
@@ -84,6 +84,8 @@ pub(super) struct PairPrune {
     sites_a: Buckets,
     sites_b: Buckets,
     d: Vec<f64>,
+    /// The last pair chosen, whose exact cost is the next step's first `U`.
+    last: Option<(usize, usize)>,
 }
 
 impl PairPrune {
@@ -114,6 +116,7 @@ impl PairPrune {
             sites_a: Buckets::new(na),
             sites_b: Buckets::new(nb),
             d: Vec::with_capacity(na),
+            last: None,
         }
     }
 
@@ -126,8 +129,11 @@ impl PairPrune {
     /// costs at most `U`) survives:
     ///
     /// 1. Bounds on every prediction ([`Estimator::predict_bounds`]; without them, the exact
-    ///    predictions, as intervals of zero width). `U`: the best exact pair of the
-    ///    candidates an N_cand search (eq 7, `HEURISTIC_KEEP` per side) keeps.
+    ///    predictions, as intervals of zero width). `U`: the exact cost now of the last pair
+    ///    chosen (in a run, usually near the optimum: the state moves little in a sample),
+    ///    or at the first step the best exact pair of the candidates an N_cand search
+    ///    (eq 7, `HEURISTIC_KEEP` per side) keeps. Either only prunes, so the choice is
+    ///    the same; only the work differs.
     /// 2. A lower bound of the least eq 8 of every row over all columns
     ///    ([`least_pair_costs`]), with the partner that gave it; the exact pair of the row
     ///    of least bound may lower `U`, and the rows above `U` are dropped. Then the same for
@@ -145,7 +151,8 @@ impl PairPrune {
         if !x.force_reference.is_finite() {
             return None;
         }
-        let bounded = self.bound_predictions(sides, x)?;
+        let heuristic = self.last.is_none();
+        let bounded = self.bound_predictions(sides, x, heuristic)?;
         let (area_a, area_b) = (sides.area_a, sides.area_b);
         let cost = |sides: &Sides, a: usize, b: usize| {
             pair_cost(
@@ -155,11 +162,21 @@ impl PairPrune {
                 x.weighted_b[b],
             )
         };
-        // U from the N_cand candidates (their predictions are exact).
+        // U from the last step's pair, or the N_cand candidates (their predictions exact).
         let mut bound = f64::INFINITY;
-        for &a in &self.select_a.keep {
-            for &b in &self.select_b.keep {
-                bound = bound.min(cost(sides, a, b));
+        if let Some((a, b)) = self.last {
+            if bounded
+                && !(x.predict_pair(sides, Chamber::A, [a, a])
+                    && x.predict_pair(sides, Chamber::B, [b, b]))
+            {
+                return None;
+            }
+            bound = cost(sides, a, b);
+        } else {
+            for &a in &self.select_a.keep {
+                for &b in &self.select_b.keep {
+                    bound = bound.min(cost(sides, a, b));
+                }
             }
         }
         if !bound.is_finite() {
@@ -304,17 +321,27 @@ impl PairPrune {
         self.d.extend(self.row_y.iter().map(|y| -y));
         let (_, flat) = all_pairs_min(&self.d, &self.row_c, &self.col_f, &self.col_c);
         let nc = self.cols.len();
-        Some((self.rows[flat / nc], self.cols[flat % nc]))
+        let best = (self.rows[flat / nc], self.cols[flat % nc]);
+        self.last = Some(best);
+        Some(best)
     }
 
     /// Step 1: the bounds of every prediction into `select_a` / `select_b` and the eq 7
     /// selections there (exact predictions of the kept candidates). Returns whether the
     /// estimator gave bounds (else every prediction is exact), `None` on failure.
-    fn bound_predictions(&mut self, sides: &mut Sides, x: &PairInputs<'_>) -> Option<bool> {
+    fn bound_predictions(
+        &mut self,
+        sides: &mut Sides,
+        x: &PairInputs<'_>,
+        heuristic: bool,
+    ) -> Option<bool> {
         let (sa, sb) = (&mut self.select_a, &mut self.select_b);
         let (est, step_a, step_b) = (x.estimator, &x.step_a, &x.step_b);
         let bounded = est.predict_bounds(step_a, &sides.a, &mut sa.lower, &mut sa.upper)
             && est.predict_bounds(step_b, &sides.b, &mut sb.lower, &mut sb.upper);
+        if bounded && !heuristic {
+            return Some(true);
+        }
         if bounded {
             let (ra, rb) = x.references;
             let problem = |step, side, p_ref| SideProblem {
