@@ -29,8 +29,8 @@ pub const MAX_EXHAUSTIVE_COMBINATIONS: u128 = 1 << 32;
 ///
 /// The shared `pressure_weight` (`W_up` of eq 7) does not change the exhaustive search's
 /// choice, which minimises eq 8 only; it is kept so that one configuration serves both
-/// searches (and, at the first step, it orders the candidates whose best pair gives the
-/// pruning its first bound; later steps start from the exact cost of the last pair chosen).
+/// searches (and it orders the candidates whose best pair gives the pruning a first bound
+/// at the first step, and where the last pair chosen gives a loose one).
 ///
 /// ```toml
 /// type = "exhaustive_search"

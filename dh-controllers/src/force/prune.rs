@@ -11,7 +11,7 @@ use super::select::{may_reach, select_best, SideProblem, SideSelection};
 use super::{pair_cost, Sides};
 
 /// Candidates kept per side by the eq 7 selection whose best pair gives the exhaustive
-/// search its first upper bound at its first step.
+/// search a first upper bound (at the first step, and where the last pair's is loose).
 pub(super) const HEURISTIC_KEEP: usize = 6;
 
 /// What [`PairPrune::search`] needs besides its buffers.
@@ -130,8 +130,9 @@ impl PairPrune {
     ///
     /// 1. Bounds on every prediction ([`Estimator::predict_bounds`]; without them, the exact
     ///    predictions, as intervals of zero width). `U`: the exact cost now of the last pair
-    ///    chosen (in a run, usually near the optimum: the state moves little in a sample),
-    ///    or at the first step the best exact pair of the candidates an N_cand search
+    ///    chosen (in a run, often near the optimum: the state moves little in a sample),
+    ///    and where that leaves more than a third of the rows and columns able to reach it
+    ///    (and at the first step) the best exact pair of the candidates an N_cand search
     ///    (eq 7, `HEURISTIC_KEEP` per side) keeps. Either only prunes, so the choice is
     ///    the same; only the work differs.
     /// 2. A lower bound of the least eq 8 of every row over all columns
@@ -151,8 +152,7 @@ impl PairPrune {
         if !x.force_reference.is_finite() {
             return None;
         }
-        let heuristic = self.last.is_none();
-        let bounded = self.bound_predictions(sides, x, heuristic)?;
+        let bounded = self.bound_predictions(sides, x)?;
         let (area_a, area_b) = (sides.area_a, sides.area_b);
         let cost = |sides: &Sides, a: usize, b: usize| {
             pair_cost(
@@ -162,7 +162,7 @@ impl PairPrune {
                 x.weighted_b[b],
             )
         };
-        // U from the last step's pair, or the N_cand candidates (their predictions exact).
+        // U: the exact cost now of the last step's pair.
         let mut bound = f64::INFINITY;
         if let Some((a, b)) = self.last {
             if bounded
@@ -172,7 +172,25 @@ impl PairPrune {
                 return None;
             }
             bound = cost(sides, a, b);
-        } else {
+        }
+        // Every pair costs at least c_a + c_b: only rows and columns that can reach U with
+        // the cheapest partner take part. If that leaves more than a third of them (no last
+        // pair, or one far from the optimum now), U from the N_cand candidates of eq 7 too
+        // (their predictions exact). A third: of a half, a third and a quarter, the best
+        // over the benches' valves (4 x 3 ... 4 x 6 bits, 4 x 16 equal); any choice gives
+        // the same result.
+        let least_c_a = x.weighted_a.iter().fold(f64::INFINITY, |m, &c| m.min(c));
+        let least_c_b = x.weighted_b.iter().fold(f64::INFINITY, |m, &c| m.min(c));
+        let reaching = |bound: f64| {
+            let rows = x.weighted_a.iter();
+            let cols = x.weighted_b.iter();
+            rows.filter(|&&c| may_reach(c + least_c_b, bound)).count()
+                + cols.filter(|&&c| may_reach(c + least_c_a, bound)).count()
+        };
+        if 3 * reaching(bound) > x.weighted_a.len() + x.weighted_b.len() {
+            if bounded && !self.select_heuristic(sides, x) {
+                return None;
+            }
             for &a in &self.select_a.keep {
                 for &b in &self.select_b.keep {
                     bound = bound.min(cost(sides, a, b));
@@ -182,10 +200,6 @@ impl PairPrune {
         if !bound.is_finite() {
             return None;
         }
-        // Every pair costs at least c_a + c_b: only rows and columns that can reach U with
-        // the cheapest partner take part.
-        let least_c_a = x.weighted_a.iter().fold(f64::INFINITY, |m, &c| m.min(c));
-        let least_c_b = x.weighted_b.iter().fold(f64::INFINITY, |m, &c| m.min(c));
         self.rows.clear();
         self.rows.extend(
             (0..x.weighted_a.len()).filter(|&a| may_reach(x.weighted_a[a] + least_c_b, bound)),
@@ -326,34 +340,16 @@ impl PairPrune {
         Some(best)
     }
 
-    /// Step 1: the bounds of every prediction into `select_a` / `select_b` and the eq 7
-    /// selections there (exact predictions of the kept candidates). Returns whether the
-    /// estimator gave bounds (else every prediction is exact), `None` on failure.
-    fn bound_predictions(
-        &mut self,
-        sides: &mut Sides,
-        x: &PairInputs<'_>,
-        heuristic: bool,
-    ) -> Option<bool> {
+    /// Step 1: the bounds of every prediction into `select_a` / `select_b`. Returns whether
+    /// the estimator gave bounds; if not, every prediction is made exactly and the eq 7
+    /// selections (of exact predictions) are made too.
+    fn bound_predictions(&mut self, sides: &mut Sides, x: &PairInputs<'_>) -> Option<bool> {
         let (sa, sb) = (&mut self.select_a, &mut self.select_b);
         let (est, step_a, step_b) = (x.estimator, &x.step_a, &x.step_b);
         let bounded = est.predict_bounds(step_a, &sides.a, &mut sa.lower, &mut sa.upper)
             && est.predict_bounds(step_b, &sides.b, &mut sb.lower, &mut sb.upper);
-        if bounded && !heuristic {
-            return Some(true);
-        }
         if bounded {
-            let (ra, rb) = x.references;
-            let problem = |step, side, p_ref| SideProblem {
-                estimator: est,
-                step,
-                side,
-                p_ref,
-                weight: x.pressure_weight,
-            };
-            let kept = sa.select_bounded(&problem(step_a, &sides.a, ra), &mut sides.pred_a)
-                && sb.select_bounded(&problem(step_b, &sides.b, rb), &mut sides.pred_b);
-            return kept.then_some(true);
+            return Some(true);
         }
         est.predict(step_a, &sides.a, &mut sides.pred_a);
         est.predict(step_b, &sides.b, &mut sides.pred_b);
@@ -373,6 +369,22 @@ impl PairPrune {
             );
         }
         Some(false)
+    }
+
+    /// The eq 7 selections of the bounded predictions (exact predictions of the kept
+    /// candidates); `false` on failure.
+    fn select_heuristic(&mut self, sides: &mut Sides, x: &PairInputs<'_>) -> bool {
+        let (ra, rb) = x.references;
+        let problem = |step, side, p_ref| SideProblem {
+            estimator: x.estimator,
+            step,
+            side,
+            p_ref,
+            weight: x.pressure_weight,
+        };
+        let (sa, sb) = (&mut self.select_a, &mut self.select_b);
+        sa.select_bounded(&problem(&x.step_a, &sides.a, ra), &mut sides.pred_a)
+            && sb.select_bounded(&problem(&x.step_b, &sides.b, rb), &mut sides.pred_b)
     }
 
     /// The exact `y = -d = -(F_ref - p_hatA A_A)` and weighted sizes of the kept rows.
