@@ -47,6 +47,11 @@ impl PairInputs<'_> {
     }
 }
 
+/// The most rows and columns (together) the last pair's bound may leave able to reach it
+/// for the search to skip eq 7's first bound (at most a third of them, too): eq 7's
+/// selection bounds a few hundred candidates, so beyond that it pays for itself.
+const LOOSE_REACHING: usize = 256;
+
 /// The buffers of [`PairPrune::search`], sized when the search is built.
 #[derive(Debug, Clone)]
 pub(super) struct PairPrune {
@@ -131,8 +136,8 @@ impl PairPrune {
     /// 1. Bounds on every prediction ([`Estimator::predict_bounds`]; without them, the exact
     ///    predictions, as intervals of zero width). `U`: the exact cost now of the last pair
     ///    chosen (in a run, often near the optimum: the state moves little in a sample),
-    ///    and where that leaves more than a third of the rows and columns able to reach it
-    ///    (and at the first step) the best exact pair of the candidates an N_cand search
+    ///    and where that leaves more than a third of the rows and columns, or more than
+    ///    `LOOSE_REACHING`, able to reach it (and at the first step) the best exact pair of the candidates an N_cand search
     ///    (eq 7, `HEURISTIC_KEEP` per side) keeps. Either only prunes, so the choice is
     ///    the same; only the work differs.
     /// 2. A lower bound of the least eq 8 of every row over all columns
@@ -174,11 +179,11 @@ impl PairPrune {
             bound = cost(sides, a, b);
         }
         // Every pair costs at least c_a + c_b: only rows and columns that can reach U with
-        // the cheapest partner take part. If that leaves more than a third of them (no last
-        // pair, or one far from the optimum now), U from the N_cand candidates of eq 7 too
-        // (their predictions exact). A third: of a half, a third and a quarter, the best
-        // over the benches' valves (4 x 3 ... 4 x 6 bits, 4 x 16 equal); any choice gives
-        // the same result.
+        // the cheapest partner take part. If that leaves more than a third of them or more
+        // than LOOSE_REACHING (no last pair, or one far from the optimum now), U from the
+        // N_cand candidates of eq 7 too (their predictions exact). Measured on the
+        // benches' valves (4 x 3 ... 4 x 8 bits, 4 x 16 equal) against a half, a quarter,
+        // no cap and eq 7 always; any choice gives the same result, only the work differs.
         let least_c_a = x.weighted_a.iter().fold(f64::INFINITY, |m, &c| m.min(c));
         let least_c_b = x.weighted_b.iter().fold(f64::INFINITY, |m, &c| m.min(c));
         let reaching = |bound: f64| {
@@ -187,7 +192,8 @@ impl PairPrune {
             rows.filter(|&&c| may_reach(c + least_c_b, bound)).count()
                 + cols.filter(|&&c| may_reach(c + least_c_a, bound)).count()
         };
-        if 3 * reaching(bound) > x.weighted_a.len() + x.weighted_b.len() {
+        let total = x.weighted_a.len() + x.weighted_b.len();
+        if reaching(bound) > (total / 3).min(LOOSE_REACHING) {
             if bounded && !self.select_heuristic(sides, x) {
                 return None;
             }
