@@ -39,6 +39,11 @@ impl PairInputs<'_> {
         self.estimator.predict_subset(step, side, indices, pred)
     }
 
+    /// Predicts the A candidate `a` and the B candidate `b` exactly.
+    fn predict_exactly(&self, sides: &mut Sides, a: usize, b: usize) -> bool {
+        self.predict_pair(sides, Chamber::A, [a, a]) && self.predict_pair(sides, Chamber::B, [b, b])
+    }
+
     /// Predicts the (one or two) candidates `pair` of `chamber`'s side exactly.
     fn predict_pair(&self, sides: &mut Sides, chamber: Chamber, pair: [usize; 2]) -> bool {
         let sorted = [pair[0].min(pair[1]), pair[0].max(pair[1])];
@@ -170,10 +175,7 @@ impl PairPrune {
         // U: the exact cost now of the last step's pair.
         let mut bound = f64::INFINITY;
         if let Some((a, b)) = self.last {
-            if bounded
-                && !(x.predict_pair(sides, Chamber::A, [a, a])
-                    && x.predict_pair(sides, Chamber::B, [b, b]))
-            {
+            if bounded && !x.predict_exactly(sides, a, b) {
                 return None;
             }
             bound = cost(sides, a, b);
@@ -236,24 +238,13 @@ impl PairPrune {
         // Rows against every column, with their partners (measured only where they may
         // reach U); the partner of the row of least bound may lower U.
         let nr = self.rows.len();
-        let cols = Intervals {
-            lo: &self.f_lo,
-            hi: &self.f_hi,
-            cost: &self.col_c,
-        };
-        let rows = Intervals {
-            lo: &self.y_lo,
-            hi: &self.y_hi,
-            cost: &self.row_c,
-        };
+        let cols = intervals(&self.f_lo, &self.f_hi, &self.col_c);
+        let rows = intervals(&self.y_lo, &self.y_hi, &self.row_c);
         let (least_a, arg_a) = (&mut self.least_a[..nr], &mut self.arg_a[..nr]);
         if least_pair_costs(cols, rows, bound, &mut self.sites_b, least_a, arg_a) {
             let k = first_min(&self.least_a[..nr]);
             let (a, b) = (self.rows[k], self.cols[self.arg_a[k]]);
-            if bounded
-                && !(x.predict_pair(sides, Chamber::A, [a, a])
-                    && x.predict_pair(sides, Chamber::B, [b, b]))
-            {
+            if bounded && !x.predict_exactly(sides, a, b) {
                 return None;
             }
             bound = bound.min(cost(sides, a, b));
@@ -276,24 +267,13 @@ impl PairPrune {
         // The columns against the rows left (an optimal pair's row is among them), and
         // the partner of the column of least bound.
         let nc = self.cols.len();
-        let cols = Intervals {
-            lo: &self.f_lo,
-            hi: &self.f_hi,
-            cost: &self.col_c,
-        };
-        let rows = Intervals {
-            lo: &self.y_lo,
-            hi: &self.y_hi,
-            cost: &self.row_c,
-        };
+        let cols = intervals(&self.f_lo, &self.f_hi, &self.col_c);
+        let rows = intervals(&self.y_lo, &self.y_hi, &self.row_c);
         let (least_b, arg_b) = (&mut self.least_b[..nc], &mut self.arg_b[..nc]);
         if least_pair_costs(rows, cols, bound, &mut self.sites_a, least_b, arg_b) {
             let k = first_min(&self.least_b[..nc]);
             let (a, b) = (self.rows[self.arg_b[k]], self.cols[k]);
-            if bounded
-                && !(x.predict_pair(sides, Chamber::A, [a, a])
-                    && x.predict_pair(sides, Chamber::B, [b, b]))
-            {
+            if bounded && !x.predict_exactly(sides, a, b) {
                 return None;
             }
             bound = bound.min(cost(sides, a, b));
@@ -438,11 +418,7 @@ impl PairPrune {
             self.col_c.clear();
             self.col_c.extend(self.cols.iter().map(|&b| weighted_b[b]));
         }
-        let cols = Intervals {
-            lo: &self.q_lo,
-            hi: &self.q_hi,
-            cost: &self.col_c,
-        };
+        let cols = intervals(&self.q_lo, &self.q_hi, &self.col_c);
         let rows = points(&self.row_y, &self.row_c);
         let out = (&mut self.least, &mut self.arg);
         least_pair_costs_into(rows, cols, cutoff, &mut self.order, out)
@@ -458,13 +434,14 @@ impl PairPrune {
     }
 }
 
+/// The intervals `[lo[i], hi[i]]` with costs `cost[i]`.
+fn intervals<'a>(lo: &'a [f64], hi: &'a [f64], cost: &'a [f64]) -> Intervals<'a> {
+    Intervals { lo, hi, cost }
+}
+
 /// Intervals of zero width: the exact `values`, with their costs.
 fn points<'a>(values: &'a [f64], cost: &'a [f64]) -> Intervals<'a> {
-    Intervals {
-        lo: values,
-        hi: values,
-        cost,
-    }
+    intervals(values, values, cost)
 }
 
 /// [`least_pair_costs`] of each of `q` against the sites `s`, into `least` / `arg` (resized
