@@ -186,16 +186,9 @@ impl PairPrune {
         // N_cand candidates of eq 7 too (their predictions exact). Measured on the
         // benches' valves (4 x 3 ... 4 x 8 bits, 4 x 16 equal) against a half, a quarter,
         // no cap and eq 7 always; any choice gives the same result, only the work differs.
-        let least_c_a = x.weighted_a.iter().fold(f64::INFINITY, |m, &c| m.min(c));
-        let least_c_b = x.weighted_b.iter().fold(f64::INFINITY, |m, &c| m.min(c));
-        let reaching = |bound: f64| {
-            let rows = x.weighted_a.iter();
-            let cols = x.weighted_b.iter();
-            rows.filter(|&&c| may_reach(c + least_c_b, bound)).count()
-                + cols.filter(|&&c| may_reach(c + least_c_a, bound)).count()
-        };
+        self.keep_reaching_sizes(x, bound);
         let total = x.weighted_a.len() + x.weighted_b.len();
-        if reaching(bound) > (total / 3).min(LOOSE_REACHING) {
+        if self.rows.len() + self.cols.len() > (total / 3).min(LOOSE_REACHING) {
             if bounded && !self.select_heuristic(sides, x) {
                 return None;
             }
@@ -204,18 +197,11 @@ impl PairPrune {
                     bound = bound.min(cost(sides, a, b));
                 }
             }
+            self.keep_reaching_sizes(x, bound);
         }
         if !bound.is_finite() {
             return None;
         }
-        self.rows.clear();
-        self.rows.extend(
-            (0..x.weighted_a.len()).filter(|&a| may_reach(x.weighted_a[a] + least_c_b, bound)),
-        );
-        self.cols.clear();
-        self.cols.extend(
-            (0..x.weighted_b.len()).filter(|&b| may_reach(x.weighted_b[b] + least_c_a, bound)),
-        );
         // Their intervals: d = F_ref - p A_A and f = p A_B are monotone in p, also as
         // rounded; y = -d.
         let (sa, sb) = (&self.select_a, &self.select_b);
@@ -355,6 +341,19 @@ impl PairPrune {
             );
         }
         Some(false)
+    }
+
+    /// Every pair costs at least `c_a + c_b`: the rows and columns that can reach `bound`
+    /// with the cheapest partner, into `rows` and `cols`.
+    fn keep_reaching_sizes(&mut self, x: &PairInputs<'_>, bound: f64) {
+        let least = |c: &[f64]| c.iter().fold(f64::INFINITY, |m, &c| m.min(c));
+        let (least_c_a, least_c_b) = (least(x.weighted_a), least(x.weighted_b));
+        let reaching = |c: &[f64], partner: f64, list: &mut Vec<usize>| {
+            list.clear();
+            list.extend((0..c.len()).filter(|&k| may_reach(c[k] + partner, bound)));
+        };
+        reaching(x.weighted_a, least_c_b, &mut self.rows);
+        reaching(x.weighted_b, least_c_a, &mut self.cols);
     }
 
     /// The eq 7 selections of the bounded predictions (exact predictions of the kept
