@@ -34,7 +34,8 @@ Examples:
   dh scenario keys paper-250kg                   every settable key with its value
 
 Exit status: 0 success, 1 a run failed (simulation diverged, cannot write), 2 bad input.
-Documentation: docs/cli.md and docs/scenarios.md.";
+Documentation: docs/cli.md and docs/scenarios.md in the dh source tree; `dh scenario keys`
+and `dh COMMAND --help` work without it.";
 
 /// The `dh` command line.
 #[derive(Debug, Parser)]

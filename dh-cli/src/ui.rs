@@ -105,6 +105,15 @@ pub fn sig(x: f64, digits: usize) -> String {
     format!("{x:.decimals$}")
 }
 
+/// `n` worker threads in words: "1 thread", "2 threads".
+pub fn threads(n: usize) -> String {
+    if n == 1 {
+        "1 thread".to_owned()
+    } else {
+        format!("{n} threads")
+    }
+}
+
 /// Worker threads allowed per core: `--jobs` above this many times the cores is refused.
 pub const JOBS_PER_CORE: usize = 4;
 
@@ -122,6 +131,8 @@ mod tests {
 
     #[test]
     fn formatting() {
+        assert_eq!(threads(1), "1 thread");
+        assert_eq!(threads(2), "2 threads");
         assert_eq!(sig(0.000512, 3), "0.000512");
         assert_eq!(sig(228.345, 4), "228.3");
         assert_eq!(sig(19006.1, 3), "19006");

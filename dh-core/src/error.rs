@@ -25,10 +25,12 @@ pub enum DhError {
         reason: String,
     },
     /// A table of openings or candidates would be too large to build.
-    #[error("`{field}` would need {count} entries, more than the limit of {limit}")]
+    #[error("`{field}` would need {count} {what}, more than the limit of {limit}")]
     TooLarge {
         /// What would be tabulated.
         field: String,
+        /// What is counted, in words (plural): "openings", "integration steps", ...
+        what: String,
         /// The number of entries it would need (saturating).
         count: u128,
         /// The largest number allowed.
@@ -202,6 +204,7 @@ pub fn check_at_most(field: &str, count: usize, limit: usize) -> Result<()> {
     if count > limit {
         return Err(DhError::TooLarge {
             field: field.to_owned(),
+            what: "entries".to_owned(),
             count: count as u128,
             limit: limit as u128,
         });

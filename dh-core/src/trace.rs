@@ -217,9 +217,10 @@ pub struct TraceRecord {
     /// Opening of the B-T DFCU as a fraction of its capacity.
     #[serde(serialize_with = "number::serialize")]
     pub opening_bt: f64,
-    /// Position reference minus true position (m); zero without a motion reference.
-    #[serde(serialize_with = "number::serialize")]
-    pub position_error_m: f64,
+    /// Position reference minus true position (m); `None` (an empty cell) without a motion
+    /// reference, where there is no position to track.
+    #[serde(serialize_with = "number::serialize_option")]
+    pub position_error_m: Option<f64>,
     /// Force reference minus hydraulic force (N).
     #[serde(serialize_with = "number::serialize")]
     pub force_error_n: f64,
@@ -274,7 +275,7 @@ impl TraceRecord {
             opening_at: s.opening.at,
             opening_pb: s.opening.pb,
             opening_bt: s.opening.bt,
-            position_error_m: motion.map_or(0.0, |r| r.reference - s.position),
+            position_error_m: motion.map(|r| r.reference - s.position),
             force_error_n: row.force_reference - s.force,
             measured_pressure_a_pa: row.measured_pressure_a,
             measured_pressure_b_pa: row.measured_pressure_b,
@@ -343,11 +344,11 @@ mod tests {
         let motion = TraceRecord::new(&row, true);
         assert_eq!(motion.position_ref_m, Some(0.1));
         assert_eq!(motion.force_ref_signal_n, None);
-        assert!((motion.position_error_m - 0.06).abs() < 1e-15);
+        assert!((motion.position_error_m.unwrap() - 0.06).abs() < 1e-15);
         let force = TraceRecord::new(&row, false);
         assert_eq!(force.force_ref_signal_n, Some(0.1));
         assert_eq!(force.position_ref_m, None);
-        assert_eq!(force.position_error_m, 0.0);
+        assert_eq!(force.position_error_m, None);
         // 30 columns either way: one pair of reference columns is skipped.
         for r in [motion, force] {
             let v = serde_json::to_value(r).unwrap();

@@ -83,6 +83,7 @@ pub fn all_codes(n: usize) -> Result<Vec<u64>> {
     if n > 20 {
         return Err(DhError::TooLarge {
             field: "openings".to_owned(),
+            what: "openings".to_owned(),
             count: 1u128 << n.min(127),
             limit: MAX_OPENINGS as u128,
         });

@@ -219,8 +219,11 @@ impl Valve for Binary {
     fn openings(&self) -> Result<Vec<u64>> {
         check_count("bits", self.bits)?;
         all_codes(self.bits).map_err(|e| match e {
-            DhError::TooLarge { count, limit, .. } => DhError::TooLarge {
+            DhError::TooLarge {
+                count, limit, what, ..
+            } => DhError::TooLarge {
                 field: "bits".to_owned(),
+                what,
                 count,
                 limit,
             },

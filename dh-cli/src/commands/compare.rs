@@ -384,6 +384,7 @@ impl Comparison {
         let head = [
             "name",
             "max error (mm)",
+            "max force error (N)",
             "switches",
             "max sw. freq. (Hz)",
             "supply (kJ)",
@@ -391,7 +392,7 @@ impl Comparison {
             "p99 (us)",
             "max (us)",
         ];
-        let rows: Vec<[String; 8]> = self
+        let rows: Vec<[String; 9]> = self
             .variants
             .iter()
             .map(|c| {
@@ -401,6 +402,7 @@ impl Comparison {
                     c.simulated.resolved.name.clone(),
                     m.max_position_error_m
                         .map_or("-".to_owned(), |e| sig(e * 1e3, 3)),
+                    sig(m.max_force_error_n, 3),
                     m.total_switches().to_string(),
                     sig(m.max_valve_switching_frequency_hz, 3),
                     m.energy
@@ -443,8 +445,22 @@ impl Comparison {
             out.push('\n');
             out.push_str(&line(r.iter().map(String::as_str).collect()));
         }
+        if self.variants.iter().any(|c| preempted(&c.step_times)) {
+            out.push_str(&format!("\n{PREEMPTED_NOTE}"));
+        }
         out
     }
+}
+
+/// Printed under the table when a step's max time is far above its 99th percentile.
+pub const PREEMPTED_NOTE: &str = "note: a max step time far above its p99 is one sample \
+    that the operating system took the CPU away from (wall-clock times), not the \
+    controller's work; time on a quiet machine, or read the median and p99";
+
+/// A max step time more than 10 times the 99th percentile and above 1 ms: one outlier,
+/// which on a shared machine is preemption, not the controller's work.
+fn preempted(t: &StepTimes) -> bool {
+    t.max_us > 10.0 * t.p99_us && t.max_us > 1000.0
 }
 
 /// Runs `dh compare`.
@@ -460,6 +476,19 @@ pub fn run(args: CompareArgs, ui: &Ui) -> anyhow::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_lone_long_step_is_called_preemption() {
+        // 300 steps of 10 us and one of 8 ms (a scheduler slice): p99 stays 10 us.
+        let mut ns = vec![10_000u64; 300];
+        ns.push(8_000_000);
+        assert!(preempted(&StepTimes::of(&ns)));
+        // A slow controller whose every step is long is not.
+        assert!(!preempted(&StepTimes::of(&[8_000_000; 300])));
+        // Nor a max of 500 us, above 10 x p99 but under a millisecond.
+        ns[300] = 500_000;
+        assert!(!preempted(&StepTimes::of(&ns)));
+    }
 
     #[test]
     fn step_time_statistics() {

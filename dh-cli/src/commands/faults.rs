@@ -475,10 +475,10 @@ impl FaultMap {
             }
         }
         format!(
-            "fault map of {}: {} runs on {} threads in {} s\n{}",
+            "fault map of {}: {} runs on {} in {} s\n{}",
             self.plan.base.name,
             self.runs.len(),
-            self.jobs,
+            crate::ui::threads(self.jobs),
             sig(self.wall_s, 3),
             table(&rows)
         )

@@ -485,9 +485,9 @@ impl Reproduction {
                 .to_owned(),
             header: vec![
                 format!(
-                    "Mode: {mode}. {} s on {} threads; dh {}.",
+                    "Mode: {mode}. {} s on {}; dh {}.",
                     sig(self.wall_s, 3),
-                    self.jobs,
+                    crate::ui::threads(self.jobs),
                     env!("CARGO_PKG_VERSION")
                 ),
                 "Paper: M. Linjama, M. Huova, K. Huhtala, Model-based force and position tracking \
@@ -631,9 +631,9 @@ pub fn run(args: ReproduceArgs, ui: &Ui) -> anyhow::Result<()> {
         ""
     };
     ui.say(format!(
-        "dh reproduce{mode}: {} s on {} threads\n{}",
+        "dh reproduce{mode}: {} s on {}\n{}",
         sig(done.wall_s, 3),
-        done.jobs,
+        crate::ui::threads(done.jobs),
         done.table()
     ));
     ui.say(format!(

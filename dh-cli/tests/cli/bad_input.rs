@@ -155,7 +155,8 @@ fn bad_set_keys_and_values() {
             "simulate binary-4x4-exhaustive",
             "valve.*.bits=9",
             &[
-                "`controller` would need 68719476736 entries",
+                "`controller` would need 68719476736 pairs of side candidates (262144 x 262144)",
+                "`n_cand_search` searches valves this large",
                 "more than the limit of 4294967296",
             ],
         ),

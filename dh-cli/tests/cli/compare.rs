@@ -12,6 +12,7 @@ fn compare_times_two_builtins_one_after_the_other() {
     for h in [
         "name",
         "max error (mm)",
+        "max force error (N)",
         "switches",
         "median",
         "p99",

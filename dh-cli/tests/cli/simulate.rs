@@ -145,6 +145,23 @@ fn simulate_writes_the_diagnostics_of_every_slot() {
             "--out",
             &out,
         ]);
+        // Without an outer loop there is no position to track: the error column is empty,
+        // not a column of zeros that would read as perfect tracking.
+        let trace = d.text(&format!("{out}/trace.csv"));
+        let mut lines = trace.lines();
+        let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+        let col = header
+            .iter()
+            .position(|&c| c == "position_error_m")
+            .unwrap();
+        for line in lines {
+            let cell = line.split(',').nth(col).unwrap();
+            assert_eq!(
+                cell.is_empty(),
+                !outer,
+                "{name}: position_error_m = {cell:?}"
+            );
+        }
         let s = d.json(&format!("{out}/summary.json"));
         let diag = &s["diagnostics"];
         has_keys(diag, &["plant", "velocity_filter", "controller"]);

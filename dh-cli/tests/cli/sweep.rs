@@ -45,6 +45,26 @@ fn sweep_runs_the_whole_grid() {
 }
 
 #[test]
+fn the_grid_table_shows_the_chosen_metric() {
+    let d = Dir::new();
+    let stdout = d.ok(&words(
+        "sweep paper-force-700mpa --vary plant.mass=400,500 --metric max_force_error_n \
+         --set run.duration=0.02 -j 1 --out out/f",
+    ));
+    assert!(stdout.contains("2 runs on 1 thread in"), "{stdout}");
+    let rows: Vec<&str> = stdout.lines().collect();
+    let head = rows.iter().position(|l| l.contains("plant.mass")).unwrap();
+    assert!(
+        rows[head].trim_end().ends_with("max_force_error_n"),
+        "{stdout}"
+    );
+    // A force scenario's first sample holds the reference's initial step: 2000 N.
+    for row in &rows[head + 1..head + 3] {
+        assert!(row.trim_end().ends_with(" 2000"), "{row}");
+    }
+}
+
+#[test]
 fn sweep_ranges_are_exact() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("sweep");

@@ -79,6 +79,10 @@ impl ExhaustiveSearchConfig {
         if count > MAX_EXHAUSTIVE_COMBINATIONS {
             return Err(DhError::TooLarge {
                 field: String::new(),
+                what: format!(
+                    "pairs of side candidates ({na} x {nb}) to search; `n_cand_search` \
+                     searches valves this large"
+                ),
                 count,
                 limit: MAX_EXHAUSTIVE_COMBINATIONS,
             });

@@ -168,7 +168,7 @@ fn exhaustive_refuses_too_many_combinations() {
     let err = ExhaustiveSearchConfig::paper().build(&ctx).unwrap_err();
     assert!(matches!(
         err,
-        DhError::TooLarge { ref field, count, limit }
+        DhError::TooLarge { ref field, count, limit, .. }
             if field.is_empty() && count == 1 << 36 && limit == MAX_EXHAUSTIVE_COMBINATIONS
     ));
     // 8-bit DFCUs, 2^32 combinations: the limit itself is accepted.

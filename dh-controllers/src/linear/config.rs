@@ -189,6 +189,7 @@ impl UncertaintyGrid {
         if count > MAX_GRID_PLANTS {
             return Err(DhError::TooLarge {
                 field: String::new(),
+                what: "plants in the uncertainty grid".to_owned(),
                 count,
                 limit: MAX_GRID_PLANTS,
             });
@@ -437,6 +438,7 @@ impl StepConfig {
         if steps > MAX_SIMULATION_STEPS {
             return Err(DhError::TooLarge {
                 field: String::new(),
+                what: "integration steps".to_owned(),
                 count: steps as u128,
                 limit: MAX_SIMULATION_STEPS as u128,
             });
@@ -445,6 +447,7 @@ impl StepConfig {
         if samples > MAX_OUTPUT_SAMPLES {
             return Err(DhError::TooLarge {
                 field: "output_step_s".to_owned(),
+                what: "output samples".to_owned(),
                 count: samples as u128,
                 limit: MAX_OUTPUT_SAMPLES as u128,
             });

@@ -154,10 +154,10 @@ impl Sweep {
     /// The human summary: one line per run of a grid; the metric's spread for Monte Carlo.
     pub fn table(&self) -> String {
         let mut s = format!(
-            "sweep of {}: {} runs on {} threads in {} s",
+            "sweep of {}: {} runs on {} in {} s",
             self.name,
             self.runs.len(),
-            self.jobs,
+            crate::ui::threads(self.jobs),
             sig(self.wall_s, 3)
         );
         if let Some(sh) = self.spec.shard {
@@ -168,7 +168,7 @@ impl Sweep {
         }
         s.push('\n');
         if self.spec.random.is_empty() {
-            s.push_str(&grid_table(&self.spec.vary, &self.runs));
+            s.push_str(&grid_table(&self.spec.vary, &self.metric, &self.runs));
         } else {
             s.push_str(&spread(
                 self.spec.samples.unwrap_or(0),
@@ -186,7 +186,16 @@ impl Sweep {
     }
 }
 
-fn grid_table(vary: &[Vary], runs: &[SweepRun]) -> String {
+/// The metrics the grid table always shows.
+const GRID_COLUMNS: [&str; 3] = [
+    "max_position_error_m",
+    "performance_index_s",
+    "valve_switches",
+];
+
+fn grid_table(vary: &[Vary], metric: &str, runs: &[SweepRun]) -> String {
+    // `--metric`, when it is not one of the columns already there, gets one of its own.
+    let extra = (!GRID_COLUMNS.contains(&metric)).then_some(metric);
     let widths: Vec<usize> = vary
         .iter()
         .map(|v| {
@@ -199,42 +208,59 @@ fn grid_table(vary: &[Vary], runs: &[SweepRun]) -> String {
     for (v, w) in vary.iter().zip(&widths) {
         s.push_str(&format!("{:<w$}  ", v.key));
     }
-    s.push_str("max error (mm)  perf. index (s)  switches\n");
+    s.push_str("max error (mm)  perf. index (s)  switches");
+    if let Some(m) = extra {
+        s.push_str(&format!("  {m}"));
+    }
+    s.push('\n');
     for r in runs {
         s.push_str("  ");
         for (c, w) in r.columns.iter().zip(&widths) {
             s.push_str(&format!("{c:<w$}  "));
         }
         match &r.metrics {
-            Some(m) => s.push_str(&format!(
-                "{:<14}  {:<15}  {}\n",
-                m.max_position_error_m
-                    .map_or("-".to_owned(), |e| sig(e * 1e3, 3)),
-                m.performance_index_s.map_or("-".to_owned(), |p| sig(p, 3)),
-                m.total_switches()
-            )),
+            Some(m) => {
+                s.push_str(&format!(
+                    "{:<14}  {:<15}  {:<8}",
+                    m.max_position_error_m
+                        .map_or("-".to_owned(), |e| sig(e * 1e3, 3)),
+                    m.performance_index_s.map_or("-".to_owned(), |p| sig(p, 3)),
+                    m.total_switches()
+                ));
+                if let Some(k) = extra {
+                    let v = metric_value(k, r).map_or("-".to_owned(), |x| sig(x, 4));
+                    s.push_str(&format!("  {v}"));
+                }
+                s.truncate(s.trim_end().len());
+                s.push('\n');
+            }
             None => s.push_str("failed\n"),
         }
     }
     s
 }
 
+/// The value of `metric` (a `--metric` name, SI as its key says) in run `r`; `None` if the
+/// run failed or has no finite value of it.
+fn metric_value(metric: &str, r: &SweepRun) -> Option<f64> {
+    let metrics = r.metrics.as_ref()?;
+    let m = serde_json::to_value(metrics).ok()?;
+    match metric {
+        "valve_switches" => Some(metrics.total_switches() as f64),
+        "simulated_s" => r.run.map(|x| x.simulated_s),
+        _ => match metric.strip_prefix("valve_switches_") {
+            Some(p) => m["valve_switches"][p].as_f64(),
+            None => m[metric].as_f64(),
+        },
+    }
+    .filter(|x| x.is_finite())
+}
+
 /// The Monte Carlo summary: samples, seed, failures and the metric's quantiles (SI units).
 fn spread(samples: usize, seed: u64, metric: &str, runs: &[SweepRun]) -> String {
     let mut v: Vec<f64> = runs
         .iter()
-        .filter_map(|r| {
-            let m = serde_json::to_value(r.metrics.as_ref()?).ok()?;
-            match metric {
-                "valve_switches" => r.metrics.as_ref().map(|m| m.total_switches() as f64),
-                "simulated_s" => r.run.map(|x| x.simulated_s),
-                _ => match metric.strip_prefix("valve_switches_") {
-                    Some(p) => m["valve_switches"][p].as_f64(),
-                    None => m[metric].as_f64(),
-                },
-            }
-        })
-        .filter(|x| x.is_finite())
+        .filter_map(|r| metric_value(metric, r))
         .collect();
     v.sort_by(f64::total_cmp);
     let failed = runs.iter().filter(|r| r.error.is_some()).count();
