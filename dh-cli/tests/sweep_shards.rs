@@ -370,3 +370,20 @@ fn bad_shards_and_monte_carlo_flags_are_refused_alike_in_every_shard() {
         &["varied twice"],
     );
 }
+
+#[test]
+fn merge_refuses_a_shard_claiming_more_runs_than_a_sweep_may_have() {
+    // A hand-edited or corrupt `total_runs`: the shard's slice of 1e14 runs used to be
+    // built in memory before it was compared with the runs it holds (an abort allocating
+    // 800 TB, exit 134).
+    let d = tempfile::tempdir().unwrap();
+    let d = d.path();
+    let sweep = words("-q sweep paper-250kg --vary plant.mass=250,300 --set run.duration=0.01");
+    expect(d, 0, &with(&sweep, &["--shard", "1/1", "--out", "s"]));
+    let path = d.join("s/sweep.json");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let edited = text.replace("\"total_runs\": 2,", "\"total_runs\": 100000000000000,");
+    assert_ne!(text, edited);
+    std::fs::write(&path, edited).unwrap();
+    refused(d, &["merge", "s"], &["`s`", "total_runs", "100000"]);
+}

@@ -17,7 +17,7 @@ use crate::error::bad;
 use crate::output::Outputs;
 use crate::ui::{sig, Ui};
 
-use super::sweep::{failed_runs, Shard, ShardFile, SweepFile};
+use super::sweep::{failed_runs, Shard, ShardFile, SweepFile, MAX_RUNS};
 use super::sweep_plot::{self, check_metric, Layout};
 
 /// The largest `sweep.json` or `sweep.csv` a merge reads: 1 GiB (100,000 runs take about
@@ -119,6 +119,13 @@ fn load(dir: &Path) -> anyhow::Result<ShardDir> {
     };
     if shard.index == 0 || shard.index > shard.count {
         return Err(corrupt("K is not in 1..=N".into()));
+    }
+    // Before the slice is built: a corrupt count would be held in memory (1e14 runs).
+    if json.total_runs > MAX_RUNS {
+        return Err(corrupt(format!(
+            "its total_runs {} is more than the {MAX_RUNS} runs a sweep may have",
+            json.total_runs
+        )));
     }
     let expected: Vec<usize> = Shard {
         index: shard.index,
