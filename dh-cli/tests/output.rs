@@ -53,6 +53,11 @@ fn work_beyond_the_limits_is_refused_at_once() {
             &["simulate", "--set", "run.sensor_period=1e-9"],
             &["`run.sensor_period`", "sensor samples", "limit"],
         ),
+        // Samples beyond a 64-bit float: the count was printed as an empty string.
+        (
+            &["simulate", "--set", "run.duration=1.7e308"],
+            &["`run.duration`", "would take inf sensor samples", "limit"],
+        ),
         (
             &[
                 "simulate",

@@ -154,7 +154,11 @@ impl Scenario {
         }
         let ratio = run.sample_time / run.sensor_period;
         let control_every = ratio.round() as usize;
-        if control_every == 0 || (ratio - control_every as f64).abs() > 1e-9 * ratio {
+        // An infinite ratio (1e308 / 1e-3) would pass the tolerance below (inf > inf is false).
+        if !ratio.is_finite()
+            || control_every == 0
+            || (ratio - control_every as f64).abs() > 1e-9 * ratio
+        {
             return Err(DhError::InvalidParameter {
                 field: "run.sensor_period".to_owned(),
                 value: run.sensor_period,
@@ -187,7 +191,8 @@ impl Scenario {
                     "the run would take {} sensor samples ({what} of {} s at \
                      run.sensor_period = {} s), more than the limit of {MAX_SENSOR_SAMPLES} per \
                      run",
-                    number::format(steps),
+                    // `inf` where the count overflows (number::format gives "").
+                    Number(steps),
                     number::format(duration),
                     number::format(run.sensor_period)
                 ),

@@ -208,6 +208,10 @@ fn non_physical_values_name_the_field() {
         ("plant.supply_pressure=0", "plant.supply_pressure"),
         ("controller.n_cand=0", "controller.n_cand"),
         ("trajectory.move_time=0", "trajectory.move_time"),
+        // 1e308 / 1e-3 sensor samples a control sample is infinite, which passed the
+        // check of a whole number of them; the run then failed with a non-finite force
+        // reference (exit 1) instead of being refused.
+        ("run.sample_time=1e308", "run.sensor_period"),
     ] {
         let value = set.split('=').nth(1).unwrap();
         let value = value.trim_start_matches('-').trim_end_matches(".0");
