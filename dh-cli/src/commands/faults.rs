@@ -7,6 +7,7 @@ use std::time::Instant;
 use rayon::prelude::*;
 use serde::Serialize;
 
+use dh_core::error::Number;
 use dh_core::{
     build_tables, ConsistentSet, FaultKind, FaultMode, IdentifiedFault, Metrics, Path, Scenario,
     ValveFault,
@@ -215,8 +216,9 @@ impl FaultsPlan {
                 .map_err(|e| dh_error(&format!("scenario `{}`", plan.base.name), e))?;
             if at >= sim.duration() {
                 return Err(bad(format!(
-                    "--at {at}: the onset is not before the end of the run ({} s), so no \
+                    "--at {}: the onset is not before the end of the run ({} s), so no \
                      fault would happen",
+                    Number(at),
                     sim.duration()
                 )));
             }

@@ -76,6 +76,12 @@ fn bad_faults_are_named() {
     run("pa:1:degraded=1.5", &["faults[0].flow_factor", "[0, 1)"]);
     run("pa:1:slow=0.5", &["faults[0].delay_factor", ">= 1"]);
     run("pa:1", &["PATH:VALVE:KIND"]);
+    // An onset after the run, in the text of the number given (it was printed with 309
+    // digits).
+    d.refuses(
+        &["faults", "--at", "1e308", "--set", "run.duration=0.05"],
+        &["--at 1e308:", "not before the end of the run"],
+    );
     d.refuses_set(
         "fault_handling.mode=guess",
         &["fault_handling.mode", "guess"],
