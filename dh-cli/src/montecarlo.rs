@@ -152,7 +152,14 @@ impl RandomVary {
         };
         let (a, b) = (num(1)?, num(2)?);
         let distribution = match name {
-            "uniform" if a < b => Distribution::Uniform { low: a, high: b },
+            "uniform" if a < b && (b - a).is_finite() => Distribution::Uniform { low: a, high: b },
+            "uniform" if a < b => {
+                return Err(err(
+                    "HI - LO must be a finite number (every sample would be infinite) \
+                     (uniform:LO:HI)"
+                        .into(),
+                ))
+            }
             "uniform" => return Err(err("LO must be less than HI (uniform:LO:HI)".into())),
             "normal" if b > 0.0 => Distribution::Normal { mean: a, sd: b },
             "normal" => return Err(err("SD must be > 0 (normal:MEAN:SD)".into())),
@@ -204,6 +211,8 @@ mod tests {
             "x=uniform:1:2:3",
             "x=uniform:a:2",
             "x=uniform:1:inf",
+            // HI - LO overflows: every sample was infinite, each run failing alone.
+            "x=uniform:-1e308:1e308",
             "x=gamma:1:2",
             "=uniform:1:2",
         ] {
