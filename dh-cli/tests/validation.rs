@@ -200,3 +200,18 @@ fn an_unknown_robust_key_points_to_the_robust_keys() {
     let m = refused("paper-250kg", &["zzzzzzzzz=3"]);
     assert!(m.contains("dh scenario keys"), "{m}");
 }
+
+#[test]
+fn a_plant_too_stiff_for_any_step_says_so() {
+    // A mass of 1e-300 kg makes the natural frequency overflow to inf: the message
+    // suggested `use integration_step <= 0 s`, a step no run can take.
+    for set in ["plant.mass=1e-300", "cylinder.dead_volume_a=5e-324"] {
+        let m = refused("paper-250kg", &[set]);
+        assert!(m.contains("`plant.integration_step`"), "{set}: {m}");
+        assert!(!m.contains("<= 0 s"), "{set}: {m}");
+        assert!(
+            m.contains("no integration step is short enough"),
+            "{set}: {m}"
+        );
+    }
+}

@@ -202,6 +202,17 @@ impl CylinderLimits {
         let h = config.integration_step;
         let z = h * self.eigenvalue_per_s;
         if z.is_nan() || z > MAX_STEP_EIGENVALUE {
+            // The longest step that passes; none where the eigenvalue overflows (a mass of
+            // 1e-300 kg), where `use integration_step <= 0 s` was suggested.
+            let longest = sig3_down(MAX_STEP_EIGENVALUE / self.eigenvalue_per_s);
+            let advice = if longest > 0.0 {
+                format!(
+                    "use integration_step <= {} s, or check those parameters",
+                    Number(longest)
+                )
+            } else {
+                "no integration step is short enough: check those parameters".to_owned()
+            };
             return Err(DhError::InvalidParameter {
                 field: "integration_step".to_owned(),
                 value: h,
@@ -210,12 +221,10 @@ impl CylinderLimits {
                      hydraulic natural frequency {} rad/s plus the pressure rate {} 1/s (from \
                      the cylinder's areas and dead volumes, bulk_modulus, mass, the load and \
                      the valve's flow at supply_pressure) times the step is {}, above \
-                     {MAX_STEP_EIGENVALUE}; use integration_step <= {} s, or check those \
-                     parameters",
+                     {MAX_STEP_EIGENVALUE}; {advice}",
                     Number(sig3(self.natural_frequency_rad_per_s)),
                     Number(sig3(self.pressure_rate_per_s)),
                     Number(sig3(z)),
-                    Number(sig3_down(MAX_STEP_EIGENVALUE / self.eigenvalue_per_s))
                 ),
             });
         }
