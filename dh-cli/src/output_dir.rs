@@ -15,7 +15,8 @@
 //!   available (other systems; file systems without it, such as some network file
 //!   systems) the old directory is renamed aside, the new one renamed in and the old one
 //!   removed: a process killed outright (SIGKILL, power loss) between the two renames
-//!   leaves no `DIR`, only `.dh-NAME-...-old.tmp` beside it.
+//!   leaves no `DIR`, only `.dh-NAME-...-old.tmp` beside it. The temporaries a process
+//!   killed outright left are removed by the next commit into the same `DIR`.
 //! - **Signals.** [`install_signal_cleanup`] (called by [`crate::run`]) catches SIGINT,
 //!   SIGTERM and SIGHUP: it waits for a swap in progress to finish, removes every
 //!   temporary directory and lock file of the process and exits with 128 + the signal
@@ -322,6 +323,47 @@ fn replace_by_renames(new: &Path, target: &Path, aside: &Path) -> io::Result<()>
     remove_tree(aside)
 }
 
+/// Removes the temporary directories that runs into `target` killed outright (SIGKILL,
+/// power loss) left beside it: `.dh-NAME-PID-N.tmp` and `.dh-NAME-PID-N.tmp-old.tmp`,
+/// each holding the [`MARKER`] (or empty, killed before it was written). Called after a
+/// commit, under the lock: a run creates such a directory only while it holds the lock,
+/// so none of them is a live run's. Without advisory locks (not Unix) nothing is removed.
+fn remove_stale(target: &Path) {
+    if !cfg!(unix) {
+        return;
+    }
+    let (Some(parent), Some(name)) = (target.parent(), target.file_name()) else {
+        return;
+    };
+    let prefix = format!(".dh-{}-", name.to_string_lossy());
+    let Ok(entries) = fs::read_dir(parent) else {
+        return;
+    };
+    let number = |s: &str| !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit());
+    for entry in entries.flatten() {
+        let file = entry.file_name();
+        let Some(rest) = file.to_str().and_then(|f| f.strip_prefix(&prefix)) else {
+            continue;
+        };
+        let rest = rest
+            .strip_suffix(".tmp-old.tmp")
+            .or_else(|| rest.strip_suffix(".tmp"));
+        let Some((pid, n)) = rest.and_then(|r| r.split_once('-')) else {
+            continue;
+        };
+        let path = entry.path();
+        if !(number(pid) && number(n)) || !fs::symlink_metadata(&path).is_ok_and(|m| m.is_dir()) {
+            continue;
+        }
+        if path.join(MARKER).is_file() {
+            let _ = remove_tree(&path);
+        } else {
+            // Only if empty: a directory of someone else's is kept.
+            let _ = fs::remove_dir(&path);
+        }
+    }
+}
+
 static COUNTER: AtomicU64 = AtomicU64::new(0);
 
 /// An output directory being written: the sibling temporary directory that will replace
@@ -486,6 +528,7 @@ impl OutputDir {
         }
         self.created.clear();
         self.staging = PathBuf::new();
+        remove_stale(&self.target);
         self.release(reg);
         Ok(())
     }
@@ -623,6 +666,46 @@ mod tests {
         let deep = root.path().join("x/y/out");
         drop(OutputDir::begin(&deep).unwrap());
         assert_eq!(names(root.path()), ["out"]);
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn a_commit_removes_what_runs_killed_outright_left_beside_it() {
+        // SIGKILL (an OOM kill, a batch system's time limit) skips the cleanup: the
+        // temporary directory, with a partial trace, stayed beside the output forever.
+        let root = tempfile::tempdir().unwrap();
+        let dir = root.path().join("out");
+        write(&dir, &[("old", "1")]).unwrap();
+        let marked = |name: &str| {
+            let d = root.path().join(name);
+            fs::create_dir(&d).unwrap();
+            fs::write(d.join(MARKER), "").unwrap();
+            fs::write(d.join("trace.csv"), "partial").unwrap();
+        };
+        // Left by killed runs into `out`: a staging directory, one set aside by the
+        // fallback, one killed before its marker was written (empty).
+        marked(".dh-out-4000001-0.tmp");
+        marked(".dh-out-4000002-3.tmp-old.tmp");
+        fs::create_dir(root.path().join(".dh-out-4000003-0.tmp")).unwrap();
+        // Not `out`'s, or not dh's: kept.
+        marked(".dh-out-1-4000004-0.tmp"); // a run into `out-1`
+        marked(".dh-out-x-0.tmp");
+        let user = root.path().join(".dh-out-5-5.tmp");
+        fs::create_dir(&user).unwrap();
+        fs::write(user.join("mine"), "keep").unwrap();
+        fs::write(root.path().join(".dh-out-6-6.tmp"), "a file").unwrap();
+        write(&dir, &[("new", "2")]).unwrap();
+        assert_eq!(names(&dir), [MARKER, "new"]);
+        assert_eq!(
+            names(root.path()),
+            [
+                ".dh-out-1-4000004-0.tmp",
+                ".dh-out-5-5.tmp",
+                ".dh-out-6-6.tmp",
+                ".dh-out-x-0.tmp",
+                "out"
+            ]
+        );
     }
 
     #[test]
