@@ -102,7 +102,7 @@ where
     T: Into<OsString> + Clone,
 {
     if let Err(e) = dh_core::registry::check() {
-        eprintln!("error: {e}");
+        ui::eprint_line(&format!("error: {e}"));
         return ExitCode::from(error::EXIT_BAD_INPUT);
     }
     let cli = match cli::Cli::try_parse_from(args) {
@@ -117,12 +117,12 @@ where
     if let Some(jobs) = cli.jobs {
         let limit = ui::max_jobs();
         if jobs.get() > limit {
-            eprintln!(
+            ui::eprint_line(&format!(
                 "error: invalid value for `--jobs`: {jobs} (at most {limit}: {} x the {} cores \
                  of this machine; more threads only contend)",
                 ui::JOBS_PER_CORE,
                 limit / ui::JOBS_PER_CORE
-            );
+            ));
             return ExitCode::from(error::EXIT_BAD_INPUT);
         }
     }
@@ -130,7 +130,7 @@ where
     match commands::run(cli.command, &ui) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            ui::eprint_line(&format!("error: {e:#}"));
             ExitCode::from(error::exit_code(&e))
         }
     }

@@ -506,10 +506,10 @@ impl OutputDir {
                 if exchange(&self.staging, &self.target).with_context(context)? {
                     // The old directory is now under the temporary name.
                     if let Err(e) = remove_tree(&self.staging) {
-                        eprintln!(
+                        crate::ui::eprint_line(&format!(
                             "warning: cannot remove the previous output `{}`: {e}",
                             self.staging.display()
-                        );
+                        ));
                     }
                 } else {
                     let mut aside = self.staging.clone().into_os_string();

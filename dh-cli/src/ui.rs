@@ -76,6 +76,16 @@ pub fn print_text(text: &str) {
     let _ = out.write_all(text.as_bytes()).and_then(|()| out.flush());
 }
 
+/// Prints `text` and a newline to stderr. A closed pipe (`dh ... 2>&1 | head`) is not an
+/// error: `eprintln!` panicked there, turning any exit status into 101.
+pub fn eprint_line(text: &str) {
+    use std::io::Write;
+    let mut err = std::io::stderr().lock();
+    let _ = err
+        .write_all(format!("{text}\n").as_bytes())
+        .and_then(|()| err.flush());
+}
+
 /// A two-column table: label and value, aligned.
 pub fn table(rows: &[(String, String)]) -> String {
     let w = rows

@@ -297,3 +297,23 @@ fn unbounded_inputs_are_refused_before_any_work() {
         assert!(!dir.path().join("out").exists());
     }
 }
+
+#[test]
+fn a_closed_stderr_is_not_a_panic() {
+    // `dh ... 2>&1 | head -c 100`: the error line (here about 180 kB: the value is repeated)
+    // fills the pipe, the reader goes away, and eprintln! panicked on EPIPE (exit 101).
+    use std::process::{Command, Stdio};
+    let d = tempfile::tempdir().unwrap();
+    let value = format!("{}{}", "[".repeat(30_000), "]".repeat(30_000));
+    let mut child = Command::new(env!("CARGO_BIN_EXE_dh"))
+        .current_dir(d.path())
+        .args(["-q", "simulate", "--set", &format!("plant.mass={value}")])
+        .args(["--out", "out"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stderr.take());
+    let status = child.wait().unwrap();
+    assert_eq!(status.code(), Some(2));
+}
