@@ -88,7 +88,9 @@ pub struct BodePoint {
     pub omega_rad_per_s: f64,
     /// |F / F_ref|.
     pub gain: f64,
-    /// Phase of F relative to F_ref (degrees), unwrapped along the frequency axis.
+    /// Phase of F relative to F_ref (degrees), unwrapped along the frequency axis; NaN
+    /// (`null` in JSON) where the force did not respond at all (gain 0: a reference too
+    /// small to move a valve), which has no phase and never counts as a -90 degree crossing.
     pub phase_deg: f64,
 }
 
@@ -226,10 +228,16 @@ pub fn frequency_point(
                 Number(omega)
             ),
         })?;
+    let amplitude = sol[0].hypot(sol[1]);
     Ok(BodePoint {
         omega_rad_per_s: omega,
-        gain: sol[0].hypot(sol[1]) / cfg.amplitude,
-        phase_deg: sol[1].atan2(sol[0]).to_degrees(),
+        gain: amplitude / cfg.amplitude,
+        // atan2(0, 0) = 0 claimed a response in phase.
+        phase_deg: if amplitude > 0.0 {
+            sol[1].atan2(sol[0]).to_degrees()
+        } else {
+            f64::NAN
+        },
     })
 }
 

@@ -185,7 +185,11 @@ impl Bode {
                 "  {:>13}   {:>9}   {:>11}\n",
                 sig(p.omega_rad_per_s, 4),
                 format!("{:.2}", 20.0 * p.gain.log10()),
-                format!("{:.1}", p.phase_deg)
+                if p.phase_deg.is_nan() {
+                    "no phase".to_owned()
+                } else {
+                    format!("{:.1}", p.phase_deg)
+                }
             ));
         }
         s.push_str(&match self.response.bandwidth_minus90_rad_per_s {

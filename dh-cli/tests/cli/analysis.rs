@@ -26,6 +26,27 @@ fn bode_writes_the_response_and_bandwidth() {
     assert_eq!(d.text("out/b/bode.csv").lines().count(), 4);
 }
 
+#[test]
+fn a_force_that_never_responds_has_no_phase() {
+    // 1 N is below what moves a valve: the force stays at its initial value, the fitted
+    // response is exactly 0, and its phase was reported as 0.0 degrees (in phase).
+    let d = Dir::new();
+    let stdout = d.ok(&words(
+        "bode --amplitude 1 --omega 100:300:3 --bisection-steps 0 --out out/b",
+    ));
+    let b = d.json("out/b/bode.json");
+    for p in b["points"].as_array().unwrap() {
+        assert_eq!(p["gain"], 0.0, "{p}");
+        assert!(p["phase_deg"].is_null(), "{p}");
+    }
+    let csv = d.text("out/b/bode.csv");
+    for row in csv.lines().skip(1) {
+        assert!(row.ends_with(",,"), "gain_db and phase_deg empty: {row}");
+    }
+    assert!(!stdout.contains("0.0\n"), "{stdout}");
+    assert!(stdout.contains("no phase"), "{stdout}");
+}
+
 /// A coarse robust grid (16 plants, 120 frequencies, short steps) for the tests.
 const COARSE_ROBUST: [&str; 12] = [
     "--set",
