@@ -386,4 +386,14 @@ fn merge_refuses_a_shard_claiming_more_runs_than_a_sweep_may_have() {
     assert_ne!(text, edited);
     std::fs::write(&path, edited).unwrap();
     refused(d, &["merge", "s"], &["`s`", "total_runs", "100000"]);
+    // Likewise N: a shard of a one-run sweep is its whole slice for any N, and the missing
+    // shards 2/N ... N/N were listed one by one (an abort for N = 2^64 - 1).
+    let one = words("-q sweep paper-250kg --vary plant.mass=250 --set run.duration=0.01");
+    expect(d, 0, &with(&one, &["--shard", "1/1", "--out", "t"]));
+    let path = d.join("t/sweep.json");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let edited = text.replace("\"count\": 1,", "\"count\": 18446744073709551615,");
+    assert_ne!(text, edited);
+    std::fs::write(&path, edited).unwrap();
+    refused(d, &["merge", "t"], &["`t`", "N = 18446744073709551615", "100000"]);
 }

@@ -120,11 +120,18 @@ fn load(dir: &Path) -> anyhow::Result<ShardDir> {
     if shard.index == 0 || shard.index > shard.count {
         return Err(corrupt("K is not in 1..=N".into()));
     }
-    // Before the slice is built: a corrupt count would be held in memory (1e14 runs).
+    // Before the slice is built: a corrupt count would be held in memory (1e14 runs, or
+    // the list of 2^64 - 1 missing shards).
     if json.total_runs > MAX_RUNS {
         return Err(corrupt(format!(
             "its total_runs {} is more than the {MAX_RUNS} runs a sweep may have",
             json.total_runs
+        )));
+    }
+    if shard.count > MAX_RUNS {
+        return Err(corrupt(format!(
+            "N = {} is more than the {MAX_RUNS} runs a sweep may have (as --shard refuses)",
+            shard.count
         )));
     }
     let expected: Vec<usize> = Shard {
