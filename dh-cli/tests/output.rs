@@ -83,6 +83,11 @@ fn work_beyond_the_limits_is_refused_at_once() {
             &["bode", "--omega", "1e-4:1e-3:2"],
             &["--omega", "`bode.omegas`", "rad/s a point simulates"],
         ),
+        // A fitted window of inf s: the error named `trajectory.length`, a key never set.
+        (
+            &["bode", "--fit-time", "1e308", "--omega", "100:300:3"],
+            &["`bode.omegas`", "a point simulates inf s", "--fit-time"],
+        ),
         // The bisection never ended.
         (
             &["robust", "--set", "gain_tolerance=1e-16"],

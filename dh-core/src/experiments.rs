@@ -261,6 +261,18 @@ impl FrequencyResponseConfig {
             field: "bode.omegas".to_owned(),
             reason,
         };
+        // A fitted window beyond any float (fit_time = 1e308 at 100 rad/s): the run's
+        // check would name `trajectory.length`, a key the user never set.
+        if !longest.is_finite() {
+            return Err(too_long(format!(
+                "at {} rad/s a point simulates {} s (the settling time {} s, then \
+                 --fit-time {} s in whole periods)",
+                number::format(lowest),
+                Number(longest),
+                Number(self.settle_time),
+                Number(self.fit_time)
+            )));
+        }
         let sim = point_scenario(base, self, lowest).0.build().map_err(|e| {
             let why = match &e {
                 DhError::InvalidConfig { reason, .. } => reason.clone(),
