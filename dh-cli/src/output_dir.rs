@@ -352,7 +352,8 @@ fn remove_stale(target: &Path) {
             continue;
         };
         let path = entry.path();
-        if !(number(pid) && number(n)) || !fs::symlink_metadata(&path).is_ok_and(|m| m.is_dir()) {
+        let dir = fs::symlink_metadata(&path).is_ok_and(|m| m.is_dir());
+        if !(number(pid) && number(n) && dir) {
             continue;
         }
         if path.join(MARKER).is_file() {
