@@ -395,5 +395,9 @@ fn merge_refuses_a_shard_claiming_more_runs_than_a_sweep_may_have() {
     let edited = text.replace("\"count\": 1,", "\"count\": 18446744073709551615,");
     assert_ne!(text, edited);
     std::fs::write(&path, edited).unwrap();
-    refused(d, &["merge", "t"], &["`t`", "N = 18446744073709551615", "100000"]);
+    refused(
+        d,
+        &["merge", "t"],
+        &["`t`", "N = 18446744073709551615", "100000"],
+    );
 }
