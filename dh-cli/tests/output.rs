@@ -53,6 +53,11 @@ fn work_beyond_the_limits_is_refused_at_once() {
             &["simulate", "--set", "run.sensor_period=1e-9"],
             &["`run.sensor_period`", "sensor samples", "limit"],
         ),
+        // Samples beyond a 64-bit float: the count was printed as an empty string.
+        (
+            &["simulate", "--set", "run.duration=1.7e308"],
+            &["`run.duration`", "would take inf sensor samples", "limit"],
+        ),
         (
             &[
                 "simulate",
@@ -77,6 +82,11 @@ fn work_beyond_the_limits_is_refused_at_once() {
         (
             &["bode", "--omega", "1e-4:1e-3:2"],
             &["--omega", "`bode.omegas`", "rad/s a point simulates"],
+        ),
+        // A fitted window of inf s: the error named `trajectory.length`, a key never set.
+        (
+            &["bode", "--fit-time", "1e308", "--omega", "100:300:3"],
+            &["`bode.omegas`", "a point simulates inf s", "--fit-time"],
         ),
         // The bisection never ended.
         (

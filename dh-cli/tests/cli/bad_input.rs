@@ -209,6 +209,10 @@ fn non_physical_values_name_the_field() {
         ("plant.supply_pressure=0", "plant.supply_pressure"),
         ("controller.n_cand=0", "controller.n_cand"),
         ("trajectory.move_time=0", "trajectory.move_time"),
+        // 1e308 / 1e-3 sensor samples a control sample is infinite, which passed the
+        // check of a whole number of them; the run then failed with a non-finite force
+        // reference (exit 1) instead of being refused.
+        ("run.sample_time=1e308", "run.sensor_period"),
     ] {
         let value = set.split('=').nth(1).unwrap();
         let value = value.trim_start_matches('-').trim_end_matches(".0");
@@ -293,4 +297,24 @@ fn unbounded_inputs_are_refused_before_any_work() {
         assert!(err.contains(phrase), "{args:?}: {err}");
         assert!(!dir.path().join("out").exists());
     }
+}
+
+#[test]
+fn a_closed_stderr_is_not_a_panic() {
+    // `dh ... 2>&1 | head -c 100`: the error line (here about 180 kB: the value is repeated)
+    // fills the pipe, the reader goes away, and eprintln! panicked on EPIPE (exit 101).
+    use std::process::{Command, Stdio};
+    let d = tempfile::tempdir().unwrap();
+    let value = format!("{}{}", "[".repeat(30_000), "]".repeat(30_000));
+    let mut child = Command::new(env!("CARGO_BIN_EXE_dh"))
+        .current_dir(d.path())
+        .args(["-q", "simulate", "--set", &format!("plant.mass={value}")])
+        .args(["--out", "out"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stderr.take());
+    let status = child.wait().unwrap();
+    assert_eq!(status.code(), Some(2));
 }
