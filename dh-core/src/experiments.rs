@@ -92,6 +92,11 @@ pub struct BodePoint {
     /// (`null` in JSON) where the force did not respond at all (gain 0: a reference too
     /// small to move a valve), which has no phase and never counts as a -90 degree crossing.
     pub phase_deg: f64,
+    /// The fraction of the fitted samples in which some DFCU was fully open: the flow was
+    /// at its limit, so the force is not a linear response of the reference there (lower
+    /// the amplitude, `bode.amplitude`). 0 when no valve saturated.
+    #[serde(default)]
+    pub saturated_fraction: f64,
 }
 
 /// A force-control frequency response.
@@ -185,6 +190,9 @@ struct SineFit {
     to: f64,
     ata: Matrix3<f64>,
     atb: Vector3<f64>,
+    /// Rows in the window, and those with some DFCU fully open.
+    rows: usize,
+    saturated: usize,
 }
 
 impl TraceSink for SineFit {
@@ -194,6 +202,12 @@ impl TraceSink for SineFit {
             let row = Vector3::new(sn, cs, 1.0);
             self.ata += row * row.transpose();
             self.atb += row * r.state.force;
+            self.rows += 1;
+            let o = &r.state.opening;
+            // 1e-9: the opening is a sum of coefficients over their total.
+            if [o.pa, o.at, o.pb, o.bt].iter().any(|&f| f >= 1.0 - 1e-9) {
+                self.saturated += 1;
+            }
         }
         Ok(())
     }
@@ -215,6 +229,8 @@ pub fn frequency_point(
         to: settle + fit_len,
         ata: Matrix3::<f64>::zeros(),
         atb: Vector3::<f64>::zeros(),
+        rows: 0,
+        saturated: 0,
     };
     s.build()?.run_into(&mut Unobserved, &mut fit)?;
     let sol = fit
@@ -238,6 +254,7 @@ pub fn frequency_point(
         } else {
             f64::NAN
         },
+        saturated_fraction: fit.saturated as f64 / fit.rows.max(1) as f64,
     })
 }
 
@@ -405,11 +422,13 @@ mod tests {
                 omega_rad_per_s: 100.0,
                 gain: 1.0,
                 phase_deg: -80.0,
+                saturated_fraction: 0.0,
             },
             BodePoint {
                 omega_rad_per_s: 400.0,
                 gain: 1.0,
                 phase_deg: -100.0,
+                saturated_fraction: 0.0,
             },
         ];
         let (w, i) = minus90_crossing(&pts).unwrap();

@@ -136,7 +136,13 @@ struct BodeRow {
     gain_db: f64,
     #[serde(serialize_with = "number::serialize")]
     phase_deg: f64,
+    #[serde(serialize_with = "number::serialize")]
+    saturated_fraction: f64,
 }
+
+/// A point is flagged as not linear when some DFCU was fully open in more than this
+/// fraction of its fitted samples.
+pub const SATURATION_WARNING: f64 = 0.05;
 
 impl Bode {
     /// bode.json, bode.csv and bode.svg.
@@ -158,6 +164,7 @@ impl Bode {
             gain: p.gain,
             gain_db: 20.0 * p.gain.log10(),
             phase_deg: p.phase_deg,
+            saturated_fraction: p.saturated_fraction,
         });
         o.add("bode.csv", csv_table(rows)?);
         o.add("bode.svg", self.figure().to_svg()?);
@@ -179,17 +186,34 @@ impl Bode {
             self.response.points.len(),
             sig(self.wall_s, 3)
         );
-        s.push_str("  omega (rad/s)   gain (dB)   phase (deg)\n");
+        s.push_str("  omega (rad/s)   gain (dB)   phase (deg)   valve fully open (%)\n");
         for p in &self.response.points {
             s.push_str(&format!(
-                "  {:>13}   {:>9}   {:>11}\n",
+                "  {:>13}   {:>9}   {:>11}   {:>20}\n",
                 sig(p.omega_rad_per_s, 4),
                 format!("{:.2}", 20.0 * p.gain.log10()),
                 if p.phase_deg.is_nan() {
                     "no phase".to_owned()
                 } else {
                     format!("{:.1}", p.phase_deg)
-                }
+                },
+                format!("{:.1}", 100.0 * p.saturated_fraction)
+            ));
+        }
+        let saturated: Vec<String> = self
+            .response
+            .points
+            .iter()
+            .filter(|p| p.saturated_fraction > SATURATION_WARNING)
+            .map(|p| sig(p.omega_rad_per_s, 4))
+            .collect();
+        if !saturated.is_empty() {
+            s.push_str(&format!(
+                "warning: at {} rad/s some DFCU was fully open in more than {} % of the fitted \
+                 samples: the flow limits the force there, so those points are not a linear \
+                 response (lower --amplitude)\n",
+                saturated.join(", "),
+                100.0 * SATURATION_WARNING
             ));
         }
         s.push_str(&match self.response.bandwidth_minus90_rad_per_s {

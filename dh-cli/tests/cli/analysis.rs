@@ -18,7 +18,12 @@ fn bode_writes_the_response_and_bandwidth() {
     let points = b["points"].as_array().unwrap();
     assert_eq!(points.len(), 3);
     for p in points {
-        has_keys(p, &["omega_rad_per_s", "gain", "phase_deg"]);
+        has_keys(
+            p,
+            &["omega_rad_per_s", "gain", "phase_deg", "saturated_fraction"],
+        );
+        let f = p["saturated_fraction"].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&f), "{p}");
     }
     let bw = b["bandwidth_minus90_rad_per_s"].as_f64().unwrap();
     assert!((150.0..320.0).contains(&bw), "bandwidth {bw}");
@@ -41,10 +46,35 @@ fn a_force_that_never_responds_has_no_phase() {
     }
     let csv = d.text("out/b/bode.csv");
     for row in csv.lines().skip(1) {
-        assert!(row.ends_with(",,"), "gain_db and phase_deg empty: {row}");
+        assert!(row.ends_with(",,,0"), "gain_db and phase_deg empty: {row}");
     }
-    assert!(!stdout.contains("0.0\n"), "{stdout}");
+    // The phase column (right-aligned, then three spaces) never reads 0.0.
+    assert!(!stdout.contains(" 0.0   "), "{stdout}");
     assert!(stdout.contains("no phase"), "{stdout}");
+}
+
+#[test]
+fn a_response_with_the_valves_at_their_limit_is_flagged() {
+    // At 8 rad/s the paper's 2 kN moves the piston so far and fast that a DFCU is fully
+    // open in about 40 % of the fitted samples: not a linear response.
+    let d = Dir::new();
+    let stdout = d.ok(&words(
+        "bode paper-force-700mpa --omega 8:8:1 --bisection-steps 0 --out out/b",
+    ));
+    let b = d.json("out/b/bode.json");
+    let f = b["points"][0]["saturated_fraction"].as_f64().unwrap();
+    assert!(f > 0.2, "{f}");
+    assert!(
+        stdout.contains("warning: at 8.000 rad/s some DFCU was fully open"),
+        "{stdout}"
+    );
+    // A low amplitude at the same frequency stays linear, and unflagged.
+    let stdout = d.ok(&words(
+        "bode paper-force-700mpa --omega 8:8:1 --amplitude 500 --bisection-steps 0 --out out/c",
+    ));
+    let c = d.json("out/c/bode.json");
+    assert!(c["points"][0]["saturated_fraction"].as_f64().unwrap() < 0.05);
+    assert!(!stdout.contains("warning"), "{stdout}");
 }
 
 /// A coarse robust grid (16 plants, 120 frequencies, short steps) for the tests.
