@@ -369,6 +369,12 @@ fn bad_shards_and_monte_carlo_flags_are_refused_alike_in_every_shard() {
         ),
         &["varied twice"],
     );
+    // A wildcard and a path it covers set the same value: PA's count twice.
+    refused(
+        d,
+        &words("sweep binary-4x4-ncand --vary valve.*.bits=3,4 --vary valve.pa.bits=2,3"),
+        &["--vary valve.pa.bits", "--vary valve.*.bits sets too"],
+    );
 }
 
 #[test]

@@ -31,7 +31,7 @@ mod set;
 mod value;
 
 pub use explain::closest;
-pub use path::{leaves, parse_key, value_at, Segment};
+pub use path::{keys_overlap, leaves, parse_key, value_at, Segment};
 pub use serde_errors::{
     clean_message, complete_key, deserialize_tracked, expected_fields, FieldError,
 };

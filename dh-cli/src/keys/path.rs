@@ -16,6 +16,19 @@ pub enum Segment {
     Append,
 }
 
+/// Whether setting `a` and setting `b` can touch the same value: segment by segment equal,
+/// or either is `*`, over the shorter key (so a table and a key inside it overlap too).
+/// Keys that do not parse overlap only when their texts are equal.
+pub fn keys_overlap(a: &str, b: &str) -> bool {
+    match (parse_key(a), parse_key(b)) {
+        (Ok(x), Ok(y)) => x
+            .iter()
+            .zip(&y)
+            .all(|(s, t)| s == t || *s == Segment::Any || *t == Segment::Any),
+        _ => a == b,
+    }
+}
+
 /// Parses a dotted key into segments.
 pub fn parse_key(key: &str) -> Result<Vec<Segment>, String> {
     if key.is_empty() {

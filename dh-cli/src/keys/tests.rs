@@ -133,3 +133,14 @@ fn suggestions() {
         "invalid type: expected a name (a string)"
     );
 }
+
+#[test]
+fn keys_overlap_through_wildcards_and_prefixes() {
+    use super::keys_overlap;
+    assert!(keys_overlap("valve.*.count", "valve.pa.count"));
+    assert!(keys_overlap("valve.pa.count", "valve.*.count"));
+    assert!(keys_overlap("plant.friction", "plant.friction.coefficient"));
+    assert!(!keys_overlap("valve.pa.count", "valve.at.count"));
+    assert!(!keys_overlap("valve.*.count", "valve.pa.bits"));
+    assert!(!keys_overlap("plant.mass", "plant.bulk_modulus"));
+}

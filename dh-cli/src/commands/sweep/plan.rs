@@ -84,6 +84,13 @@ impl SweepPlan {
             if keys[..i].contains(k) {
                 return Err(bad(format!("--vary {k}: the key is varied twice")));
             }
+            // `valve.*.count` and `valve.pa.count` both set PA's count: the later one
+            // would win silently.
+            if let Some(o) = keys[..i].iter().find(|o| crate::keys::keys_overlap(o, k)) {
+                return Err(bad(format!(
+                    "--vary {k}: it sets a value that --vary {o} sets too"
+                )));
+            }
         }
         match (random.first(), samples) {
             (Some(r), None) => {
