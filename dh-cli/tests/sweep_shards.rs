@@ -377,6 +377,20 @@ fn bad_shards_and_monte_carlo_flags_are_refused_alike_in_every_shard() {
     );
 }
 
+/// Runs `--vary VARY` of paper-250kg as shard 1/1 into `out`, then replaces `edit.0` by
+/// `edit.1` in its `sweep.json`, as a hand edit or a corruption would.
+fn edited_shard(d: &Path, vary: &str, out: &str, edit: (&str, &str)) {
+    let line = format!(
+        "-q sweep paper-250kg --vary {vary} --set run.duration=0.01 --shard 1/1 --out {out}"
+    );
+    expect(d, 0, &words(&line));
+    let path = d.join(out).join("sweep.json");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let edited = text.replace(edit.0, edit.1);
+    assert_ne!(text, edited);
+    std::fs::write(&path, edited).unwrap();
+}
+
 #[test]
 fn merge_refuses_a_shard_claiming_more_runs_than_a_sweep_may_have() {
     // A hand-edited or corrupt `total_runs`: the shard's slice of 1e14 runs used to be
@@ -384,23 +398,21 @@ fn merge_refuses_a_shard_claiming_more_runs_than_a_sweep_may_have() {
     // 800 TB, exit 134).
     let d = tempfile::tempdir().unwrap();
     let d = d.path();
-    let sweep = words("-q sweep paper-250kg --vary plant.mass=250,300 --set run.duration=0.01");
-    expect(d, 0, &with(&sweep, &["--shard", "1/1", "--out", "s"]));
-    let path = d.join("s/sweep.json");
-    let text = std::fs::read_to_string(&path).unwrap();
-    let edited = text.replace("\"total_runs\": 2,", "\"total_runs\": 100000000000000,");
-    assert_ne!(text, edited);
-    std::fs::write(&path, edited).unwrap();
+    edited_shard(
+        d,
+        "plant.mass=250,300",
+        "s",
+        ("\"total_runs\": 2,", "\"total_runs\": 100000000000000,"),
+    );
     refused(d, &["merge", "s"], &["`s`", "total_runs", "100000"]);
     // Likewise N: a shard of a one-run sweep is its whole slice for any N, and the missing
     // shards 2/N ... N/N were listed one by one (an abort for N = 2^64 - 1).
-    let one = words("-q sweep paper-250kg --vary plant.mass=250 --set run.duration=0.01");
-    expect(d, 0, &with(&one, &["--shard", "1/1", "--out", "t"]));
-    let path = d.join("t/sweep.json");
-    let text = std::fs::read_to_string(&path).unwrap();
-    let edited = text.replace("\"count\": 1,", "\"count\": 18446744073709551615,");
-    assert_ne!(text, edited);
-    std::fs::write(&path, edited).unwrap();
+    edited_shard(
+        d,
+        "plant.mass=250",
+        "t",
+        ("\"count\": 1,", "\"count\": 18446744073709551615,"),
+    );
     refused(
         d,
         &["merge", "t"],

@@ -31,15 +31,20 @@ fn bode_writes_the_response_and_bandwidth() {
     assert_eq!(d.text("out/b/bode.csv").lines().count(), 4);
 }
 
+/// `dh bode ARGS --bisection-steps 0 --out OUT`: its stdout and `bode.json`.
+fn bode(d: &Dir, args: &str, out: &str) -> (String, Value) {
+    let stdout = d.ok(&words(&format!(
+        "bode {args} --bisection-steps 0 --out {out}"
+    )));
+    (stdout, d.json(&format!("{out}/bode.json")))
+}
+
 #[test]
 fn a_force_that_never_responds_has_no_phase() {
     // 1 N is below what moves a valve: the force stays at its initial value, the fitted
     // response is exactly 0, and its phase was reported as 0.0 degrees (in phase).
     let d = Dir::new();
-    let stdout = d.ok(&words(
-        "bode --amplitude 1 --omega 100:300:3 --bisection-steps 0 --out out/b",
-    ));
-    let b = d.json("out/b/bode.json");
+    let (stdout, b) = bode(&d, "--amplitude 1 --omega 100:300:3", "out/b");
     for p in b["points"].as_array().unwrap() {
         assert_eq!(p["gain"], 0.0, "{p}");
         assert!(p["phase_deg"].is_null(), "{p}");
@@ -58,10 +63,7 @@ fn a_response_with_the_valves_at_their_limit_is_flagged() {
     // At 8 rad/s the paper's 2 kN moves the piston so far and fast that a DFCU is fully
     // open in about 40 % of the fitted samples: not a linear response.
     let d = Dir::new();
-    let stdout = d.ok(&words(
-        "bode paper-force-700mpa --omega 8:8:1 --bisection-steps 0 --out out/b",
-    ));
-    let b = d.json("out/b/bode.json");
+    let (stdout, b) = bode(&d, "paper-force-700mpa --omega 8:8:1", "out/b");
     let f = b["points"][0]["saturated_fraction"].as_f64().unwrap();
     assert!(f > 0.2, "{f}");
     assert!(
@@ -69,10 +71,11 @@ fn a_response_with_the_valves_at_their_limit_is_flagged() {
         "{stdout}"
     );
     // A low amplitude at the same frequency stays linear, and unflagged.
-    let stdout = d.ok(&words(
-        "bode paper-force-700mpa --omega 8:8:1 --amplitude 500 --bisection-steps 0 --out out/c",
-    ));
-    let c = d.json("out/c/bode.json");
+    let (stdout, c) = bode(
+        &d,
+        "paper-force-700mpa --omega 8:8:1 --amplitude 500",
+        "out/c",
+    );
     assert!(c["points"][0]["saturated_fraction"].as_f64().unwrap() < 0.05);
     assert!(!stdout.contains("warning"), "{stdout}");
 }
