@@ -347,6 +347,29 @@ pub trait Estimator: dyn_clone::DynClone + Send + Sync + Debug {
         false
     }
 
+    /// Bounds on whole groups of candidates, for searches that rule most of them out
+    /// without bounding them one by one. Only for sides whose two DFCUs each have one flow
+    /// class (a candidate's inlet and outlet coefficients are then scalars): for each
+    /// `boxes[g] = [inlet_lo, inlet_hi, outlet_lo, outlet_hi]` (non-negative, `lo <= hi`),
+    /// writes `lower[g] <= p(k+1) <= upper[g]` for every candidate `j` of the side whose
+    /// `inlet_coefficients[j]` lies in `[inlet_lo, inlet_hi]` and
+    /// `outlet_coefficients[j]` in `[outlet_lo, outlet_hi]`, where `p(k+1)` is what
+    /// [`predict`](Self::predict) writes into `out[j]`, and returns `true`. Returns
+    /// `false` (the default), leaving the outputs unspecified, when it has no such bounds,
+    /// the side has several flow classes, or the inputs are not finite.
+    /// `lower.len() >= boxes.len()` and `upper.len() >= boxes.len()`. Must not allocate.
+    fn predict_bounds_boxes(
+        &self,
+        step: &ChamberStep,
+        candidates: &SideCandidates,
+        boxes: &[[f64; 4]],
+        lower: &mut [f64],
+        upper: &mut [f64],
+    ) -> bool {
+        let _ = (step, candidates, boxes, lower, upper);
+        false
+    }
+
     /// The predictions of the candidates `indices` only (ascending, each below
     /// `candidates.len()`), each written into `out[j]` bitwise equal to what
     /// [`predict`](Self::predict) writes there; the other entries of `out` are left alone.

@@ -54,7 +54,7 @@ const SMALL_SIDE: usize = 400;
 /// ones. Each grid point costs two evaluations of the flow law (more than an exact
 /// prediction); on the paper's 250 kg tracking run 4 cells predict 6.89 candidates a side
 /// and step exactly, 8 cells 6.86.
-const SUBSET_CELLS: usize = 4;
+const SUBSET_CELLS: usize = 1;
 
 /// Relative widening of [`Heun`]'s bounds.
 const BOUND_MARGIN: f64 = 1e-9;
@@ -298,20 +298,7 @@ impl Grid {
     /// `k_in`, `k_out`, first stage `f1` and predictor `p_tilde` (within the grid's range).
     #[inline(always)]
     fn bound(&self, f1: f64, p_tilde: f64, k_in: f64, k_out: f64) -> (f64, f64) {
-        let grid = &self.grid;
-        // The cell [g[k], g[k + 1]] holding p~.
-        // `(e as usize).min(n - 1)`, bit for bit (NaN and negatives to 0, the cast
-        // saturating), through the cheaper signed cast.
-        // No change (`n <= BOUND_CELLS` already); it spares the bounds checks below.
-        let n = self.n.min(BOUND_CELLS);
-        let mut k = (((p_tilde - self.lo) * self.scale) as i64).clamp(0, n as i64 - 1) as usize;
-        while k > 0 && p_tilde < grid[k] {
-            k -= 1;
-        }
-        while k + 1 < n && p_tilde > grid[k + 1] {
-            k += 1;
-        }
-        let c = &self.cells[k.min(BOUND_CELLS - 1)];
+        let c = self.cell(p_tilde);
         let dt = p_tilde - c.start;
         let u_in = c.u_in + c.s_in * dt;
         let u_out = c.u_out + c.s_out * dt;
@@ -331,6 +318,41 @@ impl Grid {
             p + half * (f1 + f2_lo) - self.margin,
             p + half * (f1 + f2_hi) + self.margin,
         )
+    }
+
+    /// The brackets `[in_lo, in_hi, out_lo, out_hi]` of the inlet's and the outlet's unit
+    /// flows at `p_tilde` (within the grid's range), up to the rounding the margin covers.
+    #[inline(always)]
+    fn units_at(&self, p_tilde: f64) -> [f64; 4] {
+        let c = self.cell(p_tilde);
+        let dt = p_tilde - c.start;
+        let u_in = c.u_in + c.s_in * dt;
+        let u_out = c.u_out + c.s_out * dt;
+        [
+            u_in + c.in_lo,
+            u_in + c.in_hi,
+            u_out + c.out_lo,
+            u_out + c.out_hi,
+        ]
+    }
+
+    /// The cell `[g[k], g[k + 1]]` holding `p_tilde`.
+    #[inline(always)]
+    fn cell(&self, p_tilde: f64) -> &Cell {
+        let grid = &self.grid;
+        // The cell [g[k], g[k + 1]] holding p~.
+        // `(e as usize).min(n - 1)`, bit for bit (NaN and negatives to 0, the cast
+        // saturating), through the cheaper signed cast.
+        // No change (`n <= BOUND_CELLS` already); it spares the bounds checks below.
+        let n = self.n.min(BOUND_CELLS);
+        let mut k = (((p_tilde - self.lo) * self.scale) as i64).clamp(0, n as i64 - 1) as usize;
+        while k > 0 && p_tilde < grid[k] {
+            k -= 1;
+        }
+        while k + 1 < n && p_tilde > grid[k + 1] {
+            k += 1;
+        }
+        &self.cells[k.min(BOUND_CELLS - 1)]
     }
 }
 
@@ -478,6 +500,94 @@ pub(super) fn heun_bounds_subset(
     };
     for &j in indices {
         (lower[j], upper[j]) = grid.bound(lower[j], upper[j], k_in[j], k_out[j]);
+    }
+    true
+}
+
+/// Cells of the grid of [`heun_bounds_boxes`].
+const BOX_CELLS: usize = 1;
+
+/// [`Heun::predict_bounds_boxes`]: interval bounds of boxes of coefficients.
+///
+/// With one flow class per DFCU, the first stage of a candidate of coefficients
+/// `(k_in, k_out)` is `f1 = c (k_in u_in - k_out u_out - w)` ([`FirstStage::rate`]), every
+/// operation of which is monotone in each coefficient (a rounded product by a fixed factor
+/// and a rounded difference are monotone): the first stages of the candidates of a box lie
+/// between the values at the box's corners, bit for bit, and so do their predictors
+/// `p~ = p + Ts f1`. The second stage's unit flows are monotone in the chamber pressure
+/// `p~`, so over the box's predictors they lie between their brackets at the two ends of
+/// the predictors' range (from the grid of [`heun_bounds`] over every box's predictors), and
+/// their products with the non-negative coefficients between the products of the ends.
+/// Every later operation is monotone in the flows; the margin is the one of
+/// [`heun_bounds`], of the largest magnitudes of every box.
+pub(super) fn heun_bounds_boxes(
+    step: &ChamberStep,
+    candidates: &SideCandidates,
+    boxes: &[[f64; 4]],
+    lower: &mut [f64],
+    upper: &mut [f64],
+) -> bool {
+    let (Some(classes), Some(second)) = (single_classes(candidates), SecondStage::new(step)) else {
+        return false;
+    };
+    let Some((u_in, u_out)) = FirstStage::new(step, candidates).units else {
+        return false;
+    };
+    if boxes.is_empty() || lower.len() < boxes.len() || upper.len() < boxes.len() {
+        return boxes.is_empty();
+    }
+    let (p, ts) = (second.p, second.ts);
+    let rate = |q: f64| {
+        step.model
+            .pressure_rate(step.bulk_modulus, q, step.position, step.velocity)
+    };
+    // The range of the first stage of each box, into `lower` / `upper`.
+    let mut e = Extremes::EMPTY;
+    let mut zero = 0.0;
+    for ((b, lo), hi) in boxes.iter().zip(lower.iter_mut()).zip(upper.iter_mut()) {
+        let &[i0, i1, o0, o1] = b;
+        if !(0.0 <= i0 && i0 <= i1 && 0.0 <= o0 && o0 <= o1) {
+            return false;
+        }
+        // The net flow's extremes over the box, at its corners.
+        let (a0, a1) = (i0 * u_in, i1 * u_in);
+        let (b0, b1) = (o0 * u_out, o1 * u_out);
+        let q_lo = lt(a0, a1) - gt(b0, b1);
+        let q_hi = gt(a0, a1) - lt(b0, b1);
+        let (r0, r1) = (rate(q_lo), rate(q_hi));
+        let (f_lo, f_hi) = (lt(r0, r1), gt(r0, r1));
+        (*lo, *hi) = (f_lo, f_hi);
+        zero += e.add(f_lo, p + ts * f_lo, i1, o1);
+        zero += e.add(f_hi, p + ts * f_hi, i1, o1);
+    }
+    if zero != 0.0 || !(e.lo <= e.hi) {
+        return false;
+    }
+    let Some(grid) = Grid::new(BOX_CELLS, step, classes, second, &e) else {
+        return false;
+    };
+    let SecondStage {
+        half,
+        gain,
+        volume_flow,
+        ..
+    } = second;
+    for ((b, lo), hi) in boxes.iter().zip(lower.iter_mut()).zip(upper.iter_mut()) {
+        let &[i0, i1, o0, o1] = b;
+        let (f_lo, f_hi) = (*lo, *hi);
+        let [il0, ih0, ol0, oh0] = grid.units_at(p + ts * f_lo);
+        let [il1, ih1, ol1, oh1] = grid.units_at(p + ts * f_hi);
+        let (in_lo, in_hi) = (lt(il0, il1), gt(ih0, ih1));
+        let (out_lo, out_hi) = (lt(ol0, ol1), gt(oh0, oh1));
+        // Products of non-negative coefficients and flows of either sign.
+        let flow_in_lo = lt(i0 * in_lo, i1 * in_lo);
+        let flow_in_hi = gt(i0 * in_hi, i1 * in_hi);
+        let flow_out_lo = lt(o0 * out_lo, o1 * out_lo);
+        let flow_out_hi = gt(o0 * out_hi, o1 * out_hi);
+        let f2_lo = gain * (flow_in_lo - flow_out_hi - volume_flow);
+        let f2_hi = gain * (flow_in_hi - flow_out_lo - volume_flow);
+        *lo = p + half * (f_lo + f2_lo) - grid.margin;
+        *hi = p + half * (f_hi + f2_hi) + grid.margin;
     }
     true
 }

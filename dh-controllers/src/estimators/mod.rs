@@ -62,7 +62,7 @@
 use dh_core::{ChamberStep, ControlContext, Estimator, EstimatorConfig, SideCandidates};
 
 mod bounds;
-use bounds::{heun_bounds, heun_bounds_subset, FirstStage};
+use bounds::{heun_bounds, heun_bounds_boxes, heun_bounds_subset, FirstStage};
 
 /// Inside an `impl Estimator for Wrapper`, forwards the fast path (`predict_bounds` and
 /// `predict_subset`) to the estimator in field `$inner`, so a wrapper that forwards
@@ -128,6 +128,24 @@ macro_rules! forward_estimator_fast_path {
                 step,
                 candidates,
                 indices,
+                lower,
+                upper,
+            )
+        }
+
+        fn predict_bounds_boxes(
+            &self,
+            step: &$crate::__private::ChamberStep,
+            candidates: &$crate::__private::SideCandidates,
+            boxes: &[[f64; 4]],
+            lower: &mut [f64],
+            upper: &mut [f64],
+        ) -> bool {
+            $crate::__private::Estimator::predict_bounds_boxes(
+                &self.$inner,
+                step,
+                candidates,
+                boxes,
                 lower,
                 upper,
             )
@@ -265,6 +283,24 @@ impl Estimator for Heun {
         upper: &mut [f64],
     ) -> bool {
         heun_bounds_subset(step, candidates, indices, lower, upper)
+    }
+
+    /// Bounds of groups of candidates: the first stage is monotone in each coefficient
+    /// (bit for bit, every rounding being monotone), so over a box of coefficients its
+    /// range is at the box's corners, and so is the predictors'; the second stage's unit
+    /// flows over the predictors' range are bracketed by the grid of
+    /// [`predict_bounds`](Estimator::predict_bounds) (spanning the boxes' predictors) at
+    /// the range's ends (the flow law is monotone in the chamber pressure), and the
+    /// products with the coefficients by interval arithmetic. Widened as the other bounds.
+    fn predict_bounds_boxes(
+        &self,
+        step: &ChamberStep,
+        candidates: &SideCandidates,
+        boxes: &[[f64; 4]],
+        lower: &mut [f64],
+        upper: &mut [f64],
+    ) -> bool {
+        heun_bounds_boxes(step, candidates, boxes, lower, upper)
     }
 
     fn predict_subset(

@@ -78,11 +78,13 @@ impl NCandSearchConfig {
         check_at_least_one("n_cand", self.n_cand)?;
         let core = self.settings.build(ctx)?;
         let (a, b) = (core.sides.a.len(), core.sides.b.len());
-        Ok(NCandSearch {
+        let mut search = NCandSearch {
             select_a: SideSelection::new(self.n_cand.min(a), a),
             select_b: SideSelection::new(self.n_cand.min(b), b),
             core,
-        })
+        };
+        search.group();
+        Ok(search)
     }
 }
 
@@ -102,6 +104,15 @@ pub struct NCandSearch {
     /// Eq 7 per side: the kept candidates and the selection's buffers.
     select_a: SideSelection,
     select_b: SideSelection,
+}
+
+impl NCandSearch {
+    /// Groups both sides' candidates for eq 7's warm start (again after their tables
+    /// change).
+    fn group(&mut self) {
+        self.select_a.group(self.core.side(Chamber::A));
+        self.select_b.group(self.core.side(Chamber::B));
+    }
 }
 
 impl ForceController for NCandSearch {
@@ -133,6 +144,7 @@ impl ForceController for NCandSearch {
 
     fn set_valve_conditions(&mut self, conditions: &ValveConditions) -> bool {
         self.core.set_conditions(conditions);
+        self.group();
         true
     }
 

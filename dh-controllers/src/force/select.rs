@@ -2,7 +2,7 @@
 //! `J_side = |p_ref - p_hat| + W_up b^T u`, predicting exactly only the candidates that the
 //! estimator's bounds cannot rule out (see the [parent module](super)).
 
-use dh_core::{ChamberStep, Estimator, SideCandidates};
+use dh_core::{ChamberStep, DfcuTable, Estimator, SideCandidates};
 
 /// Whether a candidate whose cost is at least `least` may still cost at most `bound`: a
 /// NaN bound is never ruled out.
@@ -136,6 +136,8 @@ pub struct SideSelection {
     sized: Vec<usize>,
     /// Per candidate, the stamp (selection count) of the last warm start that held it.
     warm: Vec<u64>,
+    /// The side's candidates in boxes of coefficients (empty: not grouped).
+    groups: Groups,
     /// Selections made, and those the bounds settled (the fast path).
     selections: u64,
     bounded: u64,
@@ -157,9 +159,24 @@ impl SideSelection {
             open: Vec::with_capacity(n),
             sized: vec![0; n],
             warm: vec![u64::MAX; n],
+            groups: Groups::default(),
             selections: 0,
             bounded: 0,
             predicted: 0,
+        }
+    }
+
+    /// Groups the candidates of `side` (the side this selection selects from) into boxes
+    /// of coefficients, so that the warm start rules most of them out a box at a time
+    /// ([`Estimator::predict_bounds_boxes`]); call it again whenever the side's tables
+    /// change (e.g. after [`SideCandidates::refresh`]), or with a side it does not apply
+    /// to, to stop grouping. Only sides whose DFCUs each have one flow class and finite,
+    /// non-negative coefficients are grouped; the selections are the same either way, bit
+    /// for bit. Allocates only the first time (or when the side's size changes).
+    pub fn group(&mut self, side: &SideCandidates) {
+        self.groups.build(side, GROUP_OPENINGS);
+        if self.groups.of.len() != self.warm.len() {
+            self.groups.clear();
         }
     }
 
@@ -276,12 +293,17 @@ impl SideSelection {
         }
         // The candidates whose size term does not rule them out, ascending, into the
         // first `m` entries of `sized` (branchless compaction; `sized` has one entry per
-        // candidate).
+        // candidate); where the side is grouped, only those of the boxes whose bounds do
+        // not rule them out either.
         let sized = &mut self.sized[..n];
         let mut m = 0;
-        for (j, &size) in side.sizes.iter().enumerate().take(n) {
-            sized[m] = j;
-            m += usize::from(weight * size <= t0);
+        if self.groups.filter(q, t0) {
+            m = self.groups.compact(side, weight, t0, sized);
+        } else {
+            for (j, &size) in side.sizes.iter().enumerate().take(n) {
+                sized[m] = j;
+                m += usize::from(weight * size <= t0);
+            }
         }
         let sized = &mut sized[..m];
         if !estimator.predict_bounds_subset(step, side, sized, &mut self.lower, &mut self.upper) {
@@ -370,5 +392,215 @@ impl SideSelection {
             }
         }
         estimator.predict_subset(step, side, &self.open, pred)
+    }
+}
+
+/// Openings of each DFCU per box of [`SideSelection::group`] (consecutive by coefficient).
+const GROUP_OPENINGS: usize = 3;
+
+/// A side's candidates in boxes: the inlet's openings sorted by coefficient and cut into
+/// runs of consecutive ones, the outlet's likewise, and a box per pair of runs.
+#[derive(Debug, Clone, Default)]
+struct Groups {
+    /// Per box, `[inlet_lo, inlet_hi, outlet_lo, outlet_hi]` (the coefficients' ranges).
+    boxes: Vec<[f64; 4]>,
+    /// Per box, its candidates' least size.
+    sizes: Vec<f64>,
+    /// Per candidate, its box.
+    of: Vec<u32>,
+    /// Per box, whether its bounds leave it in the selection (see [`filter`](Self::filter)).
+    alive: Vec<bool>,
+    /// The boxes bounded (those their sizes leave), their indices and their bounds.
+    list: Vec<[f64; 4]>,
+    index: Vec<usize>,
+    lower: Vec<f64>,
+    upper: Vec<f64>,
+    /// Buffers of [`build`](Self::build): openings sorted by coefficient, and per opening
+    /// its run.
+    order: Vec<usize>,
+    run_in: Vec<u32>,
+    run_out: Vec<u32>,
+    /// Per run, `(coefficient lo, hi, least size)`.
+    runs_in: Vec<(f64, f64, f64)>,
+    runs_out: Vec<(f64, f64, f64)>,
+    /// Whether both DFCUs' openings are in ascending order of coefficient already (then
+    /// each run is a range of openings, starting at `starts_*[r]`, ending at
+    /// `starts_*[r + 1]`).
+    ranges: bool,
+    starts_in: Vec<usize>,
+    starts_out: Vec<usize>,
+}
+
+impl Groups {
+    /// No boxes: the selection proceeds candidate by candidate.
+    fn clear(&mut self) {
+        self.boxes.clear();
+        self.sizes.clear();
+        self.of.clear();
+    }
+
+    /// The boxes of `side`, runs of `per_run` openings; none (cleared) if a DFCU has
+    /// several flow classes or a coefficient or size is not finite or is negative.
+    fn build(&mut self, side: &SideCandidates, per_run: usize) {
+        self.clear();
+        let ok = |t: &DfcuTable| {
+            t.classes.len() == 1
+                && t.coefficients.len() == t.len()
+                && t.sizes.len() == t.len()
+                && t.coefficients
+                    .iter()
+                    .chain(&t.sizes)
+                    .all(|&v| v >= 0.0 && v.is_finite())
+        };
+        if !(ok(&side.inlet) && ok(&side.outlet)) || side.len() > u32::MAX as usize {
+            return;
+        }
+        let per_run = per_run.max(1);
+        let ranges_in = Self::runs(
+            &side.inlet,
+            per_run,
+            &mut self.order,
+            &mut self.run_in,
+            &mut self.runs_in,
+            &mut self.starts_in,
+        );
+        let ranges_out = Self::runs(
+            &side.outlet,
+            per_run,
+            &mut self.order,
+            &mut self.run_out,
+            &mut self.runs_out,
+            &mut self.starts_out,
+        );
+        self.ranges = ranges_in && ranges_out;
+        let n_out = self.runs_out.len();
+        for &(i0, i1, si) in &self.runs_in {
+            for &(o0, o1, so) in &self.runs_out {
+                self.boxes.push([i0, i1, o0, o1]);
+                // A candidate's size is the rounded sum of its openings' (monotone in each).
+                self.sizes.push(si + so);
+            }
+        }
+        let n_boxes = self.boxes.len();
+        for &ri in &self.run_in {
+            for &ro in &self.run_out {
+                self.of.push(ri * n_out as u32 + ro);
+            }
+        }
+        for v in [&mut self.lower, &mut self.upper] {
+            v.clear();
+            v.resize(n_boxes, 0.0);
+        }
+        self.alive.clear();
+        self.alive.resize(n_boxes, true);
+        self.list.clear();
+        self.list.resize(n_boxes, [0.0; 4]);
+        self.index.clear();
+        self.index.resize(n_boxes, 0);
+    }
+
+    /// The runs of `per_run` openings of `t` consecutive by coefficient: per opening its
+    /// run, per run its coefficients' range, least size and first opening (`starts`, with
+    /// the number of openings last). Returns whether the openings are in ascending order
+    /// of coefficient already (each run a range of openings).
+    fn runs(
+        t: &DfcuTable,
+        per_run: usize,
+        order: &mut Vec<usize>,
+        run_of: &mut Vec<u32>,
+        runs: &mut Vec<(f64, f64, f64)>,
+        starts: &mut Vec<usize>,
+    ) -> bool {
+        let k = &t.coefficients;
+        order.clear();
+        order.extend(0..t.len());
+        order.sort_unstable_by(|&a, &b| k[a].total_cmp(&k[b]).then(a.cmp(&b)));
+        run_of.clear();
+        run_of.resize(t.len(), 0);
+        runs.clear();
+        starts.clear();
+        for (r, chunk) in order.chunks(per_run).enumerate() {
+            let least = chunk.iter().fold(f64::INFINITY, |m, &o| m.min(t.sizes[o]));
+            runs.push((k[chunk[0]], k[chunk[chunk.len() - 1]], least));
+            starts.push(r * per_run);
+            for &o in chunk {
+                run_of[o] = r as u32;
+            }
+        }
+        starts.push(t.len());
+        order.iter().enumerate().all(|(r, &o)| r == o)
+    }
+
+    /// The candidates of the boxes left `alive` whose size term is at most `t0`,
+    /// ascending, into the front of `sized` (one entry per candidate); returns their
+    /// number.
+    fn compact(&self, side: &SideCandidates, weight: f64, t0: f64, sized: &mut [usize]) -> usize {
+        let n = side.len().min(sized.len());
+        let mut m = 0;
+        if !self.ranges {
+            let of = &self.of[..n];
+            for ((j, &size), &g) in side.sizes[..n].iter().enumerate().zip(of) {
+                sized[m] = j;
+                m += usize::from((weight * size <= t0) & self.alive[g as usize]);
+            }
+            return m;
+        }
+        // Runs are ranges of openings: row by row (inlet opening), the alive boxes' ranges
+        // of outlet openings, ascending.
+        let (n_out, n_runs) = (side.outlet.len(), self.runs_out.len());
+        let sizes = &side.sizes[..n];
+        for (r, w) in self.starts_in.windows(2).enumerate() {
+            let alive = &self.alive[r * n_runs..(r + 1) * n_runs];
+            for i in w[0]..w[1] {
+                let row = i * n_out;
+                for (o, &live) in self.starts_out.windows(2).zip(alive) {
+                    if live {
+                        for j in row + o[0]..row + o[1] {
+                            sized[m] = j;
+                            m += usize::from(weight * sizes[j] <= t0);
+                        }
+                    }
+                }
+            }
+        }
+        m
+    }
+
+    /// Marks in `alive` the boxes that may hold a candidate costing at most `t0`: those
+    /// whose least size term is at most `t0` and whose least cost, from the estimator's
+    /// bounds of the box ([`Estimator::predict_bounds_boxes`]), is at most `t0` (any box,
+    /// if the estimator has no such bounds). `false` if the side is not grouped.
+    fn filter(&mut self, q: &SideProblem<'_>, t0: f64) -> bool {
+        if self.boxes.is_empty() {
+            return false;
+        }
+        let mut m = 0;
+        for (k, ((b, &size), alive)) in self
+            .boxes
+            .iter()
+            .zip(&self.sizes)
+            .zip(self.alive.iter_mut())
+            .enumerate()
+        {
+            *alive = q.weight * size <= t0;
+            if *alive {
+                self.list[m] = *b;
+                self.index[m] = k;
+                m += 1;
+            }
+        }
+        if q.estimator.predict_bounds_boxes(
+            q.step,
+            q.side,
+            &self.list[..m],
+            &mut self.lower,
+            &mut self.upper,
+        ) {
+            for ((&k, &lo), &hi) in self.index[..m].iter().zip(&self.lower).zip(&self.upper) {
+                let (least, _) = cost_range(q.p_ref, lo, hi, q.weight, self.sizes[k]);
+                self.alive[k] = may_reach(least, t0);
+            }
+        }
+        true
     }
 }
