@@ -1,7 +1,7 @@
 //! Conformance checks of one-step estimators ([`EstimatorConfig`] and the [`Estimator`] it
 //! builds): their fast path, [`Estimator::predict_subset`],
-//! [`Estimator::predict_bounds`] and [`Estimator::predict_bounds_subset`], must agree with
-//! [`Estimator::predict`].
+//! [`Estimator::predict_bounds`], [`Estimator::predict_bounds_subset`] and
+//! [`Estimator::predict_bounds_boxes`], must agree with [`Estimator::predict`].
 //!
 //! Each check builds the estimator against `ctx`, tabulates both chamber sides of
 //! `ctx.valve` ([`SideCandidates`]) and, for each of `inputs` (e.g. from
@@ -31,7 +31,10 @@ super::checks! {
     /// for every candidate `j`, where `p` is what [`Estimator::predict`] writes; and
     /// whenever [`Estimator::predict_bounds_subset`] returns true for one of the index
     /// sets of [`subset_matches_predict`], the same for every chosen `j`, every other entry
-    /// left alone, and every prediction finite. An estimator that always returns false
+    /// left alone, and every prediction finite; and whenever
+    /// [`Estimator::predict_bounds_boxes`] returns true for boxes of coefficients (on a
+    /// side whose DFCUs each have one flow class), the bounds of each box bracket the
+    /// prediction of every candidate inside it. An estimator that always returns false
     /// passes.
     fn bounds_bracket;
 }
@@ -108,6 +111,41 @@ fn subsets(n: usize, seed: u64) -> Vec<Vec<usize>> {
         (1..n).step_by(3).collect(),
         random,
     ]
+}
+
+/// The boxes of coefficients [`bounds_bracket`] asks [`Estimator::predict_bounds_boxes`]
+/// for, on a side whose DFCUs each have one flow class (none otherwise): the whole side's,
+/// the ranges of runs of four candidates of each of [`subsets`], and single candidates'.
+fn coefficient_boxes(side: &SideCandidates, seed: u64) -> Vec<[f64; 4]> {
+    if side.inlet.classes.len() != 1 || side.outlet.classes.len() != 1 || side.len() == 0 {
+        return Vec::new();
+    }
+    let (k_in, k_out) = (&side.inlet_coefficients, &side.outlet_coefficients);
+    let range = |of: &[usize]| {
+        of.iter().fold(
+            [
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+            ],
+            |[a, b, c, d], &j| {
+                [
+                    a.min(k_in[j]),
+                    b.max(k_in[j]),
+                    c.min(k_out[j]),
+                    d.max(k_out[j]),
+                ]
+            },
+        )
+    };
+    let n = side.len();
+    let mut boxes = vec![range(&(0..n).collect::<Vec<_>>())];
+    for indices in subsets(n, seed) {
+        boxes.extend(indices.chunks(4).map(range));
+    }
+    boxes.extend((0..n).step_by(7).map(|j| range(&[j])));
+    boxes
 }
 
 /// A value no estimator writes: the entries `predict_subset` must leave alone hold it.
@@ -214,6 +252,28 @@ impl Run<'_, dyn EstimatorConfig + '_, ControlContext<'_>, Measurements> {
                         ))));
                     }
                     bracket("predict_bounds_subset", &lower, &upper, &indices)?;
+                }
+            }
+            let boxes = coefficient_boxes(p.side, p.k as u64);
+            let (mut lower, mut upper) = (vec![f64::NAN; boxes.len()], vec![f64::NAN; boxes.len()]);
+            if !boxes.is_empty()
+                && p.estimator
+                    .predict_bounds_boxes(&p.step, p.side, &boxes, &mut lower, &mut upper)
+            {
+                let (k_in, k_out) = (&p.side.inlet_coefficients, &p.side.outlet_coefficients);
+                for (g, (b, (&lo, &hi))) in boxes.iter().zip(lower.iter().zip(&upper)).enumerate() {
+                    for (j, &want) in p.full.iter().enumerate() {
+                        let inside =
+                            (b[0]..=b[1]).contains(&k_in[j]) && (b[2]..=b[3]).contains(&k_out[j]);
+                        // Also false for NaN, which brackets nothing.
+                        if inside && !(lo <= want && want <= hi) {
+                            return Err(self.fail(p.at(format!(
+                                "candidate {j}: the bounds [{lo:e}, {hi:e}] of \
+                                 predict_bounds_boxes' box {g} ({b:?}) do not bracket the \
+                                 prediction {want:e}"
+                            ))));
+                        }
+                    }
                 }
             }
             Ok(())

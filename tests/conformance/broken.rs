@@ -273,6 +273,8 @@ enum EstimatorBug {
     BoundsAbove,
     /// Its subset predictions are one unit in the last place off.
     SubsetOff,
+    /// Its bounds of boxes of candidates are Heun's lower bounds alone (no width).
+    BoxesFlat,
 }
 
 /// A broken estimator keeps no state: the description is its own runtime.
@@ -310,6 +312,21 @@ impl Estimator for Broken<EstimatorBug> {
         Heun {}.predict_bounds(step, candidates, lower, upper)
     }
 
+    fn predict_bounds_boxes(
+        &self,
+        step: &ChamberStep,
+        candidates: &SideCandidates,
+        boxes: &[[f64; 4]],
+        lower: &mut [f64],
+        upper: &mut [f64],
+    ) -> bool {
+        let done = Heun {}.predict_bounds_boxes(step, candidates, boxes, lower, upper);
+        if self.bug == EstimatorBug::BoxesFlat {
+            upper.copy_from_slice(lower);
+        }
+        done
+    }
+
     fn predict_subset(
         &self,
         step: &ChamberStep,
@@ -338,6 +355,9 @@ fn each_broken_estimator_fails_its_check() {
         EstimatorBug::SubsetOff => fails estimator::subset_matches_predict
             ["candidate 0: predict_subset wrote"],
             passes [bounds_bracket];
+        EstimatorBug::BoxesFlat => fails estimator::bounds_bracket
+            ["predict_bounds_boxes' box"],
+            passes [subset_matches_predict];
     }
 }
 
