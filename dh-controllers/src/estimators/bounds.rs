@@ -205,21 +205,21 @@ impl SecondStage {
 }
 
 /// The grid of [`heun_bounds`] over the range of the predictors, its cells' bounds of the
-/// unit flows, and the margin.
-struct Grid {
+/// unit flows, and the margin; of at most `C` cells (the grid point `g[k]` is the start of
+/// cell `k`, the last one the predictors' greatest), so that a grid of few cells is small to build and move.
+struct Grid<const C: usize> {
     second: SecondStage,
     lo: f64,
     scale: f64,
-    /// The number of cells used, at most `BOUND_CELLS`.
+    /// The number of cells used, at most `C`.
     n: usize,
-    grid: [f64; BOUND_CELLS + 1],
-    cells: [Cell; BOUND_CELLS],
+    cells: [Cell; C],
     margin: f64,
 }
 
-impl Grid {
-    /// The grid of `n` cells (at most `BOUND_CELLS`) for the extremes `e`; `None` if the
-    /// margin is not finite.
+impl<const C: usize> Grid<C> {
+    /// The grid of `n` cells (at most `C`) for the extremes `e`; `None` if the margin is
+    /// not finite.
     fn new(
         n: usize,
         step: &ChamberStep,
@@ -231,44 +231,40 @@ impl Grid {
         let (lo, hi) = (e.lo, e.hi);
         // The grid `g[k] = lo + k delta`, ending exactly at `hi`, and on each cell the
         // bounds of the two unit flows.
-        let n = n.clamp(1, BOUND_CELLS);
+        let n = n.clamp(1, C);
         let delta = (hi - lo) / n as f64;
         let scale = if delta > 0.0 { 1.0 / delta } else { 0.0 };
-        let mut grid = [0.0; BOUND_CELLS + 1];
-        let mut at_in = [(0.0, 0.0); BOUND_CELLS + 1];
-        let mut at_out = [(0.0, 0.0); BOUND_CELLS + 1];
-        let (mut u_in_max, mut u_out_max) = (0.0f64, 0.0f64);
-        for k in 0..=n {
-            let g = if k == n { hi } else { lo + k as f64 * delta };
-            grid[k] = g;
-            // The inlet's chamber port is Y, the outlet's X.
-            let (u, _, d) = inlet.unit_flow_with_slopes(step.supply_pressure, g);
-            at_in[k] = (u, d);
-            let (v, d, _) = outlet.unit_flow_with_slopes(g, step.tank_pressure);
-            at_out[k] = (v, d);
-            u_in_max = u_in_max.max(u.abs());
-            u_out_max = u_out_max.max(v.abs());
-        }
         let kinks_in = inlet.kinks(step.supply_pressure);
         let kinks_out = outlet.kinks(step.tank_pressure);
-        let mut cells = [Cell::default(); BOUND_CELLS];
-        for (k, cell) in cells.iter_mut().enumerate().take(n) {
-            let (g0, g1) = (grid[k], grid[k + 1]);
-            let (u_in, s_in, in_lo, in_hi) =
-                UnitBound::of(g0, g1, at_in[k], at_in[k + 1], &kinks_in);
-            let (u_out, s_out, out_lo, out_hi) =
-                UnitBound::of(g0, g1, at_out[k], at_out[k + 1], &kinks_out);
-            *cell = Cell {
-                start: g0,
-                u_in,
-                s_in,
-                in_lo,
-                in_hi,
-                u_out,
-                s_out,
-                out_lo,
-                out_hi,
-            };
+        let mut cells = [Cell::default(); C];
+        let (mut u_in_max, mut u_out_max) = (0.0f64, 0.0f64);
+        let mut last = (0.0, (0.0, 0.0), (0.0, 0.0));
+        for k in 0..=n {
+            let g = if k == n { hi } else { lo + k as f64 * delta };
+            // The inlet's chamber port is Y, the outlet's X.
+            let (u, _, d) = inlet.unit_flow_with_slopes(step.supply_pressure, g);
+            let at_in = (u, d);
+            let (v, d, _) = outlet.unit_flow_with_slopes(g, step.tank_pressure);
+            let at_out = (v, d);
+            u_in_max = u_in_max.max(u.abs());
+            u_out_max = u_out_max.max(v.abs());
+            if k > 0 {
+                let (g0, in0, out0) = last;
+                let (u_in, s_in, in_lo, in_hi) = UnitBound::of(g0, g, in0, at_in, &kinks_in);
+                let (u_out, s_out, out_lo, out_hi) = UnitBound::of(g0, g, out0, at_out, &kinks_out);
+                cells[(k - 1).min(C - 1)] = Cell {
+                    start: g0,
+                    u_in,
+                    s_in,
+                    in_lo,
+                    in_hi,
+                    u_out,
+                    s_out,
+                    out_lo,
+                    out_hi,
+                };
+            }
+            last = (g, at_in, at_out);
         }
         // One margin for the side, from the largest magnitude of every term of the
         // prediction: it covers any rounding of the exact evaluation and of the bounds (of
@@ -288,7 +284,6 @@ impl Grid {
             n,
             lo,
             scale,
-            grid,
             cells,
             margin,
         })
@@ -339,20 +334,20 @@ impl Grid {
     /// The cell `[g[k], g[k + 1]]` holding `p_tilde`.
     #[inline(always)]
     fn cell(&self, p_tilde: f64) -> &Cell {
-        let grid = &self.grid;
         // The cell [g[k], g[k + 1]] holding p~.
         // `(e as usize).min(n - 1)`, bit for bit (NaN and negatives to 0, the cast
         // saturating), through the cheaper signed cast.
-        // No change (`n <= BOUND_CELLS` already); it spares the bounds checks below.
-        let n = self.n.min(BOUND_CELLS);
+        // No change (`n <= C` already); it spares the bounds checks below. `g[k]` is the
+        // start of cell `k` for `k < n`.
+        let n = self.n.min(C);
         let mut k = (((p_tilde - self.lo) * self.scale) as i64).clamp(0, n as i64 - 1) as usize;
-        while k > 0 && p_tilde < grid[k] {
+        while k > 0 && p_tilde < self.cells[k].start {
             k -= 1;
         }
-        while k + 1 < n && p_tilde > grid[k + 1] {
+        while k + 1 < n && p_tilde > self.cells[k + 1].start {
             k += 1;
         }
-        &self.cells[k.min(BOUND_CELLS - 1)]
+        &self.cells[k.min(C - 1)]
     }
 }
 
@@ -397,7 +392,7 @@ pub(super) fn heun_bounds(
         *pt = p + ts * f1;
     }
     let Some(grid) = Extremes::of(lower, upper, candidates)
-        .and_then(|e| Grid::new(cells_for(lower.len()), step, classes, second, &e))
+        .and_then(|e| Grid::<BOUND_CELLS>::new(cells_for(lower.len()), step, classes, second, &e))
     else {
         return false;
     };
@@ -489,7 +484,7 @@ pub(super) fn heun_bounds_subset(
     if zero != 0.0 {
         return false;
     }
-    let Some(grid) = Grid::new(
+    let Some(grid) = Grid::<SUBSET_CELLS>::new(
         SUBSET_CELLS.min(cells_for(indices.len())),
         step,
         classes,
@@ -563,7 +558,7 @@ pub(super) fn heun_bounds_boxes(
     if zero != 0.0 || !(e.lo <= e.hi) {
         return false;
     }
-    let Some(grid) = Grid::new(BOX_CELLS, step, classes, second, &e) else {
+    let Some(grid) = Grid::<BOX_CELLS>::new(BOX_CELLS, step, classes, second, &e) else {
         return false;
     };
     let SecondStage {
