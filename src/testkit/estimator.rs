@@ -117,7 +117,7 @@ fn subsets(n: usize, seed: u64) -> Vec<Vec<usize>> {
 /// for, on a side whose DFCUs each have one flow class (none otherwise): the whole side's,
 /// the ranges of runs of four candidates of each of [`subsets`], and single candidates'.
 fn coefficient_boxes(side: &SideCandidates, seed: u64) -> Vec<[f64; 4]> {
-    if side.inlet.classes.len() != 1 || side.outlet.classes.len() != 1 || side.len() == 0 {
+    if side.inlet.classes.len() != 1 || side.outlet.classes.len() != 1 || side.is_empty() {
         return Vec::new();
     }
     let (k_in, k_out) = (&side.inlet_coefficients, &side.outlet_coefficients);

@@ -49,11 +49,13 @@ const SMALL_SIDE_CELLS: usize = 8;
 const SMALL_SIDE: usize = 400;
 
 /// Cells of the grid of [`Heun`]'s bounds of a subset ([`heun_bounds_subset`]): the
-/// N_cand search's warm start bounds only the candidates its size terms leave (about 120
-/// of the paper's 289 a side), whose bounds need to settle only the few near the kept
-/// ones. Each grid point costs two evaluations of the flow law (more than an exact
-/// prediction); on the paper's 250 kg tracking run 4 cells predict 6.89 candidates a side
-/// and step exactly, 8 cells 6.86.
+/// N_cand search's warm start bounds only the candidates its size terms and its boxes
+/// ([`heun_bounds_boxes`]) leave (about 36 of the paper's 289 a side), whose bounds need to
+/// settle only the few near the kept ones. Each grid point costs two evaluations of the
+/// flow law (more than an exact prediction); on the paper's 250 kg tracking run one cell
+/// predicts 6.92 candidates a side and step exactly (4 cells, before the boxes: 6.89), and
+/// on the `ncand6_equal_4x16` bench 1, 2 and 3 cells cost 51.0k, 52.5k and 53.7k
+/// instructions a step (callgrind, before the grid's capacity became a parameter).
 const SUBSET_CELLS: usize = 1;
 
 /// Relative widening of [`Heun`]'s bounds.
@@ -499,7 +501,10 @@ pub(super) fn heun_bounds_subset(
     true
 }
 
-/// Cells of the grid of [`heun_bounds_boxes`].
+/// Cells of the grid of [`heun_bounds_boxes`]: its bounds need to rule out only the boxes
+/// far from the kept candidates, and each grid point costs two evaluations of the flow
+/// law; on the `ncand6_equal_4x16` bench 1, 2 and 4 cells cost 55.0k, 55.9k and 58.4k
+/// instructions a step (callgrind, with 4 cells for the subset's bounds).
 const BOX_CELLS: usize = 1;
 
 /// [`Heun::predict_bounds_boxes`]: interval bounds of boxes of coefficients.
@@ -555,7 +560,8 @@ pub(super) fn heun_bounds_boxes(
         zero += e.add(f_lo, p + ts * f_lo, i1, o1);
         zero += e.add(f_hi, p + ts * f_hi, i1, o1);
     }
-    if zero != 0.0 || !(e.lo <= e.hi) {
+    // With at least one box and every predictor finite, `e.lo <= e.hi`.
+    if zero != 0.0 {
         return false;
     }
     let Some(grid) = Grid::<BOX_CELLS>::new(BOX_CELLS, step, classes, second, &e) else {

@@ -260,6 +260,9 @@ impl SideSelection {
     /// bounded ([`Estimator::predict_bounds_subset`], whose `true` also promises that
     /// every prediction is finite, so that no candidate left out has a NaN cost) and the
     /// selection proceeds as [`select_bounded`](Self::select_bounded) does among them.
+    /// Where the side is grouped ([`group`](Self::group)), a box of candidates whose least
+    /// cost, from the estimator's bounds of the box ([`Estimator::predict_bounds_boxes`]),
+    /// exceeds `t0` is left out whole, by the same argument.
     /// Returns the number of candidates predicted exactly, or `None` (nothing selected) if
     /// the estimator cannot bound or predict a subset or an input is not finite.
     fn select_warm(&mut self, q: &SideProblem<'_>, pred: &mut [f64]) -> Option<usize> {
@@ -395,7 +398,10 @@ impl SideSelection {
     }
 }
 
-/// Openings of each DFCU per box of [`SideSelection::group`] (consecutive by coefficient).
+/// Openings of each DFCU per box of [`SideSelection::group`] (consecutive by coefficient):
+/// on the `ncand6_equal_4x16` bench (the paper's 17 openings a DFCU) runs of 2, 3, 4 and 6
+/// cost 60.8k, 55.0k, 56.7k and 63.1k instructions a step (callgrind, one-cell box grid,
+/// 4 cells for the subset's bounds).
 const GROUP_OPENINGS: usize = 3;
 
 /// A side's candidates in boxes: the inlet's openings sorted by coefficient and cut into
@@ -555,9 +561,10 @@ impl Groups {
                 let row = i * n_out;
                 for (o, &live) in self.starts_out.windows(2).zip(alive) {
                     if live {
-                        for j in row + o[0]..row + o[1] {
+                        let first = row + o[0];
+                        for (j, &size) in (first..).zip(&sizes[first..row + o[1]]) {
                             sized[m] = j;
-                            m += usize::from(weight * sizes[j] <= t0);
+                            m += usize::from(weight * size <= t0);
                         }
                     }
                 }
