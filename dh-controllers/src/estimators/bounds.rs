@@ -221,7 +221,9 @@ struct Grid<const C: usize> {
 
 impl<const C: usize> Grid<C> {
     /// The grid of `n` cells (at most `C`) for the extremes `e`; `None` if the margin is
-    /// not finite.
+    /// not finite. Not inlined: inlined into [`heun_bounds`], it made that function's
+    /// per-candidate passes slower (callgrind, the exhaustive search's step).
+    #[inline(never)]
     fn new(
         n: usize,
         step: &ChamberStep,
