@@ -605,7 +605,8 @@ impl Groups {
         ) {
             for ((&k, &lo), &hi) in self.index[..m].iter().zip(&self.lower).zip(&self.upper) {
                 let (least, _) = cost_range(q.p_ref, lo, hi, q.weight, self.sizes[k]);
-                self.alive[k] = may_reach(least, t0);
+                // A NaN bound rules nothing out (`cost_range`'s `min` would skip it).
+                self.alive[k] = may_reach(least, t0) | lo.is_nan() | hi.is_nan();
             }
         }
         true
