@@ -67,7 +67,7 @@ pub struct ControlContext<'a> {
 /// of the side's two DFCUs, as flat tables.
 ///
 /// Candidate `j` pairs inlet opening `j / n_outlet` with outlet opening `j % n_outlet`.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct SideCandidates {
     /// Which chamber.
     pub chamber: Chamber,
@@ -81,6 +81,21 @@ pub struct SideCandidates {
     pub outlet_coefficients: Vec<f64>,
     /// Size `b^T (u_in + u_out)` per candidate.
     pub sizes: Vec<f64>,
+    /// Counts the [`refresh`](Self::refresh)es, so that what was derived from the tables
+    /// (e.g. a search's groups of candidates) can tell that they changed since.
+    revision: u64,
+}
+
+/// Equal tables (the [`revision`](SideCandidates::revision) is not compared).
+impl PartialEq for SideCandidates {
+    fn eq(&self, other: &Self) -> bool {
+        self.chamber == other.chamber
+            && self.inlet == other.inlet
+            && self.outlet == other.outlet
+            && self.inlet_coefficients == other.inlet_coefficients
+            && self.outlet_coefficients == other.outlet_coefficients
+            && self.sizes == other.sizes
+    }
 }
 
 impl SideCandidates {
@@ -106,7 +121,14 @@ impl SideCandidates {
             inlet_coefficients,
             outlet_coefficients,
             sizes,
+            revision: 0,
         })
+    }
+
+    /// How many times [`refresh`](Self::refresh) has rewritten the tables: anything derived
+    /// from them and stamped with this number is stale once it differs.
+    pub fn revision(&self) -> u64 {
+        self.revision
     }
 
     /// Recomputes the per-candidate tables (coefficients and sizes) from the inlet and
@@ -126,6 +148,7 @@ impl SideCandidates {
                 self.sizes[j] = self.inlet.sizes[i] + self.outlet.sizes[o];
             }
         }
+        self.revision = self.revision.wrapping_add(1);
     }
 
     /// Checks that the side of `chamber` with these inlet and outlet tables has at most

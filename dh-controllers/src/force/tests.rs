@@ -368,3 +368,41 @@ fn fault_aware_searches_stay_exact() {
         }
     }
 }
+
+/// A selection grouped before the tables changed (a fault set through the core, no
+/// regrouping) does not use its stale boxes: it keeps what an ungrouped selection keeps.
+#[test]
+fn stale_groups_are_not_used() {
+    use dh_core::faults::conditions_of;
+    use dh_core::{Chamber, FaultKind, Path, ValveFault};
+    let g = CylinderGeometry::paper();
+    let valve = dh_valves::paper_equal_4x16();
+    let ctx = context_for(&g, &valve);
+    let mut core = NCandSearchConfig::paper().settings.build(&ctx).unwrap();
+    let mut stale = SideSelection::for_side(6, core.side(Chamber::A));
+    let revision = core.side(Chamber::A).revision();
+    // Half of PA's valves stuck open: the re-coded openings flow far more than before.
+    let faults: Vec<ValveFault> = (0..8)
+        .map(|v| ValveFault::new(Path::PA, v, FaultKind::StuckOpen, 0.0))
+        .collect();
+    core.set_conditions(&conditions_of(&faults));
+    assert_ne!(core.side(Chamber::A).revision(), revision);
+    let mut fresh = SideSelection::new(6, core.side(Chamber::A).len());
+    let mut regrouped = SideSelection::for_side(6, core.side(Chamber::A));
+    for (k, (m, f)) in samples(200).iter().enumerate() {
+        let refs = core.references(m, *f);
+        let (step_a, _) = core.steps(m);
+        let mut kept = Vec::new();
+        for s in [&mut stale, &mut fresh, &mut regrouped] {
+            core.select(Chamber::A, s, &step_a, refs.0);
+            let p: Vec<f64> = s
+                .kept()
+                .iter()
+                .map(|&j| core.prediction_of(Chamber::A, j))
+                .collect();
+            kept.push((s.kept().to_vec(), p));
+        }
+        assert_eq!(kept[0], kept[1], "sample {k}");
+        assert_eq!(kept[2], kept[1], "sample {k}");
+    }
+}

@@ -43,10 +43,9 @@ impl SwitchingNCandConfig {
         check_at_least_one("n_cand", self.n_cand)?;
         check_non_negative("switch_weight", self.switch_weight)?;
         let core = self.search.build(ctx).within("search")?;
-        let (na, nb) = (core.side(Chamber::A).len(), core.side(Chamber::B).len());
         Ok(SwitchingNCand {
-            keep_a: SideSelection::new(self.n_cand, na),
-            keep_b: SideSelection::new(self.n_cand, nb),
+            keep_a: SideSelection::for_side(self.n_cand, core.side(Chamber::A)),
+            keep_b: SideSelection::for_side(self.n_cand, core.side(Chamber::B)),
             switch_weight: self.switch_weight,
             previous: ValveCommand::default(),
             core,
