@@ -372,13 +372,47 @@ fn metrics_are_computed_at_the_full_rate_whatever_the_trace_keeps() {
     assert!(full.total_switches() > 10 * of_thin.total_switches());
 }
 
+/// An estimator whose every prediction is infinite (a plug-in gone wrong).
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+struct InfiniteConfig;
+
+#[derive(Debug, Clone)]
+struct Infinite;
+
+#[typetag::serde(name = "test_infinite_estimator")]
+impl dh::core::EstimatorConfig for InfiniteConfig {
+    fn build(
+        &self,
+        _: &dh::core::ControlContext<'_>,
+    ) -> dh::core::Result<Box<dyn dh::core::Estimator>> {
+        Ok(Box::new(Infinite))
+    }
+}
+
+impl dh::core::Estimator for Infinite {
+    fn predict(&self, _: &dh::core::ChamberStep, _: &dh::core::SideCandidates, out: &mut [f64]) {
+        out.fill(f64::INFINITY);
+    }
+    fn order(&self) -> u32 {
+        1
+    }
+}
+
 #[test]
 fn a_non_finite_prediction_stops_the_run_naming_it() {
+    let mut s = presets::paper_tracking(250.0);
+    let mut c = dh::controllers::NCandSearchConfig::paper();
+    c.settings.estimator = Box::new(InfiniteConfig);
+    s.controller = Box::new(c);
+    let e = s.simulate().unwrap_err();
+    assert!(!e.is_input());
+    assert!(e.to_string().contains("predicted pressure A"), "{e}");
+    // A B_hat so large that the paper's estimator would overflow is refused when built.
     let mut s = presets::paper_tracking(250.0);
     let mut c = dh::controllers::NCandSearchConfig::paper();
     c.settings.bulk_modulus_estimate = 1e308;
     s.controller = Box::new(c);
     let e = s.simulate().unwrap_err();
-    assert!(!e.is_input());
-    assert!(e.to_string().contains("predicted pressure A"), "{e}");
+    assert!(e.is_input(), "{e}");
+    assert!(e.to_string().contains("bulk_modulus_estimate"), "{e}");
 }

@@ -143,6 +143,12 @@ fn bad_set_keys_and_values() {
             "plant.bulk_modulus=-inf",
             &["plant.bulk_modulus=-inf", "finite"],
         ),
+        // Refused when built, not failing the run at t = 0 (exit 1).
+        (
+            "simulate",
+            "controller.bulk_modulus_estimate=1e308",
+            &["controller.bulk_modulus_estimate", "1e12 Pa"],
+        ),
         ("robust", "mass_maxx=600", &["did you mean `mass_max`"]),
         (
             "robust",

@@ -67,8 +67,8 @@
 use dh_core::error::{check_non_negative, check_positive};
 use dh_core::{
     build_tables, pressure_references, Chamber, ChamberModel, ChamberStep, ControlContext,
-    DfcuRealisation, Estimator, EstimatorConfig, Measurements, Path, PerPath, Prediction, Result,
-    SideCandidates, ValveCommand, ValveConditions, Within,
+    DfcuRealisation, DhError, Estimator, EstimatorConfig, Measurements, Path, PerPath, Prediction,
+    Result, SideCandidates, ValveCommand, ValveConditions, Within,
 };
 
 use crate::estimators::HeunConfig;
@@ -87,6 +87,11 @@ pub use exhaustive::{ExhaustiveSearch, ExhaustiveSearchConfig, MAX_EXHAUSTIVE_CO
 pub use ncand::{NCandSearch, NCandSearchConfig};
 use select::SideProblem;
 pub use select::SideSelection;
+
+/// The largest `bulk_modulus_estimate` (Pa) a search accepts: 1e12, far above any liquid's
+/// (the paper's oil 1.2 to 1.5e9, water 2.2e9, steel itself 2e11), so that a study of a
+/// wrong estimate is never refused; above it the one-step predictions would overflow.
+pub const MAX_BULK_MODULUS_ESTIMATE: f64 = 1e12;
 
 /// The settings both searches share: the controller's model of the oil, the weights of
 /// eq 7 and 8 and the one-step estimator. In a built-in search's scenario table they are
@@ -123,10 +128,22 @@ impl SearchSettings {
         }
     }
 
-    /// Validates the settings and builds the estimator and the per-side tables: the
+    /// Validates the settings (`bulk_modulus_estimate` positive and at most
+    /// [`MAX_BULK_MODULUS_ESTIMATE`], the weights non-negative) and builds the estimator and
+    /// the per-side tables: the
     /// machinery of a search, for the built-in searches and for custom ones.
     pub fn build(&self, ctx: &ControlContext<'_>) -> Result<SearchCore> {
         check_positive("bulk_modulus_estimate", self.bulk_modulus_estimate)?;
+        if self.bulk_modulus_estimate > MAX_BULK_MODULUS_ESTIMATE {
+            return Err(DhError::InvalidConfig {
+                field: "bulk_modulus_estimate".to_owned(),
+                reason: format!(
+                    "{} Pa is above {MAX_BULK_MODULUS_ESTIMATE:e} Pa, far beyond any liquid's \
+                     (oil about 1.5e9, steel itself 2e11); the predictions would overflow",
+                    dh_core::error::Number(self.bulk_modulus_estimate)
+                ),
+            });
+        }
         check_non_negative("pressure_weight", self.pressure_weight)?;
         check_non_negative("force_weight", self.force_weight)?;
         check_non_negative("switch_weight", self.switch_weight)?;
