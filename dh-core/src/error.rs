@@ -25,12 +25,14 @@ pub enum DhError {
         reason: String,
     },
     /// A table of openings or candidates would be too large to build.
-    #[error("`{field}` would need {count} {what}, more than the limit of {limit}")]
+    #[error("`{field}` would need {count} {what}, more than the limit of {limit}{advice}")]
     TooLarge {
         /// What would be tabulated.
         field: String,
         /// What is counted, in words (plural): "openings", "integration steps", ...
         what: String,
+        /// What to do instead, starting with "; " (empty if nothing better can be said).
+        advice: String,
         /// The number of entries it would need (saturating).
         count: u128,
         /// The largest number allowed.
@@ -205,6 +207,7 @@ pub fn check_at_most(field: &str, count: usize, limit: usize) -> Result<()> {
         return Err(DhError::TooLarge {
             field: field.to_owned(),
             what: "entries".to_owned(),
+            advice: String::new(),
             count: count as u128,
             limit: limit as u128,
         });

@@ -84,6 +84,7 @@ pub fn all_codes(n: usize) -> Result<Vec<u64>> {
         return Err(DhError::TooLarge {
             field: "openings".to_owned(),
             what: "openings".to_owned(),
+            advice: String::new(),
             count: 1u128 << n.min(127),
             limit: MAX_OPENINGS as u128,
         });

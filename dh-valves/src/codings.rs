@@ -220,10 +220,15 @@ impl Valve for Binary {
         check_count("bits", self.bits)?;
         all_codes(self.bits).map_err(|e| match e {
             DhError::TooLarge {
-                count, limit, what, ..
+                count,
+                limit,
+                what,
+                advice,
+                ..
             } => DhError::TooLarge {
                 field: "bits".to_owned(),
                 what,
+                advice,
                 count,
                 limit,
             },

@@ -188,8 +188,8 @@ impl Bode {
         );
         s.push_str("  omega (rad/s)   gain (dB)   phase (deg)   valve fully open (%)\n");
         for p in &self.response.points {
-            s.push_str(&format!(
-                "  {:>13}   {:>9}   {:>11}   {:>20}\n",
+            let row = format!(
+                "  {:>13}   {:>9}   {:>11}   {:>20}",
                 sig(p.omega_rad_per_s, 4),
                 format!("{:.2}", 20.0 * p.gain.log10()),
                 if p.phase_deg.is_nan() {
@@ -197,8 +197,18 @@ impl Bode {
                 } else {
                     format!("{:.1}", p.phase_deg)
                 },
-                format!("{:.1}", 100.0 * p.saturated_fraction)
-            ));
+                format!(
+                    "{:.1}{}",
+                    100.0 * p.saturated_fraction,
+                    if p.saturated_fraction > SATURATION_WARNING {
+                        " *"
+                    } else {
+                        "  "
+                    }
+                )
+            );
+            s.push_str(row.trim_end());
+            s.push('\n');
         }
         let saturated: Vec<String> = self
             .response
@@ -209,7 +219,7 @@ impl Bode {
             .collect();
         if !saturated.is_empty() {
             s.push_str(&format!(
-                "warning: at {} rad/s some DFCU was fully open in more than {} % of the fitted \
+                "warning (*): at {} rad/s some DFCU was fully open in more than {} % of the fitted \
                  samples: the flow limits the force there, so those points are not a linear \
                  response (lower --amplitude)\n",
                 saturated.join(", "),

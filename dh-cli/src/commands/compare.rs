@@ -445,17 +445,23 @@ impl Comparison {
             out.push('\n');
             out.push_str(&line(r.iter().map(String::as_str).collect()));
         }
-        if self.variants.iter().any(|c| preempted(&c.step_times)) {
-            out.push_str(&format!("\n{PREEMPTED_NOTE}"));
+        for c in self.variants.iter().filter(|c| preempted(&c.step_times)) {
+            out.push_str(&format!(
+                "\nnote: {}: max {} us is over 10 x its p99 ({} us) and over 1 ms: {PREEMPTED_NOTE}",
+                c.simulated.resolved.name,
+                sig(c.step_times.max_us, 3),
+                sig(c.step_times.p99_us, 3)
+            ));
         }
         out
     }
 }
 
-/// Printed under the table when a step's max time is far above its 99th percentile.
-pub const PREEMPTED_NOTE: &str = "note: a max step time far above its p99 is one sample \
-    that the operating system took the CPU away from (wall-clock times), not the \
-    controller's work; time on a quiet machine, or read the median and p99";
+/// Printed under the table, after the variant and its times, when a step's max time is far
+/// above its 99th percentile.
+pub const PREEMPTED_NOTE: &str = "probably one sample during which the operating system \
+    ran another process (the times are wall-clock), not the controller's work; time on a \
+    quiet machine, or read the median and p99";
 
 /// A max step time more than 10 times the 99th percentile and above 1 ms: one outlier,
 /// which on a shared machine is preemption, not the controller's work.

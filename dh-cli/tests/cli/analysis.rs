@@ -67,7 +67,7 @@ fn a_response_with_the_valves_at_their_limit_is_flagged() {
     let f = b["points"][0]["saturated_fraction"].as_f64().unwrap();
     assert!(f > 0.2, "{f}");
     assert!(
-        stdout.contains("warning: at 8.000 rad/s some DFCU was fully open"),
+        stdout.contains("warning (*): at 8.000 rad/s some DFCU was fully open"),
         "{stdout}"
     );
     // A low amplitude at the same frequency stays linear, and unflagged.

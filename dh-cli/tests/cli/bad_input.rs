@@ -161,8 +161,9 @@ fn bad_set_keys_and_values() {
             "simulate binary-4x4-exhaustive",
             "valve.*.bits=9",
             &[
-                "`controller` would need 68719476736 pairs of side candidates (262144 x 262144)",
-                "`n_cand_search` searches valves this large",
+                "`controller` would need 68719476736 pairs of side candidates (262144 x 262144) \
+                 to search, more than the limit of 4294967296; search N_cand candidates a side \
+                 instead: `type = \"n_cand_search\"` (`--set controller.type=n_cand_search`)",
                 "more than the limit of 4294967296",
             ],
         ),

@@ -79,10 +79,10 @@ impl ExhaustiveSearchConfig {
         if count > MAX_EXHAUSTIVE_COMBINATIONS {
             return Err(DhError::TooLarge {
                 field: String::new(),
-                what: format!(
-                    "pairs of side candidates ({na} x {nb}) to search; `n_cand_search` \
-                     searches valves this large"
-                ),
+                what: format!("pairs of side candidates ({na} x {nb}) to search"),
+                advice: "; search N_cand candidates a side instead: `type = \"n_cand_search\"` \
+                         (`--set controller.type=n_cand_search`)"
+                    .to_owned(),
                 count,
                 limit: MAX_EXHAUSTIVE_COMBINATIONS,
             });

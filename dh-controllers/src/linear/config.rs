@@ -190,6 +190,7 @@ impl UncertaintyGrid {
             return Err(DhError::TooLarge {
                 field: String::new(),
                 what: "plants in the uncertainty grid".to_owned(),
+                advice: String::new(),
                 count,
                 limit: MAX_GRID_PLANTS,
             });
@@ -439,6 +440,7 @@ impl StepConfig {
             return Err(DhError::TooLarge {
                 field: String::new(),
                 what: "integration steps".to_owned(),
+                advice: String::new(),
                 count: steps as u128,
                 limit: MAX_SIMULATION_STEPS as u128,
             });
@@ -448,6 +450,7 @@ impl StepConfig {
             return Err(DhError::TooLarge {
                 field: "output_step_s".to_owned(),
                 what: "output samples".to_owned(),
+                advice: String::new(),
                 count: samples as u128,
                 limit: MAX_OUTPUT_SAMPLES as u128,
             });
