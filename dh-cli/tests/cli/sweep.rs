@@ -65,6 +65,21 @@ fn the_grid_table_shows_the_chosen_metric() {
 }
 
 #[test]
+fn a_monte_carlo_summary_prints_counts_whole() {
+    let d = Dir::new();
+    let stdout = d.ok(&words(
+        "sweep paper-250kg --vary plant.mass=normal:250:10 --samples 2 --metric valve_switches \
+         --set run.duration=1.05 -j 1 --out out/m",
+    ));
+    let line = stdout
+        .lines()
+        .find(|l| l.contains("valve_switches over 2 runs"))
+        .unwrap();
+    assert!(!line.contains(".0"), "{line}");
+    assert!(line.contains("min ") && line.contains(", max "), "{line}");
+}
+
+#[test]
 fn sweep_ranges_are_exact() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("sweep");

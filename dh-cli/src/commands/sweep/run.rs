@@ -270,14 +270,17 @@ fn spread(samples: usize, seed: u64, metric: &str, runs: &[SweepRun]) -> String 
         return s;
     }
     let q = |p: f64| v[((p * (v.len() - 1) as f64).round() as usize).min(v.len() - 1)];
+    // Counts (the switches) as whole numbers, not `336.0`.
+    let whole = v.iter().all(|x| x.fract() == 0.0 && x.abs() < 1e15);
+    let text = |x: f64| if whole { format!("{x:.0}") } else { sig(x, 4) };
     s.push_str(&format!(
         "  {metric} over {} runs: min {}, 5 % {}, median {}, 95 % {}, max {}\n",
         v.len(),
-        sig(v[0], 4),
-        sig(q(0.05), 4),
-        sig(q(0.5), 4),
-        sig(q(0.95), 4),
-        sig(v[v.len() - 1], 4)
+        text(v[0]),
+        text(q(0.05)),
+        text(q(0.5)),
+        text(q(0.95)),
+        text(v[v.len() - 1])
     ));
     s
 }
