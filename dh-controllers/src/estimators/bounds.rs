@@ -208,7 +208,8 @@ impl SecondStage {
 
 /// The grid of [`heun_bounds`] over the range of the predictors, its cells' bounds of the
 /// unit flows, and the margin; of at most `C` cells (the grid point `g[k]` is the start of
-/// cell `k`, the last one the predictors' greatest), so that a grid of few cells is small to build and move.
+/// cell `k`, the last one the predictors' greatest), so that a grid of few cells is small
+/// to build and move.
 struct Grid<const C: usize> {
     second: SecondStage,
     lo: f64,
@@ -297,13 +298,10 @@ impl<const C: usize> Grid<C> {
     /// `k_in`, `k_out`, first stage `f1` and predictor `p_tilde` (within the grid's range).
     #[inline(always)]
     fn bound(&self, f1: f64, p_tilde: f64, k_in: f64, k_out: f64) -> (f64, f64) {
-        let c = self.cell(p_tilde);
-        let dt = p_tilde - c.start;
-        let u_in = c.u_in + c.s_in * dt;
-        let u_out = c.u_out + c.s_out * dt;
+        let [in_lo, in_hi, out_lo, out_hi] = self.units_at(p_tilde);
         // The net flow is increasing in the inflow, decreasing in the outflow.
-        let q_hi = k_in * (u_in + c.in_hi) - k_out * (u_out + c.out_lo);
-        let q_lo = k_in * (u_in + c.in_lo) - k_out * (u_out + c.out_hi);
+        let q_hi = k_in * in_hi - k_out * out_lo;
+        let q_lo = k_in * in_lo - k_out * out_hi;
         let SecondStage {
             p,
             half,
@@ -335,14 +333,12 @@ impl<const C: usize> Grid<C> {
         ]
     }
 
-    /// The cell `[g[k], g[k + 1]]` holding `p_tilde`.
+    /// The cell `[g[k], g[k + 1]]` holding `p_tilde` (`g[k]` is the start of cell `k`).
     #[inline(always)]
     fn cell(&self, p_tilde: f64) -> &Cell {
-        // The cell [g[k], g[k + 1]] holding p~.
         // `(e as usize).min(n - 1)`, bit for bit (NaN and negatives to 0, the cast
-        // saturating), through the cheaper signed cast.
-        // No change (`n <= C` already); it spares the bounds checks below. `g[k]` is the
-        // start of cell `k` for `k < n`.
+        // saturating), through the cheaper signed cast. `min(C)`: no change (`n <= C`
+        // already); it spares the bounds checks below.
         let n = self.n.min(C);
         let mut k = (((p_tilde - self.lo) * self.scale) as i64).clamp(0, n as i64 - 1) as usize;
         while k > 0 && p_tilde < self.cells[k].start {

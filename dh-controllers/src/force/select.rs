@@ -180,9 +180,10 @@ impl SideSelection {
     /// ([`Estimator::predict_bounds_boxes`]); call it again whenever the side's tables
     /// change (e.g. after [`SideCandidates::refresh`]), or with a side it does not apply
     /// to, to stop grouping. Boxes of tables refreshed since (or of the other side) are
-    /// never used: the selection then bounds the candidates one by one, still exactly. Only sides whose DFCUs each have one flow class and finite,
-    /// non-negative coefficients are grouped; the selections are the same either way, bit
-    /// for bit. Allocates only the first time (or when the side's size changes).
+    /// never used: the selection then bounds the candidates one by one, still exactly.
+    /// Only sides whose DFCUs each have one flow class and finite, non-negative
+    /// coefficients are grouped; the selections are the same either way, bit for bit.
+    /// Allocates only the first time (or when the side's size changes).
     pub fn group(&mut self, side: &SideCandidates) {
         self.groups.build(side, GROUP_OPENINGS);
         if self.groups.of.len() != self.warm.len() {
@@ -442,7 +443,7 @@ struct Groups {
     /// The side the boxes were built from, and its revision then
     /// ([`SideCandidates::revision`]): boxes of another side, or of tables refreshed since,
     /// are not used (the selection then bounds every candidate, still exactly).
-    stamp: Option<(dh_core::Chamber, u64)>,
+    built_from: Option<(dh_core::Chamber, u64)>,
     /// Whether both DFCUs' openings are in ascending order of coefficient already (then
     /// each run is a range of openings, starting at `starts_*[r]`, ending at
     /// `starts_*[r + 1]`).
@@ -454,7 +455,7 @@ struct Groups {
 impl Groups {
     /// No boxes: the selection proceeds candidate by candidate.
     fn clear(&mut self) {
-        self.stamp = None;
+        self.built_from = None;
         self.boxes.clear();
         self.sizes.clear();
         self.of.clear();
@@ -518,7 +519,7 @@ impl Groups {
         self.list.resize(n_boxes, [0.0; 4]);
         self.index.clear();
         self.index.resize(n_boxes, 0);
-        self.stamp = Some((side.chamber, side.revision()));
+        self.built_from = Some((side.chamber, side.revision()));
     }
 
     /// The runs of `per_run` openings of `t` consecutive by coefficient: per opening its
@@ -594,7 +595,7 @@ impl Groups {
     /// bounds of the box ([`Estimator::predict_bounds_boxes`]), is at most `t0` (any box,
     /// if the estimator has no such bounds). `false` if the side is not grouped.
     fn filter(&mut self, q: &SideProblem<'_>, t0: f64) -> bool {
-        if self.boxes.is_empty() || self.stamp != Some((q.side.chamber, q.side.revision())) {
+        if self.boxes.is_empty() || self.built_from != Some((q.side.chamber, q.side.revision())) {
             return false;
         }
         let mut m = 0;

@@ -80,16 +80,15 @@ impl SweepPlan {
             .map(|v| v.key.as_str())
             .chain(random.iter().map(|r| r.key.as_str()))
             .collect();
+        // The same key twice, or `valve.*.count` with `valve.pa.count` (both set PA's
+        // count): the later one would win silently.
         for (i, k) in keys.iter().enumerate() {
-            if keys[..i].contains(k) {
-                return Err(bad(format!("--vary {k}: the key is varied twice")));
-            }
-            // `valve.*.count` and `valve.pa.count` both set PA's count: the later one
-            // would win silently.
             if let Some(o) = keys[..i].iter().find(|o| crate::keys::keys_overlap(o, k)) {
-                return Err(bad(format!(
-                    "--vary {k}: it sets a value that --vary {o} sets too"
-                )));
+                return Err(bad(if o == k {
+                    format!("--vary {k}: the key is varied twice")
+                } else {
+                    format!("--vary {k}: it sets a value that --vary {o} sets too")
+                }));
             }
         }
         match (random.first(), samples) {
