@@ -22,10 +22,10 @@ use crate::error::{check_positive, DhError, Number, Result, Within};
 use crate::faults::{FaultHandling, FaultReport, FaultRun, ValveFault};
 use crate::geometry::{Chamber, CylinderGeometry};
 use crate::metrics::{Metrics, MetricsAccumulator};
-use crate::plant::{Plant, PlantConfig, PlantContext};
+use crate::plant::{Plant, PlantConfig, PlantContext, PlantState};
 use crate::trace::number;
-use crate::trajectory::Trajectory;
-use crate::valve::{build_tables, FourWayValve, PerPath, ValveCommand};
+use crate::trajectory::{Reference, Trajectory};
+use crate::valve::{build_tables, FourWayValve, Path, PerPath, ValveCommand};
 
 pub use crate::trace::{Trace, TraceRow, TraceSink};
 
@@ -541,6 +541,7 @@ impl Simulation {
             meas.velocity = self.velocity_filter.update(meas.position);
             check_measurements(&meas)?;
             let reference = self.trajectory.sample(t);
+            check_reference(&reference, t)?;
             if i % self.control_every == 0 {
                 force_reference = match self.outer_loop.as_mut() {
                     Some(o) => o.force_reference(&meas, &reference),
@@ -555,6 +556,7 @@ impl Simulation {
                 observer.before_step(&meas, force_reference);
                 self.controller.step(&meas, force_reference, &mut command);
                 observer.after_step(&meas, force_reference, &command);
+                check_command(&command, &self.valve_counts, t)?;
                 self.plant.command(&command);
                 prediction = self.controller.prediction();
                 check_prediction(&prediction, t)?;
@@ -569,6 +571,7 @@ impl Simulation {
             {
                 let mut state = self.plant.state();
                 state.time = t;
+                check_state(&state)?;
                 let row = TraceRow {
                     time: t,
                     reference: reference.value,
@@ -620,6 +623,54 @@ fn check_measurements(m: &Measurements) -> Result<()> {
             (m.tank_pressure, "measured tank pressure"),
         ],
     )
+}
+
+/// Stops a run whose reference is not finite (a trajectory plug-in that produced NaN or
+/// infinity for a moment: the value and rate are recorded in the trace).
+fn check_reference(r: &Reference, time: f64) -> Result<()> {
+    all_finite(time, [(r.value, "reference"), (r.rate, "reference rate")])
+}
+
+/// Stops a run whose plant reports a non-finite true state while its sensors read finite
+/// values (a plant plug-in whose `advance` did not stop at a non-finite state, as
+/// [`Plant::advance`] must): the state is recorded in the trace.
+fn check_state(s: &PlantState) -> Result<()> {
+    all_finite(
+        s.time,
+        [
+            (s.position, "plant position"),
+            (s.velocity, "plant velocity"),
+            (s.pressure_a, "plant pressure A"),
+            (s.pressure_b, "plant pressure B"),
+            (s.force, "plant force"),
+            (s.opening.pa, "opening PA"),
+            (s.opening.at, "opening AT"),
+            (s.opening.pb, "opening PB"),
+            (s.opening.bt, "opening BT"),
+        ],
+    )
+}
+
+/// Stops a run whose force controller commanded a valve its DFCU does not have (a bit at or
+/// above the DFCU's valve count): the plant would ignore it, but the trace and the switch
+/// counts would record it.
+fn check_command(command: &ValveCommand, counts: &PerPath<usize>, time: f64) -> Result<()> {
+    for p in Path::ALL {
+        let (code, count) = (*command.get(p), *counts.get(p));
+        if count < 64 && code >> count != 0 {
+            return Err(DhError::Stopped {
+                time,
+                reason: format!(
+                    "the force controller commanded code {code} on valve.{}, which opens valve \
+                     {} of a DFCU of {count} valves (0 to {})",
+                    p.name(),
+                    63 - code.leading_zeros(),
+                    count - 1
+                ),
+            });
+        }
+    }
+    Ok(())
 }
 
 /// Stops a run whose force controller chose on a non-finite prediction (e.g. a bulk

@@ -1,0 +1,895 @@
+//! Plug-ins of an outside crate that break their contracts at run time (a code beyond the
+//! DFCU's openings, NaN predictions, an infinite force reference, a NaN velocity, friction
+//! or reference, a plant whose state turns non-finite, a panic in `step` or in `build`),
+//! run through every command of the command line in-process (`dh_cli::run_from`, the
+//! documented route for a `dh` of one's own). Whatever the plug-in does, a command either
+//! succeeds with every number of its files finite, or fails with an error and leaves no
+//! output directory (docs/cli.md, "Exit codes"; docs/plugins.md, the contract of each trait).
+
+use std::path::Path;
+use std::process::ExitCode;
+
+use dh_core::{
+    ChamberStep, ControlContext, Diagnostics, Estimator, EstimatorConfig, FilterContext,
+    ForceController, ForceControllerConfig, FrictionModel, IntegrationSteps, Measurements,
+    OuterLoop, OuterLoopConfig, Plant, PlantConfig, PlantContext, PlantState, Prediction,
+    Reference, Result, SideCandidates, Trajectory, ValveCommand, ValveConditions, ValveFault,
+    VelocityFilter, VelocityFilterConfig,
+};
+use serde::{Deserialize, Serialize};
+
+/// What a misbehaving plug-in does wrong, from time `at` (s) on.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+enum Mode {
+    /// Nothing: forwards to the wrapped plug-in.
+    None,
+    /// A value NaN.
+    Nan,
+    /// A value infinite.
+    Inf,
+    /// Panics.
+    Panic,
+    /// Panics in `build`.
+    PanicBuild,
+    /// A code beyond the DFCU's openings (a force controller).
+    Beyond,
+    /// Writes nothing (an estimator).
+    Nothing,
+    /// Claims bounds that bracket nothing (an estimator).
+    LyingBounds,
+    /// NaN in the true state only, the sensors fine (a plant).
+    StateNan,
+    /// NaN diagnostics.
+    NanDiagnostics,
+}
+
+fn from_start() -> f64 {
+    0.0
+}
+
+// ---------------------------------------------------------------- force controller
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct BadControllerConfig {
+    mode: Mode,
+    #[serde(default = "from_start")]
+    at: f64,
+    inner: Box<dyn ForceControllerConfig>,
+}
+
+#[typetag::serde(name = "adv_controller")]
+impl ForceControllerConfig for BadControllerConfig {
+    fn build(&self, ctx: &ControlContext<'_>) -> Result<Box<dyn ForceController>> {
+        if self.mode == Mode::PanicBuild {
+            panic!("adv_controller panics in build");
+        }
+        Ok(Box::new(BadController {
+            mode: self.mode,
+            at: self.at,
+            inner: self.inner.build(ctx)?,
+            now: 0.0,
+        }))
+    }
+}
+
+#[derive(Debug, Clone)]
+struct BadController {
+    mode: Mode,
+    at: f64,
+    inner: Box<dyn ForceController>,
+    now: f64,
+}
+
+impl ForceController for BadController {
+    fn step(&mut self, m: &Measurements, f_ref: f64, command: &mut ValveCommand) {
+        self.inner.step(m, f_ref, command);
+        self.now = m.time;
+        if m.time >= self.at {
+            match self.mode {
+                Mode::Beyond => command.pa = 1 << 40,
+                Mode::Panic => panic!("adv_controller panics in step at t = {}", m.time),
+                _ => {}
+            }
+        }
+    }
+
+    fn prediction(&self) -> Prediction {
+        let mut p = self.inner.prediction();
+        if self.now >= self.at && self.mode == Mode::Nan {
+            p.force = f64::NAN;
+        }
+        p
+    }
+
+    fn diagnostics(&self) -> Diagnostics {
+        let mut d = self.inner.diagnostics();
+        if self.mode == Mode::NanDiagnostics {
+            d.push(("bad_nan".to_owned(), f64::NAN));
+            d.push(("bad_inf".to_owned(), f64::INFINITY));
+        }
+        d
+    }
+
+    fn set_valve_conditions(&mut self, conditions: &ValveConditions) -> bool {
+        self.inner.set_valve_conditions(conditions)
+    }
+
+    fn set_wear_levelling(&mut self, on: bool) -> bool {
+        self.inner.set_wear_levelling(on)
+    }
+}
+
+// ---------------------------------------------------------------- estimator
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct BadEstimatorConfig {
+    mode: Mode,
+    inner: Box<dyn EstimatorConfig>,
+}
+
+#[typetag::serde(name = "adv_estimator")]
+impl EstimatorConfig for BadEstimatorConfig {
+    fn build(&self, ctx: &ControlContext<'_>) -> Result<Box<dyn Estimator>> {
+        Ok(Box::new(BadEstimator {
+            mode: self.mode,
+            inner: self.inner.build(ctx)?,
+        }))
+    }
+}
+
+#[derive(Debug, Clone)]
+struct BadEstimator {
+    mode: Mode,
+    inner: Box<dyn Estimator>,
+}
+
+impl Estimator for BadEstimator {
+    fn predict(&self, step: &ChamberStep, candidates: &SideCandidates, out: &mut [f64]) {
+        match self.mode {
+            Mode::Nan => out.fill(f64::NAN),
+            Mode::Nothing => {}
+            _ => self.inner.predict(step, candidates, out),
+        }
+    }
+
+    fn order(&self) -> u32 {
+        self.inner.order()
+    }
+
+    fn predict_bounds(
+        &self,
+        _step: &ChamberStep,
+        _candidates: &SideCandidates,
+        lower: &mut [f64],
+        upper: &mut [f64],
+    ) -> bool {
+        if self.mode != Mode::LyingBounds {
+            return false;
+        }
+        lower.fill(f64::NAN);
+        upper.fill(f64::NAN);
+        true
+    }
+
+    fn predict_bounds_subset(
+        &self,
+        _step: &ChamberStep,
+        _candidates: &SideCandidates,
+        indices: &[usize],
+        lower: &mut [f64],
+        upper: &mut [f64],
+    ) -> bool {
+        if self.mode != Mode::LyingBounds {
+            return false;
+        }
+        for &j in indices {
+            lower[j] = f64::INFINITY;
+            upper[j] = f64::NEG_INFINITY;
+        }
+        true
+    }
+
+    fn predict_bounds_boxes(
+        &self,
+        _step: &ChamberStep,
+        _candidates: &SideCandidates,
+        _boxes: &[[f64; 4]],
+        lower: &mut [f64],
+        upper: &mut [f64],
+    ) -> bool {
+        if self.mode != Mode::LyingBounds {
+            return false;
+        }
+        lower.fill(f64::INFINITY);
+        upper.fill(f64::NEG_INFINITY);
+        true
+    }
+
+    fn predict_subset(
+        &self,
+        _step: &ChamberStep,
+        _candidates: &SideCandidates,
+        _indices: &[usize],
+        _out: &mut [f64],
+    ) -> bool {
+        // Claims to have written the subset and wrote nothing.
+        self.mode == Mode::LyingBounds
+    }
+}
+
+// ---------------------------------------------------------------- outer loop
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct BadOuterConfig {
+    mode: Mode,
+    #[serde(default = "from_start")]
+    at: f64,
+    inner: Box<dyn OuterLoopConfig>,
+}
+
+#[typetag::serde(name = "adv_outer")]
+impl OuterLoopConfig for BadOuterConfig {
+    fn build(&self, ctx: &ControlContext<'_>) -> Result<Box<dyn OuterLoop>> {
+        Ok(Box::new(BadOuter {
+            mode: self.mode,
+            at: self.at,
+            inner: self.inner.build(ctx)?,
+        }))
+    }
+}
+
+#[derive(Debug, Clone)]
+struct BadOuter {
+    mode: Mode,
+    at: f64,
+    inner: Box<dyn OuterLoop>,
+}
+
+impl OuterLoop for BadOuter {
+    fn force_reference(&mut self, m: &Measurements, r: &Reference) -> f64 {
+        let f = self.inner.force_reference(m, r);
+        if m.time < self.at {
+            return f;
+        }
+        match self.mode {
+            Mode::Inf => f64::INFINITY,
+            Mode::Nan => f64::NAN,
+            Mode::Panic => panic!("adv_outer panics"),
+            _ => f,
+        }
+    }
+
+    fn diagnostics(&self) -> Diagnostics {
+        let mut d = self.inner.diagnostics();
+        if self.mode == Mode::NanDiagnostics {
+            d.push(("bad_nan".to_owned(), f64::NAN));
+        }
+        d
+    }
+}
+
+// ---------------------------------------------------------------- velocity filter
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct BadFilterConfig {
+    mode: Mode,
+    /// From this update on.
+    after: u64,
+    inner: Box<dyn VelocityFilterConfig>,
+}
+
+#[typetag::serde(name = "adv_filter")]
+impl VelocityFilterConfig for BadFilterConfig {
+    fn build(&self, ctx: &FilterContext) -> Result<Box<dyn VelocityFilter>> {
+        Ok(Box::new(BadFilter {
+            mode: self.mode,
+            after: self.after,
+            updates: 0,
+            inner: self.inner.build(ctx)?,
+        }))
+    }
+}
+
+#[derive(Debug, Clone)]
+struct BadFilter {
+    mode: Mode,
+    after: u64,
+    updates: u64,
+    inner: Box<dyn VelocityFilter>,
+}
+
+impl VelocityFilter for BadFilter {
+    fn update(&mut self, position: f64) -> f64 {
+        let v = self.inner.update(position);
+        self.updates += 1;
+        if self.updates >= self.after && self.mode == Mode::Nan {
+            return f64::NAN;
+        }
+        v
+    }
+}
+
+// ---------------------------------------------------------------- friction
+
+/// Viscous friction, NaN above a speed.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct BadFriction {
+    viscous: f64,
+    nan_above: f64,
+}
+
+#[typetag::serde(name = "adv_friction")]
+impl FrictionModel for BadFriction {
+    fn validate(&self) -> Result<()> {
+        Ok(())
+    }
+
+    fn force(&self, v: f64) -> f64 {
+        if v.abs() > self.nan_above {
+            f64::NAN
+        } else {
+            self.viscous * v
+        }
+    }
+}
+
+// ---------------------------------------------------------------- trajectory
+
+/// The wrapped trajectory, with its value (`field = "value"`) or rate NaN on
+/// `[at, at + 0.01)`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct BadTrajectory {
+    at: f64,
+    field: String,
+    inner: Box<dyn Trajectory>,
+}
+
+#[typetag::serde(name = "adv_trajectory")]
+impl Trajectory for BadTrajectory {
+    fn validate(&self) -> Result<()> {
+        self.inner.validate()
+    }
+
+    fn sample(&self, t: f64) -> Reference {
+        let mut r = self.inner.sample(t);
+        if (self.at..self.at + 0.01).contains(&t) {
+            match self.field.as_str() {
+                "value" => r.value = f64::NAN,
+                "rate" => r.rate = f64::NAN,
+                _ => r.acceleration = f64::NAN,
+            }
+        }
+        r
+    }
+
+    fn duration(&self) -> f64 {
+        self.inner.duration()
+    }
+}
+
+// ---------------------------------------------------------------- plant
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct BadPlantConfig {
+    mode: Mode,
+    at: f64,
+    inner: Box<dyn PlantConfig>,
+}
+
+#[typetag::serde(name = "adv_plant")]
+impl PlantConfig for BadPlantConfig {
+    fn build(&self, ctx: &PlantContext<'_>) -> Result<Box<dyn Plant>> {
+        if self.mode == Mode::PanicBuild {
+            panic!("adv_plant panics in build");
+        }
+        Ok(Box::new(BadPlant {
+            mode: self.mode,
+            at: self.at,
+            inner: self.inner.build(ctx)?,
+        }))
+    }
+}
+
+#[derive(Debug, Clone)]
+struct BadPlant {
+    mode: Mode,
+    at: f64,
+    inner: Box<dyn Plant>,
+}
+
+impl BadPlant {
+    fn late(&self) -> bool {
+        self.inner.state().time >= self.at
+    }
+}
+
+impl Plant for BadPlant {
+    fn command(&mut self, command: &ValveCommand) {
+        self.inner.command(command)
+    }
+
+    fn advance(&mut self, duration: f64) -> Result<()> {
+        if self.mode == Mode::Panic && self.late() {
+            panic!("adv_plant panics in advance");
+        }
+        self.inner.advance(duration)
+    }
+
+    fn state(&self) -> PlantState {
+        let mut s = self.inner.state();
+        if self.late() && matches!(self.mode, Mode::StateNan | Mode::Nan) {
+            s.velocity = f64::NAN;
+        }
+        s
+    }
+
+    fn sense(&self) -> Measurements {
+        let mut m = self.inner.sense();
+        if self.late() && self.mode == Mode::Nan {
+            m.pressure_a = f64::NAN;
+        }
+        m
+    }
+
+    fn diagnostics(&self) -> Diagnostics {
+        let mut d = self.inner.diagnostics();
+        if self.mode == Mode::NanDiagnostics {
+            d.push(("bad_nan".to_owned(), f64::NAN));
+        }
+        d
+    }
+
+    fn apply_fault(&mut self, fault: &ValveFault) -> Result<()> {
+        self.inner.apply_fault(fault)
+    }
+
+    fn energy(&self) -> Option<dh_core::EnergyIntegrals> {
+        self.inner.energy()
+    }
+
+    fn integration_steps(&self, duration: f64) -> IntegrationSteps {
+        self.inner.integration_steps(duration)
+    }
+}
+
+// ---------------------------------------------------------------- scenarios
+
+type Table = toml::Table;
+
+fn builtin(name: &str) -> Table {
+    toml::from_str(&dh_cli::scenario::builtin(name).unwrap().text).unwrap()
+}
+
+/// Replaces `doc[key]` by a table of type `tag` with `fields` and the old table as `inner`.
+fn wrap(doc: &mut Table, path: &[&str], tag: &str, fields: &[(&str, toml::Value)]) {
+    let (last, parents) = path.split_last().unwrap();
+    let mut t = &mut *doc;
+    for p in parents {
+        t = t.get_mut(*p).unwrap().as_table_mut().unwrap();
+    }
+    let inner = t.remove(*last).unwrap();
+    let mut w = Table::new();
+    w.insert("type".to_owned(), tag.into());
+    for (k, v) in fields {
+        w.insert((*k).to_owned(), v.clone());
+    }
+    w.insert("inner".to_owned(), inner);
+    t.insert((*last).to_owned(), w.into());
+}
+
+fn write(dir: &Path, name: &str, doc: &Table) -> String {
+    let mut doc = doc.clone();
+    doc.insert("name".to_owned(), name.into());
+    let path = dir.join(format!("{name}.toml"));
+    std::fs::write(&path, toml::to_string(&doc).unwrap()).unwrap();
+    path.to_str().unwrap().to_owned()
+}
+
+/// The misbehaving scenarios: (name, document, what it should fail naming, or `None` if
+/// it may run).
+fn cases() -> Vec<(&'static str, Table, Option<&'static str>)> {
+    let m = |s: &str| toml::Value::from(s);
+    let mut out = Vec::new();
+    let mut add = |name, base: &str, path: &[&str], tag, fields: &[(&str, toml::Value)], e| {
+        let mut doc = builtin(base);
+        wrap(&mut doc, path, tag, fields);
+        out.push((name, doc, e));
+    };
+    let ctrl = ["controller"];
+    let at = |t: f64| toml::Value::from(t);
+    add(
+        "ctrl-beyond",
+        "paper-250kg",
+        &ctrl,
+        "adv_controller",
+        &[("mode", m("beyond")), ("at", at(1.3))],
+        Some("code"),
+    );
+    add(
+        "ctrl-nan-prediction",
+        "paper-250kg",
+        &ctrl,
+        "adv_controller",
+        &[("mode", m("nan")), ("at", at(1.3))],
+        Some("predicted force"),
+    );
+    add(
+        "ctrl-nan-diagnostics",
+        "paper-250kg",
+        &ctrl,
+        "adv_controller",
+        &[("mode", m("nan_diagnostics"))],
+        None,
+    );
+    add(
+        "ctrl-panic",
+        "paper-250kg",
+        &ctrl,
+        "adv_controller",
+        &[("mode", m("panic")), ("at", at(1.3))],
+        Some("panic"),
+    );
+    add(
+        "ctrl-panic-build",
+        "paper-250kg",
+        &ctrl,
+        "adv_controller",
+        &[("mode", m("panic_build"))],
+        Some("panic"),
+    );
+    let est = ["controller", "estimator"];
+    add(
+        "est-nan",
+        "paper-250kg",
+        &est,
+        "adv_estimator",
+        &[("mode", m("nan"))],
+        Some("predict"),
+    );
+    add(
+        "est-nothing",
+        "paper-250kg",
+        &est,
+        "adv_estimator",
+        &[("mode", m("nothing"))],
+        None,
+    );
+    add(
+        "est-lying-bounds",
+        "paper-250kg",
+        &est,
+        "adv_estimator",
+        &[("mode", m("lying_bounds"))],
+        None,
+    );
+    let outer = ["outer_loop"];
+    add(
+        "outer-inf",
+        "paper-250kg",
+        &outer,
+        "adv_outer",
+        &[("mode", m("inf")), ("at", at(1.3))],
+        Some("force reference"),
+    );
+    add(
+        "outer-panic",
+        "paper-250kg",
+        &outer,
+        "adv_outer",
+        &[("mode", m("panic")), ("at", at(1.3))],
+        Some("panic"),
+    );
+    let filter = ["velocity_filter"];
+    add(
+        "filter-nan",
+        "paper-250kg",
+        &filter,
+        "adv_filter",
+        &[("mode", m("nan")), ("after", 1300.into())],
+        Some("velocity"),
+    );
+    let traj = ["trajectory"];
+    add(
+        "traj-nan-value",
+        "paper-250kg",
+        &traj,
+        "adv_trajectory",
+        &[("at", at(1.3)), ("field", m("value"))],
+        Some("reference"),
+    );
+    add(
+        "traj-nan-rate",
+        "paper-250kg",
+        &traj,
+        "adv_trajectory",
+        &[("at", at(1.3)), ("field", m("rate"))],
+        Some("reference"),
+    );
+    add(
+        "traj-nan-acc",
+        "paper-250kg",
+        &traj,
+        "adv_trajectory",
+        &[("at", at(1.3)), ("field", m("acceleration"))],
+        Some("reference"),
+    );
+    add(
+        "force-traj-nan-rate",
+        "paper-force-700mpa",
+        &traj,
+        "adv_trajectory",
+        &[("at", at(0.3)), ("field", m("rate"))],
+        Some("reference"),
+    );
+    let plant = ["plant"];
+    add(
+        "plant-state-nan",
+        "paper-250kg",
+        &plant,
+        "adv_plant",
+        &[("mode", m("state_nan")), ("at", at(1.3))],
+        Some("velocity"),
+    );
+    add(
+        "plant-sense-nan",
+        "paper-250kg",
+        &plant,
+        "adv_plant",
+        &[("mode", m("nan")), ("at", at(1.3))],
+        Some("pressure"),
+    );
+    add(
+        "plant-panic",
+        "paper-250kg",
+        &plant,
+        "adv_plant",
+        &[("mode", m("panic")), ("at", at(1.3))],
+        Some("panic"),
+    );
+    add(
+        "plant-panic-build",
+        "paper-250kg",
+        &plant,
+        "adv_plant",
+        &[("mode", m("panic_build")), ("at", at(0.0))],
+        Some("panic"),
+    );
+    add(
+        "plant-nan-diagnostics",
+        "paper-250kg",
+        &plant,
+        "adv_plant",
+        &[("mode", m("nan_diagnostics")), ("at", at(0.0))],
+        None,
+    );
+    let mut doc = builtin("paper-250kg");
+    let mut f = Table::new();
+    f.insert("type".to_owned(), "adv_friction".into());
+    f.insert("viscous".to_owned(), 100.0.into());
+    f.insert("nan_above".to_owned(), 0.05.into());
+    doc["plant"]
+        .as_table_mut()
+        .unwrap()
+        .insert("friction".to_owned(), f.into());
+    out.push(("friction-nan", doc, Some("")));
+    out
+}
+
+/// Every number in the text files under `dir` is finite (no `NaN`, `inf`, `null` where
+/// a number belongs).
+fn non_finite_in(dir: &Path) -> Vec<String> {
+    let mut bad = Vec::new();
+    for entry in walk(dir) {
+        let text = match std::fs::read_to_string(&entry) {
+            Ok(t) => t,
+            Err(_) => continue,
+        };
+        for (n, line) in text.lines().enumerate() {
+            let l = line.to_ascii_lowercase();
+            let found = l
+                .split(|c: char| !(c.is_ascii_alphanumeric() || c == '_' || c == '-'))
+                .any(|w| {
+                    matches!(
+                        w,
+                        "nan" | "inf" | "-inf" | "infinity" | "-infinity" | "null"
+                    )
+                });
+            if found {
+                bad.push(format!(
+                    "{}:{}: {}",
+                    entry.display(),
+                    n + 1,
+                    &line[..line.len().min(160)]
+                ));
+            }
+        }
+    }
+    bad
+}
+
+fn walk(dir: &Path) -> Vec<std::path::PathBuf> {
+    let mut out = Vec::new();
+    if let Ok(rd) = std::fs::read_dir(dir) {
+        for e in rd.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                out.extend(walk(&p));
+            } else {
+                out.push(p);
+            }
+        }
+    }
+    out
+}
+
+fn dh(args: &[&str]) -> ExitCode {
+    let mut all = vec!["dh", "-q", "--no-progress"];
+    all.extend_from_slice(args);
+    match std::panic::catch_unwind(|| dh_cli::run_from(&all)) {
+        Ok(code) => code,
+        Err(_) => ExitCode::from(101),
+    }
+}
+
+#[test]
+#[ignore = "exploration: prints what every command does with every misbehaving plug-in"]
+fn explore() {
+    let dir = tempfile::tempdir().unwrap();
+    let dir = dir.keep();
+    let dir = &dir;
+    let only = std::env::var("ADV_ONLY").unwrap_or_default();
+    let cmds = std::env::var("ADV_CMDS").unwrap_or_else(|_| "simulate".to_owned());
+    for (name, doc, _) in cases() {
+        if !only.is_empty() && !only.split(',').any(|o| o == name) {
+            continue;
+        }
+        let file = write(dir, name, &doc);
+        for cmd in cmds.split(',') {
+            let out = dir.join(format!("{name}-{cmd}"));
+            let o = out.to_str().unwrap();
+            let code = match cmd {
+                "simulate" => dh(&["simulate", &file, "--no-plots", "--out", o]),
+                "simplots" => dh(&["simulate", &file, "--out", o]),
+                "sweep" => dh(&[
+                    "-j",
+                    "2",
+                    "sweep",
+                    &file,
+                    "--vary",
+                    "run.sample_time=0.004,0.002",
+                    "--out",
+                    o,
+                ]),
+                "compare" => dh(&["compare", "paper-250kg", &file, "--out", o]),
+                "faults" => dh(&[
+                    "-j",
+                    "2",
+                    "faults",
+                    &file,
+                    "--kind",
+                    "stuck_closed",
+                    "--handling",
+                    "none,known",
+                    "--out",
+                    o,
+                ]),
+                "bode" => dh(&["-j", "2", "bode", &file, "--omega", "10:100:2", "--out", o]),
+                other => panic!("{other}"),
+            };
+            let exists = out.exists();
+            let bad = non_finite_in(&out);
+            println!(
+                "RESULT {name} {cmd}: {code:?} out_exists={exists} non_finite={}",
+                bad.len()
+            );
+            for b in bad.iter().take(3) {
+                println!("    {b}");
+            }
+        }
+    }
+}
+
+/// The first cell of `trace.csv` in `dir` that is not a finite number, with its column and
+/// row (the writer leaves a non-finite value's cell empty). A column empty in the first
+/// row is one the scenario does not have (the position error of a force scenario).
+fn first_bad_cell(dir: &Path) -> Option<String> {
+    let text = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let mut first: Vec<bool> = Vec::new();
+    for (n, line) in lines.enumerate() {
+        let cells: Vec<&str> = line.split(',').collect();
+        if n == 0 {
+            first = cells.iter().map(|c| !c.is_empty()).collect();
+        }
+        for ((col, cell), present) in header.iter().zip(cells).zip(&first) {
+            if *present && !cell.parse::<f64>().is_ok_and(f64::is_finite) {
+                return Some(format!("{col} = {cell:?} in row {}", n + 1));
+            }
+        }
+    }
+    None
+}
+
+/// The error of running `doc` through the library (`None` if it ran).
+fn run_error(dir: &Path, name: &str, doc: &Table) -> Option<String> {
+    let file = write(dir, name, doc);
+    let r = dh_cli::scenario::load(&file, &[] as &[&str]).unwrap();
+    r.scenario
+        .build()
+        .unwrap()
+        .run()
+        .err()
+        .map(|e| e.to_string())
+}
+
+fn case(name: &str) -> Table {
+    cases().into_iter().find(|c| c.0 == name).unwrap().1
+}
+
+/// Whatever a plug-in does, `dh simulate` either succeeds with every cell of `trace.csv` a
+/// finite number, or fails and leaves no output directory.
+#[test]
+fn simulate_writes_finite_numbers_or_nothing_whatever_a_plugin_does() {
+    let dir = tempfile::tempdir().unwrap();
+    for (name, doc, _) in cases() {
+        let file = write(dir.path(), name, &doc);
+        let out = dir.path().join(format!("{name}-out"));
+        let code = dh(&[
+            "simulate",
+            &file,
+            "--no-plots",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        if code == ExitCode::SUCCESS {
+            assert_eq!(
+                first_bad_cell(&out),
+                None,
+                "{name}: a non-finite number in trace.csv"
+            );
+        } else {
+            assert!(
+                !out.exists(),
+                "{name}: failed ({code:?}) and left {}",
+                out.display()
+            );
+        }
+    }
+}
+
+/// A force controller that commands a valve the DFCU does not have (bit 40 of a 16-valve
+/// DFCU: the plant would ignore it, the trace and switch counts would not) stops the run
+/// naming the path and the valve.
+#[test]
+fn a_code_naming_a_missing_valve_stops_the_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let e = run_error(dir.path(), "ctrl-beyond", &case("ctrl-beyond")).expect("refused");
+    assert!(
+        e.contains("valve.pa") && e.contains("valve 40") && e.contains("t = 1.3 s"),
+        "{e}"
+    );
+}
+
+/// A plant whose true state turns NaN while its sensors read finite values (a broken
+/// `Plant::advance` contract) stops the run, instead of an empty cell in `trace.csv`.
+#[test]
+fn a_non_finite_plant_state_stops_the_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let e = run_error(dir.path(), "plant-state-nan", &case("plant-state-nan")).expect("refused");
+    assert!(e.contains("velocity") && e.contains("t = 1.3"), "{e}");
+}
+
+/// A trajectory whose rate is NaN for a moment, in a force scenario (where nothing uses the
+/// rate), stops the run instead of an empty `velocity_ref_m_per_s` cell.
+#[test]
+fn a_non_finite_reference_stops_the_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let doc = case("force-traj-nan-rate");
+    let e = run_error(dir.path(), "force-traj-nan-rate", &doc).expect("refused");
+    assert!(
+        e.contains("reference rate") && e.contains("t = 0.3 s"),
+        "{e}"
+    );
+}
