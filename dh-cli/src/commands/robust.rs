@@ -336,7 +336,7 @@ impl Robust {
             format!(
                 "Velocity loop robustness (Fig. 4, eq 19), K_Pvel = {} N s/m: margin {}",
                 sig(self.config.velocity_gain, 5),
-                sig(v.criterion_margin, 4)
+                margin_text(v.criterion_margin)
             ),
             vec![
                 Series::line(
@@ -352,7 +352,7 @@ impl Robust {
         let fig7 = magnitude_panel(
             format!(
                 "Position loop robustness (Fig. 7, eq 17, 23): margin {}",
-                sig(p.criterion_margin, 4)
+                margin_text(p.criterion_margin)
             ),
             vec![
                 Series::line(
@@ -523,6 +523,16 @@ fn steps_csv(v: &StepAnalysis, p: &StepAnalysis) -> anyhow::Result<Vec<u8>> {
 }
 
 /// A panel of magnitudes over angular frequency, both axes logarithmic (Fig. 3, 4, 7).
+/// A criterion margin for a figure's title. An infinite one (a loop gain so small that the
+/// criterion's ratio overflows, `null` in robust.json) reads `above 1.8e308`, not `inf`.
+fn margin_text(margin: f64) -> String {
+    if margin == f64::INFINITY {
+        "above 1.8e308".to_owned()
+    } else {
+        sig(margin, 4)
+    }
+}
+
 fn magnitude_panel(title: String, series: Vec<Series>) -> Panel {
     Panel {
         title,

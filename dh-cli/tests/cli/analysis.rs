@@ -239,3 +239,24 @@ fn robust_writes_both_loops() {
         );
     }
 }
+
+/// A loop gain so small that the criterion's ratio overflows (K_Pvel = 5e-324): the margin
+/// is infinite, `null` in robust.json, and no figure's title writes `inf` for it.
+#[test]
+fn an_infinite_margin_writes_no_inf_into_a_figure() {
+    let d = Dir::new();
+    let mut args = vec!["robust", "--set", "velocity_gain=5e-324"];
+    args.extend_from_slice(&COARSE_ROBUST);
+    args.extend_from_slice(&["--out", "out/r"]);
+    d.ok(&args);
+    assert!(d.json("out/r/robust.json")["velocity_loop"]["criterion_margin"].is_null());
+    for svg in ["robust_velocity", "robust_position"] {
+        let text = d.text(&format!("out/r/{svg}.svg"));
+        assert!(
+            !text.contains("inf\n") && !text.contains("inf<") && !text.contains("NaN"),
+            "{svg}: {}",
+            text.lines().find(|l| l.contains("margin")).unwrap_or("")
+        );
+        assert!(text.contains("margin above 1.8e308"), "{svg}");
+    }
+}
