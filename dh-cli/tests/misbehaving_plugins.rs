@@ -458,7 +458,7 @@ impl Plant for BadPlant {
 type Table = toml::Table;
 
 fn builtin(name: &str) -> Table {
-    toml::from_str(&dh_cli::scenario::builtin(name).unwrap().text).unwrap()
+    toml::from_str(dh_cli::scenario::builtin(name).unwrap().text).unwrap()
 }
 
 /// Replaces `doc[key]` by a table of type `tag` with `fields` and the old table as `inner`.
@@ -736,8 +736,10 @@ fn dh(args: &[&str]) -> ExitCode {
 #[ignore = "exploration: prints what every command does with every misbehaving plug-in"]
 fn explore() {
     let dir = tempfile::tempdir().unwrap();
+    // Kept, to be looked at.
     let dir = dir.keep();
     let dir = &dir;
+    println!("files in {}", dir.display());
     let only = std::env::var("ADV_ONLY").unwrap_or_default();
     let cmds = std::env::var("ADV_CMDS").unwrap_or_else(|_| "simulate".to_owned());
     for (name, doc, _) in cases() {
@@ -892,4 +894,83 @@ fn a_non_finite_reference_stops_the_run() {
         e.contains("reference rate") && e.contains("t = 0.3 s"),
         "{e}"
     );
+}
+
+/// A plug-in that panics in `step` (or in `build`) unwinds through the command, which leaves
+/// the previous output directory as it was, no temporary beside it and no lock; with
+/// `--jobs 2` the workers' panic reaches the caller (no hang).
+#[test]
+fn a_panicking_plugin_leaves_the_previous_output_and_no_temporaries() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let o = out.to_str().unwrap();
+    for (name, cmd) in [
+        ("ctrl-panic", "simulate"),
+        ("ctrl-panic", "sweep"),
+        ("ctrl-panic-build", "compare"),
+        ("plant-panic", "sweep"),
+        ("outer-panic", "faults"),
+    ] {
+        let mut doc = case(name);
+        doc["run"]
+            .as_table_mut()
+            .unwrap()
+            .insert("duration".to_owned(), 1.35.into());
+        let file = write(dir.path(), name, &doc);
+        assert_eq!(
+            dh(&[
+                "simulate",
+                "paper-250kg",
+                "--no-plots",
+                "--set",
+                "run.duration=0.05",
+                "--out",
+                o
+            ]),
+            ExitCode::SUCCESS
+        );
+        let before = std::fs::read(out.join("trace.csv")).unwrap();
+        let code = match cmd {
+            "simulate" => dh(&["simulate", &file, "--no-plots", "--out", o]),
+            "sweep" => dh(&[
+                "-j",
+                "2",
+                "sweep",
+                &file,
+                "--vary",
+                "plant.mass=250,300",
+                "--out",
+                o,
+            ]),
+            "compare" => dh(&["compare", "paper-250kg", &file, "--out", o]),
+            _ => dh(&[
+                "-j",
+                "2",
+                "faults",
+                &file,
+                "--kind",
+                "stuck_closed",
+                "--handling",
+                "none",
+                "--out",
+                o,
+            ]),
+        };
+        assert_eq!(
+            code,
+            ExitCode::from(101),
+            "{name} {cmd}: the panic, caught by the test"
+        );
+        assert_eq!(
+            std::fs::read(out.join("trace.csv")).unwrap(),
+            before,
+            "{name} {cmd}"
+        );
+        let left: Vec<String> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .filter(|n| n.starts_with(".dh-") || n.ends_with(".dh-lock"))
+            .collect();
+        assert!(left.is_empty(), "{name} {cmd} left {left:?}");
+    }
 }
