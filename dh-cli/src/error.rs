@@ -44,6 +44,23 @@ pub fn dh_error(what: &str, e: DhError) -> anyhow::Error {
     }
 }
 
+/// Runs `f`, turning a panic in it (a bug of a plug-in, or of dh) into an error naming the
+/// panic's message, for the runs of a sweep or a fault map: one panicking run becomes that
+/// run's error (exit 1, the other runs written) instead of losing every run. The panic hook
+/// still prints the panic's message and place to stderr when it happens.
+pub fn catch_panic<T>(f: impl FnOnce() -> anyhow::Result<T>) -> anyhow::Result<T> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)).unwrap_or_else(|payload| {
+        let message = payload
+            .downcast_ref::<&str>()
+            .map(|s| (*s).to_owned())
+            .or_else(|| payload.downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "no message".to_owned());
+        Err(anyhow::anyhow!(
+            "the run panicked (a bug of a plug-in or of dh): {message}"
+        ))
+    })
+}
+
 /// The exit code for `err`: [`EXIT_BAD_INPUT`] if its chain holds an [`InputError`] or a
 /// validation [`DhError`], else [`EXIT_FAILURE`].
 pub fn exit_code(err: &anyhow::Error) -> u8 {

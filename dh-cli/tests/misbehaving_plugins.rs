@@ -896,18 +896,21 @@ fn a_non_finite_reference_stops_the_run() {
     );
 }
 
-/// A plug-in that panics in `step` (or in `build`) unwinds through the command, which leaves
-/// the previous output directory as it was, no temporary beside it and no lock; with
-/// `--jobs 2` the workers' panic reaches the caller (no hang).
+/// A plug-in that panics in `step` (or in `build`) unwinds through `simulate` and
+/// `compare`, which leave the previous output directory as it was, no temporary beside it
+/// and no lock. A sweep or a fault map records the panic as the error of each run that
+/// panicked (exit 1, its files written, the other runs kept); the panic of a `build` met
+/// while validating is not caught. With `--jobs 2`, no hang.
 #[test]
-fn a_panicking_plugin_leaves_the_previous_output_and_no_temporaries() {
+fn a_panicking_plugin_loses_no_output() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
     let o = out.to_str().unwrap();
     for (name, cmd) in [
         ("ctrl-panic", "simulate"),
-        ("ctrl-panic", "sweep"),
         ("ctrl-panic-build", "compare"),
+        ("ctrl-panic-build", "sweep"),
+        ("ctrl-panic", "sweep"),
         ("plant-panic", "sweep"),
         ("outer-panic", "faults"),
     ] {
@@ -932,17 +935,18 @@ fn a_panicking_plugin_leaves_the_previous_output_and_no_temporaries() {
         let before = std::fs::read(out.join("trace.csv")).unwrap();
         let code = match cmd {
             "simulate" => dh(&["simulate", &file, "--no-plots", "--out", o]),
+            "compare" => dh(&["compare", "paper-250kg", &file, "--out", o]),
+            // The panic comes at t = 1.3 s, so the run of 1.2 s succeeds.
             "sweep" => dh(&[
                 "-j",
                 "2",
                 "sweep",
                 &file,
                 "--vary",
-                "plant.mass=250,300",
+                "run.duration=1.2,1.35",
                 "--out",
                 o,
             ]),
-            "compare" => dh(&["compare", "paper-250kg", &file, "--out", o]),
             _ => dh(&[
                 "-j",
                 "2",
@@ -956,21 +960,47 @@ fn a_panicking_plugin_leaves_the_previous_output_and_no_temporaries() {
                 o,
             ]),
         };
-        assert_eq!(
-            code,
-            ExitCode::from(101),
-            "{name} {cmd}: the panic, caught by the test"
-        );
-        assert_eq!(
-            std::fs::read(out.join("trace.csv")).unwrap(),
-            before,
-            "{name} {cmd}"
-        );
+        let caught = cmd == "faults" || (cmd == "sweep" && name != "ctrl-panic-build");
+        if caught {
+            assert_eq!(code, ExitCode::from(1), "{name} {cmd}");
+            let file = if cmd == "sweep" {
+                "sweep.json"
+            } else {
+                "faults.json"
+            };
+            let runs: serde_json::Value =
+                serde_json::from_str(&std::fs::read_to_string(out.join(file)).unwrap()).unwrap();
+            let runs = runs["runs"].as_array().unwrap();
+            let errors: Vec<&str> = runs.iter().filter_map(|r| r["error"].as_str()).collect();
+            assert!(!errors.is_empty(), "{name} {cmd}");
+            assert!(
+                errors
+                    .iter()
+                    .all(|e| e.contains("the run panicked") && e.contains("panics")),
+                "{errors:?}"
+            );
+            if cmd == "sweep" {
+                assert_eq!(errors.len(), 1, "the 1.2-s run succeeded");
+                assert!(runs[0]["metrics"].is_object());
+            }
+        } else {
+            assert_eq!(
+                code,
+                ExitCode::from(101),
+                "{name} {cmd}: the panic, caught by the test"
+            );
+            assert_eq!(
+                std::fs::read(out.join("trace.csv")).unwrap(),
+                before,
+                "{name} {cmd}"
+            );
+        }
         let left: Vec<String> = std::fs::read_dir(dir.path())
             .unwrap()
             .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
             .filter(|n| n.starts_with(".dh-") || n.ends_with(".dh-lock"))
             .collect();
         assert!(left.is_empty(), "{name} {cmd} left {left:?}");
+        std::fs::remove_dir_all(&out).unwrap();
     }
 }

@@ -324,12 +324,14 @@ fn run_one(plan: &FaultsPlan, mode: FaultMode, fault: Option<ValveFault>) -> Fau
         error: None,
     };
     let scenario = plan.scenario(mode, fault);
-    let result = scenario.build().and_then(|mut sim| {
-        sim.run()?;
-        Ok((sim.metrics(), sim.fault_report()))
+    let result = crate::error::catch_panic(|| {
+        Ok(scenario.build().and_then(|mut sim| {
+            sim.run()?;
+            Ok((sim.metrics(), sim.fault_report()))
+        }))
     });
     match result {
-        Ok((metrics, report)) => {
+        Ok(Ok((metrics, report))) => {
             row.metrics = Some(metrics);
             let outcome = report.faults.first();
             row.fault_effective_at_s = outcome.and_then(|o| o.fault_effective_at_s);
@@ -338,7 +340,8 @@ fn run_one(plan: &FaultsPlan, mode: FaultMode, fault: Option<ValveFault>) -> Fau
                 row.identification_delay_s = Some(outcome.and_then(|o| o.identification_delay_s));
             }
         }
-        Err(e) => row.error = Some(e.to_string()),
+        Ok(Err(e)) => row.error = Some(e.to_string()),
+        Err(panic) => row.error = Some(panic.to_string()),
     }
     row
 }

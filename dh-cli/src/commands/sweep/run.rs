@@ -67,7 +67,7 @@ pub fn sweep(plan: SweepPlan, ui: &Ui) -> anyhow::Result<Sweep> {
                     Some(r) => Ok(r),
                     None => resolve_sample(&source, &sets, vary, &grid[p.combo], sampled),
                 };
-                let done = scenario.and_then(simulate_untraced);
+                let done = crate::error::catch_panic(|| scenario.and_then(simulate_untraced));
                 let out = match done {
                     Ok(done) => SweepRun {
                         index: p.index,
