@@ -27,6 +27,10 @@
 //! assert_eq!(load.force(0.0, 0.2, 0.1), 0.5);
 //! let e = Damper { coefficient: -1.0 }.validate().within("plant.load").unwrap_err();
 //! assert!(e.to_string().contains("`plant.load.coefficient`"));
+//!
+//! // The other plug-in kinds' contexts and data are here too, e.g. a fault identifier's.
+//! fn _identifier(_: &dyn FaultIdentifierConfig, _: &IdentifierContext<'_>) {}
+//! fn _conditions(_: &ValveConditions, _: &[IdentifiedFault], _: &ValveFault, _: FlowClass) {}
 //! ```
 //!
 //! ## Linking
@@ -42,11 +46,13 @@ pub use dh_controllers::force::{pair_cost, SearchCore, SearchSettings, SideSelec
 pub use dh_controllers::forward_estimator_fast_path;
 pub use dh_core::error::{check_finite, check_non_negative, check_positive, check_range};
 pub use dh_core::{
-    Chamber, ChamberModel, ChamberStep, ControlContext, CylinderGeometry, DfcuTable, DhError,
-    Diagnostics, Estimator, EstimatorConfig, FilterContext, ForceController, ForceControllerConfig,
-    FourWayValve, FrictionModel, IntegrationSteps, LoadModel, Measurements, OuterLoop,
-    OuterLoopConfig, Path, PerPath, Plant, PlantConfig, PlantContext, PlantState, Prediction,
-    Reference, Result, SideCandidates, Trajectory, Valve, ValveCommand, ValveElement,
+    Chamber, ChamberModel, ChamberStep, ControlContext, CylinderGeometry, DfcuConditions,
+    DfcuTable, DhError, Diagnostics, EnergyIntegrals, Estimator, EstimatorConfig, FaultIdentifier,
+    FaultIdentifierConfig, FaultKind, FilterContext, FlowClass, ForceController,
+    ForceControllerConfig, FourWayValve, FrictionModel, IdentifiedFault, IdentifierContext,
+    IntegrationSteps, LoadModel, Measurements, OuterLoop, OuterLoopConfig, Path, PerPath, Plant,
+    PlantConfig, PlantContext, PlantState, Prediction, Reference, Result, SideCandidates,
+    Trajectory, Valve, ValveCommand, ValveCondition, ValveConditions, ValveElement, ValveFault,
     VelocityFilter, VelocityFilterConfig, Within,
 };
 

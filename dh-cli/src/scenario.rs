@@ -180,12 +180,9 @@ pub fn from_json<T: DeserializeOwned>(label: &str, text: &str) -> Result<T, Stri
         } else {
             format!(" (at `{key}`)")
         };
-        format!(
-            "{label}:{}:{}: {}{at}",
-            e.line(),
-            e.column(),
-            json_message(e)
-        )
+        let main = json_message(e);
+        let hint = crate::keys::plugin_hint(&main, key);
+        format!("{label}:{}:{}: {main}{at}{hint}", e.line(), e.column())
     };
     let value = deserialize_tracked(&mut de).map_err(|e: FieldError<_>| {
         // Completing the key needs the document as a TOML value (which has no null).
@@ -242,7 +239,8 @@ pub fn toml_error(label: &str, text: &str, e: &toml::de::Error, key: &str) -> St
     } else {
         format!(" (at `{key}`)")
     };
-    format!("{label}{location}: {main}{at}")
+    let hint = crate::keys::plugin_hint(&main, key);
+    format!("{label}{location}: {main}{at}{hint}")
 }
 
 /// Byte offset in `tables` (TOML text from a table header on, with the tables after it)

@@ -51,7 +51,8 @@ pub enum DhError {
     /// inputs drive the model beyond its validity.
     #[error(
         "the {quantity} left its bounds at t = {} s: {} beyond the limit {} (an unstable \
-         integration, or inputs beyond the model's validity)",
+         integration, or inputs beyond the model's validity, e.g. a load or friction force \
+         far beyond what the cylinder can exert)",
         Number(*.time),
         Number(*.value),
         Number(*.limit)

@@ -130,6 +130,13 @@ pub trait FrictionModel: dyn_clone::DynClone + Send + Sync + Debug {
 dyn_clone::clone_trait_object!(FrictionModel);
 
 /// External load force on the piston rod.
+///
+/// dh's cylinder plant checks at build that the force at `t = 0` and rest, at `x = 0`, the
+/// initial position and the stroke, is finite and at most 100 times the largest force the
+/// cylinder can exert (`MAX_LOAD_FACTOR` in `dh_plants::cylinder::limits`). Other times and
+/// speeds it cannot check: a load that grows beyond that later (a time-varying plug-in)
+/// stops the run with [`DhError::StateOutOfBounds`](crate::DhError::StateOutOfBounds) or
+/// a non-finite state when it drives the piston or the pressures beyond their limits.
 #[typetag::serde(tag = "type")]
 pub trait LoadModel: dyn_clone::DynClone + Send + Sync + Debug {
     /// Validates the parameters; errors name the model's own fields.

@@ -37,6 +37,12 @@ super::checks! {
     /// prediction of every candidate inside it. An estimator that always returns false
     /// passes.
     fn bounds_bracket;
+    /// No call of `predict`, `predict_subset`, `predict_bounds`, `predict_bounds_subset`
+    /// or `predict_bounds_boxes` allocates: the allocations of the current thread during
+    /// the calls for each input and side, counted by the
+    /// [`CountingAllocator`](crate::testkit::CountingAllocator), are zero. Needs the
+    /// counting allocator ([`counting_allocator!`](crate::testkit::counting_allocator)).
+    fn no_allocation;
 }
 
 /// The estimator and both sides' candidates.
@@ -152,6 +158,56 @@ fn coefficient_boxes(side: &SideCandidates, seed: u64) -> Vec<[f64; 4]> {
 const UNTOUCHED: f64 = -1.234_567_890_123e300;
 
 impl Run<'_, dyn EstimatorConfig + '_, ControlContext<'_>, Measurements> {
+    fn no_allocation(&self) -> Conformance {
+        super::need_allocator(self.check)?;
+        let s = setup(self.check, self.config, self.ctx)?;
+        for (k, m) in self.inputs.iter().enumerate() {
+            for side in &s.sides {
+                let n = side.len();
+                let step = chamber_step(self.ctx, side.chamber, m);
+                let boxes = coefficient_boxes(side, k as u64);
+                let g = boxes.len();
+                let (mut out, mut lower, mut upper) =
+                    (vec![0.0; n], vec![0.0; n.max(g)], vec![0.0; n.max(g)]);
+                let indices: Vec<usize> = (0..n).step_by(2).collect();
+                let e = &*s.estimator;
+                for name in [
+                    "predict",
+                    "predict_subset",
+                    "predict_bounds",
+                    "predict_bounds_subset",
+                    "predict_bounds_boxes",
+                ] {
+                    let count = super::allocations_during(|| match name {
+                        "predict" => e.predict(&step, side, &mut out),
+                        "predict_subset" => {
+                            e.predict_subset(&step, side, &indices, &mut out);
+                        }
+                        "predict_bounds" => {
+                            e.predict_bounds(&step, side, &mut lower[..n], &mut upper[..n]);
+                        }
+                        "predict_bounds_subset" => {
+                            let (lo, hi) = (&mut lower[..n], &mut upper[..n]);
+                            e.predict_bounds_subset(&step, side, &indices, lo, hi);
+                        }
+                        _ => {
+                            let (lo, hi) = (&mut lower[..g], &mut upper[..g]);
+                            e.predict_bounds_boxes(&step, side, &boxes, lo, hi);
+                        }
+                    });
+                    if count > 0 {
+                        let plural = if count == 1 { "" } else { "s" };
+                        return Err(self.fail(format!(
+                            "input {k}, chamber {:?}: {name} allocated ({count} allocation{plural})",
+                            side.chamber
+                        )));
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
     /// Runs `check_one` for each input and each side, after [`Estimator::predict`].
     fn each_prediction(
         &self,

@@ -12,12 +12,13 @@
 //! | module | checks |
 //! |---|---|
 //! | [`force_controller`] | `commands_valid`, `deterministic`, `clones_independent`, `no_allocation`, `errors_name_field` |
-//! | [`estimator`] | `subset_matches_predict`, `bounds_bracket` |
+//! | [`estimator`] | `subset_matches_predict`, `bounds_bracket`, `no_allocation` |
 //! | [`outer_loop`], [`velocity_filter`] | `deterministic`, `clones_independent`, `no_allocation`, `finite_output` |
 //! | [`valve`] | `table_builds`, `flows_monotone` |
 //! | [`plant`] | `deterministic`, `finite_state` |
+//! | [`models`] (trajectories, friction, loads) | `trajectory_finite`, `friction_opposes_motion`, `load_finite` |
 //!
-//! Each module's `conforms` runs its checks that need nothing more than the inputs (every
+//! Each module's `conforms` (all but [`models`], whose checks take the plug-in itself) runs its checks that need nothing more than the inputs (every
 //! check but `no_allocation`, which needs the counting allocator, and `errors_name_field`,
 //! which needs a bad description).
 //!
@@ -33,6 +34,7 @@
 mod alloc;
 pub mod estimator;
 pub mod force_controller;
+pub mod models;
 pub mod outer_loop;
 pub mod plant;
 mod stepped;

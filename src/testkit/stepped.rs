@@ -39,7 +39,7 @@ pub(super) fn scalar_mismatch(
     input: &impl Debug,
 ) -> Option<String> {
     (a.to_bits() != b.to_bits())
-        .then(|| format!("{name_a} gave {a:e}, {name_b} {b:e} (input {input:?})"))
+        .then(|| format!("{name_a} gave {a:?}, {name_b} {b:?} (input {input:?})"))
 }
 
 /// A description whose runtime the shared checks step, built against an `X`.
@@ -113,7 +113,10 @@ impl<C: ?Sized + Steps<X>, X> Run<'_, C, X, Input<C, X>> {
         for (k, input) in self.inputs.iter().enumerate() {
             let n = allocations_during(|| runtime.step(input));
             if n > 0 {
-                return Err(self.fail(format!("input {k}: the call allocated {n} times")));
+                let plural = if n == 1 { "" } else { "s" };
+                return Err(self.fail(format!(
+                    "input {k}: the call allocated ({n} allocation{plural})"
+                )));
             }
         }
         Ok(())

@@ -232,7 +232,7 @@ fn each_broken_controller_fails_its_check() {
             ["input 4: the original, after its clone stepped,"],
             passes [commands_valid, deterministic];
         ControllerBug::Allocates => fails force_controller::no_allocation
-            ["input 0: the call allocated 1 times"],
+            ["input 0: the call allocated (1 allocation)"],
             passes [conforms];
     }
 }
@@ -275,6 +275,8 @@ enum EstimatorBug {
     SubsetOff,
     /// Its bounds of boxes of candidates are Heun's lower bounds alone (no width).
     BoxesFlat,
+    /// Copies the index set in every subset prediction.
+    Allocates,
 }
 
 /// A broken estimator keeps no state: the description is its own runtime.
@@ -334,6 +336,9 @@ impl Estimator for Broken<EstimatorBug> {
         indices: &[usize],
         out: &mut [f64],
     ) -> bool {
+        if self.bug == EstimatorBug::Allocates {
+            black_box(indices.to_vec());
+        }
         let done = Heun {}.predict_subset(step, candidates, indices, out);
         if self.bug == EstimatorBug::SubsetOff {
             for &j in indices {
@@ -357,7 +362,10 @@ fn each_broken_estimator_fails_its_check() {
             passes [bounds_bracket];
         EstimatorBug::BoxesFlat => fails estimator::bounds_bracket
             ["predict_bounds_boxes' box"],
-            passes [subset_matches_predict];
+            passes [subset_matches_predict, no_allocation];
+        EstimatorBug::Allocates => fails estimator::no_allocation
+            ["predict_subset allocated (1 allocation)"],
+            passes [subset_matches_predict, bounds_bracket];
     }
 }
 
@@ -536,7 +544,7 @@ fn each_broken_filter_fails_its_check() {
         FilterBug::SharedClones => fails velocity_filter::clones_independent,
             passes [deterministic, finite_output];
         FilterBug::GrowingHistory => fails velocity_filter::no_allocation
-            ["input 0: the call allocated 1 times"],
+            ["input 0: the call allocated (1 allocation)"],
             passes [conforms];
         FilterBug::ForgetsSampleTime => fails velocity_filter::finite_output
             ["input 0: the output is NaN"],
@@ -711,4 +719,119 @@ fn each_broken_plant_fails_its_check() {
             ["after input 0: the state is not finite"],
             passes [deterministic];
     }
+}
+
+// ---------------------------------------------------------------------------------------
+// Trajectories, friction and loads
+
+/// A trajectory, friction model and load broken in one way each (`bug` 0, 1 or 2: sound).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+struct BrokenModel {
+    /// 0: NaN after 1.3 s (trajectory), a force that drives the motion above 0.1 m/s
+    /// (friction), NaN beyond half the stroke (load); 1: a value that changes from one
+    /// call to the next; 2: none.
+    bug: u8,
+}
+
+/// Calls of the broken models, for the bug that changes from one call to the next.
+static MODEL_CALLS: AtomicU64 = AtomicU64::new(0);
+
+/// A tiny value that changes on every call, for bug 1.
+fn drift(bug: u8) -> f64 {
+    if bug == 1 {
+        MODEL_CALLS.fetch_add(1, Ordering::Relaxed) as f64 * 1e-9
+    } else {
+        0.0
+    }
+}
+
+#[typetag::serde(name = "conformance_broken_trajectory")]
+impl dh::core::Trajectory for BrokenModel {
+    fn validate(&self) -> Result<()> {
+        Ok(())
+    }
+    fn sample(&self, t: f64) -> Reference {
+        let value = if self.bug == 0 && t > 1.3 {
+            f64::NAN
+        } else {
+            0.1 * t
+        };
+        Reference {
+            value: value + drift(self.bug),
+            rate: 0.1,
+            acceleration: 0.0,
+        }
+    }
+    fn duration(&self) -> f64 {
+        2.0
+    }
+}
+
+#[typetag::serde(name = "conformance_broken_friction")]
+impl dh::core::FrictionModel for BrokenModel {
+    fn validate(&self) -> Result<()> {
+        Ok(())
+    }
+    fn force(&self, v: f64) -> f64 {
+        let f = 100.0 * v + drift(self.bug) * v.signum();
+        if self.bug == 0 && v > 0.1 {
+            -f
+        } else {
+            f
+        }
+    }
+}
+
+#[typetag::serde(name = "conformance_broken_load")]
+impl dh::core::LoadModel for BrokenModel {
+    fn validate(&self) -> Result<()> {
+        Ok(())
+    }
+    fn force(&self, t: f64, x: f64, _v: f64) -> f64 {
+        if self.bug == 0 && x > 0.25 {
+            f64::NAN
+        } else {
+            100.0 * t + drift(self.bug)
+        }
+    }
+}
+
+#[test]
+fn each_broken_model_fails_its_check() {
+    use dh::testkit::models::{friction_opposes_motion, load_finite, trajectory_finite};
+    let (nan, drifts, sound) = (
+        BrokenModel { bug: 0 },
+        BrokenModel { bug: 1 },
+        BrokenModel { bug: 2 },
+    );
+    let text = fails(trajectory_finite(&nan, 4.0), "models::trajectory_finite");
+    assert!(text.contains("the value is NaN"), "{text}");
+    let text = fails(trajectory_finite(&drifts, 4.0), "models::trajectory_finite");
+    assert!(text.contains("sampled twice at t = 0.0 s"), "{text}");
+    trajectory_finite(&sound, 4.0).unwrap();
+    let text = fails(
+        friction_opposes_motion(&nan, 0.3),
+        "models::friction_opposes_motion",
+    );
+    assert!(
+        text.contains("drives the motion instead of opposing it"),
+        "{text}"
+    );
+    let text = fails(
+        friction_opposes_motion(&drifts, 0.3),
+        "models::friction_opposes_motion",
+    );
+    assert!(text.contains("asked twice"), "{text}");
+    friction_opposes_motion(&sound, 0.3).unwrap();
+    let text = fails(load_finite(&nan, 4.0, 0.5, 0.3), "models::load_finite");
+    assert!(
+        text.contains("x = 0.3 m") && text.contains("the force is NaN"),
+        "{text}"
+    );
+    let text = fails(load_finite(&drifts, 4.0, 0.5, 0.3), "models::load_finite");
+    assert!(text.contains("asked twice"), "{text}");
+    load_finite(&sound, 4.0, 0.5, 0.3).unwrap();
+    // Ranges that are no ranges are refused, naming them.
+    let text = fails(load_finite(&sound, 4.0, 0.0, 0.3), "models::load_finite");
+    assert!(text.contains("the stroke must be finite and > 0"), "{text}");
 }

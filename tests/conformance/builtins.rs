@@ -137,6 +137,7 @@ proptest! {
         let g = geometry();
         let ctx = ctx(&g, &valve);
         each(&estimators(), |e| testkit::estimator::conforms(e, &ctx, &inputs))?;
+        each(&estimators(), |e| testkit::estimator::no_allocation(e, &ctx, &inputs))?;
     }
 
     #[test]
@@ -244,5 +245,51 @@ proptest! {
         let tables = dh::core::build_tables(&valve).unwrap();
         let combinations: usize = dh::core::Path::ALL.iter().map(|&p| tables.get(p).len()).product();
         prop_assert!(combinations <= 1 << 16);
+    }
+}
+
+#[test]
+fn built_in_trajectories_friction_and_loads_conform() {
+    use dh::core::{FrictionModel, LoadModel};
+    use dh::core::{QuinticSequence, Sine, Step, Trajectory};
+    use dh::plants::{NoFriction, PaperFriction};
+    use dh::testkit::models::{friction_opposes_motion, load_finite, trajectory_finite};
+    let trajectories: Vec<Box<dyn Trajectory>> = vec![
+        Box::new(QuinticSequence::default()),
+        Box::new(Sine {
+            amplitude: 1000.0,
+            angular_frequency: 100.0,
+            offset: 2000.0,
+            phase: 0.3,
+            start_time: 0.1,
+            length: 2.0,
+        }),
+        Box::new(Step {
+            initial: 0.0,
+            final_value: 0.2,
+            time: 0.5,
+            length: 1.0,
+        }),
+    ];
+    for t in &trajectories {
+        trajectory_finite(t.as_ref(), 4.0).unwrap_or_else(|e| panic!("{t:?}: {e}"));
+    }
+    let frictions: Vec<Box<dyn FrictionModel>> = vec![
+        Box::new(PaperFriction::paper()),
+        Box::new(ViscousFriction::default()),
+        Box::new(NoFriction {}),
+    ];
+    for f in &frictions {
+        friction_opposes_motion(f.as_ref(), 0.5).unwrap_or_else(|e| panic!("{f:?}: {e}"));
+    }
+    let loads: Vec<Box<dyn LoadModel>> = vec![
+        Box::new(ConstantLoad { force: -500.0 }),
+        Box::new(SpringLoad {
+            stiffness: 1e5,
+            rest_position: 0.2,
+        }),
+    ];
+    for l in &loads {
+        load_finite(l.as_ref(), 4.0, 0.5, 0.5).unwrap_or_else(|e| panic!("{l:?}: {e}"));
     }
 }

@@ -186,9 +186,10 @@ pub(super) fn describe_type_error(
     }
     if own {
         format!(
-            "--set {}: {main} (`{key}` = {})",
+            "--set {}: {main} (`{key}` = {}){}",
             a.display(),
-            display_value(&a.value)
+            display_value(&a.value),
+            super::plugin_hint(main, key)
         )
     } else {
         format!(

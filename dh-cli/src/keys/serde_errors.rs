@@ -121,6 +121,19 @@ pub fn clean_message(msg: &str) -> String {
     short_numbers(&plugin_slots(&joined))
 }
 
+/// What to add to the error `message` at the dotted `key`: where the value of a plug-in's
+/// `type` names no registered plug-in, how a plug-in of another crate gets registered
+/// (empty for any other error).
+pub fn plugin_hint(message: &str, key: &str) -> &'static str {
+    let is_type = key == "type" || key.ends_with(".type");
+    if is_type && message.starts_with("unknown variant") {
+        "; a plug-in of your own crate needs a `dh` binary that links it (docs/plugins.md, \
+         \"Your own `dh`\")"
+    } else {
+        ""
+    }
+}
+
 /// Rewrites every quoted number of a serde message that runs to more than 20 characters
 /// (serde prints the float 1e300 as 301 digits, "invalid type: floating point `1000...0.0`")
 /// in the text of [`dh_core::error::Number`] (`1e300`).

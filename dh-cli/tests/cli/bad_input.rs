@@ -79,12 +79,23 @@ fn unknown_plugin_types_list_the_known_ones() {
             "unknown variant `ncand`",
             "n_cand_search",
             "exhaustive_search",
+            "needs a `dh` binary that links it (docs/plugins.md",
         ],
     );
     d.refuses_set(
         "plant.friction.type=coulomb",
-        &["`paper`", "`viscous`", "`none`"],
+        &["`paper`", "`viscous`", "`none`", "docs/plugins.md"],
     );
+    // Not a plug-in's type: no plug-in hint.
+    let e = d.bad(&[
+        "simulate",
+        "--set",
+        "fault_handling.mode=sometimes",
+        "--out",
+        "out",
+    ]);
+    assert!(e.contains("unknown variant `sometimes`"), "{e}");
+    assert!(!e.contains("plugins.md"), "{e}");
     d.refuses_set(
         "velocity_filter.type=kalman",
         &["least_squares", "backward_difference"],
