@@ -607,6 +607,8 @@ length = 0.05
                 builtin: false,
             };
             let e = src.parse().unwrap_err().to_string();
+            // A plug-in type the binary does not know ends with the hint after the key.
+            let e = e.split("; a plug-in of your own crate").next().unwrap();
             assert!(e.ends_with(&format!("(at `{key}`)")), "{e}");
             let n = text.lines().position(|l| l == line).unwrap() + 1;
             assert!(e.starts_with(&format!("x.toml:{n}:1: ")), "{e}");

@@ -616,7 +616,10 @@ fn check_measurements(m: &Measurements) -> Result<()> {
         m.time,
         [
             (m.position, "measured position"),
-            (m.velocity, "estimated velocity"),
+            (
+                m.velocity,
+                "estimated velocity (the velocity_filter's output)",
+            ),
             (m.pressure_a, "measured pressure A"),
             (m.pressure_b, "measured pressure B"),
             (m.supply_pressure, "measured supply pressure"),
@@ -628,7 +631,13 @@ fn check_measurements(m: &Measurements) -> Result<()> {
 /// Stops a run whose reference is not finite (a trajectory plug-in that produced NaN or
 /// infinity for a moment: the value and rate are recorded in the trace).
 fn check_reference(r: &Reference, time: f64) -> Result<()> {
-    all_finite(time, [(r.value, "reference"), (r.rate, "reference rate")])
+    all_finite(
+        time,
+        [
+            (r.value, "reference (the trajectory's value)"),
+            (r.rate, "reference rate (the trajectory's rate)"),
+        ],
+    )
 }
 
 /// Stops a run whose plant reports a non-finite true state while its sensors read finite
