@@ -88,6 +88,11 @@ fn work_beyond_the_limits_is_refused_at_once() {
             &["bode", "--fit-time", "1e308", "--omega", "100:300:3"],
             &["`bode.omegas`", "a point simulates inf s", "--fit-time"],
         ),
+        // A bisection of a million steps: named, not the grid.
+        (
+            &["bode", "--bisection-steps", "1000000"],
+            &["`bode.bisection_steps`", "1000000 bisection steps"],
+        ),
         // The bisection never ended.
         (
             &["robust", "--set", "gain_tolerance=1e-16"],

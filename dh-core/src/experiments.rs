@@ -264,7 +264,8 @@ impl FrequencyResponseConfig {
     /// `fit_periods` fitted) is a run that [`Scenario::build`] accepts, and all the points
     /// together, with the bisection, take at most
     /// [`MAX_INTEGRATION_STEPS`] integration steps.
-    /// Errors name `bode.omegas`.
+    /// Errors name `bode.omegas`, or `bode.bisection_steps` when the bisection makes most
+    /// of the work.
     pub fn check_work(&self, base: &Scenario) -> Result<()> {
         let Some(lowest) = self.omegas.iter().copied().reduce(f64::min) else {
             return Ok(());
@@ -314,14 +315,23 @@ impl FrequencyResponseConfig {
             + self.bisection_steps as f64 * longest;
         let steps = sim.integration_steps() as f64 * total_s / longest;
         if steps > MAX_INTEGRATION_STEPS as f64 {
-            return Err(too_long(format!(
-                "the {} frequencies and {} bisection steps would simulate {} s in \
+            // Name the setting that makes most of the work: the bisection, or the grid.
+            let field = if self.bisection_steps as f64 * longest > total_s / 2.0 {
+                "bode.bisection_steps"
+            } else {
+                "bode.omegas"
+            };
+            return Err(DhError::InvalidConfig {
+                field: field.to_owned(),
+                reason: format!(
+                    "the {} frequencies and {} bisection steps would simulate {} s in \
                  about {steps:.3e} integration steps, more than the limit of \
                  {MAX_INTEGRATION_STEPS} per frequency response",
-                points.len(),
-                self.bisection_steps,
-                number::format(total_s)
-            )));
+                    points.len(),
+                    self.bisection_steps,
+                    number::format(total_s)
+                ),
+            });
         }
         Ok(())
     }

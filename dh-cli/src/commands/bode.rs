@@ -370,9 +370,12 @@ pub fn run(args: BodeArgs, ui: &Ui) -> anyhow::Result<()> {
     config
         .validate()
         .map_err(|e| dh_error("frequency response settings", e))?;
-    config
-        .check_work(&resolved.scenario)
-        .map_err(|e| dh_error("frequency response settings (--omega)", e))?;
+    config.check_work(&resolved.scenario).map_err(|e| {
+        dh_error(
+            "frequency response settings (--omega, --settle-time, --fit-time, --bisection-steps)",
+            e,
+        )
+    })?;
     let out = OutputDir::begin(&args.out)?;
     let bar = ui.bar(config.omegas.len() as u64, "frequencies");
     let done = bode(resolved, config, ui, &bar);
