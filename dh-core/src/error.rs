@@ -39,7 +39,7 @@ pub enum DhError {
         limit: u128,
     },
     /// A plant state became NaN or infinite during a simulation.
-    #[error("non-finite {state} at t = {time} s")]
+    #[error("non-finite {state} at t = {} s", Time(*.time))]
     NonFiniteState {
         /// Simulated time of the failure (s).
         time: f64,
@@ -53,7 +53,7 @@ pub enum DhError {
         "the {quantity} left its bounds at t = {} s: {} beyond the limit {} (an unstable \
          integration, or inputs beyond the model's validity, e.g. a load or friction force \
          far beyond what the cylinder can exert)",
-        Number(*.time),
+        Time(*.time),
         Number(*.value),
         Number(*.limit)
     )]
@@ -68,7 +68,7 @@ pub enum DhError {
         limit: f64,
     },
     /// A chamber pressure became NaN or infinite during a simulation.
-    #[error("non-finite pressure in chamber {chamber:?} at t = {time} s")]
+    #[error("non-finite pressure in chamber {chamber:?} at t = {} s", Time(*.time))]
     NonFinitePressure {
         /// Simulated time of the failure (s).
         time: f64,
@@ -77,7 +77,7 @@ pub enum DhError {
     },
     /// A run was stopped from outside its plug-ins, e.g. because its trace could not be
     /// written ([`crate::TraceSink`]: a full disk).
-    #[error("the run stopped at t = {time} s: {reason}")]
+    #[error("the run stopped at t = {} s: {reason}", Time(*.time))]
     Stopped {
         /// Simulated time at which it stopped (s).
         time: f64,
@@ -183,6 +183,27 @@ impl std::fmt::Display for Number {
         } else {
             &plain
         })
+    }
+}
+
+/// A simulated time in a message: [`Number`] of the time rounded to 12 significant digits,
+/// so that the sums of integration steps read as the instants they stand for.
+///
+/// ```
+/// use dh_core::error::Time;
+/// assert_eq!(Time(0.6395000000000004).to_string(), "0.6395");
+/// assert_eq!(Time(1.3).to_string(), "1.3");
+/// assert_eq!(Time(2.5e-5).to_string(), "0.000025");
+/// assert_eq!(Time(f64::NAN).to_string(), "NaN");
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Time(pub f64);
+
+impl std::fmt::Display for Time {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let x = self.0;
+        let rounded = format!("{x:.11e}").parse::<f64>().unwrap_or(x);
+        Number(if x.is_finite() { rounded } else { x }).fmt(f)
     }
 }
 
