@@ -145,7 +145,12 @@ pub(super) fn describe_type_error(
     cx: &Context<'_>,
 ) -> String {
     let (main, at) = (&failed.message, failed.at.as_str());
-    let own = at.is_empty() || at == key || done.iter().any(|d| d == at);
+    // Inside a table the assignment gave whole (`--set 'plant.friction={...}'`), every
+    // field is the user's own.
+    let inside = at
+        .strip_prefix(key)
+        .is_some_and(|rest| rest.starts_with('.'));
+    let own = at.is_empty() || at == key || inside || done.iter().any(|d| d == at);
     if let Some(field) = unknown_field(main) {
         if !own {
             // Another field no longer fits: typically a plug-in `type` changed.
@@ -172,7 +177,9 @@ pub(super) fn describe_type_error(
                 a.display()
             );
         }
-        // The key was absent and the type does not know it: an unknown key.
+        // The key was absent and the type does not know it: an unknown key (the field
+        // itself when the assignment gave its whole table).
+        let key = if inside { at } else { key };
         let parent = key.rsplit_once('.').map(|(p, _)| p).unwrap_or("");
         let extra: Vec<String> = expected_fields(main)
             .iter()

@@ -86,6 +86,14 @@ fn unknown_plugin_types_list_the_known_ones() {
         "plant.friction.type=coulomb",
         &["`paper`", "`viscous`", "`none`", "docs/plugins.md"],
     );
+    // A whole table with an unknown field: that field is named, with the one meant.
+    d.refuses_set(
+        "plant.friction={type=\"paper\", coulomb=1}",
+        &[
+            "unknown key `plant.friction.coulomb`",
+            "`plant.friction.coulomb_force`",
+        ],
+    );
     // Not a plug-in's type: no plug-in hint.
     let e = d.bad(&[
         "simulate",
