@@ -325,8 +325,8 @@ impl FrequencyResponseConfig {
                 field: field.to_owned(),
                 reason: format!(
                     "the {} frequencies and {} bisection steps would simulate {} s in \
-                 about {steps:.3e} integration steps, more than the limit of \
-                 {MAX_INTEGRATION_STEPS} per frequency response",
+                     about {steps:.3e} integration steps, more than the limit of \
+                     {MAX_INTEGRATION_STEPS} per frequency response",
                     points.len(),
                     self.bisection_steps,
                     number::format(total_s)

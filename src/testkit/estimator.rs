@@ -196,10 +196,10 @@ impl Run<'_, dyn EstimatorConfig + '_, ControlContext<'_>, Measurements> {
                         }
                     });
                     if count > 0 {
-                        let plural = if count == 1 { "" } else { "s" };
                         return Err(self.fail(format!(
-                            "input {k}, chamber {:?}: {name} allocated ({count} allocation{plural})",
-                            side.chamber
+                            "input {k}, chamber {:?}: {name} allocated ({})",
+                            side.chamber,
+                            super::allocations(count)
                         )));
                     }
                 }

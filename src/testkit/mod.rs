@@ -252,6 +252,11 @@ macro_rules! checks {
 
 use checks;
 
+/// `n` allocations in a check's message: "1 allocation", "3 allocations".
+fn allocations(n: usize) -> String {
+    format!("{n} allocation{}", if n == 1 { "" } else { "s" })
+}
+
 /// Fails `check` unless the counting allocator is installed.
 fn need_allocator(check: &'static str) -> Conformance {
     if counting_allocator_installed() {

@@ -28,10 +28,10 @@ fn validates(check: &'static str, result: crate::core::Result<()>) -> Conformanc
     result.map_err(|e| ConformanceError::new(check, format!("validate failed: {e}")))
 }
 
-/// `GRID_POINTS` values from `lo` to `hi`.
-fn grid(lo: f64, hi: f64) -> impl Iterator<Item = f64> {
-    let n = (GRID_POINTS - 1) as f64;
-    (0..GRID_POINTS).map(move |i| lo + (hi - lo) * i as f64 / n)
+/// `n` values from `lo` to `hi` (`n >= 2`).
+fn grid(lo: f64, hi: f64, n: usize) -> impl Iterator<Item = f64> {
+    let last = (n - 1) as f64;
+    (0..n).map(move |i| lo + (hi - lo) * i as f64 / last)
 }
 
 /// The trajectory validates, its [`duration`](Trajectory::duration) is finite and >= 0,
@@ -48,7 +48,7 @@ pub fn trajectory_finite(trajectory: &dyn Trajectory, horizon: f64) -> Conforman
             format!("duration() is {duration:?}, not finite and >= 0"),
         ));
     }
-    for t in grid(0.0, horizon).chain([duration]) {
+    for t in grid(0.0, horizon, GRID_POINTS).chain([duration]) {
         let r = trajectory.sample(t);
         let parts = [r.value, r.rate, r.acceleration];
         if let Some(i) = parts.iter().position(|v| !v.is_finite()) {
@@ -80,7 +80,7 @@ pub fn friction_opposes_motion(friction: &dyn FrictionModel, max_speed: f64) -> 
     validates(CHECK, friction.validate())?;
     positive(CHECK, "the greatest speed", max_speed)?;
     let tiny = [1e-12, 1e-9, 1e-6, 1e-3].map(|f| f * max_speed);
-    let speeds = grid(-max_speed, max_speed)
+    let speeds = grid(-max_speed, max_speed, GRID_POINTS)
         .chain(tiny)
         .chain(tiny.map(|v| -v));
     for v in speeds {
@@ -119,12 +119,9 @@ pub fn load_finite(load: &dyn LoadModel, horizon: f64, stroke: f64, max_speed: f
     positive(CHECK, "the horizon", horizon)?;
     positive(CHECK, "the stroke", stroke)?;
     positive(CHECK, "the greatest speed", max_speed)?;
-    let steps = |lo: f64, hi: f64, n: usize| {
-        (0..n).map(move |i| lo + (hi - lo) * i as f64 / (n - 1) as f64)
-    };
-    for t in steps(0.0, horizon, 21) {
-        for x in steps(0.0, stroke, 11) {
-            for v in steps(-max_speed, max_speed, 11) {
+    for t in grid(0.0, horizon, 21) {
+        for x in grid(0.0, stroke, 11) {
+            for v in grid(-max_speed, max_speed, 11) {
                 let f = load.force(t, x, v);
                 if !f.is_finite() {
                     return Err(ConformanceError::new(

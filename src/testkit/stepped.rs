@@ -113,9 +113,9 @@ impl<C: ?Sized + Steps<X>, X> Run<'_, C, X, Input<C, X>> {
         for (k, input) in self.inputs.iter().enumerate() {
             let n = allocations_during(|| runtime.step(input));
             if n > 0 {
-                let plural = if n == 1 { "" } else { "s" };
                 return Err(self.fail(format!(
-                    "input {k}: the call allocated ({n} allocation{plural})"
+                    "input {k}: the call allocated ({})",
+                    super::allocations(n)
                 )));
             }
         }

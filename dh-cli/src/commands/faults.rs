@@ -325,13 +325,12 @@ fn run_one(plan: &FaultsPlan, mode: FaultMode, fault: Option<ValveFault>) -> Fau
     };
     let scenario = plan.scenario(mode, fault);
     let result = crate::error::catch_panic(|| {
-        Ok(scenario.build().and_then(|mut sim| {
-            sim.run()?;
-            Ok((sim.metrics(), sim.fault_report()))
-        }))
+        let mut sim = scenario.build()?;
+        sim.run()?;
+        Ok((sim.metrics(), sim.fault_report()))
     });
     match result {
-        Ok(Ok((metrics, report))) => {
+        Ok((metrics, report)) => {
             row.metrics = Some(metrics);
             let outcome = report.faults.first();
             row.fault_effective_at_s = outcome.and_then(|o| o.fault_effective_at_s);
@@ -340,8 +339,7 @@ fn run_one(plan: &FaultsPlan, mode: FaultMode, fault: Option<ValveFault>) -> Fau
                 row.identification_delay_s = Some(outcome.and_then(|o| o.identification_delay_s));
             }
         }
-        Ok(Err(e)) => row.error = Some(e.to_string()),
-        Err(panic) => row.error = Some(panic.to_string()),
+        Err(e) => row.error = Some(e.to_string()),
     }
     row
 }

@@ -522,7 +522,6 @@ fn steps_csv(v: &StepAnalysis, p: &StepAnalysis) -> anyhow::Result<Vec<u8>> {
     csv_table(rows)
 }
 
-/// A panel of magnitudes over angular frequency, both axes logarithmic (Fig. 3, 4, 7).
 /// A criterion margin for a figure's title. An infinite one (a loop gain so small that the
 /// criterion's ratio overflows, `null` in robust.json) reads `above 1.8e308`, not `inf`.
 fn margin_text(margin: f64) -> String {
@@ -533,6 +532,7 @@ fn margin_text(margin: f64) -> String {
     }
 }
 
+/// A panel of magnitudes over angular frequency, both axes logarithmic (Fig. 3, 4, 7).
 fn magnitude_panel(title: String, series: Vec<Series>) -> Panel {
     Panel {
         title,
