@@ -91,7 +91,11 @@ fn work_beyond_the_limits_is_refused_at_once() {
         // A bisection of a million steps: named, not the grid.
         (
             &["bode", "--bisection-steps", "1000000"],
-            &["`bode.bisection_steps`", "1000000 bisection steps"],
+            &[
+                "`bode.bisection_steps`",
+                "1000000 bisection steps",
+                "at most 6624 bisection steps fit",
+            ],
         ),
         // The bisection never ended.
         (

@@ -311,25 +311,29 @@ impl FrequencyResponseConfig {
         points.sort_by(f64::total_cmp);
         points.dedup();
         // The bisection's points lie between grid points: none is longer than the longest.
-        let total_s = points.iter().map(|&w| duration(w)).sum::<f64>()
-            + self.bisection_steps as f64 * longest;
+        let grid_s = points.iter().map(|&w| duration(w)).sum::<f64>();
+        let total_s = grid_s + self.bisection_steps as f64 * longest;
         let steps = sim.integration_steps() as f64 * total_s / longest;
         if steps > MAX_INTEGRATION_STEPS as f64 {
-            // Name the setting that makes most of the work: the bisection, or the grid.
-            let field = if self.bisection_steps as f64 * longest > total_s / 2.0 {
-                "bode.bisection_steps"
+            // Name the setting that makes most of the work: the bisection (with the most
+            // steps that fit beside the grid), or the grid.
+            let (field, fit) = if self.bisection_steps as f64 * longest > total_s / 2.0 {
+                let steps_per_s = sim.integration_steps() as f64 / longest;
+                let room = (MAX_INTEGRATION_STEPS as f64 / steps_per_s - grid_s) / longest;
+                let fit = format!("; at most {} bisection steps fit", room.max(0.0).floor());
+                ("bode.bisection_steps", fit)
             } else {
-                "bode.omegas"
+                ("bode.omegas", String::new())
             };
             return Err(DhError::InvalidConfig {
                 field: field.to_owned(),
                 reason: format!(
                     "the {} frequencies and {} bisection steps would simulate {} s in \
                      about {steps:.3e} integration steps, more than the limit of \
-                     {MAX_INTEGRATION_STEPS} per frequency response",
+                     {MAX_INTEGRATION_STEPS} per frequency response{fit}",
                     points.len(),
                     self.bisection_steps,
-                    number::format(total_s)
+                    Number(format!("{total_s:.4e}").parse().unwrap_or(total_s))
                 ),
             });
         }

@@ -123,7 +123,8 @@ pub trait FrictionModel: dyn_clone::DynClone + Send + Sync + Debug {
     /// Validates the parameters; errors name the model's own fields.
     fn validate(&self) -> Result<()>;
 
-    /// Friction force (N) at velocity `v` (m/s), opposing the motion.
+    /// Friction force (N) at velocity `v` (m/s), opposing the motion: of the sign of `v`
+    /// (`F(v) v >= 0`; it enters eq 1c as `- F_mu`), finite for every finite `v`.
     fn force(&self, v: f64) -> f64;
 }
 

@@ -252,7 +252,7 @@ pub trait FaultIdentifier: dyn_clone::DynClone + Send + Sync + Debug {
     /// The faults identified so far, in the order found; entries are only ever appended.
     fn identified(&self) -> &[IdentifiedFault];
 
-    /// Named numbers about its work so far, reported under `diagnostics.identifier`.
+    /// Named numbers about its work so far, reported under `faults.identifier` in `summary.json`.
     fn diagnostics(&self) -> Diagnostics {
         Diagnostics::new()
     }
