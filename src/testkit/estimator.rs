@@ -21,8 +21,15 @@ pub const BULK_MODULUS_ESTIMATE: f64 = 1.5e9;
 
 super::checks! {
     "estimator": EstimatorConfig, ControlContext<'_>, Measurements;
-    /// [`subset_matches_predict`] and [`bounds_bracket`].
-    fn conforms = [subset_matches_predict, bounds_bracket];
+    /// [`predict_writes_every_candidate`], [`subset_matches_predict`] and
+    /// [`bounds_bracket`].
+    fn conforms = [predict_writes_every_candidate, subset_matches_predict, bounds_bracket];
+    /// [`Estimator::predict`] writes a finite prediction into every entry of `out`
+    /// (whatever `out` held before: none is left as it was), and writes the same, bit for
+    /// bit, when called again and from a second build of the description. The searches
+    /// rely on all three: an entry left alone would be a stale or made-up pressure, and
+    /// the fast paths must equal `predict` bit for bit.
+    fn predict_writes_every_candidate;
     /// Whenever [`Estimator::predict_subset`] returns true, it wrote into each chosen
     /// entry exactly (bit for bit) what [`Estimator::predict`] writes there, and left every
     /// other entry alone. An estimator that always returns false passes.
@@ -230,6 +237,37 @@ impl Run<'_, dyn EstimatorConfig + '_, ControlContext<'_>, Measurements> {
             }
         }
         Ok(())
+    }
+
+    fn predict_writes_every_candidate(&self) -> Conformance {
+        let again = setup(self.check, self.config, self.ctx)?;
+        self.each_prediction(|p| {
+            let n = p.side.len();
+            let mut out = vec![UNTOUCHED; n];
+            p.estimator.predict(&p.step, p.side, &mut out);
+            let mut rebuilt = vec![0.0; n];
+            let side = match p.side.chamber {
+                Chamber::A => &again.sides[0],
+                Chamber::B => &again.sides[1],
+            };
+            again.estimator.predict(&p.step, side, &mut rebuilt);
+            for (j, ((&got, &first), &second)) in out.iter().zip(&p.full).zip(&rebuilt).enumerate()
+            {
+                let problem = if got.to_bits() == UNTOUCHED.to_bits() {
+                    "predict left it as it was".to_owned()
+                } else if !got.is_finite() {
+                    format!("predict wrote {got:?}")
+                } else if got.to_bits() != first.to_bits() {
+                    format!("predict wrote {got:e}, and {first:e} on the first call")
+                } else if got.to_bits() != second.to_bits() {
+                    format!("predict wrote {got:e}, a second build {second:e}")
+                } else {
+                    continue;
+                };
+                return Err(self.fail(p.at(format!("candidate {j}: {problem}"))));
+            }
+            Ok(())
+        })
     }
 
     fn subset_matches_predict(&self) -> Conformance {

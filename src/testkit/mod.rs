@@ -12,8 +12,9 @@
 //! | module | checks |
 //! |---|---|
 //! | [`force_controller`] | `commands_valid`, `deterministic`, `clones_independent`, `no_allocation`, `errors_name_field` |
-//! | [`estimator`] | `subset_matches_predict`, `bounds_bracket`, `no_allocation` |
-//! | [`outer_loop`], [`velocity_filter`] | `deterministic`, `clones_independent`, `no_allocation`, `finite_output` |
+//! | [`estimator`] | `predict_writes_every_candidate`, `subset_matches_predict`, `bounds_bracket`, `no_allocation` |
+//! | [`outer_loop`] | `deterministic`, `clones_independent`, `no_allocation`, `finite_output` |
+//! | [`velocity_filter`] | the outer loop's, and `starts_at_rest` |
 //! | [`valve`] | `table_builds`, `flows_monotone` |
 //! | [`plant`] | `deterministic`, `finite_state` |
 //! | [`models`] (trajectories, friction, loads) | `trajectory_finite`, `friction_opposes_motion`, `load_finite` |

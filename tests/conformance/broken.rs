@@ -277,6 +277,8 @@ enum EstimatorBug {
     BoxesFlat,
     /// Copies the index set in every subset prediction.
     Allocates,
+    /// Leaves the last candidate's entry of `predict` as it was.
+    SkipsLast,
 }
 
 /// A broken estimator keeps no state: the description is its own runtime.
@@ -289,7 +291,11 @@ impl EstimatorConfig for Broken<EstimatorBug> {
 
 impl Estimator for Broken<EstimatorBug> {
     fn predict(&self, step: &ChamberStep, candidates: &SideCandidates, out: &mut [f64]) {
+        let before = out.last().copied();
         Heun {}.predict(step, candidates, out);
+        if let (EstimatorBug::SkipsLast, Some(b), Some(last)) = (self.bug, before, out.last_mut()) {
+            *last = b;
+        }
     }
 
     fn order(&self) -> u32 {
@@ -365,7 +371,10 @@ fn each_broken_estimator_fails_its_check() {
             passes [subset_matches_predict, no_allocation];
         EstimatorBug::Allocates => fails estimator::no_allocation
             ["predict_subset allocated (1 allocation)"],
-            passes [subset_matches_predict, bounds_bracket];
+            passes [subset_matches_predict, bounds_bracket, predict_writes_every_candidate];
+        EstimatorBug::SkipsLast => fails estimator::predict_writes_every_candidate
+            ["predict left it as it was"],
+            passes [no_allocation];
     }
 }
 
@@ -474,6 +483,8 @@ enum FilterBug {
     GrowingHistory,
     /// Forgets the sample time: divides by zero.
     ForgetsSampleTime,
+    /// Forgets the initial position: starts as if every past sample were 0 m.
+    ForgetsInitialPosition,
 }
 
 #[typetag::serde(name = "conformance_broken_filter")]
@@ -486,7 +497,11 @@ impl VelocityFilterConfig for Broken<FilterBug> {
             } else {
                 ctx.sample_time
             },
-            previous: ctx.initial_position,
+            previous: if self.bug == FilterBug::ForgetsInitialPosition {
+                0.0
+            } else {
+                ctx.initial_position
+            },
             shared: Arc::new(Mutex::new(ctx.initial_position)),
             history: Vec::new(),
         }))
@@ -549,6 +564,9 @@ fn each_broken_filter_fails_its_check() {
         FilterBug::ForgetsSampleTime => fails velocity_filter::finite_output
             ["input 0: the output is NaN"],
             passes [];
+        FilterBug::ForgetsInitialPosition => fails velocity_filter::starts_at_rest
+            ["sample 0 estimates"],
+            passes [deterministic, clones_independent, finite_output, no_allocation];
     }
 }
 
