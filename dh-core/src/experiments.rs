@@ -54,6 +54,8 @@ pub struct FrequencyResponseConfig {
     /// Least fitted time (s); more whole periods are taken until it is reached.
     pub fit_time: f64,
     /// Bisection steps refining the -90 degree crossing (0: interpolate on the grid only).
+    /// The bisection stops early when no frequency lies strictly between the bracket's
+    /// ends (about 52 steps from a bracket of a factor 2).
     pub bisection_steps: usize,
 }
 
@@ -396,25 +398,42 @@ where
         .collect::<Result<Vec<_>>>()?;
     unwrap_phases(&mut points);
     // Bisect the bracketing pair; with no steps this is the interpolation on the grid.
-    let mut bandwidth = None;
-    if let Some((_, i)) = minus90_crossing(&points) {
-        let (mut lo, mut hi) = (points[i], points[i + 1]);
-        for _ in 0..cfg.bisection_steps {
-            let mid = (lo.omega_rad_per_s * hi.omega_rad_per_s).sqrt();
-            let mut p = frequency_point(base, cfg, mid)?;
-            p.phase_deg = unwrap_near(p.phase_deg, lo.phase_deg);
-            if p.phase_deg > -90.0 {
-                lo = p;
-            } else {
-                hi = p;
-            }
-        }
-        bandwidth = minus90_crossing(&[lo, hi]).map(|(w, _)| w);
-    }
+    let bandwidth = match minus90_crossing(&points) {
+        Some((_, i)) => bisect(points[i], points[i + 1], cfg.bisection_steps, |w| {
+            frequency_point(base, cfg, w)
+        })?,
+        None => None,
+    };
     Ok(FrequencyResponse {
         points,
         bandwidth_minus90_rad_per_s: bandwidth,
     })
+}
+
+/// The -90 degree crossing between `lo` and `hi` (a bracketing pair, phase above -90
+/// degrees at `lo`), after at most `steps` bisections in log frequency by `eval`; fewer
+/// when no frequency lies strictly between the bracket's ends (adjacent floats), where a
+/// further step would only evaluate one of them again.
+fn bisect(
+    mut lo: BodePoint,
+    mut hi: BodePoint,
+    steps: usize,
+    mut eval: impl FnMut(f64) -> Result<BodePoint>,
+) -> Result<Option<f64>> {
+    for _ in 0..steps {
+        let mid = (lo.omega_rad_per_s * hi.omega_rad_per_s).sqrt();
+        if !(lo.omega_rad_per_s < mid && mid < hi.omega_rad_per_s) {
+            break;
+        }
+        let mut p = eval(mid)?;
+        p.phase_deg = unwrap_near(p.phase_deg, lo.phase_deg);
+        if p.phase_deg > -90.0 {
+            lo = p;
+        } else {
+            hi = p;
+        }
+    }
+    Ok(minus90_crossing(&[lo, hi]).map(|(w, _)| w))
 }
 
 /// [`frequency_response_with`] evaluating the grid serially.
@@ -428,6 +447,38 @@ pub fn frequency_response(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A phase falling through -90 degrees at 200 rad/s, linear in log frequency.
+    fn point_at(omega: f64) -> BodePoint {
+        BodePoint {
+            omega_rad_per_s: omega,
+            gain: 1.0,
+            phase_deg: -90.0 - 30.0 * (omega / 200.0).ln(),
+            saturated_fraction: 0.0,
+        }
+    }
+
+    #[test]
+    fn bisection_stops_where_the_bracket_cannot_split() {
+        let mut calls = 0;
+        let w = bisect(point_at(150.0), point_at(300.0), 10_000, |w| {
+            calls += 1;
+            Ok(point_at(w))
+        })
+        .unwrap()
+        .unwrap();
+        // A factor of 2 halves in log frequency to adjacent floats in about 52 steps.
+        assert!((50..=60).contains(&calls), "{calls} evaluations");
+        assert!((w - 200.0).abs() <= 1e-9, "{w}");
+        // Eight steps, as by default, evaluate eight times.
+        calls = 0;
+        bisect(point_at(150.0), point_at(300.0), 8, |w| {
+            calls += 1;
+            Ok(point_at(w))
+        })
+        .unwrap();
+        assert_eq!(calls, 8);
+    }
 
     #[test]
     fn crossing_interpolates_in_log_frequency() {
