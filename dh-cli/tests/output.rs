@@ -88,13 +88,31 @@ fn work_beyond_the_limits_is_refused_at_once() {
             &["bode", "--fit-time", "1e308", "--omega", "100:300:3"],
             &["`bode.omegas`", "a point simulates inf s", "--fit-time"],
         ),
-        // A bisection of a million steps: named, not the grid.
+        // A bisection of a million steps, more than can ever split a bracket.
         (
             &["bode", "--bisection-steps", "1000000"],
             &[
                 "`bode.bisection_steps`",
-                "1000000 bisection steps",
-                "at most 6624 bisection steps fit",
+                "must be at most 64",
+                "adjacent floats",
+            ],
+        ),
+        // A bisection whose steps, each a point of 1000 s, make most of the work: named,
+        // not the grid, with what fits.
+        (
+            &[
+                "bode",
+                "--bisection-steps",
+                "64",
+                "--fit-time",
+                "1000",
+                "--omega",
+                "100:101:2",
+            ],
+            &[
+                "`bode.bisection_steps`",
+                "64 bisection steps",
+                "bisection steps fit",
             ],
         ),
         // The bisection never ended.

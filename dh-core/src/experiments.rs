@@ -39,6 +39,11 @@ pub fn tracking(scenario: &Scenario) -> Result<TrackingResult> {
     Ok(TrackingResult { trace, metrics })
 }
 
+/// The most bisection steps a frequency response takes ([`FrequencyResponseConfig`]):
+/// halving the logarithm of the ratio of any two positive floats (at most about 1454) 64
+/// times leaves less than the spacing of adjacent floats.
+pub const MAX_BISECTION_STEPS: usize = 64;
+
 /// Settings of a force-control frequency response.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -53,9 +58,9 @@ pub struct FrequencyResponseConfig {
     pub fit_periods: usize,
     /// Least fitted time (s); more whole periods are taken until it is reached.
     pub fit_time: f64,
-    /// Bisection steps refining the -90 degree crossing (0: interpolate on the grid only).
-    /// The bisection stops early when no frequency lies strictly between the bracket's
-    /// ends (about 52 steps from a bracket of a factor 2).
+    /// Bisection steps refining the -90 degree crossing (0: interpolate on the grid only),
+    /// at most [`MAX_BISECTION_STEPS`]. The bisection stops early when no frequency lies
+    /// strictly between the bracket's ends (about 52 steps from a bracket of a factor 2).
     pub bisection_steps: usize,
 }
 
@@ -125,6 +130,18 @@ impl FrequencyResponseConfig {
         }
         for &w in &self.omegas {
             check_positive("bode.omegas", w)?;
+        }
+        if self.bisection_steps > MAX_BISECTION_STEPS {
+            return Err(DhError::InvalidParameter {
+                field: "bode.bisection_steps".to_owned(),
+                value: self.bisection_steps as f64,
+                reason: format!(
+                    "must be at most {MAX_BISECTION_STEPS}: within that many halvings in log \
+                     frequency any bracket of two frequencies shrinks to two adjacent floats, \
+                     with nothing left between them; a bracket of a factor 2 gets there in \
+                     about 52"
+                ),
+            });
         }
         Ok(())
     }
@@ -461,7 +478,7 @@ mod tests {
     #[test]
     fn bisection_stops_where_the_bracket_cannot_split() {
         let mut calls = 0;
-        let w = bisect(point_at(150.0), point_at(300.0), 10_000, |w| {
+        let w = bisect(point_at(150.0), point_at(300.0), MAX_BISECTION_STEPS, |w| {
             calls += 1;
             Ok(point_at(w))
         })
@@ -478,6 +495,26 @@ mod tests {
         })
         .unwrap();
         assert_eq!(calls, 8);
+        // The widest bracket of positive floats stops within the limit too.
+        calls = 0;
+        bisect(
+            point_at(f64::MIN_POSITIVE),
+            point_at(f64::MAX),
+            MAX_BISECTION_STEPS + 1,
+            |w| {
+                calls += 1;
+                Ok(point_at(w))
+            },
+        )
+        .unwrap();
+        assert!(calls <= MAX_BISECTION_STEPS, "{calls} evaluations");
+        // More steps than can ever run are refused, naming the field.
+        let cfg = FrequencyResponseConfig {
+            bisection_steps: MAX_BISECTION_STEPS + 1,
+            ..Default::default()
+        };
+        let e = cfg.validate().unwrap_err();
+        assert_eq!(e.field(), Some("bode.bisection_steps"), "{e}");
     }
 
     #[test]
