@@ -23,7 +23,7 @@ pub enum Chamber {
 
 /// Geometry of an asymmetric (single-rod) cylinder. SI units (m, m^3).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(default, deny_unknown_fields)]
 pub struct CylinderGeometry {
     /// Piston diameter (m). Paper: 0.040.
     pub piston_diameter: f64,
@@ -227,6 +227,20 @@ pub fn pressure_references(
 mod tests {
     use super::*;
     use crate::error::Within;
+
+    #[test]
+    fn a_partial_table_takes_the_paper_values_for_the_rest() {
+        let g: CylinderGeometry = toml::from_str("stroke = 0.6").unwrap();
+        assert_eq!(
+            g,
+            CylinderGeometry {
+                stroke: 0.6,
+                ..CylinderGeometry::paper()
+            }
+        );
+        let e = toml::from_str::<CylinderGeometry>("strok = 0.6").unwrap_err();
+        assert!(e.to_string().contains("unknown field `strok`"), "{e}");
+    }
 
     #[test]
     fn paper_areas() {
