@@ -50,10 +50,10 @@ pub use dh_core::{
     DfcuTable, DhError, Diagnostics, EnergyIntegrals, Estimator, EstimatorConfig, FaultIdentifier,
     FaultIdentifierConfig, FaultKind, FilterContext, FlowClass, ForceController,
     ForceControllerConfig, FourWayValve, FrictionModel, IdentifiedFault, IdentifierContext,
-    IntegrationSteps, LoadModel, Measurements, OuterLoop, OuterLoopConfig, Path, PerPath, Plant,
-    PlantConfig, PlantContext, PlantState, Prediction, Reference, Result, SideCandidates,
-    Trajectory, Valve, ValveCommand, ValveCondition, ValveConditions, ValveElement, ValveFault,
-    VelocityFilter, VelocityFilterConfig, Within,
+    IntegrationSteps, LinearOuterLoop, LoadModel, Measurements, ModifiedPid, OuterLoop,
+    OuterLoopConfig, Path, PerPath, Plant, PlantConfig, PlantContext, PlantState, Prediction,
+    Reference, Result, SideCandidates, Trajectory, Valve, ValveCommand, ValveCondition,
+    ValveConditions, ValveElement, ValveFault, VelocityFilter, VelocityFilterConfig, Within,
 };
 
 pub use dyn_clone;

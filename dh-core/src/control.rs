@@ -16,10 +16,11 @@ use std::fmt::Debug;
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{DhError, Result};
+use crate::error::{check_positive, DhError, Result, Within};
 use crate::faults::ValveConditions;
 use crate::flow::FlowClass;
 use crate::geometry::{Chamber, ChamberModel, CylinderGeometry};
+use crate::pid::ModifiedPid;
 use crate::trajectory::Reference;
 use crate::valve::{DfcuTable, FourWayValve, ValveCommand};
 
@@ -492,6 +493,69 @@ pub type Diagnostics = Vec<(String, f64)>;
 pub trait OuterLoopConfig: dyn_clone::DynClone + Send + Sync + Debug {
     /// Validates the description and builds the loop, at rest.
     fn build(&self, ctx: &ControlContext<'_>) -> Result<Box<dyn OuterLoop>>;
+
+    /// The linear part of the loop, in the structure of the paper's robust analysis
+    /// (section 2.5-2.6): what `dh robust SCENARIO` analyses. A loop whose linear part is a
+    /// P velocity loop (eq 20), with or without the modified PID position loop of eq 24
+    /// around it, returns its gains; whatever else it does (friction compensation,
+    /// anti-windup, dead zones, feed-forward, the discretisation) is not part of the
+    /// model. For a description that `build` accepts, the model must pass
+    /// [`LinearOuterLoop::validate`].
+    ///
+    /// The default, `None`, says the loop has no such model: `dh robust` then refuses the
+    /// scenario naming `outer_loop` and its type.
+    fn linear_model(&self) -> Option<LinearOuterLoop> {
+        None
+    }
+}
+
+/// The linear model of an outer loop ([`OuterLoopConfig::linear_model`]): the gains the
+/// robust analysis takes in place of its configuration's `velocity_gain` and
+/// `position_pid`.
+///
+/// ```
+/// use dh_core::{LinearOuterLoop, ModifiedPid};
+///
+/// let model = LinearOuterLoop::velocity(19000.0).with_position(ModifiedPid::paper());
+/// assert!(model.validate().is_ok());
+/// let e = LinearOuterLoop::velocity(0.0).validate().unwrap_err();
+/// assert_eq!(e.field(), Some("velocity_gain"));
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LinearOuterLoop {
+    /// Gain `K_Pvel` of the P velocity loop (eq 20), N s/m, > 0.
+    pub velocity_gain: f64,
+    /// The modified PID of the position loop around the velocity loop (eq 24); `None` for
+    /// a velocity loop alone, whose position loop is then the analysis configuration's.
+    pub position_pid: Option<ModifiedPid>,
+}
+
+impl LinearOuterLoop {
+    /// A P velocity loop of gain `velocity_gain` (N s/m) alone.
+    pub fn velocity(velocity_gain: f64) -> Self {
+        Self {
+            velocity_gain,
+            position_pid: None,
+        }
+    }
+
+    /// The same velocity loop inside the position loop `pid`.
+    pub fn with_position(self, pid: ModifiedPid) -> Self {
+        Self {
+            position_pid: Some(pid),
+            ..self
+        }
+    }
+
+    /// Checks the gains by the rules of the analysis: `velocity_gain` finite and above 0,
+    /// the PID by [`ModifiedPid::validate`] (errors under `position_pid`).
+    pub fn validate(&self) -> Result<()> {
+        check_positive("velocity_gain", self.velocity_gain)?;
+        match &self.position_pid {
+            Some(pid) => pid.validate().within("position_pid"),
+            None => Ok(()),
+        }
+    }
 }
 
 dyn_clone::clone_trait_object!(OuterLoopConfig);

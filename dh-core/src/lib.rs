@@ -28,6 +28,7 @@ pub mod flow;
 pub mod geometry;
 pub mod metrics;
 pub mod ode;
+pub mod pid;
 pub mod plant;
 pub mod pressure_dynamics;
 pub mod registry;
@@ -39,8 +40,8 @@ pub mod valve;
 
 pub use control::{
     ChamberStep, ControlContext, Diagnostics, Estimator, EstimatorConfig, FilterContext,
-    ForceController, ForceControllerConfig, Measurements, OuterLoop, OuterLoopConfig, Prediction,
-    SideCandidates, VelocityFilter, VelocityFilterConfig,
+    ForceController, ForceControllerConfig, LinearOuterLoop, Measurements, OuterLoop,
+    OuterLoopConfig, Prediction, SideCandidates, VelocityFilter, VelocityFilterConfig,
 };
 pub use energy::{EnergyIntegrals, EnergyMetrics};
 pub use error::{DhError, Result, Within};
@@ -53,6 +54,7 @@ pub use faults::{
 pub use flow::{orifice_flow, FastPower, FlowClass, FlowLaw};
 pub use geometry::{pressure_references, Chamber, ChamberModel, CylinderGeometry};
 pub use metrics::{Metrics, MetricsAccumulator, SwitchCounter};
+pub use pid::ModifiedPid;
 pub use plant::{
     FrictionModel, IntegrationSteps, LoadModel, Plant, PlantConfig, PlantContext, PlantState,
 };

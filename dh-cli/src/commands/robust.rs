@@ -10,14 +10,13 @@ use std::time::Instant;
 use serde::Serialize;
 
 use dh_controllers::linear::{
-    analyse, BoundCheck, CriterionResult, LoopSummary, ModifiedPid, RobustConfig, RobustReport,
-    StepAnalysis,
+    analyse, BoundCheck, CriterionResult, LoopSummary, RobustConfig, RobustReport, StepAnalysis,
 };
-use dh_controllers::{PositionPidConfig, VelocityLoopConfig};
 use dh_core::trace::number;
-use dh_core::OuterLoopConfig;
+use dh_core::{LinearOuterLoop, OuterLoopConfig};
 
 use crate::cli::RobustArgs;
+use crate::diagnostics::tag_of;
 use crate::error::{bad, dh_error};
 use crate::keys::{apply_sets, Alias, Assignment};
 use crate::output::{csv_table, Outputs};
@@ -57,86 +56,62 @@ pub const ALIASES: &[Alias] = &[
     ("tau_d", &["position_pid.tau_d"]),
 ];
 
-/// The controller gains of a scenario's outer loop, the ones the linear analysis models.
+/// The controller gains of a scenario's outer loop, the ones the linear analysis models:
+/// the loop's [`LinearOuterLoop`] ([`OuterLoopConfig::linear_model`]).
 ///
-/// The analysis knows the outer loops whose linear model it has: a `position_pid` gives
-/// K_Pvel (`outer_loop.velocity.gain`) and the PID gains (`kp`, `tau_p`, `ki`, `kd`,
-/// `tau_d`), a `velocity_p` gives K_Pvel (`outer_loop.gain`) only. The rest of the loop
-/// (friction compensation, dead zone, discretisation, feed-forward) is nonlinear or
-/// sampled and not part of the linear model.
+/// A `position_pid` gives K_Pvel (`outer_loop.velocity.gain`) and the PID gains (`kp`,
+/// `tau_p`, `ki`, `kd`, `tau_d`), a `velocity_p` gives K_Pvel (`outer_loop.gain`) only, a
+/// plug-in loop what its `linear_model` returns. The rest of the loop (friction
+/// compensation, dead zone, discretisation, feed-forward) is nonlinear or sampled and not
+/// part of the linear model.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ScenarioGains {
-    /// Velocity controller gain K_Pvel (N s/m).
-    pub velocity_gain: f64,
-    /// The position controller of a `position_pid`; `None` for a `velocity_p`, whose
-    /// position loop is then the configuration's.
-    pub position_pid: Option<ModifiedPid>,
-}
+pub struct ScenarioGains(pub LinearOuterLoop);
 
 impl ScenarioGains {
     /// The gains of the outer loop of `resolved`. A scenario without an outer loop, or with
-    /// one the analysis has no model of, is bad input naming `outer_loop`.
+    /// one without a linear model, is bad input naming `outer_loop`.
     pub fn of(resolved: &Resolved) -> anyhow::Result<Self> {
         let what = format!("scenario `{}`", resolved.name);
         let outer = resolved.scenario.outer_loop.as_deref().ok_or_else(|| {
             bad(format!(
                 "{what} has no `outer_loop`: the robust analysis takes its controller gains \
-                 from a `position_pid` or `velocity_p` outer loop"
+                 from the linear model of the outer loop"
             ))
         })?;
         Self::of_outer_loop(outer).map_err(|e| bad(format!("{what}: {e}")))
     }
 
-    /// The gains of an outer-loop description.
-    ///
-    /// A typetag trait object does not downcast, so the description goes through its
-    /// serde form, the one a scenario file holds (`{type = "position_pid", kp = ...}`):
-    /// its `type` tag says which concrete description to deserialise the rest into. This
-    /// needs nothing from the [`OuterLoopConfig`] trait (an `as_any` method would be one
-    /// more thing every plug-in implements) and stays exact: the numbers are carried as
-    /// `f64`, never as text.
+    /// The gains of an outer-loop description: its linear model, validated (a loop that
+    /// builds gives a valid one, [`OuterLoopConfig::linear_model`]; an invalid one is the
+    /// loop's fault and said so). Errors name `outer_loop` and its `type`.
     pub fn of_outer_loop(outer: &dyn OuterLoopConfig) -> Result<Self, String> {
-        let mut value = toml::Value::try_from(outer)
-            .map_err(|e| format!("`outer_loop` cannot be written as TOML: {e}"))?;
-        let tag = value
-            .as_table_mut()
-            .and_then(|t| t.remove("type"))
-            .and_then(|t| t.as_str().map(str::to_owned))
-            .ok_or("`outer_loop` has no `type` tag")?;
-        let unreadable = |e: toml::de::Error| format!("`outer_loop` of type `{tag}`: {e}");
-        match tag.as_str() {
-            "position_pid" => {
-                let c: PositionPidConfig = value.try_into().map_err(unreadable)?;
-                Ok(Self {
-                    velocity_gain: c.velocity.gain,
-                    position_pid: Some(c.pid),
-                })
-            }
-            "velocity_p" => {
-                let c: VelocityLoopConfig = value.try_into().map_err(unreadable)?;
-                Ok(Self {
-                    velocity_gain: c.gain,
-                    position_pid: None,
-                })
-            }
-            other => Err(format!(
-                "`outer_loop` is of type `{other}`, which the robust analysis has no linear \
-                 model of (it knows `position_pid` and `velocity_p`)"
-            )),
-        }
+        let model = outer.linear_model().ok_or_else(|| {
+            format!(
+                "`outer_loop` of type `{}` has no linear model for the robust analysis to take \
+                 its gains from (`position_pid` and `velocity_p` have one; a plug-in loop \
+                 provides one by implementing `OuterLoopConfig::linear_model`: docs/plugins.md, \
+                 section \"The linear model, for dh robust\")",
+                tag_of(outer)
+            )
+        })?;
+        model.validate().map_err(|e| {
+            format!(
+                "`outer_loop` of type `{}` gives an invalid linear model \
+                 (`OuterLoopConfig::linear_model`): {e}",
+                tag_of(outer)
+            )
+        })?;
+        Ok(Self(model))
     }
 
-    /// Puts the gains into `config`.
+    /// Puts the gains into `config` ([`RobustConfig::set_outer_loop`]).
     pub fn apply(&self, config: &mut RobustConfig) {
-        config.velocity_gain = self.velocity_gain;
-        if let Some(pid) = self.position_pid {
-            config.position_pid = pid;
-        }
+        config.set_outer_loop(&self.0);
     }
 
     /// The configuration keys the gains set, for messages.
     pub fn keys(&self) -> &'static str {
-        if self.position_pid.is_some() {
+        if self.0.position_pid.is_some() {
             "velocity_gain and position_pid"
         } else {
             "velocity_gain"
@@ -642,6 +617,7 @@ pub fn run(args: RobustArgs, ui: &Ui) -> anyhow::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use dh_controllers::{ModifiedPid, PositionPidConfig, VelocityLoopConfig};
     use dh_core::{ControlContext, DhError, OuterLoop};
     use serde::Deserialize;
 
@@ -651,15 +627,15 @@ mod tests {
         pid.pid.kp = 20.0;
         pid.velocity.gain = 15000.0;
         let g = ScenarioGains::of_outer_loop(&pid).unwrap();
-        assert_eq!(g.velocity_gain, 15000.0);
-        assert_eq!(g.position_pid, Some(pid.pid));
+        assert_eq!(g.0.velocity_gain, 15000.0);
+        assert_eq!(g.0.position_pid, Some(pid.pid));
         let v = VelocityLoopConfig {
             gain: 12345.0,
             ..VelocityLoopConfig::paper()
         };
         let g = ScenarioGains::of_outer_loop(&v).unwrap();
-        assert_eq!(g.velocity_gain, 12345.0);
-        assert_eq!(g.position_pid, None);
+        assert_eq!(g.0.velocity_gain, 12345.0);
+        assert_eq!(g.0.position_pid, None);
         let mut c = RobustConfig::paper();
         g.apply(&mut c);
         assert_eq!(c.velocity_gain, 12345.0);
@@ -672,10 +648,10 @@ mod tests {
         assert_eq!(c, RobustConfig::paper());
     }
 
-    /// An outer loop the analysis has no linear model of.
+    /// An outer loop without a linear model, or with the one its field says.
     #[derive(Debug, Clone, Serialize, Deserialize)]
     struct Bang {
-        force: f64,
+        model: Option<f64>,
     }
 
     #[typetag::serde(name = "test_bang_bang")]
@@ -686,14 +662,31 @@ mod tests {
                 reason: "a test description only".into(),
             })
         }
+
+        fn linear_model(&self) -> Option<LinearOuterLoop> {
+            self.model.map(LinearOuterLoop::velocity)
+        }
     }
 
     #[test]
-    fn unknown_outer_loops_are_named() {
-        let e = ScenarioGains::of_outer_loop(&Bang { force: 1.0 }).unwrap_err();
+    fn loops_without_a_valid_linear_model_are_named() {
+        let e = ScenarioGains::of_outer_loop(&Bang { model: None }).unwrap_err();
         assert!(
-            e.contains("`outer_loop`") && e.contains("test_bang_bang"),
+            e.contains("`outer_loop`")
+                && e.contains("test_bang_bang")
+                && e.contains("OuterLoopConfig::linear_model")
+                && e.contains("docs/plugins.md"),
             "{e}"
         );
+        let e = ScenarioGains::of_outer_loop(&Bang { model: Some(-1.0) }).unwrap_err();
+        assert!(
+            e.contains("`outer_loop`")
+                && e.contains("test_bang_bang")
+                && e.contains("invalid linear model")
+                && e.contains("`velocity_gain`"),
+            "{e}"
+        );
+        let g = ScenarioGains::of_outer_loop(&Bang { model: Some(7.0) }).unwrap();
+        assert_eq!(g.0, LinearOuterLoop::velocity(7.0));
     }
 }

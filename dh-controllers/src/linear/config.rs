@@ -18,7 +18,7 @@
 use serde::{Deserialize, Serialize};
 
 use dh_core::error::{check_finite, check_non_negative, check_positive, Number};
-use dh_core::{DhError, Result, Within};
+use dh_core::{DhError, LinearOuterLoop, Result, Within};
 
 use super::response::PlantParams;
 pub use crate::pid::ModifiedPid;
@@ -537,6 +537,28 @@ impl RobustConfig {
             series: SeriesSelection::default(),
             gain_tolerance: 1e-6,
             threads: 0,
+        }
+    }
+
+    /// Puts the controller of an outer loop's linear model
+    /// ([`OuterLoopConfig::linear_model`](dh_core::OuterLoopConfig::linear_model)) in
+    /// place of this configuration's: its K_Pvel as `velocity_gain` and, if it has a
+    /// position loop, its PID as `position_pid` (else `position_pid` stays).
+    ///
+    /// ```
+    /// use dh_controllers::linear::RobustConfig;
+    /// use dh_controllers::{ModifiedPid, OuterLoopConfig, VelocityLoopConfig};
+    ///
+    /// let mut config = RobustConfig::paper();
+    /// let velocity = VelocityLoopConfig { gain: 15000.0, ..VelocityLoopConfig::paper() };
+    /// config.set_outer_loop(&velocity.linear_model().unwrap());
+    /// assert_eq!(config.velocity_gain, 15000.0);
+    /// assert_eq!(config.position_pid, ModifiedPid::paper());
+    /// ```
+    pub fn set_outer_loop(&mut self, model: &LinearOuterLoop) {
+        self.velocity_gain = model.velocity_gain;
+        if let Some(pid) = model.position_pid {
+            self.position_pid = pid;
         }
     }
 

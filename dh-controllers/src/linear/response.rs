@@ -6,7 +6,7 @@
 use nalgebra::Complex;
 use serde::{Deserialize, Serialize};
 
-use super::config::{ModifiedPid, NominalModel};
+use super::config::NominalModel;
 
 /// `e^{-j omega d}`: the exact frequency response of a delay `d` (s) at `omega` (rad/s).
 /// Its magnitude is 1 for every real `omega` and `d`.
@@ -99,19 +99,6 @@ pub fn velocity_controller_response(k_pvel: f64) -> Complex<f64> {
     Complex::new(k_pvel, 0.0)
 }
 
-impl ModifiedPid {
-    /// G_p(j omega) = Kp/(tau_p j omega + 1) + KI/(j omega) + KD j omega/(tau_D j omega + 1)
-    /// (eq 24), (m/s) per m.
-    pub fn response(&self, omega: f64) -> Complex<f64> {
-        let s = Complex::new(0.0, omega);
-        let mut g = self.kp / (s * self.tau_p + 1.0) + self.ki / s;
-        if self.kd != 0.0 {
-            g += s * self.kd / (s * self.tau_d + 1.0);
-        }
-        g
-    }
-}
-
 /// The position-loop plant of eq 21-22: G G_V / (s (1 + G G_V)) at `omega`, from the
 /// velocity plant's response `g` (G_N for eq 21, G_T for eq 22) and the velocity gain
 /// `k_pvel` (N s/m). Position (m) per velocity reference (m/s).
@@ -169,6 +156,7 @@ pub fn delta_pos(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::ModifiedPid;
 
     const AA: f64 = std::f64::consts::PI * 0.02 * 0.02;
     const AB: f64 = std::f64::consts::PI * (0.02 * 0.02 - 0.01 * 0.01);

@@ -4,7 +4,8 @@ use serde::{Deserialize, Serialize};
 
 use dh_core::error::{check_non_negative, check_positive};
 use dh_core::{
-    ControlContext, DhError, Measurements, OuterLoop, OuterLoopConfig, Reference, Result, Within,
+    ControlContext, DhError, LinearOuterLoop, Measurements, OuterLoop, OuterLoopConfig, Reference,
+    Result, Within,
 };
 
 use super::velocity::{VelocityLoop, VelocityLoopConfig};
@@ -267,6 +268,13 @@ impl Default for PositionPidConfig {
 impl OuterLoopConfig for PositionPidConfig {
     fn build(&self, ctx: &ControlContext<'_>) -> Result<Box<dyn OuterLoop>> {
         Ok(Box::new(self.build_loop(ctx.sample_time)?))
+    }
+
+    /// The velocity loop's K_Pvel (`velocity.gain`) inside the PID of eq 24 (`kp`, `tau_p`,
+    /// `ki`, `kd`, `tau_d`); the dead zone, the trajectory entry, the derivative input and
+    /// the discretisation are not part of the linear model.
+    fn linear_model(&self) -> Option<LinearOuterLoop> {
+        Some(LinearOuterLoop::velocity(self.velocity.gain).with_position(self.pid))
     }
 }
 

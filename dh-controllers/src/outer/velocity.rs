@@ -3,7 +3,9 @@
 use serde::{Deserialize, Serialize};
 
 use dh_core::error::{check_non_negative, check_positive};
-use dh_core::{ControlContext, Measurements, OuterLoop, OuterLoopConfig, Reference, Result};
+use dh_core::{
+    ControlContext, LinearOuterLoop, Measurements, OuterLoop, OuterLoopConfig, Reference, Result,
+};
 
 /// The P velocity controller of eq 20 with the friction compensation of eq 29:
 ///
@@ -85,6 +87,12 @@ impl OuterLoopConfig for VelocityLoopConfig {
     fn build(&self, ctx: &ControlContext<'_>) -> Result<Box<dyn OuterLoop>> {
         check_positive("sample_time", ctx.sample_time)?;
         Ok(Box::new(self.build_loop()?))
+    }
+
+    /// The P velocity loop of gain `gain` (K_Pvel); the friction compensation and the
+    /// feed-forward are not part of the linear model.
+    fn linear_model(&self) -> Option<LinearOuterLoop> {
+        Some(LinearOuterLoop::velocity(self.gain))
     }
 }
 
