@@ -11,9 +11,9 @@ use dh::core::error::check_non_negative;
 use dh::core::{
     build_tables, ChamberStep, ControlContext, CylinderGeometry, DhError, Estimator,
     EstimatorConfig, FilterContext, FlowClass, ForceController, ForceControllerConfig,
-    FourWayValve, Measurements, OuterLoop, OuterLoopConfig, PerPath, Plant, PlantConfig,
-    PlantContext, PlantState, Reference, Result, SideCandidates, Valve, ValveCommand, ValveElement,
-    VelocityFilter, VelocityFilterConfig,
+    FourWayValve, LinearOuterLoop, Measurements, ModifiedPid, OuterLoop, OuterLoopConfig, PerPath,
+    Plant, PlantConfig, PlantContext, PlantState, Reference, Result, SideCandidates, Valve,
+    ValveCommand, ValveElement, VelocityFilter, VelocityFilterConfig,
 };
 use dh::testkit::{self, strategy, Conformance};
 use proptest::strategy::{Strategy, ValueTree};
@@ -383,6 +383,8 @@ enum LoopBug {
     Allocates,
     /// Divides its friction compensation by the velocity estimate: infinite at rest.
     DividesByVelocity,
+    /// Declares a linear model whose position PID has no gain.
+    InvalidModel,
 }
 
 #[typetag::serde(name = "conformance_broken_outer_loop")]
@@ -393,6 +395,19 @@ impl OuterLoopConfig for Broken<LoopBug> {
             integrator: 0.0,
             shared: Arc::new(Mutex::new(0.0)),
         }))
+    }
+
+    fn linear_model(&self) -> Option<LinearOuterLoop> {
+        let model = LinearOuterLoop::velocity(19000.0);
+        match self.bug {
+            LoopBug::InvalidModel => Some(model.with_position(ModifiedPid {
+                kp: 0.0,
+                ki: 0.0,
+                kd: 0.0,
+                ..ModifiedPid::paper()
+            })),
+            _ => Some(model),
+        }
     }
 }
 
@@ -424,7 +439,7 @@ impl OuterLoop for BrokenLoop {
             LoopBug::Nondeterministic => f += LOOP_CALLS.fetch_add(1, Ordering::Relaxed) as f64,
             LoopBug::Allocates => f += black_box(Box::new(1.0)).as_ref(),
             LoopBug::DividesByVelocity => f += 250.0 / m.velocity,
-            LoopBug::SharedClones => {}
+            LoopBug::SharedClones | LoopBug::InvalidModel => {}
         }
         f
     }
@@ -441,7 +456,10 @@ fn each_broken_outer_loop_fails_its_check() {
         LoopBug::Allocates => fails outer_loop::no_allocation, passes [conforms];
         LoopBug::DividesByVelocity => fails outer_loop::finite_output
             ["input 0: the output is inf"],
-            passes [deterministic];
+            passes [deterministic, linear_model_valid];
+        LoopBug::InvalidModel => fails outer_loop::linear_model_valid
+            ["linear model", "`position_pid`", "at least one of kp, ki, kd"],
+            passes [deterministic, clones_independent, finite_output, no_allocation];
     }
 }
 

@@ -5,6 +5,10 @@ use dh::plugin::*;
 /// `F_ref = kp (x_ref - x) + kd (v_ref - v_hat) + mass_estimate a_ref`: the position error
 /// straight to force, without the paper's inner velocity loop. Builds a [`PdPosition`].
 ///
+/// Its linear part is still the paper's structure, `kd ((kp / kd) e - v_hat)`: a P velocity
+/// loop of gain `kd` inside a P position loop of gain `kp / kd` (the feed-forward terms are
+/// the trajectory's), which it declares for `dh robust` (`linear_model`; none without `kd`).
+///
 /// ```toml
 /// [outer_loop]
 /// type = "fib_pd_position"
@@ -42,6 +46,18 @@ impl OuterLoopConfig for PdPositionConfig {
         check_non_negative("kd", self.kd)?;
         check_non_negative("mass_estimate", self.mass_estimate)?;
         Ok(Box::new(PdPosition { config: *self }))
+    }
+
+    fn linear_model(&self) -> Option<LinearOuterLoop> {
+        (self.kd > 0.0).then(|| {
+            LinearOuterLoop::velocity(self.kd).with_position(ModifiedPid {
+                kp: self.kp / self.kd,
+                tau_p: 0.0,
+                ki: 0.0,
+                kd: 0.0,
+                tau_d: 0.0,
+            })
+        })
     }
 }
 

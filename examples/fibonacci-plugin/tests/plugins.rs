@@ -1,11 +1,11 @@
 //! The example's plug-ins through dh's public API: the switching-aware search with a zero
 //! switching weight is dh's N_cand search, bit for bit; the Fibonacci valve's openings; the
-//! scenario file runs.
+//! scenario file runs; `dh-fib robust` analyses the PD loop.
 
 use dh::controllers::NCandSearchConfig;
 use dh::plugin::*;
 use dh::presets;
-use dh_example_fibonacci::{Fibonacci, SwitchingNCandConfig};
+use dh_example_fibonacci::{Fibonacci, PdPositionConfig, SwitchingNCandConfig};
 
 /// Every control sample of a run: what the controller saw and its force reference.
 #[derive(Default)]
@@ -149,5 +149,33 @@ fn dh_fib_simulates_the_scenario_file_and_reports_the_plug_ins() {
         assert!(text.contains(tag), "{tag} not in summary.json");
     }
     assert!(out.join("trace.csv").exists());
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+/// `dh-fib robust` analyses the PD loop's linear model: K_Pvel = kd, Kp = kp / kd.
+#[test]
+fn dh_fib_analyses_the_pd_loop() {
+    let out = std::env::temp_dir().join(format!("dh-fib-robust-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let scenario = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/scenarios/fibonacci-250kg.toml"
+    );
+    let status = std::process::Command::new(env!("CARGO_BIN_EXE_dh-fib"))
+        .args(["-q", "robust", scenario])
+        .args(["--set", "mass_points=2", "--set", "tau_points=2"])
+        .args(["--set", "delay_points=2"])
+        .arg("--out")
+        .arg(&out)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let text = std::fs::read_to_string(out.join("robust_config.toml")).unwrap();
+    let config: toml::Table = toml::from_str(&text).unwrap();
+    let pd = PdPositionConfig::default();
+    assert_eq!(config["velocity_gain"].as_float(), Some(pd.kd));
+    let pid = config["position_pid"].as_table().unwrap();
+    assert_eq!(pid["kp"].as_float(), Some(pd.kp / pd.kd));
+    assert_eq!(pid["ki"].as_float(), Some(0.0));
     std::fs::remove_dir_all(&out).unwrap();
 }
