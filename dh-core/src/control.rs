@@ -3,9 +3,11 @@
 //! Each plug-in has two sides. Its *description* ([`EstimatorConfig`],
 //! [`ForceControllerConfig`], [`OuterLoopConfig`], [`VelocityFilterConfig`]) is what a
 //! scenario file holds: serde + typetag, cloneable, with the field names users see. Its one
-//! method `build` validates it and returns the *runtime* ([`Estimator`], [`ForceController`],
-//! [`OuterLoop`], [`VelocityFilter`]): the tables, buffers and state that run per sample. A
-//! runtime that exists is ready; there is no "not prepared" state.
+//! required method `build` validates it and returns the *runtime* ([`Estimator`],
+//! [`ForceController`], [`OuterLoop`], [`VelocityFilter`]): the tables, buffers and state
+//! that run per sample. A runtime that exists is ready; there is no "not prepared" state.
+//! An outer loop's description may also declare its linear model
+//! ([`OuterLoopConfig::linear_model`], a [`LinearOuterLoop`]) for the robust analysis.
 //!
 //! The control step runs once per sample (Ts = 4 ms in the paper). Its methods write into
 //! caller-owned values and never allocate; every table and buffer is built in `build`.

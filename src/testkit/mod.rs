@@ -13,7 +13,7 @@
 //! |---|---|
 //! | [`force_controller`] | `commands_valid`, `deterministic`, `clones_independent`, `no_allocation`, `errors_name_field` |
 //! | [`estimator`] | `subset_matches_predict`, `bounds_bracket`, `no_allocation` |
-//! | [`outer_loop`], [`velocity_filter`] | `deterministic`, `clones_independent`, `no_allocation`, `finite_output` |
+//! | [`outer_loop`], [`velocity_filter`] | `deterministic`, `clones_independent`, `no_allocation`, `finite_output` (and `outer_loop::linear_model_valid`) |
 //! | [`valve`] | `table_builds`, `flows_monotone` |
 //! | [`plant`] | `deterministic`, `finite_state` |
 //! | [`models`] (trajectories, friction, loads) | `trajectory_finite`, `friction_opposes_motion`, `load_finite` |

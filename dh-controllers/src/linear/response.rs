@@ -1,7 +1,9 @@
 //! Frequency responses with exact delays (eq 13-16, 20-24).
 //!
 //! Every function evaluates a transfer function at `s = j omega` (omega in rad/s); delays
-//! are the exact `e^{-j omega d}`, never a Pade approximation.
+//! are the exact `e^{-j omega d}`, never a Pade approximation. The PID's of eq 24 is
+//! [`ModifiedPid::response`](crate::ModifiedPid::response), defined with the type in
+//! dh-core.
 
 use nalgebra::Complex;
 use serde::{Deserialize, Serialize};
