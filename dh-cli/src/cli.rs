@@ -101,9 +101,10 @@ Examples:
   dh robust --set uncertainty.delay.points=4 --set frequency.points=200
   dh robust my-scenario.toml                the controller of a scenario, the paper's grid
 
-With SCENARIO the controller gains come from its outer loop (a position_pid: K_Pvel =
-outer_loop.velocity.gain and kp, tau_p, ki, kd, tau_d; a velocity_p: K_Pvel =
-outer_loop.gain); everything else comes from the configuration. --set keys address the
+With SCENARIO the controller gains come from its outer loop's linear model (a
+position_pid: K_Pvel = outer_loop.velocity.gain and kp, tau_p, ki, kd, tau_d; a
+velocity_p: K_Pvel = outer_loop.gain; a plug-in loop: what it declares, see
+docs/plugins.md); everything else comes from the configuration. --set keys address the
 robust configuration (not the scenario) and apply after the scenario's gains.
 
 Short keys: mass_min, mass_max, mass_points, tau_min, tau_max (both chambers), tau_points,
@@ -256,10 +257,10 @@ pub struct BodeArgs {
 /// `dh robust`.
 #[derive(Debug, Clone, Args)]
 pub struct RobustArgs {
-    /// A scenario (built-in name or .toml / .json file) whose controller to analyse: K_Pvel
-    /// from its outer loop's velocity loop and, for a `position_pid`, the PID gains. The
-    /// grid, nominal model and bounds stay the configuration's. Default: the
-    /// configuration's controller.
+    /// A scenario (built-in name or .toml / .json file) whose controller to analyse: its
+    /// outer loop's linear model, K_Pvel from its velocity loop and, for a `position_pid`
+    /// (or a plug-in loop with a position PID), the PID gains. The grid, nominal model and
+    /// bounds stay the configuration's. Default: the configuration's controller.
     #[arg(value_name = "SCENARIO")]
     pub scenario: Option<String>,
     /// A robust-analysis configuration (TOML) to start from instead of the paper's.

@@ -109,7 +109,7 @@ fn dh(args: &[&str]) -> ExitCode {
     dh_cli::run_from(&all)
 }
 
-/// A small uncertainty grid (the 8 corners of mass, tau and delay), for speed.
+/// A small uncertainty grid (the 16 corners of mass, tau_A, tau_B and delay), for speed.
 const SMALL_GRID: [&str; 6] = [
     "--set",
     "mass_points=2",
