@@ -4,6 +4,8 @@
 //! same gains given by `--set`; one that declares none is refused naming `outer_loop`, its
 //! type and how a plug-in provides a model (docs/plugins.md).
 
+mod common;
+
 use std::path::Path;
 use std::process::ExitCode;
 
@@ -109,16 +111,6 @@ fn dh(args: &[&str]) -> ExitCode {
     dh_cli::run_from(&all)
 }
 
-/// A small uncertainty grid (the 16 corners of mass, tau_A, tau_B and delay), for speed.
-const SMALL_GRID: [&str; 6] = [
-    "--set",
-    "mass_points=2",
-    "--set",
-    "tau_points=2",
-    "--set",
-    "delay_points=2",
-];
-
 #[test]
 fn a_plugin_loop_with_a_linear_model_is_analysed_with_its_gains() {
     let dir = tempfile::tempdir().unwrap();
@@ -145,14 +137,14 @@ fn a_plugin_loop_with_a_linear_model_is_analysed_with_its_gains() {
     let by_set = dir.path().join("by-set");
     let code = dh(&[
         &["robust", &file][..],
-        &SMALL_GRID,
+        &common::SMALL_ROBUST_GRID,
         &["--out", from_scenario.to_str().unwrap()],
     ]
     .concat());
     assert_eq!(code, ExitCode::SUCCESS);
     let code = dh(&[
         &["robust"][..],
-        &SMALL_GRID,
+        &common::SMALL_ROBUST_GRID,
         &[
             "--set",
             "k_pvel=17000",

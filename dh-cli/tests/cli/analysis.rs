@@ -81,20 +81,18 @@ fn a_response_with_the_valves_at_their_limit_is_flagged() {
 }
 
 /// A coarse robust grid (16 plants, 120 frequencies, short steps) for the tests.
-const COARSE_ROBUST: [&str; 12] = [
-    "--set",
-    "mass_points=2",
-    "--set",
-    "tau_points=2",
-    "--set",
-    "delay_points=2",
-    "--set",
-    "frequency.points=120",
-    "--set",
-    "velocity_step.duration_s=0.3",
-    "--set",
-    "position_step.duration_s=1.0",
-];
+fn coarse_robust() -> Vec<&'static str> {
+    let mut a = crate::common::SMALL_ROBUST_GRID.to_vec();
+    a.extend_from_slice(&[
+        "--set",
+        "frequency.points=120",
+        "--set",
+        "velocity_step.duration_s=0.3",
+        "--set",
+        "position_step.duration_s=1.0",
+    ]);
+    a
+}
 
 /// `robust.json` without its wall time.
 fn robust_json(d: &Dir, dir: &str) -> Value {
@@ -117,7 +115,7 @@ fn robust_analyses_the_controller_of_a_scenario() {
     let run = |args: &[&str], out: &str| {
         let mut a = vec!["robust", "-q"];
         a.extend_from_slice(args);
-        a.extend_from_slice(&COARSE_ROBUST);
+        a.extend(coarse_robust());
         a.extend_from_slice(&["--out", out]);
         d.ok(&a);
     };
@@ -206,7 +204,7 @@ fn robust_needs_an_outer_loop_it_knows() {
 fn robust_writes_both_loops() {
     let d = Dir::new();
     let mut args = vec!["robust", "--set", "mass_max=600"];
-    args.extend_from_slice(&COARSE_ROBUST);
+    args.extend(coarse_robust());
     args.extend_from_slice(&["--out", "out/r"]);
     let stdout = d.ok(&args);
     assert!(stdout.contains("velocity loop") && stdout.contains("position loop"));
@@ -246,7 +244,7 @@ fn robust_writes_both_loops() {
 fn an_infinite_margin_writes_no_inf_into_a_figure() {
     let d = Dir::new();
     let mut args = vec!["robust", "--set", "velocity_gain=5e-324"];
-    args.extend_from_slice(&COARSE_ROBUST);
+    args.extend(coarse_robust());
     args.extend_from_slice(&["--out", "out/r"]);
     d.ok(&args);
     assert!(d.json("out/r/robust.json")["velocity_loop"]["criterion_margin"].is_null());

@@ -20,3 +20,14 @@ pub fn dh(dir: &Path, args: &[&str]) -> Output {
 pub fn words(line: &str) -> Vec<&str> {
     line.split_whitespace().collect()
 }
+
+/// A small robust uncertainty grid, as `--set` arguments: the 16 corners of mass, tau_A,
+/// tau_B and delay, for speed.
+pub const SMALL_ROBUST_GRID: [&str; 6] = [
+    "--set",
+    "mass_points=2",
+    "--set",
+    "tau_points=2",
+    "--set",
+    "delay_points=2",
+];
