@@ -67,7 +67,8 @@ fn work_beyond_the_limits_is_refused_at_once() {
             ],
             &["`trajectory`", "the trajectory's duration", "limit"],
         ),
-        // Within the step limit, but ten million rows are too many for one trace.
+        // Within the step limit, but ten million rows are too many for one trace (no
+        // friction, which 1 ms steps would not resolve).
         (
             &[
                 "simulate",
@@ -75,6 +76,8 @@ fn work_beyond_the_limits_is_refused_at_once() {
                 "run.duration=20000",
                 "--set",
                 "plant.integration_step=1e-3",
+                "--set",
+                "plant.friction={type = \"none\"}",
             ],
             &["`run.trace_every`", "rows", "at least 3"],
         ),

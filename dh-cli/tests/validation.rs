@@ -50,29 +50,32 @@ fn the_issues_absurd_values_are_refused_naming_the_field() {
 }
 
 #[test]
-fn coulomb_friction_never_adds_energy() {
-    // 1e20 N of Coulomb friction accelerated the piston to 2.3e10 m/s; now it holds it.
+fn friction_too_steep_for_the_step_is_refused() {
+    // 1e20 N of Coulomb friction accelerated the piston to 2.3e10 m/s; later it was held
+    // by the run's check; now the step is refused before the run, with the one that fits.
+    let m = refused("paper-250kg", &["plant.friction.coulomb_force=1e20"]);
+    assert!(m.contains("`plant.integration_step`"), "{m}");
+    assert!(m.contains("too long for the friction law"), "{m}");
+    // A 10-g piston against 10 kN ran with exit 0 and 489 % efficiency.
+    let m = refused(
+        "paper-250kg",
+        &["plant.mass=0.01", "plant.friction.coulomb_force=1e4"],
+    );
+    assert!(m.contains("is 504000, above 1.5"), "{m}");
+    // 100 kg with the paper's friction needs a shorter step, and runs with it.
+    let m = refused("paper-250kg", &["plant.mass=100"]);
+    assert!(m.contains("use integration_step <= 0.0000214 s"), "{m}");
     let r = load(
         "paper-250kg",
-        &["plant.friction.coulomb_force=1e20", "run.duration=1"],
+        &[
+            "plant.mass=100",
+            "plant.integration_step=2.14e-5",
+            "run.duration=0.1",
+        ],
     )
     .unwrap();
-    let done = dh_cli::commands::simulate::simulate(r).unwrap();
-    let m = &done.result.metrics;
-    assert_eq!(m.peak_velocity_m_per_s, 0.0, "{m:?}");
-    for row in &done.result.trace.rows {
-        assert_eq!(row.state.position, 0.2);
-        assert!(row.state.pressure_a <= 1e7 && row.state.pressure_b <= 1e7);
-    }
-    let sticks = done
-        .diagnostics
-        .plant
-        .iter()
-        .find(|(k, _)| k == "friction_sticks")
-        .map(|(_, v)| *v)
-        .unwrap();
-    assert!(sticks > 0.0);
-    // The paper's plant resolves its friction: the rule never acts there.
+    dh_cli::commands::simulate::simulate(r).unwrap();
+    // The paper's plant resolves its friction: the run's second guard never acts there.
     let r = load("paper-250kg", &["run.duration=1"]).unwrap();
     let done = dh_cli::commands::simulate::simulate(r).unwrap();
     assert!(done

@@ -3,7 +3,7 @@
 //! (every RK4 step). Listed with their reasons in `docs/cli.md`, "Limits on inputs".
 
 use dh_core::error::{DhError, Number, Result};
-use dh_core::{CylinderGeometry, DfcuTable, LoadModel, Path, PerPath};
+use dh_core::{CylinderGeometry, DfcuTable, FrictionModel, LoadModel, Path, PerPath};
 
 use super::CylinderConfig;
 
@@ -19,6 +19,16 @@ pub const MAX_PRESSURE: f64 = 1e9;
 /// linear) and for the friction held in the same step: a 0.5 g piston at 1.5 ran away to
 /// 7700 m/s. The paper's plant is at 0.002.
 pub const MAX_STEP_EIGENVALUE: f64 = 1.0;
+
+/// The largest `h c / m` accepted for the RK4 step `h`, the friction law's steepest slope
+/// `c = |dF/dv|` (N s/m, [`CylinderLimits::friction_slope_n_s_per_m`]) and the mass `m`:
+/// the rate at which friction alone brings the piston to rest. Beyond it RK4 does not
+/// resolve the friction near rest and a run's numbers go wrong without a sign: with the
+/// paper's friction (7.0e6 N s/m at rest) and 25 us steps, the max tracking error of a
+/// 125-kg run (1.4) equals the converged one to five digits, a 90-kg run (1.94) is 11 %
+/// off, a 5-kg run (35) 33 %, and a 10-g piston against 10 kN of Coulomb friction (5e5)
+/// reported 489 % efficiency. The paper's plant is at 0.70 (250 kg), 0.35 (500 kg).
+pub const MAX_STEP_FRICTION: f64 = 1.5;
 
 /// How many times the largest force the cylinder can exert a load may reach (at x = 0,
 /// the initial position and the stroke, at rest): enough for a load that the end stops
@@ -74,6 +84,12 @@ pub struct CylinderLimits {
     /// rest at x = 0, the initial position and the stroke) over the whole stroke,
     /// `sqrt(2 F stroke / m)`.
     pub load_speed_m_per_s: f64,
+    /// The friction law's steepest slope `|dF/dv|` (N s/m) found at rest and at the speeds
+    /// `+-10^k` m/s (k = -6 ..= 1) and `+-speed_m_per_s` (central differences); 0 for a
+    /// blocked rod, which friction does not move.
+    pub friction_slope_n_s_per_m: f64,
+    /// The speed (m/s) of that slope.
+    pub friction_slope_speed_m_per_s: f64,
 }
 
 /// Every valve of a DFCU open (the largest code).
@@ -141,7 +157,14 @@ impl CylinderLimits {
             .iter()
             .map(|&x| config.load.force(0.0, x, 0.0).abs())
             .fold(0.0, f64::max);
+        let (friction_slope, friction_speed) = if config.blocked {
+            (0.0, 0.0)
+        } else {
+            steepest_friction(config.friction.as_ref(), speed)
+        };
         Self {
+            friction_slope_n_s_per_m: friction_slope,
+            friction_slope_speed_m_per_s: friction_speed,
             speed_m_per_s: speed,
             elastic_speed_m_per_s: 2.0 * span * (volumes / (b * m)).sqrt(),
             load_speed_m_per_s: (2.0 * load * stroke / m).sqrt(),
@@ -228,8 +251,46 @@ impl CylinderLimits {
                 ),
             });
         }
+        let z = h * self.friction_slope_n_s_per_m / config.mass;
+        if z.is_nan() || z > MAX_STEP_FRICTION {
+            let longest =
+                sig3_down(MAX_STEP_FRICTION * config.mass / self.friction_slope_n_s_per_m);
+            return Err(DhError::InvalidParameter {
+                field: "integration_step".to_owned(),
+                value: h,
+                reason: format!(
+                    "too long for the friction law, so RK4 would not resolve it near rest and \
+                     the run's numbers would be wrong: its steepest slope {} N s/m (at {} m/s) \
+                     over the mass {} kg, times the step, is {}, above {MAX_STEP_FRICTION}; use \
+                     integration_step <= {} s, a larger mass, or a friction law with a gentler \
+                     slope (e.g. a smaller tanh gain; `blocked = true` holds the rod)",
+                    Number(sig3(self.friction_slope_n_s_per_m)),
+                    Number(self.friction_slope_speed_m_per_s),
+                    Number(config.mass),
+                    Number(sig3(z)),
+                    Number(longest)
+                ),
+            });
+        }
         Ok(())
     }
+}
+
+/// The steepest slope `|dF/dv|` (N s/m) of `friction` at rest, at `+-10^k` m/s
+/// (k = -6 ..= 1) and at `+-top` m/s, and the speed where it is (the first of equal ones).
+fn steepest_friction(friction: &dyn FrictionModel, top: f64) -> (f64, f64) {
+    let speeds = std::iter::once(0.0)
+        .chain((-6..=1).map(|k| 10f64.powi(k)))
+        .chain(std::iter::once(top))
+        .flat_map(|v| [v, -v]);
+    speeds.fold((0.0, 0.0), |(slope, at), v| {
+        let s = super::model::friction_slope(friction, v);
+        if s > slope {
+            (s, v)
+        } else {
+            (slope, at)
+        }
+    })
 }
 
 /// The secant stiffness (N/m) of `load` over the stroke at rest, t = 0.

@@ -44,7 +44,10 @@
 //! with 25 us is 40 RK4 steps when no valve switches inside it. The step size is set by
 //! the friction law: eq 25 has a slope of 7e6 N s/m at v = 0, a time constant
 //! m / 7e6 = 36 us for 250 kg, which RK4 resolves at 25 us (converged: halving the step
-//! changes a 1-s switching run by well under the encoder resolution).
+//! changes a 1-s switching run by well under the encoder resolution). A step too long for
+//! the friction's steepest slope over the mass (`h c / m` above
+//! [`limits::MAX_STEP_FRICTION`]) is refused when the plant is built, naming
+//! `integration_step`.
 //!
 //! ## Sensors
 //!

@@ -273,7 +273,7 @@ fn drive_change(m: &Model, h: f64, y0: &State, a0: f64) -> f64 {
 }
 
 /// The slope dF/dv (N s/m) of `friction` at `v`, by a central difference; 0 if not finite.
-fn friction_slope(friction: &dyn FrictionModel, v: f64) -> f64 {
+pub(super) fn friction_slope(friction: &dyn FrictionModel, v: f64) -> f64 {
     let d = 1e-7 * v.abs().max(1e-3);
     let s = ((friction.force(v + d) - friction.force(v - d)) / (2.0 * d)).abs();
     if s.is_finite() {

@@ -250,16 +250,52 @@ fn a_step_too_long_for_the_hydraulic_stiffness_is_refused() {
     assert!(s.pressure_a <= 1e7 * 1.01 && s.pressure_a >= 0.0, "{s:?}");
 }
 
-/// Coulomb friction never adds energy: with 1e20 N the piston sticks (it accelerated to
-/// 2.3e10 m/s before), and a piston coasting against friction only slows down.
+/// A friction law far too steep for the step is refused when the plant is built, naming
+/// the step and the longest that passes.
 #[test]
-fn friction_can_stop_the_piston_but_never_reverse_or_speed_it_up() {
+fn friction_too_steep_for_the_step_is_refused() {
     let mut c = CylinderConfig::paper(250.0);
     c.friction = Box::new(crate::PaperFriction {
         coulomb_force: 1e20,
         ..crate::PaperFriction::paper()
     });
-    let mut plant = prepared(c).unwrap();
+    let e = prepared(c).unwrap_err();
+    assert_eq!(e.field(), Some("integration_step"), "{e}");
+    assert!(
+        e.to_string().contains("too long for the friction law"),
+        "{e}"
+    );
+    // The paper's friction: 7e6 N s/m at rest, 1.5 x 100 kg / 7e6 = 2.14e-5 s passes.
+    let mut c = CylinderConfig::paper(100.0);
+    let e = prepared(c.clone()).unwrap_err();
+    assert!(
+        e.to_string().contains("integration_step <= 0.0000214 s"),
+        "{e}"
+    );
+    c.integration_step = 2.14e-5;
+    prepared(c.clone()).unwrap();
+    // A blocked rod is not moved by friction: no check.
+    c.integration_step = 1e-3;
+    c.blocked = true;
+    prepared(c).unwrap();
+    // The paper's masses pass at the default step.
+    prepared(CylinderConfig::paper(250.0)).unwrap();
+}
+
+/// Coulomb friction never adds energy, even one too steep for the step that the build's
+/// check did not see (a law steep only between the speeds it looks at): with 1e20 N the
+/// piston sticks (it accelerated to 2.3e10 m/s before), and a piston coasting against
+/// friction only slows down.
+#[test]
+fn friction_can_stop_the_piston_but_never_reverse_or_speed_it_up() {
+    let stiff = || -> Box<dyn FrictionModel> {
+        Box::new(crate::PaperFriction {
+            coulomb_force: 1e20,
+            ..crate::PaperFriction::paper()
+        })
+    };
+    let mut plant = prepared(CylinderConfig::paper(250.0)).unwrap();
+    plant.friction = stiff();
     plant.command(&EXTEND);
     for _ in 0..200 {
         plant.advance(1e-3).unwrap();
@@ -276,7 +312,9 @@ fn friction_can_stop_the_piston_but_never_reverse_or_speed_it_up() {
     c.initial_velocity = 0.1;
     // So soft an oil that the chambers push back with next to nothing.
     c.bulk_modulus = 1.0;
+    c.friction = Box::new(crate::ViscousFriction { coefficient: 0.0 });
     let mut plant = prepared(c).unwrap();
+    plant.friction = Box::new(crate::PaperFriction::paper());
     let mut speed = 0.1_f64;
     for _ in 0..100 {
         plant.advance(1e-4).unwrap();
@@ -342,9 +380,12 @@ fn overflowing_parameters_are_refused_or_held() {
     };
     let e = g.validate().unwrap_err();
     assert_eq!(e.field(), Some("piston_diameter"), "{e}");
+    // Refused at build (too steep for the step); past that check, held.
     let mut c = CylinderConfig::paper(500.0);
     c.friction = Box::new(crate::ViscousFriction { coefficient: 1e300 });
-    let mut plant = prepared(c).unwrap();
+    assert_eq!(prepared(c).unwrap_err().field(), Some("integration_step"));
+    let mut plant = prepared(CylinderConfig::paper(500.0)).unwrap();
+    plant.friction = Box::new(crate::ViscousFriction { coefficient: 1e300 });
     plant.command(&EXTEND);
     for _ in 0..10 {
         plant.advance(1e-3).unwrap();
