@@ -1,0 +1,109 @@
+"""Check the controller's recorded pressure references (eq 6) and one-step predictions
+(eq 4 and its Euler / RK4 variants, docs/controllers.md) against dh's trace.
+
+usage: python3 ctrlcheck.py DH_OUT_DIR
+At every controller sample the prediction is recomputed from the row's measured position,
+estimated velocity and measured pressures with the commanded code's summed coefficients.
+"""
+
+import json
+import sys
+
+import dhmodel
+import replay
+from dhmodel import PATHS, unit_flow
+
+
+def main():
+    d = sys.argv[1]
+    sc = dhmodel.load_scenario(d + "/scenario.toml")
+    head, rows = replay.read_trace(d + "/trace.csv")
+    pl = dhmodel.Plant(sc)
+    AA, AB, xmax, V0A, V0B = pl.AA, pl.AB, pl.xmax, pl.V0A, pl.V0B
+    ctl = sc["controller"]
+    Bh = ctl["bulk_modulus_estimate"]
+    est = ctl["estimator"]["type"]
+    Ts = sc["run"]["sample_time"]
+    T = sc["run"]["sensor_period"]
+    every = round(Ts / T)
+    specs = {p: dhmodel.dfcu_valves(sc["valve"][p]) for p in PATHS}
+
+    known = sc.get("fault_handling", {}).get("mode") == "known"
+    faults = sc.get("faults", [])
+    now = [0.0]
+
+    def factor(path, i, is_open):
+        # docs/faults.md section 2: the flow the controller is told a valve passes
+        if known:
+            for f in faults:
+                if f["path"] == path and f["valve"] == i and f.get("at", 0.0) <= now[0]:
+                    kd = f["kind"]
+                    if kd == "stuck_open":
+                        return 1.0
+                    if kd == "stuck_closed":
+                        return 0.0
+                    if kd == "degraded":
+                        return f.get("flow_factor", 0.5) if is_open else 0.0
+        return 1.0 if is_open else 0.0
+
+    def q(path, code, px, py):
+        tot = 0.0
+        cls = {}
+        for i, s in enumerate(specs[path]):
+            fac = factor(path, i, (code >> i) & 1)
+            if fac != 0.0:
+                cls[(s.x, s.b)] = cls.get((s.x, s.b), 0.0) + fac * s.k
+        for (x, b), c in cls.items():
+            tot += c * unit_flow(px, py, x, b)
+        return tot
+
+    worst = {}
+    for k in range(0, len(rows), every):
+        r = rows[k]
+        now[0] = k * T
+        pS, pT = r["supply_pressure_pa"], r["tank_pressure_pa"]
+        F = r["force_reference_n"]
+        par = (F + (pS + pT) * AB) / (AA + AB)
+        pbr = (-F + (pS + pT) * AA) / (AA + AB)
+        x = r["measured_position_m"]
+        v = r["estimated_velocity_m_per_s"]
+        c = {p: int(r["code_" + p]) for p in PATHS}
+
+        def fA(p, xx):
+            return Bh / (AA * xx + V0A) * (q("pa", c["pa"], pS, p) - q("at", c["at"], p, pT) - AA * v)
+
+        def fB(p, xx):
+            return Bh / (AB * (xmax - xx) + V0B) * (q("pb", c["pb"], pS, p) - q("bt", c["bt"], p, pT) + AB * v)
+
+        out = []
+        for f, p0 in ((fA, r["measured_pressure_a_pa"]), (fB, r["measured_pressure_b_pa"])):
+            if est == "euler":
+                ph = p0 + Ts * f(p0, x)
+            elif est == "heun":
+                k1 = f(p0, x)
+                pt = p0 + Ts * k1
+                ph = p0 + Ts / 2 * (k1 + f(pt, x + Ts * v))
+            else:
+                k1 = f(p0, x)
+                k2 = f(p0 + Ts / 2 * k1, x + Ts / 2 * v)
+                k3 = f(p0 + Ts / 2 * k2, x + Ts / 2 * v)
+                k4 = f(p0 + Ts * k3, x + Ts * v)
+                ph = p0 + Ts / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            out.append(ph)
+        fh = out[0] * AA - out[1] * AB
+        for name, mine, dh, sc_ in (("pressure_a_ref_pa", par, r["pressure_a_ref_pa"], pS),
+                                    ("pressure_b_ref_pa", pbr, r["pressure_b_ref_pa"], pS),
+                                    ("pressure_a_predicted_pa", out[0], r["pressure_a_predicted_pa"], pS),
+                                    ("pressure_b_predicted_pa", out[1], r["pressure_b_predicted_pa"], pS),
+                                    ("force_predicted_n", fh, r["force_predicted_n"], pS * AA)):
+            rd = abs(mine - dh) / sc_
+            if name not in worst or rd > worst[name][0]:
+                worst[name] = (rd, r["time_s"], mine, dh)
+    print(f"== {d} controller columns ({est}), worst relative difference over every sample")
+    for n, (rd, t, a, b) in worst.items():
+        print(f"  {n:26s} rel {rd:.2e} at t={t} mine {a!r} dh {b!r}")
+    print("ORACLE " + json.dumps({"dir": d, "controller": {n: w[0] for n, w in worst.items()}}))
+
+
+if __name__ == "__main__":
+    main()
