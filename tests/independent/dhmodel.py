@@ -11,7 +11,12 @@ with the opening codes that dh recorded in a trace.csv. README.md in this folder
 """
 
 import math
-import tomllib
+import sys
+
+if sys.version_info < (3, 11):
+    sys.exit(f"tests/independent needs Python 3.11 or later (tomllib); this is {sys.version}")
+
+import tomllib  # noqa: E402
 
 PATHS = ("pa", "at", "pb", "bt")
 # plant.md, Integration: "Instants closer than 1e-12 s are one" (TIME_EPSILON).
@@ -229,7 +234,7 @@ class Plant:
         self.load = make_load(pl["load"])
         self.valves = {p: [Valve(s) for s in dfcu_valves(sc["valve"][p])] for p in PATHS}
         self.t = 0.0
-        self.y = None  # set by set_state
+        self.y = None  # [x, v, pA, pB], set by the caller (replay.py: dh's first row)
         self.energy = dict(supply=0.0, returned=0.0, pa=0.0, at=0.0, pb=0.0, bt=0.0,
                            mech=0.0, mech_out=0.0, stored=0.0, floor=0.0, friction=0.0,
                            load=0.0)
@@ -239,10 +244,9 @@ class Plant:
         # energy" and the stiffness estimate of the point before it).
         self.span = self.pS - self.pfloor
         self.a_span = self.span * max(self.AA, self.AB) / self.m
-        # R: the fastest pressure rate B G / V over the stroke; G the secant flow gain of a
-        # chamber's two DFCUs, every valve open, over the supply-to-tank span; V the
-        # chamber's smallest volume (its dead volume, at its end of the stroke).
-        # G: the eq 2 flows (choking included) from supply to tank pressure, over pS - pT.
+        # R: the fastest pressure rate B G / V at the two ends of the stroke, so each chamber
+        # at its dead volume; G the secant flow gain of the chamber's two DFCUs, every valve
+        # open: their eq 2 flows (choking included) from supply to tank pressure, over pS - pT.
         st = self.pS - self.pT
 
         def gain(paths):

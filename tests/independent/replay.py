@@ -260,6 +260,9 @@ def main():
         "rows_at_stop_max": sum(r["position_m"] >= xmax for r in rows),
         "rows_at_floor": sum(min(r["pressure_a_pa"], r["pressure_b_pa"]) <= floor for r in rows),
         "faults_applied": plant.faults_applied,
+        "code_changes": sum(any(r["code_" + p] != q["code_" + p] for p in PATHS)
+                            for q, r in zip(rows, rows[1:])),
+        "rows_moving": sum(abs(r["velocity_m_per_s"]) > 1e-6 for r in rows),
         "flow_classes": max(len({(v.spec.x, v.spec.b) for v in plant.valves[p]}) for p in PATHS),
     }
     out = {"dir": outdir, "rows": len(rows), "stepwise": stepwise, "coverage": coverage,
