@@ -242,16 +242,22 @@ fn the_cavitation_floor_agrees() {
     );
 }
 
-/// Every RK4 step of 60 ms, each from dh's own state: the friction check's decision to hold
-/// the piston agrees step for step (about a hundred held steps).
+/// The oracle's friction-stick scenario (a 0.5-kg piston against 3 kN of Coulomb friction)
+/// agreed step by step with dh's hold rule (112 of 112 held steps in 60 ms, re-seeded from
+/// dh's state at every 25-us row) until the build's friction check made it unreachable: its
+/// `h c / m` is 35,000 (7e8 N s/m x 25 us / 0.5 kg), above 1.5, and no built-in friction
+/// law reaches the hold rule from a scenario file any more. It is refused before it runs,
+/// naming the step.
 #[test]
-fn every_friction_stick_agrees() {
-    let r = check(
-        &scenario("s7-friction-sticks"),
-        &["run.sensor_period=2.5e-5", "run.duration=0.06"],
-        true,
-        &[],
+fn the_friction_stick_scenario_is_refused_before_it_runs() {
+    let file = scenario("s7-friction-sticks");
+    let run = dh(
+        &root(),
+        &["-q", "simulate", &file, "--no-plots", "--out", "never"],
     );
-    let (sticks, _) = counts(&r, "friction_sticks");
-    assert!(sticks >= 50, "only {sticks} held steps: {r}");
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert_eq!(run.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("`plant.integration_step`"), "{stderr}");
+    assert!(stderr.contains("too long for the friction law"), "{stderr}");
+    assert!(!root().join("never").exists());
 }
