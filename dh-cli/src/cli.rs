@@ -240,7 +240,8 @@ pub struct BodeArgs {
     /// Force reference amplitude (N). Default: the scenario's sine amplitude, else 2000.
     #[arg(long, value_name = "N")]
     pub amplitude: Option<f64>,
-    /// Bisection steps refining the -90 degree crossing (0: interpolate on the grid).
+    /// Bisection steps refining the -90 degree crossing (0: interpolate on the grid; at
+    /// most 64, when any bracket is down to adjacent floats).
     #[arg(long, value_name = "N", default_value_t = 8)]
     pub bisection_steps: usize,
     /// Least settling time before each fit (s); at least two periods are skipped.

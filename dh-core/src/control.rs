@@ -290,6 +290,16 @@ impl ChamberStep {
     /// [`rate`](Self::rate) for each candidate, but when each DFCU has a single flow class
     /// the flow law is evaluated once for the whole batch instead of once per candidate
     /// (the first stage of every one-step estimator). Does not allocate.
+    ///
+    /// With one class `inlet`, `outlet` a DFCU, candidate `j`'s rate is, operation for
+    /// operation (a fast path that must equal it bit for bit can rely on this):
+    ///
+    /// ```text
+    /// u_in  = inlet.unit_flow(supply_pressure, p)
+    /// u_out = outlet.unit_flow(p, tank_pressure)
+    /// q     = inlet_coefficients[j] * u_in - outlet_coefficients[j] * u_out
+    /// rate  = model.pressure_rate(bulk_modulus, q, x, velocity)
+    /// ```
     pub fn rates(&self, candidates: &SideCandidates, p: f64, x: f64, out: &mut [f64]) {
         debug_assert_eq!(out.len(), candidates.len());
         if let ([inlet], [outlet]) = (

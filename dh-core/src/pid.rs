@@ -78,8 +78,8 @@ impl ModifiedPid {
         }
         if self.kp == 0.0 && self.ki == 0.0 && self.kd == 0.0 {
             return Err(DhError::InvalidConfig {
-                field: String::new(),
-                reason: "at least one of kp, ki, kd must be > 0".into(),
+                field: "kp".to_owned(),
+                reason: "at least one of kp, ki, kd must be > 0 (all three are 0)".into(),
             });
         }
         Ok(())

@@ -467,7 +467,7 @@ fn each_broken_outer_loop_fails_its_check() {
             ["input 0: the output is inf"],
             passes [deterministic, linear_model_valid];
         LoopBug::InvalidModel => fails outer_loop::linear_model_valid
-            ["linear model", "`position_pid`", "at least one of kp, ki, kd"],
+            ["linear model", "`position_pid.kp`", "at least one of kp, ki, kd"],
             passes [deterministic, clones_independent, finite_output, no_allocation];
     }
 }

@@ -84,10 +84,13 @@ pub fn closest<'a>(target: &str, candidates: impl IntoIterator<Item = &'a str>) 
     (d <= limit).then(|| c.to_owned())
 }
 
+/// `unknown`: for [`SetError::Missing`], the missing key is no field of the document's
+/// type there (so no table of it can be added).
 pub(super) fn describe_set_error(
     a: &Assignment,
     key: &str,
     e: &SetError,
+    unknown: bool,
     cx: &Context<'_>,
 ) -> String {
     let alias = if key != a.key {
@@ -99,7 +102,7 @@ pub(super) fn describe_set_error(
         SetError::Missing { path, key: k } => {
             let full = join(path, k);
             let hint = suggestion(key, cx, &[]);
-            if full != key && !hint.contains("did you mean") {
+            if full != key && !unknown && !hint.contains("did you mean") {
                 // A whole table is missing, e.g. `outer_loop` of a force-control scenario.
                 format!(
                     "--set {}: there is no `{full}` here, so `{key}` cannot be set{alias} (add \

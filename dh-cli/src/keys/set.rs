@@ -41,10 +41,15 @@ where
             let path = parse_key(key).map_err(|e| bad(format!("--set {}: {e}", a.display())))?;
             let before = doc.clone();
             let done = set_path(&mut doc, &path, &a.value).map_err(|e| {
+                let unknown = match &e {
+                    SetError::Missing { path, key } => !is_field::<T>(&before, path, key),
+                    _ => false,
+                };
                 bad(describe_set_error(
                     a,
                     key,
                     &e,
+                    unknown,
                     &Context::new(&before, &short, what),
                 ))
             })?;
@@ -120,6 +125,26 @@ fn coerce(old: Option<&Value>, new: Value) -> Value {
 
 /// Sets `path` in `root` to `value`; returns the concrete keys it set. The last key may be
 /// absent from its table (it is inserted); every earlier one must exist.
+/// Whether `key`, missing from the table `path` of `doc`, is a field `T` knows there (a
+/// table the document leaves out, such as a force scenario's `outer_loop`), not an unknown
+/// key: with an empty table put there, the document must not fail on `key` as unknown.
+fn is_field<T: DeserializeOwned>(doc: &Value, path: &str, key: &str) -> bool {
+    let mut probe = doc.clone();
+    let Ok(segments) = parse_key(&join(path, key)) else {
+        return false;
+    };
+    if set_path(&mut probe, &segments, &Value::Table(Default::default())).is_err() {
+        return false;
+    }
+    match deserialize_tracked::<T, _>(probe) {
+        Ok(_) => true,
+        Err(e) => !e
+            .error
+            .to_string()
+            .contains(&format!("unknown field `{key}`")),
+    }
+}
+
 fn set_path(root: &mut Value, path: &[Segment], value: &Value) -> Result<Vec<String>, SetError> {
     fn walk(
         v: &mut Value,

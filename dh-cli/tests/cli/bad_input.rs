@@ -136,6 +136,25 @@ fn bad_set_keys_and_values() {
             "controller.ncand=3",
             &["did you mean `controller.n_cand`"],
         ),
+        // A table the scenario type does not have: unknown, not "add the table whole".
+        ("bode", "bode.bisection_steps=65", &["unknown key `bode`"]),
+        (
+            "robust",
+            "outer_loop.integrator_limit=0",
+            &[
+                "unknown key `outer_loop`",
+                "keys of the robust configuration",
+            ],
+        ),
+        // One it has that the scenario leaves out: added whole.
+        (
+            "simulate paper-force-700mpa",
+            "outer_loop.gain=3",
+            &[
+                "there is no `outer_loop` here",
+                "add the missing table whole",
+            ],
+        ),
         (
             "simulate",
             "plant.mass=heavy",
