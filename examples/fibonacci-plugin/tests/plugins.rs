@@ -117,28 +117,33 @@ fn the_scenario_file_runs_with_the_plug_ins() {
     assert!(max_error < 5e-3, "{max_error}");
 }
 
-#[test]
-fn dh_fib_simulates_the_scenario_file_and_reports_the_plug_ins() {
-    let out = std::env::temp_dir().join(format!("dh-fib-test-{}", std::process::id()));
+/// Runs `dh-fib COMMAND <the example's scenario> ARGS --out DIR` into a fresh directory
+/// named after `name` and asserts it succeeds; returns the directory.
+fn dh_fib(name: &str, command: &str, args: &[&str]) -> std::path::PathBuf {
+    let out = std::env::temp_dir().join(format!("dh-fib-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
     let scenario = concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/scenarios/fibonacci-250kg.toml"
     );
     let status = std::process::Command::new(env!("CARGO_BIN_EXE_dh-fib"))
-        .args([
-            "-q",
-            "simulate",
-            scenario,
-            "--set",
-            "run.duration=1.2",
-            "--no-plots",
-        ])
+        .args(["-q", command, scenario])
+        .args(args)
         .arg("--out")
         .arg(&out)
         .status()
         .unwrap();
-    assert!(status.success());
+    assert!(status.success(), "dh-fib {command} {args:?}");
+    out
+}
+
+#[test]
+fn dh_fib_simulates_the_scenario_file_and_reports_the_plug_ins() {
+    let out = dh_fib(
+        "test",
+        "simulate",
+        &["--set", "run.duration=1.2", "--no-plots"],
+    );
     // The tags and the controller's own counter, in `diagnostics.<slot>`.
     let text = std::fs::read_to_string(out.join("summary.json")).unwrap();
     for tag in [
@@ -155,21 +160,15 @@ fn dh_fib_simulates_the_scenario_file_and_reports_the_plug_ins() {
 /// `dh-fib robust` analyses the PD loop's linear model: K_Pvel = kd, Kp = kp / kd.
 #[test]
 fn dh_fib_analyses_the_pd_loop() {
-    let out = std::env::temp_dir().join(format!("dh-fib-robust-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&out);
-    let scenario = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/scenarios/fibonacci-250kg.toml"
-    );
-    let status = std::process::Command::new(env!("CARGO_BIN_EXE_dh-fib"))
-        .args(["-q", "robust", scenario])
-        .args(["--set", "mass_points=2", "--set", "tau_points=2"])
-        .args(["--set", "delay_points=2"])
-        .arg("--out")
-        .arg(&out)
-        .status()
-        .unwrap();
-    assert!(status.success());
+    let grid = [
+        "--set",
+        "mass_points=2",
+        "--set",
+        "tau_points=2",
+        "--set",
+        "delay_points=2",
+    ];
+    let out = dh_fib("robust", "robust", &grid);
     let text = std::fs::read_to_string(out.join("robust_config.toml")).unwrap();
     let config: toml::Table = toml::from_str(&text).unwrap();
     let pd = PdPositionConfig::default();
