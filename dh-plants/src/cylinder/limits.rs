@@ -85,8 +85,8 @@ pub struct CylinderLimits {
     /// `sqrt(2 F stroke / m)`.
     pub load_speed_m_per_s: f64,
     /// The friction law's steepest slope `|dF/dv|` (N s/m) found at rest and at the speeds
-    /// `+-10^k` m/s (k = -6 ..= 1) and `+-speed_m_per_s` (central differences); 0 for a
-    /// blocked rod, which friction does not move.
+    /// `+-10^k` m/s (k = -6 ..= 1) and `+-speed_m_per_s` (central differences; one of finite
+    /// forces that overflows is infinite); 0 for a blocked rod, which friction does not move.
     pub friction_slope_n_s_per_m: f64,
     /// The speed (m/s) of that slope.
     pub friction_slope_speed_m_per_s: f64,
@@ -222,20 +222,30 @@ impl CylinderLimits {
                 });
             }
         }
+        if !config.blocked {
+            if let Some((v, f)) = non_finite_friction(config.friction.as_ref(), self.speed_m_per_s)
+            {
+                return Err(DhError::InvalidParameter {
+                    field: "friction".to_owned(),
+                    value: f,
+                    reason: format!(
+                        "the friction force at {} m/s must be finite (a friction law's force \
+                         is finite at every finite speed; checked at rest, at +-1 um/s ... \
+                         +-10 m/s by decades and at the valve's top speed)",
+                        Number(v)
+                    ),
+                });
+            }
+        }
         let h = config.integration_step;
+        let longest = self.longest_step(config.mass);
+        let advice = if longest > 0.0 {
+            format!("use integration_step <= {} s", Number(longest))
+        } else {
+            "no integration step is short enough".to_owned()
+        };
         let z = h * self.eigenvalue_per_s;
         if z.is_nan() || z > MAX_STEP_EIGENVALUE {
-            // The longest step that passes; none where the eigenvalue overflows (a mass of
-            // 1e-300 kg), where `use integration_step <= 0 s` was suggested.
-            let longest = sig3_down(MAX_STEP_EIGENVALUE / self.eigenvalue_per_s);
-            let advice = if longest > 0.0 {
-                format!(
-                    "use integration_step <= {} s, or check those parameters",
-                    Number(longest)
-                )
-            } else {
-                "no integration step is short enough: check those parameters".to_owned()
-            };
             return Err(DhError::InvalidParameter {
                 field: "integration_step".to_owned(),
                 value: h,
@@ -244,7 +254,7 @@ impl CylinderLimits {
                      hydraulic natural frequency {} rad/s plus the pressure rate {} 1/s (from \
                      the cylinder's areas and dead volumes, bulk_modulus, mass, the load and \
                      the valve's flow at supply_pressure) times the step is {}, above \
-                     {MAX_STEP_EIGENVALUE}; {advice}",
+                     {MAX_STEP_EIGENVALUE}; {advice}, or check those parameters",
                     Number(sig3(self.natural_frequency_rad_per_s)),
                     Number(sig3(self.pressure_rate_per_s)),
                     Number(sig3(z)),
@@ -253,43 +263,94 @@ impl CylinderLimits {
         }
         let z = h * self.friction_slope_n_s_per_m / config.mass;
         if z.is_nan() || z > MAX_STEP_FRICTION {
-            let longest =
-                sig3_down(MAX_STEP_FRICTION * config.mass / self.friction_slope_n_s_per_m);
             return Err(DhError::InvalidParameter {
                 field: "integration_step".to_owned(),
                 value: h,
                 reason: format!(
                     "too long for the friction law, so RK4 would not resolve it near rest and \
                      the run's numbers would be wrong: its steepest slope {} N s/m (at {} m/s) \
-                     over the mass {} kg, times the step, is {}, above {MAX_STEP_FRICTION}; use \
-                     integration_step <= {} s, a larger mass, or a friction law with a gentler \
-                     slope (e.g. a smaller tanh gain; `blocked = true` holds the rod)",
+                     over the mass {} kg, times the step, is {}, above {MAX_STEP_FRICTION}; \
+                     {advice}{} a larger mass, or a friction law with a gentler slope (e.g. a \
+                     smaller tanh gain; `blocked = true` holds the rod)",
                     Number(sig3(self.friction_slope_n_s_per_m)),
                     Number(self.friction_slope_speed_m_per_s),
                     Number(config.mass),
                     Number(sig3(z)),
-                    Number(longest)
+                    if longest > 0.0 { "," } else { ": use" },
                 ),
             });
         }
         Ok(())
     }
+
+    /// Whether the step `h` passes both step checks for the mass `m`.
+    fn step_passes(&self, h: f64, m: f64) -> bool {
+        let eig = h * self.eigenvalue_per_s;
+        let fric = h * self.friction_slope_n_s_per_m / m;
+        eig <= MAX_STEP_EIGENVALUE && fric <= MAX_STEP_FRICTION
+    }
+
+    /// The longest step of three significant digits that passes both step checks for the
+    /// mass `m` (the one an error suggests); 0 if none does (an overflowed eigenvalue or
+    /// slope).
+    fn longest_step(&self, m: f64) -> f64 {
+        let bound = (MAX_STEP_EIGENVALUE / self.eigenvalue_per_s)
+            .min(MAX_STEP_FRICTION * m / self.friction_slope_n_s_per_m);
+        let mut h = sig3_down(bound);
+        // The rounding of `sig3_down` and of the products may put a boundary value just
+        // beyond a limit: step down by a unit of the third digit until it passes.
+        for _ in 0..4 {
+            if !(h > 0.0 && h.is_finite()) || self.step_passes(h, m) {
+                break;
+            }
+            h = sig3_down(h * (1.0 - 1e-3));
+        }
+        if h > 0.0 && h.is_finite() && self.step_passes(h, m) {
+            h
+        } else {
+            0.0
+        }
+    }
 }
 
 /// The steepest slope `|dF/dv|` (N s/m) of `friction` at rest, at `+-10^k` m/s
 /// (k = -6 ..= 1) and at `+-top` m/s, and the speed where it is (the first of equal ones).
+/// A difference of finite forces that overflows is an infinite slope; one of a non-finite
+/// force counts as 0 (refused by `check` as a non-finite force).
 fn steepest_friction(friction: &dyn FrictionModel, top: f64) -> (f64, f64) {
-    let speeds = std::iter::once(0.0)
-        .chain((-6..=1).map(|k| 10f64.powi(k)))
-        .chain(std::iter::once(top))
-        .flat_map(|v| [v, -v]);
-    speeds.fold((0.0, 0.0), |(slope, at), v| {
-        let s = super::model::friction_slope(friction, v);
+    sampled_speeds(top).fold((0.0, 0.0), |(slope, at), v| {
+        let d = super::model::slope_half_width(v);
+        let (hi, lo) = (friction.force(v + d), friction.force(v - d));
+        let s = if hi.is_finite() && lo.is_finite() {
+            ((hi - lo) / (2.0 * d)).abs()
+        } else {
+            0.0
+        };
         if s > slope {
             (s, v)
         } else {
             (slope, at)
         }
+    })
+}
+
+/// The speeds (m/s) the friction law is checked at: rest, `+-10^k` (k = -6 ..= 1), `+-top`.
+fn sampled_speeds(top: f64) -> impl Iterator<Item = f64> {
+    std::iter::once(0.0)
+        .chain((-6..=1).map(|k| 10f64.powi(k)))
+        .chain(std::iter::once(top))
+        .flat_map(|v| [v, -v])
+}
+
+/// The first speed of [`sampled_speeds`], or of the central differences around them,
+/// where `friction`'s force is not finite, with that force.
+fn non_finite_friction(friction: &dyn FrictionModel, top: f64) -> Option<(f64, f64)> {
+    sampled_speeds(top).find_map(|v| {
+        let d = super::model::slope_half_width(v);
+        [v, v - d, v + d]
+            .into_iter()
+            .map(|u| (u, friction.force(u)))
+            .find(|(_, f)| !f.is_finite())
     })
 }
 

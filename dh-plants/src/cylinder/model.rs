@@ -272,9 +272,14 @@ fn drive_change(m: &Model, h: f64, y0: &State, a0: f64) -> f64 {
     h * (m.pressure_rate * m.span_acceleration * spans + m.omega_squared * speed)
 }
 
+/// The half-width (m/s) of the central difference [`friction_slope`] takes at `v`.
+pub(super) fn slope_half_width(v: f64) -> f64 {
+    1e-7 * v.abs().max(1e-3)
+}
+
 /// The slope dF/dv (N s/m) of `friction` at `v`, by a central difference; 0 if not finite.
 pub(super) fn friction_slope(friction: &dyn FrictionModel, v: f64) -> f64 {
-    let d = 1e-7 * v.abs().max(1e-3);
+    let d = slope_half_width(v);
     let s = ((friction.force(v + d) - friction.force(v - d)) / (2.0 * d)).abs();
     if s.is_finite() {
         s
