@@ -235,7 +235,30 @@ impl RobustProblem {
                 )
             }
         };
+        self.gain_verdict(k_pvel, ext)?;
         finite_verdict(ext, what)
+    }
+
+    /// An error naming `velocity_gain` if `ext` is NaN where the loop gain `L = G_N K_Pvel`
+    /// overflows while `G_N` does not (a gain such as 1e300 N s/m, not the frequency grid):
+    /// where `|L|^2 max(omega^2, 1)`, the squared magnitude a complex division by `L` or by
+    /// `j omega (1 + L)` (eq 21) takes, is not finite.
+    fn gain_verdict(&self, k_pvel: f64, ext: Extremum) -> Result<()> {
+        let w = ext.omega_rad_per_s;
+        let g = self.config.nominal.response(w);
+        let overflows = !((g * k_pvel).norm_sqr() * (w * w).max(1.0)).is_finite();
+        if ext.value.is_nan() && g.norm_sqr().is_finite() && overflows {
+            return Err(DhError::InvalidParameter {
+                field: "velocity_gain".into(),
+                value: k_pvel,
+                reason: format!(
+                    "the loop gain G_N K_Pvel overflows a 64-bit float at omega = {} rad/s, so \
+                     the analysis can give no verdict: a gain far beyond any a plant allows",
+                    Number(w)
+                ),
+            });
+        }
+        Ok(())
     }
 
     /// The position-loop margin with the PID's gains scaled by `scale`: min over w of
@@ -256,6 +279,7 @@ impl RobustProblem {
             |w| self.position_inverse_complementary(scale, w) / self.delta_pos_envelope_at(w),
             1.0,
         );
+        self.gain_verdict(self.config.velocity_gain, ext)?;
         finite_verdict(ext, "the position-loop criterion (eq 17)")
     }
 

@@ -2,7 +2,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use dh_core::Result;
+use dh_core::error::Number;
+use dh_core::{DhError, Result};
 
 use super::config::{ModifiedPid, RobustConfig, SeriesSelection, StepConfig};
 use super::criteria::{BoundCheck, CriterionResult, RobustProblem, VelocityBound};
@@ -276,6 +277,38 @@ pub fn step_analysis(problem: &RobustProblem, kind: LoopKind) -> Result<StepAnal
         velocity_gain: c.velocity_gain,
         pid: c.position_pid,
     };
+    // A loop whose step response overflows (a violently unstable one): refused naming
+    // the gain of that loop (the velocity loop's alone, or the PID around it).
+    let simulate = |plant: PlantParams, history: &mut Vec<f64>| {
+        simulate_step_with(&spec(plant), &step, history).map_err(|e| match e {
+            DhError::NonFiniteState { time, state } => {
+                let field = match kind {
+                    LoopKind::Velocity => "velocity_gain",
+                    LoopKind::Position => "position_pid",
+                };
+                let p = &c.position_pid;
+                DhError::InvalidConfig {
+                    field: field.to_owned(),
+                    reason: format!(
+                        "the {state} of the step response grows beyond a 64-bit float at \
+                         t = {} s (plant mass {} kg, delay {} s): the loop is violently \
+                         unstable, so the analysis can give no verdict; check velocity_gain \
+                         ({} N s/m) and position_pid (kp {}, tau_p {}, ki {}, kd {}, tau_d {})",
+                        Number(time),
+                        Number(plant.mass),
+                        Number(plant.delay),
+                        Number(c.velocity_gain),
+                        Number(p.kp),
+                        Number(p.tau_p),
+                        Number(p.ki),
+                        Number(p.kd),
+                        Number(p.tau_d)
+                    ),
+                }
+            }
+            other => other,
+        })
+    };
     let keep_all = c.series == SeriesSelection::All;
     let keep_corners = c.series == SeriesSelection::CornersAndWorst;
 
@@ -290,7 +323,7 @@ pub fn step_analysis(problem: &RobustProblem, kind: LoopKind) -> Result<StepAnal
                     let mut history = Vec::new();
                     let mut out = Vec::with_capacity(part.len());
                     for p in part {
-                        let r: StepResponse = simulate_step_with(&spec(*p), &step, &mut history)?;
+                        let r: StepResponse = simulate(*p, &mut history)?;
                         let keep = keep_all || (keep_corners && c.uncertainty.is_corner(p));
                         out.push((r.metrics, keep.then_some(r.output)));
                     }
@@ -340,7 +373,7 @@ pub fn step_analysis(problem: &RobustProblem, kind: LoopKind) -> Result<StepAnal
         let mut history = Vec::new();
         for w in [os.plant, ts2.plant, ts5.plant] {
             if !series.iter().any(|s| s.plant == w) {
-                let r = simulate_step_with(&spec(w), &step, &mut history)?;
+                let r = simulate(w, &mut history)?;
                 series.push(StepSeries {
                     plant: w,
                     output: r.output,
