@@ -254,10 +254,11 @@ impl CylinderLimits {
                      hydraulic natural frequency {} rad/s plus the pressure rate {} 1/s (from \
                      the cylinder's areas and dead volumes, bulk_modulus, mass, the load and \
                      the valve's flow at supply_pressure) times the step is {}, above \
-                     {MAX_STEP_EIGENVALUE}; {advice}, or check those parameters",
+                     {MAX_STEP_EIGENVALUE}; {advice}{} check those parameters",
                     Number(sig3(self.natural_frequency_rad_per_s)),
                     Number(sig3(self.pressure_rate_per_s)),
                     Number(sig3(z)),
+                    if longest > 0.0 { ", or" } else { ":" },
                 ),
             });
         }
