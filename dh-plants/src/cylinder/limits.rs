@@ -367,22 +367,76 @@ fn secant_stiffness(load: &dyn LoadModel, stroke: f64) -> f64 {
 
 /// `x` rounded to 3 significant digits (for messages).
 fn sig3(x: f64) -> f64 {
-    sig3_by(x, f64::round)
+    // Through the decimal text: scaling by a power of ten and back leaves 2.0000000000000009e304.
+    format!("{x:.2e}").parse().unwrap_or(x)
 }
 
-/// `x` rounded down to 3 significant digits (a step that passes).
+/// `x` rounded down to 3 significant digits (a step that passes), through the decimal
+/// text so that it prints as such (`1.86e-302`, not `1.869999999999999e-302`). Zero,
+/// negative and non-finite values are returned as they are.
 fn sig3_down(x: f64) -> f64 {
-    sig3_by(x, f64::floor)
+    if !(x > 0.0 && x.is_finite()) {
+        return x;
+    }
+    let text = format!("{x:.2e}");
+    let nearest: f64 = text.parse().unwrap_or(x);
+    if nearest <= x {
+        return nearest;
+    }
+    // One unit of the third digit down: 1.87e-302 to 1.86e-302, 1.00e5 to 9.99e4.
+    let Some((mantissa, exponent)) = text.split_once('e') else {
+        return x;
+    };
+    let (Ok(mantissa), Ok(exponent)) = (mantissa.parse::<f64>(), exponent.parse::<i32>()) else {
+        return x;
+    };
+    let digits = (mantissa * 100.0).round() as i64;
+    let (digits, exponent) = if digits > 100 {
+        (digits - 1, exponent)
+    } else {
+        (999, exponent - 1)
+    };
+    format!("{}.{:02}e{exponent}", digits / 100, digits % 100)
+        .parse()
+        .unwrap_or(x)
 }
 
-/// `x` to 3 significant digits, its scaled value rounded by `round`.
-fn sig3_by(x: f64, round: fn(f64) -> f64) -> f64 {
-    if x == 0.0 || !x.is_finite() {
-        return x;
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn three_digits_print_tidily() {
+        assert_eq!(sig3(2.000_000_000_000_000_9e304), 2e304);
+        assert_eq!(
+            format!("{}", Number(sig3(2.000_000_000_000_000_9e304))),
+            "2e304"
+        );
+        assert_eq!(sig3(7.000_1e6), 7e6);
+        assert_eq!(sig3(0.001_234_56), 0.001_23);
+        assert_eq!(sig3(-1.2345), -1.23);
+        assert_eq!(sig3(0.0), 0.0);
+        assert!(sig3(f64::NAN).is_nan());
+        assert_eq!(sig3(f64::INFINITY), f64::INFINITY);
     }
-    let scale = 10f64.powi(2 - x.abs().log10().floor() as i32);
-    if !scale.is_finite() || scale == 0.0 {
-        return x;
+
+    #[test]
+    fn three_digits_down_never_exceed_the_value() {
+        assert_eq!(sig3_down(1.869_999_999_999_999e-302), 1.86e-302);
+        assert_eq!(sig3_down(1.87e-302), 1.87e-302);
+        assert_eq!(sig3_down(2.1428e-5), 2.14e-5);
+        assert_eq!(sig3_down(1.0e5 - 1e-9), 9.99e4);
+        assert_eq!(sig3_down(0.0), 0.0);
+        assert_eq!(sig3_down(f64::INFINITY), f64::INFINITY);
+        for k in 0..2000 {
+            let x = 1.234_567e-7 * 1.013_f64.powi(k);
+            let d = sig3_down(x);
+            assert!(d <= x && d > x * 0.99, "{x} -> {d}");
+            assert_eq!(
+                format!("{:.2e}", d).parse::<f64>().unwrap(),
+                d,
+                "{x} -> {d}"
+            );
+        }
     }
-    round(x * scale) / scale
 }
