@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use dh_core::error::Number;
+use dh_core::error::{Number, Time};
 use dh_core::{DhError, Result};
 
 use super::config::{ModifiedPid, RobustConfig, SeriesSelection, StepConfig};
@@ -294,7 +294,7 @@ pub fn step_analysis(problem: &RobustProblem, kind: LoopKind) -> Result<StepAnal
                          t = {} s (plant mass {} kg, delay {} s): the loop is violently \
                          unstable, so the analysis can give no verdict; check velocity_gain \
                          ({} N s/m) and position_pid (kp {}, tau_p {}, ki {}, kd {}, tau_d {})",
-                        Number(time),
+                        Time(time),
                         Number(plant.mass),
                         Number(plant.delay),
                         Number(c.velocity_gain),
