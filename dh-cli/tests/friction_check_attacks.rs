@@ -4,7 +4,9 @@
 //! finite must be refused naming its field, and a run of a law steep only between the
 //! sampled speeds must keep its energy balance sane.
 
-use std::path::Path;
+mod common;
+use common::{simulate_in_process, write_scenario as write};
+
 use std::process::ExitCode;
 
 use dh_core::{CylinderGeometry, DhError, FrictionModel, PlantContext, Result};
@@ -174,13 +176,7 @@ fn an_overflowing_slope_is_refused() {
     let dir = tempfile::tempdir().unwrap();
     let file = write(dir.path(), "huge-coulomb", &doc);
     let out = dir.path().join("out");
-    let code = dh(&[
-        "simulate",
-        &file,
-        "--no-plots",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let code = simulate_in_process(&file, &out);
     assert_eq!(code, ExitCode::from(2), "a stuck piston reported as a run");
     assert!(!out.exists());
 }
@@ -240,13 +236,7 @@ fn a_law_steep_between_the_samples_keeps_energy_sane() {
     let dir = tempfile::tempdir().unwrap();
     let file = write(dir.path(), "steep-between", &doc);
     let out = dir.path().join("out");
-    let code = dh(&[
-        "simulate",
-        &file,
-        "--no-plots",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let code = simulate_in_process(&file, &out);
     let summary = std::fs::read_to_string(out.join("summary.json")).unwrap_or_default();
     assert_eq!(code, ExitCode::SUCCESS, "{summary}");
     let v: serde_json::Value = serde_json::from_str(&summary).unwrap();
@@ -259,21 +249,4 @@ fn a_law_steep_between_the_samples_keeps_energy_sane() {
 
 fn builtin(name: &str) -> Table {
     toml::from_str(dh_cli::scenario::builtin(name).unwrap().text).unwrap()
-}
-
-fn write(dir: &Path, name: &str, doc: &Table) -> String {
-    let mut doc = doc.clone();
-    doc.insert("name".to_owned(), name.into());
-    let path = dir.join(format!("{name}.toml"));
-    std::fs::write(&path, toml::to_string(&doc).unwrap()).unwrap();
-    path.to_str().unwrap().to_owned()
-}
-
-fn dh(args: &[&str]) -> ExitCode {
-    let mut all = vec!["dh", "-q", "--no-progress"];
-    all.extend_from_slice(args);
-    match std::panic::catch_unwind(|| dh_cli::run_from(&all)) {
-        Ok(code) => code,
-        Err(_) => ExitCode::from(101),
-    }
 }

@@ -6,6 +6,9 @@
 //! succeeds with every number of its files finite, or fails with an error and leaves no
 //! output directory (docs/cli.md, "Exit codes"; docs/plugins.md, the contract of each trait).
 
+mod common;
+use common::{in_process as dh, simulate_in_process, write_scenario as write};
+
 use std::path::Path;
 use std::process::ExitCode;
 
@@ -478,14 +481,6 @@ fn wrap(doc: &mut Table, path: &[&str], tag: &str, fields: &[(&str, toml::Value)
     t.insert((*last).to_owned(), w.into());
 }
 
-fn write(dir: &Path, name: &str, doc: &Table) -> String {
-    let mut doc = doc.clone();
-    doc.insert("name".to_owned(), name.into());
-    let path = dir.join(format!("{name}.toml"));
-    std::fs::write(&path, toml::to_string(&doc).unwrap()).unwrap();
-    path.to_str().unwrap().to_owned()
-}
-
 /// The misbehaving scenarios: (name, document, what it should fail naming, or `None` if
 /// it may run).
 fn cases() -> Vec<(&'static str, Table, Option<&'static str>)> {
@@ -723,15 +718,6 @@ fn walk(dir: &Path) -> Vec<std::path::PathBuf> {
     out
 }
 
-fn dh(args: &[&str]) -> ExitCode {
-    let mut all = vec!["dh", "-q", "--no-progress"];
-    all.extend_from_slice(args);
-    match std::panic::catch_unwind(|| dh_cli::run_from(&all)) {
-        Ok(code) => code,
-        Err(_) => ExitCode::from(101),
-    }
-}
-
 #[test]
 #[ignore = "exploration: prints what every command does with every misbehaving plug-in"]
 fn explore() {
@@ -838,13 +824,7 @@ fn simulate_writes_finite_numbers_or_nothing_whatever_a_plugin_does() {
     for (name, doc, _) in cases() {
         let file = write(dir.path(), name, &doc);
         let out = dir.path().join(format!("{name}-out"));
-        let code = dh(&[
-            "simulate",
-            &file,
-            "--no-plots",
-            "--out",
-            out.to_str().unwrap(),
-        ]);
+        let code = simulate_in_process(&file, &out);
         if code == ExitCode::SUCCESS {
             assert_eq!(
                 first_bad_cell(&out),

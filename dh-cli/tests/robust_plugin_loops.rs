@@ -5,6 +5,7 @@
 //! type and how a plug-in provides a model (docs/plugins.md).
 
 mod common;
+use common::in_process as dh;
 
 use std::path::Path;
 use std::process::ExitCode;
@@ -103,12 +104,6 @@ fn scenario(dir: &Path, name: &str, outer: Box<dyn OuterLoopConfig>) -> String {
     let path = dir.join(format!("{name}.toml"));
     std::fs::write(&path, toml::to_string(&doc).unwrap()).unwrap();
     path.to_str().unwrap().to_owned()
-}
-
-fn dh(args: &[&str]) -> ExitCode {
-    let mut all = vec!["dh", "-q", "--no-progress"];
-    all.extend_from_slice(args);
-    dh_cli::run_from(&all)
 }
 
 #[test]
