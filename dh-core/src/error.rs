@@ -201,10 +201,25 @@ pub struct Time(pub f64);
 
 impl std::fmt::Display for Time {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        let x = self.0;
-        let rounded = format!("{x:.11e}").parse::<f64>().unwrap_or(x);
-        Number(if x.is_finite() { rounded } else { x }).fmt(f)
+        Number(round_significant(self.0, 12)).fmt(f)
     }
+}
+
+/// `x` rounded to `digits` (at least 1) significant digits through its decimal text, so
+/// that it prints as such: scaling by a power of ten and back can leave
+/// `2.0000000000000009e304`. Non-finite values are returned as they are.
+///
+/// ```
+/// use dh_core::error::{round_significant, Number};
+/// assert_eq!(Number(round_significant(2.000_000_000_000_000_9e304, 3)).to_string(), "2e304");
+/// assert_eq!(round_significant(0.001_234_56, 3), 0.001_23);
+/// assert!(round_significant(f64::NAN, 3).is_nan());
+/// ```
+pub fn round_significant(x: f64, digits: usize) -> f64 {
+    if !x.is_finite() {
+        return x;
+    }
+    format!("{x:.*e}", digits.max(1) - 1).parse().unwrap_or(x)
 }
 
 /// Result with [`DhError`].

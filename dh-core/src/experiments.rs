@@ -16,7 +16,9 @@
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
-use crate::error::{check_at_least_one, check_positive, DhError, Number, Result};
+use crate::error::{
+    check_at_least_one, check_positive, round_significant, DhError, Number, Result,
+};
 use crate::metrics::Metrics;
 use crate::sim::{Scenario, Trace, Unobserved, MAX_INTEGRATION_STEPS};
 use crate::trace::{number, TraceRow, TraceSink};
@@ -352,7 +354,7 @@ impl FrequencyResponseConfig {
                      {MAX_INTEGRATION_STEPS} per frequency response{fit}",
                     points.len(),
                     self.bisection_steps,
-                    Number(format!("{total_s:.4e}").parse().unwrap_or(total_s))
+                    Number(round_significant(total_s, 5))
                 ),
             });
         }

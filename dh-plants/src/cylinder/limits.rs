@@ -2,7 +2,7 @@
 //! ([`CylinderConfig::build_plant`](super::CylinderConfig::build_plant)) and while it runs
 //! (every RK4 step). Listed with their reasons in `docs/cli.md`, "Limits on inputs".
 
-use dh_core::error::{DhError, Number, Result};
+use dh_core::error::{round_significant, DhError, Number, Result};
 use dh_core::{CylinderGeometry, DfcuTable, FrictionModel, LoadModel, Path, PerPath};
 
 use super::CylinderConfig;
@@ -367,8 +367,7 @@ fn secant_stiffness(load: &dyn LoadModel, stroke: f64) -> f64 {
 
 /// `x` rounded to 3 significant digits (for messages).
 fn sig3(x: f64) -> f64 {
-    // Through the decimal text: scaling by a power of ten and back leaves 2.0000000000000009e304.
-    format!("{x:.2e}").parse().unwrap_or(x)
+    round_significant(x, 3)
 }
 
 /// `x` rounded down to 3 significant digits (a step that passes), through the decimal

@@ -278,7 +278,7 @@ pub(super) fn slope_half_width(v: f64) -> f64 {
 }
 
 /// The slope dF/dv (N s/m) of `friction` at `v`, by a central difference; 0 if not finite.
-pub(super) fn friction_slope(friction: &dyn FrictionModel, v: f64) -> f64 {
+fn friction_slope(friction: &dyn FrictionModel, v: f64) -> f64 {
     let d = slope_half_width(v);
     let s = ((friction.force(v + d) - friction.force(v - d)) / (2.0 * d)).abs();
     if s.is_finite() {
