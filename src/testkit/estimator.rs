@@ -21,15 +21,33 @@ pub const BULK_MODULUS_ESTIMATE: f64 = 1.5e9;
 
 super::checks! {
     "estimator": EstimatorConfig, ControlContext<'_>, Measurements;
-    /// [`predict_writes_every_candidate`], [`subset_matches_predict`] and
-    /// [`bounds_bracket`].
-    fn conforms = [predict_writes_every_candidate, subset_matches_predict, bounds_bracket];
+    /// [`predict_writes_every_candidate`], [`near_true_solution`],
+    /// [`subset_matches_predict`] and [`bounds_bracket`].
+    fn conforms = [
+        predict_writes_every_candidate,
+        near_true_solution,
+        subset_matches_predict,
+        bounds_bracket,
+    ];
     /// [`Estimator::predict`] writes a finite prediction into every entry of `out`
     /// (whatever `out` held before: none is left as it was), and writes the same, bit for
     /// bit, when called again and from a second build of the description. The searches
     /// rely on all three: an entry left alone would be a stale or made-up pressure, and
     /// the fast paths must equal `predict` bit for bit.
     fn predict_writes_every_candidate;
+    /// [`Estimator::predict`] is near the chamber's true pressure after the sample: the
+    /// solution of `dp/dt = ChamberStep::rate(candidates, j, p, x0 + v t)` over
+    /// `sample_time`, from the measured pressure, which the check integrates with RK4 in
+    /// [`REFERENCE_STEPS`] steps. It judges up to 65 candidates of each side (every
+    /// `n / 64`-th, and the last), each where the sample is resolved: where one forward
+    /// Euler step of the same rate is within 10 % of the pressure's true change. There the
+    /// prediction must be within 25 % of that change (plus `1e-9` of the largest of the
+    /// pressures' magnitudes, for rounding): any consistent estimator passes (forward
+    /// Euler with room), and one that predicts another model, a stale rate, the wrong
+    /// sign, a half step or no change fails. Where the sample is not resolved (a stiff
+    /// chamber, a pressure at rest or settling within the sample) no explicit method is
+    /// accurate, and the check says nothing; nor where the true solution is not finite.
+    fn near_true_solution;
     /// Whenever [`Estimator::predict_subset`] returns true, it wrote into each chosen
     /// entry exactly (bit for bit) what [`Estimator::predict`] writes there, and left every
     /// other entry alone. An estimator that always returns false passes.
@@ -50,6 +68,35 @@ super::checks! {
     /// [`CountingAllocator`](crate::testkit::CountingAllocator), are zero. Needs the
     /// counting allocator ([`counting_allocator!`](crate::testkit::counting_allocator)).
     fn no_allocation;
+}
+
+/// The RK4 steps of the sample in which [`near_true_solution`] integrates the chamber's
+/// true pressure.
+pub const REFERENCE_STEPS: usize = 256;
+
+/// The candidates [`near_true_solution`] judges: every `n / 64`-th and the last.
+fn judged_candidates(n: usize) -> impl Iterator<Item = usize> {
+    let stride = (n / 64).max(1);
+    (0..n)
+        .step_by(stride)
+        .chain((n > 0 && (n - 1) % stride != 0).then(|| n - 1))
+}
+
+/// The pressure of candidate `j` after `step.sample_time`: RK4 of [`ChamberStep::rate`]
+/// in [`REFERENCE_STEPS`] steps, the position moving at the step's velocity.
+fn true_solution(step: &ChamberStep, side: &SideCandidates, j: usize) -> f64 {
+    let h = step.sample_time / REFERENCE_STEPS as f64;
+    let rate = |p: f64, t: f64| step.rate(side, j, p, step.position + t * step.velocity);
+    let mut p = step.pressure;
+    for i in 0..REFERENCE_STEPS {
+        let t = i as f64 * h;
+        let k1 = rate(p, t);
+        let k2 = rate(p + 0.5 * h * k1, t + 0.5 * h);
+        let k3 = rate(p + 0.5 * h * k2, t + 0.5 * h);
+        let k4 = rate(p + h * k3, t + h);
+        p += h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
+    }
+    p
 }
 
 /// The estimator and both sides' candidates.
@@ -265,6 +312,42 @@ impl Run<'_, dyn EstimatorConfig + '_, ControlContext<'_>, Measurements> {
                     continue;
                 };
                 return Err(self.fail(p.at(format!("candidate {j}: {problem}"))));
+            }
+            Ok(())
+        })
+    }
+
+    fn near_true_solution(&self) -> Conformance {
+        self.each_prediction(|p| {
+            let s = &p.step;
+            let scale = s
+                .pressure
+                .abs()
+                .max(s.supply_pressure.abs())
+                .max(s.tank_pressure.abs());
+            for j in judged_candidates(p.side.len()) {
+                let truth = true_solution(s, p.side, j);
+                if !truth.is_finite() {
+                    continue;
+                }
+                let euler = s.pressure + s.sample_time * s.rate(p.side, j, s.pressure, s.position);
+                let change = (truth - s.pressure).abs();
+                let resolved = (euler - truth).abs() <= 0.1 * change;
+                if !resolved {
+                    continue;
+                }
+                let got = p.full[j];
+                let error = (got - truth).abs();
+                let tolerance = 0.25 * change + 1e-9 * scale;
+                let near = error <= tolerance; // false for NaN, which is near nothing
+                if !near {
+                    return Err(self.fail(p.at(format!(
+                        "candidate {j}: predict wrote {got:e} Pa, the chamber's true pressure \
+                         after the sample is {truth:e} Pa (from {:e} Pa; forward Euler: {euler:e} \
+                         Pa), an error of {error:e} Pa, more than a quarter of the true change",
+                        s.pressure
+                    ))));
+                }
             }
             Ok(())
         })

@@ -12,7 +12,7 @@
 //! | module | checks |
 //! |---|---|
 //! | [`force_controller`] | `commands_valid`, `deterministic`, `clones_independent`, `no_allocation`, `errors_name_field` |
-//! | [`estimator`] | `predict_writes_every_candidate`, `subset_matches_predict`, `bounds_bracket`, `no_allocation` |
+//! | [`estimator`] | `predict_writes_every_candidate`, `near_true_solution`, `subset_matches_predict`, `bounds_bracket`, `no_allocation` |
 //! | [`outer_loop`] | `deterministic`, `clones_independent`, `no_allocation`, `finite_output`, `linear_model_valid` |
 //! | [`velocity_filter`] | `deterministic`, `clones_independent`, `no_allocation`, `finite_output`, `starts_at_rest` |
 //! | [`valve`] | `table_builds`, `flows_monotone` |

@@ -279,6 +279,9 @@ enum EstimatorBug {
     Allocates,
     /// Leaves the last candidate's entry of `predict` as it was.
     SkipsLast,
+    /// Predicts half of Heun's change of the pressure (a wrong model), and is consistent
+    /// about it: its subset predictions and bounds are of that model too.
+    HalfStep,
 }
 
 /// A broken estimator keeps no state: the description is its own runtime.
@@ -296,6 +299,11 @@ impl Estimator for Broken<EstimatorBug> {
         if let (EstimatorBug::SkipsLast, Some(b), Some(last)) = (self.bug, before, out.last_mut()) {
             *last = b;
         }
+        if self.bug == EstimatorBug::HalfStep {
+            for p in out.iter_mut() {
+                *p = step.pressure + 0.5 * (*p - step.pressure);
+            }
+        }
     }
 
     fn order(&self) -> u32 {
@@ -309,6 +317,9 @@ impl Estimator for Broken<EstimatorBug> {
         lower: &mut [f64],
         upper: &mut [f64],
     ) -> bool {
+        if self.bug == EstimatorBug::HalfStep {
+            return false; // no fast path: `predict` alone
+        }
         if self.bug == EstimatorBug::BoundsAbove {
             Heun {}.predict(step, candidates, lower);
             for (lo, hi) in lower.iter_mut().zip(upper.iter_mut()) {
@@ -328,6 +339,9 @@ impl Estimator for Broken<EstimatorBug> {
         lower: &mut [f64],
         upper: &mut [f64],
     ) -> bool {
+        if self.bug == EstimatorBug::HalfStep {
+            return false;
+        }
         let done = Heun {}.predict_bounds_boxes(step, candidates, boxes, lower, upper);
         if self.bug == EstimatorBug::BoxesFlat {
             upper.copy_from_slice(lower);
@@ -342,6 +356,9 @@ impl Estimator for Broken<EstimatorBug> {
         indices: &[usize],
         out: &mut [f64],
     ) -> bool {
+        if self.bug == EstimatorBug::HalfStep {
+            return false;
+        }
         if self.bug == EstimatorBug::Allocates {
             black_box(indices.to_vec());
         }
@@ -375,6 +392,9 @@ fn each_broken_estimator_fails_its_check() {
         EstimatorBug::SkipsLast => fails estimator::predict_writes_every_candidate
             ["predict left it as it was"],
             passes [no_allocation];
+        EstimatorBug::HalfStep => fails estimator::near_true_solution
+            ["the chamber's true pressure after the sample is"],
+            passes [predict_writes_every_candidate, subset_matches_predict, bounds_bracket];
     }
 }
 

@@ -35,6 +35,17 @@ proptest! {
     }
 
     #[test]
+    fn the_midpoint_estimator_conforms(
+        valve in strategy::four_way_valve(),
+        inputs in proptest::collection::vec(strategy::measurements(CylinderGeometry::paper()), 1..6),
+    ) {
+        let geometry = CylinderGeometry::paper();
+        let ctx = ControlContext { geometry: &geometry, valve: &valve, sample_time: 4e-3 };
+        testkit::estimator::conforms(&MidpointConfig {}, &ctx, &inputs)?;
+        testkit::estimator::no_allocation(&MidpointConfig {}, &ctx, &inputs)?;
+    }
+
+    #[test]
     fn the_pd_loop_conforms(inputs in strategy::outer_loop_inputs(CylinderGeometry::paper(), 1..16)) {
         let (geometry, valve) = (CylinderGeometry::paper(), dh::valves::paper_equal_4x16());
         let ctx = ControlContext { geometry: &geometry, valve: &valve, sample_time: 4e-3 };
