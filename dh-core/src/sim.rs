@@ -292,7 +292,7 @@ impl Scenario {
         };
         reach.check(self.trajectory.as_ref(), run.sensor_period, sensor_steps)?;
         let mut controller = controller;
-        let faults = FaultRun::build(self, &tables, plant.as_ref(), controller.as_mut())?;
+        let faults = FaultRun::build(self, &tables, plant.as_ref(), controller.as_mut(), duration)?;
         Ok(Simulation {
             plant,
             velocity_filter,

@@ -210,7 +210,8 @@ impl FaultsPlan {
             valves,
         };
         for &mode in &plan.handling {
-            let probe = plan.scenario(mode, Some(ValveFault::new(Path::PA, 0, plan.kinds[0], at)));
+            // At the start, so that the build checks the rest and `--at` is named below.
+            let probe = plan.scenario(mode, Some(ValveFault::new(Path::PA, 0, plan.kinds[0], 0.0)));
             let sim = probe
                 .build()
                 .map_err(|e| dh_error(&format!("scenario `{}`", plan.base.name), e))?;

@@ -76,6 +76,13 @@ fn bad_faults_are_named() {
     run("pa:1:degraded=1.5", &["faults[0].flow_factor", "[0, 1)"]);
     run("pa:1:slow=0.5", &["faults[0].delay_factor", ">= 1"]);
     run("pa:1", &["PATH:VALVE:KIND"]);
+    // An onset at or after the end of the run would never happen: refused, as `dh faults
+    // --at` refuses it (it ran with exit 0 and no fault).
+    run(
+        "pa:3:stuck_closed@9",
+        &["faults[0].at", "not before the end of the run (0.05 s)"],
+    );
+    run("pa:3:stuck_closed@0.05", &["faults[0].at", "never happen"]);
     // An onset after the run, in the text of the number given (it was printed with 309
     // digits).
     d.refuses(

@@ -131,18 +131,40 @@ pub(crate) struct FaultRun {
     valves: PerPath<usize>,
 }
 
+/// How near a sample instant an onset counts as at it (s): a millionth of the sensor period.
+fn onset_tolerance(sensor_period: f64) -> f64 {
+    1e-6 * sensor_period
+}
+
 impl FaultRun {
     /// Validates the scenario's faults and handling against the plant and controller it
     /// built: the plant must model faults if there are any, the controller must take
     /// valve conditions (and wear levelling) into account if asked to. Tells the
     /// controller once that every valve is healthy (so it builds its machinery now).
+    /// A fault whose onset is not before the end of the run (`duration`, s) is refused: it
+    /// would never happen.
     pub(crate) fn build(
         scenario: &Scenario,
         tables: &PerPath<DfcuTable>,
         plant: &dyn Plant,
         controller: &mut dyn ForceController,
+        duration: f64,
     ) -> Result<Self> {
         validate_faults(&scenario.faults, tables)?;
+        let epsilon = onset_tolerance(scenario.run.sensor_period);
+        for (i, f) in scenario.faults.iter().enumerate() {
+            if f.at + epsilon >= duration {
+                return Err(DhError::InvalidParameter {
+                    field: format!("faults[{i}].at"),
+                    value: f.at,
+                    reason: format!(
+                        "the onset is not before the end of the run ({} s), so the fault \
+                         would never happen; give an earlier onset or a longer run.duration",
+                        crate::trace::number::format(duration)
+                    ),
+                });
+            }
+        }
         if !scenario.faults.is_empty() {
             let mut probe = dyn_clone::clone_box(plant);
             for (i, f) in scenario.faults.iter().enumerate() {
@@ -207,7 +229,7 @@ impl FaultRun {
             onset_bit: vec![false; n],
             effective: vec![None; n],
             waiting: 0,
-            epsilon: 1e-6 * scenario.run.sensor_period,
+            epsilon: onset_tolerance(scenario.run.sensor_period),
             active: !scenario.faults.is_empty() || !handling.is_default(),
             switches: Box::default(),
             valves: tables.map(|_, t| t.elements.len()),
