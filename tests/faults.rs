@@ -391,16 +391,42 @@ fn faults_and_handling_are_validated() {
     s.plant = Box::new(NoFaultPlant);
     let e = build_error(&s);
     assert_eq!(e.field(), Some("faults[0]"));
+    // The refusals name the controller's type.
     let mut s = with(paper(0.1), FaultMode::Known, &[]);
     s.controller = Box::new(PlainController);
-    assert_eq!(build_error(&s).field(), Some("fault_handling.mode"));
+    let e = build_error(&s);
+    assert_eq!(e.field(), Some("fault_handling.mode"));
+    assert!(
+        e.to_string().contains("`test_condition_blind_controller`"),
+        "{e}"
+    );
     let mut s = paper(0.1);
     s.controller = Box::new(PlainController);
     s.fault_handling.wear_levelling = Some(true);
-    assert_eq!(
-        build_error(&s).field(),
-        Some("fault_handling.wear_levelling")
+    let e = build_error(&s);
+    assert_eq!(e.field(), Some("fault_handling.wear_levelling"));
+    assert!(
+        e.to_string().contains("`test_condition_blind_controller`"),
+        "{e}"
     );
+    // An onset at or after the end of the run would never happen.
+    for at in [0.1, 0.1 - 1e-10, 5.0] {
+        let e = build_error(&fault(ValveFault::new(
+            Path::PA,
+            3,
+            FaultKind::StuckClosed,
+            at,
+        )));
+        assert_eq!(e.field(), Some("faults[0].at"), "{at}: {e}");
+        assert!(e.to_string().contains("would never happen"), "{e}");
+    }
+    let (_, _, report) = run(&fault(ValveFault::new(
+        Path::PA,
+        3,
+        FaultKind::StuckClosed,
+        0.0999,
+    )));
+    assert_eq!(report.faults.len(), 1);
     // The identifier's own fields.
     let doc = r#"{"type": "flow_balance", "band": 0.9}"#;
     let mut s = with(paper(0.1), FaultMode::Identify, &[]);

@@ -27,7 +27,7 @@ use dh_core::{Measurements, Metrics, RunObserver, RunSettings, Scenario, ValveCo
 
 use crate::cli::CompareArgs;
 use crate::diagnostics::Report;
-use crate::error::bad;
+use crate::error::{bad, InputError};
 use crate::keys::Assignment;
 use crate::output::Outputs;
 use crate::plot::{Figure, Legend, Panel, Series};
@@ -63,7 +63,14 @@ pub fn variants<S: AsRef<str>>(sources: &[S], sets: &[Assignment]) -> anyhow::Re
     let mut out: Vec<Variant> = Vec::with_capacity(sources.len());
     for source in sources {
         let source = source.as_ref();
-        let resolved = Resolved::load(source, sets)?;
+        let resolved =
+            Resolved::load(source, sets).map_err(|e| match e.downcast_ref::<InputError>() {
+                // Which variant it is, where the same `--set` suits the others.
+                Some(InputError(m)) if !sets.is_empty() && sources.len() > 1 => {
+                    bad(format!("variant `{source}`: {m}"))
+                }
+                _ => e,
+            })?;
         if let Some(other) = out.iter().find(|v| v.resolved.name == resolved.name) {
             let how = if other.source == source {
                 format!("`{source}` is given twice")

@@ -212,9 +212,20 @@ impl FaultsPlan {
         for &mode in &plan.handling {
             // At the start, so that the build checks the rest and `--at` is named below.
             let probe = plan.scenario(mode, Some(ValveFault::new(Path::PA, 0, plan.kinds[0], 0.0)));
-            let sim = probe
-                .build()
-                .map_err(|e| dh_error(&format!("scenario `{}`", plan.base.name), e))?;
+            let sim = probe.build().map_err(|e| {
+                let what = format!("scenario `{}`", plan.base.name);
+                if e.field() == Some("fault_handling.mode") {
+                    // The mode is this command's `--handling`, not the scenario's key.
+                    bad(format!(
+                        "--handling {}: {what}: {e}; leave `{}` out of --handling (e.g. \
+                         --handling none)",
+                        mode.name(),
+                        mode.name()
+                    ))
+                } else {
+                    dh_error(&what, e)
+                }
+            })?;
             if at >= sim.duration() {
                 return Err(bad(format!(
                     "--at {}: the onset is not before the end of the run ({} s), so no \
@@ -495,7 +506,6 @@ impl FaultMap {
 pub fn heat_map_svg(title: &str, grid: &[Vec<Option<f64>>]) -> String {
     let cols = grid.iter().map(Vec::len).max().unwrap_or(0).max(1);
     let (cell_w, cell_h, left, top) = (44.0, 34.0, 50.0, 56.0);
-    let width = left + cols as f64 * cell_w + 20.0;
     let height = top + grid.len() as f64 * cell_h + 60.0;
     let hi = grid
         .iter()
@@ -503,6 +513,17 @@ pub fn heat_map_svg(title: &str, grid: &[Vec<Option<f64>>]) -> String {
         .flatten()
         .copied()
         .fold(2.0f64, f64::max);
+    let caption = format!(
+        "valve index (0-based) across, path down; colour: blue below 1 (better than \
+         healthy), white 1, red up to {}",
+        sig(hi, 3)
+    );
+    // Wide enough for the cells, the title and the caption (at about 0.6 em a character),
+    // so that a DFCU of few valves does not cut them off.
+    let text_width = |text: &str, font: f64| text.chars().count() as f64 * 0.6 * font;
+    let width = (left + cols as f64 * cell_w + 20.0)
+        .max(10.0 + text_width(title, 14.0) + 10.0)
+        .max(left + text_width(&caption, 11.0) + 10.0);
     let colour = |v: f64| -> String {
         let (r, g, b) = if v >= 1.0 {
             let x = ((v - 1.0) / (hi - 1.0)).clamp(0.0, 1.0);
@@ -552,10 +573,7 @@ pub fn heat_map_svg(title: &str, grid: &[Vec<Option<f64>>]) -> String {
     }
     let y = top + grid.len() as f64 * cell_h + 24.0;
     svg.push_str(&format!(
-        "<text x=\"{left:.1}\" y=\"{y:.1}\" font-size=\"11\">valve index (0-based) across, \
-         path down; colour: blue below 1 (better than healthy), white 1, red up to {}</text>\n\
-         </svg>\n",
-        sig(hi, 3)
+        "<text x=\"{left:.1}\" y=\"{y:.1}\" font-size=\"11\">{caption}</text>\n</svg>\n"
     ));
     svg
 }

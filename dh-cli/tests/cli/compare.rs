@@ -85,6 +85,17 @@ fn compare_times_two_builtins_one_after_the_other() {
 fn compare_refuses_one_variant_and_clashing_names() {
     let d = Dir::new();
     d.refuses(&["compare", "paper-250kg"], &["at least 2 scenarios"]);
+    // A `--set` one variant lacks names that variant.
+    d.refuses(
+        &[
+            "compare",
+            "paper-250kg",
+            "paper-force-700mpa",
+            "--set",
+            "outer_loop.velocity.gain=3",
+        ],
+        &["variant `paper-force-700mpa`: --set outer_loop.velocity.gain=3"],
+    );
     d.refuses(
         &["compare", "paper-250kg", "paper-250kg"],
         &["given twice", "names must differ"],

@@ -198,3 +198,23 @@ fn faults_identify_reports_what_it_found() {
         "healthy: nothing"
     );
 }
+
+/// A fault map of a DFCU with few valves is still wide enough for its title and caption
+/// (a 3 + 5-valve layout's was 422 px wide, cutting both off).
+#[test]
+fn narrow_fault_maps_fit_their_text() {
+    let width = |svg: &str| -> f64 {
+        let w = svg.split("width=\"").nth(1).unwrap();
+        w[..w.find('"').unwrap()].parse().unwrap()
+    };
+    let title = "binary-4x4-ncand: relative max tracking error, stuck_open under known";
+    let narrow = dh_cli::commands::faults::heat_map_svg(title, &vec![vec![Some(1.5); 3]; 4]);
+    // 0.6 em a character: the title at 14 px, the caption (about 105 characters) at 11 px.
+    assert!(
+        width(&narrow) >= 0.6 * 14.0 * title.len() as f64,
+        "{narrow}"
+    );
+    assert!(width(&narrow) >= 0.6 * 11.0 * 100.0, "{narrow}");
+    let wide = dh_cli::commands::faults::heat_map_svg("t", &vec![vec![Some(1.0); 16]; 4]);
+    assert_eq!(width(&wide), 774.0);
+}

@@ -181,8 +181,9 @@ impl FaultRun {
                 field: "fault_handling.mode".to_owned(),
                 reason: format!(
                     "`{}` needs a force controller that takes valve conditions into account, \
-                     and this one does not (the built-in searches do); use `none`",
-                    handling.mode.name()
+                     and this one (`{}`) does not (the built-in searches do); use `none`",
+                    handling.mode.name(),
+                    scenario.controller.typetag_name()
                 ),
             });
         }
@@ -190,9 +191,11 @@ impl FaultRun {
         if wear_levelling && !controller.set_wear_levelling(true) {
             return Err(DhError::InvalidConfig {
                 field: "fault_handling.wear_levelling".to_owned(),
-                reason: "the force controller cannot circulate its valves (the built-in \
-                         searches can)"
-                    .to_owned(),
+                reason: format!(
+                    "the force controller (`{}`) cannot circulate its valves (the built-in \
+                     searches can)",
+                    scenario.controller.typetag_name()
+                ),
             });
         }
         let ctx = IdentifierContext {
