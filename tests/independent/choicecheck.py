@@ -1,6 +1,6 @@
 """Check the force controller's CHOICE (which four codes it commands) against dh's trace.
 
-usage: python3 choicecheck.py DH_OUT_DIR [--verbose]
+usage: python3 choicecheck.py DH_OUT_DIR [--switches-from-nominal-codes]
 
 Written from dh's docs alone (docs/controllers.md "Force controllers", docs/model.md
 section 4 and readings R12, R20-R25, R43-R44, docs/faults.md sections 2 and 3,
@@ -186,7 +186,9 @@ class Rings:
 
 def main():
     d = sys.argv[1]
-    verbose = "--verbose" in sys.argv
+    # Diagnosis only: count a candidate's switchings from its nominal table code (the
+    # code before re-selection and circulation), as dh did when this was written.
+    nominal_switches = "--switches-from-nominal-codes" in sys.argv
     sc = dhmodel.load_scenario(d + "/scenario.toml")
     head, rows = replay.read_trace(d + "/trace.csv")
     pl = dhmodel.Plant(sc)
@@ -308,17 +310,36 @@ def main():
         phA = side_predictions(dfcu["pa"], dfcu["at"], candA, pa0, x, v, pS, pT, volA, 1.0, AA)
         phB = side_predictions(dfcu["pb"], dfcu["bt"], candB, pb0, x, v, pS, pT, volB, -1.0, AB)
         # per-side costs of eq 8 (size term + switching term, R43)
-        def side_cost(cands, inl, outl, pin, pout):
+        # R43, controllers.md "The switching penalty": n_switch counts the valves whose
+        # state the candidate's command changes from the previous command (the trace's
+        # codes at the last controller sample): the command it would issue, so the
+        # realised code, circulated under wear levelling (rings previewed, not advanced).
+        def switches(p):
+            dd = dfcu[p]
+            out = []
+            for oi, rc in enumerate(dd.real):
+                if nominal_switches:
+                    c = dd.openings[oi]
+                elif rings:
+                    c = rings[p].physical(rc, commit=False)
+                else:
+                    c = rc
+                out.append(popcount(c ^ prev[p]))
+            return out
+
+        def side_cost(cands, inl, outl, sin, sout):
             out = []
             for (i, o) in cands:
                 s = WuF * (inl.size[i] + outl.size[o])
                 if Ws != 0.0:
-                    ns = popcount(inl.real[i] ^ pin) + popcount(outl.real[o] ^ pout)
-                    s += Ws * ns
+                    s += Ws * (sin[i] + sout[o])
                 out.append(s)
             return out
-        # R43: the previous command, the trace's codes at the last controller sample
-        pvA, pvB = (prev["pa"], prev["at"]), (prev["pb"], prev["bt"])
+        if Ws != 0.0:
+            sw = {p: switches(p) for p in PATHS}
+        else:
+            sw = {p: None for p in PATHS}
+        pvA, pvB = (sw["pa"], sw["at"]), (sw["pb"], sw["bt"])
         cA = side_cost(candA, dfcu["pa"], dfcu["at"], *pvA)
         cB = side_cost(candB, dfcu["pb"], dfcu["bt"], *pvB)
         fA = [p * AA for p in phA]
@@ -397,7 +418,9 @@ def main():
                     a2 = candA.index((ia2, oa2))
                     b2 = candB.index((ib2, ob2))
                     j2 = pair_J(a2, b2)
-                    tie = j2 - best <= tol_f
+                    # equal costs are a tie the order decides: only a difference within
+                    # rounding is a near tie
+                    tie = 0.0 < j2 - best <= tol_f
                     why = f"dh's J {j2!r} vs least {best!r}"
                     if kind == "n_cand_search":
                         for X, JX, ordX, nX, jx in (("A", JA, ordA, nA, a2), ("B", JB, ordB, nB, b2)):
