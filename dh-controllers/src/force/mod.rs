@@ -429,9 +429,12 @@ impl SearchCore {
 
     /// Makes `command` the one the next step's switchings count from, and with a switch
     /// weight recomputes every candidate's switching term in eq 8's per-side costs
-    /// ([`weighted_size`](Self::weighted_size)). [`apply`](Self::apply) calls it; a search
-    /// that writes its command another way calls it itself. Without a switch weight it
-    /// only records the command. No allocation.
+    /// ([`weighted_size`](Self::weighted_size)): the valves whose state the candidate's
+    /// command would change from `command`, counted on the valves that would realise it
+    /// once valve conditions or wear levelling are asked for
+    /// ([`DfcuRealisation::switches`](dh_core::faults::DfcuRealisation::switches)).
+    /// [`apply`](Self::apply) calls it; a search that writes its command another way calls
+    /// it itself. Without a switch weight it only records the command. No allocation.
     pub fn note_command(&mut self, command: &ValveCommand) {
         let sw = &mut self.switching;
         sw.previous = *command;
@@ -439,23 +442,38 @@ impl SearchCore {
             return;
         }
         let w = sw.weight;
-        for (side, prev, sized, weighted) in [
+        let realise = self.sides.realise.as_deref();
+        for (side, prev, sized, weighted, realised) in [
             (
                 &self.sides.a,
                 (command.pa, command.at),
                 &sw.sized_a,
                 &mut self.weighted_a,
+                realise.map(|r| (&r.pa, &r.at)),
             ),
             (
                 &self.sides.b,
                 (command.pb, command.bt),
                 &sw.sized_b,
                 &mut self.weighted_b,
+                realise.map(|r| (&r.pb, &r.bt)),
             ),
         ] {
+            let n_out = side.outlet.len();
             for (j, (c, &s)) in weighted.iter_mut().zip(sized).enumerate() {
-                let (inlet, outlet) = side.codes(j);
-                let n = (inlet ^ prev.0).count_ones() + (outlet ^ prev.1).count_ones();
+                // The valves the candidate's command would switch: once valve conditions
+                // or wear levelling are asked for, the command names the valves that
+                // realise it (re-selected around faults, circulated), not its nominal
+                // codes.
+                let n = match realised {
+                    None => {
+                        let (inlet, outlet) = side.codes(j);
+                        (inlet ^ prev.0).count_ones() + (outlet ^ prev.1).count_ones()
+                    }
+                    Some((inlet, outlet)) => {
+                        inlet.switches(j / n_out, prev.0) + outlet.switches(j % n_out, prev.1)
+                    }
+                };
                 *c = s + w * f64::from(n);
             }
         }
@@ -520,6 +538,9 @@ impl SearchCore {
         for p in Path::ALL {
             r.get_mut(p).set_rotation(on);
         }
+        // The switching terms as the circulated command would switch.
+        let previous = self.switching.previous;
+        self.note_command(&previous);
     }
 }
 

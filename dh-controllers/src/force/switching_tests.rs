@@ -190,3 +190,53 @@ fn the_core_counts_switchings_from_the_previous_command() {
     s.switch_weight = -1.0;
     assert_eq!(s.build(&ctx).unwrap_err().field(), Some("switch_weight"));
 }
+
+/// With faults known or valves circulating, the command names the valves that realise a
+/// candidate, and the switchings are counted on those: holding the present opening costs
+/// no switch, one valve more costs one. (Counted on the nominal codes, holding opening 5 of
+/// PA with valve 3 stuck closed cost 2 switches, valves 3 and 5, and with the rings
+/// holding valve 1 open cost 2, valves 0 and 1; the independent oracle's choicecheck.py
+/// found it.)
+#[test]
+fn switchings_are_counted_on_the_valves_that_realise_a_candidate() {
+    use dh_core::faults::conditions_of;
+    use dh_core::{FaultKind, Path, ValveFault};
+    let g = CylinderGeometry::paper();
+    let valve = dh_valves::paper_equal_4x16();
+    let ctx = context_for(&g, &valve);
+    let mut s = SearchSettings::paper();
+    s.switch_weight = 10.0;
+    let mut core = s.build(&ctx).unwrap();
+    let side = core.side(Chamber::A).clone();
+    let candidate = |pa: u64, at: u64| (0..side.len()).find(|&j| side.codes(j) == (pa, at));
+    let (five, six) = (candidate(0b11111, 0).unwrap(), candidate(0b111111, 0).unwrap());
+    let b0 = (0..core.side(Chamber::B).len())
+        .find(|&j| core.side(Chamber::B).codes(j) == (0, 0))
+        .unwrap();
+    let refs = (4e6, 5e6);
+    let mut command = ValveCommand::default();
+
+    // PA valve 3 stuck closed: opening 5 is valves 0, 1, 2, 4, 5.
+    core.set_conditions(&conditions_of(&[ValveFault::new(
+        Path::PA,
+        3,
+        FaultKind::StuckClosed,
+        0.0,
+    )]));
+    core.apply(five, b0, refs, &mut command);
+    assert_eq!(command.pa, 0b110111);
+    assert_eq!(core.weighted_size(Chamber::A, five), 2.0 * 5.0);
+    assert_eq!(core.weighted_size(Chamber::A, six), 2.0 * 6.0 + 10.0);
+
+    // Circulating, healthy: opening 1 from all closed is valve 1 (one past the empty run).
+    let mut core = s.build(&ctx).unwrap();
+    core.set_wear_levelling(true);
+    let one = candidate(0b1, 0).unwrap();
+    let two = candidate(0b11, 0).unwrap();
+    core.apply(one, b0, refs, &mut command);
+    assert_eq!(command.pa, 0b10);
+    assert_eq!(core.weighted_size(Chamber::A, one), 2.0);
+    assert_eq!(core.weighted_size(Chamber::A, two), 2.0 * 2.0 + 10.0);
+    let closed = candidate(0, 0).unwrap();
+    assert_eq!(core.weighted_size(Chamber::A, closed), 10.0);
+}

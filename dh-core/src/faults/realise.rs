@@ -183,6 +183,26 @@ impl DfcuRealisation {
         code
     }
 
+    /// How many valves commanding opening `j` now would switch from `previous` (the valves
+    /// commanded open now): the valves outside the rings whose state its paper code
+    /// changes, plus, for each ring of the circulating assignment, the difference of its
+    /// open counts (the ring chooses which valves move, and moves only that many). What
+    /// [`realise`](Self::realise)`(j)` would switch, counted without advancing the rings;
+    /// the switching penalty's count (`switch_weight`). Does not allocate.
+    #[inline]
+    pub fn switches(&self, j: usize, previous: u64) -> u32 {
+        let paper = self.realised[j];
+        if !self.rotate || self.rings.is_empty() {
+            return (paper ^ previous).count_ones();
+        }
+        let mut n = ((paper ^ previous) & !self.ring_mask).count_ones();
+        for ring in self.rings.iter() {
+            let after = (paper & ring.mask).count_ones();
+            n += after.abs_diff((previous & ring.mask).count_ones());
+        }
+        n
+    }
+
     /// The paper code of nominal `code` under the present conditions.
     fn paper_code(&self, code: u64) -> u64 {
         let mut r = code & self.usable;
