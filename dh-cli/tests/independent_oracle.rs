@@ -2,7 +2,10 @@
 //! the cylinder plant in Python, written from dh's docs alone, replays the valve codes of
 //! a `dh simulate` trace open loop from dh's initial state and compares every trace
 //! column, the energy terms, `friction_sticks` and `integration_steps`; `ctrlcheck.py`
-//! recomputes the controller's eq 6 references and eq 4 predictions from the trace.
+//! recomputes the controller's eq 6 references and eq 4 predictions from the trace;
+//! `choicecheck.py` recomputes the force controller's choice (eq 7 and 8 with their ties,
+//! the exhaustive search, the switching penalty, `fault_handling = "known"`, wear
+//! levelling) at every controller sample and compares it with the trace's codes.
 //!
 //! Each case runs `dh` on one of the oracle's scenarios (far from the paper, shortened)
 //! and then `python3 tests/independent/replay.py` and `ctrlcheck.py` on its output. The
@@ -27,6 +30,12 @@ const ENERGY_TOLERANCE: f64 = 1e-9;
 /// Largest difference of a controller column relative to the supply pressure (force: times
 /// `A_A`).
 const CONTROLLER_TOLERANCE: f64 = 1e-9;
+
+/// A choice that differs from the oracle's but whose cost, in the oracle's arithmetic, is
+/// within rounding of the least (`near_ties`, choicecheck.py) is allowed on at most this
+/// share of a run's controller samples; none has been seen. A real disagreement
+/// (`mismatches`) is never allowed.
+const NEAR_TIE_SHARE: f64 = 0.01;
 
 /// The repository's root (the Python lives in `tests/independent/` there).
 fn root() -> PathBuf {
@@ -119,6 +128,7 @@ fn check(scenario: &str, sets: &[&str], stepwise: bool, covers: &[&str]) -> Valu
     }
     let r = oracle("replay.py", &replay_args);
     let c = oracle("ctrlcheck.py", &[out_s]);
+    assert_choices_agree(scenario, sets, &oracle("choicecheck.py", &[out_s]));
     for (column, d) in numbers(&r, "trace") {
         assert!(
             d <= TRACE_TOLERANCE,
@@ -164,6 +174,63 @@ fn check(scenario: &str, sets: &[&str], stepwise: bool, covers: &[&str]) -> Valu
         );
     }
     r
+}
+
+/// Asserts that choicecheck.py's `ORACLE` line `v` reports every controller sample's
+/// choice as dh's (near ties within [`NEAR_TIE_SHARE`]) and returns its `choice` object.
+fn assert_choices_agree<'a>(scenario: &str, sets: &[&str], v: &'a Value) -> &'a Value {
+    let ch = &v["choice"];
+    let n = |key: &str| {
+        ch[key]
+            .as_u64()
+            .unwrap_or_else(|| panic!("choicecheck.py: no count `{key}` in {ch}"))
+    };
+    let samples = n("samples");
+    assert!(samples > 0, "{scenario} {sets:?}: no controller sample compared");
+    assert_eq!(
+        n("mismatches"),
+        0,
+        "{scenario} {sets:?}: dh's choice differs from the documented one (first: {})",
+        ch["first_mismatch"]
+    );
+    assert!(
+        n("near_ties") as f64 <= NEAR_TIE_SHARE * samples as f64,
+        "{scenario} {sets:?}: {} near ties in {samples} samples",
+        n("near_ties")
+    );
+    assert_eq!(n("matches") + n("near_ties"), samples, "{ch}");
+    eprintln!("{scenario} {sets:?}: choice {ch}");
+    ch
+}
+
+/// Simulates `scenario` with `sets` (`--set` overrides, or `--fault F` for a fault) and
+/// checks, with choicecheck.py alone, that dh chose
+/// at every controller sample what the docs say it chooses. Returns the `choice` object.
+fn choice(scenario: &str, sets: &[&str]) -> Value {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let out_s = out.to_str().unwrap();
+    let mut args = vec!["-q", "simulate", scenario, "--out", out_s, "--no-plots"];
+    for s in sets {
+        match s.strip_prefix("--fault ") {
+            Some(fault) => args.extend(["--fault", fault]),
+            None => args.extend(["--set", s]),
+        }
+    }
+    let run = dh(&root(), &args);
+    assert!(
+        run.status.success(),
+        "dh {args:?}: {}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    assert_choices_agree(scenario, sets, &oracle("choicecheck.py", &[out_s])).clone()
+}
+
+/// The paper-250kg tracking run, shortened to 0.4 s (0.1 s hold), with more `sets`.
+fn paper(sets: &[&'static str]) -> Vec<&'static str> {
+    let mut v = vec!["trajectory.hold_start=0.1", "run.duration=0.4"];
+    v.extend_from_slice(sets);
+    v
 }
 
 /// The scenario file `name` of the oracle.
@@ -260,4 +327,125 @@ fn the_friction_stick_scenario_is_refused_before_it_runs() {
     assert!(stderr.contains("`plant.integration_step`"), "{stderr}");
     assert!(stderr.contains("too long for the friction law"), "{stderr}");
     assert!(!root().join("never").exists());
+}
+
+/// The paper's searches on the paper's valves: N_cand = 1, 3, 6 (the paper's), 12, the
+/// Euler and RK4 estimators, the 500 kg run and both force-control runs.
+#[test]
+fn the_paper_searches_choose_as_documented() {
+    for sets in [
+        paper(&["controller.n_cand=1"]),
+        paper(&["controller.n_cand=3"]),
+        paper(&["controller.n_cand=12"]),
+        paper(&["controller.estimator.type=euler"]),
+        paper(&["controller.estimator.type=rk4"]),
+    ] {
+        choice("paper-250kg", &sets);
+    }
+    choice("paper-500kg", &paper(&[]));
+    for s in ["paper-force-700mpa", "paper-force-1200mpa"] {
+        choice(s, &["run.duration=0.3"]);
+    }
+}
+
+/// The 4 x 4 binary valve: the N_cand search and the exhaustive search over its 2^16
+/// combinations (every pair scanned in Python, so 0.2 s).
+#[test]
+fn the_binary_valve_searches_choose_as_documented() {
+    choice("binary-4x4-ncand", &paper(&[]));
+    choice(
+        "binary-4x4-exhaustive",
+        &["trajectory.hold_start=0.1", "run.duration=0.2"],
+    );
+}
+
+/// Mixed custom DFCUs with identical valves, an `openings` list out of order and given
+/// sizes: exact ties at the N_cand = 2 cut and in eq 8, decided by the table order (each
+/// of three misread tie rules failed this case), with a switching penalty; the same valves
+/// under the exhaustive search.
+#[test]
+fn ties_and_custom_valves_choose_as_documented() {
+    let file = scenario("c1-choice-ties");
+    let ch = choice(&file, &["run.duration=0.6"]);
+    for key in ["cut_ties", "pair_ties"] {
+        assert!(ch[key].as_u64().unwrap() > 0, "c1 no longer has {key}: {ch}");
+    }
+    choice(
+        &file,
+        &[
+            "run.duration=0.4",
+            "controller={type=\"exhaustive_search\", switch_weight=3.0, force_weight=3.5, \
+             bulk_modulus_estimate=1.2e9}",
+        ],
+    );
+}
+
+/// The switching penalty without faults or wear levelling, with both searches.
+#[test]
+fn the_switching_penalty_chooses_as_documented() {
+    choice("paper-250kg", &paper(&["controller.switch_weight=10"]));
+    choice(
+        "binary-4x4-exhaustive",
+        &[
+            "trajectory.hold_start=0.1",
+            "run.duration=0.2",
+            "controller.switch_weight=10",
+        ],
+    );
+}
+
+/// `fault_handling = "known"` re-selection: the paper's valve re-coded around a stuck
+/// valve, the binary valve's reachable set changed (both searches), and the custom valves'
+/// duplicates; wear levelling on the paper's valve and with faults (s4-faults, in the
+/// plant cases above, has five faults under wear levelling).
+#[test]
+fn known_faults_and_wear_levelling_choose_as_documented() {
+    let fault = ["--fault pa:3:stuck_closed@0.2", "fault_handling.mode=known"];
+    choice("paper-250kg", &paper(&fault));
+    choice("binary-4x4-ncand", &paper(&fault));
+    choice(
+        "binary-4x4-exhaustive",
+        &[
+            "trajectory.hold_start=0.1",
+            "run.duration=0.25",
+            "--fault pa:3:stuck_closed@0.15",
+            "fault_handling.mode=known",
+        ],
+    );
+    choice(
+        &scenario("c1-choice-ties"),
+        &[
+            "run.duration=0.6",
+            "--fault pa:0:stuck_closed@0.2",
+            "--fault bt:1:degraded=0.4@0.25",
+            "fault_handling.mode=known",
+            "fault_handling.wear_levelling=true",
+        ],
+    );
+    choice("paper-250kg", &paper(&["fault_handling.wear_levelling=true"]));
+}
+
+/// The switching penalty under `fault_handling = "known"` (valves re-selected around a
+/// fault) and under wear levelling (valves circulated): a candidate's switchings are the
+/// valves its command, as realised, changes ("a cost per valve whose state the command
+/// changes"). dh counted them on the nominal codes until this case found it (12 of 101
+/// samples chosen otherwise with the fault, 32 of 101 with the rings: holding the present
+/// opening was charged switchings).
+#[test]
+fn the_switching_penalty_counts_the_valves_the_command_switches() {
+    choice(
+        "paper-250kg",
+        &paper(&[
+            "controller.switch_weight=10",
+            "--fault pa:3:stuck_closed@0.2",
+            "fault_handling.mode=known",
+        ]),
+    );
+    choice(
+        "paper-250kg",
+        &paper(&[
+            "controller.switch_weight=10",
+            "fault_handling.wear_levelling=true",
+        ]),
+    );
 }

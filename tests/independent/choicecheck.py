@@ -1,6 +1,6 @@
 """Check the force controller's CHOICE (which four codes it commands) against dh's trace.
 
-usage: python3 choicecheck.py DH_OUT_DIR [--switches-from-nominal-codes]
+usage: python3 choicecheck.py DH_OUT_DIR
 
 Written from dh's docs alone (docs/controllers.md "Force controllers", docs/model.md
 section 4 and readings R12, R20-R25, R43-R44, docs/faults.md sections 2 and 3,
@@ -186,9 +186,6 @@ class Rings:
 
 def main():
     d = sys.argv[1]
-    # Diagnosis only: count a candidate's switchings from its nominal table code (the
-    # code before re-selection and circulation), as dh did when this was written.
-    nominal_switches = "--switches-from-nominal-codes" in sys.argv
     sc = dhmodel.load_scenario(d + "/scenario.toml")
     head, rows = replay.read_trace(d + "/trace.csv")
     pl = dhmodel.Plant(sc)
@@ -318,9 +315,7 @@ def main():
             dd = dfcu[p]
             out = []
             for oi, rc in enumerate(dd.real):
-                if nominal_switches:
-                    c = dd.openings[oi]
-                elif rings:
+                if rings:
                     c = rings[p].physical(rc, commit=False)
                 else:
                     c = rc
