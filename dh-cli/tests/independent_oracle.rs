@@ -186,7 +186,10 @@ fn assert_choices_agree<'a>(scenario: &str, sets: &[&str], v: &'a Value) -> &'a 
             .unwrap_or_else(|| panic!("choicecheck.py: no count `{key}` in {ch}"))
     };
     let samples = n("samples");
-    assert!(samples > 0, "{scenario} {sets:?}: no controller sample compared");
+    assert!(
+        samples > 0,
+        "{scenario} {sets:?}: no controller sample compared"
+    );
     assert_eq!(
         n("mismatches"),
         0,
@@ -199,6 +202,7 @@ fn assert_choices_agree<'a>(scenario: &str, sets: &[&str], v: &'a Value) -> &'a 
         n("near_ties")
     );
     assert_eq!(n("matches") + n("near_ties"), samples, "{ch}");
+    assert_eq!(n("duplicates_chosen"), 0, "{scenario} {sets:?}: {ch}");
     eprintln!("{scenario} {sets:?}: choice {ch}");
     ch
 }
@@ -368,7 +372,10 @@ fn ties_and_custom_valves_choose_as_documented() {
     let file = scenario("c1-choice-ties");
     let ch = choice(&file, &["run.duration=0.6"]);
     for key in ["cut_ties", "pair_ties"] {
-        assert!(ch[key].as_u64().unwrap() > 0, "c1 no longer has {key}: {ch}");
+        assert!(
+            ch[key].as_u64().unwrap() > 0,
+            "c1 no longer has {key}: {ch}"
+        );
     }
     choice(
         &file,
@@ -400,8 +407,10 @@ fn the_switching_penalty_chooses_as_documented() {
 /// plant cases above, has five faults under wear levelling).
 #[test]
 fn known_faults_and_wear_levelling_choose_as_documented() {
+    let count = |ch: &Value, key: &str| ch[key].as_u64().unwrap();
     let fault = ["--fault pa:3:stuck_closed@0.2", "fault_handling.mode=known"];
-    choice("paper-250kg", &paper(&fault));
+    let ch = choice("paper-250kg", &paper(&fault));
+    assert!(count(&ch, "reselected") > 0, "{ch}");
     choice("binary-4x4-ncand", &paper(&fault));
     choice(
         "binary-4x4-exhaustive",
@@ -422,7 +431,11 @@ fn known_faults_and_wear_levelling_choose_as_documented() {
             "fault_handling.wear_levelling=true",
         ],
     );
-    choice("paper-250kg", &paper(&["fault_handling.wear_levelling=true"]));
+    let ch = choice(
+        "paper-250kg",
+        &paper(&["fault_handling.wear_levelling=true"]),
+    );
+    assert!(count(&ch, "circulated") > 0, "{ch}");
 }
 
 /// The switching penalty under `fault_handling = "known"` (valves re-selected around a

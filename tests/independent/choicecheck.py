@@ -288,7 +288,8 @@ def main():
         return AB * (xmax - xx) + V0B
 
     stats = dict(samples=0, matches=0, near_ties=0, mismatches=0, first_mismatch=None,
-                 cut_ties=0, pair_ties=0, distinct_commands=0, duplicates_kept=0)
+                 cut_ties=0, pair_ties=0, distinct_commands=0, duplicates_chosen=0,
+                 reselected=0, circulated=0)
     commands_seen = set()
     prev = {p: 0 for p in PATHS}
     first_lines = []
@@ -377,11 +378,17 @@ def main():
                  "pb": dfcu["pb"].real[ib], "bt": dfcu["bt"].real[ob]}
         if dfcu["pa"].size[ia] >= DUPLICATE_SIZE or dfcu["at"].size[oa] >= DUPLICATE_SIZE \
                 or dfcu["pb"].size[ib] >= DUPLICATE_SIZE or dfcu["bt"].size[ob] >= DUPLICATE_SIZE:
-            stats["duplicates_kept"] += 1
+            stats["duplicates_chosen"] += 1
+        nominal = {"pa": dfcu["pa"].openings[ia], "at": dfcu["at"].openings[oa],
+                   "pb": dfcu["pb"].openings[ib], "bt": dfcu["bt"].openings[ob]}
+        if paper != nominal:
+            stats["reselected"] += 1
         mine = dict(paper)
         if rings:
             for p in PATHS:
                 mine[p] = rings[p].physical(paper[p], commit=False)
+            if mine != paper:
+                stats["circulated"] += 1
         dh = {p: int(r["code_" + p]) for p in PATHS}
         stats["samples"] += 1
         commands_seen.add(tuple(dh[p] for p in PATHS))

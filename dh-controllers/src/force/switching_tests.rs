@@ -209,7 +209,10 @@ fn switchings_are_counted_on_the_valves_that_realise_a_candidate() {
     let mut core = s.build(&ctx).unwrap();
     let side = core.side(Chamber::A).clone();
     let candidate = |pa: u64, at: u64| (0..side.len()).find(|&j| side.codes(j) == (pa, at));
-    let (five, six) = (candidate(0b11111, 0).unwrap(), candidate(0b111111, 0).unwrap());
+    let (five, six) = (
+        candidate(0b11111, 0).unwrap(),
+        candidate(0b111111, 0).unwrap(),
+    );
     let b0 = (0..core.side(Chamber::B).len())
         .find(|&j| core.side(Chamber::B).codes(j) == (0, 0))
         .unwrap();
