@@ -4,7 +4,10 @@ usage: python3 choicecheck.py DH_OUT_DIR
 
 Written from dh's docs alone (docs/controllers.md "Force controllers", docs/model.md
 section 4 and readings R12, R20-R25, R43-R44, docs/faults.md sections 2 and 3,
-docs/scenarios.md "valve" and "controller"), never from dh's Rust sources.
+docs/scenarios.md "valve" and "controller"), never from dh's Rust sources. Where the docs
+were silent (the side tables' order, where a ring of the circulating assignment starts and
+how the rings are formed again when the conditions change), the reading was settled
+against dh's traces alone, and the docs now state it.
 
 At every controller sample of a `dh simulate --out DIR` run (trace_every = 1), from the
 row's measurements (encoder position, velocity estimate, measured pressures, supply and tank
@@ -17,9 +20,9 @@ pressures) and force reference, the command is chosen again:
   * eq 6 references, the estimator's prediction (euler, heun, rk4) of every candidate;
   * n_cand_search: eq 7 keeps the n_cand least J_side (ties: lower table index), eq 8 over
     the kept pairs (ties: lower (A index, B index)); exhaustive_search: eq 8 over every pair;
-  * switch_weight: W_s times the valves whose state the candidate's codes change from the
-    previous command (the trace's codes at the previous controller sample; closed before
-    the first), in eq 8 only;
+  * switch_weight: W_s times the valves whose state the candidate's command (its realised
+    codes, circulated under wear levelling) changes from the previous command (the trace's
+    codes at the previous controller sample; closed before the first), in eq 8 only;
   * fault_handling = "known": from each onset, the tables re-realised (faults.md sec. 2);
   * fault_handling.wear_levelling: the circulating assignment (faults.md sec. 3).
 
@@ -27,7 +30,7 @@ The chosen codes are compared with the row's codes. A sample where they differ b
 choice is, in this implementation's own arithmetic, within rounding (TIE_RELATIVE of the
 cost's scale) of being the least cost is a `near_tie`, counted apart from a `mismatch`.
 The last line is `ORACLE {json}`: samples compared, matches, near ties, mismatches, the
-first mismatch, and what the run exercised (distinct codes chosen, n_cand cut ties ...).
+first mismatch, and what the run exercised (README.md).
 """
 
 import json
@@ -109,20 +112,6 @@ class Dfcu:
             self.real.append(real)
             self.classes.append(list(cls.items()))
             self.size.append(size)
-
-    def flows(self, px, py):
-        """Per opening, the DFCU's flow from X to Y."""
-        cache = {}
-        out = []
-        for cls in self.classes:
-            q = 0.0
-            for (x, b), c in cls:
-                u = cache.get((x, b))
-                if u is None:
-                    u = cache[(x, b)] = unit_flow(px, py, x, b)
-                q += c * u
-            out.append(q)
-        return out
 
 
 class Rings:
@@ -297,7 +286,9 @@ def main():
         r = rows[k]
         tk = k * T
         if mode == "known":
-            tell(tk)
+            # faults.md section 2: told at the onset, acted on from the first controller
+            # sample at or after it (an onset at a sample: that sample)
+            tell(tk + dhmodel.TIME_EPSILON)
         pS, pT = r["supply_pressure_pa"], r["tank_pressure_pa"]
         F = r["force_reference_n"]
         par = (F + (pS + pT) * AB) / (AA + AB)
