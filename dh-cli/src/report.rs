@@ -111,23 +111,25 @@ impl Row {
         }
     }
 
-    /// A row comparing a qualitative statement with a measured number.
+    /// A row comparing a qualitative statement with a measured number in `unit` (empty:
+    /// dimensionless), shown with `digits` significant digits.
     pub fn statement(
         experiment: &str,
         quantity: &str,
+        unit: &str,
         paper_text: &str,
         measured: f64,
-        measured_text: String,
+        digits: usize,
         agreement: Agreement,
     ) -> Self {
         Self {
             experiment: experiment.to_owned(),
             quantity: quantity.to_owned(),
-            unit: String::new(),
+            unit: unit.to_owned(),
             paper: None,
             paper_text: paper_text.to_owned(),
             measured: Some(measured),
-            measured_text,
+            measured_text: with_unit(&sig(measured, digits), unit),
             deviation_percent: None,
             agreement,
         }

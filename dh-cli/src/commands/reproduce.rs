@@ -232,9 +232,10 @@ impl Reproduction {
             Row::statement(
                 "Multiplicative error (Fig. 3)",
                 "max |Delta| / Delta_M over w",
+                "",
                 "below Delta_M (< 1)",
                 r.delta_envelope_over_bound_max,
-                sig(r.delta_envelope_over_bound_max, 4),
+                4,
                 Agreement::of_bool(r.delta_bound_check.covers),
             ),
             Row::number(
@@ -271,17 +272,19 @@ impl Reproduction {
         rows.push(Row::statement(
             "Position loop robustness (Fig. 7)",
             "eq 17 margin (holds if > 1)",
+            "",
             "holds",
             p.criterion_margin,
-            sig(p.criterion_margin, 4),
+            4,
             Agreement::of_bool(p.criterion_holds),
         ));
         rows.push(Row::statement(
             "Position step responses (Fig. 8)",
             "max overshoot",
+            "%",
             "overshoot (integrator)",
             p.max_overshoot_percent,
-            format!("{} %", sig(p.max_overshoot_percent, 3)),
+            3,
             Agreement::of_bool(p.max_overshoot_percent > 0.0),
         ));
         for (label, s, err, pi) in [

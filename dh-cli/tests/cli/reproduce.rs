@@ -32,6 +32,12 @@ fn reproduce_quick_writes_the_report() {
             ],
         );
         assert!(row["measured"].is_number(), "{row}");
+        // The unit is the one the measured text shows (the position steps' overshoot, in
+        // per cent, had an empty unit).
+        let unit = row["unit"].as_str().unwrap();
+        let text = row["measured_text"].as_str().unwrap();
+        let shown = text.split_once(' ').map_or("", |(_, u)| u);
+        assert_eq!(unit, shown, "{row}");
     }
     for needle in [
         "180 rad/s",
