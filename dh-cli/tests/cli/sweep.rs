@@ -80,6 +80,40 @@ fn a_monte_carlo_summary_prints_counts_whole() {
 }
 
 #[test]
+fn a_monte_carlo_summary_prints_the_median_of_an_even_count() {
+    let d = Dir::new();
+    let stdout = d.ok(&words(
+        "sweep paper-250kg --vary plant.mass=uniform:200:500 --samples 4 --seed 3 \
+         --metric valve_switches --set run.duration=0.6 -j 1 --out out/m",
+    ));
+    let j = d.json("out/m/sweep.json");
+    let mut v: Vec<u64> = j["runs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| {
+            let s = r["metrics"]["valve_switches"].as_object().unwrap();
+            s.values().map(|x| x.as_u64().unwrap()).sum()
+        })
+        .collect();
+    v.sort_unstable();
+    // The mean of the middle two (the upper one was printed), the fraction kept.
+    let median = (v[1] + v[2]) as f64 / 2.0;
+    let text = if median.fract() == 0.0 {
+        format!("{median:.0}")
+    } else {
+        dh_cli::ui::sig(median, 4)
+    };
+    let line = stdout.lines().find(|l| l.contains("over 4 runs")).unwrap();
+    assert!(
+        line.contains(&format!(", median {text},")),
+        "{text} in {line}"
+    );
+    assert!(line.contains(&format!("min {},", v[0])), "{line}");
+    assert!(line.ends_with(&format!("max {}", v[3])), "{line}");
+}
+
+#[test]
 fn sweep_ranges_are_exact() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("sweep");

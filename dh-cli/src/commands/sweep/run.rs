@@ -269,18 +269,26 @@ fn spread(samples: usize, seed: u64, metric: &str, runs: &[SweepRun]) -> String 
         s.push_str(&format!("  {metric}: no run has it\n"));
         return s;
     }
-    let q = |p: f64| v[((p * (v.len() - 1) as f64).round() as usize).min(v.len() - 1)];
-    // Counts (the switches) as whole numbers, not `336.0`.
-    let whole = v.iter().all(|x| x.fract() == 0.0 && x.abs() < 1e15);
-    let text = |x: f64| if whole { format!("{x:.0}") } else { sig(x, 4) };
+    // Interpolated between the sorted values: the median of an even count is the mean of
+    // the middle two (it was the upper one).
+    let q = |p: f64| crate::stats::quantile(&v, p).unwrap_or(f64::NAN);
+    // Counts (the switches) as whole numbers, not `336.0`; a quantile between two counts
+    // keeps its fraction.
+    let text = |x: f64| {
+        if x.fract() == 0.0 && x.abs() < 1e15 {
+            format!("{x:.0}")
+        } else {
+            sig(x, 4)
+        }
+    };
     s.push_str(&format!(
         "  {metric} over {} runs: min {}, 5 % {}, median {}, 95 % {}, max {}\n",
         v.len(),
-        text(v[0]),
+        text(q(0.0)),
         text(q(0.05)),
         text(q(0.5)),
         text(q(0.95)),
-        text(v[v.len() - 1])
+        text(q(1.0))
     ));
     s
 }
