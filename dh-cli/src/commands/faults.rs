@@ -454,7 +454,8 @@ impl FaultMap {
                         "error x healthy: {} ... {} (median {})",
                         sig(*lo, 3),
                         sig(*hi, 3),
-                        sig(rel[rel.len() / 2], 3)
+                        // Of an even count, the mean of the middle two (it was the upper).
+                        sig(crate::stats::quantile(&rel, 0.5).unwrap_or(*lo), 3)
                     ),
                     _ => "no result".to_owned(),
                 };

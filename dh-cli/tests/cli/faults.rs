@@ -191,3 +191,38 @@ fn faults_identify_reports_what_it_found() {
         "healthy: nothing"
     );
 }
+
+#[test]
+fn the_printed_median_of_an_even_count_is_the_mean_of_the_middle_two() {
+    let d = Dir::new();
+    let stdout = d.ok(&[
+        "faults",
+        "binary-4x4-ncand",
+        "--kind",
+        "stuck_open",
+        "--handling",
+        "none",
+        "--at",
+        "0.55",
+        "--set",
+        "run.duration=0.8",
+        "--out",
+        "out/m",
+    ]);
+    let j = d.json("out/m/faults.json");
+    let mut rel: Vec<f64> = j["runs"].as_array().unwrap()[1..]
+        .iter()
+        .map(|r| r["relative_max_error"].as_f64().unwrap())
+        .collect();
+    rel.sort_by(f64::total_cmp);
+    assert_eq!(rel.len(), 16);
+    // 1.51 here; the upper middle value, 1.58, was printed.
+    let median = (rel[7] + rel[8]) / 2.0;
+    assert_ne!(dh_cli::ui::sig(rel[8], 3), dh_cli::ui::sig(median, 3));
+    let line = stdout
+        .lines()
+        .find(|l| l.contains("stuck_open, none"))
+        .unwrap();
+    let shown = format!("(median {})", dh_cli::ui::sig(median, 3));
+    assert!(line.contains(&shown), "{shown} in {line}");
+}
