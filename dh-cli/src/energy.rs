@@ -174,36 +174,33 @@ pub fn tradeoff_figure(name: &str, key: &str, points: &[TradeoffPoint<'_>]) -> O
     }))
 }
 
-/// [`tradeoff_figure`] of a sweep: along the first varied key (its values where they are
-/// numbers, else their order), one line per combination of the other keys.
+/// [`tradeoff_figure`] of a sweep: along the first grid key, one line per combination of
+/// the other grid keys. `grid` holds each grid key with its values as written (the line
+/// labels), `along` each value of the first key's position (its number, else its index),
+/// `runs` each run's metrics (`None` if it failed) and its grid value indices. `dh sweep`
+/// and `dh merge` draw `sweep-switches.svg` with it, from the sweep and from its shards'
+/// files alike. `None` without a grid key or when no run tracks a motion reference.
 pub fn sweep_tradeoff(
     name: &str,
-    vary: &[crate::commands::sweep::Vary],
-    runs: &[crate::commands::sweep::SweepRun],
-    grid: &[Vec<usize>],
+    grid: &[(String, Vec<String>)],
+    along: &[f64],
+    runs: &[(Option<&Metrics>, Vec<usize>)],
 ) -> Option<Figure> {
-    let first = vary.first()?;
+    let (first, _) = grid.first()?;
     let points: Vec<TradeoffPoint<'_>> = runs
         .iter()
-        .zip(grid)
-        .filter_map(|(r, idx)| {
-            let metrics = r.metrics.as_ref()?;
-            let line: Vec<String> = vary[1..]
+        .filter_map(|(metrics, idx)| {
+            let line: Vec<String> = grid[1..]
                 .iter()
                 .zip(&idx[1..])
-                .map(|(v, &i)| format!("{}={}", v.key, v.raw[i]))
+                .map(|((key, texts), &i)| format!("{key}={}", texts[i]))
                 .collect();
-            let along = match &first.values[idx[0]] {
-                toml::Value::Float(f) => *f,
-                toml::Value::Integer(i) => *i as f64,
-                _ => idx[0] as f64,
-            };
             Some(TradeoffPoint {
                 line: line.join(", "),
-                along,
-                metrics,
+                along: along[idx[0]],
+                metrics: (*metrics)?,
             })
         })
         .collect();
-    tradeoff_figure(name, &first.key, &points)
+    tradeoff_figure(name, first, &points)
 }

@@ -135,6 +135,25 @@ fn three_shards_merge_into_the_whole_sweep() {
         std::fs::read_to_string(merged.join("sweep.svg")).unwrap(),
         svg
     );
+    // The trade-off figure too (the merge used to leave it out): the whole sweep's files.
+    let names = |dir: &Path| {
+        let mut n: Vec<String> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().into_string().unwrap())
+            .collect();
+        n.sort();
+        n
+    };
+    assert_eq!(names(&merged), names(&whole));
+    let switches = std::fs::read_to_string(whole.join("sweep-switches.svg")).unwrap();
+    assert!(
+        switches.contains("controller.n_cand=6"),
+        "one line per n_cand"
+    );
+    assert_eq!(
+        std::fs::read_to_string(merged.join("sweep-switches.svg")).unwrap(),
+        switches
+    );
     // Another metric for the merged plot.
     expect(
         d,

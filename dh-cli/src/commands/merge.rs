@@ -12,6 +12,8 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 use serde_json::value::RawValue;
 
+use dh_core::Metrics;
+
 use crate::cli::MergeArgs;
 use crate::error::bad;
 use crate::output::Outputs;
@@ -58,7 +60,8 @@ struct RandomKey {
 /// A merged sweep: its files and the failures among its runs.
 #[derive(Debug, Clone)]
 pub struct Merged {
-    /// `sweep.csv`, `sweep.json` and (if there is something to draw) `sweep.svg`.
+    /// `sweep.csv`, `sweep.json` and (if there is something to draw) `sweep.svg` and
+    /// `sweep-switches.svg`, as the whole sweep writes them.
     pub outputs: Outputs,
     /// Runs of the sweep.
     pub runs: usize,
@@ -320,12 +323,16 @@ pub fn merge(dirs: &[PathBuf], metric: Option<&str>) -> anyhow::Result<Merged> {
         runs,
     };
     let mut outputs = Outputs::new();
-    let layout = layout(first, &rows)?;
+    let (layout, along) = layout(first, &rows)?;
     let svg = sweep_plot::svg(&layout, &csv, &metric)?;
+    let switches = tradeoff(&layout, &along, &file.runs)?;
     outputs.add("sweep.csv", csv);
     outputs.add_json("sweep.json", &file)?;
     if let Some(svg) = svg {
         outputs.add("sweep.svg", svg);
+    }
+    if let Some(svg) = switches {
+        outputs.add("sweep-switches.svg", svg);
     }
     Ok(Merged {
         outputs,
@@ -337,9 +344,48 @@ pub fn merge(dirs: &[PathBuf], metric: Option<&str>) -> anyhow::Result<Merged> {
     })
 }
 
+/// A run's metrics, as its shard wrote them.
+#[derive(Deserialize)]
+struct RunMetrics {
+    metrics: Option<Metrics>,
+}
+
+/// `sweep-switches.svg` of the merged runs, as the whole sweep draws it
+/// ([`crate::energy::sweep_tradeoff`]); `None` when the sweep has nothing to draw.
+fn tradeoff(layout: &Layout, along: &[f64], runs: &[&RawValue]) -> anyhow::Result<Option<String>> {
+    if layout.grid.is_empty() {
+        return Ok(None);
+    }
+    let metrics: Vec<Option<Metrics>> = runs
+        .iter()
+        .map(|r| serde_json::from_str::<RunMetrics>(r.get()).map(|m| m.metrics))
+        .collect::<Result<_, _>>()
+        .map_err(|e| bad(format!("a run of the shards has no readable metrics: {e}")))?;
+    let sizes: Vec<usize> = layout.grid.iter().map(|(_, v)| v.len().max(1)).collect();
+    let points: Vec<(Option<&Metrics>, Vec<usize>)> = metrics
+        .iter()
+        .enumerate()
+        .map(|(i, m)| {
+            // Run i is grid combination i / samples; the first key varies slowest.
+            let mut c = i / layout.samples.max(1);
+            let mut idx = vec![0; sizes.len()];
+            for (k, n) in sizes.iter().enumerate().rev() {
+                idx[k] = c % n;
+                c /= n;
+            }
+            (m.as_ref(), idx)
+        })
+        .collect();
+    crate::energy::sweep_tradeoff(&layout.name, &layout.grid, along, &points)
+        .map(|f| f.to_svg())
+        .transpose()
+}
+
 /// The figure's layout of the merged sweep: the keys from `sweep.json`, each grid value's
-/// text from the first row that has it (every value has a row in a whole sweep).
-fn layout(first: &ShardDir, rows: &[&csv::StringRecord]) -> anyhow::Result<Layout> {
+/// text from the first row that has it (every value has a row in a whole sweep); and the
+/// position of each value of the first grid key along `sweep-switches.svg` (its number,
+/// else its index).
+fn layout(first: &ShardDir, rows: &[&csv::StringRecord]) -> anyhow::Result<(Layout, Vec<f64>)> {
     let corrupt = |e: serde_json::Error| {
         bad(format!(
             "`{}/sweep.json`: its varied keys do not read: {e}",
@@ -367,12 +413,18 @@ fn layout(first: &ShardDir, rows: &[&csv::StringRecord]) -> anyhow::Result<Layou
             c /= n;
         }
     }
-    Ok(Layout {
+    let along = grid.first().map_or(Vec::new(), |g| {
+        (g.values.iter().enumerate())
+            .map(|(i, v)| v.as_f64().unwrap_or(i as f64))
+            .collect()
+    });
+    let layout = Layout {
         name: first.json.scenario.clone(),
         grid: grid.into_iter().map(|g| g.key).zip(labels).collect(),
         random: random.into_iter().map(|r| r.key).collect(),
         samples,
-    })
+    };
+    Ok((layout, along))
 }
 
 /// Runs `dh merge`.

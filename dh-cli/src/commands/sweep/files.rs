@@ -3,6 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 use dh_core::trace::number;
+use dh_core::Metrics;
 
 use crate::commands::sweep_plot::{self, Layout};
 use crate::montecarlo::RandomVary;
@@ -182,7 +183,8 @@ impl Sweep {
     pub fn outputs(&self) -> anyhow::Result<Outputs> {
         let mut outputs = Outputs::new();
         let csv = sweep_csv(&self.spec.vary, &self.spec.random, &self.runs)?;
-        let svg = sweep_plot::svg(&self.layout(), &csv, &self.metric)?;
+        let layout = self.layout();
+        let svg = sweep_plot::svg(&layout, &csv, &self.metric)?;
         outputs.add("sweep.csv", csv);
         outputs.add_json(
             "sweep.json",
@@ -212,14 +214,24 @@ impl Sweep {
         }
         // Each run's grid indices (a shard holds some of the runs; samples share a combination).
         let full = grid(&self.spec.vary)?;
-        let per_run: Vec<Vec<usize>> = self
+        let runs: Vec<(Option<&Metrics>, Vec<usize>)> = self
             .runs
             .iter()
-            .map(|r| full[r.index / self.spec.samples.unwrap_or(1)].clone())
+            .map(|r| {
+                let combination = full[r.index / self.spec.samples.unwrap_or(1)].clone();
+                (r.metrics.as_ref(), combination)
+            })
             .collect();
-        if let Some(fig) =
-            crate::energy::sweep_tradeoff(&self.name, &self.spec.vary, &self.runs, &per_run)
-        {
+        let along: Vec<f64> = self.spec.vary.first().map_or(Vec::new(), |v| {
+            (v.values.iter().enumerate())
+                .map(|(i, x)| match x {
+                    toml::Value::Float(f) => *f,
+                    toml::Value::Integer(n) => *n as f64,
+                    _ => i as f64,
+                })
+                .collect()
+        });
+        if let Some(fig) = crate::energy::sweep_tradeoff(&self.name, &layout.grid, &along, &runs) {
             outputs.add("sweep-switches.svg", fig.to_svg()?);
         }
         Ok(outputs)
