@@ -730,7 +730,9 @@ def check_bode(a, sub, bj):
 def audit_reproduce(a):
     a.section = "reproduce"
     d = a.out("reproduce")
-    a.dh_run(["-q", "reproduce", "--quick", "--out", d])
+    # AUDIT_REPRODUCE=full audits a whole `dh reproduce` (about 10 s more on 2 cores)
+    full = os.environ.get("AUDIT_REPRODUCE") == "full"
+    a.dh_run(["-q", "reproduce", "--out", d] + ([] if full else ["--quick"]))
     rj = load_json(os.path.join(d, "results.json"))
     ex = rj["experiments"]
     t250 = load_json(os.path.join(d, "tracking-250kg", "summary.json"))
@@ -835,12 +837,73 @@ def audit_reproduce(a):
             a.eq(f"{sub} csv saturated_fraction", float(row[4]), p["saturated_fraction"])
 
 
+def audit_bode(a):
+    a.section = "bode"
+    d = a.out("bode")
+    txt = a.dh_run(["bode", "paper-force-700mpa", "--omega", "60:600:5", "--bisection-steps",
+                    "3", "--out", d])
+    bj = load_json(os.path.join(d, "bode.json"))
+    check_bode(a, "bode", bj)
+    hdr, rows = read_csv(os.path.join(d, "bode.csv"))
+    a.eq("bode.csv header", hdr, ["omega_rad_per_s", "gain", "gain_db", "phase_deg",
+                                  "saturated_fraction"])
+    lines = [ln.split() for ln in txt.splitlines()[2:] if ln.strip()[:1].isdigit()]
+    a.eq("printed rows", len(lines), len(bj["points"]))
+    for row, ln, p in zip(rows, lines, bj["points"]):
+        w = p["omega_rad_per_s"]
+        a.eq(f"csv omega {w:.4g}", float(row[0]), w)
+        a.eq(f"csv gain {w:.4g}", float(row[1]), p["gain"])
+        a.close(f"csv gain_db {w:.4g}", float(row[2]), 20 * math.log10(p["gain"]), 1e-12)
+        a.eq(f"csv phase {w:.4g}", num(row[3]), p["phase_deg"])
+        a.eq(f"csv saturated_fraction {w:.4g}", float(row[4]), p["saturated_fraction"])
+        a.shown(f"printed omega {w:.4g}", ln[0], w, digits=4)
+        a.shown(f"printed gain dB {w:.4g}", ln[1], 20 * math.log10(p["gain"]), digits=2)
+        a.shown(f"printed phase {w:.4g}", ln[2], p["phase_deg"], digits=3)
+        a.shown(f"printed valve fully open % {w:.4g}", ln[3].rstrip("*"),
+                p["saturated_fraction"], digits=1, unit_scale=100)
+        a.eq(f"printed * above 5 % {w:.4g}", ln[-1].endswith("*") or ln[-1] == "*",
+             p["saturated_fraction"] > 0.05)
+    g = re.search(r"-90 deg bandwidth: (\S+) rad/s \((\S+) Hz\)", txt)
+    bw = bj["bandwidth_minus90_rad_per_s"]
+    a.shown("printed bandwidth", g.group(1), bw, digits=4)
+    a.shown("printed bandwidth (Hz)", g.group(2), bw / (2 * math.pi))
+    wholeness(a, d, ["bode.json", "bode.csv", "bode.svg"])
+
+
+def audit_robust(a):
+    a.section = "robust"
+    d = a.out("robust")
+    txt = a.dh_run(["robust", "--set", "mass_points=2", "--set", "tau_points=2",
+                    "--set", "delay_points=2", "--out", d])
+    rob = load_json(os.path.join(d, "robust.json"))
+    check_robust(a, d, rob)
+    a.eq("plant_count", rob["plant_count"], 16)
+    t = {ln[:22].strip(): ln[22:].split() for ln in txt.splitlines()[1:]}
+    for j, loop in enumerate(("velocity", "position")):
+        lp = rob[f"{loop}_loop"]
+        a.eq(f"{loop} printed holds", t["criterion holds"][j], "yes" if lp["criterion_holds"] else "no")
+        a.shown(f"{loop} printed margin", t["criterion margin"][j], lp["criterion_margin"], digits=4)
+        a.shown(f"{loop} printed at omega", t["at omega"][2 * j], lp["margin_omega_rad_per_s"],
+                digits=4)
+        a.shown(f"{loop} printed max overshoot", t["max overshoot"][2 * j],
+                lp["max_overshoot_percent"])
+        a.shown(f"{loop} printed worst settling", t["worst settling (2 %)"][2 * j],
+                lp["worst_settling_time_s"])
+    a.shown("printed max gain passing (velocity)", t["max gain passing"][0],
+            rob["velocity_loop"]["max_gain_passing"], digits=5)
+    a.shown("printed max gain passing (position)", t["max gain passing"][3],
+            rob["position_loop"]["max_gain_passing"], digits=5)
+    wholeness(a, d, ["robust.json", "robust_config.toml", "robust_curves.csv",
+                     "robust_steps.csv", "robust_delta.svg", "robust_velocity.svg",
+                     "robust_position.svg", "steps_velocity.svg", "steps_position.svg"])
+
+
 def main():
     if len(sys.argv) != 3:
         sys.exit(__doc__)
     a = Audit(os.path.abspath(sys.argv[1]), os.path.abspath(sys.argv[2]))
     os.makedirs(a.work, exist_ok=True)
-    only = os.environ.get("AUDIT_ONLY", "simulate,compare,sweep,faults,reproduce").split(",")
+    only = os.environ.get("AUDIT_ONLY", "simulate,compare,sweep,faults,reproduce,bode,robust").split(",")
     for name in only:
         print(f"== {name}")
         globals()[f"audit_{name}"](a)
