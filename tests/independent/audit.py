@@ -575,6 +575,27 @@ def audit_sweep(a):
     wholeness(a, md, ["sweep.csv", "sweep.json", "sweep.svg", "sweep-switches.svg"])
 
 
+def effective_from_trace(d, r, at):
+    """faults.md: the first command at or after the onset that asks a stuck-closed or
+    degraded valve to be open, a stuck-open one to be closed; the onset itself if the
+    command in force then does; None if never (the trace has every sensor sample)."""
+    hdr, rows = read_csv(os.path.join(d, "trace.csv"))
+    c, bit = hdr.index("code_" + r["path"]), 1 << r["valve"]
+    want_open = r["kind"] in ("stuck_closed", "degraded")
+    in_force = None
+    for row in rows:
+        t, asks = float(row[0]), (int(row[c]) & bit != 0) == want_open
+        if t < at:
+            in_force = asks
+            continue
+        if t > at and in_force:
+            return at
+        if asks:
+            return t
+        in_force = None
+    return at if in_force else None
+
+
 def check_fault_summary(a, label, s):
     """summary.json `faults` of one faulted run against its own numbers (faults.md)."""
     f = s["faults"]
@@ -618,9 +639,11 @@ def audit_faults(a):
             label = f"healthy {mode}"
         else:
             f = f"{r['path']}:{r['valve']}:{r['kind']}@{at}"
-            s, _ = a.simulate(scen, s_sets, [f])
+            s, sd = a.simulate(scen, s_sets, [f])
             label = f"{f} {mode}"
             sf = s["faults"]["faults"][0]
+            a.eq(f"{label} fault_effective_at_s from the trace's commands",
+                 sf["fault_effective_at_s"], effective_from_trace(sd, r, at))
             a.eq(f"{label} fault_effective_at_s", r["fault_effective_at_s"],
                  sf["fault_effective_at_s"])
             if mode == "identify":
