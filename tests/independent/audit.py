@@ -339,6 +339,9 @@ def audit_simulate(a):
              [sum(m["valve_switches"].values())] + [m["valve_switches"][p] for p in PATHS])
         g = re.search(r"busiest valve\s+(\d+) switches \((\w+) valve (\d+)\)", txt)
         a.eq(f"{scen} printed busiest valve count", int(g.group(1)), busiest)
+        first = next((p, i) for p in PATHS for i, n in enumerate(per[p]) if n == busiest)
+        a.eq(f"{scen} printed busiest valve (the first on ties)",
+             (g.group(2).lower(), int(g.group(3))), first)
         a.shown(f"{scen} max valve switching frequency",
                 re.search(r"max valve switching frequency\s+(\S+) Hz", txt).group(1),
                 m["max_valve_switching_frequency_hz"])
@@ -425,6 +428,10 @@ def audit_compare(a):
         for i, k in enumerate(["median", "p99", "max"]):
             a.shown(f"{v['name']} step {k} (us)", row[6 + i], st[k])
     wholeness(a, d, ["compare.json", "compare.svg"])
+    d = a.out("compare-no-plots")
+    a.dh_run(["-q", "compare", "paper-250kg", "binary-4x4-ncand", "--set", f"run.duration={DUR}",
+              "--no-plots", "--out", d])
+    wholeness(a, d, ["compare.json"])
     # force scenarios: no outer loop, '-' for the position error
     d = a.out("compare-force")
     txt = a.dh_run(["compare", "paper-force-700mpa", "paper-force-1200mpa",
