@@ -276,6 +276,37 @@ impl Simulated {
     }
 }
 
+/// A row for each path none of whose valves can be switched any more (every one stuck
+/// closed or stuck open from some time on): no handling can work around that, so the
+/// tracking error it causes is not the controller's.
+fn stuck_paths(r: &FaultReport) -> Vec<(String, String)> {
+    use dh_core::FaultKind;
+    Path::ALL
+        .iter()
+        .filter_map(|&p| {
+            let valves = r.wear.valve_switches.get(p).len();
+            let count = |kind: FaultKind| {
+                r.faults
+                    .iter()
+                    .filter(|o| o.fault.path == p && o.fault.kind == kind)
+                    .count()
+            };
+            let (closed, open) = (count(FaultKind::StuckClosed), count(FaultKind::StuckOpen));
+            (valves > 0 && closed + open == valves).then(|| {
+                let what = match (closed, open) {
+                    (_, 0) => "every valve stuck closed: it cannot flow".to_owned(),
+                    (0, _) => "every valve stuck open: it cannot close".to_owned(),
+                    _ => format!("every valve stuck ({closed} closed, {open} open): fixed"),
+                };
+                (
+                    format!("path {}", p.name().to_uppercase()),
+                    format!("{what}, whatever the handling"),
+                )
+            })
+        })
+        .collect()
+}
+
 /// The table rows of a run's faults: the handling, each fault with when it changed the
 /// flow and was identified, and any valve identified that the scenario does not list.
 fn fault_rows(r: &FaultReport) -> Vec<(String, String)> {
@@ -318,6 +349,7 @@ fn fault_rows(r: &FaultReport) -> Vec<(String, String)> {
         }
         rows.push((format!("fault {}", o.fault.display()), text));
     }
+    rows.extend(stuck_paths(r));
     for i in &r.identified {
         let listed = r
             .faults

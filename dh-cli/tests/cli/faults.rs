@@ -253,3 +253,34 @@ fn the_printed_median_of_an_even_count_is_the_mean_of_the_middle_two() {
     let shown = format!("(median {})", dh_cli::ui::sig(median, 3));
     assert!(line.contains(&shown), "{shown} in {line}");
 }
+
+/// A path whose every valve is stuck is said so in the printed summary (it read as four
+/// harmless "effective never" rows under `known`, beside a 100-mm error).
+#[test]
+fn a_path_with_every_valve_stuck_is_named() {
+    let d = Dir::new();
+    let mut args = vec!["simulate", "binary-4x4-ncand", "--set", "run.duration=0.6"];
+    for f in [
+        "pa:0:stuck_closed@0.5",
+        "pa:1:stuck_closed@0.5",
+        "pa:2:stuck_closed@0.5",
+        "pa:3:stuck_closed@0.5",
+        "bt:0:stuck_open@0.5",
+    ] {
+        args.extend(["--fault", f]);
+    }
+    args.extend([
+        "--set",
+        "fault_handling.mode=known",
+        "--no-plots",
+        "--out",
+        "out/s",
+    ]);
+    let stdout = d.ok(&args);
+    assert!(
+        stdout.contains("path PA") && stdout.contains("every valve stuck closed: it cannot flow"),
+        "{stdout}"
+    );
+    // BT has three healthy valves left: no row.
+    assert!(!stdout.contains("path BT"), "{stdout}");
+}
