@@ -175,9 +175,7 @@ class Rings:
 
 def main():
     d = sys.argv[1]
-    sc = dhmodel.load_scenario(d + "/scenario.toml")
-    head, rows = replay.read_trace(d + "/trace.csv")
-    pl = dhmodel.Plant(sc)
+    sc, head, rows, pl, (Ts, T, every) = replay.load_run(d)
     AA, AB, xmax, V0A, V0B = pl.AA, pl.AB, pl.xmax, pl.V0A, pl.V0B
     ctl = sc["controller"]
     kind = ctl["type"]
@@ -185,9 +183,6 @@ def main():
     Wup, WuF = ctl["pressure_weight"], ctl["force_weight"]
     Ws = ctl.get("switch_weight", 0.0)
     est = ctl["estimator"]["type"]
-    Ts = sc["run"]["sample_time"]
-    T = sc["run"]["sensor_period"]
-    every = round(Ts / T)
     dfcu = {p: Dfcu(sc["valve"][p]) for p in PATHS}
     fh = sc.get("fault_handling", {})
     mode = fh.get("mode", "none")

@@ -16,16 +16,11 @@ from dhmodel import PATHS, unit_flow
 
 def main():
     d = sys.argv[1]
-    sc = dhmodel.load_scenario(d + "/scenario.toml")
-    head, rows = replay.read_trace(d + "/trace.csv")
-    pl = dhmodel.Plant(sc)
+    sc, head, rows, pl, (Ts, T, every) = replay.load_run(d)
     AA, AB, xmax, V0A, V0B = pl.AA, pl.AB, pl.xmax, pl.V0A, pl.V0B
     ctl = sc["controller"]
     Bh = ctl["bulk_modulus_estimate"]
     est = ctl["estimator"]["type"]
-    Ts = sc["run"]["sample_time"]
-    T = sc["run"]["sensor_period"]
-    every = round(Ts / T)
     specs = {p: dhmodel.dfcu_valves(sc["valve"][p]) for p in PATHS}
 
     known = sc.get("fault_handling", {}).get("mode") == "known"

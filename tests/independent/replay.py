@@ -26,6 +26,16 @@ import dhmodel
 from dhmodel import PATHS
 
 
+def load_run(d):
+    """The resolved scenario, the trace's header and rows, the plant, and the run's sample
+    times (Ts, the sensor period T, and Ts / T) of the dh run written in folder d."""
+    sc = dhmodel.load_scenario(d + "/scenario.toml")
+    head, rows = read_trace(d + "/trace.csv")
+    Ts = sc["run"]["sample_time"]
+    T = sc["run"]["sensor_period"]
+    return sc, head, rows, dhmodel.Plant(sc), (Ts, T, round(Ts / T))
+
+
 def read_trace(path):
     with open(path) as f:
         r = csv.reader(f)
