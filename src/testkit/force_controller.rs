@@ -6,9 +6,10 @@
 //! [`strategy::control_inputs`](super::strategy::control_inputs)), with one command buffer
 //! carried from step to step as a simulation does.
 
+use crate::core::faults::{healthy_conditions, ValveConditions};
 use crate::core::{
-    build_tables, ControlContext, ForceController, ForceControllerConfig, Measurements, Prediction,
-    Result, ValveCommand,
+    build_tables, ControlContext, FaultKind, ForceController, ForceControllerConfig, Measurements,
+    Path, PerPath, Prediction, Result, ValveCommand, ValveFault,
 };
 
 use super::stepped::{Stepped, Steps};
@@ -16,13 +17,37 @@ use super::{Conformance, Run};
 
 super::checks! {
     "force_controller": ForceControllerConfig, ControlContext<'_>, Input;
-    /// [`commands_valid`], [`deterministic`] and [`clones_independent`]: every check that
-    /// needs nothing but the inputs.
-    fn conforms = [commands_valid, deterministic, clones_independent];
+    /// [`commands_valid`], [`deterministic`], [`clones_independent`],
+    /// [`healthy_conditions_neutral`] and [`faults_respected`]: every check that needs
+    /// nothing but the inputs.
+    fn conforms = [
+        commands_valid,
+        deterministic,
+        clones_independent,
+        healthy_conditions_neutral,
+        faults_respected,
+    ];
     stepped: "commands and predictions" for "inputs", method "step";
     /// Every command is valid for the layout: on each path, one of the openings of the
     /// DFCU's table ([`DfcuTable::codes`](crate::core::DfcuTable::codes)).
     fn commands_valid;
+    /// Being told that every valve is healthy, or that wear levelling is off, changes
+    /// nothing the controller chooses (the contract of
+    /// [`ForceController::set_valve_conditions`] and
+    /// [`set_wear_levelling`](ForceController::set_wear_levelling)): a build whose
+    /// `set_valve_conditions(&healthy_conditions())` returns `true` gives the commands and
+    /// predictions of a fresh build for the inputs, bit for bit, and so does a build whose
+    /// `set_wear_levelling(false)` returns `true`. A controller that returns `false` (the
+    /// default: it cannot) passes.
+    fn healthy_conditions_neutral;
+    /// Told that valves are faulty, the controller never commands a valve it may not
+    /// ([`ValveCondition::usable`](crate::core::ValveCondition::usable) false: stuck or
+    /// slow) and names only valves the DFCU has, with wear levelling off and (if it can)
+    /// on. The faults, on every path: valve 0 stuck closed, and with two valves or more
+    /// the last one stuck open. The codes may lie outside the DFCU's openings (a
+    /// replacement valve realises an opening), so [`commands_valid`] is not asked. A
+    /// controller whose `set_valve_conditions` returns `false` passes.
+    fn faults_respected;
 }
 
 /// A bad description is refused with an error naming its field: `bad.build(ctx)` is an
@@ -90,7 +115,86 @@ fn prediction_bits(p: &Prediction) -> [u64; 5] {
     .map(f64::to_bits)
 }
 
+/// The faults of [`faults_respected`] for the DFCUs of `valves` valves each: valve 0 stuck
+/// closed, and the last one stuck open where there are two or more.
+fn check_faults(valves: &PerPath<usize>) -> ValveConditions {
+    let mut c = healthy_conditions();
+    for path in Path::ALL {
+        let n = *valves.get(path);
+        let dfcu = c.get_mut(path);
+        dfcu.valves[0] = ValveFault::new(path, 0, FaultKind::StuckClosed, 0.0).condition();
+        if n >= 2 {
+            dfcu.valves[n - 1] =
+                ValveFault::new(path, n - 1, FaultKind::StuckOpen, 0.0).condition();
+        }
+    }
+    c
+}
+
 impl Run<'_, dyn ForceControllerConfig + '_, ControlContext<'_>, Input> {
+    fn healthy_conditions_neutral(&self) -> Conformance {
+        let mut told = self.runtime()?;
+        if told.controller.set_valve_conditions(&healthy_conditions()) {
+            self.same_outputs(
+                ("a fresh build", &mut self.runtime()?),
+                ("a build told every valve is healthy", &mut told),
+                self.inputs,
+                0,
+            )?;
+        }
+        let mut told = self.runtime()?;
+        if told.controller.set_wear_levelling(false) {
+            self.same_outputs(
+                ("a fresh build", &mut self.runtime()?),
+                ("a build told wear levelling is off", &mut told),
+                self.inputs,
+                0,
+            )?;
+        }
+        Ok(())
+    }
+
+    fn faults_respected(&self) -> Conformance {
+        let tables = build_tables(self.ctx.valve)
+            .map_err(|e| self.fail(format!("the valve does not build: {e}")))?;
+        let valves = tables.map(|_, t| t.elements.len());
+        let conditions = check_faults(&valves);
+        for wear_levelling in [false, true] {
+            let mut driven = self.runtime()?;
+            if !driven.controller.set_valve_conditions(&conditions)
+                || (wear_levelling && !driven.controller.set_wear_levelling(true))
+            {
+                continue;
+            }
+            for (k, input @ (m, f)) in self.inputs.iter().enumerate() {
+                let (command, _) = driven.step(input);
+                for path in Path::ALL {
+                    let code = *command.get(path);
+                    let n = *valves.get(path);
+                    let dfcu = conditions.get(path);
+                    let bad =
+                        (0..64).find(|&i| code >> i & 1 == 1 && (i >= n || !dfcu.valves[i].usable));
+                    if let Some(i) = bad {
+                        let why = if i >= n {
+                            format!("the DFCU has {n} valves")
+                        } else {
+                            "it is faulty and may not be commanded".to_owned()
+                        };
+                        return Err(self.fail(format!(
+                            "input {k}: told valve 0 of every path is stuck closed and the \
+                             last stuck open (wear levelling {}), the controller commanded \
+                             {code:#b} on path {}, opening valve {i}, and {why} \
+                             (measurements {m:?}, force reference {f} N)",
+                            if wear_levelling { "on" } else { "off" },
+                            path.name(),
+                        )));
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
     fn commands_valid(&self) -> Conformance {
         let tables = build_tables(self.ctx.valve)
             .map_err(|e| self.fail(format!("the valve does not build: {e}")))?;

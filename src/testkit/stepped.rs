@@ -61,7 +61,7 @@ impl<C: ?Sized + Steps<X>, X> Run<'_, C, X, Input<C, X>> {
 
     /// Steps `a` and `b` through `inputs` and fails at the first input where they differ;
     /// `offset` is the index of `inputs[0]` in the check's inputs.
-    fn same_outputs(
+    pub(super) fn same_outputs(
         &self,
         (name_a, a): (&str, &mut C::Runtime),
         (name_b, b): (&str, &mut C::Runtime),

@@ -13,7 +13,7 @@ use dh::core::{
     EstimatorConfig, FilterContext, FlowClass, ForceController, ForceControllerConfig,
     FourWayValve, LinearOuterLoop, Measurements, ModifiedPid, OuterLoop, OuterLoopConfig, PerPath,
     Plant, PlantConfig, PlantContext, PlantState, Reference, Result, SideCandidates, Valve,
-    ValveCommand, ValveElement, VelocityFilter, VelocityFilterConfig,
+    ValveCommand, ValveConditions, ValveElement, VelocityFilter, VelocityFilterConfig,
 };
 use dh::testkit::{self, strategy, Conformance};
 use proptest::strategy::{Strategy, ValueTree};
@@ -150,6 +150,11 @@ enum ControllerBug {
     Allocates,
     /// Refuses a bad `gain` with an error that names no field.
     ErrorWithoutField,
+    /// Takes valve conditions, and once told any (even every valve healthy) chooses the
+    /// next opening: a penalty changed by the call itself.
+    ConditionsChangeChoice,
+    /// Takes valve conditions and ignores them: it still commands the faulty valves.
+    CommandsFaultyValves,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -179,6 +184,7 @@ impl ForceControllerConfig for BrokenControllerConfig {
             bug: self.bug,
             codes: tables.map(|_, t| t.codes.clone()),
             shared: Arc::new(Mutex::new(0)),
+            told: false,
         }))
     }
 }
@@ -192,6 +198,8 @@ struct BrokenController {
     bug: ControllerBug,
     codes: PerPath<Vec<u64>>,
     shared: Arc<Mutex<u64>>,
+    /// Whether it has been told valve conditions.
+    told: bool,
 }
 
 impl ForceController for BrokenController {
@@ -203,6 +211,7 @@ impl ForceController for BrokenController {
                 *n += 1;
                 *n
             }
+            ControllerBug::ConditionsChangeChoice => u64::from(f > 0.0) + u64::from(self.told),
             _ => u64::from(f > 0.0),
         };
         *command = self.codes.map(|_, c| c[k as usize % c.len()]);
@@ -212,6 +221,16 @@ impl ForceController for BrokenController {
                 black_box(vec![f; 4]);
             }
             _ => {}
+        }
+    }
+
+    fn set_valve_conditions(&mut self, _conditions: &ValveConditions) -> bool {
+        match self.bug {
+            ControllerBug::ConditionsChangeChoice | ControllerBug::CommandsFaultyValves => {
+                self.told = true;
+                true
+            }
+            _ => false,
         }
     }
 }
@@ -234,6 +253,12 @@ fn each_broken_controller_fails_its_check() {
         ControllerBug::Allocates => fails force_controller::no_allocation
             ["input 0: the call allocated (1 allocation)"],
             passes [conforms];
+        ControllerBug::ConditionsChangeChoice => fails force_controller::healthy_conditions_neutral
+            ["input 0: a fresh build chose", "a build told every valve is healthy"],
+            passes [commands_valid, deterministic, clones_independent, no_allocation];
+        ControllerBug::CommandsFaultyValves => fails force_controller::faults_respected
+            ["stuck closed", "opening valve 0, and it is faulty"],
+            passes [commands_valid, deterministic, clones_independent, healthy_conditions_neutral];
     }
 }
 
