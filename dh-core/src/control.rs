@@ -476,10 +476,26 @@ pub trait ForceController: dyn_clone::DynClone + Send + Sync + Debug {
     /// Takes the condition of every valve into account from now on (the known or
     /// identified faults, [`crate::faults`]): re-selects among the openings still possible
     /// and realises them by the valves that work. Returns whether the controller can (the
-    /// default cannot, and ignores the call). The simulator calls it once when the run is
-    /// built, with every valve healthy (a controller may allocate its machinery then), and
-    /// again whenever the known conditions change; after the first call it must not
-    /// allocate. With every valve healthy the controller must choose as if never called.
+    /// default cannot, and ignores the call). With every valve healthy the controller must
+    /// choose as if never called (the conformance kit's
+    /// `force_controller::healthy_conditions_neutral`), and it must never command a valve
+    /// whose condition is not [`usable`](crate::faults::ValveCondition::usable)
+    /// (`force_controller::faults_respected`).
+    ///
+    /// The simulator calls it only under `fault_handling.mode` `known` or `identify`
+    /// (never under `none`, whatever the faults or the wear levelling):
+    ///
+    /// * once when the run is built, with every valve healthy, before any step (and before
+    ///   [`set_wear_levelling`](Self::set_wear_levelling)); a controller may allocate its
+    ///   machinery then, and a `false` refuses the scenario naming `fault_handling.mode`;
+    /// * under `known`, at each fault onset, with every fault applied so far (one call per
+    ///   instant at which faults begin: between two samples the plant stops there; at a
+    ///   sample, before that sample's step);
+    /// * under `identify`, after a sensor sample at which the identifier reported new
+    ///   faults (after that sample's step, if it is a control sample), with everything it
+    ///   has reported so far.
+    ///
+    /// After the first call it must not allocate.
     fn set_valve_conditions(&mut self, conditions: &ValveConditions) -> bool {
         let _ = conditions;
         false
@@ -487,7 +503,13 @@ pub trait ForceController: dyn_clone::DynClone + Send + Sync + Debug {
 
     /// Turns the circulating assignment of identical valves (wear levelling,
     /// [`crate::faults::DfcuRealisation`]) on or off. Returns whether the controller can
-    /// (the default cannot). Called when the run is built.
+    /// (the default cannot). A controller starts with it off: `set_wear_levelling(false)`
+    /// on a fresh build must change nothing it chooses (the conformance kit's
+    /// `force_controller::healthy_conditions_neutral`). The simulator calls it only with
+    /// `true`, once when the run is built (after `set_valve_conditions`, if that is
+    /// called), when `fault_handling.wear_levelling` is on (explicitly, or by default under
+    /// `identify`); a `false` then refuses the scenario naming
+    /// `fault_handling.wear_levelling`. It never calls it with `false`.
     fn set_wear_levelling(&mut self, on: bool) -> bool {
         let _ = on;
         false

@@ -134,8 +134,9 @@ pub(crate) struct FaultRun {
 impl FaultRun {
     /// Validates the scenario's faults and handling against the plant and controller it
     /// built: the plant must model faults if there are any, the controller must take
-    /// valve conditions (and wear levelling) into account if asked to. Tells the
-    /// controller once that every valve is healthy (so it builds its machinery now).
+    /// valve conditions (and wear levelling) into account if asked to. Under `known` or
+    /// `identify` (only) tells the controller once that every valve is healthy (so it
+    /// builds its machinery now); with wear levelling on, then turns it on.
     pub(crate) fn build(
         scenario: &Scenario,
         tables: &PerPath<DfcuTable>,
