@@ -7,6 +7,7 @@ use dh_core::{Chamber, ChamberStep, Estimator};
 
 use super::bounds::{least_pair_costs, Buckets, Intervals};
 use super::exhaustive::all_pairs_min;
+use super::scratch::Scratch;
 use super::select::{may_reach, select_best, SideProblem, SideSelection};
 use super::{pair_cost, Sides};
 
@@ -65,10 +66,10 @@ pub(super) struct PairPrune {
     select_b: SideSelection,
     /// Intervals of `y_a = -d_a = p_hatA A_A - F_ref` of the rows and of `f_b = p_hatB A_B`
     /// of the columns taking part in the first bounds.
-    y_lo: Vec<f64>,
-    y_hi: Vec<f64>,
-    f_lo: Vec<f64>,
-    f_hi: Vec<f64>,
+    y_lo: Scratch<f64>,
+    y_hi: Scratch<f64>,
+    f_lo: Scratch<f64>,
+    f_hi: Scratch<f64>,
     /// Lower bounds of the least eq 8 of those rows (A candidates) and columns (B
     /// candidates), and the partner that gave each (an index into the other list).
     least_a: Vec<f64>,
@@ -76,24 +77,24 @@ pub(super) struct PairPrune {
     least_b: Vec<f64>,
     arg_b: Vec<usize>,
     /// The rows and columns that may hold the optimum, ascending.
-    rows: Vec<usize>,
-    cols: Vec<usize>,
+    rows: Scratch<usize>,
+    cols: Scratch<usize>,
     /// Their exact terms: `y = -d` and weighted sizes of the rows, `f` and weighted sizes
     /// of the columns.
-    row_y: Vec<f64>,
-    row_c: Vec<f64>,
-    col_f: Vec<f64>,
-    col_c: Vec<f64>,
+    row_y: Scratch<f64>,
+    row_c: Scratch<f64>,
+    col_f: Scratch<f64>,
+    col_c: Scratch<f64>,
     /// Scratch: query intervals, bounds and partners, sort order, pair terms.
-    q_lo: Vec<f64>,
-    q_hi: Vec<f64>,
-    least: Vec<f64>,
-    arg: Vec<usize>,
+    q_lo: Scratch<f64>,
+    q_hi: Scratch<f64>,
+    least: Scratch<f64>,
+    arg: Scratch<usize>,
     order: Buckets,
     /// The rows and the columns as sites, all of them.
     sites_a: Buckets,
     sites_b: Buckets,
-    d: Vec<f64>,
+    d: Scratch<f64>,
     /// The last pair chosen, whose exact cost is the next step's first `U`.
     last: Option<(usize, usize)>,
 }
@@ -104,28 +105,28 @@ impl PairPrune {
         Self {
             select_a: SideSelection::new(HEURISTIC_KEEP.min(na), na),
             select_b: SideSelection::new(HEURISTIC_KEEP.min(nb), nb),
-            y_lo: Vec::with_capacity(na),
-            y_hi: Vec::with_capacity(na),
-            f_lo: Vec::with_capacity(nb),
-            f_hi: Vec::with_capacity(nb),
+            y_lo: Scratch::with_capacity(na),
+            y_hi: Scratch::with_capacity(na),
+            f_lo: Scratch::with_capacity(nb),
+            f_hi: Scratch::with_capacity(nb),
             least_a: vec![0.0; na],
             arg_a: vec![0; na],
             least_b: vec![0.0; nb],
             arg_b: vec![0; nb],
-            rows: Vec::with_capacity(na),
-            cols: Vec::with_capacity(nb),
-            row_y: Vec::with_capacity(na),
-            row_c: Vec::with_capacity(na),
-            col_f: Vec::with_capacity(nb),
-            col_c: Vec::with_capacity(nb),
-            q_lo: Vec::with_capacity(n),
-            q_hi: Vec::with_capacity(n),
-            least: Vec::with_capacity(n),
-            arg: Vec::with_capacity(n),
+            rows: Scratch::with_capacity(na),
+            cols: Scratch::with_capacity(nb),
+            row_y: Scratch::with_capacity(na),
+            row_c: Scratch::with_capacity(na),
+            col_f: Scratch::with_capacity(nb),
+            col_c: Scratch::with_capacity(nb),
+            q_lo: Scratch::with_capacity(n),
+            q_hi: Scratch::with_capacity(n),
+            least: Scratch::with_capacity(n),
+            arg: Scratch::with_capacity(n),
             order: Buckets::new(n),
             sites_a: Buckets::new(na),
             sites_b: Buckets::new(nb),
-            d: Vec::with_capacity(na),
+            d: Scratch::with_capacity(na),
             last: None,
         }
     }
@@ -419,7 +420,7 @@ impl PairPrune {
         }
         let cols = intervals(&self.q_lo, &self.q_hi, &self.col_c);
         let rows = points(&self.row_y, &self.row_c);
-        let out = (&mut self.least, &mut self.arg);
+        let out = (&mut *self.least, &mut *self.arg);
         least_pair_costs_into(rows, cols, cutoff, &mut self.order, out)
     }
 
@@ -428,7 +429,7 @@ impl PairPrune {
     fn refine_rows_against_cols(&mut self, cutoff: f64) -> bool {
         let cols = points(&self.col_f, &self.col_c);
         let rows = points(&self.row_y, &self.row_c);
-        let out = (&mut self.least, &mut self.arg);
+        let out = (&mut *self.least, &mut *self.arg);
         least_pair_costs_into(cols, rows, cutoff, &mut self.order, out)
     }
 }
