@@ -10,7 +10,9 @@
 //!   measurements the force controller saw, its force reference and the command the
 //!   scenario's controller chose (recorded through a [`RunObserver`], for any
 //!   `run.trace_every`);
-//! * [`controller`] builds a scenario's force controller, ready to step;
+//! * [`controller`] builds a scenario's force controller, ready to step, told what the
+//!   simulator tells it (the valve conditions of `fault_handling.mode = "known"`, wear
+//!   levelling), so that a run with faults or wear levelling replays bit for bit;
 //! * [`replay`] steps a controller through the samples and returns its commands;
 //!   [`check_choices`] compares them with a reference function and [`check_recorded`] with
 //!   the recorded commands, each failing with a [`Mismatch`] that names the sample;
@@ -38,15 +40,20 @@
 //! }
 //! # fn main() {}
 //! ```
+//!
+//! A scenario file (or a built-in name, with `--set` overrides) loads as `dh` loads it
+//! with `dh_cli::scenario::load(path, &["run.duration=0.4"])?.scenario` (the `dh-cli`
+//! crate; docs/testing.md, "The bench kit").
 
 use std::fmt;
 use std::hint::black_box;
 
 use serde::{Deserialize, Serialize};
 
+use dh_core::faults::healthy_conditions;
 use dh_core::{
-    ControlContext, ForceController, Measurements, Result, RunObserver, Scenario, Trace,
-    ValveCommand, Within,
+    DhError, Diagnostics, FaultMode, ForceController, Measurements, Prediction, Result,
+    RunObserver, Scenario, Trace, ValveCommand, ValveConditions, ValveFault,
 };
 
 /// One control sample of a run: what the force controller saw, the force reference it was
@@ -93,16 +100,110 @@ pub fn record(scenario: &Scenario) -> Result<Vec<ControlSample>> {
     Ok(recorder.samples)
 }
 
-/// The force controller of `scenario`, built as [`Scenario::build`] builds it (the whole
-/// scenario is validated), at rest: what a step benchmark times.
+/// The force controller of `scenario`, built and told what the simulator tells it (the
+/// whole scenario is validated), at rest: what a step benchmark times, and what
+/// [`check_recorded`] replays a run of the scenario with.
+///
+/// As in a run ([`ForceController::set_valve_conditions`] says when): under
+/// `fault_handling.mode = "known"` the controller is told at build that every valve is
+/// healthy, and with `fault_handling.wear_levelling` on its valves circulate; under
+/// `known` with faults, the controller returned is the scenario's wrapped in a schedule of
+/// the faults that, before each step, tells it every fault whose onset is at or before the
+/// sample's time (`measurements.time`), as the simulator has by then: one
+/// `set_valve_conditions` call per sample at which faults begin (the simulator makes one
+/// per onset instant; the built-in searches choose the same either way, which
+/// `tests/benchkit.rs` checks bit for bit). The schedule starts over, every valve healthy
+/// again, when a sample's time is earlier than the previous one's (as when
+/// [`controller_steps`] cycles). Its step does not allocate.
+///
+/// A scenario under `fault_handling.mode = "identify"` is refused, with an error naming
+/// `fault_handling.mode`: what the identifier tells the controller depends on every sensor
+/// sample, which the control samples do not hold, so no replay of such a run can be
+/// exact.
 pub fn controller(scenario: &Scenario) -> Result<Box<dyn ForceController>> {
-    scenario.build()?;
-    let ctx = ControlContext {
-        geometry: &scenario.cylinder,
-        valve: &scenario.valve,
-        sample_time: scenario.run.sample_time,
-    };
-    scenario.controller.build(&ctx).within("controller")
+    let handling = &scenario.fault_handling;
+    if handling.mode == FaultMode::Identify {
+        return Err(DhError::InvalidConfig {
+            field: "fault_handling.mode".to_owned(),
+            reason: "the bench kit cannot replay `identify`: what the identifier tells the \
+                     controller depends on every sensor sample, which the control samples \
+                     do not hold; use `known` (the faults at their onsets) or `none`"
+                .to_owned(),
+        });
+    }
+    let simulation = scenario.build()?;
+    // The controller as the simulator built and told it (valve conditions, wear levelling).
+    let built = dyn_clone::clone_box(simulation.controller());
+    if handling.mode != FaultMode::Known || scenario.faults.is_empty() {
+        return Ok(built);
+    }
+    let mut faults = scenario.faults.clone();
+    faults.sort_by(|a, b| a.at.total_cmp(&b.at));
+    Ok(Box::new(KnownFaults {
+        inner: built,
+        faults,
+        next: 0,
+        known: Box::new(healthy_conditions()),
+        epsilon: 1e-6 * scenario.run.sensor_period,
+        last_time: f64::NEG_INFINITY,
+    }))
+}
+
+/// A controller under `fault_handling.mode = "known"`, told each fault at its onset as the
+/// simulator tells it (see [`controller`]).
+#[derive(Debug, Clone)]
+struct KnownFaults {
+    inner: Box<dyn ForceController>,
+    /// The scenario's faults by onset (stable).
+    faults: Vec<ValveFault>,
+    /// Faults told so far (a prefix of `faults`).
+    next: usize,
+    /// What the controller has been told.
+    known: Box<ValveConditions>,
+    /// The simulator's tolerance for onsets at sample instants (s).
+    epsilon: f64,
+    /// The time of the previous sample (s).
+    last_time: f64,
+}
+
+impl ForceController for KnownFaults {
+    fn step(&mut self, m: &Measurements, force_reference: f64, command: &mut ValveCommand) {
+        if m.time < self.last_time && self.next > 0 {
+            self.next = 0;
+            *self.known = healthy_conditions();
+            self.inner.set_valve_conditions(&self.known);
+        }
+        self.last_time = m.time;
+        let mut told = false;
+        while let Some(f) = self.faults.get(self.next) {
+            if f.at > m.time + self.epsilon {
+                break;
+            }
+            self.known.get_mut(f.path).valves[f.valve] = f.condition();
+            self.next += 1;
+            told = true;
+        }
+        if told {
+            self.inner.set_valve_conditions(&self.known);
+        }
+        self.inner.step(m, force_reference, command);
+    }
+
+    fn prediction(&self) -> Prediction {
+        self.inner.prediction()
+    }
+
+    fn diagnostics(&self) -> Diagnostics {
+        self.inner.diagnostics()
+    }
+
+    fn set_valve_conditions(&mut self, conditions: &ValveConditions) -> bool {
+        self.inner.set_valve_conditions(conditions)
+    }
+
+    fn set_wear_levelling(&mut self, on: bool) -> bool {
+        self.inner.set_wear_levelling(on)
+    }
 }
 
 /// Steps `controller` once per sample, in order, and returns the command of each step. The

@@ -1,8 +1,12 @@
 //! The bench kit: recorded samples are what the controller saw, for any `trace_every`;
-//! replays and checks agree with the run; mismatches name the sample.
+//! replays and checks agree with the run, also with known faults and wear levelling;
+//! mismatches name the sample.
 
 use dh::benchkit::{self, ControlSample, Expected};
-use dh::core::{ForceController, Measurements, ValveCommand};
+use dh::core::{
+    ControlContext, FaultKind, FaultMode, ForceController, Measurements, Path, ValveCommand,
+    ValveFault,
+};
 use dh::presets;
 
 /// A short force-control run: 0.2 s, 51 control samples.
@@ -125,4 +129,90 @@ fn every_built_in_force_controller_replays_its_run() {
         benchkit::check_recorded(&mut *controller, &samples)
             .unwrap_or_else(|e| panic!("{}: {e}", s.name));
     }
+}
+
+/// The paper's 250-kg tracking run, 0.8 s, with faults at a sample instant (0 s, 0.3 s),
+/// inside a sensor period (0.2505 s) and at two instants between the same two control
+/// samples (0.301 s, 0.3025 s).
+fn faulty_run(mode: FaultMode) -> dh::core::Scenario {
+    let mut s = presets::paper_tracking(250.0);
+    s.run.duration = Some(0.8);
+    s.faults = vec![
+        ValveFault::new(Path::PA, 0, FaultKind::StuckClosed, 0.0),
+        ValveFault::new(Path::BT, 2, FaultKind::StuckOpen, 0.2505),
+        ValveFault::new(Path::AT, 1, FaultKind::Degraded, 0.3),
+        ValveFault::new(Path::PB, 5, FaultKind::StuckClosed, 0.301),
+        ValveFault::new(Path::PA, 4, FaultKind::Slow, 0.3025),
+    ];
+    s.fault_handling.mode = mode;
+    s
+}
+
+/// The scenario's force controller as a plain build, told nothing.
+fn untold(s: &dh::core::Scenario) -> Box<dyn ForceController> {
+    let ctx = ControlContext {
+        geometry: &s.cylinder,
+        valve: &s.valve,
+        sample_time: s.run.sample_time,
+    };
+    s.controller.build(&ctx).unwrap()
+}
+
+#[test]
+fn a_run_with_known_faults_replays_bit_for_bit() {
+    let s = faulty_run(FaultMode::Known);
+    let samples = benchkit::record(&s).unwrap();
+    assert_eq!(samples.len(), 201);
+    let controller = benchkit::controller(&s).unwrap();
+    benchkit::check_recorded(&mut *controller.clone(), &samples).unwrap_or_else(|e| panic!("{e}"));
+    let commands = benchkit::replay(&mut *controller.clone(), &samples);
+    assert!(
+        commands.iter().all(|c| c.pa & 1 == 0),
+        "PA valve 0 is stuck"
+    );
+    // A controller told nothing (what the kit gave before) chooses otherwise.
+    // (At sample 63, 0.252 s, it chose pa=3 where the run chose pa=6, valve 0 replaced.)
+    assert!(benchkit::check_recorded(&mut *untold(&s), &samples).is_err());
+    // The same faults under `none`: the controller is told nothing, and replays too.
+    let s = faulty_run(FaultMode::None);
+    let samples = benchkit::record(&s).unwrap();
+    benchkit::check_recorded(&mut *benchkit::controller(&s).unwrap(), &samples)
+        .unwrap_or_else(|e| panic!("{e}"));
+}
+
+#[test]
+fn the_exhaustive_search_replays_a_run_with_known_faults() {
+    let mut s = faulty_run(FaultMode::Known);
+    s.run.duration = Some(0.4);
+    s.controller = toml::from_str("type = \"exhaustive_search\"").unwrap();
+    let samples = benchkit::record(&s).unwrap();
+    benchkit::check_recorded(&mut *benchkit::controller(&s).unwrap(), &samples)
+        .unwrap_or_else(|e| panic!("{e}"));
+}
+
+#[test]
+fn a_run_with_wear_levelling_replays_bit_for_bit() {
+    for (mode, faults) in [(FaultMode::None, false), (FaultMode::Known, true)] {
+        let mut s = faulty_run(mode);
+        if !faults {
+            s.faults.clear();
+        }
+        s.fault_handling.wear_levelling = Some(true);
+        let samples = benchkit::record(&s).unwrap();
+        let mut controller = benchkit::controller(&s).unwrap();
+        benchkit::check_recorded(&mut *controller, &samples)
+            .unwrap_or_else(|e| panic!("{mode:?}: {e}"));
+        assert!(
+            benchkit::check_recorded(&mut *untold(&s), &samples).is_err(),
+            "{mode:?}: the valves circulate"
+        );
+    }
+}
+
+#[test]
+fn a_run_under_identify_is_refused_naming_the_mode() {
+    let s = faulty_run(FaultMode::Identify);
+    let e = benchkit::controller(&s).unwrap_err();
+    assert_eq!(e.field(), Some("fault_handling.mode"));
+    assert!(e.to_string().contains("cannot replay `identify`"), "{e}");
 }

@@ -432,8 +432,10 @@ impl Simulation {
         self.plant.as_ref()
     }
 
-    /// The force controller, in its present state.
-    pub fn controller(&self) -> &dyn ForceController {
+    /// The force controller, in its present state (after [`Scenario::build`]: built and
+    /// told what the run tells it first, `ForceController::set_valve_conditions` and
+    /// `set_wear_levelling`; clone it with `dyn_clone::clone_box`).
+    pub fn controller(&self) -> &(dyn ForceController + 'static) {
         self.controller.as_ref()
     }
 

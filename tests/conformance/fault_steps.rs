@@ -75,3 +75,75 @@ fn fault_aware_steps_and_the_identifier_do_not_allocate() {
         .iter()
         .any(|(k, v)| k == "solves" && *v > 100.0));
 }
+
+/// The bench kit's controller of a `known`-fault run (the search wrapped in the schedule of
+/// its faults) does not allocate per step, neither when a fault is told nor when the
+/// schedule starts over as `controller_steps` cycles.
+#[test]
+fn the_bench_kits_known_fault_steps_do_not_allocate() {
+    let mut s = dh::presets::paper_tracking(250.0);
+    s.run.duration = Some(0.4);
+    s.faults = vec![
+        ValveFault::new(Path::PA, 3, FaultKind::StuckClosed, 0.1),
+        ValveFault::new(Path::BT, 0, FaultKind::StuckOpen, 0.2),
+    ];
+    s.fault_handling.mode = dh::core::FaultMode::Known;
+    s.fault_handling.wear_levelling = Some(true);
+    let samples = dh::benchkit::record(&s).unwrap();
+    let mut controller = dh::benchkit::controller(&s).unwrap();
+    let mut step = dh::benchkit::controller_steps(&mut *controller, &samples);
+    let during = dh::testkit::allocations_during(|| {
+        for _ in 0..3 * samples.len() {
+            step();
+        }
+    });
+    assert_eq!(
+        during, 0,
+        "{during} allocations during the bench kit's steps"
+    );
+}
+
+/// A clone of a search does not allocate where the search would not (a plain `Vec` clone
+/// keeps only its length, and the searches fill their scratch within the capacity reserved
+/// at build): before, a clone of the N_cand search allocated twice on its first step.
+#[test]
+fn cloned_searches_do_not_allocate() {
+    let setup = PaperSetup::new();
+    let (n_cand, exhaustive) = setup.searches();
+    let faulty = conditions_of(&[ValveFault::new(Path::PA, 3, FaultKind::StuckClosed, 0.0)]);
+    let searches: [(&str, Box<dyn ForceController>); 2] = [
+        ("n_cand", Box::new(n_cand)),
+        ("exhaustive", Box::new(exhaustive)),
+    ];
+    for (name, search) in searches {
+        let mut told = search.clone();
+        assert!(told.set_valve_conditions(&healthy_conditions()) && told.set_wear_levelling(true));
+        for (what, original) in [("as built", search), ("told conditions", told)] {
+            let mut clone = original.clone();
+            let mut command = ValveCommand::default();
+            let during = dh::testkit::allocations_during(|| {
+                for k in 0..200 {
+                    if k == 100 && what == "told conditions" {
+                        clone.set_valve_conditions(&faulty);
+                    }
+                    let t = k as f64 * 4e-3;
+                    let s = (7.0 * t).sin();
+                    let m = Measurements {
+                        time: t,
+                        position: 0.2 + 0.05 * s,
+                        velocity: 0.35 * (7.0 * t).cos(),
+                        pressure_a: 5e6 + 4e6 * s,
+                        pressure_b: 5e6 - 3e6 * (3.0 * t).cos(),
+                        supply_pressure: 10e6,
+                        tank_pressure: 0.0,
+                    };
+                    clone.step(&m, 3e3 * s, &mut command);
+                }
+            });
+            assert_eq!(
+                during, 0,
+                "a clone of the {name} search {what}: {during} allocations"
+            );
+        }
+    }
+}

@@ -178,3 +178,37 @@ fn dh_fib_analyses_the_pd_loop() {
     assert_eq!(pid["ki"].as_float(), Some(0.0));
     std::fs::remove_dir_all(&out).unwrap();
 }
+
+/// The bench kit on a scenario FILE, loaded as `dh` loads it (`dh_cli::scenario::load`:
+/// a path or a built-in name, `--set` overrides, validated): the fragment of
+/// docs/testing.md's bench-kit section, compiled here since `dh` itself does not depend on
+/// `dh-cli`; and a built-in with `known` faults, set as `dh --set` / `--fault` would.
+#[test]
+fn the_bench_kit_replays_a_scenario_file() {
+    dh_example_fibonacci::link();
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/scenarios/fibonacci-250kg.toml"
+    );
+    for (name_or_path, sets) in [
+        (path, &["run.duration=0.4"][..]),
+        (
+            "paper-250kg",
+            &["run.duration=0.4", "fault_handling.mode=known"][..],
+        ),
+    ] {
+        let mut scenario = dh_cli::scenario::load(name_or_path, sets)
+            .unwrap_or_else(|e| panic!("{e:#}"))
+            .scenario;
+        if name_or_path == "paper-250kg" {
+            scenario.faults = vec![dh::core::ValveFault::parse("pa:1:stuck_closed@0.1").unwrap()];
+        }
+        let samples = dh::benchkit::record(&scenario).unwrap();
+        assert_eq!(samples.len(), 101);
+        let mut controller = dh::benchkit::controller(&scenario).unwrap();
+        dh::benchkit::check_recorded(&mut *controller.clone(), &samples)
+            .unwrap_or_else(|e| panic!("{name_or_path}: {e}"));
+        let mut step = dh::benchkit::controller_steps(&mut *controller, &samples);
+        step();
+    }
+}
