@@ -188,7 +188,11 @@ impl SideCandidates {
         self.sizes.is_empty()
     }
 
-    /// The inlet and outlet opening codes of candidate `j`.
+    /// The inlet and outlet opening codes of candidate `j`: its nominal openings, the
+    /// table's. Once valve conditions or wear levelling are asked for, a search may
+    /// command other valves for it (a replacement for a faulty valve, the circulating
+    /// valves; [`DfcuRealisation`](crate::faults::DfcuRealisation)); the built-in
+    /// searches' blocks say which (`dh_controllers::force::SearchCore::realised_codes`).
     pub fn codes(&self, j: usize) -> (u64, u64) {
         let no = self.outlet.len();
         (self.inlet.codes[j / no], self.outlet.codes[j % no])

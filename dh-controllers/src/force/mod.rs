@@ -77,6 +77,7 @@ mod bounds;
 mod exhaustive;
 mod ncand;
 mod prune;
+mod realised;
 mod scratch;
 mod select;
 #[cfg(test)]

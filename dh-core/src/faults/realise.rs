@@ -155,6 +155,34 @@ impl DfcuRealisation {
         self.realised[j]
     }
 
+    /// The code that [`realise`](Self::realise)`(j)` would return now (the valves that
+    /// would realise opening `j` if it were commanded next), without advancing the rings:
+    /// [`paper`](Self::paper)`(j)` unless the circulating assignment is on. Does not
+    /// allocate.
+    #[inline]
+    pub fn peek(&self, j: usize) -> u64 {
+        let paper = self.realised[j];
+        if !self.rotate || self.rings.is_empty() {
+            return paper;
+        }
+        let mut code = paper & !self.ring_mask;
+        for ring in self.rings.iter() {
+            let m = (paper & ring.mask).count_ones() as usize;
+            // As `realise` moves the ring's start.
+            let start = if m < ring.open {
+                (ring.start + ring.open - m) % ring.len
+            } else if ring.open == 0 && m > 0 {
+                (ring.start + 1) % ring.len
+            } else {
+                ring.start
+            };
+            for k in 0..m {
+                code |= 1 << self.members[ring.offset + (start + k) % ring.len];
+            }
+        }
+        code
+    }
+
     /// The code that realises opening `j` now: the paper assignment's, circulated when the
     /// circulating assignment is on (then it also advances the rings). Does not allocate.
     #[inline]

@@ -77,7 +77,7 @@ impl SwitchingNCand {
     /// Valves of side candidate `j` of `chamber` whose state differs from `previous`.
     #[inline]
     fn changes(&self, chamber: Chamber, j: usize) -> f64 {
-        let (inlet, outlet) = self.core.side(chamber).codes(j);
+        let (inlet, outlet) = self.core.realised_codes(chamber, j);
         let (pi, po) = match chamber {
             Chamber::A => (self.previous.pa, self.previous.at),
             Chamber::B => (self.previous.pb, self.previous.bt),
