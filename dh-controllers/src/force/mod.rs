@@ -77,6 +77,8 @@ mod bounds;
 mod exhaustive;
 mod ncand;
 mod prune;
+mod realised;
+mod scratch;
 mod select;
 #[cfg(test)]
 mod switching_tests;

@@ -139,8 +139,9 @@ fn onset_tolerance(sensor_period: f64) -> f64 {
 impl FaultRun {
     /// Validates the scenario's faults and handling against the plant and controller it
     /// built: the plant must model faults if there are any, the controller must take
-    /// valve conditions (and wear levelling) into account if asked to. Tells the
-    /// controller once that every valve is healthy (so it builds its machinery now).
+    /// valve conditions (and wear levelling) into account if asked to. Under `known` or
+    /// `identify` (only) tells the controller once that every valve is healthy (so it
+    /// builds its machinery now); with wear levelling on, then turns it on.
     /// A fault whose onset is not before the end of the run (`duration`, s) is refused: it
     /// would never happen.
     pub(crate) fn build(
