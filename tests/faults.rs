@@ -492,3 +492,23 @@ fn a_replayed_clone_identifies_as_the_run() {
     }
     assert_eq!(replay.identified(), report.identified.as_slice());
 }
+
+/// A simulation runs once: a second run would start from the first one's final state and
+/// its faults would not happen again, so it is refused; a clone made before the first run
+/// runs the same, bit for bit.
+#[test]
+fn a_simulation_runs_once() {
+    let s = with(
+        paper(0.6),
+        FaultMode::Known,
+        &[ValveFault::new(Path::PA, 3, FaultKind::StuckClosed, 0.5)],
+    );
+    let mut sim = s.build().unwrap();
+    let mut copy = sim.clone();
+    let first = sim.run().unwrap();
+    let e = sim.run().expect_err("a second run");
+    assert!(matches!(e, DhError::Stopped { .. }), "{e}");
+    assert!(e.to_string().contains("has run already"), "{e}");
+    let again = copy.run().unwrap();
+    assert_eq!(format!("{first:?}"), format!("{again:?}"));
+}

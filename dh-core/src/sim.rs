@@ -126,6 +126,9 @@ pub struct Simulation {
     integration_steps: u64,
     /// The metrics of the last run, at the full sensor rate.
     metrics: MetricsAccumulator,
+    /// Whether it has run: the plug-ins are then in their final state, so it may not run
+    /// again.
+    ran: bool,
     /// The number of valves of each DFCU (for the per-valve switch counts).
     valve_counts: PerPath<usize>,
     /// The scenario's faults, their handling and what became of them.
@@ -308,6 +311,7 @@ impl Scenario {
             metrics: MetricsAccumulator::new(tables.map(|_, t| t.elements.len())),
             valve_counts: tables.map(|_, t| t.elements.len()),
             faults,
+            ran: false,
         })
     }
 
@@ -481,7 +485,8 @@ impl Simulation {
     /// Runs the simulation to the end and returns the trace. The plug-ins are left in their
     /// final state, readable through the accessors ([`controller`](Self::controller),
     /// [`diagnostics`](Self::diagnostics), ...); build the scenario again (or clone the
-    /// simulation first) to run it again from the start.
+    /// simulation first) to run it again from the start: a second run of the same
+    /// simulation is refused ([`DhError::Stopped`]).
     pub fn run(&mut self) -> Result<Trace> {
         self.run_observed(&mut Unobserved)
     }
@@ -519,6 +524,18 @@ impl Simulation {
         observer: &mut dyn RunObserver,
         sink: &mut dyn TraceSink,
     ) -> Result<()> {
+        if self.ran {
+            // The plant, the filter, the loops and the fault record are in their final
+            // state: a second run would go on from there with the clock at 0, and its
+            // faults would not happen again.
+            return Err(DhError::Stopped {
+                time: 0.0,
+                reason: "this simulation has run already; build the scenario again (or run \
+                         a clone made before the first run) to run it from the start"
+                    .to_owned(),
+            });
+        }
+        self.ran = true;
         let trace_every = self.trace_every;
         let dt = self.sensor_period;
         let motion = self.outer_loop.is_some();
