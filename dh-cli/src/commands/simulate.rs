@@ -277,10 +277,11 @@ impl Simulated {
 }
 
 /// A row for each path none of whose valves can be switched any more (every one stuck
-/// closed or stuck open from some time on): no handling can work around that, so the
-/// tracking error it causes is not the controller's.
+/// closed or stuck open from some time on, or, under `known`, slow and so never commanded):
+/// no handling can work around that, so the tracking error it causes is not the
+/// controller's.
 fn stuck_paths(r: &FaultReport) -> Vec<(String, String)> {
-    use dh_core::FaultKind;
+    use dh_core::{FaultKind, FaultMode};
     Path::ALL
         .iter()
         .filter_map(|&p| {
@@ -292,11 +293,20 @@ fn stuck_paths(r: &FaultReport) -> Vec<(String, String)> {
                     .count()
             };
             let (closed, open) = (count(FaultKind::StuckClosed), count(FaultKind::StuckOpen));
-            (valves > 0 && closed + open == valves).then(|| {
-                let what = match (closed, open) {
-                    (_, 0) => "every valve stuck closed: it cannot flow".to_owned(),
-                    (0, _) => "every valve stuck open: it cannot close".to_owned(),
-                    _ => format!("every valve stuck ({closed} closed, {open} open): fixed"),
+            let slow = if r.mode == FaultMode::Known {
+                count(FaultKind::Slow)
+            } else {
+                0
+            };
+            (valves > 0 && closed + open + slow == valves).then(|| {
+                let what = match (closed, open, slow) {
+                    (_, 0, 0) => "every valve stuck closed: it cannot flow".to_owned(),
+                    (0, _, 0) => "every valve stuck open: it cannot close".to_owned(),
+                    (_, _, 0) => format!("every valve stuck ({closed} closed, {open} open): fixed"),
+                    _ => format!(
+                        "no valve left to command ({closed} stuck closed, {open} stuck open, \
+                         {slow} slow, which `known` never commands)"
+                    ),
                 };
                 (
                     format!("path {}", p.name().to_uppercase()),

@@ -283,4 +283,26 @@ fn a_path_with_every_valve_stuck_is_named() {
     );
     // BT has three healthy valves left: no row.
     assert!(!stdout.contains("path BT"), "{stdout}");
+    // Slow valves are never commanded under `known`: with the rest stuck, nothing is left.
+    let mut args = vec!["simulate", "binary-4x4-ncand", "--set", "run.duration=0.6"];
+    for f in [
+        "at:0:slow@0.5",
+        "at:1:slow@0.5",
+        "at:2:slow@0.5",
+        "at:3:stuck_closed@0.5",
+    ] {
+        args.extend(["--fault", f]);
+    }
+    args.extend([
+        "--set",
+        "fault_handling.mode=known",
+        "--no-plots",
+        "--out",
+        "out/t",
+    ]);
+    let stdout = d.ok(&args);
+    assert!(
+        stdout.contains("path AT") && stdout.contains("3 slow"),
+        "{stdout}"
+    );
 }
