@@ -327,9 +327,23 @@ impl Resolved {
 
     /// Parses `src`, applies `sets` and validates by building the scenario once.
     pub fn from_source(src: &Source, sets: &[Assignment]) -> anyhow::Result<Self> {
+        Ok(Self::from_source_built(src, sets)?.0)
+    }
+
+    /// [`load`](Self::load), also returning the simulation the validation built (not run),
+    /// for a caller that runs it: the scenario is built once.
+    pub fn load_built(arg: &str, sets: &[Assignment]) -> anyhow::Result<(Self, Simulation)> {
+        Self::from_source_built(&Source::load(arg)?, sets)
+    }
+
+    /// [`from_source`](Self::from_source), also returning the simulation it built.
+    pub fn from_source_built(
+        src: &Source,
+        sets: &[Assignment],
+    ) -> anyhow::Result<(Self, Simulation)> {
         let r = Self::unchecked(src, sets)?;
-        r.build()?;
-        Ok(r)
+        let sim = r.build()?;
+        Ok((r, sim))
     }
 
     /// Parses `src` and applies `sets` without building it.

@@ -51,8 +51,7 @@ pub fn run(cmd: ScenarioCommand, ui: &Ui) -> anyhow::Result<()> {
             overrides,
         } => {
             let sets = overrides.assignments()?;
-            let r = Resolved::load(&scenario, &sets)?;
-            let sim = r.build()?;
+            let (r, sim) = Resolved::load_built(&scenario, &sets)?;
             ui.say(format!(
                 "scenario {} is valid: {} s to simulate",
                 r.name,

@@ -6,7 +6,7 @@ use serde::Serialize;
 
 use dh_core::experiments::TrackingResult;
 use dh_core::{
-    FaultReport, Metrics, Path, RunDiagnostics, RunObserver, Trace, TraceRow, TraceSink,
+    FaultReport, Metrics, Path, RunDiagnostics, RunObserver, Simulation, Trace, TraceRow, TraceSink,
 };
 use indicatif::ProgressBar;
 
@@ -149,7 +149,18 @@ pub fn simulate_into(
     observer: &mut dyn RunObserver,
     sink: &mut dyn TraceSink,
 ) -> anyhow::Result<Simulated> {
-    let mut sim = resolved.build()?;
+    let sim = resolved.build()?;
+    simulate_built(resolved, sim, observer, sink)
+}
+
+/// [`simulate_into`] with the simulation `sim` already built from `resolved` (and not run),
+/// for a caller that built it to look at it first: a large valve's tables are built once.
+pub fn simulate_built(
+    resolved: Resolved,
+    mut sim: Simulation,
+    observer: &mut dyn RunObserver,
+    sink: &mut dyn TraceSink,
+) -> anyhow::Result<Simulated> {
     let simulated_s = sim.duration();
     let mut ranging = Ranging {
         inner: sink,
@@ -512,10 +523,9 @@ impl RunObserver for Progress<'_> {
 /// then writes the other files and swaps the directory in.
 pub fn run(args: SimulateArgs, ui: &Ui) -> anyhow::Result<()> {
     let sets = args.overrides.assignments()?;
-    let resolved = Resolved::load(&args.scenario, &sets)?;
-    let sim = resolved.build()?;
+    // One build: it validates, sizes the progress bar and runs.
+    let (resolved, sim) = Resolved::load_built(&args.scenario, &sets)?;
     let (duration, work) = (sim.duration(), sim.integration_steps());
-    drop(sim);
     let out = OutputDir::begin(&args.out)?;
     let mut trace = TraceFile::create(&out, "trace.csv")?;
     let bar = if work > LONG_RUN_STEPS {
@@ -527,7 +537,7 @@ pub fn run(args: SimulateArgs, ui: &Ui) -> anyhow::Result<()> {
         bar: &bar,
         samples: 0,
     };
-    let done = simulate_into(resolved, &mut progress, &mut trace);
+    let done = simulate_built(resolved, sim, &mut progress, &mut trace);
     bar.finish_and_clear();
     let mut done = done?;
     // `wall_s` times the simulation, as for a run whose trace is kept in memory.

@@ -1,0 +1,56 @@
+//! `dh simulate` builds the scenario once: a large valve's tables (hundreds of MB at the
+//! layout limits) are built for the validation and used for the run, not built again
+//! (three builds took 1.33 s of a 4-ms run with 4 x 11-bit valves, one takes 0.46 s).
+
+mod common;
+use common::{in_process as dh, simulate_in_process, write_scenario};
+
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use dh_core::{ControlContext, ForceController, ForceControllerConfig, Result};
+use serde::{Deserialize, Serialize};
+
+static BUILDS: AtomicUsize = AtomicUsize::new(0);
+
+/// The paper's search, counting its builds.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct Counted {
+    inner: Box<dyn ForceControllerConfig>,
+}
+
+#[typetag::serde(name = "test_counted_controller")]
+impl ForceControllerConfig for Counted {
+    fn build(&self, ctx: &ControlContext<'_>) -> Result<Box<dyn ForceController>> {
+        BUILDS.fetch_add(1, Ordering::SeqCst);
+        self.inner.build(ctx)
+    }
+}
+
+#[test]
+fn simulate_builds_the_scenario_once() {
+    let mut doc: toml::Table =
+        toml::from_str(dh_cli::scenario::builtin("paper-250kg").unwrap().text).unwrap();
+    let inner = doc.remove("controller").unwrap();
+    let mut controller = toml::Table::new();
+    controller.insert("type".into(), "test_counted_controller".into());
+    controller.insert("inner".into(), inner);
+    doc.insert("controller".into(), controller.into());
+    let mut run = toml::Table::new();
+    run.insert("duration".into(), 0.01.into());
+    doc.insert("run".into(), run.into());
+    let dir = std::env::temp_dir().join(format!("dh-one-build-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = write_scenario(&dir, "counted", &doc);
+    BUILDS.store(0, Ordering::SeqCst);
+    assert_eq!(
+        simulate_in_process(&file, &dir.join("out")),
+        ExitCode::SUCCESS
+    );
+    assert_eq!(BUILDS.load(Ordering::SeqCst), 1);
+    // The check alone builds it once too.
+    BUILDS.store(0, Ordering::SeqCst);
+    assert_eq!(dh(&["scenario", "check", &file]), ExitCode::SUCCESS);
+    assert_eq!(BUILDS.load(Ordering::SeqCst), 1);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
