@@ -47,10 +47,17 @@ fn root() -> PathBuf {
 
 /// Runs `python3 tests/independent/SCRIPT ARGS` and returns its `ORACLE {json}` line.
 fn oracle(script: &str, args: &[&str]) -> Value {
+    last_line(script, args, "ORACLE ")
+}
+
+/// Runs `python3 tests/independent/SCRIPT ARGS` and returns its line `TAG{json}`.
+fn last_line(script: &str, args: &[&str], tag: &str) -> Value {
     let path = root().join("tests/independent").join(script);
     let out = Command::new("python3")
         .arg(&path)
         .args(args)
+        // The binary of the test profile: `compare` may call it a debug build.
+        .env("AUDIT_DEBUG_BUILD", "any")
         // No __pycache__ in the source tree.
         .env("PYTHONDONTWRITEBYTECODE", "1")
         .output()
@@ -71,8 +78,8 @@ fn oracle(script: &str, args: &[&str]) -> Value {
     );
     let line = stdout
         .lines()
-        .find_map(|l| l.strip_prefix("ORACLE "))
-        .unwrap_or_else(|| panic!("no ORACLE line from {script}:\n{stdout}\n{stderr}"));
+        .find_map(|l| l.strip_prefix(tag))
+        .unwrap_or_else(|| panic!("no {tag}line from {script}:\n{stdout}\n{stderr}"));
     serde_json::from_str(line).unwrap_or_else(|e| panic!("{script}'s ORACLE line: {e}: {line}"))
 }
 
@@ -461,4 +468,34 @@ fn the_switching_penalty_counts_the_valves_the_command_switches() {
             "fault_handling.wear_levelling=true",
         ]),
     );
+}
+
+/// `audit.py` (an outsider's audit of every command's numbers and files against the docs
+/// and against `dh simulate` of each run: compare, sweep, merge, faults, reproduce --quick,
+/// bode, robust) finds nothing, and checks what it says it checks.
+#[test]
+fn every_command_s_numbers_agree_with_the_docs() {
+    let work = std::env::temp_dir().join(format!("dh-audit-{}", std::process::id()));
+    let v = last_line(
+        "audit.py",
+        &[env!("CARGO_BIN_EXE_dh"), work.to_str().unwrap()],
+        "AUDIT ",
+    );
+    let _ = std::fs::remove_dir_all(&work);
+    let findings = v["findings"].as_array().expect("a findings list");
+    assert!(findings.is_empty(), "audit.py found: {findings:#?}");
+    for command in [
+        "simulate",
+        "compare",
+        "sweep",
+        "merge",
+        "faults",
+        "reproduce",
+    ] {
+        let n = v["checked"][command].as_u64().unwrap_or(0);
+        assert!(
+            n >= 100,
+            "audit.py checked only {n} numbers of {command}: {v}"
+        );
+    }
 }

@@ -401,7 +401,12 @@ def audit_compare(a):
     c = load_json(os.path.join(d, "compare.json"))
     a.eq("variants", [v["name"] for v in c["variants"]], variants)
     a.eq("execution", c["execution"], "sequential")
-    a.eq("debug_build", c["debug_build"], False)
+    # A release binary is the one to audit by hand; the Rust test runs its test profile's
+    # binary and says so (AUDIT_DEBUG_BUILD=any: a boolean, either way).
+    if os.environ.get("AUDIT_DEBUG_BUILD") == "any":
+        a.eq("debug_build is a boolean", isinstance(c["debug_build"], bool), True)
+    else:
+        a.eq("debug_build", c["debug_build"], False)
     a.eq("overrides", c["overrides"], [f"run.duration={DUR}"])
     lines = {ln.split()[0]: ln.split() for ln in txt.splitlines()[2:] if ln.strip()}
     for v in c["variants"]:
