@@ -107,7 +107,9 @@ pub fn sig(x: f64, digits: usize) -> String {
     if x == 0.0 {
         return "0".to_owned();
     }
-    let mag = x.abs().log10().floor() as i32;
+    // The magnitude of the value as rounded: 0.9996 to 3 digits is 1.00, not 1.000.
+    let rounded = dh_core::error::round_significant(x, digits.max(1));
+    let mag = rounded.abs().log10().floor() as i32;
     if !(-4..=6).contains(&mag) {
         return format!("{:.*e}", digits.saturating_sub(1), x);
     }
@@ -148,6 +150,10 @@ mod tests {
         assert_eq!(sig(19006.1, 3), "19006");
         assert_eq!(sig(1.2e9, 3), "1.20e9");
         assert_eq!(sig(0.0, 3), "0");
+        // Rounding up to the next power of ten keeps the digits asked for.
+        assert_eq!(sig(0.9996, 3), "1.00");
+        assert_eq!(sig(9.9996, 3), "10.0");
+        assert_eq!(sig(-0.09996, 2), "-0.10");
         let t = table(&[("a".into(), "1".into()), ("long".into(), "2".into())]);
         assert_eq!(t, "  a     1\n  long  2");
     }
