@@ -32,6 +32,7 @@ pub mod pid;
 pub mod plant;
 pub mod pressure_dynamics;
 pub mod registry;
+pub mod reserved;
 pub mod sim;
 pub mod trace;
 pub mod trajectory;

@@ -259,24 +259,31 @@ fn the_printed_median_of_an_even_count_is_the_mean_of_the_middle_two() {
 #[test]
 fn a_path_with_every_valve_stuck_is_named() {
     let d = Dir::new();
-    let mut args = vec!["simulate", "binary-4x4-ncand", "--set", "run.duration=0.6"];
-    for f in [
-        "pa:0:stuck_closed@0.5",
-        "pa:1:stuck_closed@0.5",
-        "pa:2:stuck_closed@0.5",
-        "pa:3:stuck_closed@0.5",
-        "bt:0:stuck_open@0.5",
-    ] {
-        args.extend(["--fault", f]);
-    }
-    args.extend([
-        "--set",
-        "fault_handling.mode=known",
-        "--no-plots",
-        "--out",
+    // The printed summary of a short binary-4x4 run with `faults` under `known`.
+    let known = |faults: &[&str], out: &str| {
+        let mut args = vec!["simulate", "binary-4x4-ncand", "--set", "run.duration=0.6"];
+        for f in faults {
+            args.extend(["--fault", f]);
+        }
+        args.extend([
+            "--set",
+            "fault_handling.mode=known",
+            "--no-plots",
+            "--out",
+            out,
+        ]);
+        d.ok(&args)
+    };
+    let stdout = known(
+        &[
+            "pa:0:stuck_closed@0.5",
+            "pa:1:stuck_closed@0.5",
+            "pa:2:stuck_closed@0.5",
+            "pa:3:stuck_closed@0.5",
+            "bt:0:stuck_open@0.5",
+        ],
         "out/s",
-    ]);
-    let stdout = d.ok(&args);
+    );
     assert!(
         stdout.contains("path PA") && stdout.contains("every valve stuck closed: it cannot flow"),
         "{stdout}"
@@ -284,23 +291,15 @@ fn a_path_with_every_valve_stuck_is_named() {
     // BT has three healthy valves left: no row.
     assert!(!stdout.contains("path BT"), "{stdout}");
     // Slow valves are never commanded under `known`: with the rest stuck, nothing is left.
-    let mut args = vec!["simulate", "binary-4x4-ncand", "--set", "run.duration=0.6"];
-    for f in [
-        "at:0:slow@0.5",
-        "at:1:slow@0.5",
-        "at:2:slow@0.5",
-        "at:3:stuck_closed@0.5",
-    ] {
-        args.extend(["--fault", f]);
-    }
-    args.extend([
-        "--set",
-        "fault_handling.mode=known",
-        "--no-plots",
-        "--out",
+    let stdout = known(
+        &[
+            "at:0:slow@0.5",
+            "at:1:slow@0.5",
+            "at:2:slow@0.5",
+            "at:3:stuck_closed@0.5",
+        ],
         "out/t",
-    ]);
-    let stdout = d.ok(&args);
+    );
     assert!(
         stdout.contains("path AT") && stdout.contains("3 slow"),
         "{stdout}"

@@ -78,7 +78,6 @@ mod exhaustive;
 mod ncand;
 mod prune;
 mod realised;
-mod scratch;
 mod select;
 #[cfg(test)]
 mod switching_tests;

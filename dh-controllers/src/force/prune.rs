@@ -7,9 +7,9 @@ use dh_core::{Chamber, ChamberStep, Estimator};
 
 use super::bounds::{least_pair_costs, Buckets, Intervals};
 use super::exhaustive::all_pairs_min;
-use super::scratch::Scratch;
 use super::select::{may_reach, select_best, SideProblem, SideSelection};
 use super::{pair_cost, Sides};
+use dh_core::reserved::Reserved;
 
 /// Candidates kept per side by the eq 7 selection whose best pair gives the exhaustive
 /// search a first upper bound (at the first step, and where the last pair's is loose).
@@ -66,10 +66,10 @@ pub(super) struct PairPrune {
     select_b: SideSelection,
     /// Intervals of `y_a = -d_a = p_hatA A_A - F_ref` of the rows and of `f_b = p_hatB A_B`
     /// of the columns taking part in the first bounds.
-    y_lo: Scratch<f64>,
-    y_hi: Scratch<f64>,
-    f_lo: Scratch<f64>,
-    f_hi: Scratch<f64>,
+    y_lo: Reserved<f64>,
+    y_hi: Reserved<f64>,
+    f_lo: Reserved<f64>,
+    f_hi: Reserved<f64>,
     /// Lower bounds of the least eq 8 of those rows (A candidates) and columns (B
     /// candidates), and the partner that gave each (an index into the other list).
     least_a: Vec<f64>,
@@ -77,24 +77,24 @@ pub(super) struct PairPrune {
     least_b: Vec<f64>,
     arg_b: Vec<usize>,
     /// The rows and columns that may hold the optimum, ascending.
-    rows: Scratch<usize>,
-    cols: Scratch<usize>,
+    rows: Reserved<usize>,
+    cols: Reserved<usize>,
     /// Their exact terms: `y = -d` and weighted sizes of the rows, `f` and weighted sizes
     /// of the columns.
-    row_y: Scratch<f64>,
-    row_c: Scratch<f64>,
-    col_f: Scratch<f64>,
-    col_c: Scratch<f64>,
+    row_y: Reserved<f64>,
+    row_c: Reserved<f64>,
+    col_f: Reserved<f64>,
+    col_c: Reserved<f64>,
     /// Scratch: query intervals, bounds and partners, sort order, pair terms.
-    q_lo: Scratch<f64>,
-    q_hi: Scratch<f64>,
-    least: Scratch<f64>,
-    arg: Scratch<usize>,
+    q_lo: Reserved<f64>,
+    q_hi: Reserved<f64>,
+    least: Reserved<f64>,
+    arg: Reserved<usize>,
     order: Buckets,
     /// The rows and the columns as sites, all of them.
     sites_a: Buckets,
     sites_b: Buckets,
-    d: Scratch<f64>,
+    d: Reserved<f64>,
     /// The last pair chosen, whose exact cost is the next step's first `U`.
     last: Option<(usize, usize)>,
 }
@@ -105,28 +105,28 @@ impl PairPrune {
         Self {
             select_a: SideSelection::new(HEURISTIC_KEEP.min(na), na),
             select_b: SideSelection::new(HEURISTIC_KEEP.min(nb), nb),
-            y_lo: Scratch::with_capacity(na),
-            y_hi: Scratch::with_capacity(na),
-            f_lo: Scratch::with_capacity(nb),
-            f_hi: Scratch::with_capacity(nb),
+            y_lo: Reserved::with_capacity(na),
+            y_hi: Reserved::with_capacity(na),
+            f_lo: Reserved::with_capacity(nb),
+            f_hi: Reserved::with_capacity(nb),
             least_a: vec![0.0; na],
             arg_a: vec![0; na],
             least_b: vec![0.0; nb],
             arg_b: vec![0; nb],
-            rows: Scratch::with_capacity(na),
-            cols: Scratch::with_capacity(nb),
-            row_y: Scratch::with_capacity(na),
-            row_c: Scratch::with_capacity(na),
-            col_f: Scratch::with_capacity(nb),
-            col_c: Scratch::with_capacity(nb),
-            q_lo: Scratch::with_capacity(n),
-            q_hi: Scratch::with_capacity(n),
-            least: Scratch::with_capacity(n),
-            arg: Scratch::with_capacity(n),
+            rows: Reserved::with_capacity(na),
+            cols: Reserved::with_capacity(nb),
+            row_y: Reserved::with_capacity(na),
+            row_c: Reserved::with_capacity(na),
+            col_f: Reserved::with_capacity(nb),
+            col_c: Reserved::with_capacity(nb),
+            q_lo: Reserved::with_capacity(n),
+            q_hi: Reserved::with_capacity(n),
+            least: Reserved::with_capacity(n),
+            arg: Reserved::with_capacity(n),
             order: Buckets::new(n),
             sites_a: Buckets::new(na),
             sites_b: Buckets::new(nb),
-            d: Scratch::with_capacity(na),
+            d: Reserved::with_capacity(na),
             last: None,
         }
     }

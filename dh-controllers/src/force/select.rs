@@ -4,7 +4,7 @@
 
 use dh_core::{ChamberStep, DfcuTable, Estimator, SideCandidates};
 
-use super::scratch::Scratch;
+use dh_core::reserved::Reserved;
 
 /// Whether a candidate whose cost is at least `least` may still cost at most `bound`: a
 /// NaN bound is never ruled out.
@@ -132,7 +132,7 @@ pub struct SideSelection {
     pub(super) upper: Vec<f64>,
     pub(super) least: Vec<f64>,
     /// The candidates the bounds could not rule out, ascending.
-    pub(super) open: Scratch<usize>,
+    pub(super) open: Reserved<usize>,
     /// The candidates whose size term does not rule them out (warm start), ascending, in
     /// a prefix (one entry per candidate).
     sized: Vec<usize>,
@@ -158,7 +158,7 @@ impl SideSelection {
             lower: vec![0.0; n],
             upper: vec![0.0; n],
             least: vec![0.0; n],
-            open: Scratch::with_capacity(n),
+            open: Reserved::with_capacity(n),
             sized: vec![0; n],
             warm: vec![u64::MAX; n],
             groups: Groups::default(),

@@ -2,6 +2,7 @@
 //! around faults, and the circulating assignment (see the [module](super)).
 
 use super::DfcuConditions;
+use crate::reserved::Reserved;
 use crate::valve::DfcuTable;
 
 /// The size `b^T u` given to an opening that the valves realise exactly as an earlier
@@ -20,6 +21,33 @@ struct Ring {
     start: usize,
     open: usize,
     mask: u64,
+}
+
+impl Ring {
+    /// Where the open run starts when `m` of its valves are to be open next: closing some
+    /// closes the first ones of the run (its start moves on by as many); opening from all
+    /// closed starts one valve further on, so that the runs of open valves do not keep the
+    /// same boundaries (neighbours are told apart).
+    #[inline]
+    fn start_for(&self, m: usize) -> usize {
+        if m < self.open {
+            (self.start + self.open - m) % self.len
+        } else if self.open == 0 && m > 0 {
+            (self.start + 1) % self.len
+        } else {
+            self.start
+        }
+    }
+
+    /// The valve bits of the `m` members open from `start` on, cyclically.
+    #[inline]
+    fn open_bits(&self, members: &[usize], start: usize, m: usize) -> u64 {
+        let mut code = 0;
+        for k in 0..m {
+            code |= 1 << members[self.offset + (start + k) % self.len];
+        }
+        code
+    }
 }
 
 /// How the openings of one DFCU are realised by its physical valves: the paper assignment
@@ -168,17 +196,7 @@ impl DfcuRealisation {
         let mut code = paper & !self.ring_mask;
         for ring in self.rings.iter() {
             let m = (paper & ring.mask).count_ones() as usize;
-            // As `realise` moves the ring's start.
-            let start = if m < ring.open {
-                (ring.start + ring.open - m) % ring.len
-            } else if ring.open == 0 && m > 0 {
-                (ring.start + 1) % ring.len
-            } else {
-                ring.start
-            };
-            for k in 0..m {
-                code |= 1 << self.members[ring.offset + (start + k) % ring.len];
-            }
+            code |= ring.open_bits(&self.members, ring.start_for(m), m);
         }
         code
     }
@@ -195,17 +213,9 @@ impl DfcuRealisation {
         let mut code = paper & !self.ring_mask;
         for ring in self.rings.iter_mut() {
             let m = (paper & ring.mask).count_ones() as usize;
-            if m < ring.open {
-                ring.start = (ring.start + ring.open - m) % ring.len;
-            } else if ring.open == 0 && m > 0 {
-                // Opening from all closed: one valve further on, so that the runs of open
-                // valves do not keep the same boundaries (neighbours are told apart).
-                ring.start = (ring.start + 1) % ring.len;
-            }
+            ring.start = ring.start_for(m);
             ring.open = m;
-            for k in 0..m {
-                code |= 1 << self.members[ring.offset + (ring.start + k) % ring.len];
-            }
+            code |= ring.open_bits(&self.members, ring.start, m);
         }
         self.last = code;
         code
@@ -293,38 +303,6 @@ impl DfcuRealisation {
             });
             self.ring_mask |= mask;
         }
-    }
-}
-
-/// A `Vec` whose clone keeps its capacity (a plain `Vec` clone has only its length), so
-/// that a cloned realisation does not allocate where the original would not.
-#[derive(Debug, PartialEq)]
-struct Reserved<T>(Vec<T>);
-
-impl<T> Reserved<T> {
-    fn with_capacity(n: usize) -> Self {
-        Self(Vec::with_capacity(n))
-    }
-}
-
-impl<T: Clone> Clone for Reserved<T> {
-    fn clone(&self) -> Self {
-        let mut v = Vec::with_capacity(self.0.capacity());
-        v.extend_from_slice(&self.0);
-        Self(v)
-    }
-}
-
-impl<T> std::ops::Deref for Reserved<T> {
-    type Target = Vec<T>;
-    fn deref(&self) -> &Vec<T> {
-        &self.0
-    }
-}
-
-impl<T> std::ops::DerefMut for Reserved<T> {
-    fn deref_mut(&mut self) -> &mut Vec<T> {
-        &mut self.0
     }
 }
 

@@ -160,14 +160,10 @@ fn dh_fib_simulates_the_scenario_file_and_reports_the_plug_ins() {
 /// `dh-fib robust` analyses the PD loop's linear model: K_Pvel = kd, Kp = kp / kd.
 #[test]
 fn dh_fib_analyses_the_pd_loop() {
-    let grid = [
-        "--set",
-        "mass_points=2",
-        "--set",
-        "tau_points=2",
-        "--set",
-        "delay_points=2",
-    ];
+    // A small uncertainty grid, for speed: the 16 corners.
+    let grid: Vec<&str> = "--set mass_points=2 --set tau_points=2 --set delay_points=2"
+        .split(' ')
+        .collect();
     let out = dh_fib("robust", "robust", &grid);
     let text = std::fs::read_to_string(out.join("robust_config.toml")).unwrap();
     let config: toml::Table = toml::from_str(&text).unwrap();
