@@ -346,7 +346,9 @@ pub struct FaultsArgs {
     /// A built-in scenario name or a .toml / .json file, without faults.
     #[arg(default_value = "paper-250kg")]
     pub scenario: String,
-    /// The fault kinds, comma-separated: stuck_closed, stuck_open, degraded, slow.
+    /// The fault kinds, comma-separated: stuck_closed, stuck_open, degraded[=FLOW_FACTOR]
+    /// (default 0.5), slow[=DELAY_FACTOR] (default 3); e.g. `degraded=0.2,degraded=0.7`
+    /// maps two severities.
     #[arg(long, value_name = "KINDS", default_value = "stuck_closed,stuck_open")]
     pub kind: String,
     /// The handling modes, comma-separated: none, known, identify.

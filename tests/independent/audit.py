@@ -631,12 +631,20 @@ def check_fault_summary(a, label, s):
     a.close(f"{label} wear.max_over_mean", w["max_over_mean"], worst, 1e-12)
 
 
+def label_of(row):
+    """A faults.json run's kind as `--kind` gave it: `degraded=0.3` with its factor."""
+    factor = row.get("flow_factor", row.get("delay_factor"))
+    return row["kind"] if factor is None else f"{row['kind']}={factor:g}"
+
+
 def audit_faults(a):
     a.section = "faults"
     d = a.out("faults")
     scen, at = "binary-4x4-ncand", 0.55
     sets = ["run.duration=0.8"]
-    txt = a.dh_run(["faults", scen, "--kind", "stuck_closed,stuck_open,degraded",
+    # a kind with its factor (cli.md): the runs are the --fault runs with that factor
+    kinds = ["stuck_closed", "stuck_open", "degraded=0.3"]
+    txt = a.dh_run(["faults", scen, "--kind", ",".join(kinds),
                     "--handling", "none,known,identify", "--at", str(at), "--set", sets[0],
                     "--out", d])
     fj = load_json(os.path.join(d, "faults.json"))
@@ -650,7 +658,7 @@ def audit_faults(a):
             healthy[mode] = s
             label = f"healthy {mode}"
         else:
-            f = f"{r['path']}:{r['valve']}:{r['kind']}@{at}"
+            f = f"{r['path']}:{r['valve']}:{label_of(r)}@{at}"
             s, sd = a.simulate(scen, s_sets, [f])
             label = f"{f} {mode}"
             sf = s["faults"]["faults"][0]
@@ -671,13 +679,14 @@ def audit_faults(a):
         a.eq(f"{label} relative_max_error", r["relative_max_error"],
              s["metrics"]["max_position_error_m"] / h)
         a.eq(f"{label} error", r["error"], None)
+    a.eq("kinds", fj["kinds"], kinds)
     a.eq("valves", fj["valves"], {p: 4 for p in PATHS})
     a.eq("runs", len(runs), 3 + 3 * 3 * 16)
     # the printed table: range and median of the relative errors per kind and mode
-    for kind in ["stuck_closed", "stuck_open", "degraded"]:
+    for kind in kinds:
         for mode in ["none", "known", "identify"]:
             rel = sorted(r["relative_max_error"] for r in runs
-                         if r["kind"] == kind and r["handling"] == mode)
+                         if label_of(r) == kind and r["handling"] == mode)
             g = re.search(rf"{kind}, {mode}\s+error x healthy: (\S+) \.\.\. (\S+) \(median (\S+)\)",
                           txt)
             n = len(rel)
@@ -687,23 +696,23 @@ def audit_faults(a):
             a.shown(f"{kind}/{mode} median", g.group(3), med)
             if mode == "identify":
                 g = re.search(rf"{kind}, identify.*identified (\d+) of the (\d+)", txt)
-                sel = [r for r in runs if r["kind"] == kind and r["handling"] == mode]
+                sel = [r for r in runs if label_of(r) == kind and r["handling"] == mode]
                 a.eq(f"{kind}/identify found", int(g.group(1)),
                      sum(r["identification_delay_s"] is not None for r in sel))
                 a.eq(f"{kind}/identify effective", int(g.group(2)),
                      sum(r["fault_effective_at_s"] is not None for r in sel))
             # the heat map's labels
-            svg = open(os.path.join(d, f"heatmap-{kind}-{mode}.svg")).read()
+            svg = open(os.path.join(d, f"heatmap-{kind.replace('=', '-')}-{mode}.svg")).read()
             texts = [t for t in re.findall(r"<text[^>]*>([^<]*)</text>", svg)]
             for p in PATHS:
                 i = texts.index(p.upper())
                 for v in range(4):
-                    cell = next(r for r in runs if r["kind"] == kind and r["handling"] == mode
+                    cell = next(r for r in runs if label_of(r) == kind and r["handling"] == mode
                                 and r["path"] == p and r["valve"] == v)
                     a.shown(f"heatmap-{kind}-{mode}.svg {p} valve {v}", texts[i + 1 + v],
                             cell["relative_max_error"])
-    wholeness(a, d, ["faults.json"] + [f"heatmap-{k}-{m}.svg" for k in
-                                       ["stuck_closed", "stuck_open", "degraded"]
+    wholeness(a, d, ["faults.json"] + [f"heatmap-{k.replace('=', '-')}-{m}.svg" for k in
+                                       kinds
                                        for m in ["none", "known", "identify"]])
 
 

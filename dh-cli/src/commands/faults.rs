@@ -28,6 +28,14 @@ pub struct FaultRunRow {
     pub valve: Option<usize>,
     /// The fault's kind (`null` for a healthy run).
     pub kind: Option<FaultKind>,
+    /// The `degraded` fault's flow factor, where `--kind degraded=F` gave one (else absent:
+    /// the default, 0.5).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub flow_factor: Option<f64>,
+    /// The `slow` fault's delay factor, where `--kind slow=F` gave one (else absent: the
+    /// default, 3).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub delay_factor: Option<f64>,
     /// The handling mode.
     pub handling: FaultMode,
     /// The metrics, `null` if the run failed.
@@ -85,8 +93,8 @@ pub struct FaultsFile<'a> {
     pub scenario: &'a str,
     /// The onset of every fault (s).
     pub at_s: f64,
-    /// The kinds mapped.
-    pub kinds: &'a [FaultKind],
+    /// The kinds mapped, as `--kind` gave them (`degraded=0.3` with its factor).
+    pub kinds: Vec<String>,
     /// The handling modes mapped.
     pub handling: &'a [FaultMode],
     /// The number of valves of each path.
@@ -133,28 +141,72 @@ pub struct FaultsPlan {
     pub base: Resolved,
     /// The onset of every fault (s).
     pub at: f64,
-    /// The kinds.
-    pub kinds: Vec<FaultKind>,
+    /// The kinds, each with the factor `--kind` gave it.
+    pub kinds: Vec<MappedKind>,
     /// The modes.
     pub handling: Vec<FaultMode>,
     /// Valves per path.
     pub valves: PerPathCount,
 }
 
+/// A kind of fault the map runs on every valve, with the factor `--kind` gave it
+/// (`degraded=0.3`: the flow factor; `slow=5`: the delay factor), if any.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MappedKind {
+    /// The kind.
+    pub kind: FaultKind,
+    /// The kind's factor, `None` for its default (and for the kinds without one).
+    pub factor: Option<f64>,
+}
+
+impl MappedKind {
+    /// Parses `KIND[=FACTOR]`, as a `--fault`'s kind.
+    fn parse(text: &str) -> Result<Self, String> {
+        let (kind, factor) = ValveFault::parse_kind(text).map_err(|e| {
+            // Which of the list, where the kind's name alone does not say it.
+            if text.contains('=') {
+                format!("`{text}`: {e}")
+            } else {
+                e
+            }
+        })?;
+        Ok(Self { kind, factor })
+    }
+
+    /// As given: `degraded`, `degraded=0.3`.
+    pub fn label(&self) -> String {
+        match self.factor {
+            Some(f) => format!("{}={f}", self.kind.name()),
+            None => self.kind.name().to_owned(),
+        }
+    }
+
+    /// Its part of a file name: `degraded`, `degraded-0.3`.
+    pub fn file_part(&self) -> String {
+        self.label().replace('=', "-")
+    }
+
+    /// The fault of this kind on `valve` of `path` from `at` (s).
+    pub fn fault(&self, path: Path, valve: usize, at: f64) -> ValveFault {
+        ValveFault::new(path, valve, self.kind, at).with_factor(self.factor)
+    }
+
+    /// Whether `row` is a run of this kind.
+    fn is_of(&self, row: &FaultRunRow) -> bool {
+        row.kind == Some(self.kind) && row.flow_factor.or(row.delay_factor) == self.factor
+    }
+}
+
 /// Parses a comma-separated list with `parse`, naming `flag` and the choices on error.
 fn parse_list<T: PartialEq>(
     flag: &str,
     text: &str,
-    parse: impl Fn(&str) -> Option<T>,
+    parse: impl Fn(&str) -> Result<T, String>,
     choices: &str,
 ) -> anyhow::Result<Vec<T>> {
     let mut out = Vec::new();
     for part in text.split(',').map(str::trim).filter(|p| !p.is_empty()) {
-        let v = parse(part).ok_or_else(|| {
-            bad(format!(
-                "{flag}: unknown value `{part}`, expected one of {choices}"
-            ))
-        })?;
+        let v = parse(part).map_err(|e| bad(format!("{flag}: {e}")))?;
         if !out.contains(&v) {
             out.push(v);
         }
@@ -173,14 +225,18 @@ impl FaultsPlan {
         let kinds = parse_list(
             "--kind",
             kinds,
-            FaultKind::from_name,
-            "stuck_closed, stuck_open, degraded, slow",
+            MappedKind::parse,
+            "stuck_closed, stuck_open, degraded[=FLOW_FACTOR], slow[=DELAY_FACTOR]",
         )?;
+        let modes = "none, known, identify";
         let handling = parse_list(
             "--handling",
             handling,
-            FaultMode::from_name,
-            "none, known, identify",
+            |m| {
+                FaultMode::from_name(m)
+                    .ok_or_else(|| format!("unknown value `{m}`, expected one of {modes}"))
+            },
+            modes,
         )?;
         if !(at.is_finite() && at >= 0.0) {
             return Err(bad(format!(
@@ -202,6 +258,12 @@ impl FaultsPlan {
             pb: tables.pb.elements.len(),
             bt: tables.bt.elements.len(),
         };
+        for k in &kinds {
+            // The factors' ranges, before anything runs (a valve every DFCU has).
+            k.fault(Path::PA, 0, 0.0)
+                .validate(&tables)
+                .map_err(|e| bad(format!("--kind {}: {e}", k.label())))?;
+        }
         let plan = Self {
             base,
             at,
@@ -211,7 +273,7 @@ impl FaultsPlan {
         };
         for &mode in &plan.handling {
             // At the start, so that the build checks the rest and `--at` is named below.
-            let probe = plan.scenario(mode, Some(ValveFault::new(Path::PA, 0, plan.kinds[0], 0.0)));
+            let probe = plan.scenario(mode, Some(plan.kinds[0].fault(Path::PA, 0, 0.0)));
             let sim = probe.build().map_err(|e| {
                 let what = format!("scenario `{}`", plan.base.name);
                 if e.field() == Some("fault_handling.mode") {
@@ -251,11 +313,11 @@ impl FaultsPlan {
     fn runs(&self) -> Vec<(FaultMode, Option<ValveFault>)> {
         let mut runs: Vec<(FaultMode, Option<ValveFault>)> =
             self.handling.iter().map(|&m| (m, None)).collect();
-        for &kind in &self.kinds {
+        for kind in &self.kinds {
             for &mode in &self.handling {
                 for p in Path::ALL {
                     for v in 0..self.valves.get(p) {
-                        runs.push((mode, Some(ValveFault::new(p, v, kind, self.at))));
+                        runs.push((mode, Some(kind.fault(p, v, self.at))));
                     }
                 }
             }
@@ -327,6 +389,8 @@ fn run_one(plan: &FaultsPlan, mode: FaultMode, fault: Option<ValveFault>) -> Fau
         path: fault.map(|f| f.path.name().to_owned()),
         valve: fault.map(|f| f.valve),
         kind: fault.map(|f| f.kind),
+        flow_factor: fault.and_then(|f| f.flow_factor),
+        delay_factor: fault.and_then(|f| f.delay_factor),
         handling: mode,
         metrics: None,
         relative_max_error: None,
@@ -366,7 +430,7 @@ impl FaultMap {
             &FaultsFile {
                 scenario: &p.base.name,
                 at_s: p.at,
-                kinds: &p.kinds,
+                kinds: p.kinds.iter().map(MappedKind::label).collect(),
                 handling: &p.handling,
                 valves: p.valves,
                 overrides: p.base.sets.iter().map(|s| s.display()).collect(),
@@ -375,10 +439,10 @@ impl FaultMap {
                 runs: &self.runs,
             },
         )?;
-        for &kind in &p.kinds {
+        for kind in &p.kinds {
             for &mode in &p.handling {
                 o.add(
-                    format!("heatmap-{}-{}.svg", kind.name(), mode.name()),
+                    format!("heatmap-{}-{}.svg", kind.file_part(), mode.name()),
                     self.heat_map(kind, mode),
                 );
             }
@@ -387,7 +451,7 @@ impl FaultMap {
     }
 
     /// The relative errors of `kind` under `mode`, as `[path][valve]`.
-    fn grid(&self, kind: FaultKind, mode: FaultMode) -> Vec<Vec<Option<f64>>> {
+    fn grid(&self, kind: &MappedKind, mode: FaultMode) -> Vec<Vec<Option<f64>>> {
         Path::ALL
             .iter()
             .map(|&path| {
@@ -396,7 +460,7 @@ impl FaultMap {
                         self.runs
                             .iter()
                             .find(|r| {
-                                r.kind == Some(kind)
+                                kind.is_of(r)
                                     && r.handling == mode
                                     && r.valve == Some(v)
                                     && r.path.as_deref() == Some(path.name())
@@ -411,7 +475,7 @@ impl FaultMap {
     /// The heat map of `kind` under `mode`: paths down, valves across, each cell coloured
     /// by the max error relative to the healthy run (white at 1, red above, blue below)
     /// and labelled with it.
-    fn heat_map(&self, kind: FaultKind, mode: FaultMode) -> String {
+    fn heat_map(&self, kind: &MappedKind, mode: FaultMode) -> String {
         let grid = self.grid(kind, mode);
         let motion = self
             .runs
@@ -426,7 +490,7 @@ impl FaultMap {
         let title = format!(
             "{}: valve {} at {} s, handling {}: {what} / healthy run",
             self.plan.base.name,
-            kind.name(),
+            kind.label(),
             sig(self.plan.at, 3),
             mode.name()
         );
@@ -451,12 +515,12 @@ impl FaultMap {
             }
             rows.push((format!("healthy, {}", r.handling.name()), text));
         }
-        for &kind in &self.plan.kinds {
+        for kind in &self.plan.kinds {
             for &mode in &self.plan.handling {
                 let sel: Vec<&FaultRunRow> = self
                     .runs
                     .iter()
-                    .filter(|r| r.kind == Some(kind) && r.handling == mode)
+                    .filter(|r| kind.is_of(r) && r.handling == mode)
                     .collect();
                 let mut rel: Vec<f64> = sel.iter().filter_map(|r| r.relative_max_error).collect();
                 rel.sort_by(f64::total_cmp);
@@ -487,7 +551,7 @@ impl FaultMap {
                         "; identified {found} of the {effective} that changed the flow"
                     ));
                 }
-                rows.push((format!("{}, {}", kind.name(), mode.name()), text));
+                rows.push((format!("{}, {}", kind.label(), mode.name()), text));
             }
         }
         format!(

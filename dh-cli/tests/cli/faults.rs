@@ -306,3 +306,105 @@ fn a_path_with_every_valve_stuck_is_named() {
         "{stdout}"
     );
 }
+
+/// `--kind` takes a `--fault`'s factor, so a map can run several severities of one kind:
+/// each run is the `dh simulate --fault` of its valve with that factor.
+#[test]
+fn faults_maps_the_severities_asked_for() {
+    let d = Dir::new();
+    let common = ["--set", "run.duration=0.6", "--at", "0.4"];
+    let mut args = vec![
+        "faults",
+        "binary-4x4-ncand",
+        "--kind",
+        "degraded=0.1,degraded,slow=6",
+        "--handling",
+        "none",
+        "--out",
+        "m",
+    ];
+    args.extend(common);
+    let stdout = d.ok(&args);
+    assert!(stdout.contains("degraded=0.1, none"), "{stdout}");
+    let j = d.json("m/faults.json");
+    assert_eq!(
+        j["kinds"],
+        serde_json::json!(["degraded=0.1", "degraded", "slow=6"])
+    );
+    let runs = j["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 1 + 3 * 16);
+    let run = |kind: &str, factor: Option<(&str, f64)>, path: &str, valve: u64| {
+        runs.iter()
+            .find(|r| {
+                r["kind"] == kind
+                    && r["path"] == path
+                    && r["valve"] == valve
+                    && ["flow_factor", "delay_factor"]
+                        .iter()
+                        .all(|k| match factor {
+                            Some((f, v)) if f == *k => r[k] == v,
+                            _ => r.get(*k).is_none(),
+                        })
+            })
+            .unwrap_or_else(|| panic!("no run {kind} {factor:?} {path} {valve}"))
+    };
+    let error = |r: &serde_json::Value| r["metrics"]["max_position_error_m"].as_f64().unwrap();
+    // Each run is the simulation of its fault, factor included.
+    for (kind, factor, fault) in [
+        (
+            "degraded",
+            Some(("flow_factor", 0.1)),
+            "pa:3:degraded=0.1@0.4",
+        ),
+        ("degraded", None, "pa:3:degraded@0.4"),
+        ("slow", Some(("delay_factor", 6.0)), "pa:3:slow=6@0.4"),
+    ] {
+        let out = format!("s-{}", fault.replace([':', '=', '@'], "_"));
+        let mut sim = vec![
+            "simulate",
+            "binary-4x4-ncand",
+            "--fault",
+            fault,
+            "--no-plots",
+        ];
+        sim.extend(["--set", "run.duration=0.6", "--out", &out]);
+        d.ok(&sim);
+        let s = d.json(&format!("{out}/summary.json"));
+        assert_eq!(
+            error(run(kind, factor, "pa", 3)),
+            s["metrics"]["max_position_error_m"].as_f64().unwrap(),
+            "{fault}"
+        );
+    }
+    // The severity matters (else the factor was lost).
+    assert!((0..4).any(|v| {
+        error(run("degraded", Some(("flow_factor", 0.1)), "pa", v))
+            != error(run("degraded", None, "pa", v))
+    }));
+    for name in [
+        "heatmap-degraded-0.1-none.svg",
+        "heatmap-degraded-none.svg",
+        "heatmap-slow-6-none.svg",
+    ] {
+        assert!(d.text(&format!("m/{name}")).starts_with("<svg"), "{name}");
+    }
+    assert!(d
+        .text("m/heatmap-degraded-0.1-none.svg")
+        .contains("valve degraded=0.1 at"));
+    d.refuses(
+        &["faults", "--kind", "degraded=1.5"],
+        &["--kind degraded=1.5", "flow_factor", "[0, 1)"],
+    );
+    d.refuses(
+        &["faults", "--kind", "slow=0.5"],
+        &["--kind slow=0.5", "delay_factor", ">= 1"],
+    );
+    d.refuses(
+        &["faults", "--kind", "stuck_open,stuck_closed=0.3"],
+        &["--kind", "`stuck_closed=0.3`", "takes no factor"],
+    );
+    d.refuses(
+        &["faults", "--kind", "degraded=half"],
+        &["--kind", "`degraded=half`", "not a number"],
+    );
+}

@@ -189,30 +189,42 @@ impl ValveFault {
         let valve: usize = valve
             .parse()
             .map_err(|_| format!("`{text}`: the valve `{valve}` is not a 0-based index; {form}"))?;
-        let (kind, factor) = split_number(kind, '=', |f| {
-            format!("`{text}`: the factor `{f}` is not a number")
-        })?;
+        let (kind, factor) = Self::parse_kind(kind).map_err(|e| format!("`{text}`: {e}"))?;
+        Ok(Self::new(path, valve, kind, at).with_factor(factor))
+    }
+
+    /// Parses the `KIND[=FACTOR]` part of the command-line form (`stuck_closed`,
+    /// `degraded=0.3`, `slow=5`): the kind and the factor given, if any (a `degraded`
+    /// fault's `flow_factor`, a `slow` one's `delay_factor`; another kind takes none).
+    /// Checks the syntax only, as [`parse`](Self::parse).
+    pub fn parse_kind(text: &str) -> std::result::Result<(FaultKind, Option<f64>), String> {
+        let (kind, factor) =
+            split_number(text, '=', |f| format!("the factor `{f}` is not a number"))?;
         let kind = kind.trim();
         let kind = FaultKind::from_name(kind).ok_or_else(|| {
             format!(
-                "`{text}`: unknown kind `{kind}`, expected one of stuck_closed, stuck_open, \
-                 degraded, slow"
+                "unknown kind `{kind}`, expected one of stuck_closed, stuck_open, degraded, slow"
             )
         })?;
-        let mut fault = Self::new(path, valve, kind, at);
         match (kind, factor) {
-            (_, None) => {}
-            (FaultKind::Degraded, f) => fault.flow_factor = f,
-            (FaultKind::Slow, f) => fault.delay_factor = f,
-            (k, Some(_)) => {
-                return Err(format!(
-                    "`{text}`: a `{}` fault takes no factor (only degraded=FLOW_FACTOR and \
-                     slow=DELAY_FACTOR do)",
-                    k.name()
-                ))
-            }
+            (FaultKind::Degraded | FaultKind::Slow, _) | (_, None) => Ok((kind, factor)),
+            (k, Some(_)) => Err(format!(
+                "a `{}` fault takes no factor (only degraded=FLOW_FACTOR and \
+                 slow=DELAY_FACTOR do)",
+                k.name()
+            )),
         }
-        Ok(fault)
+    }
+
+    /// This fault with `factor` as its kind's factor (`flow_factor` of a `degraded` fault,
+    /// `delay_factor` of a `slow` one; ignored for the other kinds, which have none).
+    pub fn with_factor(mut self, factor: Option<f64>) -> Self {
+        match self.kind {
+            FaultKind::Degraded => self.flow_factor = factor,
+            FaultKind::Slow => self.delay_factor = factor,
+            FaultKind::StuckClosed | FaultKind::StuckOpen => {}
+        }
+        self
     }
 
     /// The flow factor of a `degraded` fault (1 for the other kinds).
