@@ -81,6 +81,7 @@ pub mod plot;
 pub mod report;
 pub mod scenario;
 pub mod stats;
+pub mod timing;
 pub mod ui;
 
 /// Runs the `dh` command line from [`std::env::args_os`] and returns its exit status: what

@@ -23,7 +23,7 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use dh_core::{Measurements, Metrics, RunObserver, RunSettings, Scenario, ValveCommand};
+use dh_core::Metrics;
 
 use crate::cli::CompareArgs;
 use crate::diagnostics::Report;
@@ -35,6 +35,7 @@ use crate::scenario::Resolved;
 use crate::ui::{sig, Ui};
 
 use super::simulate::{simulate_into, RunInfo, Simulated};
+pub use crate::timing::{control_samples, StepTimer, StepTimes};
 
 /// One scenario to compare.
 #[derive(Debug, Clone)]
@@ -93,116 +94,6 @@ pub fn variants<S: AsRef<str>>(sources: &[S], sets: &[Assignment]) -> anyhow::Re
     Ok(out)
 }
 
-/// The number of force-controller steps a run of `run` settings over `duration` seconds
-/// makes: one every `sample_time`, the first at t = 0.
-pub fn control_samples(run: &RunSettings, duration: f64) -> usize {
-    let sensor_steps = (duration / run.sensor_period).round().max(0.0) as usize;
-    let every = (run.sample_time / run.sensor_period).round().max(1.0) as usize;
-    sensor_steps / every + 1
-}
-
-/// Times each force-controller step of a run (a [`RunObserver`]): the wall-clock time from
-/// [`before_step`](RunObserver::before_step) to [`after_step`](RunObserver::after_step).
-#[derive(Debug, Clone, Default)]
-pub struct StepTimer {
-    started: Option<Instant>,
-    samples_ns: Vec<u64>,
-}
-
-impl StepTimer {
-    /// A timer with room for `samples` steps: recording them allocates nothing.
-    pub fn with_capacity(samples: usize) -> Self {
-        Self {
-            started: None,
-            samples_ns: Vec::with_capacity(samples),
-        }
-    }
-
-    /// A timer with room for every control sample of a run of `scenario` (built with its
-    /// run settings and duration).
-    pub fn for_scenario(scenario: &Scenario) -> Self {
-        let duration = scenario
-            .run
-            .duration
-            .unwrap_or_else(|| scenario.trajectory.duration());
-        Self::with_capacity(control_samples(&scenario.run, duration))
-    }
-
-    /// The recorded step times (ns), in run order.
-    pub fn samples_ns(&self) -> &[u64] {
-        &self.samples_ns
-    }
-
-    /// Median, 99th percentile and maximum of the recorded times.
-    pub fn times(&self) -> StepTimes {
-        StepTimes::of(&self.samples_ns)
-    }
-}
-
-impl RunObserver for StepTimer {
-    fn before_step(&mut self, _: &Measurements, _: f64) {
-        self.started = Some(Instant::now());
-    }
-
-    fn after_step(&mut self, _: &Measurements, _: f64, _: &ValveCommand) {
-        let end = Instant::now();
-        if let Some(start) = self.started.take() {
-            let ns = end.duration_since(start).as_nanos();
-            self.samples_ns.push(u64::try_from(ns).unwrap_or(u64::MAX));
-        }
-    }
-}
-
-/// Statistics of the force controller's step times, in microseconds (`step_time_us` of
-/// `compare.json`). With no sample every time is NaN (`null` in JSON).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct StepTimes {
-    /// The median (the mean of the two middle times for an even count).
-    #[serde(rename = "median")]
-    pub median_us: f64,
-    /// The 99th percentile, nearest rank: the smallest time that at least 99 % of the steps
-    /// do not exceed.
-    #[serde(rename = "p99")]
-    pub p99_us: f64,
-    /// The longest step.
-    #[serde(rename = "max")]
-    pub max_us: f64,
-    /// Number of steps timed.
-    pub samples: usize,
-}
-
-impl StepTimes {
-    /// The statistics of `samples_ns` (nanoseconds, any order).
-    pub fn of(samples_ns: &[u64]) -> Self {
-        let mut s = samples_ns.to_vec();
-        s.sort_unstable();
-        let n = s.len();
-        // Divided, not multiplied by 1e-3: 7201 ns reads 7.201, not 7.2010000000000005.
-        let us = |ns: u64| ns as f64 / 1e3;
-        if n == 0 {
-            return Self {
-                median_us: f64::NAN,
-                p99_us: f64::NAN,
-                max_us: f64::NAN,
-                samples: 0,
-            };
-        }
-        let median_us = if n % 2 == 1 {
-            us(s[n / 2])
-        } else {
-            (s[n / 2 - 1] as f64 + s[n / 2] as f64) / 2e3
-        };
-        // Nearest rank: ceil(0.99 n), 1-based.
-        let rank = (99 * n).div_ceil(100).max(1);
-        Self {
-            median_us,
-            p99_us: us(s[rank - 1]),
-            max_us: us(s[n - 1]),
-            samples: n,
-        }
-    }
-}
-
 /// One variant's run.
 #[derive(Debug, Clone)]
 pub struct Compared {
@@ -230,13 +121,17 @@ pub fn compare(variants: Vec<Variant>) -> anyhow::Result<Comparison> {
     let t0 = Instant::now();
     let mut out = Vec::with_capacity(variants.len());
     for v in variants {
-        let mut timer = StepTimer::for_scenario(&v.resolved.scenario);
-        // The trace is not wanted: only the metrics and the step times.
-        let simulated = simulate_into(v.resolved, &mut timer, &mut dh_core::trace::Discard)?;
+        // The trace is not wanted: only the metrics and the step times (every run times
+        // its steps).
+        let simulated = simulate_into(
+            v.resolved,
+            &mut crate::timing::Unobserved,
+            &mut dh_core::trace::Discard,
+        )?;
         out.push(Compared {
             source: v.source,
+            step_times: simulated.step_times,
             simulated,
-            step_times: timer.times(),
         });
     }
     Ok(Comparison {
@@ -483,12 +378,37 @@ pub fn run(args: CompareArgs, ui: &Ui) -> anyhow::Result<()> {
     let out = crate::output_dir::OutputDir::begin(&args.out)?;
     let done = compare(variants)?;
     out.finish(&done.outputs(!args.no_plots)?, ui, done.table())?;
+    for v in &done.variants {
+        if let Some(w) = v.simulated.real_time_warning() {
+            crate::ui::eprint_line(&w);
+        }
+    }
     Ok(())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_median_step_longer_than_the_sample_time_is_warned_of() {
+        let sets = crate::scenario::parse_sets(&["run.duration=0.02"]).unwrap();
+        let v = variants(&["binary-4x4-ncand", "paper-250kg"], &sets).unwrap();
+        let mut c = compare(v).unwrap();
+        let s = &mut c.variants[0].simulated;
+        // 4 ms sample time: a median of 3.9 ms keeps up, one of 4.1 ms does not.
+        s.step_times = StepTimes::of(&[3_900_000; 5]);
+        assert_eq!(s.real_time_warning(), None);
+        s.step_times = StepTimes::of(&[4_100_000; 5]);
+        let w = s.real_time_warning().unwrap();
+        for needle in ["binary-4x4-ncand", "4.10 ms", "run.sample_time (4.00 ms)"] {
+            assert!(w.contains(needle), "{needle} in {w}");
+        }
+        // Every run is timed: one step per control sample, t = 0 included.
+        assert_eq!(c.variants[1].simulated.step_times.samples, 6);
+        let summary = serde_json::to_value(c.variants[1].simulated.summary()).unwrap();
+        assert_eq!(summary["step_time_us"]["samples"], 6);
+    }
 
     #[test]
     fn a_lone_long_step_is_called_preemption() {
@@ -521,18 +441,6 @@ mod tests {
             serde_json::to_value(none).unwrap()["median"],
             serde_json::Value::Null
         );
-    }
-
-    #[test]
-    fn the_timer_is_sized_for_every_control_sample() {
-        let r = crate::scenario::load("paper-250kg", &["run.duration=0.2"]).unwrap();
-        let mut timer = StepTimer::for_scenario(&r.scenario);
-        let capacity = timer.samples_ns.capacity();
-        let mut sim = r.build().unwrap();
-        sim.run_observed(&mut timer).unwrap();
-        assert_eq!(timer.samples_ns().len(), 51);
-        assert_eq!(capacity, 51, "no reallocation during the run");
-        assert_eq!(timer.samples_ns.capacity(), capacity);
     }
 
     #[test]

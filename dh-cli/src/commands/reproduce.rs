@@ -616,6 +616,8 @@ pub fn table(rows: &[Row]) -> String {
 fn tracking_summary(s: &Simulated) -> Summary {
     Summary {
         diagnostics: None,
+        // Timed while the other tracking run shared the machine.
+        step_time_us: None,
         ..s.summary()
     }
 }

@@ -37,6 +37,10 @@ pub struct Summary {
     pub metrics: Metrics,
     /// Simulated and wall-clock time.
     pub run: RunInfo,
+    /// The force controller's step times on this machine (us; as `compare.json`); left out
+    /// of the tracking summaries of `results.json`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub step_time_us: Option<StepTimes>,
     /// The `--set` overrides applied, as `KEY=VALUE`.
     pub overrides: Vec<String>,
     /// What each plug-in reported, by slot, with its `type` (see [`crate::diagnostics`]);
@@ -61,6 +65,8 @@ pub struct Simulated {
     pub result: TrackingResult,
     /// Timing.
     pub run: RunInfo,
+    /// The force controller's step times (every run is timed, see [`crate::timing`]).
+    pub step_times: StepTimes,
     /// What the plug-ins reported at the end of the run.
     pub diagnostics: RunDiagnostics,
     /// The chamber pressures' ranges over the recorded rows.
@@ -111,10 +117,7 @@ impl TraceSink for Ranging<'_> {
     }
 }
 
-/// The observer that watches nothing.
-struct Unobserved;
-
-impl RunObserver for Unobserved {}
+use crate::timing::{StepTimer, StepTimes, Timed, Unobserved};
 
 /// Builds and runs `resolved` (validated, e.g. by [`crate::scenario::load`]): what
 /// `dh simulate` computes before it writes its files ([`Simulated::outputs`]).
@@ -166,8 +169,13 @@ pub fn simulate_built(
         inner: sink,
         ranges: PressureRanges::default(),
     };
+    let mut timer = StepTimer::for_scenario(&resolved.scenario);
+    let mut timed = Timed {
+        inner: observer,
+        timer: &mut timer,
+    };
     let t0 = Instant::now();
-    sim.run_into(observer, &mut ranging)
+    sim.run_into(&mut timed, &mut ranging)
         .map_err(|e| dh_error(&format!("scenario `{}`", resolved.name), e))?;
     let wall_s = t0.elapsed().as_secs_f64();
     Ok(Simulated {
@@ -182,6 +190,7 @@ pub fn simulate_built(
             simulated_s,
             wall_s,
         },
+        step_times: timer.times(),
         diagnostics: sim.diagnostics(),
         pressures: ranging.ranges,
         resolved,
@@ -196,6 +205,7 @@ impl Simulated {
             scenario: self.resolved.name.clone(),
             metrics: self.result.metrics.clone(),
             run: self.run,
+            step_time_us: Some(self.step_times),
             overrides: self.resolved.sets.iter().map(|s| s.display()).collect(),
             diagnostics: Some(self.diagnostics_report()),
             faults: (!self.faults.is_empty()).then(|| self.faults.clone()),
@@ -274,6 +284,7 @@ impl Simulated {
         ));
         rows.push(("valve switches".to_owned(), crate::energy::switches(m)));
         rows.extend(crate::energy::rows(m));
+        rows.push(("controller step".to_owned(), self.step_time_text()));
         if !self.faults.is_empty() {
             rows.extend(fault_rows(&self.faults));
         }
@@ -284,6 +295,54 @@ impl Simulated {
             sig(self.run.wall_s, 3),
             table(&rows)
         )
+    }
+}
+
+impl Simulated {
+    /// The force controller's step times against the sample time, e.g. `median 3.31 us, p99
+    /// 9.80 us, max 21.4 us (sample time 4.00 ms)`.
+    fn step_time_text(&self) -> String {
+        let t = &self.step_times;
+        let debug = if cfg!(debug_assertions) {
+            ", a debug build"
+        } else {
+            ""
+        };
+        format!(
+            "median {}, p99 {}, max {} (sample time {}{debug})",
+            duration_text(t.median_us * 1e-6),
+            duration_text(t.p99_us * 1e-6),
+            duration_text(t.max_us * 1e-6),
+            duration_text(self.resolved.scenario.run.sample_time)
+        )
+    }
+
+    /// A warning when the force controller's median step is longer than the sample time:
+    /// the layout and search do not run in real time on this machine.
+    pub fn real_time_warning(&self) -> Option<String> {
+        let ts = self.resolved.scenario.run.sample_time;
+        let median_s = self.step_times.median_us * 1e-6;
+        (median_s > ts).then(|| {
+            format!(
+                "warning: scenario `{}`: the force controller's median step ({}) is \
+                 longer than run.sample_time ({}): it does not run in real time on this \
+                 machine (docs/controllers.md, \"Cost per step\")",
+                self.resolved.name,
+                duration_text(median_s),
+                duration_text(ts)
+            )
+        })
+    }
+}
+
+/// `seconds` to 3 digits in us below 1 ms, else in ms below 1 s, else in s.
+fn duration_text(seconds: f64) -> String {
+    if seconds < 1e-3 {
+        format!("{} us", sig(seconds * 1e6, 3))
+    } else if seconds < 1.0 {
+        format!("{} ms", sig(seconds * 1e3, 3))
+    } else {
+        format!("{} s", sig(seconds, 3))
     }
 }
 
@@ -548,6 +607,9 @@ pub fn run(args: SimulateArgs, ui: &Ui) -> anyhow::Result<()> {
     let dir = out.dir().to_path_buf();
     out.commit()?;
     ui.say(done.table());
+    if let Some(w) = done.real_time_warning() {
+        crate::ui::eprint_line(&w);
+    }
     // trace.csv is in place already.
     ui.say(format!(
         "wrote {} files to {}",
