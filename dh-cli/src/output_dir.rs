@@ -122,12 +122,32 @@ pub fn install_signal_cleanup() {
                 .spawn(move || {
                     if let Some(signal) = signals.forever().next() {
                         let mut reg = registry();
+                        let unfinished = !reg.dirs.is_empty();
                         clean_up(&mut reg);
+                        // A batch log says why the run stopped.
+                        crate::ui::eprint_line(&stopped_message(signal, unfinished));
                         std::process::exit(128 + signal);
                     }
                 });
         });
     }
+}
+
+/// The line printed when a signal stops `dh`: which signal, and what became of an output
+/// being written (`unfinished`: it was removed; a previous output there is unchanged).
+fn stopped_message(signal: i32, unfinished: bool) -> String {
+    let name = match signal {
+        1 => "SIGHUP".to_owned(),
+        2 => "SIGINT".to_owned(),
+        15 => "SIGTERM".to_owned(),
+        n => format!("signal {n}"),
+    };
+    let what = if unfinished {
+        "the unfinished output was removed; a previous output at --out is unchanged"
+    } else {
+        "no unfinished output was left (an output already in place is complete)"
+    };
+    format!("dh: stopped by {name} (exit {}): {what}", 128 + signal)
 }
 
 /// What is at the place of an output directory.

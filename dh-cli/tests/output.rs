@@ -408,6 +408,11 @@ fn sigterm_leaves_the_old_or_the_new_directory() {
             "{delay:?}: {status:?} {}",
             String::from_utf8_lossy(&out.stderr)
         );
+        if status.code() == Some(143) {
+            // A batch log says why the run stopped.
+            let err = String::from_utf8_lossy(&out.stderr);
+            assert!(err.contains("dh: stopped by SIGTERM (exit 143)"), "{err}");
+        }
         let dir: PathBuf = d.path().join("out");
         let who = run_of(&dir);
         let svgs = names(&dir).iter().filter(|n| n.ends_with(".svg")).count();
