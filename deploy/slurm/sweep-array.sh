@@ -4,6 +4,7 @@
 #
 # Usage:
 #   deploy/slurm/sweep-array.sh SHARDS OUTDIR SWEEP-ARGUMENTS...
+#   deploy/slurm/sweep-array.sh --status OUTDIR
 #
 # Example (a 41 x 8 grid in 8 shards):
 #   deploy/slurm/sweep-array.sh 8 /shared/sweeps/robust paper-250kg \
@@ -15,12 +16,29 @@
 #   2. a job `dh-merge` with --dependency=afterok on the array (and --kill-on-invalid-dep,
 #      so that it is cancelled if a task fails), which runs
 #        dh -q merge OUTDIR/shard-1 ... OUTDIR/shard-SHARDS --out OUTDIR/sweep
-# and prints the two job ids. Logs go to OUTDIR/logs/. OUTDIR must be on a file system that
-# every node sees; it must not hold the files of an earlier submission.
+# and prints the two job ids. Logs go to OUTDIR/logs/ (appended to on a resubmission); the
+# submission is recorded in OUTDIR/submission and the job ids in OUTDIR/logs/jobs. OUTDIR
+# must be on a file system that every node sees.
+#
+# Resuming: a shard writes its files only when it has finished (a task killed at its time
+# limit, cancelled or lost with its node keeps nothing of its runs), and the merge is then
+# cancelled. Run the same command again, with the same SHARDS, OUTDIR and arguments: it
+# submits only the shards without a finished OUTDIR/shard-K/sweep.json, then the merge (or
+# the merge alone). Refused: an OUTDIR of another submission (other SHARDS or arguments),
+# not made by this script, or with jobs of its own still pending or running; an OUTDIR
+# whose OUTDIR/sweep is already merged is left alone. Size the shards so that one fits its
+# time limit with room to spare (see docs/cli.md, "On a cluster").
+#
+# --status OUTDIR prints which shards are finished, whether the merge is, and which of the
+# submission's jobs are still in the queue.
 #
 # A shard some of whose runs failed (dh exits 1 after writing its files; the rows hold the
-# errors) counts as a success here, so that the merge runs; the merge then exits 1 too. Bad
-# input (dh exits 2) fails every task alike, and the merge is cancelled.
+# errors) counts as a success here, so that the merge runs; the merge then exits 1 too (job
+# state FAILED, exit code 1, with OUTDIR/sweep written). Bad input (dh exits 2) fails every
+# task alike, and the merge is cancelled.
+#
+# The jobs run this script as `--task SHARDS OUTDIR SWEEP-ARGUMENTS...` (an array task: shard
+# SLURM_ARRAY_TASK_ID) and `--merge SHARDS OUTDIR`; these are not meant to be run by hand.
 #
 # Environment:
 #   DH            the dh binary (default: `dh` on PATH); the same path on every node
@@ -30,6 +48,36 @@
 set -euo pipefail
 
 dh=${DH:-dh}
+
+# The shards K in 1..$1 of directory $2 without a finished sweep.json, as an array
+# specification ("1-3,5"); empty if every shard is finished.
+unfinished() {
+    local shards=$1 out=$2 k spec="" first=0 last=0
+    for k in $(seq 1 "$shards"); do
+        [ -f "$out/shard-$k/sweep.json" ] && continue
+        if [ "$first" -gt 0 ] && [ "$k" -eq $((last + 1)) ]; then
+            last=$k
+            continue
+        fi
+        [ "$first" -gt 0 ] && spec="$spec,$(range "$first" "$last")"
+        first=$k last=$k
+    done
+    [ "$first" -gt 0 ] && spec="$spec,$(range "$first" "$last")"
+    echo "${spec#,}"
+}
+
+range() { if [ "$1" -eq "$2" ]; then echo "$1"; else echo "$1-$2"; fi; }
+
+# The jobs of the submission in $1 (OUTDIR/logs/jobs) that Slurm still holds as pending,
+# running or about to end, one "ID STATE" a line.
+active_jobs() {
+    local ids
+    ids=$(tr -s ' \n' ',,' <"$1/logs/jobs" 2>/dev/null | sed 's/^,//; s/,$//') || true
+    [ -n "$ids" ] || return 0
+    squeue -h -t all -j "$ids" -o '%i %T' 2>/dev/null |
+        awk '$2 ~ /^(PENDING|RUNNING|CONFIGURING|COMPLETING|SUSPENDED|REQUEUED|REQUEUE_FED|REQUEUE_HOLD|RESIZING|SIGNALING|STAGE_OUT|STOPPED)$/' ||
+        true
+}
 
 case "${1:-}" in
 --task)
@@ -52,7 +100,31 @@ case "${1:-}" in
     shards=$1 out=$2
     dirs=()
     for k in $(seq 1 "$shards"); do dirs+=("$out/shard-$k"); done
-    exec "$dh" -q merge "${dirs[@]}" --out "$out/sweep"
+    rc=0
+    "$dh" -q merge "${dirs[@]}" --out "$out/sweep" || rc=$?
+    if [ "$rc" -eq 0 ]; then
+        echo "merged into $out/sweep" >&2
+    elif [ "$rc" -eq 1 ] && [ -f "$out/sweep/sweep.json" ]; then
+        echo "merged into $out/sweep; some runs failed, see the error column of $out/sweep/sweep.csv" >&2
+    fi
+    exit "$rc"
+    ;;
+--status)
+    out=${2:?usage: $0 --status OUTDIR}
+    if [ ! -f "$out/submission" ]; then
+        echo "error: \`$out\` holds no submission of this script (no $out/submission)" >&2
+        exit 2
+    fi
+    read -r shards _ <"$out/submission"
+    todo=$(unfinished "$shards" "$out")
+    echo "submission: $(cat "$out/submission")"
+    finished=0
+    for k in $(seq 1 "$shards"); do [ -f "$out/shard-$k/sweep.json" ] && finished=$((finished + 1)); done
+    echo "shards finished: $finished of $shards${todo:+ (unfinished: $todo)}"
+    if [ -f "$out/sweep/sweep.json" ]; then echo "merged: $out/sweep"; else echo "merged: no"; fi
+    jobs=$(active_jobs "$out")
+    echo "jobs in the queue: ${jobs:-none}" | sed '2,$s/^/  /'
+    exit 0
     ;;
 esac
 
@@ -68,9 +140,33 @@ case "$shards" in
     exit 2
     ;;
 esac
+record=$(printf '%q ' "$shards" "$@")
+record=${record% }
+todo=1-$shards
 if [ -e "$out" ] && [ -n "$(ls -A "$out" 2>/dev/null)" ]; then
-    echo "error: OUTDIR \`$out\` is not empty: give each submission its own directory" >&2
-    exit 2
+    if [ ! -f "$out/submission" ]; then
+        echo "error: OUTDIR \`$out\` is not empty and holds no submission of this script (no \`submission\` file): give each sweep its own directory" >&2
+        exit 2
+    fi
+    if [ "$(cat "$out/submission")" != "$record" ]; then
+        echo "error: OUTDIR \`$out\` holds another sweep: \`$(cat "$out/submission")\`, not \`$record\`; give each sweep its own directory (the same SHARDS and arguments resume the one there)" >&2
+        exit 2
+    fi
+    jobs=$(active_jobs "$out")
+    if [ -n "$jobs" ]; then
+        echo "error: jobs of the submission into \`$out\` are still in the queue ($(echo "$jobs" | tr '\n' ',' | sed 's/,$//; s/,/, /g')): wait for them to end, or scancel them, before resuming" >&2
+        exit 2
+    fi
+    if [ -f "$out/sweep/sweep.json" ]; then
+        echo "nothing to do: $out/sweep is already merged"
+        exit 0
+    fi
+    todo=$(unfinished "$shards" "$out")
+    if [ -n "$todo" ]; then
+        echo "resuming $out: shards $todo of $shards to run, then the merge"
+    else
+        echo "resuming $out: every shard is finished, the merge to run"
+    fi
 fi
 mkdir -p "$out/logs"
 out=$(cd "$out" && pwd)
@@ -79,15 +175,26 @@ export DH=$dh
 cpus=${CPUS:-1}
 script=$(cd "$(dirname "$0")" && pwd)/$(basename "$0")
 read -r -a extra <<<"${SBATCH_ARGS:-}"
+echo "$record" >"$out/submission"
 
-array="1-$shards${MAX_PARALLEL:+%$MAX_PARALLEL}"
-sweep_job=$(sbatch --parsable "${extra[@]}" --job-name=dh-sweep --array="$array" \
-    --cpus-per-task="$cpus" --output="$out/logs/shard-%a.log" \
-    "$script" --task "$shards" "$out" "$@")
-sweep_job=${sweep_job%%;*}
-merge_job=$(sbatch --parsable "${extra[@]}" --job-name=dh-merge \
-    --dependency="afterok:$sweep_job" --kill-on-invalid-dep=yes \
-    --output="$out/logs/merge.log" \
+dependency=()
+sweep_job=""
+if [ -n "$todo" ]; then
+    sweep_job=$(sbatch --parsable "${extra[@]}" --job-name=dh-sweep \
+        --array="$todo${MAX_PARALLEL:+%$MAX_PARALLEL}" --cpus-per-task="$cpus" \
+        --open-mode=append --output="$out/logs/shard-%a.log" \
+        "$script" --task "$shards" "$out" "$@")
+    sweep_job=${sweep_job%%;*}
+    echo "$sweep_job" >>"$out/logs/jobs"
+    dependency=(--dependency="afterok:$sweep_job" --kill-on-invalid-dep=yes)
+fi
+merge_job=$(sbatch --parsable "${extra[@]}" --job-name=dh-merge "${dependency[@]}" \
+    --open-mode=append --output="$out/logs/merge.log" \
     "$script" --merge "$shards" "$out")
 merge_job=${merge_job%%;*}
-echo "submitted: sweep array $sweep_job ($shards shards), merge $merge_job -> $out/sweep"
+echo "$merge_job" >>"$out/logs/jobs"
+if [ -n "$sweep_job" ]; then
+    echo "submitted: sweep array $sweep_job (shards $todo of $shards), merge $merge_job -> $out/sweep"
+else
+    echo "submitted: merge $merge_job (every shard is finished) -> $out/sweep"
+fi
