@@ -24,8 +24,9 @@
 #
 # Every pod first checks /out/RUN/submission (written by the first pod to get there):
 # SHARDS and SWEEP_ARGS of another sweep there mean RUN was used before, and the pod stops
-# with exit 2 and an error naming RUN. Pod with completion index I (0-based) runs shard
-# K = I + 1:
+# with exit 2 and an error naming RUN (a RUN reused for the same sweep is not told apart:
+# its old shards and failure markers count as this submission's). Pod with completion
+# index I (0-based) runs shard K = I + 1:
 #   dh -q -j 1 sweep $SWEEP_ARGS --shard K/SHARDS --out /out/RUN/shard-K
 # A shard some of whose runs failed (dh exits 1 after writing its files, the rows hold the
 # errors) completes; bad input (exit 2) fails alike in every pod, and the Job at once (its
