@@ -108,6 +108,7 @@ spec:
               k=$((JOB_COMPLETION_INDEX + 1))
               out=$run/shard-$k
               rc=0
+              set -f    # SWEEP_ARGS is split at spaces, never expanded as a pattern
               dh -q -j 1 sweep $SWEEP_ARGS --shard "$k/$SHARDS" --out "$out" || rc=$?
               if [ "$rc" -eq 1 ] && [ -f "$out/sweep.json" ]; then
                 echo "shard $k/$SHARDS: some runs failed, see $out/sweep.csv" >&2
@@ -173,7 +174,7 @@ spec:
                   echo "giving up: a shard failed with exit 2, bad input (${bad#"$run"/}: $(cat "$bad")); see kubectl logs job/dh-sweep" >&2
                   exit 3
                 fi
-                failures=$(ls "$run/failed" | wc -l)
+                failures=$(find "$run/failed" -type f | wc -l)
                 if [ "$failures" -gt "$BACKOFF_LIMIT" ]; then
                   echo "giving up: $failures shard pods failed, more than BACKOFF_LIMIT $BACKOFF_LIMIT: the Job dh-sweep has failed; see $run/failed/ and kubectl describe job dh-sweep" >&2
                   exit 3
