@@ -31,6 +31,12 @@ const ENERGY_TOLERANCE: f64 = 1e-9;
 /// `A_A`).
 const CONTROLLER_TOLERANCE: f64 = 1e-9;
 
+/// Largest difference of a loopcheck.py column (the trajectory's value and rate, the
+/// velocity estimate, the force reference at and between controller samples) relative to
+/// its scale (positions: the stroke; velocities: 1 m/s; forces: (pS - pT) A_A; force
+/// rates: that over Ts). Measured: at most 1.1e-14; a misreading is 1e-4 or more.
+const LOOP_TOLERANCE: f64 = 1e-9;
+
 /// A choice that differs from the oracle's but whose cost, in the oracle's arithmetic, is
 /// within rounding of the least (`near_ties`, choicecheck.py) is allowed on at most this
 /// share of a run's controller samples; none has been seen. A real disagreement
@@ -136,6 +142,7 @@ fn check(scenario: &str, sets: &[&str], stepwise: bool, covers: &[&str]) -> Valu
     let r = oracle("replay.py", &replay_args);
     let c = oracle("ctrlcheck.py", &[out_s]);
     assert_choices_agree(scenario, sets, &oracle("choicecheck.py", &[out_s]));
+    assert_loop_agrees(scenario, sets, &oracle("loopcheck.py", &[out_s]), &[]);
     for (column, d) in numbers(&r, "trace") {
         assert!(
             d <= TRACE_TOLERANCE,
@@ -212,6 +219,89 @@ fn assert_choices_agree<'a>(scenario: &str, sets: &[&str], v: &'a Value) -> &'a 
     assert_eq!(n("duplicates_chosen"), 0, "{scenario} {sets:?}: {ch}");
     eprintln!("{scenario} {sets:?}: choice {ch}");
     ch
+}
+
+/// Asserts that loopcheck.py's `ORACLE` line `v` has every column within
+/// [`LOOP_TOLERANCE`] at every sample it compared, that it compared the force reference at
+/// some controller sample, and that each `covers` entry of its `coverage` is positive (or,
+/// for `"!name"`, zero). Returns the `columns` object.
+fn assert_loop_agrees<'a>(
+    scenario: &str,
+    sets: &[&str],
+    v: &'a Value,
+    covers: &[&str],
+) -> &'a Value {
+    let cols = v["columns"]
+        .as_object()
+        .unwrap_or_else(|| panic!("loopcheck.py: no columns in {v}"));
+    for (name, c) in cols {
+        let over = c["over"].as_u64().unwrap_or(u64::MAX);
+        let max = c["max_rel"].as_f64().unwrap_or(f64::INFINITY);
+        assert!(
+            over == 0 && max <= LOOP_TOLERANCE,
+            "{scenario} {sets:?}: {name} differs from the documented reading at {over} of {} \
+             samples (largest {max:e} of its scale; first: time, oracle, dh: {})",
+            c["samples"],
+            c["first"]
+        );
+    }
+    let samples = cols["force_reference_n"]["samples"].as_u64().unwrap_or(0);
+    assert!(
+        samples > 0,
+        "{scenario} {sets:?}: no controller sample: {v}"
+    );
+    for key in covers {
+        let (key, want_zero) = match key.strip_prefix('!') {
+            Some(k) => (k, true),
+            None => (*key, false),
+        };
+        let n = v["coverage"][key].as_u64().unwrap_or(0);
+        assert!(
+            (n == 0) == want_zero,
+            "{scenario} {sets:?}: coverage {key} = {n}: {}",
+            v["coverage"]
+        );
+    }
+    eprintln!(
+        "{scenario} {sets:?}: loop columns {}; {}",
+        cols.iter()
+            .map(|(n, c)| format!(
+                "{n} {}/{:.1e}",
+                c["samples"],
+                c["max_rel"].as_f64().unwrap_or(0.0)
+            ))
+            .collect::<Vec<_>>()
+            .join(", "),
+        v["coverage"]
+    );
+    &v["columns"]
+}
+
+/// Simulates `scenario` with `sets` into `dir` and returns the output folder.
+fn simulate_into(dir: &Path, scenario: &str, sets: &[&str]) -> PathBuf {
+    let out = dir.join("run");
+    let out_s = out.to_str().unwrap();
+    let mut args = vec!["-q", "simulate", scenario, "--out", out_s, "--no-plots"];
+    for s in sets {
+        args.extend(["--set", s]);
+    }
+    let run = dh(&root(), &args);
+    assert!(
+        run.status.success(),
+        "dh {args:?}: {}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    out
+}
+
+/// Simulates `scenario` with `sets` and checks, with loopcheck.py alone, the trajectory,
+/// the velocity estimate and the force reference at every sample; `covers` as in
+/// [`assert_loop_agrees`].
+fn outer(scenario: &str, sets: &[&str], covers: &[&str]) {
+    let dir = tempfile::tempdir().unwrap();
+    let out = simulate_into(dir.path(), scenario, sets);
+    let v = oracle("loopcheck.py", &[out.to_str().unwrap()]);
+    assert_loop_agrees(scenario, sets, &v, covers);
 }
 
 /// Simulates `scenario` with `sets` (`--set` overrides, or `--fault F` for a fault) and
@@ -497,5 +587,243 @@ fn every_command_s_numbers_agree_with_the_docs() {
             n >= 100,
             "audit.py checked only {n} numbers of {command}: {v}"
         );
+    }
+}
+
+/// The paper's position loop as the paper's runs use it (both masses, shortened), and the
+/// force-control runs, whose force reference is the trajectory (no outer loop): the
+/// trajectory, the velocity estimate and the force reference at every sample.
+#[test]
+fn the_paper_force_references_are_made_as_documented() {
+    let pid = [
+        "dead_zone_inside",
+        "dead_zone_outside",
+        "integrator_nonzero",
+        "friction_compensation",
+        "reference_accelerating",
+    ];
+    outer("paper-250kg", &paper(&[]), &pid);
+    outer("paper-500kg", &paper(&[]), &pid);
+    outer(
+        "paper-force-700mpa",
+        &["run.duration=0.3"],
+        &["reference_moving"],
+    );
+    outer(
+        "paper-force-1200mpa",
+        &[
+            "run.duration=0.2",
+            "trajectory={type=\"step\", initial=0.0, final_value=1500.0, time=0.0505}",
+        ],
+        &["!reference_moving"],
+    );
+}
+
+/// Every option of `position_pid`: Tustin, the D term on the velocity estimate (with
+/// each discretisation and with pure feedback), each `entry`, KI = 0, the dead zone 0 and
+/// wider than any error, no friction compensation, a pure P term (tau_p = 0) and KD = 0.
+#[test]
+fn every_position_loop_option_makes_the_documented_reference() {
+    outer(
+        "paper-250kg",
+        &paper(&["outer_loop.discretisation=tustin"]),
+        &[],
+    );
+    outer(
+        "paper-250kg",
+        &paper(&["outer_loop.derivative=velocity_estimate"]),
+        &[],
+    );
+    outer(
+        "paper-250kg",
+        &paper(&[
+            "outer_loop.derivative=velocity_estimate",
+            "outer_loop.discretisation=tustin",
+            "outer_loop.entry=velocity_acceleration_feed_forward",
+            "outer_loop.mass_estimate=300",
+            "outer_loop.velocity.mass_estimate=100",
+        ]),
+        &["acceleration_feed_forward"],
+    );
+    outer(
+        "paper-250kg",
+        &paper(&[
+            "outer_loop.entry=feedback",
+            "outer_loop.derivative=velocity_estimate",
+        ]),
+        &[],
+    );
+    outer(
+        "paper-250kg",
+        &paper(&[
+            "outer_loop.ki=0",
+            "outer_loop.velocity.friction_compensation=0",
+        ]),
+        &["!integrator_nonzero", "!friction_compensation"],
+    );
+    outer(
+        "paper-250kg",
+        &paper(&["outer_loop.integrator_dead_zone=0"]),
+        &["!dead_zone_inside"],
+    );
+    outer(
+        "paper-250kg",
+        &paper(&["outer_loop.integrator_dead_zone=0.01"]),
+        &["!dead_zone_outside", "!integrator_nonzero"],
+    );
+    outer(
+        "paper-250kg",
+        &paper(&[
+            "outer_loop.tau_p=0",
+            "outer_loop.kd=0",
+            "outer_loop.discretisation=tustin",
+        ]),
+        &[],
+    );
+}
+
+/// The stand-alone velocity loop with and without acceleration feed-forward, the
+/// backward-difference filter, other rates (Ts = 2 ms over 0.5-ms sensors, Ts = T = 1 ms),
+/// an initial position between two encoder counts (the filter starts at its reading), and
+/// each built-in trajectory: a sine starting late with a phase, a step between two sensor
+/// samples, a quintic without its return move run past its length, one with it.
+#[test]
+fn velocity_loops_filters_rates_and_trajectories_are_as_documented() {
+    outer(
+        "paper-250kg",
+        &paper(&["outer_loop={type=\"velocity_p\"}"]),
+        &[],
+    );
+    outer(
+        "paper-250kg",
+        &[
+            "run.duration=0.4",
+            "trajectory={type=\"sine\", amplitude=0.02, angular_frequency=15.0, offset=0.2}",
+            "outer_loop={type=\"velocity_p\", acceleration_feed_forward=true, \
+             mass_estimate=240.0, gain=15000.0}",
+        ],
+        &["acceleration_feed_forward"],
+    );
+    outer(
+        "paper-250kg",
+        &paper(&[
+            "velocity_filter.type=backward_difference",
+            "run.sample_time=0.002",
+            "run.sensor_period=0.0005",
+        ]),
+        &[],
+    );
+    outer(
+        "paper-250kg",
+        &paper(&["run.sample_time=0.001", "plant.initial_position=0.200004"]),
+        &["initial_measured_differs"],
+    );
+    outer(
+        "paper-250kg",
+        &[
+            "run.duration=0.4",
+            "trajectory={type=\"sine\", amplitude=0.02, angular_frequency=15.0, \
+             offset=0.2, phase=0.3, start_time=0.05}",
+        ],
+        &["reference_moving"],
+    );
+    outer(
+        "paper-250kg",
+        &[
+            "run.duration=0.3",
+            "trajectory={type=\"step\", initial=0.2, final_value=0.203, time=0.1005}",
+        ],
+        &["!reference_moving", "dead_zone_outside"],
+    );
+    outer(
+        "paper-500kg",
+        &[
+            "trajectory.return_move=false",
+            "trajectory.amplitude=-0.05",
+            "trajectory.move_time=0.15",
+            "trajectory.hold_start=0.05",
+            "trajectory.hold_between=0.05",
+            "trajectory.hold_end=0.05",
+            "run.duration=0.4",
+        ],
+        &["reference_accelerating"],
+    );
+    outer(
+        "paper-250kg",
+        &[
+            "trajectory.amplitude=0.04",
+            "trajectory.move_time=0.12",
+            "trajectory.hold_start=0.03",
+            "trajectory.hold_between=0.05",
+            "trajectory.hold_end=0.05",
+        ],
+        &["reference_accelerating"],
+    );
+}
+
+/// Each deliberate misreading of the docs (loopcheck.py --misread) fails a case that the
+/// documented reading passes: the comparison can tell them apart.
+#[test]
+fn misreadings_of_the_loop_docs_fail() {
+    let dir = tempfile::tempdir().unwrap();
+    let runs = [
+        (
+            "tustin",
+            "paper-250kg",
+            paper(&["outer_loop.discretisation=tustin"]),
+        ),
+        (
+            "vaff",
+            "paper-250kg",
+            paper(&[
+                "outer_loop.entry=velocity_acceleration_feed_forward",
+                "outer_loop.mass_estimate=300",
+                "outer_loop.derivative=velocity_estimate",
+            ]),
+        ),
+        (
+            "quintic",
+            "paper-250kg",
+            vec![
+                "trajectory.move_time=0.15",
+                "trajectory.hold_start=0.05",
+                "run.duration=0.3",
+                "plant.initial_position=0.200004",
+            ],
+        ),
+    ];
+    let mut out = std::collections::HashMap::new();
+    for (label, scenario, sets) in &runs {
+        let d = dir.path().join(label);
+        std::fs::create_dir(&d).unwrap();
+        let o = simulate_into(&d, scenario, sets);
+        let v = oracle("loopcheck.py", &[o.to_str().unwrap()]);
+        assert_loop_agrees(scenario, sets, &v, &[]);
+        out.insert(*label, o);
+    }
+    for (misread, run) in [
+        ("tustin_integrator_euler", "tustin"),
+        ("dead_zone_on_p", "tustin"),
+        ("integrator_reset", "tustin"),
+        ("filter_delay", "tustin"),
+        ("filter_period_ts", "tustin"),
+        ("controller_late", "tustin"),
+        ("friction_on_vref", "tustin"),
+        ("d_on_minus_vhat", "vaff"),
+        ("ff_inner_mass", "vaff"),
+        ("quintic_unnormalised", "quintic"),
+        ("filter_true_x0", "quintic"),
+    ] {
+        let v = oracle(
+            "loopcheck.py",
+            &[out[run].to_str().unwrap(), "--misread", misread],
+        );
+        let over: u64 = v["columns"]
+            .as_object()
+            .unwrap()
+            .values()
+            .map(|c| c["over"].as_u64().unwrap())
+            .sum();
+        assert!(over > 0, "misreading {misread} passes the {run} case: {v}");
     }
 }
