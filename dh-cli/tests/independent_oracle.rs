@@ -5,10 +5,13 @@
 //! recomputes the controller's eq 6 references and eq 4 predictions from the trace;
 //! `choicecheck.py` recomputes the force controller's choice (eq 7 and 8 with their ties,
 //! the exhaustive search, the switching penalty, `fault_handling = "known"`, wear
-//! levelling) at every controller sample and compares it with the trace's codes.
+//! levelling) at every controller sample and compares it with the trace's codes;
+//! `loopcheck.py` recomputes the trajectory, the velocity estimate and the outer loop's
+//! force reference at every sample and checks that its deliberate misreadings fail.
 //!
 //! Each case runs `dh` on one of the oracle's scenarios (far from the paper, shortened)
-//! and then `python3 tests/independent/replay.py` and `ctrlcheck.py` on its output. The
+//! and then `python3 tests/independent/replay.py`, `ctrlcheck.py`, `choicecheck.py` and
+//! `loopcheck.py` on its output. The
 //! test fails, never skips, without `python3` (3.11 or later: `tomllib`); `.ci/run`
 //! installs it.
 
