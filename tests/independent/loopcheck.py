@@ -111,8 +111,8 @@ class Filter:
     """docs/controllers.md "Velocity filters": the history starts full of the initial
     (measured) position."""
 
-    def __init__(self, kind, T, x0, misread):
-        self.kind, self.T, self.misread = kind, T, misread
+    def __init__(self, kind, T, Ts, x0, misread):
+        self.kind, self.T, self.Ts, self.misread = kind, T, Ts, misread
         self.hist = [x0] * 7
         if kind not in ("least_squares", "backward_difference"):
             raise SystemExit(f"loopcheck: velocity filter {kind!r} is not in the docs")
@@ -121,10 +121,7 @@ class Filter:
         self.hist = [x] + self.hist[:6]
         h = self.hist[1:] if self.misread == "filter_delay" else self.hist
         if self.kind == "least_squares":
-            per = self.T
-            if self.misread == "filter_period_ts":
-                per = self.Ts
-            return replay.ls6(h, per)
+            return replay.ls6(h, self.Ts if self.misread == "filter_period_ts" else self.T)
         return (h[0] - h[1]) / self.T
 
 
@@ -292,8 +289,7 @@ def main():
     x0 = rows[0]["measured_position_m"]
     if misread == "filter_true_x0":
         x0 = sc["plant"].get("initial_position", 0.2)
-    filt = Filter(sc["velocity_filter"]["type"], T, x0, misread)
-    filt.Ts = Ts
+    filt = Filter(sc["velocity_filter"]["type"], T, Ts, x0, misread)
     if rows[0]["measured_position_m"] != sc["plant"].get("initial_position", 0.2):
         cov["initial_measured_differs"] = 1
     if kind == "position_pid":
