@@ -794,6 +794,18 @@ fn misreadings_of_the_loop_docs_fail() {
                 "plant.initial_position=0.200004",
             ],
         ),
+        // A step onto the encoder's grid held by friction, the dead zone set to the error
+        // it leaves (0.2003 - 0.2 in binary): the error sits exactly at the dead zone's
+        // edge, where eq 28's `>=` integrates.
+        (
+            "edge",
+            "paper-250kg",
+            vec![
+                "trajectory={type=\"step\", initial=0.2, final_value=0.2003, time=0.05}",
+                "outer_loop.integrator_dead_zone=0.0002999999999999947",
+                "run.duration=0.1",
+            ],
+        ),
     ];
     let mut out = std::collections::HashMap::new();
     for (label, scenario, sets) in &runs {
@@ -801,13 +813,19 @@ fn misreadings_of_the_loop_docs_fail() {
         std::fs::create_dir(&d).unwrap();
         let o = simulate_into(&d, scenario, sets);
         let v = oracle("loopcheck.py", &[o.to_str().unwrap()]);
-        assert_loop_agrees(scenario, sets, &v, &[]);
+        let covers: &[&str] = if *label == "edge" {
+            &["dead_zone_edge"]
+        } else {
+            &[]
+        };
+        assert_loop_agrees(scenario, sets, &v, covers);
         out.insert(*label, o);
     }
     for (misread, run) in [
         ("tustin_integrator_euler", "tustin"),
         ("dead_zone_on_p", "tustin"),
         ("integrator_reset", "tustin"),
+        ("dead_zone_strict", "edge"),
         ("filter_delay", "tustin"),
         ("filter_period_ts", "tustin"),
         ("controller_late", "tustin"),

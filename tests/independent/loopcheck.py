@@ -48,6 +48,7 @@ MISREADINGS = {
     "tustin_integrator_euler": "the Tustin integrator by backward Euler, I += KI Ts e_I(k)",
     "dead_zone_on_p": "the eq 28 dead zone applied to the P term's input as well",
     "integrator_reset": "the integrator reset to 0 inside the dead zone (R33 says it holds)",
+    "dead_zone_strict": "eq 28 as |e| > dead zone (the docs: the error counts from |e| >= it)",
     "filter_delay": "the velocity estimate one sensor sample late (x(k-1) ... x(k-6))",
     "filter_period_ts": "eq 27 divided by 35 Ts, the controller period (R14 says T)",
     "d_on_minus_vhat": "derivative = velocity_estimate filtering -v_hat (no v_traj)",
@@ -201,7 +202,9 @@ class PositionPid:
 
     def force(self, xref, vtraj, atraj, xmeas, vhat):
         e = xref - xmeas
-        inside = abs(e) < self.dz
+        inside = abs(e) <= self.dz if self.misread == "dead_zone_strict" else abs(e) < self.dz
+        if abs(e) == self.dz:
+            self.cov["dead_zone_edge"] += 1
         ei = 0.0 if inside else e
         self.cov["dead_zone_inside" if inside else "dead_zone_outside"] += 1
         p = self.p.step(ei if self.misread == "dead_zone_on_p" else e)
@@ -283,7 +286,7 @@ def main():
     cols["force_reference_n"] = Column("force_reference_n", force_scale)
     cols["force_reference_n_held"] = Column("force_reference_n_held", force_scale)
     cov = {"rows": len(rows), "controller_samples": 0, "reference_moving": 0,
-           "reference_accelerating": 0, "dead_zone_inside": 0, "dead_zone_outside": 0,
+           "reference_accelerating": 0, "dead_zone_inside": 0, "dead_zone_outside": 0, "dead_zone_edge": 0,
            "integrator_nonzero": 0, "acceleration_feed_forward": 0,
            "friction_compensation": 0, "initial_measured_differs": 0}
     x0 = rows[0]["measured_position_m"]
