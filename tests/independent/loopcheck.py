@@ -24,7 +24,9 @@ dh's Rust sources. From a `dh simulate --out DIR` run (trace_every = 1) it recom
     (dh's, so that a difference of the filter does not spread into the loop's; the
     filter is compared on its own); its states are its own;
   * between controller samples, that the trace's force reference is the last one computed
-    (the reference is held: the controller runs only at its samples).
+    (the reference is held: the controller runs only at its samples), and that the
+    controller's other columns and the codes are the last controller sample's, exactly
+    (`controller_columns_held`: the number of them that changed, 0).
 
 Each column is compared relative to its scale (positions: the stroke; velocities: 1 m/s;
 forces: (pS - pT) A_A; force rates: that over Ts). The last line is `ORACLE {json}`: per
@@ -285,6 +287,12 @@ def main():
     cols["estimated_velocity_m_per_s"] = Column("estimated_velocity_m_per_s", 1.0)
     cols["force_reference_n"] = Column("force_reference_n", force_scale)
     cols["force_reference_n_held"] = Column("force_reference_n_held", force_scale)
+    # the rest of the command's columns, held exactly: how many differ from the last
+    # controller sample's (0)
+    cols["controller_columns_held"] = Column("controller_columns_held", 1.0)
+    held_cols = [c for c in ("pressure_a_ref_pa", "pressure_b_ref_pa", "pressure_a_predicted_pa",
+                             "pressure_b_predicted_pa", "force_predicted_n", "code_pa",
+                             "code_at", "code_pb", "code_bt") if c in head]
     cov = {"rows": len(rows), "controller_samples": 0, "reference_moving": 0,
            "reference_accelerating": 0, "dead_zone_inside": 0, "dead_zone_outside": 0, "dead_zone_edge": 0,
            "integrator_nonzero": 0, "acceleration_feed_forward": 0,
@@ -335,8 +343,11 @@ def main():
                     cov["friction_compensation"] += 1
             cols["force_reference_n"].compare(t, f, r["force_reference_n"])
             held = f
+            held_row = r
         elif held is not None:
             cols["force_reference_n_held"].compare(t, held, r["force_reference_n"])
+            changed = sum(1 for c in held_cols if r[c] != held_row[c])
+            cols["controller_columns_held"].compare(t, 0.0, float(changed))
     print(f"== {d}: {kind or 'no outer loop'}, {sc['trajectory']['type']}, "
           f"{sc['velocity_filter']['type']}, Ts {Ts}, T {T}"
           + (f", misreading {misread}: {MISREADINGS[misread]}" if misread else ""))
