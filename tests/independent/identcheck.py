@@ -532,8 +532,14 @@ class Identifier:
         self.solve_log = []
 
     def opening(self, path, idx, t):
+        """A valve's modelled opening at t (at or after its last processing): while it
+        moves, the ramp's linear value clamped to [0, 1], also at or past the ramp's end
+        (where dhmodel's plant takes the target; the two differ by an ulp above 1 s)."""
         v = self.plant.valves[path][idx]
-        return v.opening(t)
+        if v.d == 0:
+            return v.s0
+        s = v.s0 + v.d * (t - v.t_ref) / v.ramp
+        return min(1.0, max(0.0, s))
 
     def observe(self, t, x, pa, pb, pS, pT, codes):
         pl = self.plant
@@ -754,7 +760,9 @@ def main():
         print(f"  {key}: oracle {a!r}, dh {b!r}")
     for f in findings:
         print("  FINDING " + f)
-    out = dict(fit=cfg["fit"], rows=ident.rows, solves=ident.solves, identified=len(mine),
+    exact = sorted(k for k, (a, b) in worst.items() if a == b)
+    print(f"  bit for bit: {', '.join(exact)}")
+    out = dict(fit=cfg["fit"], exact=exact, rows=ident.rows, solves=ident.solves, identified=len(mine),
                dh_identified=len(theirs), faults=per_fault, diagnostics=worst,
                findings=findings, sets=sum(1 for x in mine if x["consistent_with"]))
     print("IDENT " + json.dumps(out))
