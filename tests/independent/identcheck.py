@@ -502,13 +502,17 @@ class Identifier:
         # The plant model's valves, nominal: the identifier's model of the valves.
         self.plant = dhmodel.Plant(sc)
         specs = {p: [v.spec for v in self.plant.valves[p]] for p in PATHS}
-        k_sum, count, last = 0.0, 0, None
+        # faults.md step 5: one mean valve's flow at a 3.5 MPa drop over a row, summed
+        # per flow class in the order the classes first appear.
+        count, ksum = 0, {}
         for p in PATHS:
             for sp in specs[p]:
-                k_sum += sp.k
                 count += 1
-                last = sp
-        self.unit = k_sum / count * unit_flow(10e6, 6.5e6, last.x, last.b) * row_time
+                ksum[(sp.x, sp.b)] = ksum.get((sp.x, sp.b), 0.0) + sp.k
+        mean_flow = 0.0
+        for (x, b), k in ksum.items():
+            mean_flow += k / count * unit_flow(10e6, 6.5e6, x, b)
+        self.unit = mean_flow * row_time
         self.forget = math.exp(-row_time / cfg["memory"])
         cy = sc["cylinder"]
         d, r = cy["piston_diameter"], cy["rod_diameter"]

@@ -394,7 +394,7 @@ impl ChamberFit {
     }
 
     /// The L1 fit's detection. The lasso (penalty in residual variances, the variance
-    /// re-estimated from the refit on the lasso's support, at most three rounds) selects
+    /// re-estimated from the refit on the lasso's support, at most eight rounds) selects
     /// the deviations; the refit on its support (unshrunk) gives their values; the
     /// detection is the deviation whose removal raises the refit's residual most, its
     /// margin how much less the best deviation of another valve in its place would

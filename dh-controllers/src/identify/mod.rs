@@ -276,17 +276,27 @@ impl FlowBalanceConfig {
         let tables = build_tables(ctx.valve).within("valve")?;
         let row_samples = (ctx.sample_time / ctx.sensor_period).round().max(1.0) as usize;
         let row_time = row_samples as f64 * ctx.sensor_period;
-        // One nominal valve (the mean coefficient of every valve, its class at a 3.5 MPa
-        // drop) over one row.
-        let (mut k_sum, mut count, mut class) = (0.0, 0usize, FlowClass::PAPER);
+        // One mean valve over one row: the mean over every valve of its flow at a
+        // 3.5 MPa drop (10 to 6.5 MPa), summed per flow class (the class's coefficients
+        // over the valve count, times its unit flow) in the order the classes first
+        // appear, PA's valves first. With one class this is the mean coefficient times the
+        // class's flow.
+        let mut count = 0usize;
+        let mut classes: Vec<(FlowClass, f64)> = Vec::new();
         for p in Path::ALL {
             for e in &tables.get(p).elements {
-                k_sum += e.flow_coefficient;
                 count += 1;
-                class = e.class;
+                match classes.iter().position(|(c, _)| *c == e.class) {
+                    Some(i) => classes[i].1 += e.flow_coefficient,
+                    None => classes.push((e.class, e.flow_coefficient)),
+                }
             }
         }
-        let unit = k_sum / count as f64 * class.unit_flow(10e6, 6.5e6) * row_time;
+        let mut mean_flow = 0.0;
+        for (class, k_sum) in &classes {
+            mean_flow += k_sum / count as f64 * class.unit_flow(10e6, 6.5e6);
+        }
+        let unit = mean_flow * row_time;
         let forget = (-row_time / self.memory).exp();
         let chambers = [Chamber::A, Chamber::B].map(|c| {
             let (inlet, outlet) = match c {
@@ -588,6 +598,74 @@ unresolved_after = 0.5
             toml::from_str(&text.replace("type = \"flow_balance\"\n", "")).unwrap();
         assert_eq!(back, FlowBalanceConfig::default());
         assert!(toml::from_str::<FlowBalanceConfig>("memroy = 1.0").is_err());
+    }
+
+    /// The unit volume is one mean valve's flow over a row at a 3.5 MPa drop, whatever
+    /// the order of the valves: on a DFCU mixing flow laws it was the mean coefficient
+    /// times the law of the last valve of BT (a coefficient of another law's units), so a
+    /// laminar valve listed last made it 1190 times too large and the identifier blind
+    /// (`pa:3` stuck closed on paper-250kg with such a BT: never found; listed first:
+    /// found at 0.56 s).
+    #[test]
+    fn the_unit_volume_is_a_mean_valve_s_flow_in_any_valve_order() {
+        use dh_valves::{Custom, CustomValve, EqualSize, ValveSpec};
+        let laminar = ValveSpec {
+            exponent: 1.0,
+            choke_ratio: 0.0,
+            ..ValveSpec::paper()
+        };
+        let dfcu = |first: bool| {
+            let mut valves = vec![
+                CustomValve {
+                    spec: ValveSpec::paper(),
+                    size: None
+                };
+                3
+            ];
+            let lam = CustomValve {
+                spec: laminar.clone(),
+                size: None,
+            };
+            if first {
+                valves.insert(0, lam);
+            } else {
+                valves.push(lam);
+            }
+            Box::new(Custom {
+                valves,
+                openings: None,
+            }) as Box<dyn dh_core::Valve>
+        };
+        let geometry = dh_core::CylinderGeometry::paper();
+        let unit = |first: bool| {
+            let valve = dh_core::PerPath::from_fn(|p| {
+                if p == Path::BT {
+                    dfcu(first)
+                } else {
+                    Box::new(EqualSize::paper()) as Box<dyn dh_core::Valve>
+                }
+            });
+            let ctx = IdentifierContext {
+                geometry: &geometry,
+                valve: &valve,
+                sample_time: 4e-3,
+                sensor_period: 1e-3,
+                wear_levelling: true,
+            };
+            FlowBalanceConfig::default()
+                .build_identifier(&ctx)
+                .unwrap()
+                .unit
+        };
+        // 1.3 l/min for 4 ms: every valve of the four DFCUs passes it at 3.5 MPa.
+        let nominal = 1.3e-3 / 60.0 * 4e-3;
+        for first in [true, false] {
+            let u = unit(first);
+            assert!(
+                (u / nominal - 1.0).abs() < 1e-9,
+                "laminar valve first: {first}: unit {u} m^3, a valve's row {nominal} m^3"
+            );
+        }
     }
 
     #[test]
