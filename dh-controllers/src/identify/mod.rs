@@ -38,8 +38,9 @@
 //! with `F = sum_i Phi_on,i` the nominal flow (valves already identified enter `F` with
 //! their identified flows, and their own deviations are fixed at zero).
 //!
-//! All flows are scaled to one nominal valve's flow over a row (1.3 l/min at 3.5 MPa for
-//! 4 ms: 87 mm^3), so the excitation counts "valve-rows". The sums over the rows are
+//! All flows are scaled to one mean valve's flow over a row (the mean over every valve of
+//! its flow at a 3.5 MPa drop; the paper's 1.3 l/min for 4 ms: 87 mm^3), so the
+//! excitation counts "valve-rows". The sums over the rows are
 //! running sums with exponential forgetting (time constant `memory`); so that rows before
 //! a fault do not dilute it, a deviation may start at any of the last `change_points`
 //! candidate change times (one every `change_interval` rows, a *bank* of sums each) or with
