@@ -499,3 +499,100 @@ fn every_command_s_numbers_agree_with_the_docs() {
         );
     }
 }
+
+/// Simulates `scenario` with `sets` (`--set` overrides, or `--fault F`) under
+/// `fault_handling.mode = "identify"`, runs `identcheck.py` on it (the flow-balance
+/// identifier again, from faults.md section 4's "Every step") and returns its `IDENT` line
+/// after asserting no finding: the same reports at the same solves, the same per-fault
+/// times, the diagnostics within 1e-9 (seen: to the last bit).
+fn identify(scenario: &str, sets: &[&str]) -> Value {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let out_s = out.to_str().unwrap();
+    let mut args = vec!["-q", "simulate", scenario, "--out", out_s, "--no-plots"];
+    args.extend(["--set", "run.trace_every=1"]);
+    for s in sets {
+        match s.strip_prefix("--fault ") {
+            Some(fault) => args.extend(["--fault", fault]),
+            None => args.extend(["--set", s]),
+        }
+    }
+    let run = dh(&root(), &args);
+    assert!(
+        run.status.success(),
+        "dh {args:?}: {}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    // identcheck.py exits 1 on a finding (last_line then fails with its output).
+    let v = last_line("identcheck.py", &[out_s], "IDENT ");
+    let findings = v["findings"].as_array().expect("a findings list");
+    assert!(findings.is_empty(), "{scenario} {sets:?}: {findings:#?}");
+    v
+}
+
+/// The greedy fit: a stuck-closed valve found (pa 3 at 0.56 s), and without the
+/// circulating assignment a stuck-open valve the commands never tell apart reported as a
+/// set (pa 12 with 13, 14, 15 at 1.08 s), as the identifier of dh does.
+#[test]
+fn the_greedy_identifier_reports_as_documented() {
+    let greedy = "fault_handling.identifier={type=\"flow_balance\", fit=\"greedy\"}";
+    let v = identify(
+        "paper-250kg",
+        &[
+            "--fault pa:3:stuck_closed@0.5",
+            "fault_handling.mode=identify",
+            greedy,
+            "run.duration=0.6",
+        ],
+    );
+    assert_eq!(v["identified"], 1, "{v}");
+    assert_eq!(v["faults"][0]["identified_at_s"], 0.56, "{v}");
+    // An information threshold that binds (0.3 does not, here): the information is the
+    // bank's sum of the squared regressor (its part beyond `s`, the Schur complement,
+    // fails this case).
+    identify(
+        "paper-250kg",
+        &[
+            "--fault pa:3:stuck_closed@0.5",
+            "fault_handling.mode=identify",
+            "fault_handling.identifier={type=\"flow_balance\", fit=\"greedy\", min_information=5}",
+            "run.duration=0.6",
+        ],
+    );
+    let v = identify(
+        "paper-250kg",
+        &[
+            "--fault pa:13:stuck_open@0.5",
+            "fault_handling.mode=identify",
+            "fault_handling.wear_levelling=false",
+            greedy,
+            "run.duration=1.1",
+        ],
+    );
+    assert_eq!(v["sets"], 1, "a consistent set: {v}");
+    // Mixed flow laws in BT (a laminar valve last): found like the paper's valves.
+    let v = identify(
+        &scenario("i1-laminar-last"),
+        &["--fault pa:3:stuck_closed@0.5", "run.duration=0.6"],
+    );
+    assert_eq!(v["identified"], 1, "{v}");
+}
+
+/// The L1 fit (the default): a stuck-closed valve found at the same solve, the lasso's
+/// descent passes counted alike.
+#[test]
+fn the_l1_identifier_reports_as_documented() {
+    let v = identify(
+        "paper-250kg",
+        &[
+            "--fault pa:3:stuck_closed@0.5",
+            "fault_handling.mode=identify",
+            "run.duration=0.6",
+        ],
+    );
+    assert_eq!(v["identified"], 1, "{v}");
+    assert!(
+        v["diagnostics"]["descent_passes"][0].as_f64().unwrap() > 0.0,
+        "{v}"
+    );
+}

@@ -16,10 +16,13 @@ Every report (valve, kind, solve instant, flows, consistent set), the per-fault 
 largest evidence not flagged, the unit volume) are compared; times exactly, the rest to
 1e-9 relative. `--log` prints every solve's detection per chamber.
 
-Written from docs/faults.md section 4 (with its "Rebuilding the identifier" subsection),
-docs/scenarios.md (`fault_handling.identifier`), docs/simulation.md, docs/model.md and
-docs/plugins.md; tests/independent/README.md says which parts the docs did not give at
-first and how they were settled. Python 3.11+, standard library only.
+Follows docs/faults.md section 4 and its list "Every step, for an independent
+implementation", docs/scenarios.md (`fault_handling.identifier`), docs/simulation.md and
+docs/plugins.md. The docs did not say enough to rebuild the identifier when this was
+begun; the questions were written down, the identifier's code was then read to answer
+them, and the answers are that list (tests/independent/README.md): so this checks the
+code against the list, not an independent reading of the paper. Python 3.11+, standard
+library only.
 
 The last line, `IDENT {json}`, is the machine-readable result.
 """
