@@ -604,7 +604,7 @@ unresolved_after = 0.5
     /// The unit volume is one mean valve's flow over a row at a 3.5 MPa drop, whatever
     /// the order of the valves: on a DFCU mixing flow laws it was the mean coefficient
     /// times the law of the last valve of BT (a coefficient of another law's units), so a
-    /// laminar valve listed last made it 1190 times too large and the identifier blind
+    /// laminar valve listed last made it 1170 times too large and the identifier blind
     /// (`pa:3` stuck closed on paper-250kg with such a BT: never found; listed first:
     /// found at 0.56 s).
     #[test]
