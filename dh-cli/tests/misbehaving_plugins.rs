@@ -464,210 +464,69 @@ fn builtin(name: &str) -> Table {
     toml::from_str(dh_cli::scenario::builtin(name).unwrap().text).unwrap()
 }
 
-/// Replaces `doc[key]` by a table of type `tag` with `fields` and the old table as `inner`.
-fn wrap(doc: &mut Table, path: &[&str], tag: &str, fields: &[(&str, toml::Value)]) {
-    let (last, parents) = path.split_last().unwrap();
-    let mut t = &mut *doc;
-    for p in parents {
-        t = t.get_mut(*p).unwrap().as_table_mut().unwrap();
+/// Wraps a plug-in of `doc`: `wrapper` names one table of `doc` by a path of keys (e.g.
+/// `controller.estimator = { .. }`); the table it names there replaces the table of `doc`,
+/// which becomes its `inner`.
+fn wrap(doc: &mut Table, wrapper: &Table) {
+    let (key, fields) = wrapper.iter().next().unwrap();
+    let fields = fields.as_table().unwrap();
+    if !fields.contains_key("type") {
+        return wrap(doc[key].as_table_mut().unwrap(), fields);
     }
-    let inner = t.remove(*last).unwrap();
-    let mut w = Table::new();
-    w.insert("type".to_owned(), tag.into());
-    for (k, v) in fields {
-        w.insert((*k).to_owned(), v.clone());
-    }
-    w.insert("inner".to_owned(), inner);
-    t.insert((*last).to_owned(), w.into());
+    let mut w = fields.clone();
+    w.insert("inner".to_owned(), doc.remove(key).unwrap());
+    doc.insert(key.clone(), w.into());
 }
 
-/// The misbehaving scenarios: (name, document, what it should fail naming, or `None` if
-/// it may run).
-fn cases() -> Vec<(&'static str, Table, Option<&'static str>)> {
-    let m = |s: &str| toml::Value::from(s);
-    let mut out = Vec::new();
-    let mut add = |name, base: &str, path: &[&str], tag, fields: &[(&str, toml::Value)], e| {
-        let mut doc = builtin(base);
-        wrap(&mut doc, path, tag, fields);
-        out.push((name, doc, e));
-    };
-    let ctrl = ["controller"];
-    let at = |t: f64| toml::Value::from(t);
-    add(
-        "ctrl-beyond",
-        "paper-250kg",
-        &ctrl,
-        "adv_controller",
-        &[("mode", m("beyond")), ("at", at(1.3))],
-        Some("code"),
-    );
-    add(
-        "ctrl-nan-prediction",
-        "paper-250kg",
-        &ctrl,
-        "adv_controller",
-        &[("mode", m("nan")), ("at", at(1.3))],
-        Some("predicted force"),
-    );
-    add(
-        "ctrl-nan-diagnostics",
-        "paper-250kg",
-        &ctrl,
-        "adv_controller",
-        &[("mode", m("nan_diagnostics"))],
-        None,
-    );
-    add(
-        "ctrl-panic",
-        "paper-250kg",
-        &ctrl,
-        "adv_controller",
-        &[("mode", m("panic")), ("at", at(1.3))],
-        Some("panic"),
-    );
-    add(
-        "ctrl-panic-build",
-        "paper-250kg",
-        &ctrl,
-        "adv_controller",
-        &[("mode", m("panic_build"))],
-        Some("panic"),
-    );
-    let est = ["controller", "estimator"];
-    add(
-        "est-nan",
-        "paper-250kg",
-        &est,
-        "adv_estimator",
-        &[("mode", m("nan"))],
-        Some("predict"),
-    );
-    add(
-        "est-nothing",
-        "paper-250kg",
-        &est,
-        "adv_estimator",
-        &[("mode", m("nothing"))],
-        None,
-    );
-    add(
-        "est-lying-bounds",
-        "paper-250kg",
-        &est,
-        "adv_estimator",
-        &[("mode", m("lying_bounds"))],
-        None,
-    );
-    let outer = ["outer_loop"];
-    add(
-        "outer-inf",
-        "paper-250kg",
-        &outer,
-        "adv_outer",
-        &[("mode", m("inf")), ("at", at(1.3))],
-        Some("force reference"),
-    );
-    add(
-        "outer-panic",
-        "paper-250kg",
-        &outer,
-        "adv_outer",
-        &[("mode", m("panic")), ("at", at(1.3))],
-        Some("panic"),
-    );
-    let filter = ["velocity_filter"];
-    add(
-        "filter-nan",
-        "paper-250kg",
-        &filter,
-        "adv_filter",
-        &[("mode", m("nan")), ("after", 1300.into())],
-        Some("velocity"),
-    );
-    let traj = ["trajectory"];
-    add(
-        "traj-nan-value",
-        "paper-250kg",
-        &traj,
-        "adv_trajectory",
-        &[("at", at(1.3)), ("field", m("value"))],
-        Some("reference"),
-    );
-    add(
-        "traj-nan-rate",
-        "paper-250kg",
-        &traj,
-        "adv_trajectory",
-        &[("at", at(1.3)), ("field", m("rate"))],
-        Some("reference"),
-    );
-    add(
-        "traj-nan-acc",
-        "paper-250kg",
-        &traj,
-        "adv_trajectory",
-        &[("at", at(1.3)), ("field", m("acceleration"))],
-        Some("reference"),
-    );
-    add(
-        "force-traj-nan-rate",
-        "paper-force-700mpa",
-        &traj,
-        "adv_trajectory",
-        &[("at", at(0.3)), ("field", m("rate"))],
-        Some("reference"),
-    );
-    let plant = ["plant"];
-    add(
-        "plant-state-nan",
-        "paper-250kg",
-        &plant,
-        "adv_plant",
-        &[("mode", m("state_nan")), ("at", at(1.3))],
-        Some("velocity"),
-    );
-    add(
-        "plant-sense-nan",
-        "paper-250kg",
-        &plant,
-        "adv_plant",
-        &[("mode", m("nan")), ("at", at(1.3))],
-        Some("pressure"),
-    );
-    add(
-        "plant-panic",
-        "paper-250kg",
-        &plant,
-        "adv_plant",
-        &[("mode", m("panic")), ("at", at(1.3))],
-        Some("panic"),
-    );
-    add(
-        "plant-panic-build",
-        "paper-250kg",
-        &plant,
-        "adv_plant",
-        &[("mode", m("panic_build")), ("at", at(0.0))],
-        Some("panic"),
-    );
-    add(
-        "plant-nan-diagnostics",
-        "paper-250kg",
-        &plant,
-        "adv_plant",
-        &[("mode", m("nan_diagnostics")), ("at", at(0.0))],
-        None,
-    );
+/// The misbehaving plug-ins, by case name: the plug-in wrapped (its key) and the wrapper;
+/// in paper-250kg or the `base` named.
+const WRAPPED: &str = r#"
+ctrl-beyond.controller = { type = "adv_controller", mode = "beyond", at = 1.3 }
+ctrl-nan-prediction.controller = { type = "adv_controller", mode = "nan", at = 1.3 }
+ctrl-nan-diagnostics.controller = { type = "adv_controller", mode = "nan_diagnostics" }
+ctrl-panic.controller = { type = "adv_controller", mode = "panic", at = 1.3 }
+ctrl-panic-build.controller = { type = "adv_controller", mode = "panic_build" }
+est-nan.controller.estimator = { type = "adv_estimator", mode = "nan" }
+est-nothing.controller.estimator = { type = "adv_estimator", mode = "nothing" }
+est-lying-bounds.controller.estimator = { type = "adv_estimator", mode = "lying_bounds" }
+outer-inf.outer_loop = { type = "adv_outer", mode = "inf", at = 1.3 }
+outer-panic.outer_loop = { type = "adv_outer", mode = "panic", at = 1.3 }
+filter-nan.velocity_filter = { type = "adv_filter", mode = "nan", after = 1300 }
+traj-nan-value.trajectory = { type = "adv_trajectory", at = 1.3, field = "value" }
+traj-nan-rate.trajectory = { type = "adv_trajectory", at = 1.3, field = "rate" }
+traj-nan-acc.trajectory = { type = "adv_trajectory", at = 1.3, field = "acceleration" }
+plant-state-nan.plant = { type = "adv_plant", mode = "state_nan", at = 1.3 }
+plant-sense-nan.plant = { type = "adv_plant", mode = "nan", at = 1.3 }
+plant-panic.plant = { type = "adv_plant", mode = "panic", at = 1.3 }
+plant-panic-build.plant = { type = "adv_plant", mode = "panic_build", at = 0.0 }
+plant-nan-diagnostics.plant = { type = "adv_plant", mode = "nan_diagnostics", at = 0.0 }
+[force-traj-nan-rate] # a force scenario, where nothing uses the reference's rate
+base = "paper-force-700mpa"
+trajectory = { type = "adv_trajectory", at = 0.3, field = "rate" }
+"#;
+
+/// The misbehaving scenarios: those of [`WRAPPED`], and paper-250kg with a friction that
+/// turns NaN above 0.05 m/s.
+fn cases() -> Vec<(String, Table)> {
+    let wrapped: Table = toml::from_str(WRAPPED).unwrap();
+    let mut out: Vec<(String, Table)> = wrapped
+        .into_iter()
+        .map(|(name, wrapper)| {
+            let mut wrapper = wrapper.as_table().unwrap().clone();
+            let base = wrapper.remove("base");
+            let mut doc = builtin(base.as_ref().map_or("paper-250kg", |b| b.as_str().unwrap()));
+            wrap(&mut doc, &wrapper);
+            (name, doc)
+        })
+        .collect();
     let mut doc = builtin("paper-250kg");
-    let mut f = Table::new();
-    f.insert("type".to_owned(), "adv_friction".into());
-    f.insert("viscous".to_owned(), 100.0.into());
-    f.insert("nan_above".to_owned(), 0.05.into());
+    let friction: Table =
+        toml::from_str("type = 'adv_friction'\nviscous = 100.0\nnan_above = 0.05").unwrap();
     doc["plant"]
         .as_table_mut()
         .unwrap()
-        .insert("friction".to_owned(), f.into());
-    out.push(("friction-nan", doc, Some("")));
+        .insert("friction".to_owned(), friction.into());
+    out.push(("friction-nan".to_owned(), doc));
     out
 }
 
@@ -728,11 +587,11 @@ fn explore() {
     println!("files in {}", dir.display());
     let only = std::env::var("ADV_ONLY").unwrap_or_default();
     let cmds = std::env::var("ADV_CMDS").unwrap_or_else(|_| "simulate".to_owned());
-    for (name, doc, _) in cases() {
+    for (name, doc) in cases() {
         if !only.is_empty() && !only.split(',').any(|o| o == name) {
             continue;
         }
-        let file = write(dir, name, &doc);
+        let file = write(dir, &name, &doc);
         for cmd in cmds.split(',') {
             let out = dir.join(format!("{name}-{cmd}"));
             let o = out.to_str().unwrap();
@@ -821,8 +680,8 @@ fn case(name: &str) -> Table {
 #[test]
 fn simulate_writes_finite_numbers_or_nothing_whatever_a_plugin_does() {
     let dir = tempfile::tempdir().unwrap();
-    for (name, doc, _) in cases() {
-        let file = write(dir.path(), name, &doc);
+    for (name, doc) in cases() {
+        let file = write(dir.path(), &name, &doc);
         let out = dir.path().join(format!("{name}-out"));
         let code = simulate_in_process(&file, &out);
         if code == ExitCode::SUCCESS {
