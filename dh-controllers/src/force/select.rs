@@ -373,13 +373,6 @@ impl SideSelection {
     /// From the bounds, finds the candidates that may be kept and predicts them exactly.
     /// Returns `false` if the bounds are unusable or the estimator cannot predict a subset.
     fn predict_open(&mut self, q: &SideProblem<'_>, pred: &mut [f64]) -> bool {
-        let &SideProblem {
-            estimator,
-            step,
-            side,
-            p_ref,
-            weight,
-        } = q;
         // The cost is monotone in the prediction on each side of the reference, so its
         // extremes over [lower, upper] are at the ends (or zero distance inside).
         let n_keep = self.keep.len();
@@ -390,10 +383,10 @@ impl SideSelection {
             .iter_mut()
             .zip(&self.lower)
             .zip(&self.upper)
-            .zip(&side.sizes)
+            .zip(&q.side.sizes)
         {
             let greatest;
-            (*least, greatest) = cost_range(p_ref, lo, hi, weight, size);
+            (*least, greatest) = cost_range(q.p_ref, lo, hi, q.weight, size);
             insert_worst(worst, greatest);
         }
         let bound = worst[n_keep - 1];
@@ -407,7 +400,7 @@ impl SideSelection {
                 self.open.push(j);
             }
         }
-        estimator.predict_subset(step, side, &self.open, pred)
+        q.estimator.predict_subset(q.step, q.side, &self.open, pred)
     }
 }
 
