@@ -371,6 +371,15 @@ fn single_classes(candidates: &SideCandidates) -> Option<(&FlowClass, &FlowClass
     }
 }
 
+/// What every bound of the side needs: its DFCUs' single flow classes and the step's
+/// [`SecondStage`]; `None` if either is missing (then the side has no bounds).
+fn bounds_inputs<'a>(
+    step: &ChamberStep,
+    candidates: &'a SideCandidates,
+) -> Option<((&'a FlowClass, &'a FlowClass), SecondStage)> {
+    Some((single_classes(candidates)?, SecondStage::new(step)?))
+}
+
 /// [`Heun::predict_bounds`].
 pub(super) fn heun_bounds(
     step: &ChamberStep,
@@ -378,7 +387,7 @@ pub(super) fn heun_bounds(
     lower: &mut [f64],
     upper: &mut [f64],
 ) -> bool {
-    let (Some(classes), Some(second)) = (single_classes(candidates), SecondStage::new(step)) else {
+    let Some((classes, second)) = bounds_inputs(step, candidates) else {
         return false;
     };
     let (p, ts) = (second.p, second.ts);
@@ -457,16 +466,16 @@ pub(super) fn heun_bounds_subset(
     lower: &mut [f64],
     upper: &mut [f64],
 ) -> bool {
-    let (Some(classes), Some(second)) = (single_classes(candidates), SecondStage::new(step)) else {
+    let Some((classes, second)) = bounds_inputs(step, candidates) else {
         return false;
     };
-    let (p, ts) = (second.p, second.ts);
     if !every_prediction_finite(step, candidates, &second) {
         return false;
     }
     if indices.is_empty() {
         return true;
     }
+    let (p, ts) = (second.p, second.ts);
     let first = FirstStage::new(step, candidates);
     let (k_in, k_out) = (
         &candidates.inlet_coefficients,
@@ -525,7 +534,7 @@ pub(super) fn heun_bounds_boxes(
     lower: &mut [f64],
     upper: &mut [f64],
 ) -> bool {
-    let (Some(classes), Some(second)) = (single_classes(candidates), SecondStage::new(step)) else {
+    let Some((classes, second)) = bounds_inputs(step, candidates) else {
         return false;
     };
     let Some((u_in, u_out)) = FirstStage::new(step, candidates).units else {
