@@ -286,8 +286,7 @@ def main():
             tell(tk + dhmodel.TIME_EPSILON)
         pS, pT = r["supply_pressure_pa"], r["tank_pressure_pa"]
         F = r["force_reference_n"]
-        par = (F + (pS + pT) * AB) / (AA + AB)
-        pbr = (-F + (pS + pT) * AA) / (AA + AB)
+        par, pbr = dhmodel.pressure_references(F, pS, pT, AA, AB)
         x = r["measured_position_m"]
         v = r["estimated_velocity_m_per_s"]
         pa0, pb0 = r["measured_pressure_a_pa"], r["measured_pressure_b_pa"]

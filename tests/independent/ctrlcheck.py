@@ -58,8 +58,7 @@ def main():
         now[0] = k * T
         pS, pT = r["supply_pressure_pa"], r["tank_pressure_pa"]
         F = r["force_reference_n"]
-        par = (F + (pS + pT) * AB) / (AA + AB)
-        pbr = (-F + (pS + pT) * AA) / (AA + AB)
+        par, pbr = dhmodel.pressure_references(F, pS, pT, AA, AB)
         x = r["measured_position_m"]
         v = r["estimated_velocity_m_per_s"]
         c = {p: int(r["code_" + p]) for p in PATHS}

@@ -1,7 +1,7 @@
 """An independent re-implementation of dh's cylinder plant, written from dh's docs alone.
 
 Sources followed (never dh's Rust sources):
-  docs/model.md sections 1-3, 9 and readings R1-R18, R42-R43
+  docs/model.md sections 1-3, 9, eq 6 of section 4, and readings R1-R19, R42-R43
   docs/plant.md (equations, valve dynamics, end stops, cavitation floor, integration and
                  its step partition, the "friction never adds energy" check, sensors)
   docs/scenarios.md (keys), docs/faults.md section 1 (fault kinds), docs/simulation.md
@@ -23,6 +23,13 @@ PATHS = ("pa", "at", "pb", "bt")
 TIME_EPSILON = 1e-12
 # plant.md, "Friction never adds energy": speeds up to this are rounding noise.
 SPEED_NOISE = 1e-12
+
+
+# ---------------------------------------------------------------- pressure references (eq 6)
+def pressure_references(F, pS, pT, AA, AB):
+    """Eq 6: the chamber pressure references (A, B) for the force reference F. model.md
+    sec. 4; R19 (the minus sign in pB_ref)."""
+    return (F + (pS + pT) * AB) / (AA + AB), (-F + (pS + pT) * AA) / (AA + AB)
 
 
 # ---------------------------------------------------------------- flow law (eq 2)
