@@ -3,12 +3,10 @@
 //! paper's controller.
 
 use super::exhaustive::all_pairs_min;
-use super::tests::{context_for, Unbounded};
+use super::tests::{assert_same_steps, context_for, reference_choice, Unbounded};
 use super::*;
 use dh_core::fixtures::Lcg;
 use dh_core::{CylinderGeometry, ForceControllerConfig};
-
-use crate::estimators::Heun;
 
 /// A sequence of samples near the balanced pressures with small forces, as in a tracking
 /// run, where consecutive commands overlap and the switching term decides.
@@ -59,12 +57,7 @@ fn the_exhaustive_search_minimises_eq_8_with_the_switching_term_exactly() {
             fast.step(m, *f, &mut c1);
             full.step(m, *f, &mut c2);
             all.step(m, *f, &mut c3);
-            // The reference: every prediction, every pair, eq 8 plus W_s per switching valve.
-            let (step_a, step_b) = sides.steps(m);
-            sides.predict_all(&Heun {}, &step_a, &step_b);
-            let refs = sides.references(m, *f);
-            let d: Vec<f64> = sides.pred_a.iter().map(|p| f - p * sides.area_a).collect();
-            let fb: Vec<f64> = sides.pred_b.iter().map(|p| p * sides.area_b).collect();
+            // The reference: eq 8 plus W_s per switching valve.
             let ca: Vec<f64> = (0..sides.a.len())
                 .map(|j| {
                     2.0 * sides.a.sizes[j] + w * changes(&sides.a, j, (previous.pa, previous.at))
@@ -75,19 +68,16 @@ fn the_exhaustive_search_minimises_eq_8_with_the_switching_term_exactly() {
                     2.0 * sides.b.sizes[j] + w * changes(&sides.b, j, (previous.pb, previous.bt))
                 })
                 .collect();
-            let (_, flat) = all_pairs_min(&d, &ca, &fb, &cb);
-            let nb = sides.b.len();
-            let mut expected = ValveCommand::default();
-            let p = sides.apply(flat / nb, flat % nb, refs, &mut expected);
-            assert_eq!(c1, expected, "sample {k}");
-            assert_eq!(c2, expected, "sample {k}");
-            assert_eq!(c3, expected, "sample {k}");
-            assert_eq!(fast.prediction(), p, "sample {k}");
+            let r = reference_choice(&mut sides, m, *f, &ca, &cb);
+            assert_eq!(c1, r.command, "sample {k}");
+            assert_eq!(c2, r.command, "sample {k}");
+            assert_eq!(c3, r.command, "sample {k}");
+            assert_eq!(fast.prediction(), r.prediction, "sample {k}");
             // The switching-blind choice differs at some samples: the term is exercised.
             let w0: Vec<f64> = sides.a.sizes.iter().map(|s| 2.0 * s).collect();
             let w0b: Vec<f64> = sides.b.sizes.iter().map(|s| 2.0 * s).collect();
-            differs += usize::from(all_pairs_min(&d, &w0, &fb, &w0b).1 != flat);
-            previous = expected;
+            differs += usize::from(all_pairs_min(&r.force_a, &w0, &r.force_b, &w0b).1 != r.pair);
+            previous = r.command;
         }
         assert!(differs > 10, "{differs}");
     }
@@ -104,13 +94,7 @@ fn the_bounded_n_cand_search_with_a_switch_weight_equals_the_full_one() {
             let mut fast = config.build(&ctx).unwrap();
             config.settings.estimator = Box::new(Unbounded);
             let mut full = config.build(&ctx).unwrap();
-            let (mut c1, mut c2) = (ValveCommand::default(), ValveCommand::default());
-            for (k, (m, f)) in samples(200).iter().enumerate() {
-                fast.step(m, *f, &mut c1);
-                full.step(m, *f, &mut c2);
-                assert_eq!(c1, c2, "n = {n}, sample {k}");
-                assert_eq!(fast.prediction(), full.prediction(), "n = {n}, sample {k}");
-            }
+            assert_same_steps(&mut *fast, &mut *full, &samples(200), &format!("n = {n}, "));
         }
     }
 }

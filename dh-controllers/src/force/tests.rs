@@ -18,6 +18,66 @@ pub(super) fn context_for<'a>(
     }
 }
 
+/// Steps `a` and `b` through `samples` with a command buffer each, asserting that they
+/// command and predict the same at every sample (`case` names the case in a failure);
+/// returns the commands.
+pub(super) fn assert_same_steps(
+    a: &mut dyn ForceController,
+    b: &mut dyn ForceController,
+    samples: &[(Measurements, f64)],
+    case: &str,
+) -> Vec<ValveCommand> {
+    let (mut c1, mut c2) = (ValveCommand::default(), ValveCommand::default());
+    let mut commands = Vec::with_capacity(samples.len());
+    for (k, (m, f)) in samples.iter().enumerate() {
+        a.step(m, *f, &mut c1);
+        b.step(m, *f, &mut c2);
+        assert_eq!(c1, c2, "{case}sample {k}");
+        assert_eq!(a.prediction(), b.prediction(), "{case}sample {k}");
+        commands.push(c1);
+    }
+    commands
+}
+
+/// The exhaustive reference of eq 8 at the sample `(m, f)`, by brute force.
+pub(super) struct Reference {
+    /// The command of the least-cost pair, and its prediction.
+    pub(super) command: ValveCommand,
+    pub(super) prediction: Prediction,
+    /// Eq 8's force terms: `f - pA A_A` per candidate of side A, `pB A_B` per one of B.
+    pub(super) force_a: Vec<f64>,
+    pub(super) force_b: Vec<f64>,
+    /// The least-cost pair, as [`all_pairs_min`] indexes it.
+    pub(super) pair: usize,
+}
+
+/// Every candidate predicted (Heun), every pair scanned for the least eq 8 cost with the
+/// per-candidate cost terms `wa` and `wb` (`W_up b^T u`, with any switching term).
+pub(super) fn reference_choice(
+    sides: &mut Sides,
+    m: &Measurements,
+    f: f64,
+    wa: &[f64],
+    wb: &[f64],
+) -> Reference {
+    let (step_a, step_b) = sides.steps(m);
+    sides.predict_all(&Heun {}, &step_a, &step_b);
+    let refs = sides.references(m, f);
+    let force_a: Vec<f64> = sides.pred_a.iter().map(|p| f - p * sides.area_a).collect();
+    let force_b: Vec<f64> = sides.pred_b.iter().map(|p| p * sides.area_b).collect();
+    let (_, pair) = all_pairs_min(&force_a, wa, &force_b, wb);
+    let nb = sides.b.len();
+    let mut command = ValveCommand::default();
+    let prediction = sides.apply(pair / nb, pair % nb, refs, &mut command);
+    Reference {
+        command,
+        prediction,
+        force_a,
+        force_b,
+        pair,
+    }
+}
+
 #[test]
 fn pressure_references_reproduce_force_and_equal_drops() {
     let g = CylinderGeometry::paper();
@@ -266,13 +326,7 @@ fn bounded_n_cand_search_equals_the_full_one() {
             full.settings.estimator = Box::new(Unbounded);
             let mut fast = NCandSearchConfig::new(n).build(&ctx).unwrap();
             let mut full = full.build(&ctx).unwrap();
-            let (mut c1, mut c2) = (ValveCommand::default(), ValveCommand::default());
-            for (k, (m, f)) in samples(300).iter().enumerate() {
-                fast.step(m, *f, &mut c1);
-                full.step(m, *f, &mut c2);
-                assert_eq!(c1, c2, "n = {n}, sample {k}");
-                assert_eq!(fast.prediction(), full.prediction(), "n = {n}, sample {k}");
-            }
+            assert_same_steps(&mut *fast, &mut *full, &samples(300), &format!("n = {n}, "));
         }
     }
 }
@@ -298,20 +352,11 @@ fn bounded_exhaustive_search_equals_the_scan_of_every_pair() {
         for (k, (m, f)) in samples(count).iter().enumerate() {
             fast.step(m, *f, &mut c1);
             exact.step(m, *f, &mut c2);
-            // The reference: every prediction, every pair.
-            let (step_a, step_b) = sides.steps(m);
-            sides.predict_all(&Heun {}, &step_a, &step_b);
-            let refs = sides.references(m, *f);
-            let d: Vec<f64> = sides.pred_a.iter().map(|p| f - p * sides.area_a).collect();
-            let fb: Vec<f64> = sides.pred_b.iter().map(|p| p * sides.area_b).collect();
-            let (_, flat) = all_pairs_min(&d, &w, &fb, &wb);
-            let nb = sides.b.len();
-            let mut expected = ValveCommand::default();
-            let p = sides.apply(flat / nb, flat % nb, refs, &mut expected);
-            assert_eq!(c1, expected, "sample {k}");
-            assert_eq!(c2, expected, "sample {k}");
-            assert_eq!(fast.prediction(), p, "sample {k}");
-            assert_eq!(exact.prediction(), p, "sample {k}");
+            let r = reference_choice(&mut sides, m, *f, &w, &wb);
+            assert_eq!(c1, r.command, "sample {k}");
+            assert_eq!(c2, r.command, "sample {k}");
+            assert_eq!(fast.prediction(), r.prediction, "sample {k}");
+            assert_eq!(exact.prediction(), r.prediction, "sample {k}");
         }
     }
 }
@@ -352,18 +397,13 @@ fn fault_aware_searches_stay_exact() {
         for (fast, full) in &mut searches {
             assert!(fast.set_valve_conditions(&conditions));
             assert!(full.set_valve_conditions(&conditions));
-            let (mut c1, mut c2) = (ValveCommand::default(), ValveCommand::default());
-            for (k, (m, f)) in samples(60).iter().enumerate() {
-                fast.step(m, *f, &mut c1);
-                full.step(m, *f, &mut c2);
-                assert_eq!(c1, c2, "sample {k}");
-                assert_eq!(fast.prediction(), full.prediction(), "sample {k}");
+            for c in assert_same_steps(&mut **fast, &mut **full, &samples(60), "") {
                 assert_eq!(
-                    c1.pa & 0b1000,
+                    c.pa & 0b1000,
                     0,
                     "the stuck-closed valve is never commanded"
                 );
-                assert_eq!(c1.bt & 1, 0, "nor the stuck-open one");
+                assert_eq!(c.bt & 1, 0, "nor the stuck-open one");
             }
         }
     }
