@@ -94,6 +94,15 @@ fn coarse_robust() -> Vec<&'static str> {
     a
 }
 
+/// Runs `dh robust ARGS` on the [`coarse_robust`] grid, writing into `out`; its stdout.
+fn robust_coarse(d: &Dir, args: &[&str], out: &str) -> String {
+    let mut a = vec!["robust"];
+    a.extend_from_slice(args);
+    a.extend(coarse_robust());
+    a.extend_from_slice(&["--out", out]);
+    d.ok(&a)
+}
+
 /// `robust.json` without its wall time.
 fn robust_json(d: &Dir, dir: &str) -> Value {
     let mut r = d.json(&format!("{dir}/robust.json"));
@@ -112,16 +121,9 @@ fn is_loop_summary(v: &Value) {
 #[test]
 fn robust_analyses_the_controller_of_a_scenario() {
     let d = Dir::new();
-    let run = |args: &[&str], out: &str| {
-        let mut a = vec!["robust", "-q"];
-        a.extend_from_slice(args);
-        a.extend(coarse_robust());
-        a.extend_from_slice(&["--out", out]);
-        d.ok(&a);
-    };
-    run(&[], "out/paper");
+    robust_coarse(&d, &["-q"], "out/paper");
     // paper-250kg holds the paper's controller: the very same analysis.
-    run(&["paper-250kg"], "out/250");
+    robust_coarse(&d, &["-q", "paper-250kg"], "out/250");
     assert_eq!(robust_json(&d, "out/paper"), robust_json(&d, "out/250"));
     for f in ["robust_curves.csv", "robust_steps.csv"] {
         assert_eq!(
@@ -140,7 +142,7 @@ fn robust_analyses_the_controller_of_a_scenario() {
         "kp20.toml",
         &paper.replace("\nkp = 32.0\n", "\nkp = 20.0\n"),
     );
-    run(&["kp20.toml"], "out/kp20");
+    robust_coarse(&d, &["-q", "kp20.toml"], "out/kp20");
     assert!(d
         .text("out/kp20/robust_config.toml")
         .contains("scenario paper-250kg (kp20.toml),"));
@@ -161,7 +163,7 @@ fn robust_analyses_the_controller_of_a_scenario() {
     );
 
     // --set addresses the robust configuration and comes after the scenario's gains.
-    run(&["kp20.toml", "--set", "kp=25"], "out/kp25");
+    robust_coarse(&d, &["-q", "kp20.toml", "--set", "kp=25"], "out/kp25");
     let c = robust_json(&d, "out/kp25");
     assert_eq!(c["config"]["position_pid"]["kp"].as_f64(), Some(25.0));
 
@@ -174,7 +176,7 @@ fn robust_analyses_the_controller_of_a_scenario() {
         &paper[end..]
     );
     d.write("velocity.toml", &velocity);
-    run(&["velocity.toml"], "out/v");
+    robust_coarse(&d, &["-q", "velocity.toml"], "out/v");
     let v = robust_json(&d, "out/v");
     assert_eq!(v["config"]["velocity_gain"].as_f64(), Some(15000.0));
     assert_eq!(v["config"]["position_pid"], a["config"]["position_pid"]);
@@ -203,10 +205,7 @@ fn robust_needs_an_outer_loop_it_knows() {
 #[test]
 fn robust_writes_both_loops() {
     let d = Dir::new();
-    let mut args = vec!["robust", "--set", "mass_max=600"];
-    args.extend(coarse_robust());
-    args.extend_from_slice(&["--out", "out/r"]);
-    let stdout = d.ok(&args);
+    let stdout = robust_coarse(&d, &["--set", "mass_max=600"], "out/r");
     assert!(stdout.contains("velocity loop") && stdout.contains("position loop"));
     let r = d.json("out/r/robust.json");
     has_keys(
@@ -243,10 +242,7 @@ fn robust_writes_both_loops() {
 #[test]
 fn an_infinite_margin_writes_no_inf_into_a_figure() {
     let d = Dir::new();
-    let mut args = vec!["robust", "--set", "velocity_gain=5e-324"];
-    args.extend(coarse_robust());
-    args.extend_from_slice(&["--out", "out/r"]);
-    d.ok(&args);
+    robust_coarse(&d, &["--set", "velocity_gain=5e-324"], "out/r");
     assert!(d.json("out/r/robust.json")["velocity_loop"]["criterion_margin"].is_null());
     for svg in ["robust_velocity", "robust_position"] {
         let text = d.text(&format!("out/r/{svg}.svg"));
