@@ -51,45 +51,58 @@ fn from_start() -> f64 {
     0.0
 }
 
-// ---------------------------------------------------------------- force controller
-
+/// A misbehaving force controller, outer loop or plant: what it does wrong (`mode`), from
+/// time `at` (s) on, and the plug-in it wraps (`C` its description, or the runtime built
+/// from that).
 #[derive(Debug, Clone, Serialize, Deserialize)]
-struct BadControllerConfig {
+struct Bad<C> {
     mode: Mode,
     #[serde(default = "from_start")]
     at: f64,
-    inner: Box<dyn ForceControllerConfig>,
+    inner: C,
 }
 
-#[typetag::serde(name = "adv_controller")]
-impl ForceControllerConfig for BadControllerConfig {
-    fn build(&self, ctx: &ControlContext<'_>) -> Result<Box<dyn ForceController>> {
+impl<C> Bad<C> {
+    /// The runtime of this description: the same misbehaviour around the wrapped plug-in,
+    /// which `build` builds; as `tag`, panics first in mode [`Mode::PanicBuild`].
+    fn around<R>(&self, tag: &str, build: impl FnOnce(&C) -> Result<R>) -> Result<Bad<R>> {
         if self.mode == Mode::PanicBuild {
-            panic!("adv_controller panics in build");
+            panic!("{tag} panics in build");
         }
-        Ok(Box::new(BadController {
+        Ok(Bad {
             mode: self.mode,
             at: self.at,
-            inner: self.inner.build(ctx)?,
+            inner: build(&self.inner)?,
+        })
+    }
+}
+
+// ---------------------------------------------------------------- force controller
+
+#[typetag::serde(name = "adv_controller")]
+impl ForceControllerConfig for Bad<Box<dyn ForceControllerConfig>> {
+    fn build(&self, ctx: &ControlContext<'_>) -> Result<Box<dyn ForceController>> {
+        Ok(Box::new(BadController {
+            bad: self.around("adv_controller", |c| c.build(ctx))?,
             now: 0.0,
         }))
     }
 }
 
+/// The time of the last step, beside the wrapped controller.
 #[derive(Debug, Clone)]
 struct BadController {
-    mode: Mode,
-    at: f64,
-    inner: Box<dyn ForceController>,
+    bad: Bad<Box<dyn ForceController>>,
     now: f64,
 }
 
 impl ForceController for BadController {
     fn step(&mut self, m: &Measurements, f_ref: f64, command: &mut ValveCommand) {
-        self.inner.step(m, f_ref, command);
+        let bad = &mut self.bad;
+        bad.inner.step(m, f_ref, command);
         self.now = m.time;
-        if m.time >= self.at {
-            match self.mode {
+        if m.time >= bad.at {
+            match bad.mode {
                 Mode::Beyond => command.pa = 1 << 40,
                 Mode::Panic => panic!("adv_controller panics in step at t = {}", m.time),
                 _ => {}
@@ -98,16 +111,16 @@ impl ForceController for BadController {
     }
 
     fn prediction(&self) -> Prediction {
-        let mut p = self.inner.prediction();
-        if self.now >= self.at && self.mode == Mode::Nan {
+        let mut p = self.bad.inner.prediction();
+        if self.now >= self.bad.at && self.bad.mode == Mode::Nan {
             p.force = f64::NAN;
         }
         p
     }
 
     fn diagnostics(&self) -> Diagnostics {
-        let mut d = self.inner.diagnostics();
-        if self.mode == Mode::NanDiagnostics {
+        let mut d = self.bad.inner.diagnostics();
+        if self.bad.mode == Mode::NanDiagnostics {
             d.push(("bad_nan".to_owned(), f64::NAN));
             d.push(("bad_inf".to_owned(), f64::INFINITY));
         }
@@ -115,11 +128,11 @@ impl ForceController for BadController {
     }
 
     fn set_valve_conditions(&mut self, conditions: &ValveConditions) -> bool {
-        self.inner.set_valve_conditions(conditions)
+        self.bad.inner.set_valve_conditions(conditions)
     }
 
     fn set_wear_levelling(&mut self, on: bool) -> bool {
-        self.inner.set_wear_levelling(on)
+        self.bad.inner.set_wear_levelling(on)
     }
 }
 
@@ -223,33 +236,14 @@ impl Estimator for BadEstimator {
 
 // ---------------------------------------------------------------- outer loop
 
-#[derive(Debug, Clone, Serialize, Deserialize)]
-struct BadOuterConfig {
-    mode: Mode,
-    #[serde(default = "from_start")]
-    at: f64,
-    inner: Box<dyn OuterLoopConfig>,
-}
-
 #[typetag::serde(name = "adv_outer")]
-impl OuterLoopConfig for BadOuterConfig {
+impl OuterLoopConfig for Bad<Box<dyn OuterLoopConfig>> {
     fn build(&self, ctx: &ControlContext<'_>) -> Result<Box<dyn OuterLoop>> {
-        Ok(Box::new(BadOuter {
-            mode: self.mode,
-            at: self.at,
-            inner: self.inner.build(ctx)?,
-        }))
+        Ok(Box::new(self.around("adv_outer", |c| c.build(ctx))?))
     }
 }
 
-#[derive(Debug, Clone)]
-struct BadOuter {
-    mode: Mode,
-    at: f64,
-    inner: Box<dyn OuterLoop>,
-}
-
-impl OuterLoop for BadOuter {
+impl OuterLoop for Bad<Box<dyn OuterLoop>> {
     fn force_reference(&mut self, m: &Measurements, r: &Reference) -> f64 {
         let f = self.inner.force_reference(m, r);
         if m.time < self.at {
@@ -373,41 +367,20 @@ impl Trajectory for BadTrajectory {
 
 // ---------------------------------------------------------------- plant
 
-#[derive(Debug, Clone, Serialize, Deserialize)]
-struct BadPlantConfig {
-    mode: Mode,
-    at: f64,
-    inner: Box<dyn PlantConfig>,
-}
-
 #[typetag::serde(name = "adv_plant")]
-impl PlantConfig for BadPlantConfig {
+impl PlantConfig for Bad<Box<dyn PlantConfig>> {
     fn build(&self, ctx: &PlantContext<'_>) -> Result<Box<dyn Plant>> {
-        if self.mode == Mode::PanicBuild {
-            panic!("adv_plant panics in build");
-        }
-        Ok(Box::new(BadPlant {
-            mode: self.mode,
-            at: self.at,
-            inner: self.inner.build(ctx)?,
-        }))
+        Ok(Box::new(self.around("adv_plant", |c| c.build(ctx))?))
     }
 }
 
-#[derive(Debug, Clone)]
-struct BadPlant {
-    mode: Mode,
-    at: f64,
-    inner: Box<dyn Plant>,
-}
-
-impl BadPlant {
+impl Bad<Box<dyn Plant>> {
     fn late(&self) -> bool {
         self.inner.state().time >= self.at
     }
 }
 
-impl Plant for BadPlant {
+impl Plant for Bad<Box<dyn Plant>> {
     fn command(&mut self, command: &ValveCommand) {
         self.inner.command(command)
     }
