@@ -51,45 +51,58 @@ fn from_start() -> f64 {
     0.0
 }
 
-// ---------------------------------------------------------------- force controller
-
+/// A misbehaving force controller, outer loop or plant: what it does wrong (`mode`), from
+/// time `at` (s) on, and the plug-in it wraps (`C` its description, or the runtime built
+/// from that).
 #[derive(Debug, Clone, Serialize, Deserialize)]
-struct BadControllerConfig {
+struct Bad<C> {
     mode: Mode,
     #[serde(default = "from_start")]
     at: f64,
-    inner: Box<dyn ForceControllerConfig>,
+    inner: C,
 }
 
-#[typetag::serde(name = "adv_controller")]
-impl ForceControllerConfig for BadControllerConfig {
-    fn build(&self, ctx: &ControlContext<'_>) -> Result<Box<dyn ForceController>> {
+impl<C> Bad<C> {
+    /// The runtime of this description: the same misbehaviour around the wrapped plug-in,
+    /// which `build` builds; as `tag`, panics first in mode [`Mode::PanicBuild`].
+    fn around<R>(&self, tag: &str, build: impl FnOnce(&C) -> Result<R>) -> Result<Bad<R>> {
         if self.mode == Mode::PanicBuild {
-            panic!("adv_controller panics in build");
+            panic!("{tag} panics in build");
         }
-        Ok(Box::new(BadController {
+        Ok(Bad {
             mode: self.mode,
             at: self.at,
-            inner: self.inner.build(ctx)?,
+            inner: build(&self.inner)?,
+        })
+    }
+}
+
+// ---------------------------------------------------------------- force controller
+
+#[typetag::serde(name = "adv_controller")]
+impl ForceControllerConfig for Bad<Box<dyn ForceControllerConfig>> {
+    fn build(&self, ctx: &ControlContext<'_>) -> Result<Box<dyn ForceController>> {
+        Ok(Box::new(BadController {
+            bad: self.around("adv_controller", |c| c.build(ctx))?,
             now: 0.0,
         }))
     }
 }
 
+/// The time of the last step, beside the wrapped controller.
 #[derive(Debug, Clone)]
 struct BadController {
-    mode: Mode,
-    at: f64,
-    inner: Box<dyn ForceController>,
+    bad: Bad<Box<dyn ForceController>>,
     now: f64,
 }
 
 impl ForceController for BadController {
     fn step(&mut self, m: &Measurements, f_ref: f64, command: &mut ValveCommand) {
-        self.inner.step(m, f_ref, command);
+        let bad = &mut self.bad;
+        bad.inner.step(m, f_ref, command);
         self.now = m.time;
-        if m.time >= self.at {
-            match self.mode {
+        if m.time >= bad.at {
+            match bad.mode {
                 Mode::Beyond => command.pa = 1 << 40,
                 Mode::Panic => panic!("adv_controller panics in step at t = {}", m.time),
                 _ => {}
@@ -98,16 +111,16 @@ impl ForceController for BadController {
     }
 
     fn prediction(&self) -> Prediction {
-        let mut p = self.inner.prediction();
-        if self.now >= self.at && self.mode == Mode::Nan {
+        let mut p = self.bad.inner.prediction();
+        if self.now >= self.bad.at && self.bad.mode == Mode::Nan {
             p.force = f64::NAN;
         }
         p
     }
 
     fn diagnostics(&self) -> Diagnostics {
-        let mut d = self.inner.diagnostics();
-        if self.mode == Mode::NanDiagnostics {
+        let mut d = self.bad.inner.diagnostics();
+        if self.bad.mode == Mode::NanDiagnostics {
             d.push(("bad_nan".to_owned(), f64::NAN));
             d.push(("bad_inf".to_owned(), f64::INFINITY));
         }
@@ -115,11 +128,11 @@ impl ForceController for BadController {
     }
 
     fn set_valve_conditions(&mut self, conditions: &ValveConditions) -> bool {
-        self.inner.set_valve_conditions(conditions)
+        self.bad.inner.set_valve_conditions(conditions)
     }
 
     fn set_wear_levelling(&mut self, on: bool) -> bool {
-        self.inner.set_wear_levelling(on)
+        self.bad.inner.set_wear_levelling(on)
     }
 }
 
@@ -223,33 +236,14 @@ impl Estimator for BadEstimator {
 
 // ---------------------------------------------------------------- outer loop
 
-#[derive(Debug, Clone, Serialize, Deserialize)]
-struct BadOuterConfig {
-    mode: Mode,
-    #[serde(default = "from_start")]
-    at: f64,
-    inner: Box<dyn OuterLoopConfig>,
-}
-
 #[typetag::serde(name = "adv_outer")]
-impl OuterLoopConfig for BadOuterConfig {
+impl OuterLoopConfig for Bad<Box<dyn OuterLoopConfig>> {
     fn build(&self, ctx: &ControlContext<'_>) -> Result<Box<dyn OuterLoop>> {
-        Ok(Box::new(BadOuter {
-            mode: self.mode,
-            at: self.at,
-            inner: self.inner.build(ctx)?,
-        }))
+        Ok(Box::new(self.around("adv_outer", |c| c.build(ctx))?))
     }
 }
 
-#[derive(Debug, Clone)]
-struct BadOuter {
-    mode: Mode,
-    at: f64,
-    inner: Box<dyn OuterLoop>,
-}
-
-impl OuterLoop for BadOuter {
+impl OuterLoop for Bad<Box<dyn OuterLoop>> {
     fn force_reference(&mut self, m: &Measurements, r: &Reference) -> f64 {
         let f = self.inner.force_reference(m, r);
         if m.time < self.at {
@@ -373,41 +367,20 @@ impl Trajectory for BadTrajectory {
 
 // ---------------------------------------------------------------- plant
 
-#[derive(Debug, Clone, Serialize, Deserialize)]
-struct BadPlantConfig {
-    mode: Mode,
-    at: f64,
-    inner: Box<dyn PlantConfig>,
-}
-
 #[typetag::serde(name = "adv_plant")]
-impl PlantConfig for BadPlantConfig {
+impl PlantConfig for Bad<Box<dyn PlantConfig>> {
     fn build(&self, ctx: &PlantContext<'_>) -> Result<Box<dyn Plant>> {
-        if self.mode == Mode::PanicBuild {
-            panic!("adv_plant panics in build");
-        }
-        Ok(Box::new(BadPlant {
-            mode: self.mode,
-            at: self.at,
-            inner: self.inner.build(ctx)?,
-        }))
+        Ok(Box::new(self.around("adv_plant", |c| c.build(ctx))?))
     }
 }
 
-#[derive(Debug, Clone)]
-struct BadPlant {
-    mode: Mode,
-    at: f64,
-    inner: Box<dyn Plant>,
-}
-
-impl BadPlant {
+impl Bad<Box<dyn Plant>> {
     fn late(&self) -> bool {
         self.inner.state().time >= self.at
     }
 }
 
-impl Plant for BadPlant {
+impl Plant for Bad<Box<dyn Plant>> {
     fn command(&mut self, command: &ValveCommand) {
         self.inner.command(command)
     }
@@ -464,210 +437,69 @@ fn builtin(name: &str) -> Table {
     toml::from_str(dh_cli::scenario::builtin(name).unwrap().text).unwrap()
 }
 
-/// Replaces `doc[key]` by a table of type `tag` with `fields` and the old table as `inner`.
-fn wrap(doc: &mut Table, path: &[&str], tag: &str, fields: &[(&str, toml::Value)]) {
-    let (last, parents) = path.split_last().unwrap();
-    let mut t = &mut *doc;
-    for p in parents {
-        t = t.get_mut(*p).unwrap().as_table_mut().unwrap();
+/// Wraps a plug-in of `doc`: `wrapper` names one table of `doc` by a path of keys (e.g.
+/// `controller.estimator = { .. }`); the table it names there replaces the table of `doc`,
+/// which becomes its `inner`.
+fn wrap(doc: &mut Table, wrapper: &Table) {
+    let (key, fields) = wrapper.iter().next().unwrap();
+    let fields = fields.as_table().unwrap();
+    if !fields.contains_key("type") {
+        return wrap(doc[key].as_table_mut().unwrap(), fields);
     }
-    let inner = t.remove(*last).unwrap();
-    let mut w = Table::new();
-    w.insert("type".to_owned(), tag.into());
-    for (k, v) in fields {
-        w.insert((*k).to_owned(), v.clone());
-    }
-    w.insert("inner".to_owned(), inner);
-    t.insert((*last).to_owned(), w.into());
+    let mut w = fields.clone();
+    w.insert("inner".to_owned(), doc.remove(key).unwrap());
+    doc.insert(key.clone(), w.into());
 }
 
-/// The misbehaving scenarios: (name, document, what it should fail naming, or `None` if
-/// it may run).
-fn cases() -> Vec<(&'static str, Table, Option<&'static str>)> {
-    let m = |s: &str| toml::Value::from(s);
-    let mut out = Vec::new();
-    let mut add = |name, base: &str, path: &[&str], tag, fields: &[(&str, toml::Value)], e| {
-        let mut doc = builtin(base);
-        wrap(&mut doc, path, tag, fields);
-        out.push((name, doc, e));
-    };
-    let ctrl = ["controller"];
-    let at = |t: f64| toml::Value::from(t);
-    add(
-        "ctrl-beyond",
-        "paper-250kg",
-        &ctrl,
-        "adv_controller",
-        &[("mode", m("beyond")), ("at", at(1.3))],
-        Some("code"),
-    );
-    add(
-        "ctrl-nan-prediction",
-        "paper-250kg",
-        &ctrl,
-        "adv_controller",
-        &[("mode", m("nan")), ("at", at(1.3))],
-        Some("predicted force"),
-    );
-    add(
-        "ctrl-nan-diagnostics",
-        "paper-250kg",
-        &ctrl,
-        "adv_controller",
-        &[("mode", m("nan_diagnostics"))],
-        None,
-    );
-    add(
-        "ctrl-panic",
-        "paper-250kg",
-        &ctrl,
-        "adv_controller",
-        &[("mode", m("panic")), ("at", at(1.3))],
-        Some("panic"),
-    );
-    add(
-        "ctrl-panic-build",
-        "paper-250kg",
-        &ctrl,
-        "adv_controller",
-        &[("mode", m("panic_build"))],
-        Some("panic"),
-    );
-    let est = ["controller", "estimator"];
-    add(
-        "est-nan",
-        "paper-250kg",
-        &est,
-        "adv_estimator",
-        &[("mode", m("nan"))],
-        Some("predict"),
-    );
-    add(
-        "est-nothing",
-        "paper-250kg",
-        &est,
-        "adv_estimator",
-        &[("mode", m("nothing"))],
-        None,
-    );
-    add(
-        "est-lying-bounds",
-        "paper-250kg",
-        &est,
-        "adv_estimator",
-        &[("mode", m("lying_bounds"))],
-        None,
-    );
-    let outer = ["outer_loop"];
-    add(
-        "outer-inf",
-        "paper-250kg",
-        &outer,
-        "adv_outer",
-        &[("mode", m("inf")), ("at", at(1.3))],
-        Some("force reference"),
-    );
-    add(
-        "outer-panic",
-        "paper-250kg",
-        &outer,
-        "adv_outer",
-        &[("mode", m("panic")), ("at", at(1.3))],
-        Some("panic"),
-    );
-    let filter = ["velocity_filter"];
-    add(
-        "filter-nan",
-        "paper-250kg",
-        &filter,
-        "adv_filter",
-        &[("mode", m("nan")), ("after", 1300.into())],
-        Some("velocity"),
-    );
-    let traj = ["trajectory"];
-    add(
-        "traj-nan-value",
-        "paper-250kg",
-        &traj,
-        "adv_trajectory",
-        &[("at", at(1.3)), ("field", m("value"))],
-        Some("reference"),
-    );
-    add(
-        "traj-nan-rate",
-        "paper-250kg",
-        &traj,
-        "adv_trajectory",
-        &[("at", at(1.3)), ("field", m("rate"))],
-        Some("reference"),
-    );
-    add(
-        "traj-nan-acc",
-        "paper-250kg",
-        &traj,
-        "adv_trajectory",
-        &[("at", at(1.3)), ("field", m("acceleration"))],
-        Some("reference"),
-    );
-    add(
-        "force-traj-nan-rate",
-        "paper-force-700mpa",
-        &traj,
-        "adv_trajectory",
-        &[("at", at(0.3)), ("field", m("rate"))],
-        Some("reference"),
-    );
-    let plant = ["plant"];
-    add(
-        "plant-state-nan",
-        "paper-250kg",
-        &plant,
-        "adv_plant",
-        &[("mode", m("state_nan")), ("at", at(1.3))],
-        Some("velocity"),
-    );
-    add(
-        "plant-sense-nan",
-        "paper-250kg",
-        &plant,
-        "adv_plant",
-        &[("mode", m("nan")), ("at", at(1.3))],
-        Some("pressure"),
-    );
-    add(
-        "plant-panic",
-        "paper-250kg",
-        &plant,
-        "adv_plant",
-        &[("mode", m("panic")), ("at", at(1.3))],
-        Some("panic"),
-    );
-    add(
-        "plant-panic-build",
-        "paper-250kg",
-        &plant,
-        "adv_plant",
-        &[("mode", m("panic_build")), ("at", at(0.0))],
-        Some("panic"),
-    );
-    add(
-        "plant-nan-diagnostics",
-        "paper-250kg",
-        &plant,
-        "adv_plant",
-        &[("mode", m("nan_diagnostics")), ("at", at(0.0))],
-        None,
-    );
+/// The misbehaving plug-ins, by case name: the plug-in wrapped (its key) and the wrapper;
+/// in paper-250kg or the `base` named.
+const WRAPPED: &str = r#"
+ctrl-beyond.controller = { type = "adv_controller", mode = "beyond", at = 1.3 }
+ctrl-nan-prediction.controller = { type = "adv_controller", mode = "nan", at = 1.3 }
+ctrl-nan-diagnostics.controller = { type = "adv_controller", mode = "nan_diagnostics" }
+ctrl-panic.controller = { type = "adv_controller", mode = "panic", at = 1.3 }
+ctrl-panic-build.controller = { type = "adv_controller", mode = "panic_build" }
+est-nan.controller.estimator = { type = "adv_estimator", mode = "nan" }
+est-nothing.controller.estimator = { type = "adv_estimator", mode = "nothing" }
+est-lying-bounds.controller.estimator = { type = "adv_estimator", mode = "lying_bounds" }
+outer-inf.outer_loop = { type = "adv_outer", mode = "inf", at = 1.3 }
+outer-panic.outer_loop = { type = "adv_outer", mode = "panic", at = 1.3 }
+filter-nan.velocity_filter = { type = "adv_filter", mode = "nan", after = 1300 }
+traj-nan-value.trajectory = { type = "adv_trajectory", at = 1.3, field = "value" }
+traj-nan-rate.trajectory = { type = "adv_trajectory", at = 1.3, field = "rate" }
+traj-nan-acc.trajectory = { type = "adv_trajectory", at = 1.3, field = "acceleration" }
+plant-state-nan.plant = { type = "adv_plant", mode = "state_nan", at = 1.3 }
+plant-sense-nan.plant = { type = "adv_plant", mode = "nan", at = 1.3 }
+plant-panic.plant = { type = "adv_plant", mode = "panic", at = 1.3 }
+plant-panic-build.plant = { type = "adv_plant", mode = "panic_build", at = 0.0 }
+plant-nan-diagnostics.plant = { type = "adv_plant", mode = "nan_diagnostics", at = 0.0 }
+[force-traj-nan-rate] # a force scenario, where nothing uses the reference's rate
+base = "paper-force-700mpa"
+trajectory = { type = "adv_trajectory", at = 0.3, field = "rate" }
+"#;
+
+/// The misbehaving scenarios: those of [`WRAPPED`], and paper-250kg with a friction that
+/// turns NaN above 0.05 m/s.
+fn cases() -> Vec<(String, Table)> {
+    let wrapped: Table = toml::from_str(WRAPPED).unwrap();
+    let mut out: Vec<(String, Table)> = wrapped
+        .into_iter()
+        .map(|(name, wrapper)| {
+            let mut wrapper = wrapper.as_table().unwrap().clone();
+            let base = wrapper.remove("base");
+            let mut doc = builtin(base.as_ref().map_or("paper-250kg", |b| b.as_str().unwrap()));
+            wrap(&mut doc, &wrapper);
+            (name, doc)
+        })
+        .collect();
     let mut doc = builtin("paper-250kg");
-    let mut f = Table::new();
-    f.insert("type".to_owned(), "adv_friction".into());
-    f.insert("viscous".to_owned(), 100.0.into());
-    f.insert("nan_above".to_owned(), 0.05.into());
+    let friction: Table =
+        toml::from_str("type = 'adv_friction'\nviscous = 100.0\nnan_above = 0.05").unwrap();
     doc["plant"]
         .as_table_mut()
         .unwrap()
-        .insert("friction".to_owned(), f.into());
-    out.push(("friction-nan", doc, Some("")));
+        .insert("friction".to_owned(), friction.into());
+    out.push(("friction-nan".to_owned(), doc));
     out
 }
 
@@ -728,11 +560,11 @@ fn explore() {
     println!("files in {}", dir.display());
     let only = std::env::var("ADV_ONLY").unwrap_or_default();
     let cmds = std::env::var("ADV_CMDS").unwrap_or_else(|_| "simulate".to_owned());
-    for (name, doc, _) in cases() {
+    for (name, doc) in cases() {
         if !only.is_empty() && !only.split(',').any(|o| o == name) {
             continue;
         }
-        let file = write(dir, name, &doc);
+        let file = write(dir, &name, &doc);
         for cmd in cmds.split(',') {
             let out = dir.join(format!("{name}-{cmd}"));
             let o = out.to_str().unwrap();
@@ -821,8 +653,8 @@ fn case(name: &str) -> Table {
 #[test]
 fn simulate_writes_finite_numbers_or_nothing_whatever_a_plugin_does() {
     let dir = tempfile::tempdir().unwrap();
-    for (name, doc, _) in cases() {
-        let file = write(dir.path(), name, &doc);
+    for (name, doc) in cases() {
+        let file = write(dir.path(), &name, &doc);
         let out = dir.path().join(format!("{name}-out"));
         let code = simulate_in_process(&file, &out);
         if code == ExitCode::SUCCESS {
