@@ -2,10 +2,9 @@
 //! diagnostics and the time the force controller takes per control sample.
 //!
 //! The variants run one at a time, in this process and thread, never in parallel, so that
-//! they do not compete for the cores they are timed on. A [`StepTimer`] (a
-//! [`RunObserver`]) reads a monotonic clock ([`Instant`]) just before and just after each
-//! force-controller step; its buffer is allocated before the run for every control sample,
-//! so timing adds no allocation to the loop. A time includes one clock read (tens of ns).
+//! they do not compete for the cores they are timed on. Every run times its steps with a
+//! [`StepTimer`] ([`crate::timing`]: a monotonic clock read just before and just after each
+//! force-controller step, into a buffer allocated before the run).
 //!
 //! ```
 //! use dh_cli::commands::compare::{compare, variants};
