@@ -48,7 +48,7 @@ and `dh COMMAND --help` work without it.";
     propagate_version = true
 )]
 pub struct Cli {
-    /// Print nothing but errors: no tables, no progress bars.
+    /// Print nothing but errors and warnings: no tables, no progress bars.
     #[arg(short, long, global = true)]
     pub quiet: bool,
 
@@ -204,7 +204,7 @@ pub struct ScenarioArgs {
     /// KIND: stuck_closed, stuck_open, degraded[=FLOW_FACTOR] (default 0.5) or
     /// slow[=DELAY_FACTOR] (default 3); AT defaults to 0. Appended to the scenario's
     /// `faults`, after the --set overrides.
-    #[arg(long = "fault", value_name = "PATH:VALVE:KIND[@AT]")]
+    #[arg(long = "fault", value_name = "PATH:VALVE:KIND[=FACTOR][@AT]")]
     pub fault: Vec<String>,
 }
 

@@ -145,7 +145,7 @@ fn stopped_message(signal: i32, unfinished: bool) -> String {
     let what = if unfinished {
         "the unfinished output was removed; a previous output at --out is unchanged"
     } else {
-        "no unfinished output was left (an output already in place is complete)"
+        "no output of this run was left half-written"
     };
     format!("dh: stopped by {name} (exit {}): {what}", 128 + signal)
 }

@@ -457,3 +457,46 @@ fn the_work_estimate_is_the_work_of_the_run() {
 struct NoObserver;
 
 impl dh_core::RunObserver for NoObserver {}
+
+/// `dh faults` holds its output directory from before its first run, as the other commands
+/// do: the lock is there while the map runs, and a second map into the same `--out` is
+/// refused at once (both went ahead, and the refusal of a folder not made by dh came only
+/// after every run).
+#[test]
+fn a_fault_map_holds_its_output_while_it_runs() {
+    let d = tempfile::tempdir().unwrap();
+    let map = [
+        "-q",
+        "faults",
+        "paper-250kg",
+        "--kind",
+        "stuck_closed,stuck_open",
+        "--handling",
+        "none,known",
+        "-j",
+        "1",
+        "--out",
+        "f",
+    ];
+    let mut first = spawn(d.path(), &map);
+    let lock = d.path().join("f.dh-lock");
+    let t = Instant::now();
+    while !lock.exists() && t.elapsed() < Duration::from_secs(60) {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let running = first.try_wait().unwrap().is_none();
+    assert!(lock.exists(), "no lock while the map runs");
+    let second = dh(d.path(), &map);
+    let err = String::from_utf8_lossy(&second.stderr);
+    if running {
+        assert_eq!(second.status.code(), Some(2), "{err}");
+        assert!(err.contains("--out"), "{err}");
+    }
+    let _ = Command::new("kill")
+        .args(["-TERM", &first.id().to_string()])
+        .status();
+    let out = first.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("dh: stopped by SIGTERM (exit 143)"), "{err}");
+    assert_eq!(names(d.path()), Vec::<String>::new(), "temporaries left");
+}

@@ -162,13 +162,28 @@ impl Scenario {
             || control_every == 0
             || (ratio - control_every as f64).abs() > 1e-9 * ratio
         {
-            return Err(DhError::InvalidParameter {
-                field: "run.sensor_period".to_owned(),
-                value: run.sensor_period,
-                reason: format!(
-                    "must divide run.sample_time = {} s into a whole number of samples",
-                    Number(run.sample_time)
-                ),
+            // The controller runs every whole number of sensor samples: a sample time
+            // shorter than the sensor period is the sample time's fault.
+            return Err(if ratio.is_finite() && control_every == 0 {
+                DhError::InvalidParameter {
+                    field: "run.sample_time".to_owned(),
+                    value: run.sample_time,
+                    reason: format!(
+                        "is shorter than run.sensor_period = {} s: the controller runs every \
+                         whole number of sensor samples, at least one",
+                        Number(run.sensor_period)
+                    ),
+                }
+            } else {
+                DhError::InvalidParameter {
+                    field: "run.sensor_period".to_owned(),
+                    value: run.sensor_period,
+                    reason: format!(
+                        "must divide run.sample_time = {} s into a whole number of samples: \
+                         the controller runs every whole number of sensor samples",
+                        Number(run.sample_time)
+                    ),
+                }
             });
         }
         self.trajectory.validate().within("trajectory")?;

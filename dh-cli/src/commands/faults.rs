@@ -28,12 +28,12 @@ pub struct FaultRunRow {
     pub valve: Option<usize>,
     /// The fault's kind (`null` for a healthy run).
     pub kind: Option<FaultKind>,
-    /// The `degraded` fault's flow factor, where `--kind degraded=F` gave one (else absent:
-    /// the default, 0.5).
+    /// A `degraded` fault's flow factor (`--kind degraded=F`, else the default 0.5); absent
+    /// for the other kinds.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub flow_factor: Option<f64>,
-    /// The `slow` fault's delay factor, where `--kind slow=F` gave one (else absent: the
-    /// default, 3).
+    /// A `slow` fault's delay factor (`--kind slow=F`, else the default 3); absent for the
+    /// other kinds.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub delay_factor: Option<f64>,
     /// The handling mode.
@@ -150,8 +150,9 @@ pub struct FaultsPlan {
 }
 
 /// A kind of fault the map runs on every valve, with the factor `--kind` gave it
-/// (`degraded=0.3`: the flow factor; `slow=5`: the delay factor), if any.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// (`degraded=0.3`: the flow factor; `slow=5`: the delay factor), if any. Two are equal when
+/// they make the same fault (`degraded` and `degraded=0.5`).
+#[derive(Debug, Clone, Copy)]
 pub struct MappedKind {
     /// The kind.
     pub kind: FaultKind,
@@ -191,9 +192,27 @@ impl MappedKind {
         ValveFault::new(path, valve, self.kind, at).with_factor(self.factor)
     }
 
+    /// The factor the faults of this kind have: the one given or the kind's default
+    /// (`None` for the kinds without one).
+    pub fn effective_factor(&self) -> Option<f64> {
+        let f = self.fault(Path::PA, 0, 0.0);
+        match self.kind {
+            FaultKind::Degraded => Some(f.flow_factor()),
+            FaultKind::Slow => Some(f.delay_factor()),
+            FaultKind::StuckClosed | FaultKind::StuckOpen => None,
+        }
+    }
+
     /// Whether `row` is a run of this kind.
     fn is_of(&self, row: &FaultRunRow) -> bool {
-        row.kind == Some(self.kind) && row.flow_factor.or(row.delay_factor) == self.factor
+        row.kind == Some(self.kind)
+            && row.flow_factor.or(row.delay_factor) == self.effective_factor()
+    }
+}
+
+impl PartialEq for MappedKind {
+    fn eq(&self, other: &Self) -> bool {
+        self.kind == other.kind && self.effective_factor() == other.effective_factor()
     }
 }
 
@@ -389,8 +408,12 @@ fn run_one(plan: &FaultsPlan, mode: FaultMode, fault: Option<ValveFault>) -> Fau
         path: fault.map(|f| f.path.name().to_owned()),
         valve: fault.map(|f| f.valve),
         kind: fault.map(|f| f.kind),
-        flow_factor: fault.and_then(|f| f.flow_factor),
-        delay_factor: fault.and_then(|f| f.delay_factor),
+        flow_factor: fault
+            .filter(|f| f.kind == FaultKind::Degraded)
+            .map(|f| f.flow_factor()),
+        delay_factor: fault
+            .filter(|f| f.kind == FaultKind::Slow)
+            .map(|f| f.delay_factor()),
         handling: mode,
         metrics: None,
         relative_max_error: None,
@@ -654,9 +677,11 @@ pub fn run(args: FaultsArgs, ui: &Ui) -> anyhow::Result<()> {
     let sets = args.overrides.assignments()?;
     let base = Resolved::load(&args.scenario, &sets)?;
     let plan = FaultsPlan::new(base, &args.kind, &args.handling, args.at)?;
+    // Before the runs: an --out that is not dh's, or that another dh writes, is refused
+    // before any work, and the lock is held from here.
+    let out = crate::output_dir::OutputDir::begin(&args.out)?;
     let done = fault_map(plan, ui)?;
-    done.outputs()?
-        .write_and_report(&args.out, ui, done.table())?;
+    out.finish(&done.outputs()?, ui, done.table())?;
     let failed: Vec<&FaultRunRow> = done.runs.iter().filter(|r| r.error.is_some()).collect();
     if let Some(first) = failed.first() {
         anyhow::bail!(

@@ -444,9 +444,12 @@ pub fn run(args: MergeArgs, ui: &Ui) -> anyhow::Result<()> {
         }
     }
     let t0 = std::time::Instant::now();
+    // Before the shards are read: an --out that is not dh's, or that another dh writes, is
+    // refused before any work (a bad shard then leaves nothing behind either).
+    let out = crate::output_dir::OutputDir::begin(&args.out)?;
     let merged = merge(&args.dirs, args.metric.as_deref())?;
-    merged.outputs.write_and_report(
-        &args.out,
+    out.finish(
+        &merged.outputs,
         ui,
         format!(
             "{} in {} s",

@@ -316,7 +316,8 @@ fn faults_maps_the_severities_asked_for() {
         "faults",
         "binary-4x4-ncand",
         "--kind",
-        "degraded=0.1,degraded,slow=6",
+        // `degraded=0.50` is the default `degraded`: one kind, as first given.
+        "degraded=0.1,degraded,slow=6,degraded=0.50",
         "--handling",
         "none",
         "--out",
@@ -355,7 +356,7 @@ fn faults_maps_the_severities_asked_for() {
             Some(("flow_factor", 0.1)),
             "pa:3:degraded=0.1@0.4",
         ),
-        ("degraded", None, "pa:3:degraded@0.4"),
+        ("degraded", Some(("flow_factor", 0.5)), "pa:3:degraded@0.4"),
         ("slow", Some(("delay_factor", 6.0)), "pa:3:slow=6@0.4"),
     ] {
         let out = format!("s-{}", fault.replace([':', '=', '@'], "_"));
@@ -378,7 +379,7 @@ fn faults_maps_the_severities_asked_for() {
     // The severity matters (else the factor was lost).
     assert!((0..4).any(|v| {
         error(run("degraded", Some(("flow_factor", 0.1)), "pa", v))
-            != error(run("degraded", None, "pa", v))
+            != error(run("degraded", Some(("flow_factor", 0.5)), "pa", v))
     }));
     for name in [
         "heatmap-degraded-0.1-none.svg",
