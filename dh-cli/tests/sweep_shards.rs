@@ -331,7 +331,7 @@ fn bad_shards_and_monte_carlo_flags_are_refused_alike_in_every_shard() {
         &with(&sweep, &["--metric", "max_error"]),
         &["--metric", "performance_index_s"],
     );
-    // The whole grid is checked in every shard: run 1 (mass -1) is in shard 2 only.
+    // Every value is checked in every shard: run 1 (mass -1) is in shard 2 only.
     for k in ["1/2", "2/2"] {
         refused(
             d,
@@ -353,12 +353,15 @@ fn bad_shards_and_monte_carlo_flags_are_refused_alike_in_every_shard() {
             "sweep paper-250kg --vary plant.mass=1:2:60000 --vary controller.n_cand=1,2 \
              --shard 1/1000",
         ),
-        &["100000 runs"],
+        &[
+            "120,000 runs (60000 values of plant.mass x 2 values of controller.n_cand)",
+            "100,000 runs",
+        ],
     );
     refused(
         d,
         &words("sweep paper-250kg --vary plant.mass=uniform:1:2 --samples 100001"),
-        &["100000 runs"],
+        &["100,001 runs (100001 samples)", "100,000 runs"],
     );
     refused(
         d,
@@ -393,6 +396,43 @@ fn bad_shards_and_monte_carlo_flags_are_refused_alike_in_every_shard() {
         d,
         &words("sweep binary-4x4-ncand --vary valve.*.bits=3,4 --vary valve.pa.bits=2,3"),
         &["--vary valve.pa.bits", "--vary valve.*.bits sets too"],
+    );
+}
+
+#[test]
+fn values_that_fail_only_together_are_a_row_with_their_error_in_their_shard() {
+    let d = tempfile::tempdir().unwrap();
+    let d = d.path();
+    // Each value alone is valid; 5000 s at a 2.5 us step is 2e9 plant steps, over the
+    // limit of a run. Shard 4/4 holds that combination alone (the other long one is never
+    // run here); the values are checked once each, not every combination built.
+    let sweep = words(
+        "-q sweep paper-250kg --vary run.duration=0.01,5000 \
+         --vary plant.integration_step=2.5e-5,2.5e-6",
+    );
+    let err = expect(d, 1, &with(&sweep, &["--shard", "4/4", "--out", "s4"]));
+    assert!(err.contains("1 of 1 runs failed"), "{err}");
+    let r = &runs(&d.join("s4"))[0];
+    assert_eq!(r["index"], 3);
+    assert!(r["metrics"].is_null());
+    assert!(
+        r["error"].as_str().unwrap().contains("integration steps"),
+        "{r}"
+    );
+    assert_eq!(r["values"]["run.duration"], 5000);
+    // A value that fails alone is refused in every shard, the value named.
+    refused(
+        d,
+        &with(
+            &sweep[..5],
+            &[
+                "--vary",
+                "plant.integration_step=2.5e-5,-1",
+                "--shard",
+                "1/4",
+            ],
+        ),
+        &["--vary plant.integration_step=-1"],
     );
 }
 

@@ -8,7 +8,7 @@
 //! | `sweep/mod.rs` | `dh sweep` itself (parse, plan, run, write), what it varies ([`SweepSpec`]) and what it made ([`Sweep`]) |
 //! | `sweep/vary.rs` | the grid keys (`--vary`) and their combinations |
 //! | `sweep/shard.rs` | one slice of a sweep (`--shard K/N`) |
-//! | `sweep/plan.rs` | the plan: every combination validated, the sweep's identity, this shard's runs |
+//! | `sweep/plan.rs` | the plan: the size, keys and values checked, the sweep's identity, this shard's runs |
 //! | `sweep/run.rs` | running the plan on the worker pool; the summary table |
 //! | `sweep/files.rs` | `sweep.csv`, `sweep.json`, the figures |
 
@@ -27,10 +27,10 @@ mod shard;
 mod vary;
 
 pub use files::SweepFile;
-pub use plan::{PlannedRun, SweepPlan};
+pub use plan::{check_values, PlannedRun, SweepPlan};
 pub use run::{sweep, SweepRun};
 pub use shard::{Shard, ShardFile};
-pub use vary::{grid, json_value, parse_varies, Vary};
+pub use vary::{grid, json_value, parse_varies, run_count, Vary};
 
 /// The most runs one sweep may have.
 pub const MAX_RUNS: usize = 100_000;

@@ -1,4 +1,4 @@
-//! Planning a sweep: the whole grid checked and validated the same way in every shard,
+//! Planning a sweep: the whole grid's size, keys and values checked the same way in every shard,
 //! the sweep's identity, and the runs of this shard.
 
 use serde::Serialize;
@@ -12,7 +12,7 @@ use crate::keys::Assignment;
 use crate::montecarlo::RandomVary;
 use crate::scenario::{Resolved, Source};
 
-use super::{grid, SweepSpec, Vary, MAX_RUNS};
+use super::{grid, run_count, SweepSpec, Vary};
 
 /// A sweep made ready to run: the whole grid validated, this shard's runs listed.
 #[derive(Debug, Clone)]
@@ -64,9 +64,12 @@ impl SweepPlan {
 
     /// Checks the whole sweep before anything runs, the same way in every shard: a key
     /// varied twice, random keys without `--samples` (or the reverse), more than
-    /// [`MAX_RUNS`] runs in the whole sweep, a random key that does not take a real number,
-    /// and every grid combination resolved and validated (a value that does not fit is
-    /// bad input). Keeps the runs of `spec.shard`.
+    /// [`MAX_RUNS`](super::MAX_RUNS) runs in the whole sweep (by arithmetic), a random key that does not take
+    /// a real number, and each value of each grid key, resolved and validated once with the
+    /// other varied keys at the scenario's values ([`check_values`]; a value that does not
+    /// fit is bad input). The combinations themselves are resolved when they run, in their
+    /// shard: one whose values pass alone but not together is a row with its error. Keeps
+    /// the runs of `spec.shard`.
     pub fn build(src: &Source, sets: &[Assignment], spec: SweepSpec) -> anyhow::Result<Self> {
         let SweepSpec {
             vary,
@@ -114,19 +117,10 @@ impl SweepPlan {
         }
         let seed = samples.map(|_| seed.unwrap_or(0));
         let base = Resolved::from_source(src, sets)?;
-        let grid = grid(&vary)?;
         let per = samples.unwrap_or(1);
-        let total = grid
-            .len()
-            .checked_mul(per)
-            .filter(|&n| n <= MAX_RUNS)
-            .ok_or_else(|| {
-                bad(format!(
-                    "the sweep would need {} grid combinations x {per} samples, more than the \
-                     {MAX_RUNS} runs a sweep may have",
-                    grid.len()
-                ))
-            })?;
+        // The size by arithmetic, before any combination is built.
+        let total = run_count(&vary, per)?;
+        let grid = grid(&vary)?;
         if !random.is_empty() {
             // Every random key must take a real number: checked once, at a value near the
             // centre that is not a whole number (which an integer key would take).
@@ -148,18 +142,7 @@ impl SweepPlan {
                 ))
             })?;
         }
-        let mut kept: Vec<Option<Resolved>> = Vec::with_capacity(grid.len());
-        for (c, idx) in grid.iter().enumerate() {
-            let r = Resolved::from_source(src, &with_grid(sets, &vary, idx)).map_err(|e| {
-                let combo: Vec<String> = vary
-                    .iter()
-                    .zip(idx)
-                    .map(|(v, &i)| format!("{}={}", v.key, v.raw[i]))
-                    .collect();
-                e.context(format!("sweep run {}", combo.join(" ")))
-            })?;
-            kept.push((samples.is_none() && shard.map_or(true, |s| s.holds(c))).then_some(r));
-        }
+        check_values(src, sets, &vary)?;
         let runs = match shard {
             Some(s) => s.runs(total).collect::<Vec<_>>(),
             None => (0..total).collect(),
@@ -169,7 +152,6 @@ impl SweepPlan {
             index,
             combo: index / per,
             sample: samples.map(|_| index % per),
-            scenario: kept[index / per].take(),
         })
         .collect();
         let document = base.to_toml()?;
@@ -204,8 +186,9 @@ impl SweepPlan {
     }
 }
 
-/// One run of a plan: where it sits in the sweep, and its scenario if it was resolved (and
-/// validated) while planning.
+/// One run of a plan: where it sits in the sweep. Its scenario is resolved (and validated)
+/// when it runs, so that a combination or sample that fails validation is a row with its
+/// error.
 #[derive(Debug, Clone)]
 pub struct PlannedRun {
     /// Index in the whole sweep.
@@ -214,9 +197,32 @@ pub struct PlannedRun {
     pub combo: usize,
     /// Its sample index (Monte Carlo).
     pub sample: Option<usize>,
-    /// The scenario of a grid run; a Monte Carlo run is resolved when it runs, so that a
-    /// sample that fails validation is a row with its error.
-    pub scenario: Option<Resolved>,
+}
+
+/// Each value of each grid key resolved and validated once, with `sets` and the other
+/// varied keys at the scenario's values: a key the scenario does not have, a value of the
+/// wrong type or one that fails validation alone is bad input, the same in every shard.
+/// The work is the sum of the keys' value counts, not their product (a 1,000 x 100 grid is
+/// 1,100 builds, not 100,000).
+pub fn check_values(src: &Source, sets: &[Assignment], vary: &[Vary]) -> anyhow::Result<()> {
+    for v in vary {
+        for (raw, value) in v.raw.iter().zip(&v.values) {
+            let mut all = sets.to_vec();
+            all.push(Assignment {
+                key: v.key.clone(),
+                raw: raw.clone(),
+                value: value.clone(),
+            });
+            Resolved::from_source(src, &all).map_err(|e| {
+                e.context(format!(
+                    "--vary {}={raw} (checked with the other varied keys at the scenario's \
+                     values)",
+                    v.key
+                ))
+            })?;
+        }
+    }
+    Ok(())
 }
 
 /// `sets` and the grid values `idx` of `vary`, as overrides.

@@ -63,10 +63,7 @@ pub fn sweep(plan: SweepPlan, ui: &Ui) -> anyhow::Result<Sweep> {
                         });
                     }
                 }
-                let scenario = match p.scenario {
-                    Some(r) => Ok(r),
-                    None => resolve_sample(&source, &sets, vary, &grid[p.combo], sampled),
-                };
+                let scenario = resolve_run(&source, &sets, vary, &grid[p.combo], sampled);
                 let done = crate::error::catch_panic(|| scenario.and_then(simulate_untraced));
                 let out = match done {
                     Ok(done) => SweepRun {
@@ -133,9 +130,10 @@ pub struct SweepRun {
     pub columns: Vec<String>,
 }
 
-/// The scenario of a Monte Carlo run: `sets`, the grid values and the sampled values,
-/// validated; a sampled value that is not finite or does not validate is the run's error.
-fn resolve_sample(
+/// The scenario of a run: `sets`, the grid values and the sampled values (Monte Carlo),
+/// validated; a sampled value that is not finite, or values that do not validate together,
+/// are the run's error.
+fn resolve_run(
     src: &Source,
     sets: &[Assignment],
     vary: &[Vary],

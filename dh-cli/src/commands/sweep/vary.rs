@@ -106,13 +106,54 @@ impl Vary {
     }
 }
 
-/// Every combination of the values (the first key varies slowest), as indices.
-pub fn grid(vary: &[Vary]) -> anyhow::Result<Vec<Vec<usize>>> {
-    let count = vary
+/// The runs of a sweep of `vary` with `samples` per combination (1 without Monte Carlo),
+/// by arithmetic: refused (as bad input) above [`MAX_RUNS`], the message naming the count,
+/// each key and its number of values, and the samples.
+pub fn run_count(vary: &[Vary], samples: usize) -> anyhow::Result<usize> {
+    // In u128: each key has at most MAX_RUNS values, so a product of a few keys overflows
+    // usize only with many keys; saturation then reads as "more than".
+    let count = vary.iter().fold(samples as u128, |n, v| {
+        n.saturating_mul(v.values.len() as u128)
+    });
+    if count <= MAX_RUNS as u128 {
+        return Ok(count as usize);
+    }
+    let mut parts: Vec<String> = vary
         .iter()
-        .try_fold(1usize, |n, v| n.checked_mul(v.values.len()))
-        .filter(|&n| n <= MAX_RUNS)
-        .ok_or_else(|| bad(format!("the sweep would need more than {MAX_RUNS} runs")))?;
+        .map(|v| format!("{} values of {}", v.values.len(), v.key))
+        .collect();
+    if samples > 1 || vary.is_empty() {
+        parts.push(format!("{samples} samples"));
+    }
+    let count = if count == u128::MAX {
+        format!("more than {}", grouped(u128::MAX))
+    } else {
+        grouped(count)
+    };
+    Err(bad(format!(
+        "the sweep would need {count} runs ({}), more than the {} runs a sweep may have",
+        parts.join(" x "),
+        grouped(MAX_RUNS as u128)
+    )))
+}
+
+/// A whole number with its thousands separated by commas (`100,100`).
+fn grouped(n: u128) -> String {
+    let digits = n.to_string();
+    let mut out = String::with_capacity(digits.len() + digits.len() / 3);
+    for (i, c) in digits.chars().enumerate() {
+        if i > 0 && (digits.len() - i) % 3 == 0 {
+            out.push(',');
+        }
+        out.push(c);
+    }
+    out
+}
+
+/// Every combination of the values (the first key varies slowest), as indices; refused as
+/// [`run_count`] refuses.
+pub fn grid(vary: &[Vary]) -> anyhow::Result<Vec<Vec<usize>>> {
+    let count = run_count(vary, 1)?;
     let mut out = Vec::with_capacity(count);
     for mut i in 0..count {
         let mut idx = vec![0; vary.len()];
@@ -164,5 +205,33 @@ mod tests {
         assert_eq!(g[0], vec![0, 0]);
         assert_eq!(g[1], vec![0, 1]);
         assert_eq!(g[5], vec![1, 2]);
+    }
+
+    #[test]
+    fn the_run_limit_names_the_count_and_the_keys() {
+        let v = [
+            Vary::parse("plant.mass=200:600:1001").unwrap(),
+            Vary::parse("plant.bulk_modulus=7e8:1.4e9:100").unwrap(),
+        ];
+        let e = run_count(&v, 1).unwrap_err().to_string();
+        assert_eq!(
+            e,
+            "the sweep would need 100,100 runs (1001 values of plant.mass x 100 values of \
+             plant.bulk_modulus), more than the 100,000 runs a sweep may have"
+        );
+        let e = run_count(&v[1..], 1001).unwrap_err().to_string();
+        assert!(
+            e.contains("100,100 runs (100 values of plant.bulk_modulus x 1001 samples)"),
+            "{e}"
+        );
+        assert_eq!(run_count(&v[1..], 1000).unwrap(), 100_000);
+        let many = vec![v[0].clone(); 8];
+        let e = run_count(&many, 1).unwrap_err().to_string();
+        assert!(
+            e.contains("would need 1,008,028,056,070,056,028,008,001 runs"),
+            "{e}"
+        );
+        assert_eq!(grouped(999), "999");
+        assert_eq!(grouped(1000), "1,000");
     }
 }
