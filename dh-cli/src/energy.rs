@@ -4,7 +4,9 @@
 
 use dh_core::{Metrics, Path};
 
-use crate::plot::{group_by_label, marked_lines, Figure, Legend, Panel};
+use crate::plot::{
+    group_by_label, keep_extremes, marked_lines, Figure, Legend, Panel, COLORS, LEGEND_WIDTH,
+};
 use crate::ui::sig;
 
 /// The busiest valve: (path, valve index, its switchings), the first on ties; `None`
@@ -153,7 +155,15 @@ pub struct TradeoffPoint<'a> {
 /// Max position error (mm) against total valve switches, one line per value of `line`
 /// (at most 8) joining its points in the order of `along`, titled with the varied key
 /// `key`; `None` when no run tracks a motion reference.
-pub fn tradeoff_figure(name: &str, key: &str, points: &[TradeoffPoint<'_>]) -> Option<Figure> {
+/// More lines than colours: [`keep_extremes`] keeps 8 (those with the highest and the lowest
+/// peak error among them) and the note right of the plot says which were left out; `keys`
+/// names the keys whose values label the lines.
+pub fn tradeoff_figure(
+    name: &str,
+    key: &str,
+    keys: &[&str],
+    points: &[TradeoffPoint<'_>],
+) -> Option<Figure> {
     // Per line: its label and its points (along, switches, error in mm).
     let lines = group_by_label(points.iter().filter_map(|p| {
         let e = p.metrics.max_position_error_m?;
@@ -163,15 +173,26 @@ pub fn tradeoff_figure(name: &str, key: &str, points: &[TradeoffPoint<'_>]) -> O
     if lines.is_empty() {
         return None;
     }
+    let total = lines.len();
+    let (lines, left_out) = keep_extremes(lines, COLORS.len());
     let series = marked_lines(lines, &format!("along {key}"), 1);
-    Some(Figure::single(Panel {
-        title: format!("{name}: max position error against valve switches ({key})"),
-        x_label: "valve switches (openings + closings, all paths)".into(),
-        y_label: "max position error (mm)".into(),
-        series,
-        legend: Legend::UpperRight,
-        ..Panel::default()
-    }))
+    Some(Figure {
+        width: 900 + LEGEND_WIDTH,
+        ..Figure::single(Panel {
+            title: format!("{name}: max position error against valve switches ({key})"),
+            x_label: "valve switches (openings + closings, all paths)".into(),
+            y_label: "max position error (mm)".into(),
+            series,
+            legend: Legend::Outside,
+            note: crate::commands::sweep_plot::lines_note(
+                keys,
+                total,
+                &left_out,
+                "max position error (mm)",
+            ),
+            ..Panel::default()
+        })
+    })
 }
 
 /// [`tradeoff_figure`] of a sweep: along the first grid key, one line per combination of
@@ -190,17 +211,13 @@ pub fn sweep_tradeoff(
     let points: Vec<TradeoffPoint<'_>> = runs
         .iter()
         .filter_map(|(metrics, idx)| {
-            let line: Vec<String> = grid[1..]
-                .iter()
-                .zip(&idx[1..])
-                .map(|((key, texts), &i)| format!("{key}={}", texts[i]))
-                .collect();
             Some(TradeoffPoint {
-                line: line.join(", "),
+                line: crate::commands::sweep_plot::line_label(grid, idx),
                 along: along[idx[0]],
                 metrics: (*metrics)?,
             })
         })
         .collect();
-    tradeoff_figure(name, first, &points)
+    let keys: Vec<&str> = grid[1..].iter().map(|(k, _)| k.as_str()).collect();
+    tradeoff_figure(name, first, &keys, &points)
 }

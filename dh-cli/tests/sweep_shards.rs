@@ -147,8 +147,8 @@ fn three_shards_merge_into_the_whole_sweep() {
     assert_eq!(names(&merged), names(&whole));
     let switches = std::fs::read_to_string(whole.join("sweep-switches.svg")).unwrap();
     assert!(
-        switches.contains("controller.n_cand=6"),
-        "one line per n_cand"
+        switches.contains("lines: controller.n_cand"),
+        "one line per n_cand, the key named in the note"
     );
     assert_eq!(
         std::fs::read_to_string(merged.join("sweep-switches.svg")).unwrap(),

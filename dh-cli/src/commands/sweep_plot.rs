@@ -3,12 +3,18 @@
 //!
 //! - Two grid keys and no random key: a heat map of the metric over both keys.
 //! - Other grids: the metric over the first key (if numeric), one line per combination of
-//!   the other keys (at most 8).
+//!   the other keys: at most 8, chosen by [`keep_extremes`] (the highest and the lowest
+//!   peak kept) when there are more, the figure saying how many and which were left out
+//!   ([`lines_note`]); the legend right of the plot area.
 //! - Random keys (Monte Carlo): a scatter of the metric over each random key (one colour per
 //!   grid combination, up to 8), then the metric's distribution (a histogram).
 
 use crate::error::bad;
-use crate::plot::{group_by_label, marked_lines, Figure, HeatMap, Panel, Series};
+use crate::plot::{
+    group_by_label, keep_extremes, marked_lines, Figure, HeatMap, Legend, Panel, Series, COLORS,
+    LEGEND_WIDTH,
+};
+use crate::ui::sig;
 
 /// The metrics a sweep can plot (`--metric`): the numeric columns of `sweep.csv`.
 pub const METRICS: [&str; 13] = [
@@ -155,18 +161,86 @@ pub fn svg(layout: &Layout, csv: &[u8], metric: &str) -> anyhow::Result<Option<S
     if layout.grid.len() == 2 {
         return heat_map(layout, &rows, &label).to_svg().map(Some);
     }
-    match lines(layout, &rows, &label) {
-        Some(p) => Figure::single(p).to_svg().map(Some),
-        None => Ok(None),
-    }
+    lines(layout, &rows, &label).map(|f| f.to_svg()).transpose()
 }
 
-/// `k=v, k=v` of the grid combination `idx`, from key `from` on.
+/// `k=v, k=v` of the grid combination `idx`, from key `from` on, the values as
+/// [`value_text`] shows them.
 fn combo_label(layout: &Layout, idx: &[usize], from: usize) -> String {
     layout.grid[from..]
         .iter()
         .zip(&idx[from..])
-        .map(|((k, v), &i)| format!("{k}={}", v[i]))
+        .map(|((k, v), &i)| format!("{k}={}", value_text(&v[i])))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// A grid value as a legend shows it: a number in at most 4 significant digits
+/// ([`sig`], trailing zeros dropped: `933333333.3333334` is `9.333e8`) when that is shorter
+/// than the text as written, else the text as written (`0.0025`, `exact`).
+pub fn value_text(raw: &str) -> String {
+    let Some(x) = raw.trim().parse::<f64>().ok().filter(|x| x.is_finite()) else {
+        return raw.to_owned();
+    };
+    let s = sig(x, 4);
+    let (mantissa, exponent) = match s.split_once('e') {
+        Some((m, e)) => (m, format!("e{e}")),
+        None => (s.as_str(), String::new()),
+    };
+    let mantissa = if mantissa.contains('.') {
+        mantissa.trim_end_matches('0').trim_end_matches('.')
+    } else {
+        mantissa
+    };
+    let short = format!("{mantissa}{exponent}");
+    if short.len() < raw.len() {
+        short
+    } else {
+        raw.to_owned()
+    }
+}
+
+/// The note of a figure of lines (one per combination of the keys `keys`): which keys the
+/// line labels give the values of, and, when lines were left out ([`keep_extremes`]), how
+/// many of `total` are shown, by what rule (of `ranked_by`), and which are not (the first
+/// few of `left_out`).
+pub fn lines_note(
+    keys: &[&str],
+    total: usize,
+    left_out: &[String],
+    ranked_by: &str,
+) -> Vec<String> {
+    let mut note = Vec::new();
+    if !keys.is_empty() {
+        note.push(format!("lines: {}", keys.join(", ")));
+    }
+    if left_out.is_empty() {
+        return note;
+    }
+    note.push(format!(
+        "{} of {total} lines shown: ranked by their",
+        total - left_out.len()
+    ));
+    note.push(format!("highest {ranked_by},"));
+    note.push("the top and bottom and evenly between.".into());
+    note.push(format!("Not shown ({}; all in sweep.csv):", left_out.len()));
+    const LISTED: usize = 6;
+    for l in left_out.iter().take(LISTED) {
+        note.push(format!("  {l}"));
+    }
+    if left_out.len() > LISTED {
+        note.push(format!("  and {} more", left_out.len() - LISTED));
+    }
+    note
+}
+
+/// The label of the line of grid combination `idx` in a figure of lines over the first key:
+/// the other keys' values ([`value_text`]), the keys named once in [`lines_note`].
+pub fn line_label(grid: &[(String, Vec<String>)], idx: &[usize]) -> String {
+    grid[1..]
+        .iter()
+        .zip(&idx[1..])
+        .map(|((_, v), &i)| value_text(&v[i]))
         .collect::<Vec<_>>()
         .join(", ")
 }
@@ -188,7 +262,7 @@ fn heat_map(layout: &Layout, rows: &[Row], label: &str) -> HeatMap {
     }
 }
 
-fn lines(layout: &Layout, rows: &[Row], label: &str) -> Option<Panel> {
+fn lines(layout: &Layout, rows: &[Row], label: &str) -> Option<Figure> {
     let (key, values) = layout.grid.first()?;
     let xs: Vec<f64> = values
         .iter()
@@ -197,16 +271,24 @@ fn lines(layout: &Layout, rows: &[Row], label: &str) -> Option<Panel> {
     let groups = group_by_label(rows.iter().filter_map(|r| {
         let m = r.metric?;
         let x = xs[r.idx[0]];
-        Some((combo_label(layout, &r.idx, 1), (x, x, m)))
+        Some((line_label(&layout.grid, &r.idx), (x, x, m)))
     }));
+    let total = groups.len();
+    let (groups, left_out) = keep_extremes(groups, COLORS.len());
+    let keys: Vec<&str> = layout.grid[1..].iter().map(|(k, _)| k.as_str()).collect();
     // Lines of the default width 2.
     let series = marked_lines(groups, label, 2);
-    Some(Panel {
-        title: format!("{}: {label} over {key}", layout.name),
-        x_label: key.clone(),
-        y_label: label.to_owned(),
-        series,
-        ..Panel::default()
+    Some(Figure {
+        width: 900 + LEGEND_WIDTH,
+        ..Figure::single(Panel {
+            title: format!("{}: {label} over {key}", layout.name),
+            x_label: key.clone(),
+            y_label: label.to_owned(),
+            series,
+            legend: Legend::Outside,
+            note: lines_note(&keys, total, &left_out, label),
+            ..Panel::default()
+        })
     })
 }
 
@@ -332,5 +414,15 @@ mod tests {
         assert!(check_metric("valve_switches").is_ok());
         let e = check_metric("max_position_eror_m").unwrap_err().to_string();
         assert!(e.contains("did you mean `max_position_error_m`") && e.contains("simulated_s"));
+    }
+
+    #[test]
+    fn legend_values_in_significant_digits() {
+        assert_eq!(value_text("933333333.3333334"), "9.333e8");
+        assert_eq!(value_text("0.0025"), "0.0025");
+        assert_eq!(value_text("700000000"), "7e8");
+        assert_eq!(value_text("266.6666666666667"), "266.7");
+        assert_eq!(value_text("200"), "200");
+        assert_eq!(value_text("exact"), "exact");
     }
 }

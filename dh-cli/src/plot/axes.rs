@@ -4,7 +4,7 @@ use plotters::coord::ranged1d::{AsRangedCoord, Ranged, ValueFormatter};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::{Legend, Panel, Style};
+use super::{Legend, Panel, Style, LEGEND_WIDTH};
 
 pub(super) fn plot_error<E: std::fmt::Display>(e: E) -> anyhow::Error {
     anyhow::anyhow!("cannot draw the plot: {e}")
@@ -49,6 +49,52 @@ pub(super) fn draw_panel(
     area: &DrawingArea<SVGBackend<'_>, Shift>,
     p: &Panel,
 ) -> anyhow::Result<()> {
+    if p.legend == Legend::Outside {
+        let width = area.dim_in_pixel().0;
+        let (plot, side) = area.split_horizontally(width.saturating_sub(LEGEND_WIDTH));
+        draw_side_legend(&side, p)?;
+        return draw_chart(&plot, p);
+    }
+    draw_chart(area, p)
+}
+
+/// A [`Legend::Outside`] legend in `side`: the panel's note, then one entry per labelled
+/// series (its colour and style, its label).
+fn draw_side_legend(side: &DrawingArea<SVGBackend<'_>, Shift>, p: &Panel) -> anyhow::Result<()> {
+    let note = ("sans-serif", 12).into_font().color(&RGBColor(70, 70, 70));
+    let text = ("sans-serif", 13).into_font();
+    let mut y = 34;
+    for line in &p.note {
+        side.draw(&Text::new(line.as_str(), (4, y), note.clone()))
+            .map_err(plot_error)?;
+        y += 16;
+    }
+    if !p.note.is_empty() {
+        y += 6;
+    }
+    for s in p.series.iter().filter(|s| !s.label.is_empty()) {
+        let style = s.color.stroke_width(s.width.max(1));
+        let mid = y + 7;
+        match s.style {
+            Style::Solid => side.draw(&PathElement::new(vec![(4, mid), (28, mid)], style)),
+            Style::Dashed => side
+                .draw(&PathElement::new(vec![(4, mid), (12, mid)], style))
+                .and_then(|_| side.draw(&PathElement::new(vec![(18, mid), (28, mid)], style))),
+            Style::Points => side.draw(&Circle::new((16, mid), 4, style.filled())),
+            Style::Bars { .. } => side.draw(&Rectangle::new(
+                [(6, mid - 5), (26, mid + 5)],
+                s.color.filled(),
+            )),
+        }
+        .map_err(plot_error)?;
+        side.draw(&Text::new(s.label.as_str(), (34, y), text.clone()))
+            .map_err(plot_error)?;
+        y += 18;
+    }
+    Ok(())
+}
+
+fn draw_chart(area: &DrawingArea<SVGBackend<'_>, Shift>, p: &Panel) -> anyhow::Result<()> {
     let points = || p.series.iter().flat_map(|s| s.points.iter().copied());
     let bars = p
         .series
@@ -259,14 +305,15 @@ where
                 });
         }
     }
-    if any_label {
+    if any_label && p.legend != Legend::Outside {
         chart
             .configure_series_labels()
             .background_style(WHITE.mix(0.85))
             .border_style(RGBColor(190, 190, 190))
             .label_font(("sans-serif", 13))
             .position(match p.legend {
-                Legend::UpperRight => SeriesLabelPosition::UpperRight,
+                // `Outside` is drawn by `draw_side_legend`, never here.
+                Legend::UpperRight | Legend::Outside => SeriesLabelPosition::UpperRight,
                 Legend::UpperLeft => SeriesLabelPosition::UpperLeft,
                 Legend::LowerLeft => SeriesLabelPosition::LowerLeft,
                 Legend::LowerRight => SeriesLabelPosition::LowerRight,

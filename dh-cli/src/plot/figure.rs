@@ -29,6 +29,9 @@ pub struct Panel {
     /// Names of categories on the x axis: when not empty, category `i` sits at x = `i`,
     /// the axis spans -0.5 ... n - 0.5 and its ticks are the names (a bar chart).
     pub categories: Vec<String>,
+    /// Lines of text above the entries of a [`Legend::Outside`] legend (what the lines are,
+    /// what was left out); not drawn with the other placements.
+    pub note: Vec<String>,
 }
 
 /// Where a panel's legend goes.
@@ -43,7 +46,13 @@ pub enum Legend {
     LowerRight,
     /// Upper left corner.
     UpperLeft,
+    /// Right of the plot area, outside it ([`LEGEND_WIDTH`] px of the panel's width), so
+    /// that it covers no data; with the panel's [`note`](Panel::note) above its entries.
+    Outside,
 }
+
+/// The width (px) of a [`Legend::Outside`] legend, taken from the panel's width.
+pub const LEGEND_WIDTH: u32 = 330;
 
 /// A figure: panels stacked vertically.
 #[derive(Debug, Clone)]

@@ -19,8 +19,9 @@ mod heatmap;
 mod series;
 
 pub use axes::tick_label;
-pub use figure::{inline_svg, Figure, Legend, Panel};
+pub use figure::{inline_svg, Figure, Legend, Panel, LEGEND_WIDTH};
 pub use heatmap::{viridis, HeatMap};
 pub use series::{
-    decimate, group_by_label, marked_lines, LabelledPoints, Series, Style, COLORS, GREY,
+    decimate, group_by_label, keep_extremes, marked_lines, LabelledPoints, Series, Style, COLORS,
+    GREY,
 };

@@ -132,6 +132,50 @@ pub fn marked_lines(groups: Vec<LabelledPoints>, unlabelled: &str, width: u32) -
         .collect()
 }
 
+/// At most `max` of `groups` (each `(label, points (order, x, y))`), chosen so that the
+/// extremes stay: the groups ranked by their highest finite y, then `max` ranks evenly
+/// spaced from the highest to the lowest (both always kept). The kept groups stay in their
+/// order; also returns the labels of those left out, in their order.
+pub fn keep_extremes(
+    groups: Vec<LabelledPoints>,
+    max: usize,
+) -> (Vec<LabelledPoints>, Vec<String>) {
+    let n = groups.len();
+    if n <= max {
+        return (groups, Vec::new());
+    }
+    let peak = |g: &LabelledPoints| {
+        (g.1.iter().map(|p| p.2))
+            .filter(|y| y.is_finite())
+            .fold(f64::NEG_INFINITY, f64::max)
+    };
+    let mut ranked: Vec<usize> = (0..n).collect();
+    // Highest first; ties in the groups' order.
+    ranked.sort_by(|&a, &b| {
+        peak(&groups[b])
+            .total_cmp(&peak(&groups[a]))
+            .then(a.cmp(&b))
+    });
+    let mut keep = vec![false; n];
+    for i in 0..max {
+        let rank = if max == 1 {
+            0
+        } else {
+            (i * (n - 1) + (max - 1) / 2) / (max - 1)
+        };
+        keep[ranked[rank]] = true;
+    }
+    let (mut kept, mut left) = (Vec::with_capacity(max), Vec::new());
+    for (g, k) in groups.into_iter().zip(keep) {
+        if k {
+            kept.push(g);
+        } else {
+            left.push(g.0);
+        }
+    }
+    (kept, left)
+}
+
 /// Reduces `points` (sorted by x) to at most about `max` points, keeping each bucket's
 /// minimum and maximum so that peaks survive.
 pub fn decimate(points: &[(f64, f64)], max: usize) -> Vec<(f64, f64)> {

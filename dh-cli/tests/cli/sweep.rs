@@ -1,4 +1,4 @@
-//! `dh sweep`: the whole grid, exact ranges, a range too large.
+//! `dh sweep`: the whole grid, exact ranges, a range too large, figures of many lines.
 
 use crate::common::words;
 use crate::{has_keys, Dir, METRIC_KEYS};
@@ -163,4 +163,48 @@ fn a_huge_range_is_refused_before_it_is_built() {
     );
     // No gigabytes of values first: the refusal is immediate.
     assert!(t0.elapsed().as_secs_f64() < 5.0);
+}
+
+#[test]
+fn more_lines_than_colours_keep_the_extremes_and_say_what_is_left_out() {
+    let d = Dir::new();
+    // 3 x 4 = 12 lines over controller.n_cand (2 points each).
+    d.ok(&words(
+        "-q sweep paper-250kg --vary controller.n_cand=2,6 --vary plant.mass=250,300,350 \
+         --vary plant.bulk_modulus=7e8:1.4e9:4 --set run.duration=0.6 --out l",
+    ));
+    let j = d.json("l/sweep.json");
+    // The line (mass, bulk modulus) with the highest error and the one with the lowest.
+    let mut peaks: Vec<(f64, String)> = Vec::new();
+    for r in j["runs"].as_array().unwrap() {
+        let v = &r["values"];
+        let label = format!("{}, {}", v["plant.mass"], v["plant.bulk_modulus"]);
+        let e = r["metrics"]["max_position_error_m"].as_f64().unwrap();
+        match peaks.iter_mut().find(|p| p.1 == label) {
+            Some(p) => p.0 = p.0.max(e),
+            None => peaks.push((e, label)),
+        }
+    }
+    peaks.sort_by(|a, b| a.0.total_cmp(&b.0));
+    assert_eq!(peaks.len(), 12);
+    for f in ["sweep.svg", "sweep-switches.svg"] {
+        let svg = d.text(&format!("l/{f}"));
+        assert!(svg.contains("8 of 12 lines shown"), "{f}");
+        assert!(svg.contains("Not shown (4; all in sweep.csv)"), "{f}");
+        assert!(svg.contains("lines: plant.mass, plant.bulk_modulus"), "{f}");
+        // The legend in significant digits: 9.333e8, not 933333333.3333334.
+        assert!(svg.contains("9.333e8") && !svg.contains("933333333"), "{f}");
+    }
+    let svg = d.text("l/sweep.svg");
+    let shown = |label: &str| {
+        let l = label
+            .replace("933333333.3333334", "9.333e8")
+            .replace("1166666666.6666667", "1.167e9")
+            .replace("1400000000", "1.4e9")
+            .replace("700000000", "7e8");
+        // A legend entry (the list of lines not shown indents its entries).
+        svg.contains(&format!(">\n{l}\n</text>"))
+    };
+    assert!(shown(&peaks[11].1), "the worst line {}", peaks[11].1);
+    assert!(shown(&peaks[0].1), "the best line {}", peaks[0].1);
 }
