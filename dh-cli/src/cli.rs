@@ -306,6 +306,10 @@ pub struct SweepArgs {
     /// Output directory.
     #[arg(short, long, value_name = "DIR", default_value = "out/sweep")]
     pub out: PathBuf,
+    /// Do not write the SVG plots (a shard, `--shard K/N`, never writes them: `dh merge`
+    /// draws the whole sweep).
+    #[arg(long)]
+    pub no_plots: bool,
 }
 
 /// `dh merge`.
@@ -320,6 +324,9 @@ pub struct MergeArgs {
     /// The metric of sweep.svg. Default: the shards'.
     #[arg(long, value_name = "NAME")]
     pub metric: Option<String>,
+    /// Do not write the SVG plots.
+    #[arg(long)]
+    pub no_plots: bool,
 }
 
 /// `dh compare`.

@@ -113,6 +113,9 @@ fn three_shards_merge_into_the_whole_sweep() {
         assert_eq!(j["shard"]["runs"], serde_json::json!(held));
         assert_eq!(j["total_runs"], 6);
         assert_eq!(j["runs"].as_array().unwrap().len(), 2);
+        // A shard draws no figure (a whole-grid figure of its few rows): the merge does.
+        assert!(!d.join(&out).join("sweep.svg").exists());
+        assert!(!d.join(&out).join("sweep-switches.svg").exists());
     }
     // In any order.
     expect(d, 0, &words("-q merge s3 s1 s2 --out merged"));
@@ -162,6 +165,13 @@ fn three_shards_merge_into_the_whole_sweep() {
     );
     let svg = std::fs::read_to_string(d.join("m2/sweep.svg")).unwrap();
     assert!(svg.contains("valve switches"), "the merge's --metric");
+    // --no-plots: the tables alone, the same rows.
+    expect(d, 0, &words("-q merge s1 s2 s3 --no-plots --out m3"));
+    assert_eq!(
+        names(&d.join("m3")),
+        [".dh-output", "sweep.csv", "sweep.json"]
+    );
+    assert_eq!(rows(&d.join("m3")), rows(&whole));
 }
 
 #[test]

@@ -195,9 +195,9 @@ fn load(dir: &Path) -> anyhow::Result<ShardDir> {
 
 /// Joins the shards in `dirs` (any order) into the files of the whole sweep, `sweep.svg` of
 /// `metric` (default: the shards'). Refuses (as bad input) anything that is not one shard of
-/// each slice of one sweep: a directory that is no shard, shards of different sweeps or dh
+/// each slice of one sweep (the figures only if `plots`): a directory that is no shard, shards of different sweeps or dh
 /// versions, a slice given twice or missing, a shard whose files disagree with its slice.
-pub fn merge(dirs: &[PathBuf], metric: Option<&str>) -> anyhow::Result<Merged> {
+pub fn merge(dirs: &[PathBuf], metric: Option<&str>, plots: bool) -> anyhow::Result<Merged> {
     if let Some(m) = metric {
         check_metric(m)?;
     }
@@ -323,9 +323,15 @@ pub fn merge(dirs: &[PathBuf], metric: Option<&str>) -> anyhow::Result<Merged> {
         runs,
     };
     let mut outputs = Outputs::new();
-    let (layout, along) = layout(first, &rows)?;
-    let svg = sweep_plot::svg(&layout, &csv, &metric)?;
-    let switches = tradeoff(&layout, &along, &file.runs)?;
+    let (svg, switches) = if plots {
+        let (layout, along) = layout(first, &rows)?;
+        (
+            sweep_plot::svg(&layout, &csv, &metric)?,
+            tradeoff(&layout, &along, &file.runs)?,
+        )
+    } else {
+        (None, None)
+    };
     outputs.add("sweep.csv", csv);
     outputs.add_json("sweep.json", &file)?;
     if let Some(svg) = svg {
@@ -444,7 +450,7 @@ pub fn run(args: MergeArgs, ui: &Ui) -> anyhow::Result<()> {
         }
     }
     let t0 = std::time::Instant::now();
-    let merged = merge(&args.dirs, args.metric.as_deref())?;
+    let merged = merge(&args.dirs, args.metric.as_deref(), !args.no_plots)?;
     merged.outputs.write_and_report(
         &args.out,
         ui,

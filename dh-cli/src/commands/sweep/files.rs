@@ -177,14 +177,26 @@ impl Sweep {
         }
     }
 
-    /// `sweep.csv`, `sweep.json`, (if there is something to draw of the metric)
-    /// `sweep.svg` and (if the runs track a motion reference) `sweep-switches.svg`, the max
-    /// position error against the valve switches ([`crate::energy::sweep_tradeoff`]).
+    /// `sweep.csv`, `sweep.json` and, for a whole sweep (a shard draws no figures: `dh
+    /// merge` draws the whole sweep's), the figures ([`outputs_with`](Self::outputs_with)).
     pub fn outputs(&self) -> anyhow::Result<Outputs> {
+        self.outputs_with(true)
+    }
+
+    /// `sweep.csv`, `sweep.json` and, if `plots` and the sweep is whole (not a shard): (if
+    /// there is something to draw of the metric) `sweep.svg` and (if the runs track a
+    /// motion reference) `sweep-switches.svg`, the max position error against the valve
+    /// switches ([`crate::energy::sweep_tradeoff`]).
+    pub fn outputs_with(&self, plots: bool) -> anyhow::Result<Outputs> {
+        let plots = plots && self.spec.shard.is_none();
         let mut outputs = Outputs::new();
         let csv = sweep_csv(&self.spec.vary, &self.spec.random, &self.runs)?;
         let layout = self.layout();
-        let svg = sweep_plot::svg(&layout, &csv, &self.metric)?;
+        let svg = if plots {
+            sweep_plot::svg(&layout, &csv, &self.metric)?
+        } else {
+            None
+        };
         outputs.add("sweep.csv", csv);
         outputs.add_json(
             "sweep.json",
@@ -211,6 +223,9 @@ impl Sweep {
         )?;
         if let Some(svg) = svg {
             outputs.add("sweep.svg", svg);
+        }
+        if !plots {
+            return Ok(outputs);
         }
         // Each run's grid indices (a shard holds some of the runs; samples share a combination).
         let full = grid(&self.spec.vary)?;

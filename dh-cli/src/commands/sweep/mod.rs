@@ -93,7 +93,7 @@ pub fn run(args: SweepArgs, ui: &Ui) -> anyhow::Result<()> {
     let out = crate::output_dir::OutputDir::begin(&args.out)?;
     let mut done = sweep(plan, ui)?;
     done.metric = args.metric;
-    out.finish(&done.outputs()?, ui, done.table())?;
+    out.finish(&done.outputs_with(!args.no_plots)?, ui, done.table())?;
     let result = failed_runs(
         done.failures().count(),
         done.runs.len(),
