@@ -466,7 +466,7 @@ SWEEP_COLS = ["max_position_error_m", "rms_position_error_m", "peak_velocity_m_p
               "error"]
 
 
-def check_sweep_rows(a, d, scenario, sets, label):
+def check_sweep_rows(a, d, scenario, sets, label, faults=()):
     js = load_json(os.path.join(d, "sweep.json"))
     hdr, rows = read_csv(os.path.join(d, "sweep.csv"))
     grid = [v["key"] for v in js["vary"]]
@@ -489,8 +489,12 @@ def check_sweep_rows(a, d, scenario, sets, label):
                 a.eq(f"{label} run {i}: csv {k}", cell, json.dumps(val))
             else:
                 a.eq(f"{label} run {i}: csv {k}", float(cell), float(val))
-        s, _ = a.simulate(scenario, list(sets) + sv)
+        s, _ = a.simulate(scenario, list(sets) + sv, faults)
         a.tree(f"{label} run {i}: metrics", run["metrics"], s["metrics"])
+        # docs/cli.md: a run's `faults` is summary.json's, present exactly when it is
+        a.eq(f"{label} run {i}: has faults as summary.json has", "faults" in run, "faults" in s)
+        if "faults" in s:
+            a.tree(f"{label} run {i}: faults", run.get("faults"), s["faults"])
         a.eq(f"{label} run {i}: simulated_s", run["run"]["simulated_s"], s["run"]["simulated_s"])
         for c in SWEEP_COLS[:-2]:
             want = s["run"]["simulated_s"] if c == "simulated_s" else flat_metric(s["metrics"], c)
@@ -562,6 +566,18 @@ def audit_sweep(a):
         a.shown(f"force run {r['index']} printed max_force_error_n (N)", p[-1],
                 r["metrics"]["max_force_error_n"])
     wholeness(a, d, ["sweep.csv", "sweep.json"])
+    # a valve fault under each handling mode: each run's fault outcome, as dh simulate's
+    fault = "pa:3:stuck_closed@0.55"
+    d = a.out("sweep-faults")
+    a.dh_run(["-q", "sweep", "paper-250kg", "--fault", fault,
+              "--vary", "fault_handling.mode=\"none\",\"known\",\"identify\"",
+              "--set", sets[0], "--out", d])
+    js, _ = check_sweep_rows(a, d, "paper-250kg", sets, "faults", faults=[fault])
+    modes = [r["values"]["fault_handling.mode"] for r in js["runs"]]
+    a.eq("faults sweep: one run per mode", modes, ["none", "known", "identify"])
+    for r in js["runs"]:
+        for k in ("fault_effective_at_s", "identified_at_s", "identification_delay_s"):
+            a.eq(f"faults run {r['index']}: {k} present", k in r["faults"]["faults"][0], True)
     # shards and merge
     a.section = "merge"
     shards = []

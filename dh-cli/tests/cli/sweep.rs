@@ -1,4 +1,5 @@
-//! `dh sweep`: the whole grid, exact ranges, a range too large, figures of many lines.
+//! `dh sweep`: the whole grid, exact ranges, a range too large, fault outcomes, figures of
+//! many lines.
 
 use crate::common::words;
 use crate::{has_keys, Dir, METRIC_KEYS};
@@ -40,6 +41,8 @@ fn sweep_runs_the_whole_grid() {
         has_keys(&r["metrics"], &METRIC_KEYS);
         has_keys(&r["values"], &["plant.mass", "controller.n_cand"]);
         assert!(r["error"].is_null());
+        // No faults, no fault handling: no `faults` (the file as it was).
+        assert!(r.get("faults").is_none(), "{r}");
     }
     assert_eq!(runs[3]["values"]["plant.mass"], 500);
 }
@@ -163,6 +166,38 @@ fn a_huge_range_is_refused_before_it_is_built() {
     );
     // No gigabytes of values first: the refusal is immediate.
     assert!(t0.elapsed().as_secs_f64() < 5.0);
+}
+
+#[test]
+fn a_fault_sweep_keeps_each_runs_fault_outcome() {
+    let d = Dir::new();
+    d.ok(&words(
+        "-q sweep paper-250kg --fault pa:3:stuck_closed@0.55 \
+         --vary fault_handling.mode=none,identify --set run.duration=0.7 --no-plots --out f",
+    ));
+    // --no-plots: the tables alone.
+    assert!(!d.join("f/sweep-switches.svg").exists());
+    let j = d.json("f/sweep.json");
+    let runs = j["runs"].as_array().unwrap();
+    for (r, mode) in runs.iter().zip(["none", "identify"]) {
+        assert_eq!(r["faults"]["mode"], mode, "{r}");
+        let f = &r["faults"]["faults"][0];
+        assert_eq!(
+            (f["path"].as_str(), f["valve"].as_u64()),
+            (Some("pa"), Some(3))
+        );
+        has_keys(
+            f,
+            &[
+                "fault_effective_at_s",
+                "identified_at_s",
+                "identification_delay_s",
+                "suspected_at_s",
+            ],
+        );
+        assert!(f["fault_effective_at_s"].as_f64().is_some(), "{f}");
+    }
+    assert!(runs[0]["faults"]["faults"][0]["identified_at_s"].is_null());
 }
 
 #[test]

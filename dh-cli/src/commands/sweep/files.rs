@@ -272,6 +272,7 @@ mod tests {
                 simulated_s: 16.0,
                 wall_s: 1.2e9,
             }),
+            faults: None,
             error: None,
         };
         ok.metrics.as_mut().unwrap().max_position_error_m = Some(0.5);
@@ -282,6 +283,7 @@ mod tests {
             values: serde_json::Map::new(),
             metrics: None,
             run: None,
+            faults: None,
             error: Some("it failed, \"badly\"".into()),
         };
         let text = String::from_utf8(sweep_csv(&vary, &[], &[ok, failed]).unwrap()).unwrap();

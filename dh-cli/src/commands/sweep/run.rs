@@ -7,6 +7,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 use toml::Value;
 
+use dh_core::faults::FaultReport;
 use dh_core::trace::number;
 use dh_core::Metrics;
 
@@ -72,6 +73,7 @@ pub fn sweep(plan: SweepPlan, ui: &Ui) -> anyhow::Result<Sweep> {
                         values,
                         metrics: Some(done.result.metrics),
                         run: Some(done.run),
+                        faults: (!done.faults.is_empty()).then_some(done.faults),
                         error: None,
                         columns,
                     },
@@ -84,6 +86,7 @@ pub fn sweep(plan: SweepPlan, ui: &Ui) -> anyhow::Result<Sweep> {
                             values,
                             metrics: None,
                             run: None,
+                            faults: None,
                             error: Some(format!("{e:#}")),
                             columns,
                         }
@@ -123,6 +126,12 @@ pub struct SweepRun {
     pub metrics: Option<Metrics>,
     /// Simulated and wall time, `null` if the run failed.
     pub run: Option<RunInfo>,
+    /// The run's valve faults and their handling, as `summary.json` of `dh simulate` has
+    /// them (when each fault changed the flow, what the identifier found and when); left
+    /// out when the run's scenario has no faults and leaves `fault_handling` at its
+    /// defaults (and when the run failed), so sweeps without faults keep their files.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub faults: Option<FaultReport>,
     /// Why the run failed, `null` if it did not.
     pub error: Option<String>,
     /// The varied values as written in `sweep.csv`: the grid keys', then the random keys'.
