@@ -125,12 +125,13 @@ Examples:
 
 A value list is V1,V2,... (TOML values) or START:STOP:N (N evenly spaced numbers); a
 distribution uniform:LO:HI, normal:MEAN:SD or loguniform:LO:HI draws --samples values
-(reproducible for a --seed), for every grid combination. Every grid combination is
-validated before the first run; a sample that fails validation is a row with its error.
---shard K/N runs every N-th run from run K-1 and writes an ordinary sweep directory; `dh
-merge` joins the N shards. Writes sweep.csv and sweep.json (one row per run: the varied
-values and the metrics) and sweep.svg (a heat map for two grid keys; scatter plots and a
-histogram for samples).")]
+(reproducible for a --seed), for every grid combination. Every value of every grid key
+is validated before the first run; a combination or sample that fails validation is a row
+with its error. --shard K/N runs every N-th run from run K-1 and writes an ordinary sweep
+directory without figures; `dh merge` joins the N shards and draws them. Writes sweep.csv
+and sweep.json (one row per run: the varied values, the metrics and, with faults, their
+outcome) and sweep.svg (a heat map for two grid keys; lines over the first key, at most 8;
+scatter plots and a histogram for samples), unless --no-plots.")]
     Sweep(SweepArgs),
 
     /// Join the shards of a sweep (`dh sweep --shard K/N`) into the files of the whole sweep.

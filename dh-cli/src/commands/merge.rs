@@ -22,8 +22,9 @@ use crate::ui::{sig, Ui};
 use super::sweep::{failed_runs, Shard, ShardFile, SweepFile, MAX_RUNS};
 use super::sweep_plot::{self, check_metric, Layout};
 
-/// The largest `sweep.json` or `sweep.csv` a merge reads: 1 GiB (100,000 runs take about
-/// 100 MB).
+/// The largest `sweep.json` or `sweep.csv` a merge reads: 1 GiB (the `sweep.json` of
+/// 100,000 runs of the paper's 4 x 16 valves is about 243 MB, of 4 x 64 valves about
+/// 530 MB; docs/cli.md).
 pub const MAX_SHARD_FILE_BYTES: u64 = 1 << 30;
 
 /// `sweep.json` as a merge reads it: the varied keys and the runs as their JSON text.
