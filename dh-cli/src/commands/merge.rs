@@ -22,8 +22,9 @@ use crate::ui::{sig, Ui};
 use super::sweep::{failed_runs, Shard, ShardFile, SweepFile, MAX_RUNS};
 use super::sweep_plot::{self, check_metric, Layout};
 
-/// The largest `sweep.json` or `sweep.csv` a merge reads: 1 GiB (100,000 runs take about
-/// 100 MB).
+/// The largest `sweep.json` or `sweep.csv` a merge reads: 1 GiB (the `sweep.json` of
+/// 100,000 runs of the paper's 4 x 16 valves is about 243 MB, of 4 x 64 valves about
+/// 530 MB; docs/cli.md).
 pub const MAX_SHARD_FILE_BYTES: u64 = 1 << 30;
 
 /// `sweep.json` as a merge reads it: the varied keys and the runs as their JSON text.
@@ -195,9 +196,9 @@ fn load(dir: &Path) -> anyhow::Result<ShardDir> {
 
 /// Joins the shards in `dirs` (any order) into the files of the whole sweep, `sweep.svg` of
 /// `metric` (default: the shards'). Refuses (as bad input) anything that is not one shard of
-/// each slice of one sweep: a directory that is no shard, shards of different sweeps or dh
+/// each slice of one sweep (the figures only if `plots`): a directory that is no shard, shards of different sweeps or dh
 /// versions, a slice given twice or missing, a shard whose files disagree with its slice.
-pub fn merge(dirs: &[PathBuf], metric: Option<&str>) -> anyhow::Result<Merged> {
+pub fn merge(dirs: &[PathBuf], metric: Option<&str>, plots: bool) -> anyhow::Result<Merged> {
     if let Some(m) = metric {
         check_metric(m)?;
     }
@@ -323,9 +324,15 @@ pub fn merge(dirs: &[PathBuf], metric: Option<&str>) -> anyhow::Result<Merged> {
         runs,
     };
     let mut outputs = Outputs::new();
-    let (layout, along) = layout(first, &rows)?;
-    let svg = sweep_plot::svg(&layout, &csv, &metric)?;
-    let switches = tradeoff(&layout, &along, &file.runs)?;
+    let (svg, switches) = if plots {
+        let (layout, along) = layout(first, &rows)?;
+        (
+            sweep_plot::svg(&layout, &csv, &metric)?,
+            tradeoff(&layout, &along, &file.runs)?,
+        )
+    } else {
+        (None, None)
+    };
     outputs.add("sweep.csv", csv);
     outputs.add_json("sweep.json", &file)?;
     if let Some(svg) = svg {
@@ -447,7 +454,7 @@ pub fn run(args: MergeArgs, ui: &Ui) -> anyhow::Result<()> {
     // Before the shards are read: an --out that is not dh's, or that another dh writes, is
     // refused before any work (a bad shard then leaves nothing behind either).
     let out = crate::output_dir::OutputDir::begin(&args.out)?;
-    let merged = merge(&args.dirs, args.metric.as_deref())?;
+    let merged = merge(&args.dirs, args.metric.as_deref(), !args.no_plots)?;
     out.finish(
         &merged.outputs,
         ui,

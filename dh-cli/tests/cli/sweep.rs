@@ -1,4 +1,5 @@
-//! `dh sweep`: the whole grid, exact ranges, a range too large.
+//! `dh sweep`: the whole grid, exact ranges, a range too large, fault outcomes, figures of
+//! many lines.
 
 use crate::common::words;
 use crate::{has_keys, Dir, METRIC_KEYS};
@@ -40,6 +41,8 @@ fn sweep_runs_the_whole_grid() {
         has_keys(&r["metrics"], &METRIC_KEYS);
         has_keys(&r["values"], &["plant.mass", "controller.n_cand"]);
         assert!(r["error"].is_null());
+        // No faults, no fault handling: no `faults` (the file as it was).
+        assert!(r.get("faults").is_none(), "{r}");
     }
     assert_eq!(runs[3]["values"]["plant.mass"], 500);
 }
@@ -163,4 +166,80 @@ fn a_huge_range_is_refused_before_it_is_built() {
     );
     // No gigabytes of values first: the refusal is immediate.
     assert!(t0.elapsed().as_secs_f64() < 5.0);
+}
+
+#[test]
+fn a_fault_sweep_keeps_each_runs_fault_outcome() {
+    let d = Dir::new();
+    d.ok(&words(
+        "-q sweep paper-250kg --fault pa:3:stuck_closed@0.55 \
+         --vary fault_handling.mode=none,identify --set run.duration=0.7 --no-plots --out f",
+    ));
+    // --no-plots: the tables alone.
+    assert!(!d.join("f/sweep-switches.svg").exists());
+    let j = d.json("f/sweep.json");
+    let runs = j["runs"].as_array().unwrap();
+    for (r, mode) in runs.iter().zip(["none", "identify"]) {
+        assert_eq!(r["faults"]["mode"], mode, "{r}");
+        let f = &r["faults"]["faults"][0];
+        assert_eq!(
+            (f["path"].as_str(), f["valve"].as_u64()),
+            (Some("pa"), Some(3))
+        );
+        has_keys(
+            f,
+            &[
+                "fault_effective_at_s",
+                "identified_at_s",
+                "identification_delay_s",
+                "suspected_at_s",
+            ],
+        );
+        assert!(f["fault_effective_at_s"].as_f64().is_some(), "{f}");
+    }
+    assert!(runs[0]["faults"]["faults"][0]["identified_at_s"].is_null());
+}
+
+#[test]
+fn more_lines_than_colours_keep_the_extremes_and_say_what_is_left_out() {
+    let d = Dir::new();
+    // 3 x 4 = 12 lines over controller.n_cand (2 points each).
+    d.ok(&words(
+        "-q sweep paper-250kg --vary controller.n_cand=2,6 --vary plant.mass=250,300,350 \
+         --vary plant.bulk_modulus=7e8:1.4e9:4 --set run.duration=0.6 --out l",
+    ));
+    let j = d.json("l/sweep.json");
+    // The line (mass, bulk modulus) with the highest error and the one with the lowest.
+    let mut peaks: Vec<(f64, String)> = Vec::new();
+    for r in j["runs"].as_array().unwrap() {
+        let v = &r["values"];
+        let label = format!("{}, {}", v["plant.mass"], v["plant.bulk_modulus"]);
+        let e = r["metrics"]["max_position_error_m"].as_f64().unwrap();
+        match peaks.iter_mut().find(|p| p.1 == label) {
+            Some(p) => p.0 = p.0.max(e),
+            None => peaks.push((e, label)),
+        }
+    }
+    peaks.sort_by(|a, b| a.0.total_cmp(&b.0));
+    assert_eq!(peaks.len(), 12);
+    for f in ["sweep.svg", "sweep-switches.svg"] {
+        let svg = d.text(&format!("l/{f}"));
+        assert!(svg.contains("8 of 12 lines shown"), "{f}");
+        assert!(svg.contains("Not shown (4; all in sweep.csv)"), "{f}");
+        assert!(svg.contains("lines: plant.mass, plant.bulk_modulus"), "{f}");
+        // The legend in significant digits: 9.333e8, not 933333333.3333334.
+        assert!(svg.contains("9.333e8") && !svg.contains("933333333"), "{f}");
+    }
+    let svg = d.text("l/sweep.svg");
+    let shown = |label: &str| {
+        let l = label
+            .replace("933333333.3333334", "9.333e8")
+            .replace("1166666666.6666667", "1.167e9")
+            .replace("1400000000", "1.4e9")
+            .replace("700000000", "7e8");
+        // A legend entry (the list of lines not shown indents its entries).
+        svg.contains(&format!(">\n{l}\n</text>"))
+    };
+    assert!(shown(&peaks[11].1), "the worst line {}", peaks[11].1);
+    assert!(shown(&peaks[0].1), "the best line {}", peaks[0].1);
 }

@@ -7,6 +7,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 use toml::Value;
 
+use dh_core::faults::FaultReport;
 use dh_core::trace::number;
 use dh_core::Metrics;
 
@@ -63,10 +64,7 @@ pub fn sweep(plan: SweepPlan, ui: &Ui) -> anyhow::Result<Sweep> {
                         });
                     }
                 }
-                let scenario = match p.scenario {
-                    Some(r) => Ok(r),
-                    None => resolve_sample(&source, &sets, vary, &grid[p.combo], sampled),
-                };
+                let scenario = resolve_run(&source, &sets, vary, &grid[p.combo], sampled);
                 let done = crate::error::catch_panic(|| scenario.and_then(simulate_untraced));
                 let out = match done {
                     Ok(done) => SweepRun {
@@ -75,6 +73,7 @@ pub fn sweep(plan: SweepPlan, ui: &Ui) -> anyhow::Result<Sweep> {
                         values,
                         metrics: Some(done.result.metrics),
                         run: Some(done.run),
+                        faults: (!done.faults.is_empty()).then_some(done.faults),
                         error: None,
                         columns,
                     },
@@ -87,6 +86,7 @@ pub fn sweep(plan: SweepPlan, ui: &Ui) -> anyhow::Result<Sweep> {
                             values,
                             metrics: None,
                             run: None,
+                            faults: None,
                             error: Some(format!("{e:#}")),
                             columns,
                         }
@@ -126,6 +126,12 @@ pub struct SweepRun {
     pub metrics: Option<Metrics>,
     /// Simulated and wall time, `null` if the run failed.
     pub run: Option<RunInfo>,
+    /// The run's valve faults and their handling, as `summary.json` of `dh simulate` has
+    /// them (when each fault changed the flow, what the identifier found and when); left
+    /// out when the run's scenario has no faults and leaves `fault_handling` at its
+    /// defaults (and when the run failed), so sweeps without faults keep their files.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub faults: Option<FaultReport>,
     /// Why the run failed, `null` if it did not.
     pub error: Option<String>,
     /// The varied values as written in `sweep.csv`: the grid keys', then the random keys'.
@@ -133,9 +139,10 @@ pub struct SweepRun {
     pub columns: Vec<String>,
 }
 
-/// The scenario of a Monte Carlo run: `sets`, the grid values and the sampled values,
-/// validated; a sampled value that is not finite or does not validate is the run's error.
-fn resolve_sample(
+/// The scenario of a run: `sets`, the grid values and the sampled values (Monte Carlo),
+/// validated; a sampled value that is not finite, or values that do not validate together,
+/// are the run's error.
+fn resolve_run(
     src: &Source,
     sets: &[Assignment],
     vary: &[Vary],
