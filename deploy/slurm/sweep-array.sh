@@ -110,7 +110,11 @@ case "${1:-}" in
     exit "$rc"
     ;;
 --status)
-    out=${2:?usage: $0 --status OUTDIR}
+    if [ $# -ne 2 ] || [ -z "$2" ]; then
+        echo "usage: $0 --status OUTDIR" >&2
+        exit 2
+    fi
+    out=$2
     if [ ! -f "$out/submission" ]; then
         echo "error: \`$out\` holds no submission of this script (no $out/submission)" >&2
         exit 2
