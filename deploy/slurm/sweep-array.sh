@@ -30,7 +30,8 @@
 # time limit with room to spare (see docs/cli.md, "On a cluster").
 #
 # --status OUTDIR prints which shards are finished, whether the merge is, and which of the
-# submission's jobs are still in the queue.
+# submission's jobs are still in the queue; it exits 1 if squeue failed (the queue could not
+# be read, e.g. no controller answers), and a resumption is then refused (exit 1) too.
 #
 # A shard some of whose runs failed (dh exits 1 after writing its files; the rows hold the
 # errors) counts as a success here, so that the merge runs; the merge then exits 1 too (job
@@ -69,14 +70,25 @@ unfinished() {
 range() { if [ "$1" -eq "$2" ]; then echo "$1"; else echo "$1-$2"; fi; }
 
 # The jobs of the submission in $1 (OUTDIR/logs/jobs) that Slurm still holds as pending,
-# running or about to end, one "ID STATE" a line.
+# running or about to end, one "ID STATE" a line. When squeue fails (no controller, no
+# squeue), prints its message on one line instead and returns 1: an unread queue is not an
+# empty one.
 active_jobs() {
-    local ids
-    ids=$(tr -s ' \n' ',,' <"$1/logs/jobs" 2>/dev/null | sed 's/^,//; s/,$//') || true
+    local ids listed
+    [ -f "$1/logs/jobs" ] || return 0
+    ids=$(tr -s ' \n' ',,' <"$1/logs/jobs" | sed 's/^,//; s/,$//')
     [ -n "$ids" ] || return 0
-    squeue -h -t all -j "$ids" -o '%i %T' 2>/dev/null |
-        awk '$2 ~ /^(PENDING|RUNNING|CONFIGURING|COMPLETING|SUSPENDED|REQUEUED|REQUEUE_FED|REQUEUE_HOLD|RESIZING|SIGNALING|STAGE_OUT|STOPPED)$/' ||
-        true
+    if ! listed=$(squeue -h -t all -j "$ids" -o '%i %T' 2>&1); then
+        # Given a single id that Slurm no longer holds (purged after MinJobAge), squeue
+        # fails with this message: that job has ended.
+        case "$listed" in *"Invalid job id specified"*) return 0 ;; esac
+        listed=$(echo "$listed" | sed '/^$/d' | tr '\n' ' ')
+        listed=${listed% }
+        echo "${listed:-squeue failed and said nothing}"
+        return 1
+    fi
+    echo "$listed" |
+        awk '$2 ~ /^(PENDING|RUNNING|CONFIGURING|COMPLETING|SUSPENDED|REQUEUED|REQUEUE_FED|REQUEUE_HOLD|RESIZING|SIGNALING|STAGE_OUT|STOPPED)$/'
 }
 
 case "${1:-}" in
@@ -126,9 +138,12 @@ case "${1:-}" in
     for k in $(seq 1 "$shards"); do [ -f "$out/shard-$k/sweep.json" ] && finished=$((finished + 1)); done
     echo "shards finished: $finished of $shards${todo:+ (unfinished: $todo)}"
     if [ -f "$out/sweep/sweep.json" ]; then echo "merged: $out/sweep"; else echo "merged: no"; fi
-    jobs=$(active_jobs "$out")
-    echo "jobs in the queue: ${jobs:-none}" | sed '2,$s/^/  /'
-    exit 0
+    if jobs=$(active_jobs "$out"); then
+        echo "jobs in the queue: ${jobs:-none}" | sed '2,$s/^/  /'
+        exit 0
+    fi
+    echo "jobs in the queue: unknown, the queue could not be read (squeue: $jobs)"
+    exit 1
     ;;
 esac
 
@@ -156,7 +171,10 @@ if [ -e "$out" ] && [ -n "$(ls -A "$out" 2>/dev/null)" ]; then
         echo "error: OUTDIR \`$out\` holds another sweep: \`$(cat "$out/submission")\`, not \`$record\`; give each sweep its own directory (the same SHARDS and arguments resume the one there)" >&2
         exit 2
     fi
-    jobs=$(active_jobs "$out")
+    if ! jobs=$(active_jobs "$out"); then
+        echo "error: the queue could not be read (squeue: $jobs), so jobs of the submission into \`$out\` may still be pending or running; nothing submitted: try again when squeue answers (the job ids are in $out/logs/jobs)" >&2
+        exit 1
+    fi
     if [ -n "$jobs" ]; then
         echo "error: jobs of the submission into \`$out\` are still in the queue ($(echo "$jobs" | tr '\n' ',' | sed 's/,$//; s/,/, /g')): wait for them to end, or scancel them, before resuming" >&2
         exit 2
