@@ -190,6 +190,10 @@ if [ -e "$out" ] && [ -n "$(ls -A "$out" 2>/dev/null)" ]; then
         echo "resuming $out: every shard is finished, the merge to run"
     fi
 fi
+# What this call creates, so that a submission sbatch rejects leaves OUTDIR as it was.
+new_out="" new_logs=""
+[ -d "$out" ] || new_out=1
+[ -d "$out/logs" ] || new_logs=1
 mkdir -p "$out/logs"
 out=$(cd "$out" && pwd)
 case "$dh" in */*) dh=$(cd "$(dirname "$dh")" && pwd)/$(basename "$dh") ;; esac
@@ -197,24 +201,41 @@ export DH=$dh
 cpus=${CPUS:-1}
 script=$(cd "$(dirname "$0")" && pwd)/$(basename "$0")
 read -r -a extra <<<"${SBATCH_ARGS:-}"
-echo "$record" >"$out/submission"
+
+# A job sbatch accepted: OUTDIR now belongs to this submission.
+accepted() {
+    echo "$record" >"$out/submission"
+    echo "$1" >>"$out/logs/jobs"
+}
 
 dependency=()
 sweep_job=""
 if [ -n "$todo" ]; then
-    sweep_job=$(sbatch --parsable "${extra[@]}" --job-name=dh-sweep \
+    if ! sweep_job=$(sbatch --parsable "${extra[@]}" --job-name=dh-sweep \
         --array="$todo${MAX_PARALLEL:+%$MAX_PARALLEL}" --cpus-per-task="$cpus" \
         --open-mode=append --output="$out/logs/shard-%a.log" \
-        "$script" --task "$shards" "$out" "$@")
+        "$script" --task "$shards" "$out" "$@"); then
+        [ -z "$new_logs" ] || rmdir "$out/logs" 2>/dev/null || true
+        [ -z "$new_out" ] || rmdir "$out" 2>/dev/null || true
+        echo "error: sbatch rejected the array job of the shards (its message is above); nothing submitted" >&2
+        exit 1
+    fi
     sweep_job=${sweep_job%%;*}
-    echo "$sweep_job" >>"$out/logs/jobs"
+    accepted "$sweep_job"
     dependency=(--dependency="afterok:$sweep_job" --kill-on-invalid-dep=yes)
 fi
-merge_job=$(sbatch --parsable "${extra[@]}" --job-name=dh-merge "${dependency[@]}" \
+if ! merge_job=$(sbatch --parsable "${extra[@]}" --job-name=dh-merge "${dependency[@]}" \
     --open-mode=append --output="$out/logs/merge.log" \
-    "$script" --merge "$shards" "$out")
+    "$script" --merge "$shards" "$out"); then
+    if [ -n "$sweep_job" ]; then
+        echo "error: sbatch rejected the merge job (its message is above), but the array $sweep_job of shards $todo is submitted: when its tasks have ended, run the same command again to submit the merge alone (or \`scancel $sweep_job\`)" >&2
+    else
+        echo "error: sbatch rejected the merge job (its message is above); nothing submitted" >&2
+    fi
+    exit 1
+fi
 merge_job=${merge_job%%;*}
-echo "$merge_job" >>"$out/logs/jobs"
+accepted "$merge_job"
 if [ -n "$sweep_job" ]; then
     echo "submitted: sweep array $sweep_job (shards $todo of $shards), merge $merge_job -> $out/sweep"
 else
