@@ -69,6 +69,14 @@ unfinished() {
 
 range() { if [ "$1" -eq "$2" ]; then echo "$1"; else echo "$1-$2"; fi; }
 
+# "shard 2 (of 8)" or "shards 2,5-6 (of 8)" for the array specification $1 (SHARDS is $shards).
+shards_phrase() {
+    case "$1" in
+    *[,-]*) echo "shards $1 (of $shards)" ;;
+    *) echo "shard $1 (of $shards)" ;;
+    esac
+}
+
 # The jobs of the submission in $1 (OUTDIR/logs/jobs) that Slurm still holds as pending,
 # running or about to end, one "ID STATE" a line. When squeue fails (no controller, no
 # squeue), prints its message on one line instead and returns 1: an unread queue is not an
@@ -185,7 +193,7 @@ if [ -e "$out" ] && [ -n "$(ls -A "$out" 2>/dev/null)" ]; then
     fi
     todo=$(unfinished "$shards" "$out")
     if [ -n "$todo" ]; then
-        echo "resuming $out: shards $todo of $shards to run, then the merge"
+        echo "resuming $out: $(shards_phrase "$todo") to run, then the merge"
     else
         echo "resuming $out: every shard is finished, the merge to run"
     fi
@@ -228,7 +236,7 @@ if ! merge_job=$(sbatch --parsable "${extra[@]}" --job-name=dh-merge "${dependen
     --open-mode=append --output="$out/logs/merge.log" \
     "$script" --merge "$shards" "$out"); then
     if [ -n "$sweep_job" ]; then
-        echo "error: sbatch rejected the merge job (its message is above), but the array $sweep_job of shards $todo is submitted: when its tasks have ended, run the same command again to submit the merge alone (or \`scancel $sweep_job\`)" >&2
+        echo "error: sbatch rejected the merge job (its message is above), but the array $sweep_job of $(shards_phrase "$todo") is submitted: when its tasks have ended, run the same command again to submit the merge alone (or \`scancel $sweep_job\`)" >&2
     else
         echo "error: sbatch rejected the merge job (its message is above); nothing submitted" >&2
     fi
@@ -237,7 +245,7 @@ fi
 merge_job=${merge_job%%;*}
 accepted "$merge_job"
 if [ -n "$sweep_job" ]; then
-    echo "submitted: sweep array $sweep_job (shards $todo of $shards), merge $merge_job -> $out/sweep"
+    echo "submitted: sweep array $sweep_job ($(shards_phrase "$todo")), merge $merge_job -> $out/sweep"
 else
     echo "submitted: merge $merge_job (every shard is finished) -> $out/sweep"
 fi
