@@ -236,7 +236,7 @@ if ! merge_job=$(sbatch --parsable "${extra[@]}" --job-name=dh-merge "${dependen
     --open-mode=append --output="$out/logs/merge.log" \
     "$script" --merge "$shards" "$out"); then
     if [ -n "$sweep_job" ]; then
-        echo "error: sbatch rejected the merge job (its message is above), but the array $sweep_job of $(shards_phrase "$todo") is submitted: when its tasks have ended, run the same command again to submit the merge alone (or \`scancel $sweep_job\`)" >&2
+        echo "error: sbatch rejected the merge job (its message is above), but the array $sweep_job of $(shards_phrase "$todo") is submitted: when its tasks have ended, run the same command again to submit the merge (and any shard that did not finish), or \`scancel $sweep_job\`" >&2
     else
         echo "error: sbatch rejected the merge job (its message is above); nothing submitted" >&2
     fi
@@ -245,7 +245,7 @@ fi
 merge_job=${merge_job%%;*}
 accepted "$merge_job"
 if [ -n "$sweep_job" ]; then
-    echo "submitted: sweep array $sweep_job ($(shards_phrase "$todo")), merge $merge_job -> $out/sweep"
+    echo "submitted: sweep array $sweep_job, $(shards_phrase "$todo"); merge $merge_job -> $out/sweep"
 else
     echo "submitted: merge $merge_job (every shard is finished) -> $out/sweep"
 fi
