@@ -16,9 +16,12 @@
 #   2. a job `dh-merge` with --dependency=afterok on the array (and --kill-on-invalid-dep,
 #      so that it is cancelled if a task fails), which runs
 #        dh -q merge OUTDIR/shard-1 ... OUTDIR/shard-SHARDS --out OUTDIR/sweep
-# and prints the two job ids. Logs go to OUTDIR/logs/ (appended to on a resubmission); the
-# submission is recorded in OUTDIR/submission and the job ids in OUTDIR/logs/jobs. OUTDIR
-# must be on a file system that every node sees.
+# and prints the two job ids. Before that it checks SWEEP-ARGUMENTS with DH on this host, as
+# every shard would (bad input: dh's message, exit 2, nothing submitted). Logs go to
+# OUTDIR/logs/ (appended to on a resubmission); once sbatch has accepted the jobs, the
+# submission is recorded in OUTDIR/submission and the job ids in OUTDIR/logs/jobs (a
+# rejected submission leaves OUTDIR as it was; exit 1). OUTDIR must be on a file system
+# that every node sees.
 #
 # Resuming: a shard writes its files only when it has finished (a task killed at its time
 # limit, cancelled or lost with its node keeps nothing of its runs), and the merge is then
@@ -97,6 +100,35 @@ active_jobs() {
     fi
     echo "$listed" |
         awk '$2 ~ /^(PENDING|RUNNING|CONFIGURING|COMPLETING|SUSPENDED|REQUEUED|REQUEUE_FED|REQUEUE_HOLD|RESIZING|SIGNALING|STAGE_OUT|STOPPED)$/'
+}
+
+# Checks the sweep arguments "$@" here, before anything is submitted, as every shard checks
+# them before it runs (the same scenario, keys, values and limits; exit 2 on bad input). dh
+# has no validate-only mode of `sweep`; it runs the last shard a sweep may have,
+# 100000/100000 (100,000 runs is the most a sweep may have), into a temporary directory. That
+# shard holds no run unless the sweep has exactly 100,000, and then one, so the cost is the
+# sweep's validation (every run built; it grows with the number of runs) plus at most one run.
+check_tmp=""
+trap '[ -z "$check_tmp" ] || rm -rf "$check_tmp"' EXIT
+check_arguments() {
+    local rc=0
+    check_tmp=$(mktemp -d "${TMPDIR:-/tmp}/dh-sweep-check.XXXXXX")
+    "$dh" -q --no-progress -j 1 sweep "$@" --shard 100000/100000 --out "$check_tmp/check" || rc=$?
+    # 1 with the files written: the one run failed, which is a row of the sweep, not bad input.
+    if [ "$rc" -eq 1 ] && [ -f "$check_tmp/check/sweep.json" ]; then rc=0; fi
+    rm -rf "$check_tmp"
+    check_tmp=""
+    case $rc in
+    0) ;;
+    2)
+        echo "error: dh refused the sweep arguments (its message is above); nothing submitted" >&2
+        exit 2
+        ;;
+    *)
+        echo "error: could not check the sweep arguments: \`$dh -q sweep ... --shard 100000/100000\` exited with $rc (its message, if any, is above); nothing submitted (DH must name a dh binary that runs on this host, too)" >&2
+        exit 1
+        ;;
+    esac
 }
 
 case "${1:-}" in
@@ -191,7 +223,11 @@ if [ -e "$out" ] && [ -n "$(ls -A "$out" 2>/dev/null)" ]; then
         echo "nothing to do: $out/sweep is already merged"
         exit 0
     fi
+    resuming=1
     todo=$(unfinished "$shards" "$out")
+fi
+check_arguments "$@"
+if [ -n "${resuming:-}" ]; then
     if [ -n "$todo" ]; then
         echo "resuming $out: $(shards_phrase "$todo") to run, then the merge"
     else
