@@ -39,6 +39,9 @@
 # then runs
 #   dh -q merge /out/RUN/shard-1 ... /out/RUN/shard-SHARDS --out /out/RUN/sweep
 # A merge that exits 1 (some runs failed, files written) completes, and its log says so.
+#
+# No time limit per shard (no activeDeadlineSeconds) and no resumption: a new RUN runs
+# every shard again (docs/cli.md, "On a cluster", says how to reuse finished shards).
 apiVersion: v1
 kind: PersistentVolumeClaim
 metadata:
