@@ -45,7 +45,8 @@
 # SLURM_ARRAY_TASK_ID) and `--merge SHARDS OUTDIR`; these are not meant to be run by hand.
 #
 # Environment:
-#   DH            the dh binary (default: `dh` on PATH); the same path on every node
+#   DH            the dh binary (default: `dh` on PATH); the same path on every node and
+#                 on this host (the arguments are checked here first)
 #   CPUS          threads per shard: sbatch --cpus-per-task and dh -j (default 1)
 #   MAX_PARALLEL  at most this many tasks at once (the array's %M; default: no limit)
 #   SBATCH_ARGS   more sbatch options for both jobs, e.g. "--partition=short --time=2:00:00"
