@@ -96,10 +96,14 @@ fn plants() -> Vec<Box<dyn PlantConfig>> {
     blocked.blocked = true;
     blocked.load = Box::new(ConstantLoad { force: 1000.0 });
     let mut paper = CylinderConfig::paper(250.0);
-    // The strategies' valves reach several times the paper's flow: a finer step keeps RK4
-    // within its stability limit for them (the plant refuses a step that is not).
+    // The strategies' valves reach several times the paper's flow, and a laminar one
+    // (exponent 1) with the paper's coefficient is far stiffer than the paper's: a finer step
+    // keeps RK4 within its stability limit for every valve they draw (the plant refuses a step
+    // that is not). 5e-6 s was refused for one draw (binary 4-bit laminar paths: 226,000 1/s
+    // times the step = 1.13); the stiffest draw, 16 laminar paper valves on both paths of a
+    // chamber, is about 2.8e5 1/s, 0.7 at 2.5e-6 s.
     for c in [&mut paper, &mut loaded, &mut blocked] {
-        c.integration_step = 5e-6;
+        c.integration_step = 2.5e-6;
     }
     vec![Box::new(paper), Box::new(loaded), Box::new(blocked)]
 }
