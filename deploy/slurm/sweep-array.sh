@@ -200,6 +200,11 @@ case "$shards" in
     exit 2
     ;;
 esac
+if [ -z "$out" ]; then
+    # An empty OUTDIR would put logs/ and the shards at the file system's root.
+    echo "error: OUTDIR must not be empty" >&2
+    exit 2
+fi
 record=$(printf '%q ' "$shards" "$@")
 record=${record% }
 todo=1-$shards

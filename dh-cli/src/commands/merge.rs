@@ -262,15 +262,12 @@ pub fn merge(dirs: &[PathBuf], metric: Option<&str>, plots: bool) -> anyhow::Res
             )));
         }
     }
-    let missing: Vec<String> = (1..=count)
-        .filter(|k| !by_index.contains_key(k))
-        .map(|k| format!("{k}/{count}"))
-        .collect();
+    let missing: Vec<usize> = (1..=count).filter(|k| !by_index.contains_key(k)).collect();
     if !missing.is_empty() {
         return Err(bad(format!(
             "missing shard{} {} of sweep {} (have {} of {count})",
             if missing.len() == 1 { "" } else { "s" },
-            missing.join(", "),
+            shard_ranges(&missing, count),
             first.json.sweep_id,
             by_index.len()
         )));
@@ -434,6 +431,36 @@ fn layout(first: &ShardDir, rows: &[&csv::StringRecord]) -> anyhow::Result<(Layo
     Ok((layout, along))
 }
 
+/// The shard numbers `ks` (ascending) of `count` as `K/N` and runs of them as `K1-K2/N`, the
+/// first 20 runs and how many shards the rest hold: one short line even when 99,999 of
+/// 100,000 shards are missing.
+fn shard_ranges(ks: &[usize], count: usize) -> String {
+    let mut runs: Vec<(usize, usize)> = Vec::new();
+    for &k in ks {
+        match runs.last_mut() {
+            Some((_, end)) if *end + 1 == k => *end = k,
+            _ => runs.push((k, k)),
+        }
+    }
+    const SHOWN: usize = 20;
+    let mut parts: Vec<String> = runs
+        .iter()
+        .take(SHOWN)
+        .map(|&(a, b)| {
+            if a == b {
+                format!("{a}/{count}")
+            } else {
+                format!("{a}-{b}/{count}")
+            }
+        })
+        .collect();
+    if runs.len() > SHOWN {
+        let rest: usize = runs[SHOWN..].iter().map(|(a, b)| b - a + 1).sum();
+        parts.push(format!("and {rest} more"));
+    }
+    parts.join(", ")
+}
+
 /// Runs `dh merge`.
 pub fn run(args: MergeArgs, ui: &Ui) -> anyhow::Result<()> {
     // The output may not be one of the shards: they would be overwritten by the whole.
@@ -465,4 +492,24 @@ pub fn run(args: MergeArgs, ui: &Ui) -> anyhow::Result<()> {
         ),
     )?;
     failed_runs(merged.failed, merged.runs, merged.first_error.as_deref())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::shard_ranges;
+
+    #[test]
+    fn missing_shards_are_named_in_runs_and_briefly() {
+        assert_eq!(shard_ranges(&[3], 3), "3/3");
+        assert_eq!(shard_ranges(&[1, 3], 3), "1/3, 3/3");
+        assert_eq!(shard_ranges(&[1, 2, 3, 5, 7, 8], 9), "1-3/9, 5/9, 7-8/9");
+        // 99,999 of 100,000 missing: one short line.
+        let ks: Vec<usize> = (1..100_000).collect();
+        assert_eq!(shard_ranges(&ks, 100_000), "1-99999/100000");
+        // Every other shard of 100 missing: the first 20 runs, then a count.
+        let ks: Vec<usize> = (1..=100).step_by(2).collect();
+        let text = shard_ranges(&ks, 100);
+        assert!(text.starts_with("1/100, 3/100"), "{text}");
+        assert!(text.ends_with("39/100, and 30 more"), "{text}");
+    }
 }
