@@ -574,6 +574,21 @@ impl FaultIdentifier for FlowBalance {
 mod tests {
     use super::*;
 
+    /// The context of the paper's cylinder with `valve`, sampled at 4 ms (sensors at 1 ms),
+    /// wear levelling on.
+    fn context<'a>(
+        geometry: &'a dh_core::CylinderGeometry,
+        valve: &'a dh_core::FourWayValve,
+    ) -> IdentifierContext<'a> {
+        IdentifierContext {
+            geometry,
+            valve,
+            sample_time: 4e-3,
+            sensor_period: 1e-3,
+            wear_levelling: true,
+        }
+    }
+
     #[test]
     fn the_documented_example_is_the_default_and_round_trips() {
         let doc = r#"
@@ -646,15 +661,8 @@ unresolved_after = 0.5
                     Box::new(EqualSize::paper()) as Box<dyn dh_core::Valve>
                 }
             });
-            let ctx = IdentifierContext {
-                geometry: &geometry,
-                valve: &valve,
-                sample_time: 4e-3,
-                sensor_period: 1e-3,
-                wear_levelling: true,
-            };
             FlowBalanceConfig::default()
-                .build_identifier(&ctx)
+                .build_identifier(&context(&geometry, &valve))
                 .unwrap()
                 .unit
         };
@@ -673,13 +681,7 @@ unresolved_after = 0.5
     fn bad_settings_name_the_field() {
         let geometry = dh_core::CylinderGeometry::paper();
         let valve = dh_valves::paper_equal_4x16();
-        let ctx = IdentifierContext {
-            geometry: &geometry,
-            valve: &valve,
-            sample_time: 4e-3,
-            sensor_period: 1e-3,
-            wear_levelling: true,
-        };
+        let ctx = context(&geometry, &valve);
         // Each case spoils one setting of the default.
         type Spoil = fn(&mut FlowBalanceConfig);
         let cases: [(Spoil, &str); 5] = [
