@@ -160,6 +160,19 @@ struct BadEstimator {
     inner: Box<dyn Estimator>,
 }
 
+impl BadEstimator {
+    /// In mode [`Mode::LyingBounds`], fills `lower` with `lo` and `upper` with `hi` and
+    /// claims bounds (returns true); otherwise has none (returns false).
+    fn lie(&self, lower: &mut [f64], upper: &mut [f64], lo: f64, hi: f64) -> bool {
+        if self.mode != Mode::LyingBounds {
+            return false;
+        }
+        lower.fill(lo);
+        upper.fill(hi);
+        true
+    }
+}
+
 impl Estimator for BadEstimator {
     fn predict(&self, step: &ChamberStep, candidates: &SideCandidates, out: &mut [f64]) {
         match self.mode {
@@ -180,12 +193,7 @@ impl Estimator for BadEstimator {
         lower: &mut [f64],
         upper: &mut [f64],
     ) -> bool {
-        if self.mode != Mode::LyingBounds {
-            return false;
-        }
-        lower.fill(f64::NAN);
-        upper.fill(f64::NAN);
-        true
+        self.lie(lower, upper, f64::NAN, f64::NAN)
     }
 
     fn predict_bounds_subset(
@@ -214,12 +222,7 @@ impl Estimator for BadEstimator {
         lower: &mut [f64],
         upper: &mut [f64],
     ) -> bool {
-        if self.mode != Mode::LyingBounds {
-            return false;
-        }
-        lower.fill(f64::INFINITY);
-        upper.fill(f64::NEG_INFINITY);
-        true
+        self.lie(lower, upper, f64::INFINITY, f64::NEG_INFINITY)
     }
 
     fn predict_subset(
