@@ -126,18 +126,8 @@ fn counts(v: &Value, key: &str) -> (u64, u64) {
 /// Returns the replay's result for further checks.
 fn check(scenario: &str, sets: &[&str], stepwise: bool, covers: &[&str]) -> Value {
     let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("run");
+    let out = simulate_into(dir.path(), scenario, sets);
     let out_s = out.to_str().unwrap();
-    let mut args = vec!["-q", "simulate", scenario, "--out", out_s, "--no-plots"];
-    for s in sets {
-        args.extend(["--set", s]);
-    }
-    let run = dh(&root(), &args);
-    assert!(
-        run.status.success(),
-        "dh {args:?}: {}",
-        String::from_utf8_lossy(&run.stderr)
-    );
     let mut replay_args = vec![out_s];
     if stepwise {
         replay_args.push("--stepwise");
@@ -280,13 +270,17 @@ fn assert_loop_agrees<'a>(
     &v["columns"]
 }
 
-/// Simulates `scenario` with `sets` into `dir` and returns the output folder.
+/// Simulates `scenario` with `sets` (`--set` overrides, or `--fault F` for a fault) into
+/// `dir`, asserts that it succeeded and returns the output folder.
 fn simulate_into(dir: &Path, scenario: &str, sets: &[&str]) -> PathBuf {
     let out = dir.join("run");
     let out_s = out.to_str().unwrap();
     let mut args = vec!["-q", "simulate", scenario, "--out", out_s, "--no-plots"];
     for s in sets {
-        args.extend(["--set", s]);
+        match s.strip_prefix("--fault ") {
+            Some(fault) => args.extend(["--fault", fault]),
+            None => args.extend(["--set", s]),
+        }
     }
     let run = dh(&root(), &args);
     assert!(
@@ -312,22 +306,9 @@ fn outer(scenario: &str, sets: &[&str], covers: &[&str]) {
 /// at every controller sample what the docs say it chooses. Returns the `choice` object.
 fn choice(scenario: &str, sets: &[&str]) -> Value {
     let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("run");
-    let out_s = out.to_str().unwrap();
-    let mut args = vec!["-q", "simulate", scenario, "--out", out_s, "--no-plots"];
-    for s in sets {
-        match s.strip_prefix("--fault ") {
-            Some(fault) => args.extend(["--fault", fault]),
-            None => args.extend(["--set", s]),
-        }
-    }
-    let run = dh(&root(), &args);
-    assert!(
-        run.status.success(),
-        "dh {args:?}: {}",
-        String::from_utf8_lossy(&run.stderr)
-    );
-    assert_choices_agree(scenario, sets, &oracle("choicecheck.py", &[out_s])).clone()
+    let out = simulate_into(dir.path(), scenario, sets);
+    let v = oracle("choicecheck.py", &[out.to_str().unwrap()]);
+    assert_choices_agree(scenario, sets, &v).clone()
 }
 
 /// The paper-250kg tracking run, shortened to 0.4 s (0.1 s hold), with more `sets`.
@@ -856,24 +837,11 @@ fn misreadings_of_the_loop_docs_fail() {
 /// times, the diagnostics within 1e-9 (seen: to the last bit).
 fn identify(scenario: &str, sets: &[&str]) -> Value {
     let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("run");
-    let out_s = out.to_str().unwrap();
-    let mut args = vec!["-q", "simulate", scenario, "--out", out_s, "--no-plots"];
-    args.extend(["--set", "run.trace_every=1"]);
-    for s in sets {
-        match s.strip_prefix("--fault ") {
-            Some(fault) => args.extend(["--fault", fault]),
-            None => args.extend(["--set", s]),
-        }
-    }
-    let run = dh(&root(), &args);
-    assert!(
-        run.status.success(),
-        "dh {args:?}: {}",
-        String::from_utf8_lossy(&run.stderr)
-    );
+    let mut all = vec!["run.trace_every=1"];
+    all.extend_from_slice(sets);
+    let out = simulate_into(dir.path(), scenario, &all);
     // identcheck.py exits 1 on a finding (last_line then fails with its output).
-    let v = last_line("identcheck.py", &[out_s], "IDENT ");
+    let v = last_line("identcheck.py", &[out.to_str().unwrap()], "IDENT ");
     let findings = v["findings"].as_array().expect("a findings list");
     assert!(findings.is_empty(), "{scenario} {sets:?}: {findings:#?}");
     v
