@@ -20,6 +20,12 @@ fn spawn(dir: &Path, args: &[&str]) -> Child {
         .expect("the dh binary starts")
 }
 
+/// The arguments of a quiet `dh simulate` of the default scenario with the override `set`,
+/// without plots, into `out`.
+fn quiet_run(set: &str) -> [&str; 7] {
+    ["-q", "simulate", "--set", set, "--no-plots", "--out", "out"]
+}
+
 fn names(dir: &Path) -> Vec<String> {
     let mut v: Vec<String> = std::fs::read_dir(dir)
         .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
@@ -309,24 +315,8 @@ fn run_of(dir: &Path) -> String {
 fn two_runs_into_one_directory_never_mix() {
     let d = tempfile::tempdir().unwrap();
     for round in 0..3 {
-        let a = [
-            "-q",
-            "simulate",
-            "--set",
-            "run.duration=0.3",
-            "--no-plots",
-            "--out",
-            "out",
-        ];
-        let b = [
-            "-q",
-            "simulate",
-            "--set",
-            "run.duration=0.2",
-            "--no-plots",
-            "--out",
-            "out",
-        ];
+        let a = quiet_run("run.duration=0.3");
+        let b = quiet_run("run.duration=0.2");
         let (pa, pb) = (spawn(d.path(), &a), spawn(d.path(), &b));
         let (oa, ob) = (
             pa.wait_with_output().unwrap(),
@@ -355,15 +345,7 @@ fn two_runs_into_one_directory_never_mix() {
 #[test]
 fn sigterm_leaves_the_old_or_the_new_directory() {
     let d = tempfile::tempdir().unwrap();
-    let old = [
-        "-q",
-        "simulate",
-        "--set",
-        "run.duration=0.1",
-        "--no-plots",
-        "--out",
-        "out",
-    ];
+    let old = quiet_run("run.duration=0.1");
     assert!(dh(d.path(), &old).status.success());
     let new = [
         "-q",
