@@ -234,17 +234,7 @@ def main():
         # f(p) = B_hat / V(x) (Q_in(p) - Q_out(p) -/+ A v); qin, qout: functions of p
         def f(p, xx):
             return Bh / vol(xx) * (qin(p) - qout(p) - sign * area * v)
-        if est == "euler":
-            return p0 + Ts * f(p0, x)
-        if est == "heun":
-            k1 = f(p0, x)
-            pt = p0 + Ts * k1
-            return p0 + Ts / 2 * (k1 + f(pt, x + Ts * v))
-        k1 = f(p0, x)
-        k2 = f(p0 + Ts / 2 * k1, x + Ts / 2 * v)
-        k3 = f(p0 + Ts / 2 * k2, x + Ts / 2 * v)
-        k4 = f(p0 + Ts * k3, x + Ts * v)
-        return p0 + Ts / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return dhmodel.predict(est, f, p0, x, v, Ts)
 
     def side_predictions(inl, outl, cands, p0, x, v, pS, pT, vol, sign, area):
         res = []

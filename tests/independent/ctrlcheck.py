@@ -71,19 +71,7 @@ def main():
 
         out = []
         for f, p0 in ((fA, r["measured_pressure_a_pa"]), (fB, r["measured_pressure_b_pa"])):
-            if est == "euler":
-                ph = p0 + Ts * f(p0, x)
-            elif est == "heun":
-                k1 = f(p0, x)
-                pt = p0 + Ts * k1
-                ph = p0 + Ts / 2 * (k1 + f(pt, x + Ts * v))
-            else:
-                k1 = f(p0, x)
-                k2 = f(p0 + Ts / 2 * k1, x + Ts / 2 * v)
-                k3 = f(p0 + Ts / 2 * k2, x + Ts / 2 * v)
-                k4 = f(p0 + Ts * k3, x + Ts * v)
-                ph = p0 + Ts / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-            out.append(ph)
+            out.append(dhmodel.predict(est, f, p0, x, v, Ts))
         fh = out[0] * AA - out[1] * AB
         for name, mine, dh, sc_ in (("pressure_a_ref_pa", par, r["pressure_a_ref_pa"], pS),
                                     ("pressure_b_ref_pa", pbr, r["pressure_b_ref_pa"], pS),

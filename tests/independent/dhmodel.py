@@ -5,6 +5,7 @@ Sources followed (never dh's Rust sources):
   docs/plant.md (equations, valve dynamics, end stops, cavitation floor, integration and
                  its step partition, the "friction never adds energy" check, sensors)
   docs/scenarios.md (keys), docs/faults.md section 1 (fault kinds), docs/simulation.md
+  docs/controllers.md (eq 4's estimators: Euler, Heun, RK4)
 
 Pure Python 3.11+ (tomllib), standard library only. replay.py drives the plant open loop
 with the opening codes that dh recorded in a trace.csv. README.md in this folder says more.
@@ -30,6 +31,24 @@ def pressure_references(F, pS, pT, AA, AB):
     """Eq 6: the chamber pressure references (A, B) for the force reference F. model.md
     sec. 4; R19 (the minus sign in pB_ref)."""
     return (F + (pS + pT) * AB) / (AA + AB), (-F + (pS + pT) * AA) / (AA + AB)
+
+
+# ---------------------------------------------------------------- one-step prediction (eq 4)
+def predict(est, f, p0, x, v, Ts):
+    """Eq 4 and its variants (docs/controllers.md): the chamber pressure one controller
+    sample Ts after p0, by the estimator `est` ("euler", "heun", else RK4) on
+    dp/dt = f(p, x), the piston at x moving at v."""
+    if est == "euler":
+        return p0 + Ts * f(p0, x)
+    if est == "heun":
+        k1 = f(p0, x)
+        pt = p0 + Ts * k1
+        return p0 + Ts / 2 * (k1 + f(pt, x + Ts * v))
+    k1 = f(p0, x)
+    k2 = f(p0 + Ts / 2 * k1, x + Ts / 2 * v)
+    k3 = f(p0 + Ts / 2 * k2, x + Ts / 2 * v)
+    k4 = f(p0 + Ts * k3, x + Ts * v)
+    return p0 + Ts / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
 # ---------------------------------------------------------------- flow law (eq 2)
