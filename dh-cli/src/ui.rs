@@ -117,6 +117,31 @@ pub fn sig(x: f64, digits: usize) -> String {
     format!("{x:.decimals$}")
 }
 
+/// A count as the messages of dh write it: its thousands separated by commas (`999`,
+/// `1,000`, `100,000`). Run indices, shard numbers (`--shard K/N`), seeds and values as
+/// written are identifiers, not counts, and are written as given.
+pub fn grouped(n: u128) -> String {
+    let digits = n.to_string();
+    let mut out = String::with_capacity(digits.len() + digits.len() / 3);
+    for (i, c) in digits.chars().enumerate() {
+        if i > 0 && (digits.len() - i) % 3 == 0 {
+            out.push(',');
+        }
+        out.push(c);
+    }
+    out
+}
+
+/// [`grouped`] of a `usize`.
+pub fn count(n: usize) -> String {
+    grouped(n as u128)
+}
+
+/// `n` things in words, the count [`grouped`]: `1 run`, `2 runs`, `100,000 runs`.
+pub fn counted(n: usize, one: &str, many: &str) -> String {
+    format!("{} {}", count(n), if n == 1 { one } else { many })
+}
+
 /// `n` worker threads in words: "1 thread", "2 threads".
 pub fn threads(n: usize) -> String {
     if n == 1 {
@@ -156,5 +181,10 @@ mod tests {
         assert_eq!(sig(-0.09996, 2), "-0.10");
         let t = table(&[("a".into(), "1".into()), ("long".into(), "2".into())]);
         assert_eq!(t, "  a     1\n  long  2");
+        assert_eq!(grouped(999), "999");
+        assert_eq!(grouped(1000), "1,000");
+        assert_eq!(grouped(u128::from(u64::MAX)), "18,446,744,073,709,551,615");
+        assert_eq!(counted(1, "run", "runs"), "1 run");
+        assert_eq!(counted(100_000, "run", "runs"), "100,000 runs");
     }
 }

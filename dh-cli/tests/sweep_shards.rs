@@ -364,14 +364,14 @@ fn bad_shards_and_monte_carlo_flags_are_refused_alike_in_every_shard() {
              --shard 1/1000",
         ),
         &[
-            "120,000 runs (60000 values of plant.mass x 2 values of controller.n_cand)",
+            "120,000 runs (60,000 values of plant.mass x 2 values of controller.n_cand)",
             "100,000 runs",
         ],
     );
     refused(
         d,
         &words("sweep paper-250kg --vary plant.mass=uniform:1:2 --samples 100001"),
-        &["100,001 runs (100001 samples)", "100,000 runs"],
+        &["100,001 runs (100,001 samples)", "100,000 runs"],
     );
     refused(
         d,
@@ -421,7 +421,7 @@ fn values_that_fail_only_together_are_a_row_with_their_error_in_their_shard() {
          --vary plant.integration_step=2.5e-5,2.5e-6",
     );
     let err = expect(d, 1, &with(&sweep, &["--shard", "4/4", "--out", "s4"]));
-    assert!(err.contains("1 of 1 runs failed"), "{err}");
+    assert!(err.contains("1 of 1 run failed"), "{err}");
     let r = &runs(&d.join("s4"))[0];
     assert_eq!(r["index"], 3);
     assert!(r["metrics"].is_null());
@@ -473,7 +473,11 @@ fn merge_refuses_a_shard_claiming_more_runs_than_a_sweep_may_have() {
         "s",
         ("\"total_runs\": 2,", "\"total_runs\": 100000000000000,"),
     );
-    refused(d, &["merge", "s"], &["`s`", "total_runs", "100000"]);
+    refused(
+        d,
+        &["merge", "s"],
+        &["`s`", "total_runs 100,000,000,000,000", "100,000 runs"],
+    );
     // Likewise N: a shard of a one-run sweep is its whole slice for any N, and the missing
     // shards 2/N ... N/N were listed one by one (an abort for N = 2^64 - 1).
     edited_shard(
@@ -485,6 +489,6 @@ fn merge_refuses_a_shard_claiming_more_runs_than_a_sweep_may_have() {
     refused(
         d,
         &["merge", "t"],
-        &["`t`", "N = 18446744073709551615", "100000"],
+        &["`t`", "N = 18,446,744,073,709,551,615", "100,000 runs"],
     );
 }

@@ -17,7 +17,7 @@ use dh_core::Metrics;
 use crate::cli::MergeArgs;
 use crate::error::bad;
 use crate::output::Outputs;
-use crate::ui::{sig, Ui};
+use crate::ui::{count, counted, grouped, sig, Ui};
 
 use super::sweep::{failed_runs, Shard, ShardFile, SweepFile, MAX_RUNS};
 use super::sweep_plot::{self, check_metric, Layout};
@@ -80,8 +80,11 @@ impl Merged {
     /// The human summary.
     pub fn table(&self) -> String {
         format!(
-            "merged {} shards of sweep {}: {} runs, {} failed",
-            self.shards, self.sweep_id, self.runs, self.failed
+            "merged {} of sweep {}: {}, {} failed",
+            counted(self.shards, "shard", "shards"),
+            self.sweep_id,
+            counted(self.runs, "run", "runs"),
+            count(self.failed)
         )
     }
 }
@@ -94,8 +97,9 @@ fn read(dir: &Path, name: &str) -> anyhow::Result<String> {
         .map_err(|e| bad(format!("`{}` is not a sweep shard: {e}", path.display())))?;
     if !meta.is_file() || meta.len() > MAX_SHARD_FILE_BYTES {
         return Err(bad(format!(
-            "`{}`: not a regular file of at most {MAX_SHARD_FILE_BYTES} bytes",
-            path.display()
+            "`{}`: not a regular file of at most {} bytes (1 GiB)",
+            path.display(),
+            grouped(u128::from(MAX_SHARD_FILE_BYTES))
         )));
     }
     std::fs::read_to_string(&path)
@@ -128,14 +132,16 @@ fn load(dir: &Path) -> anyhow::Result<ShardDir> {
     // the list of 2^64 - 1 missing shards).
     if json.total_runs > MAX_RUNS {
         return Err(corrupt(format!(
-            "its total_runs {} is more than the {MAX_RUNS} runs a sweep may have",
-            json.total_runs
+            "its total_runs {} is more than the {} runs a sweep may have",
+            count(json.total_runs),
+            count(MAX_RUNS)
         )));
     }
     if shard.count > MAX_RUNS {
         return Err(corrupt(format!(
-            "N = {} is more than the {MAX_RUNS} runs a sweep may have (as --shard refuses)",
-            shard.count
+            "N = {} is more than the {} runs a sweep may have (as --shard refuses)",
+            count(shard.count),
+            count(MAX_RUNS)
         )));
     }
     let expected: Vec<usize> = Shard {
@@ -158,9 +164,9 @@ fn load(dir: &Path) -> anyhow::Result<ShardDir> {
     }
     if json.runs.len() != expected.len() {
         return Err(corrupt(format!(
-            "{} runs in sweep.json, {} in its slice",
-            json.runs.len(),
-            expected.len()
+            "{} in sweep.json, {} in its slice",
+            counted(json.runs.len(), "run", "runs"),
+            count(expected.len())
         )));
     }
     let csv_text = read(dir, "sweep.csv")?;
@@ -265,11 +271,12 @@ pub fn merge(dirs: &[PathBuf], metric: Option<&str>, plots: bool) -> anyhow::Res
     let missing: Vec<usize> = (1..=count).filter(|k| !by_index.contains_key(k)).collect();
     if !missing.is_empty() {
         return Err(bad(format!(
-            "missing shard{} {} of sweep {} (have {} of {count})",
+            "missing shard{} {} of sweep {} (have {} of {})",
             if missing.len() == 1 { "" } else { "s" },
             shard_ranges(&missing, count),
             first.json.sweep_id,
-            by_index.len()
+            crate::ui::count(by_index.len()),
+            crate::ui::count(count)
         )));
     }
 
@@ -456,7 +463,7 @@ fn shard_ranges(ks: &[usize], count: usize) -> String {
         .collect();
     if runs.len() > SHOWN {
         let rest: usize = runs[SHOWN..].iter().map(|(a, b)| b - a + 1).sum();
-        parts.push(format!("and {rest} more"));
+        parts.push(format!("and {} more", crate::ui::count(rest)));
     }
     parts.join(", ")
 }

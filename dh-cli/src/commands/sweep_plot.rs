@@ -14,7 +14,7 @@ use crate::plot::{
     group_by_label, keep_extremes, marked_lines, Figure, HeatMap, Legend, Panel, Series, COLORS,
     LEGEND_WIDTH,
 };
-use crate::ui::sig;
+use crate::ui::{count, counted, sig};
 
 /// The metrics a sweep can plot (`--metric`): the numeric columns of `sweep.csv`.
 pub const METRICS: [&str; 13] = [
@@ -218,18 +218,22 @@ pub fn lines_note(
         return note;
     }
     note.push(format!(
-        "{} of {total} lines shown: ranked by their",
-        total - left_out.len()
+        "{} of {} lines shown: ranked by their",
+        count(total - left_out.len()),
+        count(total)
     ));
     note.push(format!("highest {ranked_by},"));
     note.push("the top and bottom and evenly between.".into());
-    note.push(format!("Not shown ({}; all in sweep.csv):", left_out.len()));
+    note.push(format!(
+        "Not shown ({}; all in sweep.csv):",
+        count(left_out.len())
+    ));
     const LISTED: usize = 6;
     for l in left_out.iter().take(LISTED) {
         note.push(format!("  {l}"));
     }
     if left_out.len() > LISTED {
-        note.push(format!("  and {} more", left_out.len() - LISTED));
+        note.push(format!("  and {} more", count(left_out.len() - LISTED)));
     }
     note
 }
@@ -377,10 +381,10 @@ fn monte_carlo(layout: &Layout, rows: &[Row], label: &str) -> Vec<Panel> {
     };
     panels.push(Panel {
         title: format!(
-            "{}: distribution of {label} ({} of {} runs)",
+            "{}: distribution of {label} ({} of {})",
             layout.name,
-            values.len(),
-            rows.len()
+            crate::ui::count(values.len()),
+            counted(rows.len(), "run", "runs")
         ),
         x_label: label.to_owned(),
         y_label: "runs".into(),

@@ -161,7 +161,7 @@ fn a_huge_range_is_refused_before_it_is_built() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
     assert!(
-        err.contains("100000000") && err.contains("100000 runs"),
+        err.contains("N = 100,000,000") && err.contains("100,000 runs"),
         "{err}"
     );
     // No gigabytes of values first: the refusal is immediate.

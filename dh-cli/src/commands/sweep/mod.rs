@@ -16,7 +16,7 @@ use crate::cli::SweepArgs;
 use crate::keys::Assignment;
 use crate::montecarlo::RandomVary;
 use crate::scenario::Source;
-use crate::ui::Ui;
+use crate::ui::{count, counted, Ui};
 
 use super::sweep_plot::check_metric;
 
@@ -106,7 +106,9 @@ pub fn run(args: SweepArgs, ui: &Ui) -> anyhow::Result<()> {
 pub fn failed_runs(failed: usize, runs: usize, first: Option<&str>) -> anyhow::Result<()> {
     if failed > 0 {
         anyhow::bail!(
-            "{failed} of {runs} runs failed (see the error column of sweep.csv); the first: {}",
+            "{} of {} failed (see the error column of sweep.csv); the first: {}",
+            count(failed),
+            counted(runs, "run", "runs"),
             first.unwrap_or_default()
         );
     }

@@ -15,7 +15,7 @@ use crate::commands::simulate::{simulate_untraced, RunInfo};
 use crate::commands::sweep_plot::DEFAULT_METRIC;
 use crate::keys::{is_finite, Assignment};
 use crate::scenario::{Resolved, Source};
-use crate::ui::{sig, Ui};
+use crate::ui::{count, counted, sig, Ui};
 
 use super::plan::with_grid;
 use super::{json_value, Sweep, SweepPlan, Vary};
@@ -79,7 +79,7 @@ pub fn sweep(plan: SweepPlan, ui: &Ui) -> anyhow::Result<Sweep> {
                     },
                     Err(e) => {
                         let n = failed.fetch_add(1, Ordering::Relaxed) + 1;
-                        bar.set_message(format!("runs, {n} failed"));
+                        bar.set_message(format!("runs, {} failed", count(n)));
                         SweepRun {
                             index: p.index,
                             sample: p.sample,
@@ -161,16 +161,17 @@ impl Sweep {
     /// The human summary: one line per run of a grid; the metric's spread for Monte Carlo.
     pub fn table(&self) -> String {
         let mut s = format!(
-            "sweep of {}: {} runs on {} in {} s",
+            "sweep of {}: {} on {} in {} s",
             self.name,
-            self.runs.len(),
+            counted(self.runs.len(), "run", "runs"),
             crate::ui::threads(self.jobs),
             sig(self.wall_s, 3)
         );
         if let Some(sh) = self.spec.shard {
             s.push_str(&format!(
-                " (shard {sh} of sweep {}, {} runs in all)",
-                self.id, self.total
+                " (shard {sh} of sweep {}, {} in all)",
+                self.id,
+                counted(self.total, "run", "runs")
             ));
         }
         s.push('\n');
@@ -271,7 +272,11 @@ fn spread(samples: usize, seed: u64, metric: &str, runs: &[SweepRun]) -> String 
         .collect();
     v.sort_by(f64::total_cmp);
     let failed = runs.iter().filter(|r| r.error.is_some()).count();
-    let mut s = format!("  {samples} samples per grid combination, seed {seed}; {failed} failed\n");
+    let mut s = format!(
+        "  {} per grid combination, seed {seed}; {} failed\n",
+        counted(samples, "sample", "samples"),
+        count(failed)
+    );
     if v.is_empty() {
         s.push_str(&format!("  {metric}: no run has it\n"));
         return s;
@@ -289,8 +294,8 @@ fn spread(samples: usize, seed: u64, metric: &str, runs: &[SweepRun]) -> String 
         }
     };
     s.push_str(&format!(
-        "  {metric} over {} runs: min {}, 5 % {}, median {}, 95 % {}, max {}\n",
-        v.len(),
+        "  {metric} over {}: min {}, 5 % {}, median {}, 95 % {}, max {}\n",
+        counted(v.len(), "run", "runs"),
         text(q(0.0)),
         text(q(0.05)),
         text(q(0.5)),

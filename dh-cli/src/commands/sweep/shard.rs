@@ -31,11 +31,17 @@ impl std::str::FromStr for Shard {
             return Err(format!("K and N start at 1 ({form})"));
         }
         if index > count {
-            return Err(format!("K = {index} is more than N = {count} ({form})"));
+            return Err(format!(
+                "K = {} is more than N = {} ({form})",
+                crate::ui::count(index),
+                crate::ui::count(count)
+            ));
         }
         if count > MAX_RUNS {
             return Err(format!(
-                "N = {count} is more than the {MAX_RUNS} runs a sweep may have"
+                "N = {} is more than the {} runs a sweep may have",
+                crate::ui::count(count),
+                crate::ui::count(MAX_RUNS)
             ));
         }
         Ok(Self { index, count })

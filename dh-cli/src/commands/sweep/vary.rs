@@ -8,6 +8,8 @@ use crate::error::bad;
 use crate::keys::{is_finite, parse_value, split_key};
 use crate::montecarlo::RandomVary;
 
+use crate::ui::{count, grouped};
+
 use super::MAX_RUNS;
 
 /// One varied key and its values.
@@ -61,7 +63,9 @@ impl Vary {
             // the runs of the whole sweep.
             if n > MAX_RUNS {
                 return Err(err(&format!(
-                    "N = {n} is more than the {MAX_RUNS} runs a sweep may have"
+                    "N = {} is more than the {} runs a sweep may have",
+                    count(n),
+                    count(MAX_RUNS)
                 )));
             }
             (0..n)
@@ -112,42 +116,29 @@ impl Vary {
 pub fn run_count(vary: &[Vary], samples: usize) -> anyhow::Result<usize> {
     // In u128: each key has at most MAX_RUNS values, so a product of a few keys overflows
     // usize only with many keys; saturation then reads as "more than".
-    let count = vary.iter().fold(samples as u128, |n, v| {
+    let runs = vary.iter().fold(samples as u128, |n, v| {
         n.saturating_mul(v.values.len() as u128)
     });
-    if count <= MAX_RUNS as u128 {
-        return Ok(count as usize);
+    if runs <= MAX_RUNS as u128 {
+        return Ok(runs as usize);
     }
     let mut parts: Vec<String> = vary
         .iter()
-        .map(|v| format!("{} values of {}", v.values.len(), v.key))
+        .map(|v| format!("{} values of {}", count(v.values.len()), v.key))
         .collect();
     if samples > 1 || vary.is_empty() {
-        parts.push(format!("{samples} samples"));
+        parts.push(format!("{} samples", count(samples)));
     }
-    let count = if count == u128::MAX {
+    let runs = if runs == u128::MAX {
         format!("more than {}", grouped(u128::MAX))
     } else {
-        grouped(count)
+        grouped(runs)
     };
     Err(bad(format!(
-        "the sweep would need {count} runs ({}), more than the {} runs a sweep may have",
+        "the sweep would need {runs} runs ({}), more than the {} runs a sweep may have",
         parts.join(" x "),
-        grouped(MAX_RUNS as u128)
+        count(MAX_RUNS)
     )))
-}
-
-/// A whole number with its thousands separated by commas (`100,100`).
-fn grouped(n: u128) -> String {
-    let digits = n.to_string();
-    let mut out = String::with_capacity(digits.len() + digits.len() / 3);
-    for (i, c) in digits.chars().enumerate() {
-        if i > 0 && (digits.len() - i) % 3 == 0 {
-            out.push(',');
-        }
-        out.push(c);
-    }
-    out
 }
 
 /// Every combination of the values (the first key varies slowest), as indices; refused as
@@ -216,12 +207,12 @@ mod tests {
         let e = run_count(&v, 1).unwrap_err().to_string();
         assert_eq!(
             e,
-            "the sweep would need 100,100 runs (1001 values of plant.mass x 100 values of \
+            "the sweep would need 100,100 runs (1,001 values of plant.mass x 100 values of \
              plant.bulk_modulus), more than the 100,000 runs a sweep may have"
         );
         let e = run_count(&v[1..], 1001).unwrap_err().to_string();
         assert!(
-            e.contains("100,100 runs (100 values of plant.bulk_modulus x 1001 samples)"),
+            e.contains("100,100 runs (100 values of plant.bulk_modulus x 1,001 samples)"),
             "{e}"
         );
         assert_eq!(run_count(&v[1..], 1000).unwrap(), 100_000);
@@ -231,7 +222,5 @@ mod tests {
             e.contains("would need 1,008,028,056,070,056,028,008,001 runs"),
             "{e}"
         );
-        assert_eq!(grouped(999), "999");
-        assert_eq!(grouped(1000), "1,000");
     }
 }
