@@ -290,15 +290,16 @@ pub struct SweepArgs {
     /// Overrides applied to every run.
     #[command(flatten)]
     pub overrides: ScenarioArgs,
-    /// Monte Carlo: samples of the random keys, for every grid combination.
-    #[arg(long, value_name = "N")]
+    /// Monte Carlo: samples of the random keys, for every grid combination (1 to 100,000,
+    /// the runs a sweep may have).
+    #[arg(long, value_name = "N", value_parser = crate::commands::sweep::parse_samples)]
     pub samples: Option<usize>,
     /// Monte Carlo: the seed of the samples (default 0); the values depend on the seed, the
     /// sample index and the key only.
-    #[arg(long, value_name = "S")]
+    #[arg(long, value_name = "S", value_parser = crate::commands::sweep::parse_seed)]
     pub seed: Option<u64>,
     /// Run only the K-th of N slices of the sweep: the runs whose index i has
-    /// i mod N = K - 1 (`dh merge` joins them).
+    /// i mod N = K - 1 (`dh merge` joins them); 1 <= K <= N <= 100,000.
     #[arg(long, value_name = "K/N")]
     pub shard: Option<crate::commands::sweep::Shard>,
     /// The metric of sweep.svg (a column of sweep.csv).

@@ -121,7 +121,12 @@ pub fn sig(x: f64, digits: usize) -> String {
 /// `1,000`, `100,000`). Run indices, shard numbers (`--shard K/N`), seeds and values as
 /// written are identifiers, not counts, and are written as given.
 pub fn grouped(n: u128) -> String {
-    let digits = n.to_string();
+    group_digits(&n.to_string())
+}
+
+/// The digits `digits` (of any length) with their thousands separated by commas, as
+/// [`grouped`] writes a count.
+pub fn group_digits(digits: &str) -> String {
     let mut out = String::with_capacity(digits.len() + digits.len() / 3);
     for (i, c) in digits.chars().enumerate() {
         if i > 0 && (digits.len() - i) % 3 == 0 {

@@ -371,7 +371,7 @@ fn bad_shards_and_monte_carlo_flags_are_refused_alike_in_every_shard() {
     refused(
         d,
         &words("sweep paper-250kg --vary plant.mass=uniform:1:2 --samples 100001"),
-        &["100,001 runs (100,001 samples)", "100,000 runs"],
+        &["--samples", "100,001 samples", "100,000 runs"],
     );
     refused(
         d,
@@ -443,6 +443,94 @@ fn values_that_fail_only_together_are_a_row_with_their_error_in_their_shard() {
             ],
         ),
         &["--vary plant.integration_step=-1"],
+    );
+}
+
+#[test]
+fn huge_counts_are_refused_as_too_large_naming_the_limit_and_the_flag() {
+    // They were "not a whole number" (or clap's "number too large to fit in target type").
+    let d = tempfile::tempdir().unwrap();
+    let d = d.path();
+    let random = [
+        "sweep",
+        "paper-250kg",
+        "--vary",
+        "plant.mass=uniform:200:300",
+    ];
+    for (n, shown) in [
+        ("1e30", "1e30"),
+        ("99999999999999999999999", "99,999,999,999,999,999,999,999"),
+        ("100001", "100,001"),
+    ] {
+        refused(
+            d,
+            &with(&random, &["--samples", n]),
+            &[
+                "'--samples <N>'",
+                &format!("{shown} samples are more than the 100,000 runs a sweep may have"),
+            ],
+        );
+    }
+    refused(
+        d,
+        &with(&random, &["--samples", "1e3"]),
+        &["'--samples <N>'", "in digits: 1000"],
+    );
+    refused(
+        d,
+        &with(
+            &random,
+            &["--samples", "2", "--seed", "99999999999999999999999"],
+        ),
+        &["'--seed <S>'", "largest seed, 18446744073709551615"],
+    );
+    let grid = ["sweep", "paper-250kg", "--vary", "plant.mass=250,300"];
+    for (shard, needle) in [
+        (
+            "1/99999999999999999999",
+            "N = 99,999,999,999,999,999,999 is more than the 100,000 runs a sweep may have",
+        ),
+        (
+            "1/1e30",
+            "N = 1e30 is more than the 100,000 runs a sweep may have",
+        ),
+        (
+            "1/100001",
+            "N = 100,001 is more than the 100,000 runs a sweep may have",
+        ),
+        (
+            "99999999999999999999/3",
+            "K = 99,999,999,999,999,999,999 is more than N = 3",
+        ),
+    ] {
+        refused(
+            d,
+            &with(&grid, &["--shard", shard]),
+            &["'--shard <K/N>'", needle],
+        );
+    }
+    refused(
+        d,
+        &[
+            "sweep",
+            "paper-250kg",
+            "--vary",
+            "plant.mass=1:2:99999999999999999999",
+        ],
+        &[
+            "--vary plant.mass=1:2:99999999999999999999",
+            "N = 99,999,999,999,999,999,999 is more than the 100,000 runs",
+        ],
+    );
+    // The largest N is accepted (a shard without runs).
+    let out = dh(
+        d,
+        &with(&grid, &["--shard", "100000/100000", "--out", "last"]),
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
     );
 }
 

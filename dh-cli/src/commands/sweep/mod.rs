@@ -35,6 +35,72 @@ pub use vary::{grid, json_value, parse_varies, run_count, Vary};
 /// The most runs one sweep may have.
 pub const MAX_RUNS: usize = 100_000;
 
+/// Why a count given as text ([`parse_count`]) was refused.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum BadCount {
+    /// A whole number above the limit, as the message shows it (its thousands grouped).
+    TooLarge(String),
+    /// A whole number within the limit, not written in digits (`1e3`): it, in digits.
+    NotDigits(usize),
+    /// Not a whole number.
+    NotWhole,
+}
+
+/// Reads a count of `--samples`, `--shard K/N` or `START:STOP:N`: a whole number in digits
+/// of at most `max`. A larger one, in digits of any length or as a number such as `1e30`,
+/// is [`BadCount::TooLarge`], not "not a whole number".
+pub fn parse_count(text: &str, max: usize) -> Result<usize, BadCount> {
+    let t = text.trim();
+    if !t.is_empty() && t.bytes().all(|b| b.is_ascii_digit()) {
+        return match t.parse::<usize>() {
+            Ok(n) if n <= max => Ok(n),
+            _ => Err(BadCount::TooLarge(crate::ui::group_digits(
+                t.trim_start_matches('0'),
+            ))),
+        };
+    }
+    match t.parse::<f64>() {
+        Ok(x) if x.is_finite() && x.fract() == 0.0 && x >= 0.0 => {
+            if x > max as f64 {
+                Err(BadCount::TooLarge(t.to_owned()))
+            } else {
+                Err(BadCount::NotDigits(x as usize))
+            }
+        }
+        // `1e400`: a whole number too large for a float.
+        Ok(x) if x == f64::INFINITY && t.bytes().any(|b| b.is_ascii_digit()) => {
+            Err(BadCount::TooLarge(t.to_owned()))
+        }
+        _ => Err(BadCount::NotWhole),
+    }
+}
+
+/// `--samples N`: a count of at most [`MAX_RUNS`] ([`parse_count`]); 0 is refused when
+/// the sweep is planned, with the other Monte Carlo flags.
+pub fn parse_samples(text: &str) -> Result<usize, String> {
+    parse_count(text, MAX_RUNS).map_err(|e| match e {
+        BadCount::TooLarge(n) => format!(
+            "{n} samples are more than the {} runs a sweep may have (grid combinations x \
+             samples)",
+            crate::ui::count(MAX_RUNS)
+        ),
+        BadCount::NotDigits(n) => format!("write the whole number in digits: {n}"),
+        BadCount::NotWhole => "not a whole number".to_owned(),
+    })
+}
+
+/// `--seed S`: a whole number from 0 to 2^64 - 1, in digits; a larger one is refused as
+/// too large, naming the largest.
+pub fn parse_seed(text: &str) -> Result<u64, String> {
+    let t = text.trim();
+    if !t.is_empty() && t.bytes().all(|b| b.is_ascii_digit()) {
+        return t
+            .parse()
+            .map_err(|_| format!("{t} is more than the largest seed, {} (2^64 - 1)", u64::MAX));
+    }
+    Err("not a whole number from 0 to 2^64 - 1 in digits".to_owned())
+}
+
 /// The dh version written in `sweep.json`.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");
 

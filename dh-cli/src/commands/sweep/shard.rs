@@ -2,7 +2,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::MAX_RUNS;
+use crate::ui::count;
+
+use super::{parse_count, BadCount, MAX_RUNS};
 
 /// The K-th of N deterministic slices of a sweep (`--shard K/N`): the runs whose index `i`
 /// has `i mod N = K - 1`, so that every slice gets a share of every part of the grid.
@@ -17,34 +19,43 @@ pub struct Shard {
 impl std::str::FromStr for Shard {
     type Err = String;
 
-    /// Parses `K/N` with 1 <= K <= N <= [`MAX_RUNS`].
+    /// Parses `K/N` with 1 <= K <= N <= [`MAX_RUNS`] (more shards than a sweep may have
+    /// runs would all but [`MAX_RUNS`] be empty).
     fn from_str(text: &str) -> Result<Self, String> {
         let form = "expected K/N, the K-th of N shards, 1 <= K <= N";
         let (k, n) = text.split_once('/').ok_or_else(|| form.to_owned())?;
-        let whole = |t: &str, what: &str| -> Result<usize, String> {
-            t.trim()
-                .parse::<usize>()
-                .map_err(|_| format!("{what} `{}` is not a whole number ({form})", t.trim()))
+        let limit = || format!("the {} runs a sweep may have", count(MAX_RUNS));
+        let whole = |t: &str, what: &str, max: usize, of: &str| -> Result<usize, String> {
+            parse_count(t, max).map_err(|e| match e {
+                BadCount::TooLarge(n) => format!("{what} = {n} is more than {of} ({form})"),
+                BadCount::NotDigits(n) => {
+                    format!(
+                        "{what} `{}`: write the whole number in digits: {n}",
+                        t.trim()
+                    )
+                }
+                BadCount::NotWhole => {
+                    format!("{what} `{}` is not a whole number ({form})", t.trim())
+                }
+            })
         };
-        let (index, count) = (whole(k, "K")?, whole(n, "N")?);
-        if index == 0 || count == 0 {
+        // N first, so that K is compared with it; a K above the limit is more than any N.
+        let n_count = whole(n, "N", MAX_RUNS, &limit())?;
+        let index = whole(k, "K", MAX_RUNS, &format!("N = {}", count(n_count)))?;
+        if index == 0 || n_count == 0 {
             return Err(format!("K and N start at 1 ({form})"));
         }
-        if index > count {
+        if index > n_count {
             return Err(format!(
                 "K = {} is more than N = {} ({form})",
-                crate::ui::count(index),
-                crate::ui::count(count)
+                count(index),
+                count(n_count)
             ));
         }
-        if count > MAX_RUNS {
-            return Err(format!(
-                "N = {} is more than the {} runs a sweep may have",
-                crate::ui::count(count),
-                crate::ui::count(MAX_RUNS)
-            ));
-        }
-        Ok(Self { index, count })
+        Ok(Self {
+            index,
+            count: n_count,
+        })
     }
 }
 

@@ -10,7 +10,7 @@ use crate::montecarlo::RandomVary;
 
 use crate::ui::{count, grouped};
 
-use super::MAX_RUNS;
+use super::{parse_count, BadCount, MAX_RUNS};
 
 /// One varied key and its values.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -49,24 +49,21 @@ impl Vary {
                 .trim()
                 .parse()
                 .map_err(|_| err("STOP is not a number"))?;
-            let n: usize = p[2]
-                .trim()
-                .parse()
-                .map_err(|_| err("N is not a whole number"))?;
+            // Refused before the values are built: a range alone may not exceed the cap on
+            // the runs of the whole sweep.
+            let n = parse_count(p[2], MAX_RUNS).map_err(|e| match e {
+                BadCount::TooLarge(n) => err(&format!(
+                    "N = {n} is more than the {} runs a sweep may have",
+                    count(MAX_RUNS)
+                )),
+                BadCount::NotDigits(n) => err(&format!("write N in digits: {n}")),
+                BadCount::NotWhole => err("N is not a whole number"),
+            })?;
             if !(a.is_finite() && b.is_finite()) {
                 return Err(err("START and STOP must be finite"));
             }
             if n == 0 {
                 return Err(err("N must be at least 1"));
-            }
-            // Refused before the values are built: a range alone may not exceed the cap on
-            // the runs of the whole sweep.
-            if n > MAX_RUNS {
-                return Err(err(&format!(
-                    "N = {} is more than the {} runs a sweep may have",
-                    count(n),
-                    count(MAX_RUNS)
-                )));
             }
             (0..n)
                 .map(|i| {
