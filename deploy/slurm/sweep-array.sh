@@ -16,8 +16,9 @@
 #   2. a job `dh-merge` with --dependency=afterok on the array (and --kill-on-invalid-dep,
 #      so that it is cancelled if a task fails), which runs
 #        dh -q merge OUTDIR/shard-1 ... OUTDIR/shard-SHARDS --out OUTDIR/sweep
-# and prints the two job ids. Before that it checks SWEEP-ARGUMENTS with DH on this host, as
-# every shard would (bad input: dh's message, exit 2, nothing submitted). Logs go to
+# and prints the two job ids. SWEEP-ARGUMENTS must not hold --out or --shard: the script
+# sets both (exit 2, nothing submitted). Before submitting it checks SWEEP-ARGUMENTS with DH
+# on this host, as every shard would (bad input: dh's message, exit 2, nothing submitted). Logs go to
 # OUTDIR/logs/ (appended to on a resubmission); once sbatch has accepted the jobs, the
 # submission is recorded in OUTDIR/submission and the job ids in OUTDIR/logs/jobs (a
 # rejected submission leaves OUTDIR as it was; exit 1). OUTDIR must be on a file system
@@ -205,6 +206,16 @@ if [ -z "$out" ]; then
     echo "error: OUTDIR must not be empty" >&2
     exit 2
 fi
+# Each task's --out (OUTDIR/shard-K) and --shard (K/SHARDS) are this script's; given again
+# they made dh's check fail with "cannot be used multiple times". Every spelling clap takes.
+for arg in "$@"; do
+    case "$arg" in
+    --out | --out=* | -o | -o?* | --shard | --shard=*)
+        echo "error: \`$arg\` among the sweep arguments: this script sets --out (OUTDIR/shard-K) and --shard (K/SHARDS) of every shard itself; remove it and give OUTDIR and SHARDS instead; nothing submitted" >&2
+        exit 2
+        ;;
+    esac
+done
 record=$(printf '%q ' "$shards" "$@")
 record=${record% }
 todo=1-$shards

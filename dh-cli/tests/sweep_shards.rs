@@ -580,3 +580,75 @@ fn merge_refuses_a_shard_claiming_more_runs_than_a_sweep_may_have() {
         &["`t`", "N = 18,446,744,073,709,551,615", "100,000 runs"],
     );
 }
+
+#[cfg(unix)]
+#[test]
+fn the_slurm_script_refuses_out_and_shard_among_the_sweep_arguments_before_submitting() {
+    use std::os::unix::fs::PermissionsExt;
+    let d = tempfile::tempdir().unwrap();
+    let d = d.path();
+    // A stand-in sbatch that records each call and answers with a job id.
+    let bin = d.join("bin");
+    std::fs::create_dir(&bin).unwrap();
+    let sbatch = bin.join("sbatch");
+    std::fs::write(
+        &sbatch,
+        format!(
+            "#!/bin/sh\necho \"$@\" >> '{}'\necho 42\n",
+            d.join("submitted").display()
+        ),
+    )
+    .unwrap();
+    std::fs::set_permissions(&sbatch, std::fs::Permissions::from_mode(0o755)).unwrap();
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/slurm/sweep-array.sh");
+    let path = format!(
+        "{}:{}",
+        bin.display(),
+        std::env::var("PATH").unwrap_or_default()
+    );
+    let submit = |outdir: &str, extra: &[&str]| {
+        std::process::Command::new("bash")
+            .arg(&script)
+            .args(["2", outdir, "paper-250kg", "--vary", "plant.mass=250,300"])
+            .args(extra)
+            .current_dir(d)
+            .env("PATH", &path)
+            .env("DH", env!("CARGO_BIN_EXE_dh"))
+            .output()
+            .expect("bash runs")
+    };
+    for extra in [
+        &["--out", "x"][..],
+        &["--out=x"],
+        &["-o", "x"],
+        &["-ox"],
+        &["--shard", "1/2"],
+        &["--shard=1/2"],
+    ] {
+        let out = submit("o", extra);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{extra:?}: {err}");
+        assert!(
+            err.contains(&format!("`{}` among the sweep arguments", extra[0]))
+                && err.contains("this script sets --out (OUTDIR/shard-K) and --shard (K/SHARDS)")
+                && err.contains("nothing submitted")
+                && !err.contains("cannot be used multiple times"),
+            "{extra:?}: {err}"
+        );
+        assert!(
+            !d.join("submitted").exists(),
+            "{extra:?}: sbatch was called"
+        );
+        assert!(!d.join("o").exists(), "{extra:?}: OUTDIR was made");
+    }
+    // The same arguments without them are submitted: the array and the merge.
+    let out = submit("o", &[]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let calls = std::fs::read_to_string(d.join("submitted")).unwrap();
+    assert_eq!(calls.lines().count(), 2, "{calls}");
+    assert!(calls.contains("--array=1-2"), "{calls}");
+}
