@@ -447,6 +447,41 @@ fn values_that_fail_only_together_are_a_row_with_their_error_in_their_shard() {
 }
 
 #[test]
+fn merge_prints_the_wall_time_it_writes_to_sweep_json() {
+    // It printed the merge's own time beside sweep.json's `wall_s`, the shards' sum.
+    let d = tempfile::tempdir().unwrap();
+    let d = d.path();
+    for k in 1..=2 {
+        let line = format!(
+            "-q sweep paper-250kg --vary plant.mass=250,300,350 --set run.duration=0.01 \
+             --shard {k}/2 --out s{k}"
+        );
+        expect(d, 0, &words(&line));
+    }
+    let out = dh(d, &words("merge s1 s2 --out m"));
+    assert!(out.status.success());
+    let stdout = String::from_utf8(out.stdout).unwrap();
+    let wall = json(&d.join("m/sweep.json"))["wall_s"].as_f64().unwrap();
+    let sum: f64 = ["s1", "s2"]
+        .iter()
+        .map(|s| {
+            json(&d.join(s).join("sweep.json"))["wall_s"]
+                .as_f64()
+                .unwrap()
+        })
+        .sum();
+    assert_eq!(wall, sum);
+    let shown = format!(
+        "the shards ran {} s in all (wall_s)",
+        dh_cli::ui::sig(wall, 3)
+    );
+    assert!(
+        stdout.contains(&format!("3 runs, 0 failed; {shown}; the merge took ")),
+        "{shown} in {stdout}"
+    );
+}
+
+#[test]
 fn huge_counts_are_refused_as_too_large_naming_the_limit_and_the_flag() {
     // They were "not a whole number" (or clap's "number too large to fit in target type").
     let d = tempfile::tempdir().unwrap();

@@ -74,17 +74,21 @@ pub struct Merged {
     pub failed: usize,
     /// The error of the first run that failed.
     pub first_error: Option<String>,
+    /// `wall_s` of the merged `sweep.json`: the sum of the shards' wall-clock times (s).
+    pub wall_s: f64,
 }
 
 impl Merged {
-    /// The human summary.
+    /// The human summary: the shards, runs and failures, and the shards' time as
+    /// `sweep.json` has it (`wall_s`, their sum).
     pub fn table(&self) -> String {
         format!(
-            "merged {} of sweep {}: {}, {} failed",
+            "merged {} of sweep {}: {}, {} failed; the shards ran {} s in all (wall_s)",
             counted(self.shards, "shard", "shards"),
             self.sweep_id,
             counted(self.runs, "run", "runs"),
-            count(self.failed)
+            count(self.failed),
+            sig(self.wall_s, 3)
         )
     }
 }
@@ -311,6 +315,7 @@ pub fn merge(dirs: &[PathBuf], metric: Option<&str>, plots: bool) -> anyhow::Res
     let metric = metric.unwrap_or(&first.json.metric).to_owned();
     check_metric(&metric)?;
     let j = &first.json;
+    let wall_s = shards.iter().map(|s| s.json.wall_s).sum();
     let file = SweepFile {
         scenario: j.scenario.clone(),
         vary: &*j.vary,
@@ -324,7 +329,7 @@ pub fn merge(dirs: &[PathBuf], metric: Option<&str>, plots: bool) -> anyhow::Res
         total_runs: total,
         shard: None,
         jobs: shards.iter().map(|s| s.json.jobs).sum(),
-        wall_s: shards.iter().map(|s| s.json.wall_s).sum(),
+        wall_s,
         runs,
     };
     let mut outputs = Outputs::new();
@@ -352,6 +357,7 @@ pub fn merge(dirs: &[PathBuf], metric: Option<&str>, plots: bool) -> anyhow::Res
         sweep_id: j.sweep_id.clone(),
         failed: errors.len(),
         first_error: errors.first().map(|e| (*e).to_owned()),
+        wall_s,
     })
 }
 
@@ -493,7 +499,7 @@ pub fn run(args: MergeArgs, ui: &Ui) -> anyhow::Result<()> {
         &merged.outputs,
         ui,
         format!(
-            "{} in {} s",
+            "{}; the merge took {} s",
             merged.table(),
             sig(t0.elapsed().as_secs_f64(), 3)
         ),
