@@ -5,7 +5,8 @@
 use dh_core::{Metrics, Path};
 
 use crate::plot::{
-    group_by_label, keep_extremes, marked_lines, Figure, Legend, Panel, COLORS, LEGEND_WIDTH,
+    group_by_label, has_ties, keep_extremes, marked_lines, Figure, Legend, Panel, COLORS,
+    LEGEND_WIDTH,
 };
 use crate::ui::sig;
 
@@ -153,8 +154,10 @@ pub struct TradeoffPoint<'a> {
 }
 
 /// Max position error (mm) against total valve switches, one line per value of `line`
-/// (at most 8) joining its points in the order of `along`, titled with the varied key
-/// `key`; `None` when no run tracks a motion reference.
+/// (at most 8) joining its points in the order of `along` (points that share an `along`,
+/// the Monte Carlo samples of one grid value, are joined by their median, and the note says
+/// so: [`marked_lines`]), titled with the varied key `key`; `None` when no run tracks a
+/// motion reference.
 /// More lines than colours: [`keep_extremes`] keeps 8 (those with the highest and the lowest
 /// peak error among them) and the note right of the plot says which were left out; `keys`
 /// names the keys whose values label the lines.
@@ -174,8 +177,19 @@ pub fn tradeoff_figure(
         return None;
     }
     let total = lines.len();
+    let ties = has_ties(&lines);
     let (lines, left_out) = keep_extremes(lines, COLORS.len());
     let series = marked_lines(lines, &format!("along {key}"), 1);
+    let mut note =
+        crate::commands::sweep_plot::lines_note(keys, total, &left_out, "max position error (mm)");
+    if ties {
+        // Monte Carlo samples of each grid value: joined in the order of the runs, they
+        // drew a zig-zag.
+        note.extend(crate::commands::sweep_plot::ties_note(
+            key,
+            "s (switches and error)",
+        ));
+    }
     Some(Figure {
         width: 900 + LEGEND_WIDTH,
         ..Figure::single(Panel {
@@ -184,12 +198,7 @@ pub fn tradeoff_figure(
             y_label: "max position error (mm)".into(),
             series,
             legend: Legend::Outside,
-            note: crate::commands::sweep_plot::lines_note(
-                keys,
-                total,
-                &left_out,
-                "max position error (mm)",
-            ),
+            note,
             ..Panel::default()
         })
     })

@@ -11,8 +11,8 @@
 
 use crate::error::bad;
 use crate::plot::{
-    group_by_label, keep_extremes, marked_lines, Figure, HeatMap, Legend, Panel, Series, COLORS,
-    LEGEND_WIDTH,
+    group_by_label, has_ties, keep_extremes, marked_lines, Figure, HeatMap, Legend, Panel, Series,
+    COLORS, LEGEND_WIDTH,
 };
 use crate::ui::{count, counted, sig};
 
@@ -238,6 +238,17 @@ pub fn lines_note(
     note
 }
 
+/// The note of a figure of lines whose points share positions along the first key `key`
+/// ([`has_ties`]): each run is a point, and the lines join the medians (`what`: of which
+/// coordinates) at each of its values.
+pub fn ties_note(key: &str, what: &str) -> Vec<String> {
+    vec![
+        "points: each run. Lines join, in the order".into(),
+        format!("of {key}, the median{what}"),
+        "of the runs at each of its values.".into(),
+    ]
+}
+
 /// The label of the line of grid combination `idx` in a figure of lines over the first key:
 /// the other keys' values ([`value_text`]), the keys named once in [`lines_note`].
 pub fn line_label(grid: &[(String, Vec<String>)], idx: &[usize]) -> String {
@@ -278,10 +289,15 @@ fn lines(layout: &Layout, rows: &[Row], label: &str) -> Option<Figure> {
         Some((line_label(&layout.grid, &r.idx), (x, x, m)))
     }));
     let total = groups.len();
+    let ties = has_ties(&groups);
     let (groups, left_out) = keep_extremes(groups, COLORS.len());
     let keys: Vec<&str> = layout.grid[1..].iter().map(|(k, _)| k.as_str()).collect();
     // Lines of the default width 2.
     let series = marked_lines(groups, label, 2);
+    let mut note = lines_note(&keys, total, &left_out, label);
+    if ties {
+        note.extend(ties_note(key, ""));
+    }
     Some(Figure {
         width: 900 + LEGEND_WIDTH,
         ..Figure::single(Panel {
@@ -290,7 +306,7 @@ fn lines(layout: &Layout, rows: &[Row], label: &str) -> Option<Figure> {
             y_label: label.to_owned(),
             series,
             legend: Legend::Outside,
-            note: lines_note(&keys, total, &left_out, label),
+            note,
             ..Panel::default()
         })
     })

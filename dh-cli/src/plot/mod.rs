@@ -22,6 +22,6 @@ pub use axes::tick_label;
 pub use figure::{inline_svg, Figure, Legend, Panel, LEGEND_WIDTH};
 pub use heatmap::{viridis, HeatMap};
 pub use series::{
-    decimate, group_by_label, keep_extremes, marked_lines, LabelledPoints, Series, Style, COLORS,
-    GREY,
+    decimate, group_by_label, has_ties, keep_extremes, marked_lines, LabelledPoints, Series, Style,
+    COLORS, GREY,
 };

@@ -110,7 +110,10 @@ pub type LabelledPoints = (String, Vec<(f64, f64, f64)>);
 /// One line `width` px wide per group, its points marked, for the first groups that have
 /// a colour of [`COLORS`] each: a group is `(label, points)`, each point `(order, x, y)`
 /// drawn at (x, y), joined in increasing `order`; a group with an empty label is called
-/// `unlabelled`.
+/// `unlabelled`. Points that share an `order` ([`has_ties`]: the Monte Carlo samples of one
+/// grid value, or a value given twice) are marked but not joined to each other, which
+/// would draw a zig-zag in the order of the runs: the line joins their median instead
+/// (the median x and the median y of the points at that `order`).
 pub fn marked_lines(groups: Vec<LabelledPoints>, unlabelled: &str, width: u32) -> Vec<Series> {
     groups
         .into_iter()
@@ -119,17 +122,44 @@ pub fn marked_lines(groups: Vec<LabelledPoints>, unlabelled: &str, width: u32) -
         .flat_map(|(i, (l, mut pts))| {
             pts.sort_by(|a, b| a.0.total_cmp(&b.0));
             let xy: Vec<(f64, f64)> = pts.iter().map(|&(_, x, y)| (x, y)).collect();
+            let line: Vec<(f64, f64)> = pts
+                .chunk_by(|a, b| a.0 == b.0)
+                .filter_map(|at| match at {
+                    [(_, x, y)] => Some((*x, *y)),
+                    _ => Some((
+                        median(at.iter().map(|p| p.1))?,
+                        median(at.iter().map(|p| p.2))?,
+                    )),
+                })
+                .collect();
             let label = if l.is_empty() {
                 unlabelled.to_owned()
             } else {
                 l
             };
             [
-                Series::line(label, xy.clone(), i).width(width),
+                Series::line(label, line, i).width(width),
                 Series::line("", xy, i).points().width(0),
             ]
         })
         .collect()
+}
+
+/// The median of the finite values of `values`; `None` if there is none.
+fn median(values: impl Iterator<Item = f64>) -> Option<f64> {
+    let mut v: Vec<f64> = values.filter(|x| x.is_finite()).collect();
+    v.sort_by(f64::total_cmp);
+    crate::stats::quantile(&v, 0.5)
+}
+
+/// Whether a group of `groups` (as [`marked_lines`] takes them) has two points at the same
+/// `order`, which [`marked_lines`] joins by their median.
+pub fn has_ties(groups: &[LabelledPoints]) -> bool {
+    groups.iter().any(|(_, pts)| {
+        let mut order: Vec<f64> = pts.iter().map(|p| p.0).collect();
+        order.sort_by(f64::total_cmp);
+        order.windows(2).any(|w| w[0] == w[1])
+    })
 }
 
 /// At most `max` of `groups` (each `(label, points (order, x, y))`), chosen so that the
@@ -212,6 +242,30 @@ pub fn decimate(points: &[(f64, f64)], max: usize) -> Vec<(f64, f64)> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn points_at_one_order_are_joined_by_their_median() {
+        // Three samples at order 1 (in run order, not by x), one at order 2.
+        let tied = vec![(
+            "a".to_owned(),
+            vec![
+                (2.0, 5.0, 5.0),
+                (1.0, 30.0, 1.0),
+                (1.0, 10.0, 3.0),
+                (1.0, 20.0, 2.0),
+            ],
+        )];
+        assert!(has_ties(&tied));
+        let s = marked_lines(tied, "", 2);
+        assert_eq!(s[0].points, vec![(20.0, 2.0), (5.0, 5.0)]);
+        assert_eq!(s[1].points.len(), 4);
+        // Without ties: the points, in order, as before.
+        let plain = vec![("b".to_owned(), vec![(2.0, 1.0, 1.0), (1.0, 3.0, 4.0)])];
+        assert!(!has_ties(&plain));
+        let s = marked_lines(plain, "", 2);
+        assert_eq!(s[0].points, vec![(3.0, 4.0), (1.0, 1.0)]);
+        assert_eq!(s[1].points, s[0].points);
+    }
 
     #[test]
     fn decimation_keeps_peaks() {

@@ -200,6 +200,53 @@ fn a_fault_sweep_keeps_each_runs_fault_outcome() {
     assert!(runs[0]["faults"]["faults"][0]["identified_at_s"].is_null());
 }
 
+/// The point counts of the polylines of colour `stroke` (the first line's, `#1F77B4`).
+fn polyline_lengths(svg: &str, stroke: &str) -> Vec<usize> {
+    svg.split("<polyline")
+        .skip(1)
+        .filter(|p| p.contains(&format!("stroke=\"{stroke}\"")))
+        .map(|p| {
+            let pts = p
+                .split("points=\"")
+                .nth(1)
+                .unwrap()
+                .split('"')
+                .next()
+                .unwrap();
+            pts.split_whitespace().count()
+        })
+        .collect()
+}
+
+#[test]
+fn grid_and_samples_draw_each_run_as_a_point_and_join_the_medians() {
+    let d = Dir::new();
+    // 3 values along the first key x 4 samples: the line joined 12 points in run order,
+    // a zig-zag through the samples of each value.
+    d.ok(&words(
+        "-q sweep paper-250kg --vary controller.switch_weight=0,10,20 \
+         --vary plant.mass=uniform:200:300 --samples 4 --seed 1 --set run.duration=0.6 \
+         --out mc",
+    ));
+    let svg = d.text("mc/sweep-switches.svg");
+    assert!(
+        svg.contains("points: each run. Lines join, in the order")
+            && svg.contains("of controller.switch_weight, the medians (switches and error)"),
+        "the note"
+    );
+    // The legend's sample is 2 points; the line has one point per value, not per run.
+    assert_eq!(polyline_lengths(&svg, "#1F77B4").iter().max(), Some(&3));
+    assert_eq!(svg.matches("<circle").count(), 12);
+    // A grid alone has no such note: its lines join the runs.
+    d.ok(&words(
+        "-q sweep paper-250kg --vary controller.switch_weight=0,10,20 --set run.duration=0.6 \
+         --out g",
+    ));
+    let svg = d.text("g/sweep-switches.svg");
+    assert!(!svg.contains("points: each run"));
+    assert_eq!(polyline_lengths(&svg, "#1F77B4").iter().max(), Some(&3));
+}
+
 #[test]
 fn more_lines_than_colours_keep_the_extremes_and_say_what_is_left_out() {
     let d = Dir::new();
