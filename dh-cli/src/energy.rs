@@ -161,11 +161,14 @@ pub struct TradeoffPoint<'a> {
 /// More lines than colours: [`keep_extremes`] keeps 8 (those with the highest and the lowest
 /// peak error among them) and the note right of the plot says which were left out; `keys`
 /// names the keys whose values label the lines.
+/// `missing` lists the lines that have no point, each with why
+/// ([`missing_lines`](crate::commands::sweep_plot::missing_lines)), for the note.
 pub fn tradeoff_figure(
     name: &str,
     key: &str,
     keys: &[&str],
     points: &[TradeoffPoint<'_>],
+    missing: &[(String, String)],
 ) -> Option<Figure> {
     // Per line: its label and its points (along, switches, error in mm).
     let lines = group_by_label(points.iter().filter_map(|p| {
@@ -182,6 +185,7 @@ pub fn tradeoff_figure(
     let series = marked_lines(lines, &format!("along {key}"), 1);
     let mut note =
         crate::commands::sweep_plot::lines_note(keys, total, &left_out, "max position error (mm)");
+    note.extend(crate::commands::sweep_plot::missing_note(missing));
     if ties {
         // Monte Carlo samples of each grid value: joined in the order of the runs, they
         // drew a zig-zag.
@@ -228,5 +232,14 @@ pub fn sweep_tradeoff(
         })
         .collect();
     let keys: Vec<&str> = grid[1..].iter().map(|(k, _)| k.as_str()).collect();
-    tradeoff_figure(name, first, &keys, &points)
+    // A line every run of which failed is said to be missing, not left out silently.
+    let missing = crate::commands::sweep_plot::missing_lines(
+        runs.iter().map(|(m, idx)| {
+            let drawn = m.is_some_and(|m| m.max_position_error_m.is_some());
+            let line = crate::commands::sweep_plot::line_label(grid, idx);
+            (line, drawn, m.is_none())
+        }),
+        "no run has a max position error",
+    );
+    tradeoff_figure(name, first, &keys, &points, &missing)
 }

@@ -5,7 +5,8 @@
 //! - Other grids: the metric over the first key (if numeric), one line per combination of
 //!   the other keys: at most 8, chosen by [`keep_extremes`] (the highest and the lowest
 //!   peak kept) when there are more, the figure saying how many and which were left out
-//!   ([`lines_note`]); the legend right of the plot area.
+//!   ([`lines_note`]); the legend right of the plot area; a line without a point (every
+//!   run of it failed) named in the note ([`missing_lines`]).
 //! - Random keys (Monte Carlo): a scatter of the metric over each random key (one colour per
 //!   grid combination, up to 8), then the metric's distribution (a histogram).
 
@@ -95,6 +96,8 @@ struct Row {
     random: Vec<f64>,
     /// The metric in human units, if the run has it.
     metric: Option<f64>,
+    /// Whether the run failed (its `error` is not empty).
+    failed: bool,
 }
 
 fn rows(layout: &Layout, csv: &[u8], metric: &str, scale: f64) -> anyhow::Result<Vec<Row>> {
@@ -110,6 +113,7 @@ fn rows(layout: &Layout, csv: &[u8], metric: &str, scale: f64) -> anyhow::Result
         .position(|h| h == metric)
         .map(|i| i + first_metric)
         .ok_or_else(|| anyhow::anyhow!("sweep.csv has no column `{metric}`"))?;
+    let error = header.iter().position(|h| h == "error");
     let sizes: Vec<usize> = layout.grid.iter().map(|(_, v)| v.len()).collect();
     let mut out = Vec::new();
     for rec in r.records() {
@@ -134,11 +138,15 @@ fn rows(layout: &Layout, csv: &[u8], metric: &str, scale: f64) -> anyhow::Result
             .and_then(|t| t.parse::<f64>().ok())
             .map(|v| v * scale)
             .filter(|v| v.is_finite());
+        let failed = error
+            .and_then(|e| rec.get(e))
+            .is_some_and(|e| !e.is_empty());
         out.push(Row {
             combo,
             idx,
             random,
             metric,
+            failed,
         });
     }
     Ok(out)
@@ -249,6 +257,50 @@ pub fn ties_note(key: &str, what: &str) -> Vec<String> {
     ]
 }
 
+/// Why a line of a figure of lines is not drawn: `(label, why)` of each line none of
+/// whose runs has a point, in the order of `runs` (each run's line label, whether it has a
+/// point and whether it failed): "every run failed", or `no_value` when some run of it
+/// succeeded without the plotted value.
+pub fn missing_lines(
+    runs: impl IntoIterator<Item = (String, bool, bool)>,
+    no_value: &str,
+) -> Vec<(String, String)> {
+    let lines = group_by_label(
+        runs.into_iter()
+            .map(|(l, drawn, failed)| (l, (drawn, failed))),
+    );
+    lines
+        .into_iter()
+        .filter(|(_, runs)| !runs.iter().any(|r| r.0))
+        .map(|(l, runs)| {
+            let why = if runs.iter().all(|r| r.1) {
+                "every run failed".to_owned()
+            } else {
+                no_value.to_owned()
+            };
+            (l, why)
+        })
+        .collect()
+}
+
+/// The note of the lines [`missing_lines`] found: `no line for LABEL: WHY`, the first few,
+/// then how many more.
+pub fn missing_note(missing: &[(String, String)]) -> Vec<String> {
+    const LISTED: usize = 6;
+    let mut note: Vec<String> = missing
+        .iter()
+        .take(LISTED)
+        .map(|(l, why)| format!("no line for {l}: {why}"))
+        .collect();
+    if missing.len() > LISTED {
+        note.push(format!(
+            "and {} more lines without a point (sweep.csv)",
+            count(missing.len() - LISTED)
+        ));
+    }
+    note
+}
+
 /// The label of the line of grid combination `idx` in a figure of lines over the first key:
 /// the other keys' values ([`value_text`]), the keys named once in [`lines_note`].
 pub fn line_label(grid: &[(String, Vec<String>)], idx: &[usize]) -> String {
@@ -295,6 +347,16 @@ fn lines(layout: &Layout, rows: &[Row], label: &str) -> Option<Figure> {
     // Lines of the default width 2.
     let series = marked_lines(groups, label, 2);
     let mut note = lines_note(&keys, total, &left_out, label);
+    note.extend(missing_note(&missing_lines(
+        rows.iter().map(|r| {
+            (
+                line_label(&layout.grid, &r.idx),
+                r.metric.is_some(),
+                r.failed,
+            )
+        }),
+        &format!("no run has its {label}"),
+    )));
     if ties {
         note.extend(ties_note(key, ""));
     }
@@ -326,10 +388,24 @@ fn monte_carlo(layout: &Layout, rows: &[Row], label: &str) -> Vec<Panel> {
                 String::new()
             };
         }
-        rows.iter()
+        let label = rows
+            .iter()
             .find(|r| r.combo == g)
             .map(|r| combo_label(layout, &r.idx, 0))
-            .unwrap_or_default()
+            .unwrap_or_default();
+        // A combination without a point is in the legend, saying why.
+        let mut of_g = rows.iter().filter(|r| r.combo == g).peekable();
+        let has_runs = of_g.peek().is_some();
+        let (mut none_drawn, mut all_failed) = (true, true);
+        for r in of_g {
+            none_drawn &= r.metric.is_none();
+            all_failed &= r.failed;
+        }
+        match (has_runs && none_drawn, all_failed) {
+            (true, true) => format!("{label} (every run failed)"),
+            (true, false) => format!("{label} (no run has the value)"),
+            _ => label,
+        }
     };
     let mut panels: Vec<Panel> = layout
         .random
@@ -434,6 +510,34 @@ mod tests {
         assert!(check_metric("valve_switches").is_ok());
         let e = check_metric("max_position_eror_m").unwrap_err().to_string();
         assert!(e.contains("did you mean `max_position_error_m`") && e.contains("simulated_s"));
+    }
+
+    #[test]
+    fn lines_without_a_point_are_named_with_why() {
+        let runs = [
+            ("a", true, false),
+            ("b", false, true),
+            ("a", false, true),
+            ("b", false, true),
+            ("c", false, false),
+            ("c", false, true),
+        ];
+        let missing = missing_lines(
+            runs.iter().map(|&(l, d, f)| (l.to_owned(), d, f)),
+            "no run has it",
+        );
+        assert_eq!(
+            missing,
+            vec![
+                ("b".to_owned(), "every run failed".to_owned()),
+                ("c".to_owned(), "no run has it".to_owned())
+            ]
+        );
+        assert_eq!(missing_note(&missing)[0], "no line for b: every run failed");
+        let many: Vec<(String, String)> = (0..8).map(|i| (i.to_string(), "x".into())).collect();
+        let note = missing_note(&many);
+        assert_eq!(note.len(), 7);
+        assert_eq!(note[6], "and 2 more lines without a point (sweep.csv)");
     }
 
     #[test]

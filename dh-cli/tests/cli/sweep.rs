@@ -248,6 +248,52 @@ fn grid_and_samples_draw_each_run_as_a_point_and_join_the_medians() {
 }
 
 #[test]
+fn a_line_every_run_of_which_failed_is_named_in_the_note() {
+    let d = Dir::new();
+    // A rod as thick as the piston fails validation in both of its runs (switch weight 0
+    // and 20): that line has no point, and the figures left it out silently.
+    let sweep = "sweep paper-250kg --vary controller.switch_weight=0,20 \
+                 --vary cylinder.piston_diameter=0.04,0.025 --vary cylinder.rod_diameter=0.02,0.03 \
+                 --set run.duration=0.6";
+    let run = |extra: &str, code: i32| {
+        let out = d.dh(&words(&format!("-q {sweep} {extra}")));
+        assert_eq!(
+            out.status.code(),
+            Some(code),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
+    run("--out w", 1);
+    // Runs 3 and 7 fail: both in shard 2.
+    run("--shard 1/2 --out s1", 0);
+    run("--shard 2/2 --out s2", 1);
+    let out = d.dh(&words("-q merge s1 s2 --out m"));
+    assert_eq!(out.status.code(), Some(1));
+    for dir in ["w", "m"] {
+        for f in ["sweep.svg", "sweep-switches.svg"] {
+            let svg = d.text(&format!("{dir}/{f}"));
+            assert!(
+                svg.contains("no line for 0.025, 0.03: every run failed"),
+                "{dir}/{f}"
+            );
+            assert!(!svg.contains("no line for 0.04"), "{dir}/{f}");
+        }
+    }
+    // Monte Carlo: the combination's legend entry says so.
+    let out = d.dh(&words(
+        "-q sweep paper-250kg --vary cylinder.piston_diameter=0.04,0.025 \
+         --vary cylinder.rod_diameter=0.02,0.03 --vary plant.mass=uniform:200:300 \
+         --samples 2 --set run.duration=0.6 --out mc",
+    ));
+    assert_eq!(out.status.code(), Some(1));
+    let svg = d.text("mc/sweep.svg");
+    assert!(svg
+        .contains("cylinder.piston_diameter=0.025, cylinder.rod_diameter=0.03 (every run failed)"));
+    assert!(!svg.contains("0.02 (every run failed)"));
+}
+
+#[test]
 fn more_lines_than_colours_keep_the_extremes_and_say_what_is_left_out() {
     let d = Dir::new();
     // 3 x 4 = 12 lines over controller.n_cand (2 points each).
