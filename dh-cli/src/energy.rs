@@ -5,7 +5,8 @@
 use dh_core::{Metrics, Path};
 
 use crate::plot::{
-    group_by_label, keep_extremes, marked_lines, Figure, Legend, Panel, COLORS, LEGEND_WIDTH,
+    group_by_label, has_ties, keep_extremes, marked_lines, Figure, Legend, Panel, COLORS,
+    LEGEND_WIDTH,
 };
 use crate::ui::sig;
 
@@ -153,16 +154,21 @@ pub struct TradeoffPoint<'a> {
 }
 
 /// Max position error (mm) against total valve switches, one line per value of `line`
-/// (at most 8) joining its points in the order of `along`, titled with the varied key
-/// `key`; `None` when no run tracks a motion reference.
+/// (at most 8) joining its points in the order of `along` (points that share an `along`,
+/// the Monte Carlo samples of one grid value, are joined by their median, and the note says
+/// so: [`marked_lines`]), titled with the varied key `key`; `None` when no run tracks a
+/// motion reference.
 /// More lines than colours: [`keep_extremes`] keeps 8 (those with the highest and the lowest
 /// peak error among them) and the note right of the plot says which were left out; `keys`
 /// names the keys whose values label the lines.
+/// `missing` lists the lines that have no point, each with why
+/// ([`missing_lines`](crate::commands::sweep_plot::missing_lines)), for the note.
 pub fn tradeoff_figure(
     name: &str,
     key: &str,
     keys: &[&str],
     points: &[TradeoffPoint<'_>],
+    missing: &[(String, String)],
 ) -> Option<Figure> {
     // Per line: its label and its points (along, switches, error in mm).
     let lines = group_by_label(points.iter().filter_map(|p| {
@@ -174,8 +180,20 @@ pub fn tradeoff_figure(
         return None;
     }
     let total = lines.len();
+    let ties = has_ties(&lines);
     let (lines, left_out) = keep_extremes(lines, COLORS.len());
     let series = marked_lines(lines, &format!("along {key}"), 1);
+    let mut note =
+        crate::commands::sweep_plot::lines_note(keys, total, &left_out, "max position error (mm)");
+    note.extend(crate::commands::sweep_plot::missing_note(missing));
+    if ties {
+        // Monte Carlo samples of each grid value: joined in the order of the runs, they
+        // drew a zig-zag.
+        note.extend(crate::commands::sweep_plot::ties_note(
+            key,
+            "s (switches and error)",
+        ));
+    }
     Some(Figure {
         width: 900 + LEGEND_WIDTH,
         ..Figure::single(Panel {
@@ -184,12 +202,7 @@ pub fn tradeoff_figure(
             y_label: "max position error (mm)".into(),
             series,
             legend: Legend::Outside,
-            note: crate::commands::sweep_plot::lines_note(
-                keys,
-                total,
-                &left_out,
-                "max position error (mm)",
-            ),
+            note,
             ..Panel::default()
         })
     })
@@ -219,5 +232,14 @@ pub fn sweep_tradeoff(
         })
         .collect();
     let keys: Vec<&str> = grid[1..].iter().map(|(k, _)| k.as_str()).collect();
-    tradeoff_figure(name, first, &keys, &points)
+    // A line every run of which failed is said to be missing, not left out silently.
+    let missing = crate::commands::sweep_plot::missing_lines(
+        runs.iter().map(|(m, idx)| {
+            let drawn = m.is_some_and(|m| m.max_position_error_m.is_some());
+            let line = crate::commands::sweep_plot::line_label(grid, idx);
+            (line, drawn, m.is_none())
+        }),
+        "no run has a max position error",
+    );
+    tradeoff_figure(name, first, &keys, &points, &missing)
 }

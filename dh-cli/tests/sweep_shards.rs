@@ -364,14 +364,14 @@ fn bad_shards_and_monte_carlo_flags_are_refused_alike_in_every_shard() {
              --shard 1/1000",
         ),
         &[
-            "120,000 runs (60000 values of plant.mass x 2 values of controller.n_cand)",
+            "120,000 runs (60,000 values of plant.mass x 2 values of controller.n_cand)",
             "100,000 runs",
         ],
     );
     refused(
         d,
         &words("sweep paper-250kg --vary plant.mass=uniform:1:2 --samples 100001"),
-        &["100,001 runs (100001 samples)", "100,000 runs"],
+        &["--samples", "100,001 samples", "100,000 runs"],
     );
     refused(
         d,
@@ -421,7 +421,7 @@ fn values_that_fail_only_together_are_a_row_with_their_error_in_their_shard() {
          --vary plant.integration_step=2.5e-5,2.5e-6",
     );
     let err = expect(d, 1, &with(&sweep, &["--shard", "4/4", "--out", "s4"]));
-    assert!(err.contains("1 of 1 runs failed"), "{err}");
+    assert!(err.contains("1 of 1 run failed"), "{err}");
     let r = &runs(&d.join("s4"))[0];
     assert_eq!(r["index"], 3);
     assert!(r["metrics"].is_null());
@@ -443,6 +443,129 @@ fn values_that_fail_only_together_are_a_row_with_their_error_in_their_shard() {
             ],
         ),
         &["--vary plant.integration_step=-1"],
+    );
+}
+
+#[test]
+fn merge_prints_the_wall_time_it_writes_to_sweep_json() {
+    // It printed the merge's own time beside sweep.json's `wall_s`, the shards' sum.
+    let d = tempfile::tempdir().unwrap();
+    let d = d.path();
+    for k in 1..=2 {
+        let line = format!(
+            "-q sweep paper-250kg --vary plant.mass=250,300,350 --set run.duration=0.01 \
+             --shard {k}/2 --out s{k}"
+        );
+        expect(d, 0, &words(&line));
+    }
+    let out = dh(d, &words("merge s1 s2 --out m"));
+    assert!(out.status.success());
+    let stdout = String::from_utf8(out.stdout).unwrap();
+    let wall = json(&d.join("m/sweep.json"))["wall_s"].as_f64().unwrap();
+    let sum: f64 = ["s1", "s2"]
+        .iter()
+        .map(|s| {
+            json(&d.join(s).join("sweep.json"))["wall_s"]
+                .as_f64()
+                .unwrap()
+        })
+        .sum();
+    assert_eq!(wall, sum);
+    let shown = format!(
+        "the shards ran {} s in all (wall_s)",
+        dh_cli::ui::sig(wall, 3)
+    );
+    assert!(
+        stdout.contains(&format!("3 runs, 0 failed; {shown}; the merge took ")),
+        "{shown} in {stdout}"
+    );
+}
+
+#[test]
+fn huge_counts_are_refused_as_too_large_naming_the_limit_and_the_flag() {
+    // They were "not a whole number" (or clap's "number too large to fit in target type").
+    let d = tempfile::tempdir().unwrap();
+    let d = d.path();
+    let random = [
+        "sweep",
+        "paper-250kg",
+        "--vary",
+        "plant.mass=uniform:200:300",
+    ];
+    for (n, shown) in [
+        ("1e30", "1e30"),
+        ("99999999999999999999999", "99,999,999,999,999,999,999,999"),
+        ("100001", "100,001"),
+    ] {
+        refused(
+            d,
+            &with(&random, &["--samples", n]),
+            &[
+                "'--samples <N>'",
+                &format!("{shown} samples are more than the 100,000 runs a sweep may have"),
+            ],
+        );
+    }
+    refused(
+        d,
+        &with(&random, &["--samples", "1e3"]),
+        &["'--samples <N>'", "in digits: 1000"],
+    );
+    refused(
+        d,
+        &with(
+            &random,
+            &["--samples", "2", "--seed", "99999999999999999999999"],
+        ),
+        &["'--seed <S>'", "largest seed, 18446744073709551615"],
+    );
+    let grid = ["sweep", "paper-250kg", "--vary", "plant.mass=250,300"];
+    for (shard, needle) in [
+        (
+            "1/99999999999999999999",
+            "N = 99,999,999,999,999,999,999 is more than the 100,000 runs a sweep may have",
+        ),
+        (
+            "1/1e30",
+            "N = 1e30 is more than the 100,000 runs a sweep may have",
+        ),
+        (
+            "1/100001",
+            "N = 100,001 is more than the 100,000 runs a sweep may have",
+        ),
+        (
+            "99999999999999999999/3",
+            "K = 99,999,999,999,999,999,999 is more than N = 3",
+        ),
+    ] {
+        refused(
+            d,
+            &with(&grid, &["--shard", shard]),
+            &["'--shard <K/N>'", needle],
+        );
+    }
+    refused(
+        d,
+        &[
+            "sweep",
+            "paper-250kg",
+            "--vary",
+            "plant.mass=1:2:99999999999999999999",
+        ],
+        &[
+            "--vary plant.mass=1:2:99999999999999999999",
+            "N = 99,999,999,999,999,999,999 is more than the 100,000 runs",
+        ],
+    );
+    // The largest N is accepted (a shard without runs).
+    let out = dh(
+        d,
+        &with(&grid, &["--shard", "100000/100000", "--out", "last"]),
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
     );
 }
 
@@ -473,7 +596,11 @@ fn merge_refuses_a_shard_claiming_more_runs_than_a_sweep_may_have() {
         "s",
         ("\"total_runs\": 2,", "\"total_runs\": 100000000000000,"),
     );
-    refused(d, &["merge", "s"], &["`s`", "total_runs", "100000"]);
+    refused(
+        d,
+        &["merge", "s"],
+        &["`s`", "total_runs 100,000,000,000,000", "100,000 runs"],
+    );
     // Likewise N: a shard of a one-run sweep is its whole slice for any N, and the missing
     // shards 2/N ... N/N were listed one by one (an abort for N = 2^64 - 1).
     edited_shard(
@@ -485,6 +612,78 @@ fn merge_refuses_a_shard_claiming_more_runs_than_a_sweep_may_have() {
     refused(
         d,
         &["merge", "t"],
-        &["`t`", "N = 18446744073709551615", "100000"],
+        &["`t`", "N = 18,446,744,073,709,551,615", "100,000 runs"],
     );
+}
+
+#[cfg(unix)]
+#[test]
+fn the_slurm_script_refuses_out_and_shard_among_the_sweep_arguments_before_submitting() {
+    use std::os::unix::fs::PermissionsExt;
+    let d = tempfile::tempdir().unwrap();
+    let d = d.path();
+    // A stand-in sbatch that records each call and answers with a job id.
+    let bin = d.join("bin");
+    std::fs::create_dir(&bin).unwrap();
+    let sbatch = bin.join("sbatch");
+    std::fs::write(
+        &sbatch,
+        format!(
+            "#!/bin/sh\necho \"$@\" >> '{}'\necho 42\n",
+            d.join("submitted").display()
+        ),
+    )
+    .unwrap();
+    std::fs::set_permissions(&sbatch, std::fs::Permissions::from_mode(0o755)).unwrap();
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/slurm/sweep-array.sh");
+    let path = format!(
+        "{}:{}",
+        bin.display(),
+        std::env::var("PATH").unwrap_or_default()
+    );
+    let submit = |outdir: &str, extra: &[&str]| {
+        std::process::Command::new("bash")
+            .arg(&script)
+            .args(["2", outdir, "paper-250kg", "--vary", "plant.mass=250,300"])
+            .args(extra)
+            .current_dir(d)
+            .env("PATH", &path)
+            .env("DH", env!("CARGO_BIN_EXE_dh"))
+            .output()
+            .expect("bash runs")
+    };
+    for extra in [
+        &["--out", "x"][..],
+        &["--out=x"],
+        &["-o", "x"],
+        &["-ox"],
+        &["--shard", "1/2"],
+        &["--shard=1/2"],
+    ] {
+        let out = submit("o", extra);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{extra:?}: {err}");
+        assert!(
+            err.contains(&format!("`{}` among the sweep arguments", extra[0]))
+                && err.contains("this script sets --out (OUTDIR/shard-K) and --shard (K/SHARDS)")
+                && err.contains("nothing submitted")
+                && !err.contains("cannot be used multiple times"),
+            "{extra:?}: {err}"
+        );
+        assert!(
+            !d.join("submitted").exists(),
+            "{extra:?}: sbatch was called"
+        );
+        assert!(!d.join("o").exists(), "{extra:?}: OUTDIR was made");
+    }
+    // The same arguments without them are submitted: the array and the merge.
+    let out = submit("o", &[]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let calls = std::fs::read_to_string(d.join("submitted")).unwrap();
+    assert_eq!(calls.lines().count(), 2, "{calls}");
+    assert!(calls.contains("--array=1-2"), "{calls}");
 }

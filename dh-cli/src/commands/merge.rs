@@ -17,7 +17,7 @@ use dh_core::Metrics;
 use crate::cli::MergeArgs;
 use crate::error::bad;
 use crate::output::Outputs;
-use crate::ui::{sig, Ui};
+use crate::ui::{count, counted, grouped, sig, Ui};
 
 use super::sweep::{failed_runs, Shard, ShardFile, SweepFile, MAX_RUNS};
 use super::sweep_plot::{self, check_metric, Layout};
@@ -74,14 +74,21 @@ pub struct Merged {
     pub failed: usize,
     /// The error of the first run that failed.
     pub first_error: Option<String>,
+    /// `wall_s` of the merged `sweep.json`: the sum of the shards' wall-clock times (s).
+    pub wall_s: f64,
 }
 
 impl Merged {
-    /// The human summary.
+    /// The human summary: the shards, runs and failures, and the shards' time as
+    /// `sweep.json` has it (`wall_s`, their sum).
     pub fn table(&self) -> String {
         format!(
-            "merged {} shards of sweep {}: {} runs, {} failed",
-            self.shards, self.sweep_id, self.runs, self.failed
+            "merged {} of sweep {}: {}, {} failed; the shards ran {} s in all (wall_s)",
+            counted(self.shards, "shard", "shards"),
+            self.sweep_id,
+            counted(self.runs, "run", "runs"),
+            count(self.failed),
+            sig(self.wall_s, 3)
         )
     }
 }
@@ -94,8 +101,9 @@ fn read(dir: &Path, name: &str) -> anyhow::Result<String> {
         .map_err(|e| bad(format!("`{}` is not a sweep shard: {e}", path.display())))?;
     if !meta.is_file() || meta.len() > MAX_SHARD_FILE_BYTES {
         return Err(bad(format!(
-            "`{}`: not a regular file of at most {MAX_SHARD_FILE_BYTES} bytes",
-            path.display()
+            "`{}`: not a regular file of at most {} bytes (1 GiB)",
+            path.display(),
+            grouped(u128::from(MAX_SHARD_FILE_BYTES))
         )));
     }
     std::fs::read_to_string(&path)
@@ -128,14 +136,16 @@ fn load(dir: &Path) -> anyhow::Result<ShardDir> {
     // the list of 2^64 - 1 missing shards).
     if json.total_runs > MAX_RUNS {
         return Err(corrupt(format!(
-            "its total_runs {} is more than the {MAX_RUNS} runs a sweep may have",
-            json.total_runs
+            "its total_runs {} is more than the {} runs a sweep may have",
+            count(json.total_runs),
+            count(MAX_RUNS)
         )));
     }
     if shard.count > MAX_RUNS {
         return Err(corrupt(format!(
-            "N = {} is more than the {MAX_RUNS} runs a sweep may have (as --shard refuses)",
-            shard.count
+            "N = {} is more than the {} runs a sweep may have (as --shard refuses)",
+            count(shard.count),
+            count(MAX_RUNS)
         )));
     }
     let expected: Vec<usize> = Shard {
@@ -158,9 +168,9 @@ fn load(dir: &Path) -> anyhow::Result<ShardDir> {
     }
     if json.runs.len() != expected.len() {
         return Err(corrupt(format!(
-            "{} runs in sweep.json, {} in its slice",
-            json.runs.len(),
-            expected.len()
+            "{} in sweep.json, {} in its slice",
+            counted(json.runs.len(), "run", "runs"),
+            count(expected.len())
         )));
     }
     let csv_text = read(dir, "sweep.csv")?;
@@ -265,11 +275,12 @@ pub fn merge(dirs: &[PathBuf], metric: Option<&str>, plots: bool) -> anyhow::Res
     let missing: Vec<usize> = (1..=count).filter(|k| !by_index.contains_key(k)).collect();
     if !missing.is_empty() {
         return Err(bad(format!(
-            "missing shard{} {} of sweep {} (have {} of {count})",
+            "missing shard{} {} of sweep {} (have {} of {})",
             if missing.len() == 1 { "" } else { "s" },
             shard_ranges(&missing, count),
             first.json.sweep_id,
-            by_index.len()
+            crate::ui::count(by_index.len()),
+            crate::ui::count(count)
         )));
     }
 
@@ -304,6 +315,7 @@ pub fn merge(dirs: &[PathBuf], metric: Option<&str>, plots: bool) -> anyhow::Res
     let metric = metric.unwrap_or(&first.json.metric).to_owned();
     check_metric(&metric)?;
     let j = &first.json;
+    let wall_s = shards.iter().map(|s| s.json.wall_s).sum();
     let file = SweepFile {
         scenario: j.scenario.clone(),
         vary: &*j.vary,
@@ -317,7 +329,7 @@ pub fn merge(dirs: &[PathBuf], metric: Option<&str>, plots: bool) -> anyhow::Res
         total_runs: total,
         shard: None,
         jobs: shards.iter().map(|s| s.json.jobs).sum(),
-        wall_s: shards.iter().map(|s| s.json.wall_s).sum(),
+        wall_s,
         runs,
     };
     let mut outputs = Outputs::new();
@@ -345,6 +357,7 @@ pub fn merge(dirs: &[PathBuf], metric: Option<&str>, plots: bool) -> anyhow::Res
         sweep_id: j.sweep_id.clone(),
         failed: errors.len(),
         first_error: errors.first().map(|e| (*e).to_owned()),
+        wall_s,
     })
 }
 
@@ -456,7 +469,7 @@ fn shard_ranges(ks: &[usize], count: usize) -> String {
         .collect();
     if runs.len() > SHOWN {
         let rest: usize = runs[SHOWN..].iter().map(|(a, b)| b - a + 1).sum();
-        parts.push(format!("and {rest} more"));
+        parts.push(format!("and {} more", crate::ui::count(rest)));
     }
     parts.join(", ")
 }
@@ -486,7 +499,7 @@ pub fn run(args: MergeArgs, ui: &Ui) -> anyhow::Result<()> {
         &merged.outputs,
         ui,
         format!(
-            "{} in {} s",
+            "{}; the merge took {} s",
             merged.table(),
             sig(t0.elapsed().as_secs_f64(), 3)
         ),

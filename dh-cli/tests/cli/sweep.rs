@@ -161,7 +161,7 @@ fn a_huge_range_is_refused_before_it_is_built() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
     assert!(
-        err.contains("100000000") && err.contains("100000 runs"),
+        err.contains("N = 100,000,000") && err.contains("100,000 runs"),
         "{err}"
     );
     // No gigabytes of values first: the refusal is immediate.
@@ -198,6 +198,99 @@ fn a_fault_sweep_keeps_each_runs_fault_outcome() {
         assert!(f["fault_effective_at_s"].as_f64().is_some(), "{f}");
     }
     assert!(runs[0]["faults"]["faults"][0]["identified_at_s"].is_null());
+}
+
+/// The point counts of the polylines of colour `stroke` (the first line's, `#1F77B4`).
+fn polyline_lengths(svg: &str, stroke: &str) -> Vec<usize> {
+    svg.split("<polyline")
+        .skip(1)
+        .filter(|p| p.contains(&format!("stroke=\"{stroke}\"")))
+        .map(|p| {
+            let pts = p
+                .split("points=\"")
+                .nth(1)
+                .unwrap()
+                .split('"')
+                .next()
+                .unwrap();
+            pts.split_whitespace().count()
+        })
+        .collect()
+}
+
+#[test]
+fn grid_and_samples_draw_each_run_as_a_point_and_join_the_medians() {
+    let d = Dir::new();
+    // 3 values along the first key x 4 samples: the line joined 12 points in run order,
+    // a zig-zag through the samples of each value.
+    d.ok(&words(
+        "-q sweep paper-250kg --vary controller.switch_weight=0,10,20 \
+         --vary plant.mass=uniform:200:300 --samples 4 --seed 1 --set run.duration=0.6 \
+         --out mc",
+    ));
+    let svg = d.text("mc/sweep-switches.svg");
+    assert!(
+        svg.contains("points: each run. Lines join, in the order")
+            && svg.contains("of controller.switch_weight, the medians (switches and error)"),
+        "the note"
+    );
+    // The legend's sample is 2 points; the line has one point per value, not per run.
+    assert_eq!(polyline_lengths(&svg, "#1F77B4").iter().max(), Some(&3));
+    assert_eq!(svg.matches("<circle").count(), 12);
+    // A grid alone has no such note: its lines join the runs.
+    d.ok(&words(
+        "-q sweep paper-250kg --vary controller.switch_weight=0,10,20 --set run.duration=0.6 \
+         --out g",
+    ));
+    let svg = d.text("g/sweep-switches.svg");
+    assert!(!svg.contains("points: each run"));
+    assert_eq!(polyline_lengths(&svg, "#1F77B4").iter().max(), Some(&3));
+}
+
+#[test]
+fn a_line_every_run_of_which_failed_is_named_in_the_note() {
+    let d = Dir::new();
+    // A rod as thick as the piston fails validation in both of its runs (switch weight 0
+    // and 20): that line has no point, and the figures left it out silently.
+    let sweep = "sweep paper-250kg --vary controller.switch_weight=0,20 \
+                 --vary cylinder.piston_diameter=0.04,0.025 --vary cylinder.rod_diameter=0.02,0.03 \
+                 --set run.duration=0.6";
+    let run = |extra: &str, code: i32| {
+        let out = d.dh(&words(&format!("-q {sweep} {extra}")));
+        assert_eq!(
+            out.status.code(),
+            Some(code),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
+    run("--out w", 1);
+    // Runs 3 and 7 fail: both in shard 2.
+    run("--shard 1/2 --out s1", 0);
+    run("--shard 2/2 --out s2", 1);
+    let out = d.dh(&words("-q merge s1 s2 --out m"));
+    assert_eq!(out.status.code(), Some(1));
+    for dir in ["w", "m"] {
+        for f in ["sweep.svg", "sweep-switches.svg"] {
+            let svg = d.text(&format!("{dir}/{f}"));
+            assert!(
+                svg.contains("no line for 0.025, 0.03: every run failed"),
+                "{dir}/{f}"
+            );
+            assert!(!svg.contains("no line for 0.04"), "{dir}/{f}");
+        }
+    }
+    // Monte Carlo: the combination's legend entry says so.
+    let out = d.dh(&words(
+        "-q sweep paper-250kg --vary cylinder.piston_diameter=0.04,0.025 \
+         --vary cylinder.rod_diameter=0.02,0.03 --vary plant.mass=uniform:200:300 \
+         --samples 2 --set run.duration=0.6 --out mc",
+    ));
+    assert_eq!(out.status.code(), Some(1));
+    let svg = d.text("mc/sweep.svg");
+    assert!(svg
+        .contains("cylinder.piston_diameter=0.025, cylinder.rod_diameter=0.03 (every run failed)"));
+    assert!(!svg.contains("0.02 (every run failed)"));
 }
 
 #[test]
