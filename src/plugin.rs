@@ -42,7 +42,9 @@
 //! the usual idiom). [`check_registry`] (which `dh_cli::run()` calls at startup) refuses a
 //! tag that two linked crates register. See `docs/plugins.md`.
 
-pub use dh_controllers::force::{pair_cost, SearchCore, SearchSettings, SideSelection};
+pub use dh_controllers::force::{
+    pair_cost, ExactPairSearch, SearchCore, SearchSettings, SideSelection,
+};
 pub use dh_controllers::forward_estimator_fast_path;
 pub use dh_core::error::{check_finite, check_non_negative, check_positive, check_range};
 pub use dh_core::{

@@ -74,88 +74,32 @@ impl ExhaustiveSearchConfig {
     /// Validates the description and builds the search.
     pub fn build_search(&self, ctx: &ControlContext<'_>) -> Result<ExhaustiveSearch> {
         let core = self.settings.build(ctx)?;
-        let (na, nb) = (core.sides.a.len(), core.sides.b.len());
-        let count = na as u128 * nb as u128;
-        if count > MAX_EXHAUSTIVE_COMBINATIONS {
-            return Err(DhError::TooLarge {
-                field: String::new(),
-                what: format!("pairs of side candidates ({na} x {nb}) to search"),
-                advice: "; search N_cand candidates a side instead: `type = \"n_cand_search\"` \
-                         (`--set controller.type=n_cand_search`)"
-                    .to_owned(),
-                count,
-                limit: MAX_EXHAUSTIVE_COMBINATIONS,
-            });
-        }
         Ok(ExhaustiveSearch {
-            force_a: vec![0.0; na],
-            force_b: vec![0.0; nb],
-            prune: PairPrune::new(na, nb),
+            pairs: ExactPairSearch::new(&core)?,
             core,
             steps: 0,
-            full_scans: 0,
         })
     }
 }
 
 search_controller_config!(ExhaustiveSearchConfig, "exhaustive_search");
 
-/// The exhaustive search, built by [`ExhaustiveSearchConfig`].
+/// The exhaustive search, built by [`ExhaustiveSearchConfig`]: [`ExactPairSearch`] on a
+/// [`SearchCore`].
 #[derive(Debug, Clone)]
 pub struct ExhaustiveSearch {
     core: SearchCore,
-    /// `F_ref - p_hatA A_A` per A-side candidate, refreshed every step (non-finite inputs).
-    force_a: Vec<f64>,
-    /// `p_hatB A_B` per B-side candidate, refreshed every step (non-finite inputs).
-    force_b: Vec<f64>,
-    /// The buffers of the bounded search.
-    prune: PairPrune,
-    /// Steps taken, and those that scanned every pair (non-finite inputs).
+    pairs: ExactPairSearch,
+    /// Steps taken.
     steps: u64,
-    full_scans: u64,
 }
 
 impl ForceController for ExhaustiveSearch {
     fn step(&mut self, m: &Measurements, force_reference: f64, command: &mut ValveCommand) {
         self.steps += 1;
-        let core = &mut self.core;
-        let sides = &mut core.sides;
-        let estimator = core.estimator.as_ref();
-        let (step_a, step_b) = sides.steps(m);
-        let references = sides.references(m, force_reference);
-        let inputs = PairInputs {
-            estimator,
-            step_a,
-            step_b,
-            force_reference,
-            references,
-            pressure_weight: core.pressure_weight,
-            weighted_a: &core.weighted_a,
-            weighted_b: &core.weighted_b,
-        };
-        if let Some((ia, ib)) = self.prune.search(sides, &inputs) {
-            core.prediction = sides.apply(ia, ib, references, command);
-            core.note_command(command);
-            return;
-        }
-        // Non-finite inputs: every pair, with its NaN rules.
-        self.full_scans += 1;
-        sides.predict_all(estimator, &step_a, &step_b);
-        for (d, p) in self.force_a.iter_mut().zip(&sides.pred_a) {
-            *d = force_reference - p * sides.area_a;
-        }
-        for (f, p) in self.force_b.iter_mut().zip(&sides.pred_b) {
-            *f = p * sides.area_b;
-        }
-        let (_, flat) = all_pairs_min(
-            &self.force_a,
-            &core.weighted_a,
-            &self.force_b,
-            &core.weighted_b,
-        );
-        let nb = sides.b.len();
-        core.prediction = sides.apply(flat / nb, flat % nb, references, command);
-        core.note_command(command);
+        let (ia, ib) = self.pairs.best_pair(&mut self.core, m, force_reference);
+        let references = self.core.references(m, force_reference);
+        self.core.apply(ia, ib, references, command);
     }
 
     fn prediction(&self) -> Prediction {
@@ -176,9 +120,132 @@ impl ForceController for ExhaustiveSearch {
         let n = self.core.side(Chamber::A).len() * self.core.side(Chamber::B).len();
         vec![
             ("steps".to_owned(), self.steps as f64),
-            ("full_scans".to_owned(), self.full_scans as f64),
+            ("full_scans".to_owned(), self.pairs.full_scans() as f64),
             ("combinations".to_owned(), n as f64),
         ]
+    }
+}
+
+/// Eq 8 over every pair of a [`SearchCore`]'s side candidates (every four-way
+/// combination), exactly and fast: the exhaustive search's building block, public so that
+/// a search of your own (e.g. one that searches every pair only in some samples, or checks
+/// a heuristic's choice) gets its speed.
+///
+/// [`best_pair`](Self::best_pair) returns bit for bit the pair that predicting every
+/// candidate ([`SearchCore::predict_all`]) and scanning every pair with [`pair_cost`]
+/// (lower `(A index, B index)` on equal cost) returns, but predicts exactly only the
+/// candidates that the estimator's bounds ([`Estimator::predict_bounds`](dh_core::Estimator::predict_bounds))
+/// cannot rule out and evaluates few pair costs (the [module's](super) "Predicting only
+/// what the choice needs"). With non-finite inputs, or an estimator without bounds, it
+/// predicts every candidate and scans every pair, with the scan's `NaN` rules.
+///
+/// ```
+/// use dh_controllers::force::{ExactPairSearch, SearchSettings};
+/// use dh_core::{Chamber, ControlContext, CylinderGeometry, Measurements, ValveCommand};
+///
+/// let (geometry, valve) = (CylinderGeometry::paper(), dh_valves::paper_equal_4x16());
+/// let ctx = ControlContext { geometry: &geometry, valve: &valve, sample_time: 4e-3 };
+/// let mut core = SearchSettings::paper().build(&ctx).unwrap();
+/// let mut pairs = ExactPairSearch::new(&core).unwrap(); // buffers: build time
+///
+/// let m = Measurements {
+///     position: 0.2, pressure_a: 4e6, pressure_b: 5e6, supply_pressure: 10e6,
+///     ..Default::default()
+/// };
+/// let f_ref = 5_000.0;
+/// let (a, b) = pairs.best_pair(&mut core, &m, f_ref); // no allocation
+/// let mut command = ValveCommand::default();
+/// core.apply(a, b, core.references(&m, f_ref), &mut command); // records the pair's prediction
+/// assert!(a < core.side(Chamber::A).len() && b < core.side(Chamber::B).len());
+/// assert!(core.prediction().force.is_finite());
+/// ```
+#[derive(Debug, Clone)]
+pub struct ExactPairSearch {
+    /// `F_ref - p_hatA A_A` per A-side candidate, refreshed every step (non-finite inputs).
+    force_a: Vec<f64>,
+    /// `p_hatB A_B` per B-side candidate, refreshed every step (non-finite inputs).
+    force_b: Vec<f64>,
+    /// The buffers of the bounded search.
+    prune: PairPrune,
+    /// Steps that scanned every pair (non-finite inputs or no bounds).
+    full_scans: u64,
+}
+
+impl ExactPairSearch {
+    /// The buffers for `core`'s candidates (allocates: call it when building). Refused
+    /// with [`DhError::TooLarge`] when the pairs exceed [`MAX_EXHAUSTIVE_COMBINATIONS`].
+    pub fn new(core: &SearchCore) -> Result<Self> {
+        let (na, nb) = (core.sides.a.len(), core.sides.b.len());
+        let count = na as u128 * nb as u128;
+        if count > MAX_EXHAUSTIVE_COMBINATIONS {
+            return Err(DhError::TooLarge {
+                field: String::new(),
+                what: format!("pairs of side candidates ({na} x {nb}) to search"),
+                advice: "; search N_cand candidates a side instead: `type = \"n_cand_search\"` \
+                         (`--set controller.type=n_cand_search`)"
+                    .to_owned(),
+                count,
+                limit: MAX_EXHAUSTIVE_COMBINATIONS,
+            });
+        }
+        Ok(Self {
+            force_a: vec![0.0; na],
+            force_b: vec![0.0; nb],
+            prune: PairPrune::new(na, nb),
+            full_scans: 0,
+        })
+    }
+
+    /// The pair `(A index, B index)` of least eq 8 over every pair of `core`'s candidates
+    /// for the measurements `m` and `force_reference` (N), lowest `(A, B)` on ties. The
+    /// core's predictions ([`SearchCore::prediction_of`]) are then exact for the pair
+    /// returned (others may be stale), so [`SearchCore::apply`] records its prediction.
+    /// `core` must be the one (or a clone of the one) this was made for. No allocation.
+    pub fn best_pair(
+        &mut self,
+        core: &mut SearchCore,
+        m: &Measurements,
+        force_reference: f64,
+    ) -> (usize, usize) {
+        let sides = &mut core.sides;
+        let estimator = core.estimator.as_ref();
+        let (step_a, step_b) = sides.steps(m);
+        let inputs = PairInputs {
+            estimator,
+            step_a,
+            step_b,
+            force_reference,
+            references: sides.references(m, force_reference),
+            pressure_weight: core.pressure_weight,
+            weighted_a: &core.weighted_a,
+            weighted_b: &core.weighted_b,
+        };
+        if let Some(pair) = self.prune.search(sides, &inputs) {
+            return pair;
+        }
+        // Non-finite inputs: every pair, with its NaN rules.
+        self.full_scans += 1;
+        sides.predict_all(estimator, &step_a, &step_b);
+        for (d, p) in self.force_a.iter_mut().zip(&sides.pred_a) {
+            *d = force_reference - p * sides.area_a;
+        }
+        for (f, p) in self.force_b.iter_mut().zip(&sides.pred_b) {
+            *f = p * sides.area_b;
+        }
+        let (_, flat) = all_pairs_min(
+            &self.force_a,
+            &core.weighted_a,
+            &self.force_b,
+            &core.weighted_b,
+        );
+        let nb = sides.b.len();
+        (flat / nb, flat % nb)
+    }
+
+    /// How many calls of [`best_pair`](Self::best_pair) predicted every candidate and
+    /// scanned every pair (non-finite inputs, or an estimator without bounds).
+    pub fn full_scans(&self) -> u64 {
+        self.full_scans
     }
 }
 

@@ -36,7 +36,7 @@
 //! |---|---|
 //! | `force/mod.rs` | the settings both searches share, the per-side tables, eq 8's pair cost |
 //! | `force/ncand.rs` | the N_cand search (eq 7, then eq 8 over the kept pairs) |
-//! | `force/exhaustive.rs` | the exhaustive search (eq 8 over every pair) |
+//! | `force/exhaustive.rs` | the exhaustive search (eq 8 over every pair): [`ExactPairSearch`], public for custom searches, on a [`SearchCore`] |
 //! | `force/select.rs` | eq 7's selection, with its exact fast path |
 //! | `force/prune.rs`, `force/bounds.rs` | the exhaustive search's exact pruning |
 //!
@@ -84,7 +84,9 @@ mod switching_tests;
 #[cfg(test)]
 mod tests;
 
-pub use exhaustive::{ExhaustiveSearch, ExhaustiveSearchConfig, MAX_EXHAUSTIVE_COMBINATIONS};
+pub use exhaustive::{
+    ExactPairSearch, ExhaustiveSearch, ExhaustiveSearchConfig, MAX_EXHAUSTIVE_COMBINATIONS,
+};
 pub use ncand::{NCandSearch, NCandSearchConfig};
 use select::SideProblem;
 pub use select::SideSelection;
@@ -388,6 +390,25 @@ impl SearchCore {
             .predict_all(self.estimator.as_ref(), step_a, step_b);
     }
 
+    /// Predicts the candidates `indices` (ascending, each below the side's
+    /// [`len`](SideCandidates::len)) of `chamber`'s side exactly into the core's predictions
+    /// ([`prediction_of`](Self::prediction_of)), bitwise as
+    /// [`predict_all`](Self::predict_all) would. Returns `false` if the estimator cannot
+    /// predict a subset ([`Estimator::predict_subset`]); then call `predict_all`. No
+    /// allocation.
+    pub fn predict_subset(
+        &mut self,
+        chamber: Chamber,
+        step: &ChamberStep,
+        indices: &[usize],
+    ) -> bool {
+        let (side, pred) = match chamber {
+            Chamber::A => (&self.sides.a, &mut self.sides.pred_a),
+            Chamber::B => (&self.sides.b, &mut self.sides.pred_b),
+        };
+        self.estimator.predict_subset(step, side, indices, pred)
+    }
+
     /// The last prediction `p_hat(k+1)` (Pa) of candidate `j` of `chamber`'s side.
     #[inline]
     pub fn prediction_of(&self, chamber: Chamber, j: usize) -> f64 {
@@ -422,6 +443,14 @@ impl SearchCore {
 
     /// Writes the four codes of the pair (A candidate `ia`, B candidate `ib`) into
     /// `command` and records its prediction (with the references `refs` of eq 6).
+    ///
+    /// The prediction recorded is the core's own ([`prediction_of`](Self::prediction_of)
+    /// of `ia` and `ib`), which [`select`](Self::select) (for the kept candidates),
+    /// [`predict_all`](Self::predict_all), [`predict_subset`](Self::predict_subset) and
+    /// [`ExactPairSearch::best_pair`] (for its pair) make exact. A search that predicts into
+    /// buffers of its own (with [`estimator`](Self::estimator) directly) must first predict
+    /// the pair into the core, e.g. `core.predict_subset(Chamber::A, &step_a, &[ia])`, or the
+    /// trace's predicted pressures and force are stale.
     #[inline]
     pub fn apply(&mut self, ia: usize, ib: usize, refs: (f64, f64), command: &mut ValveCommand) {
         self.prediction = self.sides.apply(ia, ib, refs, command);

@@ -446,3 +446,46 @@ fn stale_groups_are_not_used() {
         assert_eq!(kept[2], kept[1], "sample {k}");
     }
 }
+
+/// A search of one's own on the public blocks ([`ExactPairSearch`] on a [`SearchCore`],
+/// then [`SearchCore::apply`]) commands and predicts what the built-in exhaustive search
+/// does, and leaves the core's predictions of the pair it returns exact (what
+/// [`SearchCore::predict_all`] and [`SearchCore::predict_subset`] give).
+#[test]
+fn exact_pair_search_on_a_core_is_the_exhaustive_search() {
+    let g = CylinderGeometry::paper();
+    for valve in [dh_valves::binary_4x4(), dh_valves::paper_equal_4x16()] {
+        let ctx = context_for(&g, &valve);
+        let mut builtin = ExhaustiveSearchConfig::paper().build(&ctx).unwrap();
+        let mut core = SearchSettings::paper().build(&ctx).unwrap();
+        let mut pairs = ExactPairSearch::new(&core).unwrap();
+        let (mut c1, mut c2) = (ValveCommand::default(), ValveCommand::default());
+        for (k, (m, f)) in samples(300).iter().enumerate() {
+            builtin.step(m, *f, &mut c1);
+            let (a, b) = pairs.best_pair(&mut core, m, *f);
+            let (step_a, step_b) = core.steps(m);
+            let mut full = core.clone();
+            full.predict_all(&step_a, &step_b);
+            let mut subset = core.clone();
+            assert!(subset.predict_subset(Chamber::A, &step_a, &[a]));
+            assert!(subset.predict_subset(Chamber::B, &step_b, &[b]));
+            for (chamber, j) in [(Chamber::A, a), (Chamber::B, b)] {
+                let exact = full.prediction_of(chamber, j).to_bits();
+                assert_eq!(
+                    core.prediction_of(chamber, j).to_bits(),
+                    exact,
+                    "sample {k}"
+                );
+                assert_eq!(
+                    subset.prediction_of(chamber, j).to_bits(),
+                    exact,
+                    "sample {k}"
+                );
+            }
+            core.apply(a, b, core.references(m, *f), &mut c2);
+            assert_eq!(c1, c2, "sample {k}");
+            assert_eq!(builtin.prediction(), core.prediction(), "sample {k}");
+        }
+        assert_eq!(pairs.full_scans(), 0);
+    }
+}
