@@ -25,7 +25,9 @@
 # Every pod first checks /out/RUN/submission (written by the first pod to get there):
 # SHARDS and SWEEP_ARGS of another sweep there mean RUN was used before, and the pod stops
 # with exit 2 and an error naming RUN (a RUN reused for the same sweep is not told apart:
-# its old shards and failure markers count as this submission's). Pod with completion
+# its old shards and failure markers count as this submission's). SWEEP_ARGS may not hold --out or
+# --shard (this Job sets both for every shard): every pod, the merge's too, stops with
+# exit 2 and an error naming the argument. Pod with completion
 # index I (0-based) runs shard K = I + 1:
 #   dh -q -j 1 sweep $SWEEP_ARGS --shard K/SHARDS --out /out/RUN/shard-K
 # A shard some of whose runs failed (dh exits 1 after writing its files, the rows hold the
@@ -98,6 +100,16 @@ spec:
             - |
               run=/out/$RUN
               record="$SHARDS $SWEEP_ARGS"
+              set -f
+              for a in $SWEEP_ARGS; do
+                case "$a" in
+                  --out | --out=* | -o | -o?* | --shard | --shard=*)
+                    echo "error: \`$a\` in SWEEP_ARGS: this Job sets --out (/out/RUN/shard-K) and --shard (K/SHARDS) of every shard itself; remove it from the ConfigMap dh-sweep" >&2
+                    exit 2
+                    ;;
+                esac
+              done
+              set +f
               mkdir -p "$run/failed"
               if [ ! -f "$run/submission" ]; then
                 printf '%s\n' "$record" >"$run/submission.$POD_NAME"
@@ -158,6 +170,16 @@ spec:
             - |
               run=/out/$RUN
               record="$SHARDS $SWEEP_ARGS"
+              set -f
+              for a in $SWEEP_ARGS; do
+                case "$a" in
+                  --out | --out=* | -o | -o?* | --shard | --shard=*)
+                    echo "error: \`$a\` in SWEEP_ARGS: this Job sets --out (/out/RUN/shard-K) and --shard (K/SHARDS) of every shard itself; remove it from the ConfigMap dh-sweep" >&2
+                    exit 2
+                    ;;
+                esac
+              done
+              set +f
               mkdir -p "$run/failed"
               if [ ! -f "$run/submission" ]; then
                 printf '%s\n' "$record" >"$run/submission.$POD_NAME"

@@ -45,8 +45,8 @@ fn work_beyond_the_limits_is_refused_at_once() {
             &["simulate", "--set", "plant.integration_step=1e-308"],
             &[
                 "`plant.integration_step`",
-                "at least 7.378697629483821e22 integration steps",
-                "at least 18446744073709552000 plant steps each",
+                "at least 7.379e22 integration steps",
+                "at least 1.845e19 plant steps each",
                 "1000000000",
             ],
         ),

@@ -238,12 +238,17 @@ pub fn check_at_least_one(field: &str, value: usize) -> Result<()> {
 }
 
 /// Checks that `count` entries of `field` are at most `limit`: [`DhError::TooLarge`] if
-/// not.
+/// not (the message calls them "entries").
 pub fn check_at_most(field: &str, count: usize, limit: usize) -> Result<()> {
+    check_at_most_of(field, "entries", count, limit)
+}
+
+/// [`check_at_most`] naming what is counted (`what`: "valves", "samples", ...).
+pub fn check_at_most_of(field: &str, what: &str, count: usize, limit: usize) -> Result<()> {
     if count > limit {
         return Err(DhError::TooLarge {
             field: field.to_owned(),
-            what: "entries".to_owned(),
+            what: what.to_owned(),
             advice: String::new(),
             count: count as u128,
             limit: limit as u128,

@@ -264,10 +264,10 @@ impl Scenario {
                     "the run would take {at_least}{} integration steps ({what} of {} s: \
                      {sensor_steps} sensor samples of {} s, {at_least}{} plant steps each), \
                      more than the limit of {MAX_INTEGRATION_STEPS} per run",
-                    number::format(total as f64),
+                    count_text(total),
                     number::format(duration),
                     number::format(run.sensor_period),
-                    number::format(per_sample.steps as f64)
+                    count_text(u128::from(per_sample.steps))
                 ),
             });
         }
@@ -744,4 +744,14 @@ fn all_finite<const N: usize>(time: f64, values: [(f64, &'static str); N]) -> Re
 /// of a trace ([`Metrics::valve_switches`] of [`Metrics::of`]).
 pub fn valve_switches(trace: &Trace) -> PerPath<u64> {
     Metrics::of(trace).valve_switches
+}
+
+/// A step count in digits, or above 2^53 (where a float no longer holds every whole
+/// number, and a saturated count's digits would be made up) in 4 significant digits.
+fn count_text(n: u128) -> String {
+    if n < 1 << 53 {
+        n.to_string()
+    } else {
+        format!("{:.3e}", n as f64)
+    }
 }

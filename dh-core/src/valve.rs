@@ -11,7 +11,7 @@ use std::fmt::Debug;
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{check_at_most, check_non_negative, check_positive, DhError, Result, Within};
+use crate::error::{check_at_most_of, check_non_negative, check_positive, DhError, Result, Within};
 use crate::flow::FlowClass;
 
 /// The largest number of openings a single DFCU may tabulate (2^20).
@@ -217,7 +217,7 @@ impl DfcuTable {
                 reason: "a DFCU needs at least one valve".to_owned(),
             });
         }
-        check_at_most("valves", elements.len(), MAX_VALVES)?;
+        check_at_most_of("valves", "valves", elements.len(), MAX_VALVES)?;
         for (i, e) in elements.iter().enumerate() {
             e.validate().within(&format!("valves[{i}]"))?;
         }
@@ -228,7 +228,7 @@ impl DfcuTable {
                 reason: "no openings".to_owned(),
             });
         }
-        check_at_most("openings", codes.len(), MAX_OPENINGS)?;
+        check_at_most_of("openings", "openings", codes.len(), MAX_OPENINGS)?;
         let n = elements.len();
         if let Some(bad) = codes.iter().find(|&&c| n < 64 && c >> n != 0) {
             return Err(DhError::InvalidConfig {

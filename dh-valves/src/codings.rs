@@ -2,7 +2,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use dh_core::error::{check_at_most, check_non_negative, check_positive, DhError, Result, Within};
+use dh_core::error::{
+    check_at_most_of, check_non_negative, check_positive, DhError, Result, Within,
+};
 use dh_core::units::{lpm, mpa};
 use dh_core::valve::all_codes;
 use dh_core::{FlowClass, Valve, ValveElement};
@@ -116,7 +118,7 @@ fn check_count(field: &str, count: usize) -> Result<()> {
             reason: "a DFCU needs at least one valve".to_owned(),
         });
     }
-    check_at_most(field, count, dh_core::valve::MAX_VALVES)
+    check_at_most_of(field, "valves", count, dh_core::valve::MAX_VALVES)
 }
 
 /// Equal-size coding (PNM): `count` identical valves; the opening is the number of open

@@ -210,6 +210,12 @@ fn bad_set_keys_and_values() {
             "valve.pa.bits=24",
             &["valve.pa", "limit"],
         ),
+        // More valves than a DFCU may have: counted as valves.
+        (
+            "simulate binary-4x4-ncand",
+            "valve.pa.bits=65",
+            &["`valve.pa.bits` would need 65 valves, more than the limit of 64"],
+        ),
     ] {
         let mut args = words(command);
         args.extend(["--set", set]);

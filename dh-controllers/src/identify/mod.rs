@@ -128,7 +128,7 @@
 use serde::{Deserialize, Serialize};
 
 use dh_core::error::{
-    check_at_least_one, check_at_most, check_positive, check_range, DhError, Result,
+    check_at_least_one, check_at_most_of, check_positive, check_range, DhError, Result,
 };
 use dh_core::{
     build_tables, Chamber, ChamberModel, ConsistentSet, Diagnostics, FaultIdentifier,
@@ -271,7 +271,7 @@ impl FlowBalanceConfig {
         check_positive("unresolved_after", self.unresolved_after)?;
         check_at_least_one("change_points", self.change_points)?;
         check_at_least_one("change_interval", self.change_interval)?;
-        check_at_most("change_points", self.change_points, 64)?;
+        check_at_most_of("change_points", "change points", self.change_points, 64)?;
         check_positive("sample_time", ctx.sample_time)?;
         check_positive("sensor_period", ctx.sensor_period)?;
         let tables = build_tables(ctx.valve).within("valve")?;

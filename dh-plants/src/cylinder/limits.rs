@@ -231,8 +231,20 @@ impl CylinderLimits {
                     reason: format!(
                         "the friction force at {} m/s must be finite (a friction law's force \
                          is finite at every finite speed; checked at rest, at +-1 um/s ... \
-                         +-10 m/s by decades and at the valve's top speed)",
-                        Number(v)
+                         +-10 m/s by decades and at the valve's top speed){}",
+                        Number(v),
+                        if v.abs() > 10.5 && self.speed_m_per_s > 10.5 {
+                            format!(
+                                "; {} m/s is the valve's top speed (every valve of a DFCU \
+                                 open from supply_pressure to tank_pressure, over its \
+                                 chamber's area): if the valve should not be that fast, \
+                                 check its flows (`valve.*.unit.nominal_flow_l_per_min`, \
+                                 ...)",
+                                Number(self.speed_m_per_s)
+                            )
+                        } else {
+                            String::new()
+                        }
                     ),
                 });
             }
