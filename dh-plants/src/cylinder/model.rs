@@ -293,7 +293,33 @@ fn friction_slope(friction: &dyn FrictionModel, v: f64) -> f64 {
 /// stops before they clamp it); `time` is when the check is made.
 ///
 /// [`RUN_POSITION_STROKES`]: super::limits::RUN_POSITION_STROKES
+///
+/// Inlined into the integration loop: a state within bounds costs a few comparisons and
+/// no call; any other goes to [`state_error`], which names the first check it fails.
+#[inline(always)]
 pub(super) fn check_state(m: &Model, y: &State, time: f64) -> Result<()> {
+    let reach = super::limits::RUN_POSITION_STROKES * m.stroke;
+    let (x, pa, pb) = (y[POSITION], y[PRESSURE_A], y[PRESSURE_B]);
+    // Exactly the states `state_error` passes (a NaN fails every comparison).
+    let finite = |z: f64| z.abs() <= f64::MAX;
+    let fine = finite(x)
+        && finite(y[VELOCITY])
+        && finite(pa)
+        && finite(pb)
+        && (m.blocked || (x >= -reach && x <= m.stroke + reach))
+        && pa <= m.run_pressure
+        && pb <= m.run_pressure;
+    if fine {
+        Ok(())
+    } else {
+        state_error(m, y, time)
+    }
+}
+
+/// [`check_state`]'s checks one by one: the error of the first that fails (`Ok` if none).
+#[cold]
+#[inline(never)]
+fn state_error(m: &Model, y: &State, time: f64) -> Result<()> {
     check_finite_state(y, time)?;
     let reach = super::limits::RUN_POSITION_STROKES * m.stroke;
     let x = y[POSITION];
