@@ -146,6 +146,14 @@ pub trait LoadModel: dyn_clone::DynClone + Send + Sync + Debug {
     /// Load force (N) at time `t`, position `x` and velocity `v`; positive opposes
     /// extension (it enters eq 1c as `- F_load`).
     fn force(&self, t: f64, x: f64, v: f64) -> f64;
+
+    /// The force (N) if it is the same at every time, position and velocity, else `None`
+    /// (the default). A plant may then use this value instead of calling
+    /// [`force`](Self::force) at every evaluation (dh's cylinder plant does), so it must
+    /// be exactly what `force` returns for every argument.
+    fn constant_force(&self) -> Option<f64> {
+        None
+    }
 }
 
 dyn_clone::clone_trait_object!(LoadModel);

@@ -32,6 +32,10 @@ impl LoadModel for ConstantLoad {
     fn force(&self, _t: f64, _x: f64, _v: f64) -> f64 {
         self.force
     }
+
+    fn constant_force(&self) -> Option<f64> {
+        Some(self.force)
+    }
 }
 
 /// A linear spring on the rod: `F_load = stiffness (x - rest_position)`, so it pushes the

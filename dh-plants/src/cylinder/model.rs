@@ -47,6 +47,68 @@ impl Model {
     }
 }
 
+/// The external load as the right-hand side evaluates it: a [`LoadModel`], or a
+/// [`ConstantForce`] that needs no call.
+pub(super) trait LoadForce: Copy {
+    /// The load force (N) at `t`, `x`, `v`: [`LoadModel::force`].
+    fn force(self, t: f64, x: f64, v: f64) -> f64;
+}
+
+impl LoadForce for &dyn LoadModel {
+    #[inline(always)]
+    fn force(self, t: f64, x: f64, v: f64) -> f64 {
+        LoadModel::force(self, t, x, v)
+    }
+}
+
+/// A load whose force is the same at every time, position and velocity
+/// ([`LoadModel::constant_force`]): the integration loop is instantiated for it, so that
+/// the right-hand side takes the value instead of calling the plug-in at every stage.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct ConstantForce(f64);
+
+impl LoadForce for ConstantForce {
+    #[inline(always)]
+    fn force(self, _t: f64, _x: f64, _v: f64) -> f64 {
+        self.0
+    }
+}
+
+/// Which [`LoadForce`] an integration loop is instantiated for: [`DynLoad`] or
+/// [`ConstantLoadForce`].
+pub(super) trait LoadKind {
+    /// The load force as the loop evaluates it.
+    type Force<'a>: LoadForce;
+
+    /// The load of the plant's `model`, whose [`LoadModel::constant_force`] is `constant`
+    /// if it has one.
+    fn of(model: &dyn LoadModel, constant: f64) -> Self::Force<'_>;
+}
+
+/// The loop that calls the plug-in's [`LoadModel::force`].
+pub(super) struct DynLoad;
+
+impl LoadKind for DynLoad {
+    type Force<'a> = &'a dyn LoadModel;
+
+    #[inline(always)]
+    fn of(model: &dyn LoadModel, _constant: f64) -> Self::Force<'_> {
+        model
+    }
+}
+
+/// The loop for a load with a [`LoadModel::constant_force`]: [`ConstantForce`].
+pub(super) struct ConstantLoadForce;
+
+impl LoadKind for ConstantLoadForce {
+    type Force<'a> = ConstantForce;
+
+    #[inline(always)]
+    fn of(_model: &dyn LoadModel, constant: f64) -> ConstantForce {
+        ConstantForce(constant)
+    }
+}
+
 /// The power terms of the energy account at one state (W), the integrands of
 /// [`dh_core::EnergyIntegrals`], indexed by the constants below.
 pub(super) type Powers = SVector<f64, POWERS>;
@@ -82,7 +144,7 @@ pub(super) fn rhs_powers<const FAST: bool>(
     m: &Model,
     valves: &ValveDynamics,
     friction: &dyn FrictionModel,
-    load: &dyn LoadModel,
+    load: impl LoadForce,
     t: f64,
     y: &State,
 ) -> (State, Powers) {
@@ -156,7 +218,7 @@ pub(super) fn rhs_powers<const FAST: bool>(
 /// The acceleration (m/s^2) of every force but friction at `t` and `y` (pressures at the
 /// floor as in [`rhs_powers`]): what drives the piston, whatever friction does.
 #[inline]
-pub(super) fn drive(m: &Model, load: &dyn LoadModel, t: f64, y: &State) -> f64 {
+pub(super) fn drive(m: &Model, load: impl LoadForce, t: f64, y: &State) -> f64 {
     let pa = y[PRESSURE_A].max(m.floor);
     let pb = y[PRESSURE_B].max(m.floor);
     (pa * m.area_a - pb * m.area_b - load.force(t, y[POSITION], y[VELOCITY])) * m.inverse_mass
@@ -199,7 +261,7 @@ pub(super) enum StepCheck {
 pub(super) fn check_step(
     m: &Model,
     friction: &dyn FrictionModel,
-    load: &dyn LoadModel,
+    load: impl LoadForce,
     t0: f64,
     h: f64,
     y0: &State,

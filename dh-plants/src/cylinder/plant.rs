@@ -9,8 +9,9 @@ use dh_core::{
 use dh_valves::dynamics::{ValveDynamics, TIME_EPSILON};
 
 use super::model::{
-    check_state, check_step, quantise, rhs_powers, Model, Powers, StepCheck, CAVITATION, FRICTION,
-    LOAD, MECHANICAL, MECHANICAL_OUT, STORED, SUPPLY, TANK, THROTTLING,
+    check_state, check_step, quantise, rhs_powers, ConstantLoadForce, DynLoad, LoadForce, LoadKind,
+    Model, Powers, StepCheck, CAVITATION, FRICTION, LOAD, MECHANICAL, MECHANICAL_OUT, STORED,
+    SUPPLY, TANK, THROTTLING,
 };
 use super::{State, POSITION, PRESSURE_A, PRESSURE_B, VELOCITY};
 
@@ -112,17 +113,17 @@ impl Cylinder {
 
 /// Eq 1 at the four RK4 stages of one step, with the stage times precomputed; sums the
 /// power terms of the stages with RK4's weights (1, 2, 2, 1) into `powers`. `FAST`: the
-/// valves' fast flow law ([`rhs_powers`]).
-struct Stages<'a, const FAST: bool> {
+/// valves' fast flow law ([`rhs_powers`]); `L`, the load.
+struct Stages<'a, const FAST: bool, L> {
     model: &'a Model,
     valves: &'a ValveDynamics,
     friction: &'a dyn FrictionModel,
-    load: &'a dyn LoadModel,
+    load: L,
     times: [f64; 4],
     powers: &'a mut Powers,
 }
 
-impl<'a, const FAST: bool> Stages<'a, FAST> {
+impl<'a, const FAST: bool, L: LoadForce> Stages<'a, FAST, L> {
     /// One RK4 step of `h` from `y` at `t0` for `model`, its power terms summed into
     /// `powers` (set to zero first).
     #[inline(always)]
@@ -131,7 +132,7 @@ impl<'a, const FAST: bool> Stages<'a, FAST> {
         model: &'a Model,
         valves: &'a ValveDynamics,
         friction: &'a dyn FrictionModel,
-        load: &'a dyn LoadModel,
+        load: L,
         t0: f64,
         h: f64,
         y: &State,
@@ -150,7 +151,7 @@ impl<'a, const FAST: bool> Stages<'a, FAST> {
     }
 }
 
-impl<const FAST: bool> Derivative<4> for Stages<'_, FAST> {
+impl<const FAST: bool, L: LoadForce> Derivative<4> for Stages<'_, FAST, L> {
     #[inline(always)]
     fn at(&mut self, stage: usize, y: &State) -> State {
         let (d, p) = rhs_powers::<FAST>(
@@ -172,10 +173,15 @@ impl<const FAST: bool> Derivative<4> for Stages<'_, FAST> {
 
 impl Cylinder {
     /// [`Plant::advance`] for a finite `duration >= 0`, with the valves' fast flow law if
-    /// `FAST` ([`Stages`]).
-    fn advance_with<const FAST: bool>(&mut self, duration: f64) -> Result<()> {
+    /// `FAST` ([`Stages`]), for the load as `K` takes it (the plug-in, or its constant
+    /// force `constant`).
+    fn advance_with<const FAST: bool, K: LoadKind>(
+        &mut self,
+        duration: f64,
+        constant: f64,
+    ) -> Result<()> {
         let friction = self.friction.as_ref();
-        let load = self.load.as_ref();
+        let load = K::of(self.load.as_ref(), constant);
         let m = self.model;
         let x_blocked = self.state[POSITION];
         let t_end = self.time + duration;
@@ -195,7 +201,7 @@ impl Cylinder {
             for k in 0..n as usize {
                 let t0 = t + k as f64 * h;
                 let mut powers = Powers::zeros();
-                let mut y = Stages::<FAST>::step(
+                let mut y = Stages::<FAST, _>::step(
                     &m,
                     valves,
                     friction,
@@ -227,7 +233,7 @@ impl Cylinder {
                     let mut start = self.state;
                     start[VELOCITY] = 0.0;
                     // The step's energy account is the held step's.
-                    y = Stages::<FAST>::step(
+                    y = Stages::<FAST, _>::step(
                         &held,
                         valves,
                         friction,
@@ -270,10 +276,13 @@ impl Plant for Cylinder {
                 reason: "must be finite and >= 0".to_owned(),
             });
         }
-        // The loop instantiated per flow law, so the exact one's carries nothing of the fast.
-        match self.valves.flow_law() {
-            FlowLaw::Exact => self.advance_with::<false>(duration),
-            FlowLaw::Fast => self.advance_with::<true>(duration),
+        // The loop instantiated per flow law, so the exact one's carries nothing of the fast,
+        // and for a constant load, which then costs no call.
+        match (self.valves.flow_law(), self.load.constant_force()) {
+            (FlowLaw::Exact, Some(f)) => self.advance_with::<false, ConstantLoadForce>(duration, f),
+            (FlowLaw::Fast, Some(f)) => self.advance_with::<true, ConstantLoadForce>(duration, f),
+            (FlowLaw::Exact, None) => self.advance_with::<false, DynLoad>(duration, 0.0),
+            (FlowLaw::Fast, None) => self.advance_with::<true, DynLoad>(duration, 0.0),
         }
     }
 
