@@ -277,16 +277,21 @@ impl PathDynamics {
             return f64::INFINITY;
         }
         let mut min_applied = u64::MAX;
+        // The sequence number of the last command queued: a valve that has taken it has
+        // nothing pending.
+        let last = self.next_seq - 1;
         for (i, track) in self.tracks.iter_mut().enumerate() {
             let applied = track.applied;
-            for cmd in self.queue.iter().filter(|c| c.seq > applied) {
-                let at = cmd.time + track.delay;
-                if at > t + TIME_EPSILON {
-                    break;
+            if applied < last {
+                for cmd in self.queue.iter().filter(|c| c.seq > applied) {
+                    let at = cmd.time + track.delay;
+                    if at > t + TIME_EPSILON {
+                        break;
+                    }
+                    let open = track.wants(cmd.code, i);
+                    track.take(at, open);
+                    track.applied = cmd.seq;
                 }
-                let open = track.wants(cmd.code, i);
-                track.take(at, open);
-                track.applied = cmd.seq;
             }
             if track.moving() && track.motion_end() <= t + TIME_EPSILON {
                 track.t0 = track.motion_end();
@@ -300,8 +305,15 @@ impl PathDynamics {
         self.base.fill(0.0);
         self.slope.fill(0.0);
         for track in &self.tracks {
-            self.base[track.class] += track.opening(t) * track.coefficient;
-            self.slope[track.class] += track.rate() * track.coefficient;
+            // A valve at rest adds `target K` and no slope: a closed one adds nothing. The
+            // terms left out are +0, and a sum from +0 of terms that are not all -0 is never
+            // -0, so leaving them out changes no bit.
+            if track.moving() {
+                self.base[track.class] += track.opening(t) * track.coefficient;
+                self.slope[track.class] += track.rate() * track.coefficient;
+            } else if track.target != 0.0 {
+                self.base[track.class] += track.target * track.coefficient;
+            }
         }
         if self.single.is_some() {
             (self.single_base, self.single_slope) = (self.base[0], self.slope[0]);
@@ -313,9 +325,14 @@ impl PathDynamics {
     /// The next instant after `t` at which a valve of the path starts or ends a motion.
     fn next_break(&self, t: f64) -> f64 {
         let mut next = f64::INFINITY;
+        let last = self.next_seq - 1;
         for (i, track) in self.tracks.iter().enumerate() {
             if track.moving() && track.motion_end() > t + TIME_EPSILON {
                 next = next.min(track.motion_end());
+            }
+            if track.applied >= last {
+                // Every queued command taken: nothing pending for this valve.
+                continue;
             }
             let mut target = track.target;
             for cmd in self.queue.iter().filter(|c| c.seq > track.applied) {
