@@ -324,6 +324,10 @@ impl PathDynamics {
 
     /// The next instant after `t` at which a valve of the path starts or ends a motion.
     fn next_break(&self, t: f64) -> f64 {
+        if self.at_rest {
+            // No valve moving and nothing pending.
+            return f64::INFINITY;
+        }
         let mut next = f64::INFINITY;
         let last = self.next_seq - 1;
         for (i, track) in self.tracks.iter().enumerate() {
