@@ -445,3 +445,57 @@ fn the_fast_flow_law_follows_the_exact_one() {
         assert!(e.contains("string"), "{bad}: {e}");
     }
 }
+
+/// A constant load that does not say so ([`LoadModel::constant_force`] is `None`): the
+/// plant calls it at every stage.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct OpaqueConstantLoad {
+    force: f64,
+}
+
+#[typetag::serde(name = "test_opaque_constant")]
+impl LoadModel for OpaqueConstantLoad {
+    fn validate(&self) -> Result<()> {
+        Ok(())
+    }
+
+    fn force(&self, _t: f64, _x: f64, _v: f64) -> f64 {
+        self.force
+    }
+}
+
+/// The loop for a constant load ([`model::ConstantForce`]) runs bit for bit as the loop
+/// that calls the load plug-in, over switching seconds with the load pushing either way.
+#[test]
+fn a_constant_load_runs_as_the_plug_in_call_would() {
+    for force in [0.0, 1500.0, -800.0] {
+        assert_eq!(ConstantLoad { force }.constant_force(), Some(force));
+        let with = |load: Box<dyn LoadModel>| {
+            prepared(CylinderConfig {
+                load,
+                ..CylinderConfig::paper(250.0)
+            })
+            .unwrap()
+        };
+        let mut known = with(Box::new(ConstantLoad { force }));
+        let mut opaque = with(Box::new(OpaqueConstantLoad { force }));
+        assert_eq!(opaque.load.constant_force(), None);
+        for k in 0..250u64 {
+            let code = if k % 50 < 25 { 0x00ff } else { 0x000f };
+            let command = PerPath {
+                pa: code,
+                at: 0xff00 ^ code,
+                pb: 0xff00 ^ code,
+                bt: code,
+            };
+            for plant in [&mut known, &mut opaque] {
+                plant.command(&command);
+                plant.advance(4e-3).unwrap();
+            }
+            let bits = |p: &Cylinder| p.state_vector().map(f64::to_bits);
+            assert_eq!(bits(&known), bits(&opaque), "{force} N, {k}");
+        }
+        assert_eq!(known.energy_integrals(), opaque.energy_integrals());
+        assert_eq!(known.step_count(), opaque.step_count());
+    }
+}
