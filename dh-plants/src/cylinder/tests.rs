@@ -396,6 +396,18 @@ fn overflowing_parameters_are_refused_or_held() {
 
 /// The opt-in fast flow law follows the exact run within rounding over a switching second,
 /// and is a scenario choice that a scenario leaves out by default.
+/// The command of sample `k` of the switching runs: 25 samples extending (0x00ff on PA
+/// and BT), 25 retracting (0x000f), and so on.
+fn switching_command(k: u64) -> PerPath<u64> {
+    let code = if k % 50 < 25 { 0x00ff } else { 0x000f };
+    PerPath {
+        pa: code,
+        at: 0xff00 ^ code,
+        pb: 0xff00 ^ code,
+        bt: code,
+    }
+}
+
 #[test]
 fn the_fast_flow_law_follows_the_exact_one() {
     let mut exact = prepared(CylinderConfig::paper(250.0)).unwrap();
@@ -406,13 +418,7 @@ fn the_fast_flow_law_follows_the_exact_one() {
     .unwrap();
     assert_eq!(fast.valves().flow_law(), FlowLaw::Fast);
     for k in 0..250u64 {
-        let code = if k % 50 < 25 { 0x00ff } else { 0x000f };
-        let command = PerPath {
-            pa: code,
-            at: 0xff00 ^ code,
-            pb: 0xff00 ^ code,
-            bt: code,
-        };
+        let command = switching_command(k);
         for plant in [&mut exact, &mut fast] {
             plant.command(&command);
             plant.advance(4e-3).unwrap();
@@ -481,13 +487,7 @@ fn a_constant_load_runs_as_the_plug_in_call_would() {
         let mut opaque = with(Box::new(OpaqueConstantLoad { force }));
         assert_eq!(opaque.load.constant_force(), None);
         for k in 0..250u64 {
-            let code = if k % 50 < 25 { 0x00ff } else { 0x000f };
-            let command = PerPath {
-                pa: code,
-                at: 0xff00 ^ code,
-                pb: 0xff00 ^ code,
-                bt: code,
-            };
+            let command = switching_command(k);
             for plant in [&mut known, &mut opaque] {
                 plant.command(&command);
                 plant.advance(4e-3).unwrap();
