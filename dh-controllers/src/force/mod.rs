@@ -450,7 +450,7 @@ impl SearchCore {
     /// [`ExactPairSearch::best_pair`] (for its pair) make exact. A search that predicts into
     /// buffers of its own (with [`estimator`](Self::estimator) directly) must first predict
     /// the pair into the core, e.g. `core.predict_subset(Chamber::A, &step_a, &[ia])`, or the
-    /// trace's predicted pressures and force are stale.
+    /// trace's predicted pressures and force are stale (zeros when never predicted).
     #[inline]
     pub fn apply(&mut self, ia: usize, ib: usize, refs: (f64, f64), command: &mut ValveCommand) {
         self.prediction = self.sides.apply(ia, ib, refs, command);
