@@ -292,11 +292,11 @@ pub struct SweepArgs {
     pub overrides: ScenarioArgs,
     /// Monte Carlo: samples of the random keys, for every grid combination (1 to 100,000,
     /// the runs a sweep may have).
-    #[arg(long, value_name = "N", value_parser = crate::commands::sweep::parse_samples)]
+    #[arg(long, value_name = "N", allow_negative_numbers = true, value_parser = crate::commands::sweep::parse_samples)]
     pub samples: Option<usize>,
     /// Monte Carlo: the seed of the samples (default 0); the values depend on the seed, the
     /// sample index and the key only.
-    #[arg(long, value_name = "S", value_parser = crate::commands::sweep::parse_seed)]
+    #[arg(long, value_name = "S", allow_negative_numbers = true, value_parser = crate::commands::sweep::parse_seed)]
     pub seed: Option<u64>,
     /// Run only the K-th of N slices of the sweep: the runs whose index i has
     /// i mod N = K - 1 (`dh merge` joins them); 1 <= K <= N <= 100,000.

@@ -511,6 +511,17 @@ fn huge_counts_are_refused_as_too_large_naming_the_limit_and_the_flag() {
         &with(&random, &["--samples", "1e3"]),
         &["'--samples <N>'", "in digits: 1000"],
     );
+    // A negative count is the flag's own error, not clap's "unexpected argument '-1'".
+    refused(
+        d,
+        &with(&random, &["--samples", "-1"]),
+        &["'--samples <N>'", "needs at least 1 sample (1 to 100,000)"],
+    );
+    refused(
+        d,
+        &with(&random, &["--samples", "2", "--seed", "-3"]),
+        &["'--seed <S>'", "from 0 to 2^64 - 1"],
+    );
     refused(
         d,
         &with(

@@ -78,6 +78,12 @@ pub fn parse_count(text: &str, max: usize) -> Result<usize, BadCount> {
 /// `--samples N`: a count of at most [`MAX_RUNS`] ([`parse_count`]); 0 is refused when
 /// the sweep is planned, with the other Monte Carlo flags.
 pub fn parse_samples(text: &str) -> Result<usize, String> {
+    if text.trim().starts_with('-') {
+        return Err(format!(
+            "a Monte Carlo sweep needs at least 1 sample (1 to {})",
+            crate::ui::count(MAX_RUNS)
+        ));
+    }
     parse_count(text, MAX_RUNS).map_err(|e| match e {
         BadCount::TooLarge(n) => format!(
             "{n} samples are more than the {} runs a sweep may have (grid combinations x \
