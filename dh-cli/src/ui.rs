@@ -149,11 +149,7 @@ pub fn counted(n: usize, one: &str, many: &str) -> String {
 
 /// `n` worker threads in words: "1 thread", "2 threads".
 pub fn threads(n: usize) -> String {
-    if n == 1 {
-        "1 thread".to_owned()
-    } else {
-        format!("{n} threads")
-    }
+    counted(n, "thread", "threads")
 }
 
 /// Worker threads allowed per core: `--jobs` above this many times the cores is refused.

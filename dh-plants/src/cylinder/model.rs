@@ -75,14 +75,13 @@ impl LoadForce for ConstantForce {
 }
 
 /// Which [`LoadForce`] an integration loop is instantiated for: [`DynLoad`] or
-/// [`ConstantLoadForce`].
+/// [`ConstantForce`].
 pub(super) trait LoadKind {
     /// The load force as the loop evaluates it.
     type Force<'a>: LoadForce;
 
-    /// The load of the plant's `model`, whose [`LoadModel::constant_force`] is `constant`
-    /// if it has one.
-    fn of(model: &dyn LoadModel, constant: f64) -> Self::Force<'_>;
+    /// The load of the plant's `model` as the loop evaluates it.
+    fn of(model: &dyn LoadModel) -> Self::Force<'_>;
 }
 
 /// The loop that calls the plug-in's [`LoadModel::force`].
@@ -92,20 +91,18 @@ impl LoadKind for DynLoad {
     type Force<'a> = &'a dyn LoadModel;
 
     #[inline(always)]
-    fn of(model: &dyn LoadModel, _constant: f64) -> Self::Force<'_> {
+    fn of(model: &dyn LoadModel) -> Self::Force<'_> {
         model
     }
 }
 
-/// The loop for a load with a [`LoadModel::constant_force`]: [`ConstantForce`].
-pub(super) struct ConstantLoadForce;
-
-impl LoadKind for ConstantLoadForce {
+/// The loop for a load with a [`LoadModel::constant_force`] (chosen only for one).
+impl LoadKind for ConstantForce {
     type Force<'a> = ConstantForce;
 
     #[inline(always)]
-    fn of(_model: &dyn LoadModel, constant: f64) -> ConstantForce {
-        ConstantForce(constant)
+    fn of(model: &dyn LoadModel) -> ConstantForce {
+        ConstantForce(model.constant_force().unwrap_or_default())
     }
 }
 

@@ -9,7 +9,7 @@ use dh_core::{
 use dh_valves::dynamics::{ValveDynamics, TIME_EPSILON};
 
 use super::model::{
-    check_state, check_step, quantise, rhs_powers, ConstantLoadForce, DynLoad, LoadForce, LoadKind,
+    check_state, check_step, quantise, rhs_powers, ConstantForce, DynLoad, LoadForce, LoadKind,
     Model, Powers, StepCheck, CAVITATION, FRICTION, LOAD, MECHANICAL, MECHANICAL_OUT, STORED,
     SUPPLY, TANK, THROTTLING,
 };
@@ -174,14 +174,10 @@ impl<const FAST: bool, L: LoadForce> Derivative<4> for Stages<'_, FAST, L> {
 impl Cylinder {
     /// [`Plant::advance`] for a finite `duration >= 0`, with the valves' fast flow law if
     /// `FAST` ([`Stages`]), for the load as `K` takes it (the plug-in, or its constant
-    /// force `constant`).
-    fn advance_with<const FAST: bool, K: LoadKind>(
-        &mut self,
-        duration: f64,
-        constant: f64,
-    ) -> Result<()> {
+    /// force).
+    fn advance_with<const FAST: bool, K: LoadKind>(&mut self, duration: f64) -> Result<()> {
         let friction = self.friction.as_ref();
-        let load = K::of(self.load.as_ref(), constant);
+        let load = K::of(self.load.as_ref());
         let m = self.model;
         let x_blocked = self.state[POSITION];
         let t_end = self.time + duration;
@@ -278,11 +274,11 @@ impl Plant for Cylinder {
         }
         // The loop instantiated per flow law, so the exact one's carries nothing of the fast,
         // and for a constant load, which then costs no call.
-        match (self.valves.flow_law(), self.load.constant_force()) {
-            (FlowLaw::Exact, Some(f)) => self.advance_with::<false, ConstantLoadForce>(duration, f),
-            (FlowLaw::Fast, Some(f)) => self.advance_with::<true, ConstantLoadForce>(duration, f),
-            (FlowLaw::Exact, None) => self.advance_with::<false, DynLoad>(duration, 0.0),
-            (FlowLaw::Fast, None) => self.advance_with::<true, DynLoad>(duration, 0.0),
+        match (self.valves.flow_law(), self.load.constant_force().is_some()) {
+            (FlowLaw::Exact, true) => self.advance_with::<false, ConstantForce>(duration),
+            (FlowLaw::Fast, true) => self.advance_with::<true, ConstantForce>(duration),
+            (FlowLaw::Exact, false) => self.advance_with::<false, DynLoad>(duration),
+            (FlowLaw::Fast, false) => self.advance_with::<true, DynLoad>(duration),
         }
     }
 

@@ -81,14 +81,14 @@ pub fn parse_samples(text: &str) -> Result<usize, String> {
     if text.trim().starts_with('-') {
         return Err(format!(
             "a Monte Carlo sweep needs at least 1 sample (1 to {})",
-            crate::ui::count(MAX_RUNS)
+            count(MAX_RUNS)
         ));
     }
     parse_count(text, MAX_RUNS).map_err(|e| match e {
         BadCount::TooLarge(n) => format!(
             "{n} samples are more than the {} runs a sweep may have (grid combinations x \
              samples)",
-            crate::ui::count(MAX_RUNS)
+            count(MAX_RUNS)
         ),
         BadCount::NotDigits(n) => format!("write the whole number in digits: {n}"),
         BadCount::NotWhole => "not a whole number".to_owned(),
