@@ -2,7 +2,7 @@
 //! [`Trajectory`], [`FrictionModel`] and [`LoadModel`]. They hold no per-sample state, so
 //! each check takes the plug-in itself and the ranges to sample: it validates, and its
 //! outputs are finite, repeatable (the same input gives the same bits) and, for friction,
-//! opposed to the motion.
+//! opposed to the motion (for a load, equal to the constant force it declares, if any).
 
 use crate::core::{FrictionModel, LoadModel, Trajectory};
 
@@ -112,7 +112,9 @@ pub fn friction_opposes_motion(friction: &dyn FrictionModel, max_speed: f64) -> 
 
 /// The load model validates, and on a grid of 21 times from 0 to `horizon` (s), 11
 /// positions from 0 to `stroke` (m) and 11 speeds from `-max_speed` to `max_speed` (m/s)
-/// its force is finite and the same, bit for bit, when asked again.
+/// its force is finite and the same, bit for bit, when asked again, and, if the load
+/// declares a [`constant_force`](LoadModel::constant_force) (which the cylinder then takes
+/// instead of calling `force`), bit for bit that value.
 pub fn load_finite(load: &dyn LoadModel, horizon: f64, stroke: f64, max_speed: f64) -> Conformance {
     const CHECK: &str = "models::load_finite";
     validates(CHECK, load.validate())?;
@@ -127,6 +129,15 @@ pub fn load_finite(load: &dyn LoadModel, horizon: f64, stroke: f64, max_speed: f
                     return Err(ConformanceError::new(
                         CHECK,
                         format!("at t = {t:?} s, x = {x:?} m, v = {v:?} m/s the force is {f:?}"),
+                    ));
+                }
+                if let Some(c) = load.constant_force().filter(|c| c.to_bits() != f.to_bits()) {
+                    return Err(ConformanceError::new(
+                        CHECK,
+                        format!(
+                            "it declares the constant force {c:?} N, but at t = {t:?} s, \
+                             x = {x:?} m, v = {v:?} m/s its force is {f:?}"
+                        ),
                     ));
                 }
                 let again = load.force(t, x, v);

@@ -810,7 +810,8 @@ fn each_broken_plant_fails_its_check() {
 struct BrokenModel {
     /// 0: NaN after 1.3 s (trajectory), a force that drives the motion above 0.1 m/s
     /// (friction), NaN beyond half the stroke (load); 1: a value that changes from one
-    /// call to the next; 2: none.
+    /// call to the next; 2: none; 3: a load that declares a constant force (0 N) it does
+    /// not have.
     bug: u8,
 }
 
@@ -875,6 +876,9 @@ impl dh::core::LoadModel for BrokenModel {
             100.0 * t + drift(self.bug)
         }
     }
+    fn constant_force(&self) -> Option<f64> {
+        (self.bug == 3).then_some(0.0)
+    }
 }
 
 #[test]
@@ -912,6 +916,14 @@ fn each_broken_model_fails_its_check() {
     let text = fails(load_finite(&drifts, 4.0, 0.5, 0.3), "models::load_finite");
     assert!(text.contains("asked twice"), "{text}");
     load_finite(&sound, 4.0, 0.5, 0.3).unwrap();
+    let text = fails(
+        load_finite(&BrokenModel { bug: 3 }, 4.0, 0.5, 0.3),
+        "models::load_finite",
+    );
+    assert!(
+        text.contains("declares the constant force 0.0 N, but at t = 0.2 s"),
+        "{text}"
+    );
     // Ranges that are no ranges are refused, naming them.
     let text = fails(load_finite(&sound, 4.0, 0.0, 0.3), "models::load_finite");
     assert!(text.contains("the stroke must be finite and > 0"), "{text}");
