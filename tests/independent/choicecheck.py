@@ -176,13 +176,12 @@ class Rings:
 def main():
     d = sys.argv[1]
     sc, head, rows, pl, (Ts, T, every) = replay.load_run(d)
-    AA, AB, xmax, V0A, V0B = pl.AA, pl.AB, pl.xmax, pl.V0A, pl.V0B
+    model = dhmodel.ControllerModel(sc, pl, Ts)
+    AA, AB = pl.AA, pl.AB
     ctl = sc["controller"]
     kind = ctl["type"]
-    Bh = ctl["bulk_modulus_estimate"]
     Wup, WuF = ctl["pressure_weight"], ctl["force_weight"]
     Ws = ctl.get("switch_weight", 0.0)
-    est = ctl["estimator"]["type"]
     dfcu = {p: Dfcu(sc["valve"][p]) for p in PATHS}
     fh = sc.get("fault_handling", {})
     mode = fh.get("mode", "none")
@@ -230,13 +229,7 @@ def main():
     candA, candB = sides()
     n_keep = ctl.get("n_cand", 0)
 
-    def predict(p0, x, v, qin, qout, vol, sign, area):
-        # f(p) = B_hat / V(x) (Q_in(p) - Q_out(p) -/+ A v); qin, qout: functions of p
-        def f(p, xx):
-            return Bh / vol(xx) * (qin(p) - qout(p) - sign * area * v)
-        return dhmodel.predict(est, f, p0, x, v, Ts)
-
-    def side_predictions(inl, outl, cands, p0, x, v, pS, pT, vol, sign, area):
+    def side_predictions(chamber, inl, outl, cands, p0, x, v, pS, pT):
         res = []
         for (i, o) in cands:
             ci, co = inl.classes[i], outl.classes[o]
@@ -252,14 +245,8 @@ def main():
                 for (xx, b), c in co:
                     q += c * unit_flow(p, pT, xx, b)
                 return q
-            res.append(predict(p0, x, v, qin, qout, vol, sign, area))
+            res.append(model.predict(chamber, p0, x, v, qin, qout))
         return res
-
-    def volA(xx):
-        return AA * xx + V0A
-
-    def volB(xx):
-        return AB * (xmax - xx) + V0B
 
     stats = dict(samples=0, matches=0, near_ties=0, mismatches=0, first_mismatch=None,
                  cut_ties=0, pair_ties=0, distinct_commands=0, duplicates_chosen=0,
@@ -274,14 +261,10 @@ def main():
             # faults.md section 2: told at the onset, acted on from the first controller
             # sample at or after it (an onset at a sample: that sample)
             tell(tk + dhmodel.TIME_EPSILON)
-        pS, pT = r["supply_pressure_pa"], r["tank_pressure_pa"]
-        F = r["force_reference_n"]
-        par, pbr = dhmodel.pressure_references(F, pS, pT, AA, AB)
-        x = r["measured_position_m"]
-        v = r["estimated_velocity_m_per_s"]
+        pS, pT, F, par, pbr, x, v = replay.controller_inputs(r, pl)
         pa0, pb0 = r["measured_pressure_a_pa"], r["measured_pressure_b_pa"]
-        phA = side_predictions(dfcu["pa"], dfcu["at"], candA, pa0, x, v, pS, pT, volA, 1.0, AA)
-        phB = side_predictions(dfcu["pb"], dfcu["bt"], candB, pb0, x, v, pS, pT, volB, -1.0, AB)
+        phA = side_predictions("A", dfcu["pa"], dfcu["at"], candA, pa0, x, v, pS, pT)
+        phB = side_predictions("B", dfcu["pb"], dfcu["bt"], candB, pb0, x, v, pS, pT)
         # per-side costs of eq 8 (size term + switching term, R43)
         # R43, controllers.md "The switching penalty": n_switch counts the valves whose
         # state the candidate's command changes from the previous command (the trace's
@@ -424,7 +407,7 @@ def main():
                 rings[p].physical(dh_paper[p], commit=True)
         prev = dh
     stats["distinct_commands"] = len(commands_seen)
-    print(f"== {d}: {kind} ({est}), n_cand {n_keep if kind == 'n_cand_search' else '-'}, "
+    print(f"== {d}: {kind} ({model.est}), n_cand {n_keep if kind == 'n_cand_search' else '-'}, "
           f"switch_weight {Ws}, fault_handling {mode}, wear_levelling {wear}")
     print(f"  {stats['samples']} controller samples: {stats['matches']} match, "
           f"{stats['near_ties']} near ties, {stats['mismatches']} mismatches")

@@ -17,10 +17,7 @@ from dhmodel import PATHS, unit_flow
 def main():
     d = sys.argv[1]
     sc, head, rows, pl, (Ts, T, every) = replay.load_run(d)
-    AA, AB, xmax, V0A, V0B = pl.AA, pl.AB, pl.xmax, pl.V0A, pl.V0B
-    ctl = sc["controller"]
-    Bh = ctl["bulk_modulus_estimate"]
-    est = ctl["estimator"]["type"]
+    model = dhmodel.ControllerModel(sc, pl, Ts)
     specs = {p: dhmodel.dfcu_valves(sc["valve"][p]) for p in PATHS}
 
     known = sc.get("fault_handling", {}).get("mode") == "known"
@@ -56,32 +53,22 @@ def main():
     for k in range(0, len(rows), every):
         r = rows[k]
         now[0] = k * T
-        pS, pT = r["supply_pressure_pa"], r["tank_pressure_pa"]
-        F = r["force_reference_n"]
-        par, pbr = dhmodel.pressure_references(F, pS, pT, AA, AB)
-        x = r["measured_position_m"]
-        v = r["estimated_velocity_m_per_s"]
+        pS, pT, F, par, pbr, x, v = replay.controller_inputs(r, pl)
         c = {p: int(r["code_" + p]) for p in PATHS}
-
-        def fA(p, xx):
-            return Bh / (AA * xx + V0A) * (q("pa", c["pa"], pS, p) - q("at", c["at"], p, pT) - AA * v)
-
-        def fB(p, xx):
-            return Bh / (AB * (xmax - xx) + V0B) * (q("pb", c["pb"], pS, p) - q("bt", c["bt"], p, pT) + AB * v)
-
-        out = []
-        for f, p0 in ((fA, r["measured_pressure_a_pa"]), (fB, r["measured_pressure_b_pa"])):
-            out.append(dhmodel.predict(est, f, p0, x, v, Ts))
-        fh = out[0] * AA - out[1] * AB
+        out = [model.predict(chamber, r[column], x, v,
+                             lambda p, i=i: q(i, c[i], pS, p), lambda p, o=o: q(o, c[o], p, pT))
+               for chamber, column, i, o in (("A", "measured_pressure_a_pa", "pa", "at"),
+                                             ("B", "measured_pressure_b_pa", "pb", "bt"))]
+        fh = out[0] * pl.AA - out[1] * pl.AB
         for name, mine, dh, sc_ in (("pressure_a_ref_pa", par, r["pressure_a_ref_pa"], pS),
                                     ("pressure_b_ref_pa", pbr, r["pressure_b_ref_pa"], pS),
                                     ("pressure_a_predicted_pa", out[0], r["pressure_a_predicted_pa"], pS),
                                     ("pressure_b_predicted_pa", out[1], r["pressure_b_predicted_pa"], pS),
-                                    ("force_predicted_n", fh, r["force_predicted_n"], pS * AA)):
+                                    ("force_predicted_n", fh, r["force_predicted_n"], pS * pl.AA)):
             rd = abs(mine - dh) / sc_
             if name not in worst or rd > worst[name][0]:
                 worst[name] = (rd, r["time_s"], mine, dh)
-    print(f"== {d} controller columns ({est}), worst relative difference over every sample")
+    print(f"== {d} controller columns ({model.est}), worst relative difference over every sample")
     for n, (rd, t, a, b) in worst.items():
         print(f"  {n:26s} rel {rd:.2e} at t={t} mine {a!r} dh {b!r}")
     print("ORACLE " + json.dumps({"dir": d, "controller": {n: w[0] for n, w in worst.items()}}))

@@ -51,6 +51,34 @@ def predict(est, f, p0, x, v, Ts):
     return p0 + Ts / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
+class ControllerModel:
+    """The force controller's model of a chamber (docs/controllers.md): eq 1 with the
+    controller's bulk modulus estimate Bh (`controller.bulk_modulus_estimate`), integrated
+    by its estimator est (`controller.estimator.type`) over one controller sample Ts, for
+    the cylinder of the plant pl (its areas, stroke and dead volumes)."""
+
+    def __init__(self, sc, pl, Ts):
+        ctl = sc["controller"]
+        self.Bh = ctl["bulk_modulus_estimate"]
+        self.est = ctl["estimator"]["type"]
+        self.Ts = Ts
+        self.pl = pl
+
+    def predict(self, chamber, p0, x, v, qin, qout):
+        """Eq 4: the pressure of chamber ("A" or "B") one sample after p0, the piston at x
+        moving at v, on dp/dt = Bh / V(x) (qin(p) - qout(p) - dV/dx v), where qin(p) and
+        qout(p) are the flows into the chamber from supply and out of it to tank at its
+        pressure p; V_A = A_A x + V0A, V_B = A_B (xmax - x) + V0B."""
+        Bh, pl = self.Bh, self.pl
+        if chamber == "A":
+            def f(p, xx):
+                return Bh / (pl.AA * xx + pl.V0A) * (qin(p) - qout(p) - pl.AA * v)
+        else:
+            def f(p, xx):
+                return Bh / (pl.AB * (pl.xmax - xx) + pl.V0B) * (qin(p) - qout(p) + pl.AB * v)
+        return predict(self.est, f, p0, x, v, self.Ts)
+
+
 # ---------------------------------------------------------------- flow law (eq 2)
 def unit_flow(px, py, x, b):
     """Eq 2 for K = 1: flow from port X to port Y. model.md sec. 2; R9 (p < 0 -> 0)."""

@@ -36,6 +36,17 @@ def load_run(d):
     return sc, head, rows, dhmodel.Plant(sc), (Ts, T, round(Ts / T))
 
 
+def controller_inputs(r, pl):
+    """What the force controller is given at the trace row r, and the eq 6 pressure
+    references it makes of it (pl: the plant, for its areas): (pS, pT, F, pA_ref, pB_ref,
+    x, v), the supply and tank pressures, the force reference, the two references, the
+    measured position and the estimated velocity."""
+    pS, pT = r["supply_pressure_pa"], r["tank_pressure_pa"]
+    F = r["force_reference_n"]
+    par, pbr = dhmodel.pressure_references(F, pS, pT, pl.AA, pl.AB)
+    return pS, pT, F, par, pbr, r["measured_position_m"], r["estimated_velocity_m_per_s"]
+
+
 def read_trace(path):
     with open(path) as f:
         r = csv.reader(f)
