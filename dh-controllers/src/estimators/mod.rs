@@ -99,73 +99,26 @@ use bounds::{heun_bounds, heun_bounds_boxes, heun_bounds_subset, FirstStage};
 #[macro_export]
 macro_rules! forward_estimator_fast_path {
     ($inner:ident) => {
-        fn predict_bounds(
-            &self,
-            step: &$crate::__private::ChamberStep,
-            candidates: &$crate::__private::SideCandidates,
-            lower: &mut [f64],
-            upper: &mut [f64],
-        ) -> bool {
-            $crate::__private::Estimator::predict_bounds(
-                &self.$inner,
-                step,
-                candidates,
-                lower,
-                upper,
-            )
-        }
-
-        fn predict_bounds_subset(
-            &self,
-            step: &$crate::__private::ChamberStep,
-            candidates: &$crate::__private::SideCandidates,
-            indices: &[usize],
-            lower: &mut [f64],
-            upper: &mut [f64],
-        ) -> bool {
-            $crate::__private::Estimator::predict_bounds_subset(
-                &self.$inner,
-                step,
-                candidates,
-                indices,
-                lower,
-                upper,
-            )
-        }
-
-        fn predict_bounds_boxes(
-            &self,
-            step: &$crate::__private::ChamberStep,
-            candidates: &$crate::__private::SideCandidates,
-            boxes: &[[f64; 4]],
-            lower: &mut [f64],
-            upper: &mut [f64],
-        ) -> bool {
-            $crate::__private::Estimator::predict_bounds_boxes(
-                &self.$inner,
-                step,
-                candidates,
-                boxes,
-                lower,
-                upper,
-            )
-        }
-
-        fn predict_subset(
-            &self,
-            step: &$crate::__private::ChamberStep,
-            candidates: &$crate::__private::SideCandidates,
-            indices: &[usize],
-            out: &mut [f64],
-        ) -> bool {
-            $crate::__private::Estimator::predict_subset(
-                &self.$inner,
-                step,
-                candidates,
-                indices,
-                out,
-            )
-        }
+        $crate::forward_estimator_fast_path!(@forward $inner;
+            predict_bounds(lower: &mut [f64], upper: &mut [f64]);
+            predict_bounds_subset(indices: &[usize], lower: &mut [f64], upper: &mut [f64]);
+            predict_bounds_boxes(boxes: &[[f64; 4]], lower: &mut [f64], upper: &mut [f64]);
+            predict_subset(indices: &[usize], out: &mut [f64]);
+        );
+    };
+    // Each listed fast-path method of `Estimator`, by its arguments after `step` and
+    // `candidates`, calling the same method of the field `$inner`.
+    (@forward $inner:ident; $($method:ident($($arg:ident: $ty:ty),*);)*) => {
+        $(
+            fn $method(
+                &self,
+                step: &$crate::__private::ChamberStep,
+                candidates: &$crate::__private::SideCandidates,
+                $($arg: $ty),*
+            ) -> bool {
+                $crate::__private::Estimator::$method(&self.$inner, step, candidates, $($arg),*)
+            }
+        )*
     };
 }
 
