@@ -247,6 +247,13 @@ impl ExactPairSearch {
     pub fn full_scans(&self) -> u64 {
         self.full_scans
     }
+
+    /// How many calls of [`best_pair`](Self::best_pair) bounded only the candidates able to
+    /// reach the last pair's cost (for tests of that path).
+    #[cfg(test)]
+    pub(super) fn subset_bounded(&self) -> u64 {
+        self.prune.subset_bounded
+    }
 }
 
 /// Independent accumulators of the vectorised pair scans.

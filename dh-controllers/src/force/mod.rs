@@ -53,6 +53,9 @@
 //! * the exhaustive search keeps an upper bound `U` on the least eq 8 (the exact cost of a
 //!   good pair) and drops a row (A candidate) or column (B candidate) only when a lower
 //!   bound of its least pair cost exceeds `U`, then scans the product of what remains.
+//!   Every pair costs at least its two weighted sizes, so where `U` (the last pair's cost
+//!   now) leaves few candidates able to reach it, only those are bounded
+//!   ([`Estimator::predict_bounds_subset`]).
 //!
 //! The rules only ever drop candidates that cannot be (or tie with) the choice, and the
 //! remaining ones are predicted and compared with the very expressions of the full search,

@@ -97,6 +97,8 @@ pub(super) struct PairPrune {
     d: Reserved<f64>,
     /// The last pair chosen, whose exact cost is the next step's first `U`.
     last: Option<(usize, usize)>,
+    /// Searches that bounded only the candidates able to reach the last pair's cost.
+    pub(super) subset_bounded: u64,
 }
 
 impl PairPrune {
@@ -128,6 +130,7 @@ impl PairPrune {
             sites_b: Buckets::new(nb),
             d: Reserved::with_capacity(na),
             last: None,
+            subset_bounded: 0,
         }
     }
 
@@ -139,13 +142,16 @@ impl PairPrune {
     /// only rows or columns whose lower bound exceeds it, so every pair of least eq 8 (which
     /// costs at most `U`) survives:
     ///
-    /// 1. Bounds on every prediction ([`Estimator::predict_bounds`]; without them, the exact
-    ///    predictions, as intervals of zero width). `U`: the exact cost now of the last pair
-    ///    chosen (in a run, often near the optimum: the state moves little in a sample),
-    ///    and where that leaves more than a third of the rows and columns, or more than
-    ///    `LOOSE_REACHING`, able to reach it (and at the first step) the best exact pair of the candidates an N_cand search
-    ///    (eq 7, `HEURISTIC_KEEP` per side) keeps. Either only prunes, so the choice is
-    ///    the same; only the work differs.
+    /// 1. `U`: the exact cost now of the last pair chosen (in a run, often near the
+    ///    optimum: the state moves little in a sample). Every pair costs at least
+    ///    `c_a + c_b`, so only the rows and columns that reach `U` with the cheapest
+    ///    partner take part; where they are few, only they are bounded
+    ///    ([`Estimator::predict_bounds_subset`]). Otherwise bounds on every prediction
+    ///    ([`Estimator::predict_bounds`]; without them, the exact predictions, as intervals
+    ///    of zero width), and where `U` leaves more than a third of the rows and columns,
+    ///    or more than `LOOSE_REACHING`, able to reach it (and at the first step) the best
+    ///    exact pair of the candidates an N_cand search (eq 7, `HEURISTIC_KEEP` per side)
+    ///    keeps. Each only prunes, so the choice is the same; only the work differs.
     /// 2. A lower bound of the least eq 8 of every row over all columns
     ///    ([`least_pair_costs`]), with the partner that gave it; the exact pair of the row
     ///    of least bound may lower `U`, and the rows above `U` are dropped. Then the same for
@@ -163,7 +169,6 @@ impl PairPrune {
         if !x.force_reference.is_finite() {
             return None;
         }
-        let bounded = self.bound_predictions(sides, x)?;
         let (area_a, area_b) = (sides.area_a, sides.area_b);
         let cost = |sides: &Sides, a: usize, b: usize| {
             pair_cost(
@@ -173,23 +178,42 @@ impl PairPrune {
                 x.weighted_b[b],
             )
         };
-        // U: the exact cost now of the last step's pair.
-        let mut bound = f64::INFINITY;
-        if let Some((a, b)) = self.last {
-            if bounded && !x.predict_exactly(sides, a, b) {
-                return None;
-            }
-            bound = cost(sides, a, b);
-        }
-        // Every pair costs at least c_a + c_b: only rows and columns that can reach U with
-        // the cheapest partner take part. If that leaves more than a third of them or more
-        // than LOOSE_REACHING (no last pair, or one far from the optimum now), U from the
-        // N_cand candidates of eq 7 too (their predictions exact). Measured on the
-        // benches' valves (4 x 3 ... 4 x 8 bits, 4 x 16 equal) against a half, a quarter,
-        // no cap and eq 7 always; any choice gives the same result, only the work differs.
-        self.keep_reaching_sizes(x, bound);
         let total = x.weighted_a.len() + x.weighted_b.len();
-        if self.rows.len() + self.cols.len() > (total / 3).min(LOOSE_REACHING) {
+        let loose = |s: &Self| s.rows.len() + s.cols.len() > (total / 3).min(LOOSE_REACHING);
+        // Every pair costs at least c_a + c_b: only rows and columns that can reach U with
+        // the cheapest partner take part. U first from the last step's pair alone; where
+        // few rows and columns reach it, only they are bounded (step 1 on a subset).
+        let mut bound = f64::INFINITY;
+        let mut bounded = false;
+        if let Some((a, b)) = self.last {
+            if x.predict_exactly(sides, a, b) {
+                bound = cost(sides, a, b);
+                if bound.is_finite() {
+                    self.keep_reaching_sizes(x, bound);
+                    bounded = !loose(self) && self.bound_subsets(sides, x);
+                    self.subset_bounded += u64::from(bounded);
+                }
+            }
+        }
+        if !bounded {
+            bounded = self.bound_predictions(sides, x)?;
+            // U: the exact cost now of the last step's pair.
+            bound = f64::INFINITY;
+            if let Some((a, b)) = self.last {
+                if bounded && !x.predict_exactly(sides, a, b) {
+                    return None;
+                }
+                bound = cost(sides, a, b);
+            }
+            self.keep_reaching_sizes(x, bound);
+        }
+        // If U leaves more than a third of the rows and columns or more than
+        // LOOSE_REACHING able to reach it (no last pair, or one far from the optimum now),
+        // U from the N_cand candidates of eq 7 too (their predictions exact). Measured on
+        // the benches' valves (4 x 3 ... 4 x 8 bits, 4 x 16 equal) against a half, a
+        // quarter, no cap and eq 7 always; any choice gives the same result, only the work
+        // differs.
+        if loose(self) {
             if bounded && !self.select_heuristic(sides, x) {
                 return None;
             }
@@ -342,6 +366,28 @@ impl PairPrune {
             );
         }
         Some(false)
+    }
+
+    /// Step 1 on the rows and columns kept by [`keep_reaching_sizes`](Self::keep_reaching_sizes)
+    /// alone: their bounds into `select_a` / `select_b` (the other entries are left as
+    /// they are, and nothing reads them). `false` if the estimator has no bounds of a
+    /// subset.
+    fn bound_subsets(&mut self, sides: &Sides, x: &PairInputs<'_>) -> bool {
+        let (sa, sb) = (&mut self.select_a, &mut self.select_b);
+        let est = x.estimator;
+        est.predict_bounds_subset(
+            &x.step_a,
+            &sides.a,
+            &self.rows,
+            &mut sa.lower,
+            &mut sa.upper,
+        ) && est.predict_bounds_subset(
+            &x.step_b,
+            &sides.b,
+            &self.cols,
+            &mut sb.lower,
+            &mut sb.upper,
+        )
     }
 
     /// Every pair costs at least `c_a + c_b`: the rows and columns that can reach `bound`

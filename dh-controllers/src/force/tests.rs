@@ -489,3 +489,47 @@ fn exact_pair_search_on_a_core_is_the_exhaustive_search() {
         assert_eq!(pairs.full_scans(), 0);
     }
 }
+
+/// States that move little from one sample to the next, as in a tracking run: the last
+/// pair's cost then leaves few candidates able to reach it, and the exact pair search
+/// bounds only those (its first step on a subset); the choice is still the scan of every
+/// pair's, bit for bit, with the pair's predictions exact.
+#[test]
+fn pair_search_bounding_a_subset_is_the_scan_of_every_pair() {
+    let g = CylinderGeometry::paper();
+    for valve in [dh_valves::binary_4x4(), dh_valves::paper_equal_4x16()] {
+        let ctx = context_for(&g, &valve);
+        let mut core = SearchSettings::paper().build(&ctx).unwrap();
+        let mut pairs = ExactPairSearch::new(&core).unwrap();
+        let mut sides = Sides::build(&ctx, 1.5e9).unwrap();
+        let w: Vec<f64> = sides.a.sizes.iter().map(|s| 2.0 * s).collect();
+        let wb: Vec<f64> = sides.b.sizes.iter().map(|s| 2.0 * s).collect();
+        let steps = 200;
+        for k in 0..steps {
+            let t = k as f64;
+            let m = measurements(
+                4.29e6 + 0.2e6 * (t / 60.0).sin(),
+                5.71e6 + 0.2e6 * (t / 70.0).cos(),
+                0.25 + 0.1 * (t / 41.0).sin(),
+                0.1 * (t / 29.0).cos(),
+            );
+            let f = 300.0 * (t / 50.0).sin();
+            let (a, b) = pairs.best_pair(&mut core, &m, f);
+            let r = reference_choice(&mut sides, &m, f, &w, &wb);
+            let nb = sides.b.len();
+            assert_eq!((a, b), (r.pair / nb, r.pair % nb), "sample {k}");
+            let exact = [r.force_a[a], r.force_b[b]].map(f64::to_bits);
+            let got = [
+                f - core.prediction_of(Chamber::A, a) * sides.area_a,
+                core.prediction_of(Chamber::B, b) * sides.area_b,
+            ];
+            assert_eq!(got.map(f64::to_bits), exact, "sample {k}");
+        }
+        assert_eq!(pairs.full_scans(), 0);
+        let subset = pairs.subset_bounded();
+        assert!(
+            subset >= steps / 10,
+            "{subset} of {steps} steps bounded a subset"
+        );
+    }
+}
