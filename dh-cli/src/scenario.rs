@@ -24,7 +24,8 @@ use toml::Value;
 
 use crate::error::{bad, dh_error};
 use crate::keys::{
-    apply_sets, clean_message, complete_key, deserialize_tracked, Assignment, FieldError,
+    apply_sets, clean_message, complete_key, deserialize_tracked, find_key, out_of_range,
+    Assignment, FieldError,
 };
 
 /// A scenario file shipped inside the binary.
@@ -165,7 +166,8 @@ impl Source {
 /// Parses TOML `text` as a `T`; an error reads `LABEL:LINE:COL: message (at `key`)`.
 pub fn from_toml<T: DeserializeOwned>(label: &str, text: &str) -> Result<T, String> {
     // Syntax first, so that a syntax error is reported as one.
-    let doc: Value = toml::from_str(text).map_err(|e| toml_error(label, text, &e, ""))?;
+    let doc: Value = toml::from_str(text)
+        .map_err(|e| toml_error(label, text, &e, &syntax_key(text, &e).unwrap_or_default()))?;
     deserialize_tracked(toml::Deserializer::new(text)).map_err(|e: FieldError<_>| {
         toml_error(label, text, &e.error, &complete_key::<T>(&doc, e.key))
     })
@@ -216,10 +218,42 @@ pub fn line_col(text: &str, offset: usize) -> (usize, usize) {
     (line, col)
 }
 
+/// The byte range of the word (a number or a bare word: letters, digits, `_`, `+`, `-`,
+/// `.`) at which a TOML error of `text` points; toml's span of a bad value is its first
+/// character.
+fn word_at(text: &str, e: &toml::de::Error) -> Option<std::ops::Range<usize>> {
+    let start = e.span()?.start;
+    let rest = text.get(start..)?;
+    let len = rest
+        .find(|c: char| !(c.is_ascii_alphanumeric() || "_+-.".contains(c)))
+        .unwrap_or(rest.len());
+    (len > 0).then_some(start..start + len)
+}
+
+/// The dotted key of the value a TOML syntax error of `text` points at (`mass = 1e400` in
+/// `[plant]`: `plant.mass`): with that value ([`word_at`]) written as a string of its own,
+/// the text parses, and the key is where the string is. `None` if the error is not at a
+/// value.
+fn syntax_key(text: &str, e: &toml::de::Error) -> Option<String> {
+    const MARK: &str = "\0dh: the value at fault";
+    let word = word_at(text, e)?;
+    // MARK as a TOML string.
+    let patched = format!(
+        "{}\"\\u0000{}\"{}",
+        &text[..word.start],
+        &MARK[1..],
+        &text[word.end..]
+    );
+    let doc: Value = toml::from_str(&patched).ok()?;
+    find_key(&doc, &|v| v.as_str() == Some(MARK)).filter(|k| !k.is_empty())
+}
+
 /// A TOML error as `FILE:LINE:COL: message (at `key`)`; `key` is the dotted key of the
-/// field at fault (empty: none).
+/// field at fault (empty: none). A number out of range ([`out_of_range`]) says so.
 pub fn toml_error(label: &str, text: &str, e: &toml::de::Error, key: &str) -> String {
-    let main = clean_message(e.message());
+    let main = word_at(text, e)
+        .and_then(|w| out_of_range(&text[w]))
+        .unwrap_or_else(|| clean_message(e.message()));
     let mut location = String::new();
     if let Some(span) = e.span() {
         let (start, end) = (span.start.min(text.len()), span.end.min(text.len()));
@@ -317,6 +351,8 @@ pub struct Resolved {
     pub document: Value,
     /// The overrides applied.
     pub sets: Vec<Assignment>,
+    /// The path of the scenario file as given, `None` for a built-in.
+    pub file: Option<String>,
 }
 
 impl Resolved {
@@ -359,14 +395,22 @@ impl Resolved {
             scenario,
             document,
             sets: sets.to_vec(),
+            file: (!src.builtin).then(|| src.label.clone()),
         })
+    }
+
+    /// How messages name the scenario: "scenario `NAME`", and for a file "scenario `NAME`
+    /// in `PATH`" (several files may share a name).
+    pub fn what(&self) -> String {
+        match &self.file {
+            Some(path) => format!("scenario `{}` in `{path}`", self.name),
+            None => format!("scenario `{}`", self.name),
+        }
     }
 
     /// Validates and prepares every plug-in.
     pub fn build(&self) -> anyhow::Result<Simulation> {
-        self.scenario
-            .build()
-            .map_err(|e| dh_error(&format!("scenario `{}`", self.name), e))
+        self.scenario.build().map_err(|e| dh_error(&self.what(), e))
     }
 
     /// The document as TOML text. Its tables keep the order of the fields as the scenario

@@ -116,7 +116,7 @@ pub fn bode(
                     .collect()
             })
         })
-        .map_err(|e| dh_error(&format!("scenario `{}`", resolved.name), e))?;
+        .map_err(|e| dh_error(&resolved.what(), e))?;
     Ok(Bode {
         resolved,
         config,

@@ -264,13 +264,13 @@ impl FaultsPlan {
         }
         if !base.scenario.faults.is_empty() {
             return Err(bad(format!(
-                "scenario `{}` already has faults; the map adds one fault per run to a \
-                 healthy scenario",
-                base.name
+                "{} already has faults; the map adds one fault per run to a healthy \
+                 scenario",
+                base.what()
             )));
         }
         let tables = build_tables(&base.scenario.valve)
-            .map_err(|e| dh_error(&format!("scenario `{}`", base.name), e.within("valve")))?;
+            .map_err(|e| dh_error(&base.what(), e.within("valve")))?;
         let valves = PerPathCount {
             pa: tables.pa.elements.len(),
             at: tables.at.elements.len(),
@@ -294,7 +294,7 @@ impl FaultsPlan {
             // At the start, so that the build checks the rest and `--at` is named below.
             let probe = plan.scenario(mode, Some(plan.kinds[0].fault(Path::PA, 0, 0.0)));
             let sim = probe.build().map_err(|e| {
-                let what = format!("scenario `{}`", plan.base.name);
+                let what = plan.base.what();
                 if e.field() == Some("fault_handling.mode") {
                     // The mode is this command's `--handling`, not the scenario's key.
                     bad(format!(

@@ -71,7 +71,7 @@ impl ScenarioGains {
     /// The gains of the outer loop of `resolved`. A scenario without an outer loop, or with
     /// one without a linear model, is bad input naming `outer_loop`.
     pub fn of(resolved: &Resolved) -> anyhow::Result<Self> {
-        let what = format!("scenario `{}`", resolved.name);
+        let what = resolved.what();
         let outer = resolved.scenario.outer_loop.as_deref().ok_or_else(|| {
             bad(format!(
                 "{what} has no `outer_loop`: the robust analysis takes its controller gains \

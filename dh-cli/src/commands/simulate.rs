@@ -176,7 +176,7 @@ pub fn simulate_built(
     };
     let t0 = Instant::now();
     sim.run_into(&mut timed, &mut ranging)
-        .map_err(|e| dh_error(&format!("scenario `{}`", resolved.name), e))?;
+        .map_err(|e| dh_error(&resolved.what(), e))?;
     let wall_s = t0.elapsed().as_secs_f64();
     Ok(Simulated {
         result: TrackingResult {
@@ -324,10 +324,10 @@ impl Simulated {
         let median_s = self.step_times.median_us * 1e-6;
         (median_s > ts).then(|| {
             format!(
-                "warning: scenario `{}`: the force controller's median step ({}) is \
-                 longer than run.sample_time ({}): it does not run in real time on this \
-                 machine (docs/controllers.md, \"Cost per step\")",
-                self.resolved.name,
+                "warning: {}: the force controller's median step ({}) is longer than \
+                 run.sample_time ({}): it does not run in real time on this machine \
+                 (docs/controllers.md, \"Cost per step\")",
+                self.resolved.what(),
                 duration_text(median_s),
                 duration_text(ts)
             )

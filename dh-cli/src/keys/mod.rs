@@ -31,12 +31,14 @@ mod set;
 mod value;
 
 pub use explain::closest;
-pub use path::{keys_overlap, leaves, parse_key, value_at, Segment};
+pub use path::{find_key, keys_overlap, leaves, parse_key, value_at, Segment};
 pub use serde_errors::{
     clean_message, complete_key, deserialize_tracked, expected_fields, plugin_hint, FieldError,
 };
 pub use set::{apply_sets, Alias};
-pub use value::{display_value, is_finite, parse_value, split_key, to_toml_pretty, Assignment};
+pub use value::{
+    display_value, is_finite, out_of_range, parse_value, split_key, to_toml_pretty, Assignment,
+};
 
 #[cfg(test)]
 mod tests;

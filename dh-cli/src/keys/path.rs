@@ -86,6 +86,24 @@ pub(super) fn join(prefix: &str, key: &str) -> String {
     }
 }
 
+/// The dotted key of the first value of `v` (in document order, arrays by index) that
+/// `wanted` accepts; `None` if none does.
+pub fn find_key(v: &Value, wanted: &dyn Fn(&Value) -> bool) -> Option<String> {
+    fn walk(v: &Value, here: &str, wanted: &dyn Fn(&Value) -> bool) -> Option<String> {
+        if wanted(v) {
+            return Some(here.to_owned());
+        }
+        match v {
+            Value::Table(t) => t.iter().find_map(|(k, x)| walk(x, &join(here, k), wanted)),
+            Value::Array(a) => {
+                (a.iter().enumerate()).find_map(|(i, x)| walk(x, &format!("{here}[{i}]"), wanted))
+            }
+            _ => None,
+        }
+    }
+    walk(v, "", wanted)
+}
+
 /// Every leaf of `v` as (dotted key, value), in document order.
 pub fn leaves(v: &Value) -> Vec<(String, Value)> {
     fn walk(v: &Value, prefix: &str, out: &mut Vec<(String, Value)>) {

@@ -35,9 +35,13 @@ pub fn split_key<'a>(
 impl Assignment {
     /// Parses `KEY=VALUE`. The value is a TOML value (`500`, `1.2e9`, `true`, `"text"`,
     /// `[1, 2]`); anything that does not parse as one is taken as a string, so
-    /// `type=rk4` works without quotes. NaN and infinite numbers are refused.
+    /// `type=rk4` works without quotes. NaN and infinite numbers are refused, and so is a
+    /// number out of TOML's range ([`out_of_range`]), naming the key.
     pub fn parse(text: &str) -> anyhow::Result<Self> {
         let (key, raw) = split_key("--set", text, "KEY=VALUE, e.g. `plant.mass=500`")?;
+        if let Some(why) = out_of_range(raw) {
+            return Err(bad(format!("--set {key}={raw}: `{key}`: {why}")));
+        }
         let value = parse_value(raw);
         if !is_finite(&value) {
             return Err(bad(format!(
@@ -64,6 +68,42 @@ pub fn parse_value(raw: &str) -> Value {
         .ok()
         .and_then(|mut t| t.remove("v"))
         .unwrap_or_else(|| Value::String(raw.to_owned()))
+}
+
+/// Why `raw`, a number as written, is no TOML number: a whole number beyond a 64-bit
+/// integer (TOML's integers), or a number beyond a 64-bit float; `None` for anything else
+/// (a number in range, or no number). Such a number is refused, not read as a float or as
+/// a string: `--set plant.mass=99999999999999999999999` and `mass = 1e400` in a file say so,
+/// naming the key.
+pub fn out_of_range(raw: &str) -> Option<String> {
+    let digits = raw.strip_prefix(['+', '-']).unwrap_or(raw);
+    let plain: String = raw.chars().filter(|&c| c != '_').collect();
+    let decimal = |s: &str| {
+        s.starts_with(|c: char| c.is_ascii_digit())
+            && s.chars().all(|c| c.is_ascii_digit() || c == '_')
+    };
+    if decimal(digits) {
+        if plain.parse::<i64>().is_ok() {
+            return None;
+        }
+        let as_float: f64 = plain.parse().ok()?;
+        return Some(format!(
+            "{raw} is out of range: a whole number is a 64-bit integer, from -2^63 to 2^63 - 1 \
+             (9,223,372,036,854,775,807); a larger number is written as a float, e.g. \
+             {as_float:e} (a field that takes whole numbers has smaller limits of its own)"
+        ));
+    }
+    let (mantissa, exponent) = digits.split_once(['e', 'E']).unwrap_or((digits, "0"));
+    let (whole, fraction) = mantissa.split_once('.').unwrap_or((mantissa, "0"));
+    let exponent = exponent.strip_prefix(['+', '-']).unwrap_or(exponent);
+    let number = decimal(whole) && decimal(fraction) && decimal(exponent);
+    match plain.parse::<f64>() {
+        Ok(x) if number && !x.is_finite() => Some(format!(
+            "{raw} is out of range: a number is a 64-bit float, at most about 1.8e308 in \
+             magnitude"
+        )),
+        _ => None,
+    }
 }
 
 /// Whether every number in `v` is finite.

@@ -369,3 +369,103 @@ fn a_closed_stderr_is_not_a_panic() {
     let status = child.wait().unwrap();
     assert_eq!(status.code(), Some(2));
 }
+
+#[test]
+fn numbers_out_of_range_name_the_key_and_the_range() {
+    // An outside user's report: an integer beyond 64 bits read as a string ("invalid type:
+    // string"), a float beyond f64 in a file named only the line.
+    let d = Dir::new();
+    let big = "99999999999999999999999";
+    for key in ["plant.mass", "valve.pa.count"] {
+        d.refuses_set(
+            &format!("{key}={big}"),
+            &[
+                &format!("--set {key}={big}: `{key}`: {big} is out of range"),
+                "64-bit integer",
+                "1e23",
+            ],
+        );
+    }
+    d.refuses_set(
+        "plant.mass=-1e400",
+        &["`plant.mass`: -1e400 is out of range", "1.8e308"],
+    );
+    d.refuses(
+        &[
+            "sweep",
+            "paper-250kg",
+            "--vary",
+            &format!("plant.mass=250,{big}"),
+        ],
+        &[&format!("`plant.mass`: {big} is out of range")],
+    );
+    // In a file: the file, line and column, and the dotted key, in a table and in an
+    // inline table.
+    let good = d.ok(&["scenario", "show", "paper-250kg"]);
+    let line_of = |l: &str| good.lines().position(|g| g == l).unwrap() + 1;
+    let mass = line_of("mass = 250.0");
+    let cases = [
+        ("mass = 1e400", "1e400", "plant.mass", "1.8e308"),
+        (
+            &*format!("mass = {big}"),
+            big,
+            "plant.mass",
+            "64-bit integer",
+        ),
+        (
+            "mass = 250.0\nload = { type = \"constant\", force = 2e999 }",
+            "2e999",
+            "plant.load.force",
+            "1.8e308",
+        ),
+    ];
+    for (i, (edit, number, key, why)) in cases.iter().enumerate() {
+        let name = format!("big{i}.toml");
+        let text = good.replacen("mass = 250.0", edit, 1);
+        let text = if key.ends_with("force") {
+            // The load table written inline instead.
+            text.replace("\n[plant.load]\ntype = \"constant\"\nforce = 0.0\n", "\n")
+        } else {
+            text
+        };
+        let p = d.write(&name, &text);
+        let line = if key.ends_with("force") {
+            mass + 1
+        } else {
+            mass
+        };
+        d.refuses(
+            &["simulate", p.to_str().unwrap()],
+            &[
+                &format!("{name}:{line}:"),
+                &format!("{number} is out of range"),
+                why,
+                &format!("(at `{key}`)"),
+            ],
+        );
+    }
+}
+
+#[test]
+fn errors_of_a_scenario_file_name_its_path() {
+    // Several files of one scenario name: the message says which file.
+    let d = Dir::new();
+    let good = d.ok(&["scenario", "show", "paper-250kg"]);
+    let p = d.write("heavy.toml", &good.replace("mass = 250.0", "mass = -5.0"));
+    let p = p.to_str().unwrap();
+    d.refuses(
+        &["simulate", p],
+        &[&format!(
+            "scenario `paper-250kg` in `{p}`: invalid value for `plant.mass`"
+        )],
+    );
+    d.refuses(
+        &["compare", p, "paper-500kg"],
+        &[&format!("scenario `paper-250kg` in `{p}`")],
+    );
+    // A built-in is named as before.
+    d.refuses_set(
+        "plant.mass=-5",
+        &["scenario `paper-250kg`: invalid value for `plant.mass`"],
+    );
+}

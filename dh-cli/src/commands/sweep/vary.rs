@@ -5,7 +5,7 @@ use serde::Serialize;
 use toml::Value;
 
 use crate::error::bad;
-use crate::keys::{is_finite, parse_value, split_key};
+use crate::keys::{is_finite, out_of_range, parse_value, split_key};
 use crate::montecarlo::RandomVary;
 
 use crate::ui::{count, grouped};
@@ -91,6 +91,9 @@ impl Vary {
         };
         if raw.iter().any(String::is_empty) {
             return Err(bad(format!("--vary {key}={list}: an empty value")));
+        }
+        if let Some(why) = raw.iter().find_map(|r| out_of_range(r)) {
+            return Err(bad(format!("--vary {key}={list}: `{key}`: {why}")));
         }
         let values: Vec<Value> = raw.iter().map(|r| parse_value(r)).collect();
         if let Some(i) = values.iter().position(|v| !is_finite(v)) {
