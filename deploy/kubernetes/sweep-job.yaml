@@ -26,7 +26,8 @@
 # SHARDS and SWEEP_ARGS of another sweep there mean RUN was used before, and the pod stops
 # with exit 2 and an error naming RUN (a RUN reused for the same sweep is not told apart:
 # its old shards and failure markers count as this submission's). SWEEP_ARGS may not hold --out or
-# --shard (this Job sets both for every shard): every pod, the merge's too, stops with
+# --shard in any spelling dh takes (--out=DIR, -o DIR, -oDIR, -qo DIR, --shard=K/N; this Job
+# sets both for every shard): every pod, the merge's too, stops with
 # exit 2 and an error naming the argument. Pod with completion
 # index I (0-based) runs shard K = I + 1:
 #   dh -q -j 1 sweep $SWEEP_ARGS --shard K/SHARDS --out /out/RUN/shard-K
@@ -102,12 +103,27 @@ spec:
               record="$SHARDS $SWEEP_ARGS"
               set -f
               for a in $SWEEP_ARGS; do
+                # Every spelling dh takes: --out[=]DIR, -o[=]DIR, -oDIR, -qo DIR, -qoDIR,
+                # --shard[=]K/N (-s and -j take the rest of their word: -jo is -j o).
+                w=
                 case "$a" in
-                  --out | --out=* | -o | -o?* | --shard | --shard=*)
-                    echo "error: \`$a\` in SWEEP_ARGS: this Job sets --out (/out/RUN/shard-K) and --shard (K/SHARDS) of every shard itself; remove it from the ConfigMap dh-sweep" >&2
-                    exit 2
+                  --out | --out=* | --shard | --shard=*) w=$a ;;
+                  --*) ;;
+                  -?*)
+                    r=${a#-}
+                    while [ -n "$r" ]; do
+                      case "$r" in
+                        o*) w=$a; break ;;
+                        [qhV]*) r=${r#?} ;;
+                        *) break ;;
+                      esac
+                    done
                     ;;
                 esac
+                if [ -n "$w" ]; then
+                  echo "error: \`$a\` in SWEEP_ARGS: this Job sets --out (/out/RUN/shard-K) and --shard (K/SHARDS) of every shard itself; remove it from the ConfigMap dh-sweep" >&2
+                  exit 2
+                fi
               done
               set +f
               mkdir -p "$run/failed"
@@ -172,12 +188,27 @@ spec:
               record="$SHARDS $SWEEP_ARGS"
               set -f
               for a in $SWEEP_ARGS; do
+                # Every spelling dh takes: --out[=]DIR, -o[=]DIR, -oDIR, -qo DIR, -qoDIR,
+                # --shard[=]K/N (-s and -j take the rest of their word: -jo is -j o).
+                w=
                 case "$a" in
-                  --out | --out=* | -o | -o?* | --shard | --shard=*)
-                    echo "error: \`$a\` in SWEEP_ARGS: this Job sets --out (/out/RUN/shard-K) and --shard (K/SHARDS) of every shard itself; remove it from the ConfigMap dh-sweep" >&2
-                    exit 2
+                  --out | --out=* | --shard | --shard=*) w=$a ;;
+                  --*) ;;
+                  -?*)
+                    r=${a#-}
+                    while [ -n "$r" ]; do
+                      case "$r" in
+                        o*) w=$a; break ;;
+                        [qhV]*) r=${r#?} ;;
+                        *) break ;;
+                      esac
+                    done
                     ;;
                 esac
+                if [ -n "$w" ]; then
+                  echo "error: \`$a\` in SWEEP_ARGS: this Job sets --out (/out/RUN/shard-K) and --shard (K/SHARDS) of every shard itself; remove it from the ConfigMap dh-sweep" >&2
+                  exit 2
+                fi
               done
               set +f
               mkdir -p "$run/failed"

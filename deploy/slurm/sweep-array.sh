@@ -16,8 +16,9 @@
 #   2. a job `dh-merge` with --dependency=afterok on the array (and --kill-on-invalid-dep,
 #      so that it is cancelled if a task fails), which runs
 #        dh -q merge OUTDIR/shard-1 ... OUTDIR/shard-SHARDS --out OUTDIR/sweep
-# and prints the two job ids. SWEEP-ARGUMENTS must not hold --out or --shard: the script
-# sets both (exit 2, nothing submitted). Before submitting it checks SWEEP-ARGUMENTS with DH
+# and prints the two job ids. SWEEP-ARGUMENTS must not hold --out or --shard, in any spelling
+# dh takes (--out=DIR, -o DIR, -oDIR, -qo DIR, --shard=K/N): the script sets both (exit 2,
+# nothing submitted). Before submitting it checks SWEEP-ARGUMENTS with DH
 # on this host, as every shard would (bad input: dh's message, exit 2, nothing submitted). Logs go to
 # OUTDIR/logs/ (appended to on a resubmission); once sbatch has accepted the jobs, the
 # submission is recorded in OUTDIR/submission and the job ids in OUTDIR/logs/jobs (a
@@ -207,14 +208,32 @@ if [ -z "$out" ]; then
     exit 2
 fi
 # Each task's --out (OUTDIR/shard-K) and --shard (K/SHARDS) are this script's; given again
-# they made dh's check fail with "cannot be used multiple times". Every spelling clap takes.
+# they made dh's check fail with "cannot be used multiple times". Every spelling dh's parser
+# (clap) takes: --out DIR, --out=DIR, -o DIR, -oDIR, -o=DIR, --shard K/N, --shard=K/N, and
+# -o at the end of a word of short flags that take no value (-q, -h, -V): -qo DIR, -qoDIR.
+# A short flag that takes a value (-s, -j) takes the rest of its word (-jo is -j o).
+sets_out_or_shard() {
+    local rest
+    case "$1" in
+    --out | --out=* | --shard | --shard=*) return 0 ;;
+    --*) return 1 ;;
+    -?*) rest=${1#-} ;;
+    *) return 1 ;;
+    esac
+    while [ -n "$rest" ]; do
+        case "$rest" in
+        o*) return 0 ;;
+        [qhV]*) rest=${rest#?} ;;
+        *) return 1 ;;
+        esac
+    done
+    return 1
+}
 for arg in "$@"; do
-    case "$arg" in
-    --out | --out=* | -o | -o?* | --shard | --shard=*)
+    if sets_out_or_shard "$arg"; then
         echo "error: \`$arg\` among the sweep arguments: this script sets --out (OUTDIR/shard-K) and --shard (K/SHARDS) of every shard itself; remove it and give OUTDIR and SHARDS instead; nothing submitted" >&2
         exit 2
-        ;;
-    esac
+    fi
 done
 record=$(printf '%q ' "$shards" "$@")
 record=${record% }

@@ -668,6 +668,11 @@ fn the_slurm_script_refuses_out_and_shard_among_the_sweep_arguments_before_submi
         &["--out=x"],
         &["-o", "x"],
         &["-ox"],
+        &["-o=x"],
+        // -o after short flags without a value, in one word, as dh takes it.
+        &["-qo", "x"],
+        &["-qox"],
+        &["-qVo=x"],
         &["--shard", "1/2"],
         &["--shard=1/2"],
     ] {
@@ -697,4 +702,91 @@ fn the_slurm_script_refuses_out_and_shard_among_the_sweep_arguments_before_submi
     let calls = std::fs::read_to_string(d.join("submitted")).unwrap();
     assert_eq!(calls.lines().count(), 2, "{calls}");
     assert!(calls.contains("--array=1-2"), "{calls}");
+    // A short flag that takes a value takes the rest of its word: `-qj1` is -q -j 1, and
+    // `-sout=...` a --set, not an --out.
+    let out = submit("p", &["-qj1"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out = submit("q", &["-sout=1"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("dh refused the sweep arguments") && err.contains("`out`"),
+        "{err}"
+    );
+}
+
+/// The shell script of the `index`-th container of the Kubernetes Job file (0: the shard,
+/// 1: the merge's wait for the shards), as the pod runs it (`/bin/sh -c`), with its
+/// volume `/out` at `out`.
+#[cfg(unix)]
+fn kubernetes_script(index: usize, out: &Path) -> String {
+    let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/kubernetes/sweep-job.yaml");
+    let yaml = std::fs::read_to_string(file).unwrap();
+    let block = yaml.split("            - |\n").nth(index + 1).unwrap();
+    let script: String = block
+        .lines()
+        .take_while(|l| l.is_empty() || l.starts_with("              "))
+        .map(|l| format!("{}\n", l.get(14..).unwrap_or("")))
+        .collect();
+    assert!(script.contains("SWEEP_ARGS"), "{script}");
+    script.replace("/out/", &format!("{}/", out.display()))
+}
+
+#[cfg(unix)]
+#[test]
+fn the_kubernetes_job_refuses_out_and_shard_among_the_sweep_arguments() {
+    let d = tempfile::tempdir().unwrap();
+    let d = d.path();
+    let run = |index: usize, args: &str| {
+        std::process::Command::new("sh")
+            .arg("-c")
+            .arg(kubernetes_script(index, d))
+            .env("RUN", "r")
+            .env("SHARDS", "2")
+            .env(
+                "SWEEP_ARGS",
+                format!("paper-250kg --vary plant.mass=250,300 {args}"),
+            )
+            .env("JOB_COMPLETION_INDEX", "0")
+            .env("POD_NAME", "pod")
+            .env("WAIT_SECONDS", "0")
+            .env("BACKOFF_LIMIT", "0")
+            .env("PATH", "/usr/bin:/bin")
+            .output()
+            .expect("sh runs")
+    };
+    for args in [
+        "--out x",
+        "--out=x",
+        "-o x",
+        "-ox",
+        "-o=x",
+        "-qo x",
+        "-qox",
+        "-qVo=x",
+        "--shard 1/2",
+        "--shard=1/2",
+    ] {
+        let word = args.split(' ').next().unwrap();
+        for index in [0, 1] {
+            let out = run(index, args);
+            let err = String::from_utf8_lossy(&out.stderr);
+            assert_eq!(out.status.code(), Some(2), "{args} ({index}): {err}");
+            assert!(
+                err.contains(&format!("`{word}` in SWEEP_ARGS: this Job sets --out")),
+                "{args} ({index}): {err}"
+            );
+            assert!(!d.join("r").exists(), "{args} ({index}): the run was begun");
+        }
+    }
+    // Without them (and with short flags that are no --out) the shard gets past the check
+    // and records the submission (dh itself is not on this PATH).
+    let out = run(0, "-qj1 -sout=1");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!err.contains("in SWEEP_ARGS"), "{err}");
+    assert!(d.join("r/submission").exists(), "{err}");
 }
