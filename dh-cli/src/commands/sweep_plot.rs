@@ -461,7 +461,10 @@ fn monte_carlo(layout: &Layout, rows: &[Row], label: &str) -> Vec<Panel> {
     let series = if grouped {
         (0..groups)
             .flat_map(|g| {
-                let pts = count(Some(g));
+                // A combination without a value (every run failed) draws no line along
+                // zero: it is in the legend only, saying why.
+                let drawn = rows.iter().any(|r| r.combo == g && r.metric.is_some());
+                let pts = if drawn { count(Some(g)) } else { Vec::new() };
                 [
                     Series::line(group_label(g), pts.clone(), g),
                     Series::line("", pts, g).points().width(0),

@@ -291,6 +291,15 @@ fn a_line_every_run_of_which_failed_is_named_in_the_note() {
     assert!(svg
         .contains("cylinder.piston_diameter=0.025, cylinder.rod_diameter=0.03 (every run failed)"));
     assert!(!svg.contains("0.02 (every run failed)"));
+    // Its line of the histogram is not drawn (it was, flat along zero runs): the only lines
+    // of its colour (the fourth, #D62728) are the legend's samples of 2 points; the other
+    // combinations' lines are drawn.
+    let failed = polyline_lengths(&svg, "#D62728");
+    assert!(
+        !failed.is_empty() && failed.iter().all(|&n| n <= 2),
+        "{failed:?}"
+    );
+    assert!(polyline_lengths(&svg, "#1F77B4").iter().any(|&n| n > 2));
 }
 
 #[test]
