@@ -1,6 +1,7 @@
 //! `dh simulate` builds the scenario once: a large valve's tables (hundreds of MB at the
 //! layout limits) are built for the validation and used for the run, not built again
 //! (three builds took 1.33 s of a 4-ms run with 4 x 11-bit valves, one takes 0.46 s).
+//! Likewise each variant of `dh compare` and each run of `dh sweep`.
 
 mod common;
 use common::{in_process as dh, simulate_in_process, write_scenario};
@@ -28,7 +29,7 @@ impl ForceControllerConfig for Counted {
 }
 
 #[test]
-fn simulate_builds_the_scenario_once() {
+fn simulate_compare_and_sweep_build_each_run_once() {
     let mut doc: toml::Table =
         toml::from_str(dh_cli::scenario::builtin("paper-250kg").unwrap().text).unwrap();
     let inner = doc.remove("controller").unwrap();
@@ -52,5 +53,67 @@ fn simulate_builds_the_scenario_once() {
     BUILDS.store(0, Ordering::SeqCst);
     assert_eq!(dh(&["scenario", "check", &file]), ExitCode::SUCCESS);
     assert_eq!(BUILDS.load(Ordering::SeqCst), 1);
+
+    // `dh compare` validates every variant before the first runs, and runs the simulation
+    // that validation built: one build a variant (it built each twice).
+    let other = write_scenario(&dir, "counted-2", &doc);
+    let out = dir.join("compare");
+    BUILDS.store(0, Ordering::SeqCst);
+    assert_eq!(
+        dh(&[
+            "compare",
+            &file,
+            &other,
+            "--no-plots",
+            "--out",
+            out.to_str().unwrap()
+        ]),
+        ExitCode::SUCCESS
+    );
+    assert_eq!(BUILDS.load(Ordering::SeqCst), 2);
+
+    // `dh sweep`: the plan's checks (the scenario once, each value of the grid key once at
+    // the scenario's other values), then each run once (its validation is its build).
+    let out = dir.join("sweep");
+    let sweep = |runs: usize| {
+        BUILDS.store(0, Ordering::SeqCst);
+        let values = ["0", "10", "20", "30"][..runs].join(",");
+        assert_eq!(
+            dh(&[
+                "sweep",
+                &file,
+                "--vary",
+                &format!("controller.inner.switch_weight={values}"),
+                "--no-plots",
+                "-j",
+                "1",
+                "--out",
+                out.to_str().unwrap(),
+            ]),
+            ExitCode::SUCCESS
+        );
+        BUILDS.load(Ordering::SeqCst)
+    };
+    assert_eq!(sweep(2), 1 + 2 + 2);
+    assert_eq!(sweep(4), 1 + 4 + 4);
+    // Monte Carlo: the scenario once (a random key is checked without a build), then each
+    // run once.
+    BUILDS.store(0, Ordering::SeqCst);
+    let mc = dir.join("mc");
+    assert_eq!(
+        dh(&[
+            "sweep",
+            &file,
+            "--vary",
+            "plant.mass=uniform:200:300",
+            "--samples",
+            "3",
+            "--no-plots",
+            "--out",
+            mc.to_str().unwrap(),
+        ]),
+        ExitCode::SUCCESS
+    );
+    assert_eq!(BUILDS.load(Ordering::SeqCst), 1 + 3);
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -22,7 +22,7 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use dh_core::Metrics;
+use dh_core::{Metrics, Simulation};
 
 use crate::cli::CompareArgs;
 use crate::diagnostics::Report;
@@ -33,7 +33,7 @@ use crate::plot::{Figure, Legend, Panel, Series};
 use crate::scenario::Resolved;
 use crate::ui::{sig, Ui};
 
-use super::simulate::{simulate_into, RunInfo, Simulated};
+use super::simulate::{simulate_built, RunInfo, Simulated};
 pub use crate::timing::{control_samples, StepTimer, StepTimes};
 
 /// One scenario to compare.
@@ -43,6 +43,10 @@ pub struct Variant {
     pub source: String,
     /// The scenario, overrides applied, validated; its `name` names the variant.
     pub resolved: Resolved,
+    /// The simulation the validation built, not run: [`compare`] runs it (`None`: it
+    /// builds `resolved` when it comes to it). Every variant is built before the first
+    /// runs, so that a bad one is refused before any run; each is built once.
+    pub built: Option<Simulation>,
 }
 
 /// Loads and validates every scenario of `sources` (built-in names or paths) with `sets`
@@ -63,14 +67,15 @@ pub fn variants<S: AsRef<str>>(sources: &[S], sets: &[Assignment]) -> anyhow::Re
     let mut out: Vec<Variant> = Vec::with_capacity(sources.len());
     for source in sources {
         let source = source.as_ref();
-        let resolved =
-            Resolved::load(source, sets).map_err(|e| match e.downcast_ref::<InputError>() {
+        let (resolved, sim) = Resolved::load_built(source, sets).map_err(|e| {
+            match e.downcast_ref::<InputError>() {
                 // Which variant it is, where the same `--set` suits the others.
                 Some(InputError(m)) if !sets.is_empty() && sources.len() > 1 => {
                     bad(format!("variant `{source}`: {m}"))
                 }
                 _ => e,
-            })?;
+            }
+        })?;
         if let Some(other) = out.iter().find(|v| v.resolved.name == resolved.name) {
             let how = if other.source == source {
                 format!("`{source}` is given twice")
@@ -88,6 +93,7 @@ pub fn variants<S: AsRef<str>>(sources: &[S], sets: &[Assignment]) -> anyhow::Re
         out.push(Variant {
             source: source.to_owned(),
             resolved,
+            built: Some(sim),
         });
     }
     Ok(out)
@@ -122,8 +128,13 @@ pub fn compare(variants: Vec<Variant>) -> anyhow::Result<Comparison> {
     for v in variants {
         // The trace is not wanted: only the metrics and the step times (every run times
         // its steps).
-        let simulated = simulate_into(
+        let sim = match v.built {
+            Some(sim) => sim,
+            None => v.resolved.build()?,
+        };
+        let simulated = simulate_built(
             v.resolved,
+            sim,
             &mut crate::timing::Unobserved,
             &mut dh_core::trace::Discard,
         )?;

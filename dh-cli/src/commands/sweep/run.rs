@@ -8,13 +8,14 @@ use serde::Serialize;
 use toml::Value;
 
 use dh_core::faults::FaultReport;
-use dh_core::trace::number;
-use dh_core::Metrics;
+use dh_core::trace::{number, Discard};
+use dh_core::{Metrics, Simulation};
 
-use crate::commands::simulate::{simulate_untraced, RunInfo};
+use crate::commands::simulate::{simulate_built, RunInfo};
 use crate::commands::sweep_plot::DEFAULT_METRIC;
 use crate::keys::{is_finite, Assignment};
 use crate::scenario::{Resolved, Source};
+use crate::timing::Unobserved;
 use crate::ui::{count, counted, sig, Ui};
 
 use super::plan::with_grid;
@@ -64,8 +65,12 @@ pub fn sweep(plan: SweepPlan, ui: &Ui) -> anyhow::Result<Sweep> {
                         });
                     }
                 }
-                let scenario = resolve_run(&source, &sets, vary, &grid[p.combo], sampled);
-                let done = crate::error::catch_panic(|| scenario.and_then(simulate_untraced));
+                let done = crate::error::catch_panic(|| {
+                    // Built once: the build that validates the run is the one that runs.
+                    let (resolved, sim) =
+                        resolve_run(&source, &sets, vary, &grid[p.combo], sampled)?;
+                    simulate_built(resolved, sim, &mut Unobserved, &mut Discard)
+                });
                 let out = match done {
                     Ok(done) => SweepRun {
                         index: p.index,
@@ -140,21 +145,21 @@ pub struct SweepRun {
 }
 
 /// The scenario of a run: `sets`, the grid values and the sampled values (Monte Carlo),
-/// validated; a sampled value that is not finite, or values that do not validate together,
-/// are the run's error.
+/// validated, and the simulation the validation built (to run); a sampled value that is not
+/// finite, or values that do not validate together, are the run's error.
 fn resolve_run(
     src: &Source,
     sets: &[Assignment],
     vary: &[Vary],
     idx: &[usize],
     sampled: Vec<Assignment>,
-) -> anyhow::Result<Resolved> {
+) -> anyhow::Result<(Resolved, Simulation)> {
     if let Some(a) = sampled.iter().find(|a| !is_finite(&a.value)) {
         anyhow::bail!("the sampled value of {} is not finite", a.key);
     }
     let mut all = with_grid(sets, vary, idx);
     all.extend(sampled);
-    Resolved::from_source(src, &all)
+    Resolved::from_source_built(src, &all)
 }
 
 impl Sweep {
