@@ -1,7 +1,7 @@
 //! `dh simulate` builds the scenario once: a large valve's tables (hundreds of MB at the
 //! layout limits) are built for the validation and used for the run, not built again
 //! (three builds took 1.33 s of a 4-ms run with 4 x 11-bit valves, one takes 0.46 s).
-//! Likewise each variant of `dh compare` and each run of `dh sweep`.
+//! Likewise each variant of `dh compare` and each run of `dh sweep` and `dh faults`.
 
 mod common;
 use common::{in_process as dh, simulate_in_process, write_scenario};
@@ -29,7 +29,7 @@ impl ForceControllerConfig for Counted {
 }
 
 #[test]
-fn simulate_compare_and_sweep_build_each_run_once() {
+fn every_command_builds_each_run_once() {
     let mut doc: toml::Table =
         toml::from_str(dh_cli::scenario::builtin("paper-250kg").unwrap().text).unwrap();
     let inner = doc.remove("controller").unwrap();
@@ -115,5 +115,28 @@ fn simulate_compare_and_sweep_build_each_run_once() {
         ExitCode::SUCCESS
     );
     assert_eq!(BUILDS.load(Ordering::SeqCst), 1 + 3);
+
+    // `dh faults` builds each run once too; its checks build the scenario once and, per
+    // --handling mode, a probe with a fault at 0 s (no run's scenario: the runs' faults
+    // begin at --at).
+    BUILDS.store(0, Ordering::SeqCst);
+    let faults = dir.join("faults");
+    assert_eq!(
+        dh(&[
+            "faults",
+            &file,
+            "--kind",
+            "stuck_closed",
+            "--handling",
+            "none",
+            "--at",
+            "0.005",
+            "--out",
+            faults.to_str().unwrap(),
+        ]),
+        ExitCode::SUCCESS
+    );
+    // The healthy run and one run per valve (4 x 16).
+    assert_eq!(BUILDS.load(Ordering::SeqCst), 1 + 1 + (1 + 4 * 16));
     std::fs::remove_dir_all(&dir).unwrap();
 }
