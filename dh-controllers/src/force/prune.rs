@@ -95,8 +95,10 @@ pub(super) struct PairPrune {
     sites_a: Buckets,
     sites_b: Buckets,
     d: Reserved<f64>,
-    /// The last pair chosen, whose exact cost is the next step's first `U`.
+    /// The last pair chosen, whose exact cost is the next step's first `U`, and its cost
+    /// then.
     last: Option<(usize, usize)>,
+    last_cost: f64,
     /// Searches that bounded only the candidates able to reach the last pair's cost.
     pub(super) subset_bounded: u64,
 }
@@ -130,6 +132,7 @@ impl PairPrune {
             sites_b: Buckets::new(nb),
             d: Reserved::with_capacity(na),
             last: None,
+            last_cost: f64::INFINITY,
             subset_bounded: 0,
         }
     }
@@ -169,57 +172,107 @@ impl PairPrune {
         if !x.force_reference.is_finite() {
             return None;
         }
-        let (area_a, area_b) = (sides.area_a, sides.area_b);
-        let cost = |sides: &Sides, a: usize, b: usize| {
-            pair_cost(
-                x.force_reference - sides.pred_a[a] * area_a,
-                sides.pred_b[b] * area_b,
-                x.weighted_a[a],
-                x.weighted_b[b],
-            )
+        let (best, least) = match self.search_few(sides, x) {
+            Ok(found) => {
+                self.subset_bounded += 1;
+                found
+            }
+            Err(bound) => self.search_wide(sides, x, bound)?,
         };
-        let total = x.weighted_a.len() + x.weighted_b.len();
-        let loose = |s: &Self| s.rows.len() + s.cols.len() > (total / 3).min(LOOSE_REACHING);
-        // Every pair costs at least c_a + c_b: only rows and columns that can reach U with
-        // the cheapest partner take part. U first from the last step's pair alone; where
-        // few rows and columns reach it, only they are bounded (step 1 on a subset).
-        let mut bound = f64::INFINITY;
-        let mut bounded = false;
+        self.last = Some(best);
+        self.last_cost = least;
+        Some(best)
+    }
+
+    /// Step 1 where few candidates need bounds. Every pair costs at least `c_a + c_b`, so
+    /// only the rows and columns that can reach `U` with the cheapest partner take part;
+    /// `U` is the exact cost now of the last step's pair, and where that leaves many, the
+    /// least exact cost of the pairs that cost at most twice the last step's least (a
+    /// guess: the state moves little in a sample, and the least cost with it). Returns the
+    /// pair and its cost, or `Err` with the least exact pair cost found (infinity if none)
+    /// where the rows and columns to bound are not few.
+    fn search_few(
+        &mut self,
+        sides: &mut Sides,
+        x: &PairInputs<'_>,
+    ) -> Result<((usize, usize), f64), f64> {
+        let Some((a, b)) = self.last else {
+            return Err(f64::INFINITY);
+        };
+        if !x.predict_exactly(sides, a, b) {
+            return Err(f64::INFINITY);
+        }
+        let bound = exact_cost(sides, x, a, b);
+        if !bound.is_finite() {
+            return Err(f64::INFINITY);
+        }
+        if let Some(found) = self.search_reaching(sides, x, bound) {
+            return Ok(found);
+        }
+        let guess = 2.0 * self.last_cost;
+        if guess.is_nan() || guess >= bound {
+            return Err(bound);
+        }
+        // The least pair among those that may cost at most `guess` is the optimum if it
+        // does (every pair of least cost is then among them); otherwise its exact cost is
+        // a tighter U.
+        match self.search_reaching(sides, x, guess) {
+            Some((pair, least)) if least <= guess => Ok((pair, least)),
+            Some((_, least)) => {
+                let bound = bound.min(least);
+                self.search_reaching(sides, x, bound).ok_or(bound)
+            }
+            None => Err(bound),
+        }
+    }
+
+    /// The search over the rows and columns that can reach `bound` by their sizes alone
+    /// (every pair of cost at most `bound` is among them), bounding only them; `None` if
+    /// they are not few, the estimator has no bounds of a subset, or no pair survives.
+    fn search_reaching(
+        &mut self,
+        sides: &mut Sides,
+        x: &PairInputs<'_>,
+        bound: f64,
+    ) -> Option<((usize, usize), f64)> {
+        self.keep_reaching_sizes(x, bound);
+        if self.loose(x) || !self.bound_subsets(sides, x) {
+            return None;
+        }
+        self.search_rest(sides, x, bound, true)
+    }
+
+    /// Step 1 on whole sides: bounds on every prediction, `U` the least of `bound` (an
+    /// exact pair cost, or infinity), the last pair's exact cost and, where that leaves
+    /// many rows and columns, eq 7's candidates' best pair; then the rest of the search.
+    fn search_wide(
+        &mut self,
+        sides: &mut Sides,
+        x: &PairInputs<'_>,
+        bound: f64,
+    ) -> Option<((usize, usize), f64)> {
+        let bounded = self.bound_predictions(sides, x)?;
+        let mut bound = bound;
         if let Some((a, b)) = self.last {
-            if x.predict_exactly(sides, a, b) {
-                bound = cost(sides, a, b);
-                if bound.is_finite() {
-                    self.keep_reaching_sizes(x, bound);
-                    bounded = !loose(self) && self.bound_subsets(sides, x);
-                    self.subset_bounded += u64::from(bounded);
-                }
+            if bounded && !x.predict_exactly(sides, a, b) {
+                return None;
             }
+            bound = bound.min(exact_cost(sides, x, a, b));
         }
-        if !bounded {
-            bounded = self.bound_predictions(sides, x)?;
-            // U: the exact cost now of the last step's pair.
-            bound = f64::INFINITY;
-            if let Some((a, b)) = self.last {
-                if bounded && !x.predict_exactly(sides, a, b) {
-                    return None;
-                }
-                bound = cost(sides, a, b);
-            }
-            self.keep_reaching_sizes(x, bound);
-        }
+        self.keep_reaching_sizes(x, bound);
         // If U leaves more than a third of the rows and columns or more than
         // LOOSE_REACHING able to reach it (no last pair, or one far from the optimum now),
         // U from the N_cand candidates of eq 7 too (their predictions exact). Measured on
         // the benches' valves (4 x 3 ... 4 x 8 bits, 4 x 16 equal) against a half, a
         // quarter, no cap and eq 7 always; any choice gives the same result, only the work
         // differs.
-        if loose(self) {
+        if self.loose(x) {
             if bounded && !self.select_heuristic(sides, x) {
                 return None;
             }
             for &a in &self.select_a.keep {
                 for &b in &self.select_b.keep {
-                    bound = bound.min(cost(sides, a, b));
+                    bound = bound.min(exact_cost(sides, x, a, b));
                 }
             }
             self.keep_reaching_sizes(x, bound);
@@ -227,6 +280,22 @@ impl PairPrune {
         if !bound.is_finite() {
             return None;
         }
+        self.search_rest(sides, x, bound, bounded)
+    }
+
+    /// Steps 2 to 4 on the rows and columns kept, whose bounds are in `select_a` /
+    /// `select_b`, with `bound` at least the least cost of the pairs they hold: the pair
+    /// of least eq 8 among them and its cost (`bounded`: the predictions are bounds, not
+    /// exact). `None` if none survives or a value is not finite.
+    fn search_rest(
+        &mut self,
+        sides: &mut Sides,
+        x: &PairInputs<'_>,
+        mut bound: f64,
+        bounded: bool,
+    ) -> Option<((usize, usize), f64)> {
+        let (area_a, area_b) = (sides.area_a, sides.area_b);
+        let cost = |sides: &Sides, a: usize, b: usize| exact_cost(sides, x, a, b);
         // Their intervals: d = F_ref - p A_A and f = p A_B are monotone in p, also as
         // rounded; y = -d.
         let (sa, sb) = (&self.select_a, &self.select_b);
@@ -330,11 +399,16 @@ impl PairPrune {
         }
         self.d.clear();
         self.d.extend(self.row_y.iter().map(|y| -y));
-        let (_, flat) = all_pairs_min(&self.d, &self.row_c, &self.col_f, &self.col_c);
+        let (least, flat) = all_pairs_min(&self.d, &self.row_c, &self.col_f, &self.col_c);
         let nc = self.cols.len();
-        let best = (self.rows[flat / nc], self.cols[flat % nc]);
-        self.last = Some(best);
-        Some(best)
+        Some(((self.rows[flat / nc], self.cols[flat % nc]), least))
+    }
+
+    /// Whether more than a third of the rows and columns, or more than `LOOSE_REACHING`,
+    /// are kept.
+    fn loose(&self, x: &PairInputs<'_>) -> bool {
+        let total = x.weighted_a.len() + x.weighted_b.len();
+        self.rows.len() + self.cols.len() > (total / 3).min(LOOSE_REACHING)
     }
 
     /// Step 1: the bounds of every prediction into `select_a` / `select_b`. Returns whether
@@ -478,6 +552,16 @@ impl PairPrune {
         let out = (&mut *self.least, &mut *self.arg);
         least_pair_costs_into(cols, rows, cutoff, &mut self.order, out)
     }
+}
+
+/// Eq 8 of the pair `(a, b)` from the predictions in `sides` (exact for the pair).
+fn exact_cost(sides: &Sides, x: &PairInputs<'_>, a: usize, b: usize) -> f64 {
+    pair_cost(
+        x.force_reference - sides.pred_a[a] * sides.area_a,
+        sides.pred_b[b] * sides.area_b,
+        x.weighted_a[a],
+        x.weighted_b[b],
+    )
 }
 
 /// The intervals `[lo[i], hi[i]]` with costs `cost[i]`.
