@@ -18,14 +18,15 @@ use super::{Conformance, Run};
 super::checks! {
     "force_controller": ForceControllerConfig, ControlContext<'_>, Input;
     /// [`commands_valid`], [`deterministic`], [`clones_independent`],
-    /// [`healthy_conditions_neutral`] and [`faults_respected`]: every check that needs
-    /// nothing but the inputs.
+    /// [`healthy_conditions_neutral`], [`faults_respected`] and [`extreme_inputs`]: every
+    /// check that needs nothing but the inputs.
     fn conforms = [
         commands_valid,
         deterministic,
         clones_independent,
         healthy_conditions_neutral,
         faults_respected,
+        extreme_inputs,
     ];
     stepped: "commands and predictions" for "inputs", method "step";
     /// Every command is valid for the layout: on each path, one of the openings of the
@@ -48,6 +49,45 @@ super::checks! {
     /// replacement valve realises an opening), so [`commands_valid`] is not asked. A
     /// controller whose `set_valve_conditions` returns `false` passes.
     fn faults_respected;
+    /// `step` survives any finite or non-finite input (docs/plugins.md): each of the eight
+    /// numbers of an input (the seven measurements and the force reference) is replaced in
+    /// turn by each of [`EXTREME_VALUES`] (NaN, +-inf, +-1e308), the other seven those of
+    /// an input of `inputs` (cycling through them), and one build is stepped through the
+    /// 40 inputs so made. No step may panic, and every command must still be valid for the
+    /// layout (one of each DFCU's openings, as [`commands_valid`] asks).
+    fn extreme_inputs;
+}
+
+/// The values [`extreme_inputs`] puts in each number of an input: NaN, plus and minus
+/// infinity, and plus and minus 1e308 (finite, but overflowing almost any product).
+pub const EXTREME_VALUES: [f64; 5] = [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, 1e308, -1e308];
+
+/// The names of the eight numbers of an input, in the order [`with_extreme`] numbers them.
+const INPUT_NUMBERS: [&str; 8] = [
+    "time",
+    "position",
+    "velocity",
+    "pressure_a",
+    "pressure_b",
+    "supply_pressure",
+    "tank_pressure",
+    "force reference",
+];
+
+/// `input` with its number `slot` (of [`INPUT_NUMBERS`]) replaced by `value`.
+fn with_extreme((m, f): &Input, slot: usize, value: f64) -> Input {
+    let (mut m, mut f) = (*m, *f);
+    match slot {
+        0 => m.time = value,
+        1 => m.position = value,
+        2 => m.velocity = value,
+        3 => m.pressure_a = value,
+        4 => m.pressure_b = value,
+        5 => m.supply_pressure = value,
+        6 => m.tank_pressure = value,
+        _ => f = value,
+    }
+    (m, f)
 }
 
 /// A bad description is refused with an error naming its field: `bad.build(ctx)` is an
@@ -102,6 +142,15 @@ impl Steps<ControlContext<'_>> for dyn ForceControllerConfig + '_ {
             command: ValveCommand::default(),
         })
     }
+}
+
+/// The message of a caught panic: its `&str` or `String` payload, else a placeholder.
+fn panic_message(payload: &(dyn std::any::Any + Send)) -> &str {
+    payload
+        .downcast_ref::<&str>()
+        .copied()
+        .or_else(|| payload.downcast_ref::<String>().map(String::as_str))
+        .unwrap_or("(a payload that is not a string)")
 }
 
 fn prediction_bits(p: &Prediction) -> [u64; 5] {
@@ -189,6 +238,42 @@ impl Run<'_, dyn ForceControllerConfig + '_, ControlContext<'_>, Input> {
                             path.name(),
                         )));
                     }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn extreme_inputs(&self) -> Conformance {
+        let tables = build_tables(self.ctx.valve)
+            .map_err(|e| self.fail(format!("the valve does not build: {e}")))?;
+        let mut driven = self.runtime()?;
+        let cases = (0..INPUT_NUMBERS.len())
+            .flat_map(|slot| EXTREME_VALUES.into_iter().map(move |v| (slot, v)));
+        for (k, (slot, value)) in cases.enumerate() {
+            let input @ (m, f) = with_extreme(&self.inputs[k % self.inputs.len()], slot, value);
+            let what = format!(
+                "{} = {value:e} (measurements {m:?}, force reference {f} N)",
+                INPUT_NUMBERS[slot]
+            );
+            let stepped =
+                std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| driven.step(&input).0));
+            let command = stepped.map_err(|panic| {
+                self.fail(format!(
+                    "step panicked with {what}: {}",
+                    panic_message(panic.as_ref())
+                ))
+            })?;
+            for path in Path::ALL {
+                let code = *command.get(path);
+                let table = tables.get(path);
+                if table.index_of(code).is_none() {
+                    return Err(self.fail(format!(
+                        "with {what}: code {code:#b} on path {} is not one of its DFCU's \
+                         openings {:?}",
+                        path.name(),
+                        table.codes
+                    )));
                 }
             }
         }

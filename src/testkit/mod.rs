@@ -11,7 +11,7 @@
 //!
 //! | module | checks |
 //! |---|---|
-//! | [`force_controller`] | `commands_valid`, `deterministic`, `clones_independent`, `healthy_conditions_neutral`, `faults_respected`, `no_allocation`, `errors_name_field` |
+//! | [`force_controller`] | `commands_valid`, `deterministic`, `clones_independent`, `healthy_conditions_neutral`, `faults_respected`, `extreme_inputs`, `no_allocation`, `errors_name_field` |
 //! | [`estimator`] | `predict_writes_every_candidate`, `near_true_solution`, `subset_matches_predict`, `bounds_bracket`, `no_allocation` |
 //! | [`outer_loop`] | `deterministic`, `clones_independent`, `no_allocation`, `finite_output`, `linear_model_valid` |
 //! | [`velocity_filter`] | `deterministic`, `clones_independent`, `no_allocation`, `finite_output`, `starts_at_rest` |

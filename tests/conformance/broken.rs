@@ -155,6 +155,8 @@ enum ControllerBug {
     ConditionsChangeChoice,
     /// Takes valve conditions and ignores them: it still commands the faulty valves.
     CommandsFaultyValves,
+    /// Panics on a NaN force reference.
+    PanicsOnNan,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -220,6 +222,7 @@ impl ForceController for BrokenController {
             ControllerBug::Allocates => {
                 black_box(vec![f; 4]);
             }
+            ControllerBug::PanicsOnNan => assert!(!f.is_nan(), "the force reference is NaN"),
             _ => {}
         }
     }
@@ -259,6 +262,10 @@ fn each_broken_controller_fails_its_check() {
         ControllerBug::CommandsFaultyValves => fails force_controller::faults_respected
             ["stuck closed", "opening valve 0, and it is faulty"],
             passes [commands_valid, deterministic, clones_independent, healthy_conditions_neutral];
+        ControllerBug::PanicsOnNan => fails force_controller::extreme_inputs
+            ["step panicked with force reference = NaN", "the force reference is NaN"],
+            passes [commands_valid, deterministic, clones_independent, healthy_conditions_neutral,
+                faults_respected, no_allocation];
     }
 }
 
