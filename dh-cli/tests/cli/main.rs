@@ -15,6 +15,7 @@ mod analysis;
 mod bad_input;
 mod compare;
 mod faults;
+mod outside_user;
 mod reproduce;
 mod scenarios;
 mod simulate;

@@ -127,9 +127,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use dh_core::error::{
-    check_at_least_one, check_at_most_of, check_positive, check_range, DhError, Result,
-};
+use dh_core::error::{check_at_least_one, check_at_most_of, check_positive, DhError, Result};
 use dh_core::{
     build_tables, Chamber, ChamberModel, ConsistentSet, Diagnostics, FaultIdentifier,
     FaultIdentifierConfig, FaultKind, FlowClass, IdentifiedFault, IdentifiedList,
@@ -257,11 +255,11 @@ impl FlowBalanceConfig {
                 reason: "must be finite and >= 0".to_owned(),
             });
         }
-        check_range("band", self.band, 0.0, STUCK_DEVIATION, false)?;
-        if self.band == 0.0 {
+        // One message for both ends: the band is open at 0 as well as at 0.75.
+        if !(self.band > 0.0 && self.band < STUCK_DEVIATION) {
             return Err(DhError::InvalidParameter {
                 field: "band".to_owned(),
-                value: 0.0,
+                value: self.band,
                 reason: format!("must lie in (0, {STUCK_DEVIATION})"),
             });
         }
