@@ -224,7 +224,15 @@ fn parse_list<T: PartialEq>(
     choices: &str,
 ) -> anyhow::Result<Vec<T>> {
     let mut out = Vec::new();
-    for part in text.split(',').map(str::trim).filter(|p| !p.is_empty()) {
+    for part in text.split(',').map(str::trim) {
+        if part.is_empty() && !text.trim().is_empty() {
+            return Err(bad(format!(
+                "{flag} {text}: an empty item (two commas, or a comma at an end)"
+            )));
+        }
+        if part.is_empty() {
+            continue;
+        }
         let v = parse(part).map_err(|e| bad(format!("{flag}: {e}")))?;
         if !out.contains(&v) {
             out.push(v);
@@ -674,6 +682,13 @@ fn xml_escape(s: &str) -> String {
 
 /// Runs `dh faults`.
 pub fn run(args: FaultsArgs, ui: &Ui) -> anyhow::Result<()> {
+    if let Some(f) = args.overrides.fault.first() {
+        return Err(bad(format!(
+            "--fault {f}: dh faults takes no --fault, it maps every single-valve fault \
+             itself, one per run (choose them with --kind and --at); to run with given \
+             faults, use `dh simulate --fault ...` (or `dh sweep` with --fault)"
+        )));
+    }
     let sets = args.overrides.assignments()?;
     let base = Resolved::load(&args.scenario, &sets)?;
     let plan = FaultsPlan::new(base, &args.kind, &args.handling, args.at)?;

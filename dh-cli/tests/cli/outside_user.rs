@@ -14,3 +14,72 @@ fn the_band_refusal_states_the_open_range() {
         );
     }
 }
+
+/// `dh faults` maps every single fault itself: a `--fault` is refused as such, not as a
+/// scenario that "already has faults".
+#[test]
+fn faults_refuses_a_fault_flag_as_such() {
+    let d = Dir::new();
+    d.refuses(
+        &["faults", "paper-250kg", "--fault", "pa:1:stuck_closed"],
+        &[
+            "--fault pa:1:stuck_closed",
+            "dh faults takes no --fault",
+            "dh simulate --fault",
+        ],
+    );
+}
+
+/// An empty item of a list flag is refused, naming the flag.
+#[test]
+fn an_empty_list_item_is_refused() {
+    let d = Dir::new();
+    for kinds in ["stuck_closed,,stuck_open", "stuck_closed,", ",stuck_open"] {
+        d.refuses(
+            &["faults", "--kind", kinds, "--set", "run.duration=0.05"],
+            &[&format!("--kind {kinds}: an empty item")],
+        );
+    }
+    d.refuses(
+        &[
+            "faults",
+            "--handling",
+            "none,,known",
+            "--set",
+            "run.duration=0.05",
+        ],
+        &["--handling none,,known: an empty item"],
+    );
+}
+
+/// A range of one point with different ends would run START alone: refused, naming the
+/// flag; one point with equal ends runs.
+#[test]
+fn a_one_point_range_with_two_ends_is_refused() {
+    let d = Dir::new();
+    d.refuses(
+        &[
+            "sweep",
+            "paper-250kg",
+            "--vary",
+            "controller.switch_weight=0:10:1",
+            "--set",
+            "run.duration=0.05",
+        ],
+        &[
+            "--vary controller.switch_weight=0:10:1",
+            "N = 1 runs START alone",
+        ],
+    );
+    d.ok(&[
+        "sweep",
+        "paper-250kg",
+        "--vary",
+        "controller.switch_weight=5:5:1",
+        "--set",
+        "run.duration=0.05",
+        "--no-plots",
+        "--out",
+        "out",
+    ]);
+}

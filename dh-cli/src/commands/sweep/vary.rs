@@ -65,6 +65,13 @@ impl Vary {
             if n == 0 {
                 return Err(err("N must be at least 1"));
             }
+            // The ends are START and STOP: one point cannot be both (it ran START alone).
+            if n == 1 && a != b {
+                return Err(err(
+                    "N = 1 runs START alone, not STOP: give N >= 2 for both ends, or \
+                     START = STOP (or list the values V1,V2,...)",
+                ));
+            }
             (0..n)
                 .map(|i| {
                     // Exact values: the ends are START and STOP as given, the points
