@@ -161,6 +161,15 @@ fn faults_maps_every_single_valve_fault() {
     );
     d.refuses(
         &["faults", "--fault", "pa:0:stuck_open"],
+        &["dh faults takes no --fault"],
+    );
+    // A scenario with faults of its own (here by --set) is refused as such.
+    d.refuses(
+        &[
+            "faults",
+            "--set",
+            "faults=[{path=\"pa\", valve=0, kind=\"stuck_open\"}]",
+        ],
         &["already has faults"],
     );
 }
