@@ -168,8 +168,12 @@ fn existing(real: &Path, shown: &Path) -> anyhow::Result<Existing> {
         Ok(m) => m,
         Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(Existing::Absent),
         Err(e) => {
-            return Err(e)
-                .with_context(|| format!("cannot use the output directory `{}`", shown.display()))
+            return Err(e).with_context(|| {
+                format!(
+                    "cannot use the output directory (--out) `{}`",
+                    shown.display()
+                )
+            })
         }
     };
     if !meta.is_dir() {
@@ -179,9 +183,12 @@ fn existing(real: &Path, shown: &Path) -> anyhow::Result<Existing> {
         )));
     }
     let mut empty = true;
-    for entry in fs::read_dir(real)
-        .with_context(|| format!("cannot read the output directory `{}`", shown.display()))?
-    {
+    for entry in fs::read_dir(real).with_context(|| {
+        format!(
+            "cannot read the output directory (--out) `{}`",
+            shown.display()
+        )
+    })? {
         let entry = entry?;
         if entry.file_name() == MARKER && entry.file_type()?.is_file() {
             return Ok(Existing::Marked);
@@ -203,11 +210,19 @@ fn existing(real: &Path, shown: &Path) -> anyhow::Result<Existing> {
 /// `dir` made absolute, symbolic links and `..` resolved where it exists, so that the lock
 /// and the temporaries go beside the real directory.
 fn resolve(dir: &Path) -> anyhow::Result<PathBuf> {
-    let abs = std::path::absolute(dir)
-        .with_context(|| format!("cannot use the output directory `{}`", dir.display()))?;
+    let abs = std::path::absolute(dir).with_context(|| {
+        format!(
+            "cannot use the output directory (--out) `{}`",
+            dir.display()
+        )
+    })?;
     if fs::symlink_metadata(&abs).is_ok() {
-        return fs::canonicalize(&abs)
-            .with_context(|| format!("cannot use the output directory `{}`", dir.display()));
+        return fs::canonicalize(&abs).with_context(|| {
+            format!(
+                "cannot use the output directory (--out) `{}`",
+                dir.display()
+            )
+        });
     }
     Ok(abs)
 }
@@ -256,7 +271,13 @@ impl Lock {
                 .create(true)
                 .truncate(false)
                 .open(&path)
-                .with_context(|| format!("cannot create the lock file `{}`", path.display()))?;
+                .with_context(|| {
+                    format!(
+                        "cannot create the lock file `{}` of the output directory (--out) `{}`",
+                        path.display(),
+                        shown.display()
+                    )
+                })?;
             if !try_lock(&file).with_context(|| format!("cannot lock `{}`", path.display()))? {
                 let holder = fs::read_to_string(&path).unwrap_or_default();
                 let holder = match holder.trim() {
@@ -419,8 +440,12 @@ impl OutputDir {
         let parent = target.parent().unwrap_or(Path::new("/")).to_path_buf();
         existing(&target, dir)?;
         let mut reg = registry();
-        let created = create_parents(&parent)
-            .with_context(|| format!("cannot create the output directory `{}`", dir.display()))?;
+        let created = create_parents(&parent).with_context(|| {
+            format!(
+                "cannot create the output directory (--out) `{}`",
+                dir.display()
+            )
+        })?;
         reg.created.extend(created.iter().cloned());
         let mut this = Self {
             shown: dir.to_path_buf(),
