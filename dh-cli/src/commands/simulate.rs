@@ -6,7 +6,8 @@ use serde::Serialize;
 
 use dh_core::experiments::TrackingResult;
 use dh_core::{
-    FaultReport, Metrics, Path, RunDiagnostics, RunObserver, Simulation, Trace, TraceRow, TraceSink,
+    FaultReport, Metrics, Path, RunDiagnostics, RunObserver, Simulation, Trace, TraceRow,
+    TraceSink, ValveCommand,
 };
 use indicatif::ProgressBar;
 
@@ -335,6 +336,31 @@ impl Simulated {
     }
 }
 
+impl Simulated {
+    /// A warning when the force controller never opened a valve in the whole run although
+    /// the reference asks for motion or force (a reference rate or a force reference other
+    /// than 0): no valve switched at any sample and the command kept is all closed. Its
+    /// costs then outweigh the force error everywhere (e.g. `controller.switch_weight` or
+    /// `force_weight` of 1e308, or `bulk_modulus_estimate` of 1 Pa); the results are those
+    /// of the run, the warning only says so.
+    pub fn idle_valves_warning(&self) -> Option<String> {
+        let rows = &self.result.trace.rows;
+        let closed = rows.first()?.command == ValveCommand::default();
+        let asks = rows
+            .iter()
+            .any(|r| r.reference_rate != 0.0 || r.force_reference != 0.0);
+        (self.result.metrics.total_switches() == 0 && closed && asks).then(|| {
+            format!(
+                "warning: {}: the force controller never opened a valve in the whole run, \
+                 though the reference asks for motion or force: its costs outweigh the force \
+                 error (check controller.force_weight, switch_weight, pressure_weight and \
+                 bulk_modulus_estimate, docs/controllers.md)",
+                self.resolved.what()
+            )
+        })
+    }
+}
+
 /// `seconds` to 3 digits in us below 1 ms, else in ms below 1 s, else in s.
 fn duration_text(seconds: f64) -> String {
     if seconds < 1e-3 {
@@ -607,7 +633,10 @@ pub fn run(args: SimulateArgs, ui: &Ui) -> anyhow::Result<()> {
     let dir = out.dir().to_path_buf();
     out.commit()?;
     ui.say(done.table());
-    if let Some(w) = done.real_time_warning() {
+    for w in [done.real_time_warning(), done.idle_valves_warning()]
+        .into_iter()
+        .flatten()
+    {
         crate::ui::eprint_line(&w);
     }
     // trace.csv is in place already.

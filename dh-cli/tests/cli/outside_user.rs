@@ -104,3 +104,27 @@ fn an_out_that_cannot_be_created_names_out() {
         "{err}"
     );
 }
+
+/// A run in which the force controller never opens a valve, though the reference moves, is
+/// warned of on stderr (it ran with exit 0 and no word); a normal run is not.
+#[test]
+fn a_controller_that_never_opens_a_valve_is_warned_of() {
+    let d = Dir::new();
+    let warned = |set: &str| {
+        let out = d.dh(&[
+            "simulate",
+            "--set",
+            set,
+            "--set",
+            "run.duration=1",
+            "--no-plots",
+            "--out",
+            "out",
+        ]);
+        assert_eq!(out.status.code(), Some(0));
+        String::from_utf8_lossy(&out.stderr).contains("never opened a valve")
+    };
+    assert!(warned("controller.switch_weight=1e308"));
+    assert!(warned("controller.bulk_modulus_estimate=1"));
+    assert!(!warned("controller.switch_weight=0"));
+}
