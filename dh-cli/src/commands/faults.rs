@@ -578,9 +578,29 @@ impl FaultMap {
                         .iter()
                         .filter(|r| matches!(r.identification_delay_s, Some(Some(_))))
                         .count();
+                    // The right valve reported as another kind (a degraded valve of flow
+                    // factor 0.25 or less is `stuck_closed`, docs/faults.md): not counted as
+                    // identified, but said.
+                    let other_kind = sel
+                        .iter()
+                        .filter(|r| {
+                            r.fault_effective_at_s.is_some()
+                                && !matches!(r.identification_delay_s, Some(Some(_)))
+                                && r.identified.as_ref().is_some_and(|ids| {
+                                    ids.iter().any(|i| {
+                                        Some(&i.path) == r.path.as_ref() && Some(i.valve) == r.valve
+                                    })
+                                })
+                        })
+                        .count();
                     text.push_str(&format!(
                         "; identified {found} of the {effective} that changed the flow"
                     ));
+                    if other_kind > 0 {
+                        text.push_str(&format!(
+                            " (with its kind; {other_kind} more the right valve as another kind)"
+                        ));
+                    }
                 }
                 rows.push((format!("{}, {}", kind.label(), mode.name()), text));
             }

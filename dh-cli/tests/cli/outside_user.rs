@@ -128,3 +128,27 @@ fn a_controller_that_never_opens_a_valve_is_warned_of() {
     assert!(warned("controller.bulk_modulus_estimate=1"));
     assert!(!warned("controller.switch_weight=0"));
 }
+
+/// The fault map's summary says both counts: the faults identified with their kind, and
+/// those reported at the right valve as another kind (a degraded valve of flow factor 0.2
+/// is reported `stuck_closed`, docs/faults.md); it said only the first.
+#[test]
+fn the_fault_map_counts_the_right_valve_of_another_kind() {
+    let d = Dir::new();
+    let out = d.ok(&[
+        "faults",
+        "binary-4x4-ncand",
+        "--kind",
+        "degraded=0.2",
+        "--handling",
+        "identify",
+        "--set",
+        "run.duration=1.2",
+        "--out",
+        "out",
+    ]);
+    assert!(
+        out.contains("identified 0 of the 13 that changed the flow (with its kind; 13 more the right valve as another kind)"),
+        "{out}"
+    );
+}
