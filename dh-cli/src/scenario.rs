@@ -386,7 +386,8 @@ impl Resolved {
     pub fn unchecked(src: &Source, sets: &[Assignment]) -> anyhow::Result<Self> {
         let parsed = src.parse()?;
         let what = format!("scenario `{}`", src.label);
-        let (mut scenario, document) = apply_sets(&parsed, &what, sets, &[])?;
+        let (mut scenario, mut document) = apply_sets(&parsed, &what, sets, &[])?;
+        fill_fault_factors(&mut scenario, &mut document);
         if scenario.name.is_empty() {
             scenario.name = src.default_name.clone();
         }
@@ -431,6 +432,37 @@ impl Resolved {
             Value::Float(f) => Some(*f),
             Value::Integer(i) => Some(*i as f64),
             _ => None,
+        }
+    }
+}
+
+/// Fills in the defaulted factor of each `degraded` and `slow` fault (`flow_factor` 0.5,
+/// `delay_factor` 3), in the scenario and its document, so that `dh scenario keys` and
+/// `show --resolved` show every default. The factor is the one the fault had (its
+/// `flow_factor()` / `delay_factor()`), so a run is the same.
+fn fill_fault_factors(scenario: &mut Scenario, document: &mut Value) {
+    let mut filled = false;
+    for f in &mut scenario.faults {
+        match f.kind {
+            dh_core::FaultKind::Degraded if f.flow_factor.is_none() => {
+                f.flow_factor = Some(f.flow_factor());
+                filled = true;
+            }
+            dh_core::FaultKind::Slow if f.delay_factor.is_none() => {
+                f.delay_factor = Some(f.delay_factor());
+                filled = true;
+            }
+            _ => {}
+        }
+    }
+    if !filled {
+        return;
+    }
+    if let Some(Value::Array(entries)) = document.get_mut("faults") {
+        for (entry, f) in entries.iter_mut().zip(&scenario.faults) {
+            if let Ok(v) = Value::try_from(f) {
+                *entry = v;
+            }
         }
     }
 }

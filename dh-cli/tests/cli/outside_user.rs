@@ -152,3 +152,53 @@ fn the_fault_map_counts_the_right_valve_of_another_kind() {
         "{out}"
     );
 }
+
+/// The defaulted factor of a `degraded` or `slow` fault is shown among the resolved keys
+/// and in `show --resolved` (they were left out).
+#[test]
+fn resolved_faults_show_their_defaulted_factors() {
+    let d = Dir::new();
+    let keys = d.ok(&[
+        "scenario",
+        "keys",
+        "paper-250kg",
+        "--fault",
+        "pa:3:degraded@0.5",
+        "--fault",
+        "pb:1:slow@0.5",
+    ]);
+    let line = |key: &str| {
+        keys.lines()
+            .find(|l| l.split_whitespace().next() == Some(key))
+            .unwrap_or_else(|| panic!("no `{key}` in {keys}"))
+            .split_whitespace()
+            .nth(1)
+            .unwrap()
+            .to_owned()
+    };
+    assert_eq!(line("faults[0].flow_factor"), "0.5");
+    assert_eq!(line("faults[1].delay_factor"), "3.0");
+    assert!(!keys.contains("faults[0].delay_factor"), "{keys}");
+    let shown = d.ok(&[
+        "scenario",
+        "show",
+        "paper-250kg",
+        "--resolved",
+        "--fault",
+        "pa:3:slow@0.5",
+    ]);
+    assert!(shown.contains("delay_factor = 3.0"), "{shown}");
+    // The resolved scenario runs as the one without the factor written.
+    d.ok(&[
+        "simulate",
+        "--fault",
+        "pa:3:degraded@0.02",
+        "--set",
+        "run.duration=0.05",
+        "--no-plots",
+        "--out",
+        "out",
+    ]);
+    let written = d.text("out/scenario.toml");
+    assert!(written.contains("flow_factor = 0.5"), "{written}");
+}
