@@ -384,8 +384,9 @@ impl Resolved {
 
     /// Parses `src` and applies `sets` without building it.
     pub fn unchecked(src: &Source, sets: &[Assignment]) -> anyhow::Result<Self> {
-        let parsed = src.parse()?;
+        let mut parsed = src.parse()?;
         let what = format!("scenario `{}`", src.label);
+        fill_identifier_for(&mut parsed, sets).map_err(|e| dh_error(&what, e))?;
         let (mut scenario, mut document) = apply_sets(&parsed, &what, sets, &[])?;
         fill_fault_factors(&mut scenario, &mut document);
         if scenario.name.is_empty() {
@@ -434,6 +435,25 @@ impl Resolved {
             _ => None,
         }
     }
+}
+
+/// Fills in the default identifier (`flow_balance` with its defaults, what an absent
+/// `fault_handling.identifier` means) when one of `sets` sets a key inside it
+/// (`fault_handling.identifier.penalty=10`), so that a single key of it can be set as any
+/// other default can. Nothing changes otherwise.
+fn fill_identifier_for(scenario: &mut Scenario, sets: &[Assignment]) -> dh_core::Result<()> {
+    let inside = sets
+        .iter()
+        .any(|a| a.key.starts_with("fault_handling.identifier."));
+    if inside && scenario.fault_handling.identifier.is_none() {
+        scenario.fault_handling.identifier = Some(
+            scenario
+                .fault_handling
+                .identifier_config()
+                .map_err(|e| e.within("fault_handling"))?,
+        );
+    }
+    Ok(())
 }
 
 /// Fills in the defaulted factor of each `degraded` and `slow` fault (`flow_factor` 0.5,

@@ -202,3 +202,41 @@ fn resolved_faults_show_their_defaulted_factors() {
     let written = d.text("out/scenario.toml");
     assert!(written.contains("flow_factor = 0.5"), "{written}");
 }
+
+/// A single key of the default identifier can be set (it was refused: the table is absent
+/// by default); it is validated as any other key.
+#[test]
+fn a_single_identifier_key_is_settable() {
+    let d = Dir::new();
+    let args = |penalty: &str| {
+        [
+            "simulate".to_owned(),
+            "--set".to_owned(),
+            "fault_handling.mode=identify".to_owned(),
+            "--set".to_owned(),
+            format!("fault_handling.identifier.penalty={penalty}"),
+            "--set".to_owned(),
+            "run.duration=0.05".to_owned(),
+            "--no-plots".to_owned(),
+        ]
+    };
+    let ok: Vec<String> = args("10")
+        .into_iter()
+        .chain(["--out".into(), "out".into()])
+        .collect();
+    d.ok(&ok.iter().map(String::as_str).collect::<Vec<_>>());
+    let written = d.text("out/scenario.toml");
+    assert!(written.contains("[fault_handling.identifier]"), "{written}");
+    assert!(written.contains("type = \"flow_balance\""), "{written}");
+    assert!(written.contains("penalty = 10.0"), "{written}");
+    std::fs::remove_dir_all(d.join("out")).unwrap();
+    let bad = args("-1");
+    d.refuses(
+        &bad.iter().map(String::as_str).collect::<Vec<_>>(),
+        &["fault_handling.identifier.penalty", "> 0"],
+    );
+    d.refuses_set(
+        "fault_handling.identifier.penalt=1",
+        &["did you mean `fault_handling.identifier.penalty`"],
+    );
+}
