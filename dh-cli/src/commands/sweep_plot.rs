@@ -17,8 +17,8 @@ use crate::plot::{
 };
 use crate::ui::{count, counted, sig};
 
-/// The metrics a sweep can plot (`--metric`): the numeric columns of `sweep.csv`.
-pub const METRICS: [&str; 13] = [
+/// The metrics a sweep can plot (`--metric`): every numeric column of `sweep.csv`.
+pub const METRICS: [&str; 20] = [
     "max_position_error_m",
     "rms_position_error_m",
     "peak_velocity_m_per_s",
@@ -31,7 +31,14 @@ pub const METRICS: [&str; 13] = [
     "valve_switches_at",
     "valve_switches_pb",
     "valve_switches_bt",
+    "max_valve_switching_frequency_hz",
+    "supply_j",
+    "throttling_loss_j",
+    "mechanical_work_j",
+    "stored_change_j",
+    "efficiency",
     "simulated_s",
+    "wall_s",
 ];
 
 /// The default `--metric`.
@@ -61,6 +68,10 @@ fn human(metric: &str) -> (f64, String) {
         (s, 1.0, "s")
     } else if let Some(s) = metric.strip_suffix("_n") {
         (s, 1e-3, "kN")
+    } else if let Some(s) = metric.strip_suffix("_j") {
+        (s, 1.0, "J")
+    } else if let Some(s) = metric.strip_suffix("_hz") {
+        (s, 1.0, "Hz")
     } else {
         (metric, 1.0, "")
     };

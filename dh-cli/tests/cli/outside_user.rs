@@ -240,3 +240,45 @@ fn a_single_identifier_key_is_settable() {
         &["did you mean `fault_handling.identifier.penalty`"],
     );
 }
+
+/// Every numeric column of `sweep.csv` can be the `--metric` (`supply_j` and `efficiency`
+/// were refused), in the printed table and the plot.
+#[test]
+fn every_numeric_sweep_column_is_a_metric() {
+    let d = Dir::new();
+    for metric in ["supply_j", "efficiency", "wall_s"] {
+        let out = d.ok(&[
+            "sweep",
+            "paper-250kg",
+            "--vary",
+            "controller.switch_weight=0,10",
+            "--set",
+            "run.duration=1",
+            "--metric",
+            metric,
+            "--out",
+            "out",
+        ]);
+        let header = out.lines().nth(1).unwrap_or_default();
+        assert!(header.ends_with(metric), "{out}");
+        let row = out.lines().nth(2).unwrap_or_default();
+        assert!(!row.ends_with('-'), "{metric}: no value in {out}");
+        let svg = d.text("out/sweep.svg");
+        assert!(
+            svg.contains(&metric.replace("_j", "").replace("_s", "")),
+            "{metric}"
+        );
+    }
+    std::fs::remove_dir_all(d.join("out")).unwrap();
+    d.refuses(
+        &[
+            "sweep",
+            "paper-250kg",
+            "--vary",
+            "controller.switch_weight=0,10",
+            "--metric",
+            "suply_j",
+        ],
+        &["did you mean `supply_j`", "efficiency"],
+    );
+}

@@ -88,6 +88,17 @@ struct SweepColumns<'a> {
     error: &'a str,
 }
 
+/// The value of the numeric `sweep.csv` column `column` in run `r` (`supply_j`,
+/// `efficiency`, ...), as the file has it; `None` where its cell is empty.
+pub(super) fn column_value(column: &str, r: &SweepRun) -> Option<f64> {
+    // Numbers are written as their shortest text (`number::serialize_option`), counts as
+    // numbers.
+    match &serde_json::to_value(SweepColumns::of(r)).ok()?[column] {
+        serde_json::Value::String(t) => t.parse().ok(),
+        v => v.as_f64(),
+    }
+}
+
 impl<'a> SweepColumns<'a> {
     fn of(r: &'a SweepRun) -> Self {
         let error = r.error.as_deref().unwrap_or("");

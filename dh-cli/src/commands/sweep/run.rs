@@ -263,7 +263,10 @@ fn metric_value(metric: &str, r: &SweepRun) -> Option<f64> {
         "simulated_s" => r.run.map(|x| x.simulated_s),
         _ => match metric.strip_prefix("valve_switches_") {
             Some(p) => m["valve_switches"][p].as_f64(),
-            None => m[metric].as_f64(),
+            // The energy columns and the others `Metrics` does not name alike.
+            None => m[metric]
+                .as_f64()
+                .or_else(|| super::files::column_value(metric, r)),
         },
     }
     .filter(|x| x.is_finite())
