@@ -384,9 +384,11 @@ impl Resolved {
 
     /// Parses `src` and applies `sets` without building it.
     pub fn unchecked(src: &Source, sets: &[Assignment]) -> anyhow::Result<Self> {
-        let parsed = src.parse()?;
+        let mut parsed = src.parse()?;
         let what = format!("scenario `{}`", src.label);
-        let (mut scenario, document) = apply_sets(&parsed, &what, sets, &[])?;
+        fill_identifier_for(&mut parsed, sets).map_err(|e| dh_error(&what, e))?;
+        let (mut scenario, mut document) = apply_sets(&parsed, &what, sets, &[])?;
+        fill_fault_factors(&mut scenario, &mut document);
         if scenario.name.is_empty() {
             scenario.name = src.default_name.clone();
         }
@@ -431,6 +433,56 @@ impl Resolved {
             Value::Float(f) => Some(*f),
             Value::Integer(i) => Some(*i as f64),
             _ => None,
+        }
+    }
+}
+
+/// Fills in the default identifier (`flow_balance` with its defaults, what an absent
+/// `fault_handling.identifier` means) when one of `sets` sets a key inside it
+/// (`fault_handling.identifier.penalty=10`), so that a single key of it can be set as any
+/// other default can. Nothing changes otherwise.
+fn fill_identifier_for(scenario: &mut Scenario, sets: &[Assignment]) -> dh_core::Result<()> {
+    let inside = sets
+        .iter()
+        .any(|a| a.key.starts_with("fault_handling.identifier."));
+    if inside && scenario.fault_handling.identifier.is_none() {
+        scenario.fault_handling.identifier = Some(
+            scenario
+                .fault_handling
+                .identifier_config()
+                .map_err(|e| e.within("fault_handling"))?,
+        );
+    }
+    Ok(())
+}
+
+/// Fills in the defaulted factor of each `degraded` and `slow` fault (`flow_factor` 0.5,
+/// `delay_factor` 3), in the scenario and its document, so that `dh scenario keys` and
+/// `show --resolved` show every default. The factor is the one the fault had (its
+/// `flow_factor()` / `delay_factor()`), so a run is the same.
+fn fill_fault_factors(scenario: &mut Scenario, document: &mut Value) {
+    let mut filled = false;
+    for f in &mut scenario.faults {
+        match f.kind {
+            dh_core::FaultKind::Degraded if f.flow_factor.is_none() => {
+                f.flow_factor = Some(f.flow_factor());
+                filled = true;
+            }
+            dh_core::FaultKind::Slow if f.delay_factor.is_none() => {
+                f.delay_factor = Some(f.delay_factor());
+                filled = true;
+            }
+            _ => {}
+        }
+    }
+    if !filled {
+        return;
+    }
+    if let Some(Value::Array(entries)) = document.get_mut("faults") {
+        for (entry, f) in entries.iter_mut().zip(&scenario.faults) {
+            if let Ok(v) = Value::try_from(f) {
+                *entry = v;
+            }
         }
     }
 }

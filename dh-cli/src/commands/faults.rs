@@ -224,7 +224,15 @@ fn parse_list<T: PartialEq>(
     choices: &str,
 ) -> anyhow::Result<Vec<T>> {
     let mut out = Vec::new();
-    for part in text.split(',').map(str::trim).filter(|p| !p.is_empty()) {
+    for part in text.split(',').map(str::trim) {
+        if part.is_empty() && !text.trim().is_empty() {
+            return Err(bad(format!(
+                "{flag} {text}: an empty item (two commas, or a comma at an end)"
+            )));
+        }
+        if part.is_empty() {
+            continue;
+        }
         let v = parse(part).map_err(|e| bad(format!("{flag}: {e}")))?;
         if !out.contains(&v) {
             out.push(v);
@@ -570,9 +578,29 @@ impl FaultMap {
                         .iter()
                         .filter(|r| matches!(r.identification_delay_s, Some(Some(_))))
                         .count();
+                    // The right valve reported as another kind (a degraded valve of flow
+                    // factor 0.25 or less is `stuck_closed`, docs/faults.md): not counted as
+                    // identified, but said.
+                    let other_kind = sel
+                        .iter()
+                        .filter(|r| {
+                            r.fault_effective_at_s.is_some()
+                                && !matches!(r.identification_delay_s, Some(Some(_)))
+                                && r.identified.as_ref().is_some_and(|ids| {
+                                    ids.iter().any(|i| {
+                                        Some(&i.path) == r.path.as_ref() && Some(i.valve) == r.valve
+                                    })
+                                })
+                        })
+                        .count();
                     text.push_str(&format!(
                         "; identified {found} of the {effective} that changed the flow"
                     ));
+                    if other_kind > 0 {
+                        text.push_str(&format!(
+                            " (with its kind; {other_kind} more the right valve as another kind)"
+                        ));
+                    }
                 }
                 rows.push((format!("{}, {}", kind.label(), mode.name()), text));
             }
@@ -674,6 +702,13 @@ fn xml_escape(s: &str) -> String {
 
 /// Runs `dh faults`.
 pub fn run(args: FaultsArgs, ui: &Ui) -> anyhow::Result<()> {
+    if let Some(f) = args.overrides.fault.first() {
+        return Err(bad(format!(
+            "--fault {f}: dh faults takes no --fault, it maps every single-valve fault \
+             itself, one per run (choose them with --kind and --at); to run with given \
+             faults, use `dh simulate --fault ...` (or `dh sweep` with --fault)"
+        )));
+    }
     let sets = args.overrides.assignments()?;
     let base = Resolved::load(&args.scenario, &sets)?;
     let plan = FaultsPlan::new(base, &args.kind, &args.handling, args.at)?;
