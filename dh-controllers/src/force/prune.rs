@@ -296,6 +296,12 @@ impl PairPrune {
     ) -> Option<((usize, usize), f64)> {
         let (area_a, area_b) = (sides.area_a, sides.area_b);
         let cost = |sides: &Sides, a: usize, b: usize| exact_cost(sides, x, a, b);
+        // With a `bound` below every pair's cost (a guess), the rows or the columns may
+        // all be dropped; with one some pair costs, never (an optimal pair survives).
+        let none_left = |s: &Self| s.rows.is_empty() || s.cols.is_empty();
+        if none_left(self) {
+            return None;
+        }
         // Their intervals: d = F_ref - p A_A and f = p A_B are monotone in p, also as
         // rounded; y = -d.
         let (sa, sb) = (&self.select_a, &self.select_b);
@@ -343,6 +349,9 @@ impl PairPrune {
             for v in [&mut self.y_lo, &mut self.y_hi, &mut self.row_c] {
                 v.truncate(kept);
             }
+            if none_left(self) {
+                return None;
+            }
         }
         // The columns against the rows left (an optimal pair's row is among them), and
         // the partner of the column of least bound.
@@ -358,6 +367,9 @@ impl PairPrune {
             }
             bound = bound.min(cost(sides, a, b));
             keep_reaching(&mut self.cols, &self.least_b, bound);
+            if none_left(self) {
+                return None;
+            }
         }
 
         // 3. Rows exactly; columns against them.
@@ -374,6 +386,9 @@ impl PairPrune {
             }
             bound = bound.min(cost(sides, a, b));
             keep_reaching(&mut self.cols, &self.least, bound);
+            if none_left(self) {
+                return None;
+            }
         }
         // Columns exactly; rows against them, each with its partner.
         if bounded && !x.predict_subset(sides, Chamber::B, &self.cols) {
@@ -385,6 +400,9 @@ impl PairPrune {
                 bound = bound.min(cost(sides, a, self.cols[self.arg[k]]));
             }
             keep_reaching(&mut self.rows, &self.least, bound);
+            if none_left(self) {
+                return None;
+            }
             self.compact_rows(sides, x);
             if self.refine_cols_against_rows(true, x.weighted_b, bound, area_b) {
                 keep_reaching(&mut self.cols, &self.least, bound);
