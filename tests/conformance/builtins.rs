@@ -129,20 +129,7 @@ proptest! {
     ) {
         let g = geometry();
         let ctx = ctx(&g, &valve);
-        // Every check of `conforms`; `extreme_inputs` only for the N_cand search until the
-        // exhaustive search survives it (`exhaustive_search_survives_extreme_inputs`).
-        each(&force_controllers(), |c| {
-            use testkit::force_controller as fc;
-            fc::commands_valid(c, &ctx, &inputs)?;
-            fc::deterministic(c, &ctx, &inputs)?;
-            fc::clones_independent(c, &ctx, &inputs)?;
-            fc::healthy_conditions_neutral(c, &ctx, &inputs)?;
-            fc::faults_respected(c, &ctx, &inputs)?;
-            if format!("{c:?}").starts_with("NCandSearchConfig") {
-                fc::extreme_inputs(c, &ctx, &inputs)?;
-            }
-            Ok(())
-        })?;
+        each(&force_controllers(), |c| testkit::force_controller::conforms(c, &ctx, &inputs))?;
         each(&force_controllers(), |c| testkit::force_controller::no_allocation(c, &ctx, &inputs))?;
     }
 
@@ -311,12 +298,11 @@ fn built_in_trajectories_friction_and_loads_conform() {
     }
 }
 
-/// The exhaustive search panics in `extreme_inputs` (an index out of bounds in
-/// dh-controllers/src/force/prune.rs, on a force reference of 1e308 after NaN and infinite
-/// inputs; the paper's valve, Heun's estimator, the four inputs drawn here): ignored until
-/// that is fixed, and left out of `force_controllers_conform` meanwhile.
+/// The input sequence on which the exhaustive search once panicked in `extreme_inputs`
+/// (an index out of bounds in dh-controllers/src/force/prune.rs, on a force reference of
+/// 1e308 after NaN and infinite inputs: a guessed bound had emptied the rows or columns;
+/// the paper's valve, Heun's estimator, the four inputs drawn here).
 #[test]
-#[ignore = "the exhaustive search panics on extreme inputs (prune.rs); remove once fixed"]
 fn exhaustive_search_survives_extreme_inputs() {
     let g = geometry();
     let valve = dh::valves::paper_equal_4x16();
