@@ -520,7 +520,8 @@ impl crate::cli::ScenarioArgs {
 /// to a `.toml` or `.json` file; `sets` are `--set` overrides (`KEY=VALUE`, applied in
 /// order). The scenario is validated by building it once. An error is bad input (exit code
 /// 2 in `dh`, see [`crate::error::exit_code`]) with a message that names the file, line and
-/// key, or the override.
+/// key, or the override. Without overrides, name the item type: `load(path, &[] as &[&str])`
+/// (`&[]` alone leaves `S` unknown).
 pub fn load<S: AsRef<str>>(name_or_path: &str, sets: &[S]) -> anyhow::Result<Resolved> {
     Resolved::load(name_or_path, &parse_sets(sets)?)
 }
