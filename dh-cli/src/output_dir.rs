@@ -167,14 +167,7 @@ fn existing(real: &Path, shown: &Path) -> anyhow::Result<Existing> {
     let meta = match fs::symlink_metadata(real) {
         Ok(m) => m,
         Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(Existing::Absent),
-        Err(e) => {
-            return Err(e).with_context(|| {
-                format!(
-                    "cannot use the output directory (--out) `{}`",
-                    shown.display()
-                )
-            })
-        }
+        Err(e) => return Err(e).with_context(|| out_dir_context("cannot use", shown)),
     };
     if !meta.is_dir() {
         return Err(bad(format!(
@@ -183,12 +176,7 @@ fn existing(real: &Path, shown: &Path) -> anyhow::Result<Existing> {
         )));
     }
     let mut empty = true;
-    for entry in fs::read_dir(real).with_context(|| {
-        format!(
-            "cannot read the output directory (--out) `{}`",
-            shown.display()
-        )
-    })? {
+    for entry in fs::read_dir(real).with_context(|| out_dir_context("cannot read", shown))? {
         let entry = entry?;
         if entry.file_name() == MARKER && entry.file_type()?.is_file() {
             return Ok(Existing::Marked);
@@ -207,22 +195,18 @@ fn existing(real: &Path, shown: &Path) -> anyhow::Result<Existing> {
     }
 }
 
+/// `WHAT the output directory (--out) `DIR``, the context of an error about it
+/// (`what`: "cannot use", "of", ...).
+fn out_dir_context(what: &str, dir: &Path) -> String {
+    format!("{what} the output directory (--out) `{}`", dir.display())
+}
+
 /// `dir` made absolute, symbolic links and `..` resolved where it exists, so that the lock
 /// and the temporaries go beside the real directory.
 fn resolve(dir: &Path) -> anyhow::Result<PathBuf> {
-    let abs = std::path::absolute(dir).with_context(|| {
-        format!(
-            "cannot use the output directory (--out) `{}`",
-            dir.display()
-        )
-    })?;
+    let abs = std::path::absolute(dir).with_context(|| out_dir_context("cannot use", dir))?;
     if fs::symlink_metadata(&abs).is_ok() {
-        return fs::canonicalize(&abs).with_context(|| {
-            format!(
-                "cannot use the output directory (--out) `{}`",
-                dir.display()
-            )
-        });
+        return fs::canonicalize(&abs).with_context(|| out_dir_context("cannot use", dir));
     }
     Ok(abs)
 }
@@ -273,9 +257,9 @@ impl Lock {
                 .open(&path)
                 .with_context(|| {
                     format!(
-                        "cannot create the lock file `{}` of the output directory (--out) `{}`",
+                        "cannot create the lock file `{}` {}",
                         path.display(),
-                        shown.display()
+                        out_dir_context("of", shown)
                     )
                 })?;
             if !try_lock(&file).with_context(|| format!("cannot lock `{}`", path.display()))? {
@@ -440,12 +424,8 @@ impl OutputDir {
         let parent = target.parent().unwrap_or(Path::new("/")).to_path_buf();
         existing(&target, dir)?;
         let mut reg = registry();
-        let created = create_parents(&parent).with_context(|| {
-            format!(
-                "cannot create the output directory (--out) `{}`",
-                dir.display()
-            )
-        })?;
+        let created =
+            create_parents(&parent).with_context(|| out_dir_context("cannot create", dir))?;
         reg.created.extend(created.iter().cloned());
         let mut this = Self {
             shown: dir.to_path_buf(),

@@ -8,8 +8,8 @@
 
 use crate::core::faults::{healthy_conditions, ValveConditions};
 use crate::core::{
-    build_tables, ControlContext, FaultKind, ForceController, ForceControllerConfig, Measurements,
-    Path, PerPath, Prediction, Result, ValveCommand, ValveFault,
+    build_tables, ControlContext, DfcuTable, FaultKind, ForceController, ForceControllerConfig,
+    Measurements, Path, PerPath, Prediction, Result, ValveCommand, ValveFault,
 };
 
 use super::stepped::{Stepped, Steps};
@@ -144,6 +144,20 @@ impl Steps<ControlContext<'_>> for dyn ForceControllerConfig + '_ {
     }
 }
 
+/// Which code of `command` is not one of its DFCU's openings, if any.
+fn invalid_code(tables: &PerPath<DfcuTable>, command: &ValveCommand) -> Option<String> {
+    Path::ALL.into_iter().find_map(|path| {
+        let (code, table) = (*command.get(path), tables.get(path));
+        table.index_of(code).is_none().then(|| {
+            format!(
+                "code {code:#b} on path {} is not one of its DFCU's openings {:?}",
+                path.name(),
+                table.codes
+            )
+        })
+    })
+}
+
 /// The message of a caught panic: its `&str` or `String` payload, else a placeholder.
 fn panic_message(payload: &(dyn std::any::Any + Send)) -> &str {
     payload
@@ -264,17 +278,8 @@ impl Run<'_, dyn ForceControllerConfig + '_, ControlContext<'_>, Input> {
                     panic_message(panic.as_ref())
                 ))
             })?;
-            for path in Path::ALL {
-                let code = *command.get(path);
-                let table = tables.get(path);
-                if table.index_of(code).is_none() {
-                    return Err(self.fail(format!(
-                        "with {what}: code {code:#b} on path {} is not one of its DFCU's \
-                         openings {:?}",
-                        path.name(),
-                        table.codes
-                    )));
-                }
+            if let Some(why) = invalid_code(&tables, &command) {
+                return Err(self.fail(format!("with {what}: {why}")));
             }
         }
         Ok(())
@@ -286,17 +291,10 @@ impl Run<'_, dyn ForceControllerConfig + '_, ControlContext<'_>, Input> {
         let mut driven = self.runtime()?;
         for (k, input @ (m, f)) in self.inputs.iter().enumerate() {
             let (command, _) = driven.step(input);
-            for path in crate::core::Path::ALL {
-                let code = *command.get(path);
-                let table = tables.get(path);
-                if table.index_of(code).is_none() {
-                    return Err(self.fail(format!(
-                        "input {k}: code {code:#b} on path {} is not one of its DFCU's \
-                         openings {:?} (measurements {m:?}, force reference {f} N)",
-                        path.name(),
-                        table.codes
-                    )));
-                }
+            if let Some(why) = invalid_code(&tables, &command) {
+                return Err(self.fail(format!(
+                    "input {k}: {why} (measurements {m:?}, force reference {f} N)"
+                )));
             }
         }
         Ok(())

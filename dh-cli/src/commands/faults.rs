@@ -224,14 +224,13 @@ fn parse_list<T: PartialEq>(
     choices: &str,
 ) -> anyhow::Result<Vec<T>> {
     let mut out = Vec::new();
-    for part in text.split(',').map(str::trim) {
-        if part.is_empty() && !text.trim().is_empty() {
+    // An empty text is no items (refused below); an empty item among others is refused.
+    let parts = text.split(',').map(str::trim);
+    for part in parts.filter(|_| !text.trim().is_empty()) {
+        if part.is_empty() {
             return Err(bad(format!(
                 "{flag} {text}: an empty item (two commas, or a comma at an end)"
             )));
-        }
-        if part.is_empty() {
-            continue;
         }
         let v = parse(part).map_err(|e| bad(format!("{flag}: {e}")))?;
         if !out.contains(&v) {

@@ -334,9 +334,7 @@ impl Simulated {
             )
         })
     }
-}
 
-impl Simulated {
     /// A warning when the force controller never opened a valve in the whole run although
     /// the reference asks for motion or force (a reference rate or a force reference other
     /// than 0): no valve switched at any sample and the command kept is all closed. Its

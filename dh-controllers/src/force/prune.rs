@@ -149,12 +149,15 @@ impl PairPrune {
     ///    optimum: the state moves little in a sample). Every pair costs at least
     ///    `c_a + c_b`, so only the rows and columns that reach `U` with the cheapest
     ///    partner take part; where they are few, only they are bounded
-    ///    ([`Estimator::predict_bounds_subset`]). Otherwise bounds on every prediction
-    ///    ([`Estimator::predict_bounds`]; without them, the exact predictions, as intervals
-    ///    of zero width), and where `U` leaves more than a third of the rows and columns,
-    ///    or more than `LOOSE_REACHING`, able to reach it (and at the first step) the best
-    ///    exact pair of the candidates an N_cand search (eq 7, `HEURISTIC_KEEP` per side)
-    ///    keeps. Each only prunes, so the choice is the same; only the work differs.
+    ///    ([`Estimator::predict_bounds_subset`]); where they are many, first the same for
+    ///    a guessed `U`, twice the last step's least cost (its least pair is the optimum
+    ///    if it costs no more than that, else its cost is a tighter `U`). Otherwise bounds
+    ///    on every prediction ([`Estimator::predict_bounds`]; without them, the exact
+    ///    predictions, as intervals of zero width), and where `U` leaves more than a third
+    ///    of the rows and columns, or more than `LOOSE_REACHING`, able to reach it (and at
+    ///    the first step) the best exact pair of the candidates an N_cand search (eq 7,
+    ///    `HEURISTIC_KEEP` per side) keeps. Each only prunes, so the choice is the same;
+    ///    only the work differs.
     /// 2. A lower bound of the least eq 8 of every row over all columns
     ///    ([`least_pair_costs`]), with the partner that gave it; the exact pair of the row
     ///    of least bound may lower `U`, and the rows above `U` are dropped. Then the same for
