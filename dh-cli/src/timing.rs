@@ -123,7 +123,19 @@ impl StepTimes {
             samples: n,
         }
     }
+
+    /// A max step time more than 10 times the 99th percentile and above 1 ms: one outlier,
+    /// which on a shared machine is preemption, not the controller's work.
+    pub fn preempted(&self) -> bool {
+        self.max_us > 10.0 * self.p99_us && self.max_us > 1000.0
+    }
 }
+
+/// Printed after the step times (`dh simulate`, `dh compare`) when a step's max time is far
+/// above its 99th percentile ([`StepTimes::preempted`]).
+pub const PREEMPTED_NOTE: &str = "probably one sample during which the operating system \
+    ran another process (the times are wall-clock), not the controller's work; time on a \
+    quiet machine, or read the median and p99";
 
 /// Calls `inner` around each step and times the step with `timer` inside those calls, so
 /// that `inner`'s own work is not counted.

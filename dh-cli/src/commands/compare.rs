@@ -34,7 +34,7 @@ use crate::scenario::Resolved;
 use crate::ui::{sig, Ui};
 
 use super::simulate::{simulate_built, RunInfo, Simulated};
-pub use crate::timing::{control_samples, StepTimer, StepTimes};
+pub use crate::timing::{control_samples, StepTimer, StepTimes, PREEMPTED_NOTE};
 
 /// One scenario to compare.
 #[derive(Debug, Clone)]
@@ -357,7 +357,7 @@ impl Comparison {
             out.push('\n');
             out.push_str(&line(r.iter().map(String::as_str).collect()));
         }
-        for c in self.variants.iter().filter(|c| preempted(&c.step_times)) {
+        for c in self.variants.iter().filter(|c| c.step_times.preempted()) {
             out.push_str(&format!(
                 "\nnote: {}: max {} us is over 10 x its p99 ({} us) and over 1 ms: {PREEMPTED_NOTE}",
                 c.simulated.resolved.name,
@@ -367,18 +367,6 @@ impl Comparison {
         }
         out
     }
-}
-
-/// Printed under the table, after the variant and its times, when a step's max time is far
-/// above its 99th percentile.
-pub const PREEMPTED_NOTE: &str = "probably one sample during which the operating system \
-    ran another process (the times are wall-clock), not the controller's work; time on a \
-    quiet machine, or read the median and p99";
-
-/// A max step time more than 10 times the 99th percentile and above 1 ms: one outlier,
-/// which on a shared machine is preemption, not the controller's work.
-fn preempted(t: &StepTimes) -> bool {
-    t.max_us > 10.0 * t.p99_us && t.max_us > 1000.0
 }
 
 /// Runs `dh compare`.
@@ -414,6 +402,20 @@ mod tests {
         for needle in ["binary-4x4-ncand", "4.10 ms", "run.sample_time (4.00 ms)"] {
             assert!(w.contains(needle), "{needle} in {w}");
         }
+        assert_eq!(s.preempted_note(), None);
+        // One 8-ms step among 300 of 10 us: dh simulate says what it probably is.
+        let mut ns = vec![10_000u64; 300];
+        ns.push(8_000_000);
+        s.step_times = StepTimes::of(&ns);
+        let n = s.preempted_note().unwrap();
+        for needle in [
+            "binary-4x4-ncand",
+            "(8.00 ms)",
+            "p99 (10.0 us)",
+            PREEMPTED_NOTE,
+        ] {
+            assert!(n.contains(needle), "{needle} in {n}");
+        }
         // Every run is timed: one step per control sample, t = 0 included.
         assert_eq!(c.variants[1].simulated.step_times.samples, 6);
         let summary = serde_json::to_value(c.variants[1].simulated.summary()).unwrap();
@@ -425,12 +427,12 @@ mod tests {
         // 300 steps of 10 us and one of 8 ms (a scheduler slice): p99 stays 10 us.
         let mut ns = vec![10_000u64; 300];
         ns.push(8_000_000);
-        assert!(preempted(&StepTimes::of(&ns)));
+        assert!(StepTimes::of(&ns).preempted());
         // A slow controller whose every step is long is not.
-        assert!(!preempted(&StepTimes::of(&[8_000_000; 300])));
+        assert!(!StepTimes::of(&[8_000_000; 300]).preempted());
         // Nor a max of 500 us, above 10 x p99 but under a millisecond.
         ns[300] = 500_000;
-        assert!(!preempted(&StepTimes::of(&ns)));
+        assert!(!StepTimes::of(&ns).preempted());
     }
 
     #[test]

@@ -335,6 +335,22 @@ impl Simulated {
         })
     }
 
+    /// A note when the longest step is one outlier far above the others
+    /// ([`StepTimes::preempted`]), as `dh compare` prints under its table.
+    pub fn preempted_note(&self) -> Option<String> {
+        let t = &self.step_times;
+        t.preempted().then(|| {
+            format!(
+                "note: {}: the longest controller step ({}) is over 10 x its p99 ({}) and over \
+                 1 ms: {}",
+                self.resolved.what(),
+                duration_text(t.max_us * 1e-6),
+                duration_text(t.p99_us * 1e-6),
+                crate::timing::PREEMPTED_NOTE
+            )
+        })
+    }
+
     /// A warning when the force controller never opened a valve in the whole run although
     /// the reference asks for motion or force (a reference rate or a force reference other
     /// than 0): no valve switched at any sample and the command kept is all closed. Its
@@ -631,9 +647,13 @@ pub fn run(args: SimulateArgs, ui: &Ui) -> anyhow::Result<()> {
     let dir = out.dir().to_path_buf();
     out.commit()?;
     ui.say(done.table());
-    for w in [done.real_time_warning(), done.idle_valves_warning()]
-        .into_iter()
-        .flatten()
+    for w in [
+        done.real_time_warning(),
+        done.preempted_note(),
+        done.idle_valves_warning(),
+    ]
+    .into_iter()
+    .flatten()
     {
         crate::ui::eprint_line(&w);
     }
