@@ -4,7 +4,7 @@
 //! Likewise each variant of `dh compare` and each run of `dh sweep` and `dh faults`.
 
 mod common;
-use common::{in_process as dh, simulate_in_process, write_scenario};
+use common::{in_process as dh, write_scenario};
 
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -28,6 +28,14 @@ impl ForceControllerConfig for Counted {
     }
 }
 
+/// How many times `dh ARGS` (in this process) built the controller; asserts that it
+/// succeeded.
+fn builds(args: &[&str]) -> usize {
+    BUILDS.store(0, Ordering::SeqCst);
+    assert_eq!(dh(args), ExitCode::SUCCESS, "dh {args:?}");
+    BUILDS.load(Ordering::SeqCst)
+}
+
 #[test]
 fn every_command_builds_each_run_once() {
     let mut doc: toml::Table =
@@ -42,101 +50,79 @@ fn every_command_builds_each_run_once() {
     doc.insert("run".into(), run.into());
     let dir = std::env::temp_dir().join(format!("dh-one-build-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
+    // The output directory `name` of a command.
+    let out = |name: &str| dir.join(name).to_str().unwrap().to_owned();
     let file = write_scenario(&dir, "counted", &doc);
-    BUILDS.store(0, Ordering::SeqCst);
     assert_eq!(
-        simulate_in_process(&file, &dir.join("out")),
-        ExitCode::SUCCESS
+        builds(&["simulate", &file, "--no-plots", "--out", &out("out")]),
+        1
     );
-    assert_eq!(BUILDS.load(Ordering::SeqCst), 1);
     // The check alone builds it once too.
-    BUILDS.store(0, Ordering::SeqCst);
-    assert_eq!(dh(&["scenario", "check", &file]), ExitCode::SUCCESS);
-    assert_eq!(BUILDS.load(Ordering::SeqCst), 1);
+    assert_eq!(builds(&["scenario", "check", &file]), 1);
 
     // `dh compare` validates every variant before the first runs, and runs the simulation
     // that validation built: one build a variant (it built each twice).
     let other = write_scenario(&dir, "counted-2", &doc);
-    let out = dir.join("compare");
-    BUILDS.store(0, Ordering::SeqCst);
-    assert_eq!(
-        dh(&[
-            "compare",
-            &file,
-            &other,
-            "--no-plots",
-            "--out",
-            out.to_str().unwrap()
-        ]),
-        ExitCode::SUCCESS
-    );
-    assert_eq!(BUILDS.load(Ordering::SeqCst), 2);
+    let compare = builds(&[
+        "compare",
+        &file,
+        &other,
+        "--no-plots",
+        "--out",
+        &out("compare"),
+    ]);
+    assert_eq!(compare, 2);
 
     // `dh sweep`: the plan's checks (the scenario once, each value of the grid key once at
     // the scenario's other values), then each run once (its validation is its build).
-    let out = dir.join("sweep");
     let sweep = |runs: usize| {
-        BUILDS.store(0, Ordering::SeqCst);
         let values = ["0", "10", "20", "30"][..runs].join(",");
-        assert_eq!(
-            dh(&[
-                "sweep",
-                &file,
-                "--vary",
-                &format!("controller.inner.switch_weight={values}"),
-                "--no-plots",
-                "-j",
-                "1",
-                "--out",
-                out.to_str().unwrap(),
-            ]),
-            ExitCode::SUCCESS
-        );
-        BUILDS.load(Ordering::SeqCst)
+        let vary = format!("controller.inner.switch_weight={values}");
+        builds(&[
+            "sweep",
+            &file,
+            "--vary",
+            &vary,
+            "--no-plots",
+            "-j",
+            "1",
+            "--out",
+            &out("sweep"),
+        ])
     };
     assert_eq!(sweep(2), 1 + 2 + 2);
     assert_eq!(sweep(4), 1 + 4 + 4);
     // Monte Carlo: the scenario once (a random key is checked without a build), then each
     // run once.
-    BUILDS.store(0, Ordering::SeqCst);
-    let mc = dir.join("mc");
-    assert_eq!(
-        dh(&[
-            "sweep",
-            &file,
-            "--vary",
-            "plant.mass=uniform:200:300",
-            "--samples",
-            "3",
-            "--no-plots",
-            "--out",
-            mc.to_str().unwrap(),
-        ]),
-        ExitCode::SUCCESS
-    );
-    assert_eq!(BUILDS.load(Ordering::SeqCst), 1 + 3);
+    let monte_carlo = builds(&[
+        "sweep",
+        &file,
+        "--vary",
+        "plant.mass=uniform:200:300",
+        "--samples",
+        "3",
+        "--no-plots",
+        "--out",
+        &out("mc"),
+    ]);
+    assert_eq!(monte_carlo, 1 + 3);
 
     // `dh faults` builds each run once too; its checks build the scenario once and, per
     // --handling mode, a probe with a fault at 0 s (no run's scenario: the runs' faults
     // begin at --at).
-    BUILDS.store(0, Ordering::SeqCst);
-    let faults = dir.join("faults");
-    assert_eq!(
-        dh(&[
-            "faults",
-            &file,
-            "--kind",
-            "stuck_closed",
-            "--handling",
-            "none",
-            "--at",
-            "0.005",
-            "--out",
-            faults.to_str().unwrap(),
-        ]),
-        ExitCode::SUCCESS
-    );
+    let map = builds(&[
+        "faults",
+        &file,
+        "--kind",
+        "stuck_closed",
+        "--handling",
+        "none",
+        "--at",
+        "0.005",
+        "--out",
+        &out("faults"),
+    ]);
     // The healthy run and one run per valve (4 x 16).
-    assert_eq!(BUILDS.load(Ordering::SeqCst), 1 + 1 + (1 + 4 * 16));
+    assert_eq!(map, 1 + 1 + (1 + 4 * 16));
     std::fs::remove_dir_all(&dir).unwrap();
 }
