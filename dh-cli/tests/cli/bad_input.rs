@@ -287,24 +287,25 @@ fn bad_command_options() {
     d.refuses(&["robust", "--config", "nope.toml"], &["nope.toml"]);
 }
 
+/// An `--out` that cannot be created is an I/O failure (exit 1, as docs/cli.md classes an
+/// output that cannot be written), not a panic, and the message names `--out` (an outside
+/// user found it did not), also under `-q`.
 #[test]
-fn an_unwritable_output_directory_fails_with_exit_code_1() {
+fn an_unwritable_output_directory_fails_with_exit_code_1_naming_out() {
     let d = Dir::new();
-    d.write("file", "not a directory");
-    let out = d.dh(&[
-        "simulate",
-        "-q",
-        "--set",
-        "run.duration=0.01",
-        "--out",
-        "file/sub",
-    ]);
-    assert_eq!(out.status.code(), Some(1));
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        err.contains("file/sub") && !err.contains("panicked"),
-        "{err}"
-    );
+    d.write("afile", "not a directory");
+    for quiet in [&[][..], &["-q"]] {
+        let mut args = vec!["simulate"];
+        args.extend(quiet);
+        args.extend(["--set", "run.duration=0.05", "--out", "afile/sub"]);
+        let out = d.dh(&args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "dh {args:?}: {err}");
+        assert!(
+            err.contains("the output directory (--out) `afile/sub`") && !err.contains("panicked"),
+            "dh {args:?}: {err}"
+        );
+    }
 }
 
 #[test]

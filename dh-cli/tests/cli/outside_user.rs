@@ -84,27 +84,6 @@ fn a_one_point_range_with_two_ends_is_refused() {
     ]);
 }
 
-/// An `--out` that cannot be created is an I/O failure (exit 1, as docs/cli.md classes an
-/// output that cannot be written), and the message names `--out`.
-#[test]
-fn an_out_that_cannot_be_created_names_out() {
-    let d = Dir::new();
-    d.write("afile", "not a directory");
-    let out = d.dh(&[
-        "simulate",
-        "--set",
-        "run.duration=0.05",
-        "--out",
-        "afile/sub",
-    ]);
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(1), "{err}");
-    assert!(
-        err.contains("the output directory (--out) `afile/sub`"),
-        "{err}"
-    );
-}
-
 /// A run in which the force controller never opens a valve, though the reference moves, is
 /// warned of on stderr (it ran with exit 0 and no word); a normal run is not.
 #[test]
