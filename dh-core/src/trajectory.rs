@@ -4,7 +4,7 @@ use std::fmt::Debug;
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::Result;
+use crate::error::{check_finite, check_non_negative, check_positive, Result};
 
 /// A reference value and its first two time derivatives.
 ///
@@ -34,14 +34,6 @@ pub trait Trajectory: dyn_clone::DynClone + Send + Sync + Debug {
 }
 
 dyn_clone::clone_trait_object!(Trajectory);
-
-fn check(name: &str, value: f64, positive: bool) -> Result<()> {
-    if positive {
-        crate::error::check_positive(name, value)
-    } else {
-        crate::error::check_non_negative(name, value)
-    }
-}
 
 /// Quintic point-to-point profile from 0 to 1 over normalised time `tau` in [0, 1]:
 /// returns (s, ds/dtau, d2s/dtau2). Zero velocity and acceleration at both ends.
@@ -113,12 +105,12 @@ impl QuinticSequence {
 #[typetag::serde(name = "quintic_sequence")]
 impl Trajectory for QuinticSequence {
     fn validate(&self) -> Result<()> {
-        crate::error::check_finite("start", self.start)?;
-        crate::error::check_finite("amplitude", self.amplitude)?;
-        check("move_time", self.move_time, true)?;
-        check("hold_start", self.hold_start, false)?;
-        check("hold_between", self.hold_between, false)?;
-        check("hold_end", self.hold_end, false)
+        check_finite("start", self.start)?;
+        check_finite("amplitude", self.amplitude)?;
+        check_positive("move_time", self.move_time)?;
+        check_non_negative("hold_start", self.hold_start)?;
+        check_non_negative("hold_between", self.hold_between)?;
+        check_non_negative("hold_end", self.hold_end)
     }
 
     fn sample(&self, t: f64) -> Reference {
@@ -190,12 +182,12 @@ fn one() -> f64 {
 #[typetag::serde(name = "sine")]
 impl Trajectory for Sine {
     fn validate(&self) -> Result<()> {
-        crate::error::check_finite("amplitude", self.amplitude)?;
-        check("angular_frequency", self.angular_frequency, true)?;
-        crate::error::check_finite("offset", self.offset)?;
-        crate::error::check_finite("phase", self.phase)?;
-        check("start_time", self.start_time, false)?;
-        check("length", self.length, true)
+        check_finite("amplitude", self.amplitude)?;
+        check_positive("angular_frequency", self.angular_frequency)?;
+        check_finite("offset", self.offset)?;
+        check_finite("phase", self.phase)?;
+        check_non_negative("start_time", self.start_time)?;
+        check_positive("length", self.length)
     }
 
     fn sample(&self, t: f64) -> Reference {
@@ -244,10 +236,10 @@ pub struct Step {
 #[typetag::serde(name = "step")]
 impl Trajectory for Step {
     fn validate(&self) -> Result<()> {
-        crate::error::check_finite("initial", self.initial)?;
-        crate::error::check_finite("final_value", self.final_value)?;
-        check("time", self.time, false)?;
-        check("length", self.length, true)
+        check_finite("initial", self.initial)?;
+        check_finite("final_value", self.final_value)?;
+        check_non_negative("time", self.time)?;
+        check_positive("length", self.length)
     }
 
     fn sample(&self, t: f64) -> Reference {
