@@ -36,10 +36,12 @@ fn joules(x: f64) -> String {
 pub fn rows(m: &Metrics) -> Vec<(String, String)> {
     let mut rows = Vec::new();
     if let Some((p, i, n)) = busiest_valve(m) {
-        rows.push((
-            "busiest valve".to_owned(),
-            format!("{n} switches ({} valve {i})", p.name().to_uppercase()),
-        ));
+        let text = if n == 0 {
+            "none (no valve switched)".to_owned()
+        } else {
+            format!("{n} switches ({} valve {i})", p.name().to_uppercase())
+        };
+        rows.push(("busiest valve".to_owned(), text));
     }
     rows.push((
         "max valve switching frequency".to_owned(),

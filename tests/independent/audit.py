@@ -165,7 +165,7 @@ def flat_metric(m, col):
     if col == "throttling_loss_j":
         t = e.get("throttling_loss_j")
         return None if t is None else sum(t[p] for p in PATHS)
-    if col in ("supply_j", "mechanical_work_j", "stored_change_j", "efficiency"):
+    if col.endswith("_j") or col == "efficiency":
         return e.get(col)
     return m[col]
 
@@ -461,8 +461,10 @@ SWEEP_COLS = ["max_position_error_m", "rms_position_error_m", "peak_velocity_m_p
               "reference_peak_velocity_m_per_s", "performance_index_s",
               "performance_index_simulated_peak_s", "max_force_error_n", "valve_switches",
               "valve_switches_pa", "valve_switches_at", "valve_switches_pb", "valve_switches_bt",
-              "max_valve_switching_frequency_hz", "supply_j", "throttling_loss_j",
-              "mechanical_work_j", "stored_change_j", "efficiency", "simulated_s", "wall_s",
+              "max_valve_switching_frequency_hz", "min_valve_switch_interval_s", "supply_j",
+              "returned_to_tank_j", "throttling_loss_j", "mechanical_work_j",
+              "mechanical_work_out_j", "friction_loss_j", "load_work_j", "stored_change_j",
+              "cavitation_floor_j", "balance_residual_j", "efficiency", "simulated_s", "wall_s",
               "error"]
 
 

@@ -18,7 +18,7 @@ use crate::plot::{
 use crate::ui::{count, counted, sig};
 
 /// The metrics a sweep can plot (`--metric`): every numeric column of `sweep.csv`.
-pub const METRICS: [&str; 20] = [
+pub const METRICS: [&str; 27] = [
     "max_position_error_m",
     "rms_position_error_m",
     "peak_velocity_m_per_s",
@@ -32,10 +32,17 @@ pub const METRICS: [&str; 20] = [
     "valve_switches_pb",
     "valve_switches_bt",
     "max_valve_switching_frequency_hz",
+    "min_valve_switch_interval_s",
     "supply_j",
+    "returned_to_tank_j",
     "throttling_loss_j",
     "mechanical_work_j",
+    "mechanical_work_out_j",
+    "friction_loss_j",
+    "load_work_j",
     "stored_change_j",
+    "cavitation_floor_j",
+    "balance_residual_j",
     "efficiency",
     "simulated_s",
     "wall_s",

@@ -101,7 +101,11 @@ fn a_controller_that_never_opens_a_valve_is_warned_of() {
             "out",
         ]);
         assert_eq!(out.status.code(), Some(0));
-        String::from_utf8_lossy(&out.stderr).contains("never opened a valve")
+        let warned = String::from_utf8_lossy(&out.stderr).contains("never opened a valve");
+        // The table then has no busiest valve to name (it said "0 switches (PA valve 0)").
+        let none = String::from_utf8_lossy(&out.stdout).contains("none (no valve switched)");
+        assert_eq!(warned, none);
+        warned
     };
     assert!(warned("controller.switch_weight=1e308"));
     assert!(warned("controller.bulk_modulus_estimate=1"));

@@ -72,13 +72,27 @@ struct SweepColumns<'a> {
     #[serde(serialize_with = "number::serialize_option")]
     max_valve_switching_frequency_hz: Option<f64>,
     #[serde(serialize_with = "number::serialize_option")]
+    min_valve_switch_interval_s: Option<f64>,
+    #[serde(serialize_with = "number::serialize_option")]
     supply_j: Option<f64>,
+    #[serde(serialize_with = "number::serialize_option")]
+    returned_to_tank_j: Option<f64>,
     #[serde(serialize_with = "number::serialize_option")]
     throttling_loss_j: Option<f64>,
     #[serde(serialize_with = "number::serialize_option")]
     mechanical_work_j: Option<f64>,
     #[serde(serialize_with = "number::serialize_option")]
+    mechanical_work_out_j: Option<f64>,
+    #[serde(serialize_with = "number::serialize_option")]
+    friction_loss_j: Option<f64>,
+    #[serde(serialize_with = "number::serialize_option")]
+    load_work_j: Option<f64>,
+    #[serde(serialize_with = "number::serialize_option")]
     stored_change_j: Option<f64>,
+    #[serde(serialize_with = "number::serialize_option")]
+    cavitation_floor_j: Option<f64>,
+    #[serde(serialize_with = "number::serialize_option")]
+    balance_residual_j: Option<f64>,
     #[serde(serialize_with = "number::serialize_option")]
     efficiency: Option<f64>,
     #[serde(serialize_with = "number::serialize_option")]
@@ -124,13 +138,20 @@ impl<'a> SweepColumns<'a> {
             valve_switches_pb: Some(w.pb),
             valve_switches_bt: Some(w.bt),
             max_valve_switching_frequency_hz: Some(m.max_valve_switching_frequency_hz),
+            min_valve_switch_interval_s: m.min_valve_switch_interval_s,
             supply_j: e.map(|e| e.supply_j),
+            returned_to_tank_j: e.map(|e| e.returned_to_tank_j),
             throttling_loss_j: e.map(|e| {
                 let t = &e.throttling_loss_j;
                 t.pa + t.at + t.pb + t.bt
             }),
             mechanical_work_j: e.map(|e| e.mechanical_work_j),
+            mechanical_work_out_j: e.map(|e| e.mechanical_work_out_j),
+            friction_loss_j: e.map(|e| e.friction_loss_j),
+            load_work_j: e.map(|e| e.load_work_j),
             stored_change_j: e.map(|e| e.stored_change_j),
+            cavitation_floor_j: e.map(|e| e.cavitation_floor_j),
+            balance_residual_j: e.map(|e| e.balance_residual_j),
             efficiency: e.and_then(|e| e.efficiency),
             simulated_s: Some(run.simulated_s),
             wall_s: Some(run.wall_s),
@@ -271,6 +292,18 @@ mod tests {
     use dh_core::Metrics;
 
     #[test]
+    fn every_numeric_column_is_a_metric_to_plot() {
+        let text = String::from_utf8(sweep_csv(&[], &[], &[]).unwrap()).unwrap();
+        let header: Vec<&str> = text.trim_end().split(',').collect();
+        assert_eq!(header.first(), Some(&"run"));
+        assert_eq!(header.last(), Some(&"error"));
+        assert_eq!(
+            header[1..header.len() - 1],
+            crate::commands::sweep_plot::METRICS
+        );
+    }
+
+    #[test]
     fn failed_runs_keep_every_column() {
         let vary = [Vary::parse("plant.mass=1,2").unwrap()];
         let mut ok = SweepRun {
@@ -305,15 +338,17 @@ mod tests {
              reference_peak_velocity_m_per_s,performance_index_s,\
              performance_index_simulated_peak_s,max_force_error_n,valve_switches,\
              valve_switches_pa,valve_switches_at,valve_switches_pb,valve_switches_bt,\
-             max_valve_switching_frequency_hz,supply_j,throttling_loss_j,mechanical_work_j,\
-             stored_change_j,efficiency,simulated_s,wall_s,error"
+             max_valve_switching_frequency_hz,min_valve_switch_interval_s,supply_j,\
+             returned_to_tank_j,throttling_loss_j,mechanical_work_j,mechanical_work_out_j,\
+             friction_loss_j,load_work_j,stored_change_j,cavitation_floor_j,balance_residual_j,\
+             efficiency,simulated_s,wall_s,error"
         );
         assert!(lines[1].starts_with("0,1,0.5,"), "{}", lines[1]);
         assert!(lines[1].ends_with(",16,1.2e9,"), "{}", lines[1]);
         // The error stays in the error column: as many fields as the header.
         assert_eq!(
             lines[2],
-            "1,2,,,,,,,,,,,,,,,,,,,,,\"it failed, \"\"badly\"\"\""
+            "1,2,,,,,,,,,,,,,,,,,,,,,,,,,,,,\"it failed, \"\"badly\"\"\""
         );
         let mut r = csv::Reader::from_reader(text.as_bytes());
         let n = r.headers().unwrap().len();
