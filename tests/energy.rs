@@ -192,6 +192,12 @@ fn the_energy_balance_closes_on_tracking_runs() {
             1e-6,
             "mechanical side",
         );
+        // The plant's own kinetic terms (it starts at rest, no stop is reached) and what the
+        // mechanical side leaves: the integration's error, small but not zero.
+        close(e.kinetic_change_j, kinetic, 1e-12, "kinetic change");
+        assert_eq!(e.end_stop_loss_j, 0.0);
+        assert!(e.mechanical_residual_j.abs() < 1e-9 * e.mechanical_work_j.abs());
+        assert!(e.mechanical_residual_j != 0.0);
         assert!(e.mechanical_work_out_j >= e.mechanical_work_j);
         let eff = e.efficiency.unwrap();
         close(
@@ -251,6 +257,14 @@ fn the_balance_closes_at_an_end_stop() {
     let scale = e.supply + e.mechanical_work.abs();
     assert!(e.supply > 0.0 && e.mechanical_work < 0.0, "{e:?}");
     assert!(e.balance_residual().abs() < 1e-9 * scale, "{e:?}");
+    // The impact takes the kinetic energy left at the stop: with it the mechanical side
+    // closes to the integration's error of the step that reaches the stop; without it, not.
+    let initial = 0.5 * 250.0 * 0.3 * 0.3;
+    assert!(e.end_stop_loss > 0.0 && e.end_stop_loss < initial, "{e:?}");
+    assert_eq!(e.kinetic_change, -initial);
+    let moved = e.friction_loss.abs() + e.end_stop_loss + initial;
+    assert!(e.mechanical_residual().abs() < 0.05 * moved, "{e:?}");
+    assert!((e.mechanical_residual() + e.end_stop_loss).abs() > 0.5 * e.end_stop_loss);
 }
 
 /// The switch weight in closed loop: 0 is the paper's controller bit for bit; a weight of

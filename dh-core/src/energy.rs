@@ -18,7 +18,7 @@
 //! chamber (a fixed mass of oil whose volume the piston changes) it is exactly the change
 //! of that oil's compression energy. Friction and the load are not in the balance: they
 //! act on the mechanical side, where the mechanical work goes (into friction, the load,
-//! kinetic energy and end-stop impacts). A plant that holds a chamber at a cavitation
+//! kinetic energy and end-stop impacts: [`EnergyIntegrals::mechanical_residual`]). A plant that holds a chamber at a cavitation
 //! floor breaks the chamber equation there; the energy that passes the chamber without
 //! being stored is its own term, [`EnergyIntegrals::cavitation_floor`].
 //! See `docs/model.md` (section "Energy").
@@ -61,6 +61,16 @@ pub struct EnergyIntegrals {
     /// `integral F_load v dt`: the work done against the external load (mechanical side,
     /// not in the balance).
     pub load_work: f64,
+    /// `m (v_end^2 - v_0^2) / 2`: the change of the moving mass's kinetic energy since the
+    /// plant was built (mechanical side). 0 for a plant that does not report it.
+    pub kinetic_change: f64,
+    /// `sum m v^2 / 2` of the velocity an end stop zeroed at each impact: the kinetic energy
+    /// the impacts dissipate (mechanical side). 0 for a plant that does not report it.
+    pub end_stop_loss: f64,
+    /// `sum m v^2 / 2` of the velocity at the start of each step in which friction holds
+    /// the piston (the kinetic energy friction takes when it stops it, which `friction_loss`
+    /// does not integrate). 0 for a plant that does not report it.
+    pub friction_hold_loss: f64,
 }
 
 impl EnergyIntegrals {
@@ -68,6 +78,20 @@ impl EnergyIntegrals {
     pub fn total_throttling_loss(&self) -> f64 {
         let t = &self.throttling_loss;
         t.pa + t.at + t.pb + t.bt
+    }
+
+    /// `mechanical_work - (friction + friction hold + load + kinetic change + end stops)`
+    /// (J): the mechanical side's balance. Unlike [`balance_residual`](Self::balance_residual)
+    /// it is not zero by construction: the kinetic terms are functions of the state, the
+    /// works quadratures along the steps, so it measures the integration's error (for a
+    /// plant that reports its kinetic terms).
+    pub fn mechanical_residual(&self) -> f64 {
+        self.mechanical_work
+            - (self.friction_loss
+                + self.friction_hold_loss
+                + self.load_work
+                + self.kinetic_change
+                + self.end_stop_loss)
     }
 
     /// `supply - returned_to_tank - (throttling + mechanical + stored + cavitation floor)`
@@ -104,6 +128,17 @@ pub struct EnergyMetrics {
     pub friction_loss_j: f64,
     /// Work done against the external load (J, mechanical side).
     pub load_work_j: f64,
+    /// Change of the moving mass's kinetic energy, `m (v_end^2 - v_0^2) / 2` (J, mechanical
+    /// side).
+    pub kinetic_change_j: f64,
+    /// Kinetic energy the end stops' impacts dissipate (J, mechanical side).
+    pub end_stop_loss_j: f64,
+    /// Kinetic energy friction takes when it holds the piston (J, mechanical side).
+    pub friction_hold_loss_j: f64,
+    /// `mechanical_work - (friction + friction hold + load + kinetic change + end stops)`
+    /// (J): the mechanical side's balance, which measures the integration's error (not
+    /// zero by construction, unlike `balance_residual_j`).
+    pub mechanical_residual_j: f64,
     /// `supply - returned_to_tank - (throttling + mechanical + stored + cavitation floor)`
     /// (J): how far the balance is from closing.
     pub balance_residual_j: f64,
@@ -130,6 +165,10 @@ impl EnergyMetrics {
             cavitation_floor_j: e.cavitation_floor,
             friction_loss_j: e.friction_loss,
             load_work_j: e.load_work,
+            kinetic_change_j: e.kinetic_change,
+            end_stop_loss_j: e.end_stop_loss,
+            friction_hold_loss_j: e.friction_hold_loss,
+            mechanical_residual_j: e.mechanical_residual(),
             balance_residual_j: residual,
             balance_residual_relative: positive.then(|| residual / e.supply),
             efficiency: positive.then(|| e.mechanical_work_out / e.supply),
@@ -158,8 +197,12 @@ mod tests {
             cavitation_floor: 0.5,
             friction_loss: 20.0,
             load_work: 0.0,
+            kinetic_change: 2.0,
+            end_stop_loss: 1.5,
+            friction_hold_loss: 0.25,
         };
         assert_eq!(e.total_throttling_loss(), 65.0);
+        assert_eq!(e.mechanical_residual(), 1.25);
         assert!((e.balance_residual() - 0.5).abs() < 1e-12);
         let m = EnergyMetrics::of(&e);
         assert_eq!(m.efficiency, Some(0.4));

@@ -292,6 +292,15 @@ def audit_simulate(a):
         ke = 0.5 * mass * (v[-1] ** 2 - v[0] ** 2)
         a.close(f"{scen} mechanical_work_j = friction + load + kinetic change",
                 e["mechanical_work_j"], e["friction_loss_j"] + e["load_work_j"] + ke, 1e-6)
+        # docs/model.md section 9: the kinetic terms and the mechanical residual
+        a.close(f"{scen} kinetic_change_j = m (v_end^2 - v_0^2) / 2 of the trace",
+                e["kinetic_change_j"], ke, 1e-9 if abs(ke) > 1e-9 else 1.0)
+        a.eq(f"{scen} end_stop_loss_j (no end stop here)", e["end_stop_loss_j"], 0.0)
+        a.close(f"{scen} mechanical_residual_j = what the mechanical side leaves",
+                e["mechanical_residual_j"],
+                e["mechanical_work_j"] - (e["friction_loss_j"] + e["friction_hold_loss_j"]
+                                          + e["load_work_j"] + e["kinetic_change_j"]
+                                          + e["end_stop_loss_j"]), 1e-9)
         # the stored change against the state function sum V p^2 / (2 B) of the end states
         # (model.md section 9: they differ by integral p^2 dV / (2 B), 1e-4 of the supply)
         geo = {k: float(re.search(rf"(?m)^{k} = (\S+)", sc).group(1))
@@ -463,7 +472,8 @@ SWEEP_COLS = ["max_position_error_m", "rms_position_error_m", "peak_velocity_m_p
               "valve_switches_pa", "valve_switches_at", "valve_switches_pb", "valve_switches_bt",
               "max_valve_switching_frequency_hz", "min_valve_switch_interval_s", "supply_j",
               "returned_to_tank_j", "throttling_loss_j", "mechanical_work_j",
-              "mechanical_work_out_j", "friction_loss_j", "load_work_j", "stored_change_j",
+              "mechanical_work_out_j", "friction_loss_j", "load_work_j", "kinetic_change_j",
+              "end_stop_loss_j", "friction_hold_loss_j", "mechanical_residual_j", "stored_change_j",
               "cavitation_floor_j", "balance_residual_j", "efficiency", "simulated_s", "wall_s",
               "error"]
 

@@ -647,15 +647,15 @@ pub fn run(args: SimulateArgs, ui: &Ui) -> anyhow::Result<()> {
     let dir = out.dir().to_path_buf();
     out.commit()?;
     ui.say(done.table());
-    for w in [
-        done.real_time_warning(),
-        done.preempted_note(),
-        done.idle_valves_warning(),
-    ]
-    .into_iter()
-    .flatten()
+    for w in [done.real_time_warning(), done.idle_valves_warning()]
+        .into_iter()
+        .flatten()
     {
         crate::ui::eprint_line(&w);
+    }
+    // A note, not a warning: quiet mode leaves it out.
+    if let Some(n) = done.preempted_note().filter(|_| !ui.quiet) {
+        crate::ui::eprint_line(&n);
     }
     // trace.csv is in place already.
     ui.say(format!(

@@ -18,7 +18,7 @@ use crate::plot::{
 use crate::ui::{count, counted, sig};
 
 /// The metrics a sweep can plot (`--metric`): every numeric column of `sweep.csv`.
-pub const METRICS: [&str; 27] = [
+pub const METRICS: [&str; 31] = [
     "max_position_error_m",
     "rms_position_error_m",
     "peak_velocity_m_per_s",
@@ -40,6 +40,10 @@ pub const METRICS: [&str; 27] = [
     "mechanical_work_out_j",
     "friction_loss_j",
     "load_work_j",
+    "kinetic_change_j",
+    "end_stop_loss_j",
+    "friction_hold_loss_j",
+    "mechanical_residual_j",
     "stored_change_j",
     "cavitation_floor_j",
     "balance_residual_j",

@@ -146,7 +146,7 @@ const METRIC_KEYS: [&str; 12] = [
     "energy",
 ];
 
-const ENERGY_KEYS: [&str; 12] = [
+const ENERGY_KEYS: [&str; 16] = [
     "supply_j",
     "returned_to_tank_j",
     "throttling_loss_j",
@@ -156,6 +156,10 @@ const ENERGY_KEYS: [&str; 12] = [
     "cavitation_floor_j",
     "friction_loss_j",
     "load_work_j",
+    "kinetic_change_j",
+    "end_stop_loss_j",
+    "friction_hold_loss_j",
+    "mechanical_residual_j",
     "balance_residual_j",
     "balance_residual_relative",
     "efficiency",

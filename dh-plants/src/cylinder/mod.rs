@@ -352,6 +352,10 @@ impl CylinderConfig {
             steps: 0,
             energy: Powers::zeros(),
             sticks: 0,
+            half_mass: 0.5 * self.mass,
+            initial_velocity: state[VELOCITY],
+            end_stop_loss: 0.0,
+            friction_hold_loss: 0.0,
         })
     }
 }

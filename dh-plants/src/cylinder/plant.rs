@@ -34,6 +34,14 @@ pub struct Cylinder {
     /// Steps in which friction would have reversed or sped up the piston, so that it was
     /// held instead (see the module doc, "Friction").
     pub(super) sticks: u64,
+    /// Half the moving mass (kg), for the kinetic terms of the energy account.
+    pub(super) half_mass: f64,
+    /// The velocity the plant was built with (after the end stops), m/s.
+    pub(super) initial_velocity: f64,
+    /// [`EnergyIntegrals::end_stop_loss`] so far (J).
+    pub(super) end_stop_loss: f64,
+    /// [`EnergyIntegrals::friction_hold_loss`] so far (J).
+    pub(super) friction_hold_loss: f64,
 }
 
 impl Cylinder {
@@ -107,6 +115,11 @@ impl Cylinder {
             cavitation_floor: e[CAVITATION],
             friction_loss: e[FRICTION],
             load_work: e[LOAD],
+            kinetic_change: self.half_mass
+                * (self.state[VELOCITY] * self.state[VELOCITY]
+                    - self.initial_velocity * self.initial_velocity),
+            end_stop_loss: self.end_stop_loss,
+            friction_hold_loss: self.friction_hold_loss,
         }
     }
 }
@@ -227,6 +240,7 @@ impl Cylinder {
                     let mut held = m;
                     held.blocked = true;
                     let mut start = self.state;
+                    self.friction_hold_loss += self.half_mass * (start[VELOCITY] * start[VELOCITY]);
                     start[VELOCITY] = 0.0;
                     // The step's energy account is the held step's.
                     y = Stages::<FAST, _>::step(
@@ -245,7 +259,12 @@ impl Cylinder {
                     self.time = t0;
                     return Err(e);
                 }
+                let v = y[VELOCITY];
                 m.constrain(&mut y, x_blocked);
+                if y[VELOCITY] != v {
+                    // An end stop zeroed the velocity into it (a blocked piston has none).
+                    self.end_stop_loss += self.half_mass * (v * v);
+                }
                 self.state = y;
                 // The same quadrature as the state's: (k1 + 2 k2 + 2 k3 + k4) h / 6.
                 self.energy += powers * (h / 6.0);

@@ -88,6 +88,14 @@ struct SweepColumns<'a> {
     #[serde(serialize_with = "number::serialize_option")]
     load_work_j: Option<f64>,
     #[serde(serialize_with = "number::serialize_option")]
+    kinetic_change_j: Option<f64>,
+    #[serde(serialize_with = "number::serialize_option")]
+    end_stop_loss_j: Option<f64>,
+    #[serde(serialize_with = "number::serialize_option")]
+    friction_hold_loss_j: Option<f64>,
+    #[serde(serialize_with = "number::serialize_option")]
+    mechanical_residual_j: Option<f64>,
+    #[serde(serialize_with = "number::serialize_option")]
     stored_change_j: Option<f64>,
     #[serde(serialize_with = "number::serialize_option")]
     cavitation_floor_j: Option<f64>,
@@ -149,6 +157,10 @@ impl<'a> SweepColumns<'a> {
             mechanical_work_out_j: e.map(|e| e.mechanical_work_out_j),
             friction_loss_j: e.map(|e| e.friction_loss_j),
             load_work_j: e.map(|e| e.load_work_j),
+            kinetic_change_j: e.map(|e| e.kinetic_change_j),
+            end_stop_loss_j: e.map(|e| e.end_stop_loss_j),
+            friction_hold_loss_j: e.map(|e| e.friction_hold_loss_j),
+            mechanical_residual_j: e.map(|e| e.mechanical_residual_j),
             stored_change_j: e.map(|e| e.stored_change_j),
             cavitation_floor_j: e.map(|e| e.cavitation_floor_j),
             balance_residual_j: e.map(|e| e.balance_residual_j),
@@ -340,7 +352,8 @@ mod tests {
              valve_switches_pa,valve_switches_at,valve_switches_pb,valve_switches_bt,\
              max_valve_switching_frequency_hz,min_valve_switch_interval_s,supply_j,\
              returned_to_tank_j,throttling_loss_j,mechanical_work_j,mechanical_work_out_j,\
-             friction_loss_j,load_work_j,stored_change_j,cavitation_floor_j,balance_residual_j,\
+             friction_loss_j,load_work_j,kinetic_change_j,end_stop_loss_j,friction_hold_loss_j,\
+             mechanical_residual_j,stored_change_j,cavitation_floor_j,balance_residual_j,\
              efficiency,simulated_s,wall_s,error"
         );
         assert!(lines[1].starts_with("0,1,0.5,"), "{}", lines[1]);
@@ -348,7 +361,7 @@ mod tests {
         // The error stays in the error column: as many fields as the header.
         assert_eq!(
             lines[2],
-            "1,2,,,,,,,,,,,,,,,,,,,,,,,,,,,,\"it failed, \"\"badly\"\"\""
+            "1,2,,,,,,,,,,,,,,,,,,,,,,,,,,,,,,,,\"it failed, \"\"badly\"\"\""
         );
         let mut r = csv::Reader::from_reader(text.as_bytes());
         let n = r.headers().unwrap().len();
