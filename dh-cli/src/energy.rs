@@ -10,6 +10,40 @@ use crate::plot::{
 };
 use crate::ui::sig;
 
+/// The dotted names (`energy.stored_change_j`, ...) of the metrics of `m` that are not
+/// finite, which the JSON files write as `null`: overflows of inputs at the edge of f64
+/// (e.g. `plant.bulk_modulus=5e-324`), where a metric that normally has a value would
+/// otherwise be `null` without a word.
+pub fn non_finite_metrics(m: &Metrics) -> Vec<String> {
+    fn walk(prefix: &str, v: &toml::Value, out: &mut Vec<String>) {
+        match v {
+            toml::Value::Float(x) if !x.is_finite() => out.push(prefix.to_owned()),
+            toml::Value::Table(t) => {
+                for (k, v) in t {
+                    let key = if prefix.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{prefix}.{k}")
+                    };
+                    walk(&key, v, out);
+                }
+            }
+            toml::Value::Array(a) => {
+                for (i, v) in a.iter().enumerate() {
+                    walk(&format!("{prefix}[{i}]"), v, out);
+                }
+            }
+            _ => {}
+        }
+    }
+    // TOML keeps NaN and infinities (JSON has no word for them); a `None` is left out.
+    let mut out = Vec::new();
+    if let Ok(v) = toml::Value::try_from(m) {
+        walk("", &v, &mut out);
+    }
+    out
+}
+
 /// The busiest valve: (path, valve index, its switchings), the first on ties; `None`
 /// without per-valve counts.
 pub fn busiest_valve(m: &Metrics) -> Option<(Path, usize, u64)> {
@@ -244,4 +278,37 @@ pub fn sweep_tradeoff(
         "no run has a max position error",
     );
     tradeoff_figure(name, first, &keys, &points, &missing)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use dh_core::EnergyMetrics;
+
+    #[test]
+    fn non_finite_metrics_are_named() {
+        let mut m = Metrics {
+            max_position_error_m: Some(1e-3),
+            rms_position_error_m: None,
+            peak_velocity_m_per_s: 0.2,
+            reference_peak_velocity_m_per_s: None,
+            performance_index_s: None,
+            performance_index_simulated_peak_s: None,
+            max_force_error_n: 0.0,
+            valve_switches: Default::default(),
+            valve_switches_per_valve: Default::default(),
+            max_valve_switching_frequency_hz: 0.0,
+            min_valve_switch_interval_s: None,
+            energy: None,
+        };
+        assert!(non_finite_metrics(&m).is_empty());
+        m.max_force_error_n = f64::INFINITY;
+        let mut e = EnergyMetrics::of(&Default::default());
+        e.stored_change_j = f64::NAN;
+        m.energy = Some(e);
+        assert_eq!(
+            non_finite_metrics(&m),
+            ["max_force_error_n", "energy.stored_change_j"]
+        );
+    }
 }

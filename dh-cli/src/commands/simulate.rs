@@ -351,6 +351,24 @@ impl Simulated {
         })
     }
 
+    /// A warning naming the metrics that are not finite (written as `null`), see
+    /// [`crate::energy::non_finite_metrics`].
+    pub fn non_finite_warning(&self) -> Option<String> {
+        let names = crate::energy::non_finite_metrics(&self.result.metrics);
+        (!names.is_empty()).then(|| {
+            format!(
+                "warning: {}: {} not finite (an overflow: inputs at the edge of the floating-point \
+                 range?) and written as null",
+                self.resolved.what(),
+                if names.len() == 1 {
+                    format!("metric {} is", names[0])
+                } else {
+                    format!("metrics {} are", names.join(", "))
+                }
+            )
+        })
+    }
+
     /// A warning when the force controller never opened a valve in the whole run although
     /// the reference asks for motion or force (a reference rate or a force reference other
     /// than 0): no valve switched at any sample and the command kept is all closed. Its
@@ -647,9 +665,13 @@ pub fn run(args: SimulateArgs, ui: &Ui) -> anyhow::Result<()> {
     let dir = out.dir().to_path_buf();
     out.commit()?;
     ui.say(done.table());
-    for w in [done.real_time_warning(), done.idle_valves_warning()]
-        .into_iter()
-        .flatten()
+    for w in [
+        done.real_time_warning(),
+        done.idle_valves_warning(),
+        done.non_finite_warning(),
+    ]
+    .into_iter()
+    .flatten()
     {
         crate::ui::eprint_line(&w);
     }

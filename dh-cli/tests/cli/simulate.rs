@@ -200,3 +200,26 @@ fn the_switch_weight_is_a_controller_key() {
     let doc: toml::Table = toml::from_str(&toml_text).unwrap();
     assert_eq!(doc["controller"]["switch_weight"].as_float(), Some(20.0));
 }
+
+/// A metric that overflows at an input on the edge of f64 is written as null, as every
+/// non-finite number; the run says which (it was null without a word).
+#[test]
+fn non_finite_metrics_are_warned_of() {
+    let d = Dir::new();
+    let out = d.dh(&words(
+        "simulate --set plant.bulk_modulus=5e-324 --set run.duration=0.05 --no-plots --out o",
+    ));
+    assert_eq!(out.status.code(), Some(0));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("energy.stored_change_j") && err.contains("written as null"),
+        "{err}"
+    );
+    let s = d.json("o/summary.json");
+    assert!(s["metrics"]["energy"]["stored_change_j"].is_null());
+    // A normal run says nothing of the kind.
+    let out = d.dh(&words(
+        "simulate --set run.duration=0.05 --no-plots --out o",
+    ));
+    assert!(!String::from_utf8_lossy(&out.stderr).contains("not finite"));
+}
