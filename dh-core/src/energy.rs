@@ -105,13 +105,20 @@ pub struct EnergyMetrics {
     /// Work done against the external load (J, mechanical side).
     pub load_work_j: f64,
     /// `supply - returned_to_tank - (throttling + mechanical + stored + cavitation floor)`
-    /// (J): how far the balance is from closing.
+    /// (J): how far the balance is from closing. Zero to rounding by construction (every
+    /// term is integrated from the same stage values), so it checks that each term is the
+    /// one the equations define, not the accuracy of the integration (docs/model.md,
+    /// section 9).
     pub balance_residual_j: f64,
-    /// `balance_residual_j / supply_j`; `None` when nothing was drawn from the supply.
+    /// `balance_residual_j / supply_j`; `None` when `supply_j` is not positive (nothing
+    /// drawn, or more oil pushed back into the supply than drawn), as `efficiency`.
     pub balance_residual_relative: Option<f64>,
     /// `mechanical_work_out_j / supply_j`: the share of the supply energy delivered to the
     /// piston. Negative mechanical work (the piston pumping oil back) is not credited: it
     /// is not recovered but throttled or stored. `None` when `supply_j` is not positive.
+    /// Not a measure of good control: work the oil puts into the mass and takes back when
+    /// it brakes it counts as delivered, so poorer tracking can raise it (docs/model.md,
+    /// section 9).
     pub efficiency: Option<f64>,
 }
 
