@@ -511,7 +511,11 @@ impl Reproduction {
                        (per valve as the valve description lists them), the energy account \
                        integrated at the plant's RK4 rate (docs/model.md, section 9). \
                        The balance supply - returned to tank = throttling + mechanical work \
-                       + stored change closes to the residual shown."
+                       + stored change + cavitation floor leaves the residual shown, zero to \
+                       rounding by construction: it checks that every term is the one the \
+                       equations define, not the integration's accuracy (for that, the \
+                       mechanical side's residual in summary.json, and the state-function \
+                       residual of docs/model.md, section 9)."
                     .to_owned(),
                 head: vec!["quantity".into(), "250 kg".into(), "500 kg".into()],
                 rows: crate::energy::side_by_side(&[
