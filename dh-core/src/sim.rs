@@ -577,15 +577,17 @@ impl Simulation {
             let reference = self.trajectory.sample(t);
             check_reference(&reference, t)?;
             if i % self.control_every == 0 {
-                force_reference = match self.outer_loop.as_mut() {
-                    Some(o) => o.force_reference(&meas, &reference),
-                    None => reference.value,
+                let (value, state) = match self.outer_loop.as_mut() {
+                    Some(o) => (
+                        o.force_reference(&meas, &reference),
+                        "force reference from the outer loop (outer_loop: do its gains times \
+                         the tracking error overflow?)",
+                    ),
+                    None => (reference.value, "force reference from the trajectory"),
                 };
+                force_reference = value;
                 if !force_reference.is_finite() {
-                    return Err(DhError::NonFiniteState {
-                        time: t,
-                        state: "force reference",
-                    });
+                    return Err(DhError::NonFiniteState { time: t, state });
                 }
                 observer.before_step(&meas, force_reference);
                 self.controller.step(&meas, force_reference, &mut command);
