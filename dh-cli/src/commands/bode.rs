@@ -49,6 +49,12 @@ pub fn parse_omega(text: &str) -> anyhow::Result<Vec<f64>> {
     if n > 1 && hi == lo {
         return Err(err("MAX must be > MIN for more than one point"));
     }
+    // As `dh sweep --vary` ranges: one point cannot be both ends (it ran MIN alone).
+    if n == 1 && hi != lo {
+        return Err(err(
+            "N = 1 runs MIN alone, not MAX: give N >= 2 for both ends, or MIN = MAX",
+        ));
+    }
     Ok(log_space(lo, hi, n))
 }
 
@@ -403,6 +409,7 @@ mod tests {
             "a:100:3",
             "10:100:2.5",
             "nan:1:2",
+            "10:600:1",
         ] {
             assert!(parse_omega(bad).is_err(), "{bad}");
         }
