@@ -233,6 +233,11 @@ fn bad_valve_parameters_are_refused_by_name() {
             spec(|s| s.nominal_pressure_drop_mpa = Some(0.0)),
             "nominal_pressure_drop_mpa",
         ),
+        // Finite inputs whose derived K underflows name the key the file has.
+        (
+            spec(|s| s.nominal_flow_l_per_min = Some(5e-324)),
+            "nominal_flow_l_per_min",
+        ),
         (spec(|s| s.exponent = 0.0), "exponent"),
         (spec(|s| s.exponent = -0.5), "exponent"),
         (spec(|s| s.exponent = 1.01), "exponent"),

@@ -3,7 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 use dh_core::error::{
-    check_at_most_of, check_non_negative, check_positive, DhError, Result, Within,
+    check_at_most_of, check_non_negative, check_positive, DhError, Number, Result, Within,
 };
 use dh_core::units::{lpm, mpa};
 use dh_core::valve::all_codes;
@@ -73,7 +73,23 @@ impl ValveSpec {
             (None, Some(q), Some(dp)) => {
                 check_positive("nominal_flow_l_per_min", q)?;
                 check_positive("nominal_pressure_drop_mpa", dp)?;
-                class.coefficient_for(lpm(q), mpa(dp))
+                let k = class.coefficient_for(lpm(q), mpa(dp));
+                if !(k.is_finite() && k > 0.0) {
+                    // Finite, positive inputs whose K under- or overflows: name them, not
+                    // the derived key the file does not have.
+                    return Err(DhError::InvalidParameter {
+                        field: "nominal_flow_l_per_min".to_owned(),
+                        value: q,
+                        reason: format!(
+                            "with nominal_pressure_drop_mpa = {} and exponent = {} the flow \
+                             coefficient K = Q / dp^exponent is {}: it must be finite and > 0",
+                            Number(dp),
+                            Number(self.exponent),
+                            Number(k)
+                        ),
+                    });
+                }
+                k
             }
             _ => {
                 return Err(DhError::InvalidConfig {
