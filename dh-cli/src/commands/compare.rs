@@ -402,7 +402,30 @@ mod tests {
         for needle in ["binary-4x4-ncand", "4.10 ms", "run.sample_time (4.00 ms)"] {
             assert!(w.contains(needle), "{needle} in {w}");
         }
+        assert!(w.contains("median step"), "{w}");
         assert_eq!(s.preempted_note(), None);
+        // A median that keeps up with a tail that does not: 98 steps of 3 ms and 2 of
+        // 400 ms put the p99 (nearest rank 99) at 400 ms, as an exhaustive search on an
+        // unequal layout measured (median 2.97 ms, p99 394 ms).
+        let mut ns = vec![3_000_000u64; 98];
+        ns.extend([400_000_000; 2]);
+        s.step_times = StepTimes::of(&ns);
+        let w = s.real_time_warning().unwrap();
+        for needle in [
+            "binary-4x4-ncand",
+            "p99 step (400 ms)",
+            "run.sample_time (4.00 ms)",
+            "its median (3.00 ms)",
+            "at least 1 % of the steps",
+        ] {
+            assert!(w.contains(needle), "{needle} in {w}");
+        }
+        // One such step in 100 leaves the p99 at 3 ms: no warning, the preemption note's.
+        ns[98] = 3_000_000;
+        s.step_times = StepTimes::of(&ns);
+        assert_eq!(s.step_times.p99_us, 3000.0);
+        assert_eq!(s.real_time_warning(), None);
+        assert!(s.preempted_note().is_some());
         // One 8-ms step among 300 of 10 us: dh simulate says what it probably is.
         let mut ns = vec![10_000u64; 300];
         ns.push(8_000_000);

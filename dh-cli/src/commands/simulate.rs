@@ -318,21 +318,38 @@ impl Simulated {
         )
     }
 
-    /// A warning when the force controller's median step is longer than the sample time:
-    /// the layout and search do not run in real time on this machine.
+    /// A warning when the force controller's median step is longer than the sample time
+    /// (the layout and search do not run in real time on this machine), or else when its
+    /// p99 is (at least 1 % of the steps miss the sample time, as an exhaustive search
+    /// whose bounds prune little on some samples does). A lone long step is the
+    /// [`Simulated::preempted_note`]'s, not a warning: it leaves the p99 alone.
     pub fn real_time_warning(&self) -> Option<String> {
         let ts = self.resolved.scenario.run.sample_time;
         let median_s = self.step_times.median_us * 1e-6;
-        (median_s > ts).then(|| {
-            format!(
+        let p99_s = self.step_times.p99_us * 1e-6;
+        if median_s > ts {
+            Some(format!(
                 "warning: {}: the force controller's median step ({}) is longer than \
                  run.sample_time ({}): it does not run in real time on this machine \
                  (docs/controllers.md, \"Cost per step\")",
                 self.resolved.what(),
                 duration_text(median_s),
                 duration_text(ts)
-            )
-        })
+            ))
+        } else if p99_s > ts {
+            Some(format!(
+                "warning: {}: the force controller's p99 step ({}) is longer than \
+                 run.sample_time ({}), though its median ({}) is not: at least 1 % of the \
+                 steps miss the sample time on this machine (docs/controllers.md, \"Cost \
+                 per step\")",
+                self.resolved.what(),
+                duration_text(p99_s),
+                duration_text(ts),
+                duration_text(median_s)
+            ))
+        } else {
+            None
+        }
     }
 
     /// A note when the longest step is one outlier far above the others
