@@ -287,6 +287,43 @@ fn bad_command_options() {
     d.refuses(&["robust", "--config", "nope.toml"], &["nope.toml"]);
 }
 
+/// Of two random keys only the integer one cannot take a real number: the message names it
+/// and not the other (it named both).
+#[test]
+fn a_random_key_that_takes_no_real_number_is_named_alone() {
+    let d = Dir::new();
+    let args = [
+        "sweep",
+        "paper-250kg",
+        "--vary",
+        "controller.switch_weight=normal:5:1",
+        "--vary",
+        "controller.n_cand=uniform:1:5",
+        "--samples",
+        "2",
+        "--set",
+        "run.duration=0.1",
+        "--out",
+        "out",
+    ];
+    let e = d.bad(&args);
+    assert!(
+        e.contains("--vary controller.n_cand: a random key must take a real number"),
+        "{e}"
+    );
+    assert!(e.contains("controller.n_cand=3.5"), "{e}");
+    assert!(!e.contains("switch_weight"), "{e}");
+    // The other order: still n_cand alone.
+    let mut swapped = args;
+    swapped.swap(3, 5);
+    let e = d.bad(&swapped);
+    assert!(
+        e.contains("--vary controller.n_cand: a random key must take a real number"),
+        "{e}"
+    );
+    assert!(!e.contains("switch_weight"), "{e}");
+}
+
 /// An `--out` that cannot be created is an I/O failure (exit 1, as docs/cli.md classes an
 /// output that cannot be written), not a panic, and the message names `--out` (an outside
 /// user found it did not), also under `-q`.

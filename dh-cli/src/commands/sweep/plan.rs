@@ -122,25 +122,7 @@ impl SweepPlan {
         let total = run_count(&vary, per)?;
         let grid = grid(&vary)?;
         if !random.is_empty() {
-            // Every random key must take a real number: checked once, at a value near the
-            // centre that is not a whole number (which an integer key would take).
-            let mut all = sets.to_vec();
-            all.extend(random.iter().map(|r| {
-                let c = r.distribution.centre();
-                let x = if c.fract() == 0.0 { c + 0.5 } else { c };
-                Assignment {
-                    key: r.key.clone(),
-                    raw: number::format(x),
-                    value: Value::Float(x),
-                }
-            }));
-            Resolved::unchecked(src, &all).map_err(|e| {
-                let keys: Vec<&str> = random.iter().map(|r| r.key.as_str()).collect();
-                e.context(format!(
-                    "--vary {}: a random key must take a real number",
-                    keys.join(", ")
-                ))
-            })?;
+            check_random_keys_take_reals(src, sets, &random)?;
         }
         check_values(src, sets, &vary)?;
         let runs = match shard {
@@ -184,6 +166,50 @@ impl SweepPlan {
             runs,
         })
     }
+}
+
+/// Checks that every random key takes a real number, at a value near the centre of its
+/// distribution that is not a whole number (which an integer key would take): all at once,
+/// and on a failure each alone, so that the message names only the keys at fault (all of
+/// them if none fails alone).
+fn check_random_keys_take_reals(
+    src: &Source,
+    sets: &[Assignment],
+    random: &[RandomVary],
+) -> anyhow::Result<()> {
+    let assignment = |r: &RandomVary| {
+        let c = r.distribution.centre();
+        let x = if c.fract() == 0.0 { c + 0.5 } else { c };
+        Assignment {
+            key: r.key.clone(),
+            raw: number::format(x),
+            value: Value::Float(x),
+        }
+    };
+    let with = |rs: &[&RandomVary]| {
+        let mut all = sets.to_vec();
+        all.extend(rs.iter().map(|r| assignment(r)));
+        Resolved::unchecked(src, &all).map(drop)
+    };
+    let every: Vec<&RandomVary> = random.iter().collect();
+    let Err(joint) = with(&every) else {
+        return Ok(());
+    };
+    let mut at_fault = Vec::new();
+    let mut first = None;
+    for r in random {
+        if let Err(e) = with(&[r]) {
+            at_fault.push(r.key.as_str());
+            first.get_or_insert(e);
+        }
+    }
+    if at_fault.is_empty() {
+        at_fault = every.iter().map(|r| r.key.as_str()).collect();
+    }
+    Err(first.unwrap_or(joint).context(format!(
+        "--vary {}: a random key must take a real number",
+        at_fault.join(", ")
+    )))
 }
 
 /// One run of a plan: where it sits in the sweep. Its scenario is resolved (and validated)
