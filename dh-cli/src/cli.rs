@@ -380,8 +380,9 @@ pub struct ReproduceArgs {
     /// Output directory.
     #[arg(short, long, value_name = "DIR", default_value = "out/reproduce")]
     pub out: PathBuf,
-    /// Coarse grids and short horizons (seconds instead of minutes, for tests); the report
-    /// says so and its numbers are not the paper comparison.
+    /// Coarse grids and short horizons, for tests: about 0.2 s of CPU instead of the full
+    /// run's 7 s (release build); the report says so and its numbers are not the paper
+    /// comparison.
     #[arg(long)]
     pub quick: bool,
 }
