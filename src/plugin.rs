@@ -1,6 +1,7 @@
 //! Everything a plug-in author imports: the plug-in traits (descriptions and runtimes), the
-//! contexts and data they exchange, the error type with its context helper, the search
-//! building blocks, and the crates the registration macros need, at the versions dh uses.
+//! contexts and data they exchange, the error type with its context helper, the checks that
+//! build its errors (`check_positive`, `check_at_least_one`, ... of `dh::core::error`) and
+//! [`Number`] for a value in a message of one's own, the search building blocks, and the crates the registration macros need, at the versions dh uses.
 //!
 //! ```
 //! use dh::plugin::*;
@@ -16,7 +17,7 @@
 //! #[typetag::serde(name = "doc_damper")]
 //! impl LoadModel for Damper {
 //!     fn validate(&self) -> Result<()> {
-//!         dh::core::error::check_non_negative("coefficient", self.coefficient)
+//!         check_non_negative("coefficient", self.coefficient)
 //!     }
 //!     fn force(&self, _t: f64, _x: f64, v: f64) -> f64 {
 //!         self.coefficient * v
@@ -46,7 +47,10 @@ pub use dh_controllers::force::{
     pair_cost, ExactPairSearch, SearchCore, SearchSettings, SideSelection,
 };
 pub use dh_controllers::forward_estimator_fast_path;
-pub use dh_core::error::{check_finite, check_non_negative, check_positive, check_range};
+pub use dh_core::error::{
+    check_at_least_one, check_at_most, check_at_most_of, check_finite, check_non_negative,
+    check_positive, check_range, Number,
+};
 pub use dh_core::{
     Chamber, ChamberModel, ChamberStep, ControlContext, CylinderGeometry, DfcuConditions,
     DfcuTable, DhError, Diagnostics, EnergyIntegrals, Estimator, EstimatorConfig, FaultIdentifier,

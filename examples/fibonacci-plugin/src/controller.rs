@@ -1,6 +1,5 @@
 //! A switching-aware N_cand search, built only from dh's public search blocks.
 
-use dh::core::error::check_at_least_one;
 use dh::plugin::*;
 
 /// The paper's N_cand search with one more term in eq 8: `switch_weight` (N) per valve
