@@ -76,3 +76,68 @@ fn every_builtin_file_is_listed_shown_and_valid() {
         assert!(keys.contains(k), "{k} in `dh scenario keys`");
     }
 }
+
+/// The defaults that follow from other keys (docs/scenarios.md lists them) are left out of
+/// `dh scenario keys` and `show --resolved`, so that a copy derives them again; each can be
+/// set all the same, and then shows.
+#[test]
+fn derived_defaults_are_left_out_until_set() {
+    let d = Dir::new();
+    let valve = "{flow_coefficient=7.4e-9,exponent=0.53,choke_ratio=0.3,delay=0.0025,ramp=0.001}";
+    let custom = format!("valve.pa={{type=\"custom\",valves=[{valve},{valve}]}}");
+    let derived = [
+        ("run.duration", "2.0"),
+        ("plant.initial_pressure_a", "4e6"),
+        ("plant.initial_pressure_b", "5e6"),
+        ("fault_handling.wear_levelling", "false"),
+        ("valve.pa.valves[0].size", "2.0"),
+        ("valve.pa.valves[1].size", "3.0"),
+        ("valve.pa.openings", "[0, 1, 2, 3]"),
+    ];
+    let keys = d.ok(&["scenario", "keys", "paper-250kg", "--set", &custom]);
+    let resolved = d.ok(&[
+        "scenario",
+        "show",
+        "paper-250kg",
+        "--resolved",
+        "--set",
+        &custom,
+    ]);
+    assert!(
+        keys.contains("valve.pa.valves[1].flow_coefficient"),
+        "{keys}"
+    );
+    for (k, _) in derived.iter().chain(&[("fault_handling.identifier", "")]) {
+        assert!(!keys.contains(k), "{k} in {keys}");
+    }
+    let doc: toml::Table = toml::from_str(&resolved).unwrap();
+    let pa = &doc["valve"]["pa"];
+    for (table, k) in [
+        (&doc["run"], "duration"),
+        (&doc["plant"], "initial_pressure_a"),
+        (&doc["plant"], "initial_pressure_b"),
+        (&doc["fault_handling"], "wear_levelling"),
+        (&doc["fault_handling"], "identifier"),
+        (&pa["valves"][0], "size"),
+        (&pa["valves"][1], "size"),
+        (pa, "openings"),
+    ] {
+        assert!(table.get(k).is_none(), "{k} in {table}");
+    }
+    assert!(pa["valves"][1].get("flow_coefficient").is_some(), "{pa}");
+    let mut args = vec!["scenario".to_owned(), "keys".into(), "paper-250kg".into()];
+    for set in
+        std::iter::once(custom.clone()).chain(derived.iter().map(|(k, v)| format!("{k}={v}")))
+    {
+        args.extend(["--set".to_owned(), set]);
+    }
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    let keys = d.ok(&args);
+    for (k, v) in derived {
+        assert!(
+            keys.lines()
+                .any(|l| l.split_whitespace().next() == Some(k) && l.trim_end().ends_with(v)),
+            "{k} = {v} in {keys}"
+        );
+    }
+}
