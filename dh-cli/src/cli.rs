@@ -78,7 +78,8 @@ Examples:
 
 Writes to DIR: summary.json (metrics, SI units), trace.csv (every signal, units in the
 header), position.svg, error.svg, pressures.svg, force.svg, valves.svg, scenario.toml
-(the scenario as run, every default included).")]
+(the scenario as run, every default included; scenario.json for a scenario with an opening
+code of 2^63 or more, which TOML cannot write).")]
     Simulate(SimulateArgs),
 
     /// Force-control frequency response (sine fits) and its -90 degree bandwidth.

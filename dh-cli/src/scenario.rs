@@ -188,7 +188,7 @@ pub fn from_json<T: DeserializeOwned>(label: &str, text: &str) -> Result<T, Stri
     };
     let value = deserialize_tracked(&mut de).map_err(|e: FieldError<_>| {
         // Completing the key needs the document as a TOML value (which has no null).
-        let key = match serde_json::from_str::<Value>(text) {
+        let key = match crate::keys::parse_json(text) {
             Ok(doc) => complete_key::<T>(&doc, e.key),
             Err(_) => e.key,
         };
@@ -417,9 +417,47 @@ impl Resolved {
 
     /// The document as TOML text. Its tables keep the order of the fields as the scenario
     /// serialises them (toml's `preserve_order`): struct declaration order, a plug-in's
-    /// `type` first.
+    /// `type` first. A document with a whole number beyond TOML's integers (an opening code
+    /// of 2^63 or more, which only JSON can write) is an error naming its key: see
+    /// [`format`](Self::format) and [`to_text`](Self::to_text).
     pub fn to_toml(&self) -> anyhow::Result<String> {
+        if let Some((key, n)) = crate::keys::first_wide(&self.document) {
+            anyhow::bail!(
+                "{}: cannot be written as TOML: `{key}` is {n}, beyond TOML's integers (at most \
+                 2^63 - 1 = 9223372036854775807); it is written as JSON",
+                self.what()
+            );
+        }
         crate::keys::to_toml_pretty(&self.document)
+    }
+
+    /// The document as pretty JSON text, the tables in the order of
+    /// [`to_toml`](Self::to_toml), ending with a newline. It loads again as a `.json`
+    /// scenario.
+    pub fn to_json(&self) -> anyhow::Result<String> {
+        let mut text = serde_json::to_string_pretty(&crate::keys::Json(&self.document))?;
+        text.push('\n');
+        Ok(text)
+    }
+
+    /// The syntax the document is written in: TOML, unless it holds a whole number beyond
+    /// TOML's integers (2^63 and above: an opening code of a 64-valve DFCU with valve 63
+    /// open, in a JSON scenario), then JSON.
+    pub fn format(&self) -> Format {
+        if crate::keys::has_wide(&self.document) {
+            Format::Json
+        } else {
+            Format::Toml
+        }
+    }
+
+    /// The document as text in its [`format`](Self::format): [`to_toml`](Self::to_toml)
+    /// or [`to_json`](Self::to_json).
+    pub fn to_text(&self) -> anyhow::Result<String> {
+        match self.format() {
+            Format::Toml => self.to_toml(),
+            Format::Json => self.to_json(),
+        }
     }
 
     /// A value of the document by dotted key (no wildcards), if present.
@@ -432,7 +470,7 @@ impl Resolved {
         match self.get(key)? {
             Value::Float(f) => Some(*f),
             Value::Integer(i) => Some(*i as f64),
-            _ => None,
+            v => crate::keys::wide(v).map(|n| n as f64),
         }
     }
 }

@@ -24,7 +24,7 @@ pub fn run(cmd: ScenarioCommand, ui: &Ui) -> anyhow::Result<()> {
             let src = Source::load(&scenario)?;
             if resolved || !sets.is_empty() {
                 let r = Resolved::from_source(&src, &sets)?;
-                print_text(&r.to_toml()?);
+                print_text(&r.to_text()?);
             } else {
                 // Parse it so that a broken file is reported, then print it as written.
                 src.parse()?;

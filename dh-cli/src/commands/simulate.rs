@@ -17,7 +17,7 @@ use crate::error::dh_error;
 use crate::output::{trace_csv, Outputs, TraceFile};
 use crate::output_dir::OutputDir;
 use crate::plot::{decimate, Figure, Panel, Series};
-use crate::scenario::Resolved;
+use crate::scenario::{Format, Resolved};
 use crate::ui::{sig, table, Ui};
 
 /// How long a run took.
@@ -218,8 +218,8 @@ impl Simulated {
         Report::of(&self.resolved.scenario, &self.diagnostics)
     }
 
-    /// Every output file: summary.json, trace.csv, scenario.toml and (with `plots`) the
-    /// SVG plots.
+    /// Every output file: summary.json, trace.csv, scenario.toml (scenario.json for a
+    /// scenario TOML cannot write, [`Resolved::format`]) and (with `plots`) the SVG plots.
     pub fn outputs(&self, plots: bool) -> anyhow::Result<Outputs> {
         let mut o = self.outputs_but_trace(plots)?;
         o.add("trace.csv", trace_csv(&self.result.trace)?);
@@ -231,13 +231,17 @@ impl Simulated {
     pub fn outputs_but_trace(&self, plots: bool) -> anyhow::Result<Outputs> {
         let mut o = Outputs::new();
         o.add_json("summary.json", &self.summary())?;
-        o.add(
-            "scenario.toml",
-            format!(
-                "# The scenario as run: every default filled in, overrides applied.\n{}",
-                self.resolved.to_toml()?
+        match self.resolved.format() {
+            Format::Toml => o.add(
+                "scenario.toml",
+                format!(
+                    "# The scenario as run: every default filled in, overrides applied.\n{}",
+                    self.resolved.to_toml()?
+                ),
             ),
-        );
+            // JSON has no comments; it holds a number TOML cannot.
+            Format::Json => o.add("scenario.json", self.resolved.to_json()?),
+        }
         if plots {
             for (name, fig) in trace_figures(&self.result.trace, &self.resolved.name) {
                 o.add(name, fig.to_svg()?);

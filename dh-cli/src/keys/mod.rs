@@ -22,6 +22,7 @@
 //! | `keys/value.rs` | a `KEY=VALUE` override and TOML values |
 //! | `keys/set.rs` | applying overrides ([`apply_sets`]) |
 //! | `keys/explain.rs` | the message of an override that failed, "did you mean" |
+//! | `keys/wide.rs` | whole numbers beyond TOML's integers (2^63 and above) in a document, and the document as JSON |
 //! | `keys/serde_errors.rs` | the key at fault of a serde error ([`deserialize_tracked`], [`complete_key`]) and its cleaned message |
 
 mod explain;
@@ -29,6 +30,7 @@ mod path;
 mod serde_errors;
 mod set;
 mod value;
+mod wide;
 
 pub use explain::closest;
 pub use path::{find_key, keys_overlap, leaves, parse_key, value_at, Segment};
@@ -39,6 +41,7 @@ pub use set::{apply_sets, Alias};
 pub use value::{
     display_value, is_finite, out_of_range, parse_value, split_key, to_toml_pretty, Assignment,
 };
+pub use wide::{first_wide, from_document, has_wide, parse_json, to_document, wide, Json};
 
 #[cfg(test)]
 mod tests;

@@ -63,7 +63,7 @@ pub fn complete_key<T: DeserializeOwned>(doc: &Value, key: String) -> String {
     }
     let mut doc = doc.clone();
     type_keys_first(&mut doc);
-    match deserialize_tracked::<T, _>(doc) {
+    match super::from_document::<T>(doc) {
         Err(e)
             if e.key
                 .strip_prefix(&key)

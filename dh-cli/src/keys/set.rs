@@ -6,7 +6,9 @@ use toml::Value;
 
 use super::explain::{describe_set_error, describe_type_error, Context, Failure};
 use super::path::join;
-use super::{clean_message, complete_key, deserialize_tracked, parse_key, Assignment, Segment};
+use super::{
+    clean_message, complete_key, from_document, parse_key, to_document, Assignment, Segment,
+};
 use crate::error::bad;
 
 /// A short key and the dotted keys it stands for.
@@ -28,8 +30,8 @@ pub fn apply_sets<T>(
 where
     T: Serialize + DeserializeOwned,
 {
-    let mut doc = Value::try_from(base)
-        .map_err(|e| anyhow::anyhow!("{what}: cannot be written as TOML: {e}"))?;
+    let mut doc =
+        to_document(base).map_err(|e| anyhow::anyhow!("{what}: cannot be written as TOML: {e}"))?;
     let mut out: Option<T> = None;
     for a in sets {
         let keys: Vec<String> = match aliases.iter().find(|(short, _)| *short == a.key) {
@@ -53,11 +55,11 @@ where
                     &Context::new(&before, &short, what),
                 ))
             })?;
-            match deserialize_tracked::<T, _>(doc.clone()) {
+            match from_document::<T>(doc.clone()) {
                 Ok(t) => out = Some(t),
                 Err(e) => {
                     let failed = Failure {
-                        message: clean_message(&e.error.to_string()),
+                        message: clean_message(&e.error),
                         at: complete_key::<T>(&doc, e.key),
                     };
                     return Err(bad(describe_type_error(
@@ -75,11 +77,11 @@ where
         // The document as the value serialises: a key an override added (`run.duration`)
         // takes its place among the fields and the type the field has (`2` reads `2.0`).
         Some(t) => {
-            doc = Value::try_from(&t).unwrap_or(doc);
+            doc = to_document(&t).unwrap_or(doc);
             t
         }
-        None => T::deserialize(doc.clone())
-            .map_err(|e| anyhow::anyhow!("{what}: does not read back: {e}"))?,
+        None => from_document::<T>(doc.clone())
+            .map_err(|e| anyhow::anyhow!("{what}: does not read back: {}", e.error))?,
     };
     Ok((value, doc))
 }
@@ -136,12 +138,9 @@ fn is_field<T: DeserializeOwned>(doc: &Value, path: &str, key: &str) -> bool {
     if set_path(&mut probe, &segments, &Value::Table(Default::default())).is_err() {
         return false;
     }
-    match deserialize_tracked::<T, _>(probe) {
+    match from_document::<T>(probe) {
         Ok(_) => true,
-        Err(e) => !e
-            .error
-            .to_string()
-            .contains(&format!("unknown field `{key}`")),
+        Err(e) => !e.error.contains(&format!("unknown field `{key}`")),
     }
 }
 

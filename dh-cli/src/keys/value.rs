@@ -118,8 +118,11 @@ pub fn is_finite(v: &Value) -> bool {
 
 /// `v` as text for messages and listings: TOML's text, except that a float much shorter in
 /// scientific notation is written so (`1e308`, not 309 digits), which reads back to the
-/// same number.
+/// same number, and a whole number beyond TOML's integers ([`super::wide`]) is its digits.
 pub fn display_value(v: &Value) -> String {
+    if let Some(n) = super::wide(v) {
+        return n.to_string();
+    }
     match v {
         Value::Float(f) => short_float(*f).unwrap_or_else(|| v.to_string()),
         Value::Array(a) => format!(

@@ -265,3 +265,115 @@ fn every_numeric_sweep_column_is_a_metric() {
         &["did you mean `supply_j`", "efficiency"],
     );
 }
+
+/// A custom DFCU's opening codes of 2^63 and above (valve 63 of 64 open), which
+/// docs/scenarios.md tells to write in JSON, run from a JSON scenario in every command (they
+/// failed with "cannot be written as TOML: u64 value was too large"); the resolved scenario
+/// is `scenario.json`, which runs again the same.
+#[test]
+fn opening_codes_beyond_toml_integers_run_from_json() {
+    const WIDE: u64 = 1 << 63;
+    let d = Dir::new();
+    let text = d.ok(&["scenario", "show", "paper-force-700mpa", "--resolved"]);
+    let mut doc: serde_json::Value = toml::from_str(&text).unwrap();
+    doc["name"] = "wide".into();
+    doc["run"]["duration"] = 0.02.into();
+    let unit = doc["valve"]["pa"]["unit"].clone();
+    doc["valve"]["pa"] = serde_json::json!({
+        "type": "custom",
+        "valves": vec![unit; 64],
+        "openings": [0, 1, WIDE, WIDE + 1],
+    });
+    for p in ["at", "pb", "bt"] {
+        doc["valve"][p]["count"] = 2.into();
+    }
+    d.write("wide.json", &serde_json::to_string_pretty(&doc).unwrap());
+
+    let said = d.ok(&["scenario", "check", "wide.json"]);
+    assert!(said.contains("scenario wide is valid"), "{said}");
+    let keys = d.ok(&["scenario", "keys", "wide.json"]);
+    assert!(
+        keys.lines().any(|l| l.starts_with("valve.pa.openings ")
+            && l.ends_with("  [0, 1, 9223372036854775808, 9223372036854775809]")),
+        "{keys}"
+    );
+    let resolved = d.ok(&["scenario", "show", "wide.json", "--resolved"]);
+
+    d.ok(&[
+        "simulate",
+        "wide.json",
+        "-q",
+        "--no-plots",
+        "--out",
+        "out/a",
+    ]);
+    assert!(!d.join("out/a/scenario.toml").exists());
+    let written = d.text("out/a/scenario.json");
+    assert_eq!(
+        written, resolved,
+        "show --resolved prints what simulate writes"
+    );
+    let back: serde_json::Value = serde_json::from_str(&written).unwrap();
+    assert_eq!(back["valve"]["pa"], doc["valve"]["pa"]);
+    // The run used a code with valve 63 open.
+    let trace = d.text("out/a/trace.csv");
+    let column = trace
+        .lines()
+        .next()
+        .unwrap()
+        .split(',')
+        .position(|c| c == "code_pa")
+        .unwrap();
+    assert!(
+        trace
+            .lines()
+            .skip(1)
+            .any(|l| l.split(',').nth(column).unwrap().parse::<u64>().unwrap() >= WIDE),
+        "{trace}"
+    );
+    // The resolved scenario runs again, the same.
+    d.ok(&[
+        "simulate",
+        "out/a/scenario.json",
+        "-q",
+        "--no-plots",
+        "--out",
+        "out/b",
+    ]);
+    assert_eq!(d.text("out/b/trace.csv"), trace);
+    assert_eq!(d.text("out/b/scenario.json"), written);
+
+    // The commands of many runs.
+    let sweep = ["sweep", "wide.json", "--vary", "plant.mass=200,300", "-q"];
+    d.ok(&[&sweep[..], &["--out", "out/sweep"]].concat());
+    let csv = d.text("out/sweep/sweep.csv");
+    assert_eq!(csv.lines().count(), 3, "{csv}");
+    assert!(
+        csv.lines().skip(1).all(|row| row.ends_with(',')),
+        "no run has an error: {csv}"
+    );
+    d.ok(&[
+        "compare",
+        "wide.json",
+        "paper-force-700mpa",
+        "--set",
+        "run.duration=0.02",
+        "-q",
+        "--out",
+        "out/compare",
+    ]);
+    d.ok(&[
+        "faults",
+        "wide.json",
+        "--kind",
+        "stuck_closed",
+        "--handling",
+        "none",
+        "--at",
+        "0.01",
+        "-q",
+        "--out",
+        "out/faults",
+    ]);
+    assert!(d.join("out/faults/faults.json").exists());
+}

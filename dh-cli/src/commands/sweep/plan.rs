@@ -154,7 +154,7 @@ impl SweepPlan {
             sample: samples.map(|_| index % per),
         })
         .collect();
-        let document = base.to_toml()?;
+        let document = base.to_text()?;
         let identity = Identity {
             algorithm: "dh-sweep-id-v1",
             scenario: &base.name,
