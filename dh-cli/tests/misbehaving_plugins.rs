@@ -819,3 +819,117 @@ fn a_panicking_plugin_loses_no_output() {
         std::fs::remove_dir_all(&out).unwrap();
     }
 }
+
+/// The separator of the arguments in `DH_CHILD_ARGS` ([`child_runs_dh`]).
+const ARG_SEPARATOR: char = '\u{1f}';
+
+/// Runs `dh -q --no-progress ARGS` as [`in_process`](common::in_process) does, but in a
+/// child process (this test binary, running only [`child_runs_dh`]), so that its stderr,
+/// where the panic hook writes, can be read; `RUST_BACKTRACE` is set to `backtrace`.
+/// Returns the exit code and stderr.
+fn dh_child(args: &[&str], backtrace: &str) -> (Option<i32>, String) {
+    let out = std::process::Command::new(std::env::current_exe().unwrap())
+        .args([
+            "--exact",
+            "child_runs_dh",
+            "--nocapture",
+            "--test-threads=1",
+        ])
+        .env("DH_CHILD_ARGS", args.join(&ARG_SEPARATOR.to_string()))
+        .env("RUST_BACKTRACE", backtrace)
+        .output()
+        .unwrap();
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// Not a test of its own: with `DH_CHILD_ARGS` set (by [`dh_child`]) it runs `dh` with
+/// those arguments in this process, which links the test's plug-ins, and exits with its
+/// code; without it, it does nothing.
+#[test]
+fn child_runs_dh() {
+    let Ok(args) = std::env::var("DH_CHILD_ARGS") else {
+        return;
+    };
+    let mut all = vec!["dh", "-q", "--no-progress"];
+    all.extend(args.split(ARG_SEPARATOR));
+    let code = dh_cli::run_from(&all);
+    let known = [0, 1, 2, 101]
+        .into_iter()
+        .find(|&c| code == ExitCode::from(c));
+    std::process::exit(known.map_or(99, i32::from));
+}
+
+/// A plug-in that panics in every run of a sweep or a fault map prints its panic once
+/// (with the backtrace under `RUST_BACKTRACE=1`), not once a run, and one line at the end
+/// says how many runs panicked and where their messages are; every run still records its
+/// panic (they printed one message and one backtrace a run, 65 for this fault map).
+#[test]
+fn a_panic_in_every_run_is_printed_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut doc = case("ctrl-panic");
+    doc["controller"]["at"] = 0.03.into();
+    doc["run"]
+        .as_table_mut()
+        .unwrap()
+        .insert("duration".to_owned(), 0.05.into());
+    let file = write(dir.path(), "ctrl-panic", &doc);
+    let out = dir.path().join("out");
+    let o = out.to_str().unwrap();
+    let sweep = [
+        "-j",
+        "2",
+        "sweep",
+        &file,
+        "--vary",
+        "plant.mass=200,250,300,350",
+        "--out",
+        o,
+    ];
+    let faults = [
+        "-j",
+        "2",
+        "faults",
+        &file,
+        "--kind",
+        "stuck_closed",
+        "--handling",
+        "none",
+        "--at",
+        "0.01",
+        "--out",
+        o,
+    ];
+    for (args, runs, place) in [
+        (&sweep[..], 4, "the error column of sweep.csv"),
+        (&faults[..], 65, "the error field of faults.json"),
+    ] {
+        for backtrace in ["0", "1"] {
+            let (code, err) = dh_child(args, backtrace);
+            assert_eq!(code, Some(1), "{args:?}: {err}");
+            assert_eq!(err.matches("panicked at").count(), 1, "{args:?}: {err}");
+            assert!(
+                err.contains("adv_controller panics in step"),
+                "{args:?}: {err}"
+            );
+            let backtraces = err.matches("stack backtrace:").count();
+            assert_eq!(backtraces, usize::from(backtrace == "1"), "{args:?}: {err}");
+            let note = format!(
+                "note: {runs} runs panicked; the panic printed above is the first, the \
+                 others were not printed: each run's message is in {place}"
+            );
+            assert!(err.contains(&note), "{args:?}: {err}");
+            // Every run recorded its panic.
+            let file = if args.contains(&"sweep") {
+                "sweep.json"
+            } else {
+                "faults.json"
+            };
+            let text = std::fs::read_to_string(out.join(file)).unwrap();
+            assert_eq!(text.matches("the run panicked").count(), runs, "{file}");
+            std::fs::remove_dir_all(&out).unwrap();
+        }
+    }
+}

@@ -14,10 +14,10 @@ use dh_core::{
 };
 
 use crate::cli::FaultsArgs;
-use crate::error::{bad, dh_error};
+use crate::error::{bad, catch_panic, dh_error, panic_note, RunPanics};
 use crate::output::Outputs;
 use crate::scenario::Resolved;
-use crate::ui::{sig, table, Ui};
+use crate::ui::{eprint_line, sig, table, Ui};
 
 /// One run of the map: a fault (none for a healthy run) under a handling mode.
 #[derive(Debug, Clone, Serialize)]
@@ -363,6 +363,9 @@ pub struct FaultMap {
     pub jobs: usize,
     /// Wall-clock time (s).
     pub wall_s: f64,
+    /// How many runs panicked (each one's error says so); only the first printed its panic
+    /// ([`RunPanics`]).
+    pub panicked: usize,
 }
 
 /// The error measure of a run: max position error with a motion reference, else the max
@@ -376,11 +379,12 @@ pub fn fault_map(plan: FaultsPlan, ui: &Ui) -> anyhow::Result<FaultMap> {
     let runs = plan.runs();
     let pool = ui.pool()?;
     let bar = ui.bar(runs.len() as u64, "runs");
+    let panics = RunPanics::new();
     let t0 = Instant::now();
     let mut rows: Vec<FaultRunRow> = pool.install(|| {
         runs.par_iter()
             .map(|&(mode, fault)| {
-                let row = run_one(&plan, mode, fault);
+                let row = run_one(&plan, mode, fault, &panics);
                 bar.inc(1);
                 row
             })
@@ -407,10 +411,16 @@ pub fn fault_map(plan: FaultsPlan, ui: &Ui) -> anyhow::Result<FaultMap> {
         runs: rows,
         jobs: ui.jobs,
         wall_s: t0.elapsed().as_secs_f64(),
+        panicked: panics.count(),
     })
 }
 
-fn run_one(plan: &FaultsPlan, mode: FaultMode, fault: Option<ValveFault>) -> FaultRunRow {
+fn run_one(
+    plan: &FaultsPlan,
+    mode: FaultMode,
+    fault: Option<ValveFault>,
+    panics: &RunPanics,
+) -> FaultRunRow {
     let mut row = FaultRunRow {
         path: fault.map(|f| f.path.name().to_owned()),
         valve: fault.map(|f| f.valve),
@@ -430,7 +440,7 @@ fn run_one(plan: &FaultsPlan, mode: FaultMode, fault: Option<ValveFault>) -> Fau
         error: None,
     };
     let scenario = plan.scenario(mode, fault);
-    let result = crate::error::catch_panic(|| {
+    let result = catch_panic(panics, || {
         let mut sim = scenario.build()?;
         sim.run()?;
         Ok((sim.metrics(), sim.fault_report()))
@@ -716,6 +726,9 @@ pub fn run(args: FaultsArgs, ui: &Ui) -> anyhow::Result<()> {
     let out = crate::output_dir::OutputDir::begin(&args.out)?;
     let done = fault_map(plan, ui)?;
     out.finish(&done.outputs()?, ui, done.table())?;
+    if let Some(note) = panic_note(done.panicked, "the error field of faults.json") {
+        eprint_line(&note);
+    }
     let failed: Vec<&FaultRunRow> = done.runs.iter().filter(|r| r.error.is_some()).collect();
     if let Some(first) = failed.first() {
         anyhow::bail!(

@@ -13,10 +13,11 @@
 //! | `sweep/files.rs` | `sweep.csv`, `sweep.json`, the figures |
 
 use crate::cli::SweepArgs;
+use crate::error::panic_note;
 use crate::keys::Assignment;
 use crate::montecarlo::RandomVary;
 use crate::scenario::Source;
-use crate::ui::{count, counted, Ui};
+use crate::ui::{count, counted, eprint_line, Ui};
 
 use super::sweep_plot::check_metric;
 
@@ -146,6 +147,9 @@ pub struct Sweep {
     pub jobs: usize,
     /// Wall-clock time of the whole sweep (s).
     pub wall_s: f64,
+    /// How many runs panicked (each one's error says so); only the first printed its panic
+    /// ([`crate::error::RunPanics`]).
+    pub panicked: usize,
 }
 
 /// Runs `dh sweep`.
@@ -166,6 +170,9 @@ pub fn run(args: SweepArgs, ui: &Ui) -> anyhow::Result<()> {
     let mut done = sweep(plan, ui)?;
     done.metric = args.metric;
     out.finish(&done.outputs_with(!args.no_plots)?, ui, done.table())?;
+    if let Some(note) = panic_note(done.panicked, "the error column of sweep.csv") {
+        eprint_line(&note);
+    }
     let result = failed_runs(
         done.failures().count(),
         done.runs.len(),

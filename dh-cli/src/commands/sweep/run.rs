@@ -13,6 +13,7 @@ use dh_core::{Metrics, Simulation};
 
 use crate::commands::simulate::{simulate_built, RunInfo};
 use crate::commands::sweep_plot::DEFAULT_METRIC;
+use crate::error::{catch_panic, RunPanics};
 use crate::keys::{is_finite, Assignment};
 use crate::scenario::{Resolved, Source};
 use crate::timing::Unobserved;
@@ -41,6 +42,7 @@ pub fn sweep(plan: SweepPlan, ui: &Ui) -> anyhow::Result<Sweep> {
     let pool = ui.pool()?;
     let bar = ui.bar(planned.len() as u64, "runs");
     let failed = AtomicUsize::new(0);
+    let panics = RunPanics::new();
     let t0 = Instant::now();
     let runs: Vec<SweepRun> = pool.install(|| {
         planned
@@ -65,7 +67,7 @@ pub fn sweep(plan: SweepPlan, ui: &Ui) -> anyhow::Result<Sweep> {
                         });
                     }
                 }
-                let done = crate::error::catch_panic(|| {
+                let done = catch_panic(&panics, || {
                     // Built once: the build that validates the run is the one that runs.
                     let (resolved, sim) =
                         resolve_run(&source, &sets, vary, &grid[p.combo], sampled)?;
@@ -113,6 +115,7 @@ pub fn sweep(plan: SweepPlan, ui: &Ui) -> anyhow::Result<Sweep> {
         runs,
         jobs: ui.jobs,
         wall_s: t0.elapsed().as_secs_f64(),
+        panicked: panics.count(),
     })
 }
 
