@@ -8,7 +8,10 @@
 //! - **Lock.** While a command runs it holds an advisory lock (`flock`) on `DIR.dh-lock`
 //!   beside the directory (not in it, since the directory is replaced): a second run into
 //!   the same directory is refused at once with a message naming the first one's process.
-//!   The lock file is removed when the run ends.
+//!   The lock file is removed when the run ends. It is always created new (`O_EXCL`,
+//!   `O_NOFOLLOW`): nothing already at its place is written; a stale one (a regular file of
+//!   one link no process holds) is removed and made anew, anything else (a link, a
+//!   directory) refused.
 //! - **Swap.** The result is written to `.dh-NAME-PID-N.tmp` beside `DIR` (the marker
 //!   first), then exchanged with `DIR` by `renameat2(RENAME_EXCHANGE)` on Linux, and the
 //!   old directory, now under the temporary name, is removed. Where the exchange is not
@@ -244,47 +247,135 @@ struct Lock {
     _file: File,
 }
 
+/// The flags that keep an open from following a symbolic link at the lock's place (and from
+/// blocking on a FIFO put there); none where the system has none.
+#[cfg(unix)]
+fn lock_open_flags(options: &mut fs::OpenOptions) -> &mut fs::OpenOptions {
+    use rustix::fs::OFlags;
+    use std::os::unix::fs::OpenOptionsExt;
+    // The system's own bits (rustix takes them from it), as the `i32` of `open`.
+    let flags = (OFlags::NOFOLLOW | OFlags::NONBLOCK | OFlags::CLOEXEC).bits() as i32;
+    options.custom_flags(flags).mode(0o644)
+}
+
+#[cfg(not(unix))]
+fn lock_open_flags(options: &mut fs::OpenOptions) -> &mut fs::OpenOptions {
+    options
+}
+
+/// Whether `meta` is a regular file with one name: what a lock file dh made is. A
+/// symbolic link, a hard link to another file, a directory or a device is not.
+#[cfg(unix)]
+fn is_plain_file(meta: &fs::Metadata) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    meta.file_type().is_file() && meta.nlink() == 1
+}
+
+#[cfg(not(unix))]
+fn is_plain_file(meta: &fs::Metadata) -> bool {
+    meta.file_type().is_file()
+}
+
 impl Lock {
     /// Takes the lock `path` for the output directory `shown`, or refuses: another run
-    /// holds it. The lock file's content is the holder's process id.
+    /// holds it, or something other than a lock file of dh's is at its place. The lock file
+    /// is always a new file (`O_CREAT | O_EXCL`, which never follows a symbolic link) and
+    /// its content is the holder's process id; nothing already at `path` is ever written:
+    /// a stale lock (a regular file of one link that no process holds) is removed and made
+    /// anew, anything else (a symbolic link, dangling or not, a hard link, a directory) is
+    /// refused as bad input and left as it is.
     fn acquire(path: PathBuf, shown: &Path) -> anyhow::Result<Self> {
+        let cannot = |e: io::Error| {
+            anyhow::Error::new(e).context(format!(
+                "cannot create the lock file `{}` {}",
+                path.display(),
+                out_dir_context("of", shown)
+            ))
+        };
+        let not_a_lock = || {
+            bad(format!(
+                "invalid value for `--out`: `{}` is in the way of its lock file: it is not a \
+                 regular file of one link that dh made (a symbolic link, a hard link, a \
+                 directory...), so dh neither writes nor removes it; remove it, or choose \
+                 another --out",
+                path.display()
+            ))
+        };
+        // A stale lock taken: held (locked) until the new one is, so that a run that
+        // opened it meanwhile finds it locked and is refused rather than removing ours.
+        let mut _stale: Option<File> = None;
         loop {
-            let mut file = fs::OpenOptions::new()
-                .read(true)
-                .write(true)
-                .create(true)
-                .truncate(false)
-                .open(&path)
-                .with_context(|| {
-                    format!(
-                        "cannot create the lock file `{}` {}",
-                        path.display(),
-                        out_dir_context("of", shown)
-                    )
-                })?;
-            if !try_lock(&file).with_context(|| format!("cannot lock `{}`", path.display()))? {
-                let holder = fs::read_to_string(&path).unwrap_or_default();
-                let holder = match holder.trim() {
-                    "" => String::new(),
-                    pid => format!(" (process {pid})"),
-                };
-                return Err(bad(format!(
-                    "the output directory `{}` is being written by another dh run{holder} \
-                     (it holds `{}`); wait for it to finish, or choose another --out",
-                    shown.display(),
-                    path.display()
-                )));
+            let mut options = fs::OpenOptions::new();
+            options.read(true).write(true).create_new(true);
+            match lock_open_flags(&mut options).open(&path) {
+                Ok(mut file) => {
+                    if !try_lock(&file).map_err(cannot)? {
+                        // Another run opened it before we locked it: it is that run's.
+                        return Err(held(&path, shown, &file));
+                    }
+                    // A run that took our new file for a stale one removed it: try again.
+                    if same_file(&file, &path) {
+                        let _ = writeln!(file, "{}", std::process::id());
+                        return Ok(Self { path, _file: file });
+                    }
+                    continue;
+                }
+                Err(e) if e.kind() == io::ErrorKind::AlreadyExists => {}
+                Err(e) => return Err(cannot(e)),
             }
-            // The run that held it may have removed the file between our open and our lock:
-            // then the lock is on a file no one else sees; try again.
+            // Something is there: look at it without following it.
+            match fs::symlink_metadata(&path) {
+                Ok(meta) if is_plain_file(&meta) => {}
+                Ok(_) => return Err(not_a_lock()),
+                // Removed meanwhile: try again.
+                Err(e) if e.kind() == io::ErrorKind::NotFound => continue,
+                Err(e) => return Err(cannot(e)),
+            }
+            let mut options = fs::OpenOptions::new();
+            options.read(true);
+            let file = match lock_open_flags(&mut options).open(&path) {
+                Ok(f) => f,
+                Err(e) if e.kind() == io::ErrorKind::NotFound => continue,
+                // A symbolic link put there since (ELOOP), or no permission.
+                Err(_) if !fs::symlink_metadata(&path).is_ok_and(|m| is_plain_file(&m)) => {
+                    return Err(not_a_lock())
+                }
+                Err(e) => return Err(cannot(e)),
+            };
+            if !file.metadata().is_ok_and(|m| is_plain_file(&m)) {
+                return Err(not_a_lock());
+            }
+            if !try_lock(&file).map_err(cannot)? {
+                return Err(held(&path, shown, &file));
+            }
+            // No one holds it: a killed run's. Removed (if it is still the file we hold)
+            // and made anew.
             if same_file(&file, &path) {
-                let _ = file
-                    .set_len(0)
-                    .and_then(|()| writeln!(file, "{}", std::process::id()));
-                return Ok(Self { path, _file: file });
+                fs::remove_file(&path).map_err(cannot)?;
             }
+            _stale = Some(file);
         }
     }
+}
+
+/// The refusal of a second run: `file` at `path` is locked by another run, whose process id
+/// it holds.
+fn held(path: &Path, shown: &Path, file: &File) -> anyhow::Error {
+    use std::io::Read;
+    let mut holder = String::new();
+    // At most a process id: a file put there is not read whole.
+    let _ = file.take(32).read_to_string(&mut holder);
+    let holder = match holder.trim() {
+        "" => String::new(),
+        pid if pid.bytes().all(|b| b.is_ascii_digit()) => format!(" (process {pid})"),
+        _ => String::new(),
+    };
+    bad(format!(
+        "the output directory `{}` is being written by another dh run{holder} (it holds \
+         `{}`); wait for it to finish, or choose another --out",
+        shown.display(),
+        path.display()
+    ))
 }
 
 #[cfg(unix)]
@@ -303,10 +394,11 @@ fn try_lock(_file: &File) -> io::Result<bool> {
     Ok(true)
 }
 
+/// Whether `path` (not followed, if a symbolic link) is the file `file` has open.
 #[cfg(unix)]
 fn same_file(file: &File, path: &Path) -> bool {
     use std::os::unix::fs::MetadataExt;
-    match (file.metadata(), fs::metadata(path)) {
+    match (file.metadata(), fs::symlink_metadata(path)) {
         (Ok(a), Ok(b)) => a.dev() == b.dev() && a.ino() == b.ino(),
         _ => false,
     }
@@ -582,8 +674,10 @@ impl OutputDir {
 
     fn release(&mut self, reg: &mut Registry) {
         if let Some(lock) = self.lock.take() {
-            // Removed while still locked, then unlocked by closing it.
-            let _ = fs::remove_file(&lock.path);
+            // Removed while still locked (if it is still ours), then unlocked by closing it.
+            if same_file(&lock._file, &lock.path) {
+                let _ = fs::remove_file(&lock.path);
+            }
             forget(&mut reg.locks, &lock.path);
             drop(lock);
         }

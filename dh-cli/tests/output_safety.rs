@@ -1,0 +1,92 @@
+//! What an output directory's lock, temporaries and paths may never do, through the `dh`
+//! binary: write through a link at the lock's place, delete a command's own inputs, lose a
+//! whole run's work to a file name too long, report success when stdout could not be
+//! written, or leave an old output beside the new one (docs/cli.md, "Output directories").
+
+use std::path::Path;
+use std::process::Output;
+
+mod common;
+use common::dh;
+
+fn names(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    v.sort();
+    v
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// A short quiet `dh simulate` without plots into `out`.
+fn simulate(dir: &Path, out: &str) -> Output {
+    dh(
+        dir,
+        &[
+            "-q",
+            "simulate",
+            "--set",
+            "run.duration=0.02",
+            "--no-plots",
+            "--out",
+            out,
+        ],
+    )
+}
+
+/// A symbolic link, a dangling one or a hard link at `DIR.dh-lock` is refused and left as it
+/// is; its target is never written (dh wrote its process id into the file the link named,
+/// and created a dangling link's target: as root, a link to /etc/passwd truncated it).
+#[cfg(unix)]
+#[test]
+fn a_link_at_the_lock_is_never_written_through() {
+    let d = tempfile::tempdir().unwrap();
+    let decoy = d.path().join("decoy.txt");
+    std::fs::write(&decoy, "precious\n").unwrap();
+    let missing = d.path().join("missing.txt");
+    std::os::unix::fs::symlink(&decoy, d.path().join("sym.dh-lock")).unwrap();
+    std::os::unix::fs::symlink(&missing, d.path().join("dangling.dh-lock")).unwrap();
+    std::fs::hard_link(&decoy, d.path().join("hard.dh-lock")).unwrap();
+    std::fs::create_dir(d.path().join("dir.dh-lock")).unwrap();
+    for out in ["sym", "dangling", "hard", "dir"] {
+        let o = simulate(d.path(), out);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "--out {out}: {err}");
+        assert!(err.contains("--out"), "{err}");
+        assert!(err.contains(&format!("{out}.dh-lock")), "{err}");
+        assert_eq!(std::fs::read_to_string(&decoy).unwrap(), "precious\n");
+        assert!(
+            !missing.exists(),
+            "--out {out}: the dangling link's target made"
+        );
+        assert!(!d.path().join(out).exists(), "--out {out}: written");
+    }
+    // Every link is still there, nothing else was made.
+    assert_eq!(
+        names(d.path()),
+        [
+            "dangling.dh-lock",
+            "decoy.txt",
+            "dir.dh-lock",
+            "hard.dh-lock",
+            "sym.dh-lock"
+        ]
+    );
+    let sym = std::fs::symlink_metadata(d.path().join("sym.dh-lock")).unwrap();
+    assert!(sym.file_type().is_symlink());
+}
+
+/// A stale lock of a run killed outright (a regular file no process holds) is removed and
+/// made anew, not written into; the run goes ahead and leaves no lock.
+#[test]
+fn a_stale_lock_is_taken_over() {
+    let d = tempfile::tempdir().unwrap();
+    std::fs::write(d.path().join("out.dh-lock"), "4000001\n").unwrap();
+    let o = simulate(d.path(), "out");
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(names(d.path()), ["out"]);
+}
