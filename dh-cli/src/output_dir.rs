@@ -182,7 +182,7 @@ fn existing(real: &Path, shown: &Path) -> anyhow::Result<Existing> {
     for entry in fs::read_dir(real).with_context(|| out_dir_context("cannot read", shown))? {
         let entry = entry?;
         if entry.file_name() == MARKER && entry.file_type()?.is_file() {
-            return Ok(Existing::Marked);
+            return marked(real, shown);
         }
         empty = false;
     }
@@ -198,20 +198,109 @@ fn existing(real: &Path, shown: &Path) -> anyhow::Result<Existing> {
     }
 }
 
+/// The output directory dh made at `real` (named `shown`), if replacing it loses nothing:
+/// it holds no other output directory of dh's (written into it by a dh that did not refuse
+/// that, or moved there).
+fn marked(real: &Path, shown: &Path) -> anyhow::Result<Existing> {
+    match nested_output(real).with_context(|| out_dir_context("cannot read", shown))? {
+        Some(inner) => Err(bad(format!(
+            "invalid value for `--out`: `{}` holds `{}`, another output directory of dh's \
+             (it holds `{MARKER}`); dh replaces --out as a whole, which would delete it: \
+             move it out, or choose another --out",
+            shown.display(),
+            shown
+                .join(inner.strip_prefix(real).unwrap_or(&inner))
+                .display()
+        ))),
+        None => Ok(Existing::Marked),
+    }
+}
+
 /// `WHAT the output directory (--out) `DIR``, the context of an error about it
 /// (`what`: "cannot use", "of", ...).
 fn out_dir_context(what: &str, dir: &Path) -> String {
     format!("{what} the output directory (--out) `{}`", dir.display())
 }
 
-/// `dir` made absolute, symbolic links and `..` resolved where it exists, so that the lock
-/// and the temporaries go beside the real directory.
+/// `dir` made absolute, symbolic links and `..` resolved as far as it exists
+/// ([`resolve_path`]), so that the lock and the temporaries go beside the real directory.
 fn resolve(dir: &Path) -> anyhow::Result<PathBuf> {
-    let abs = std::path::absolute(dir).with_context(|| out_dir_context("cannot use", dir))?;
-    if fs::symlink_metadata(&abs).is_ok() {
-        return fs::canonicalize(&abs).with_context(|| out_dir_context("cannot use", dir));
+    resolve_path(dir).with_context(|| out_dir_context("cannot use", dir))
+}
+
+/// `path` made absolute, with symbolic links, `.` and `..` resolved as far as it exists;
+/// the rest, which does not exist yet, is taken as written (a `..` there drops the name
+/// before it). Two spellings of one place (`P/x/../shard-1`, a link to `P`) give the same
+/// path, whether or not the place exists; `dh merge` compares its `--out` with its inputs
+/// so.
+pub fn resolve_path(path: &Path) -> io::Result<PathBuf> {
+    let abs = std::path::absolute(path)?;
+    let mut real = PathBuf::new();
+    let mut exists = true;
+    for c in abs.components() {
+        match c {
+            Component::Prefix(_) | Component::RootDir => real.push(c),
+            Component::CurDir => {}
+            // `real` holds no symbolic link: its parent is the directory above.
+            Component::ParentDir => {
+                real.pop();
+            }
+            Component::Normal(name) => {
+                real.push(name);
+                if exists {
+                    match fs::canonicalize(&real) {
+                        Ok(r) => real = r,
+                        // Absent, or a dangling link (kept as it is, refused as not a
+                        // directory).
+                        Err(e) if e.kind() == io::ErrorKind::NotFound => exists = false,
+                        Err(e) => return Err(e),
+                    }
+                }
+            }
+        }
     }
-    Ok(abs)
+    Ok(real)
+}
+
+/// Whether `dir` holds the [`MARKER`] (as a file; links are not followed): an output
+/// directory of dh's.
+fn is_marked(dir: &Path) -> bool {
+    fs::symlink_metadata(dir.join(MARKER)).is_ok_and(|m| m.is_file())
+}
+
+/// The first directory below `root` (at any depth, links not followed) that holds the
+/// [`MARKER`]: another output, which replacing `root` as a whole would delete.
+fn nested_output(root: &Path) -> io::Result<Option<PathBuf>> {
+    let mut stack = vec![root.to_path_buf()];
+    while let Some(dir) = stack.pop() {
+        for entry in fs::read_dir(&dir)? {
+            let entry = entry?;
+            if entry.file_type()?.is_dir() {
+                let path = entry.path();
+                if is_marked(&path) {
+                    return Ok(Some(path));
+                }
+                stack.push(path);
+            }
+        }
+    }
+    Ok(None)
+}
+
+/// Refuses (as bad input) an output `real` (the resolved `--out`, named `shown`) inside an
+/// output directory of dh's: the next command into that one replaces it as a whole and
+/// would delete this output with it.
+fn check_not_nested(real: &Path, shown: &Path) -> anyhow::Result<()> {
+    match real.ancestors().skip(1).find(|a| is_marked(a)) {
+        Some(outer) => Err(bad(format!(
+            "invalid value for `--out`: `{}` is inside `{}`, an output directory of dh's (it \
+             holds `{MARKER}`): the next command into that directory replaces it as a whole \
+             and would delete this output with it; choose an --out outside it",
+            shown.display(),
+            outer.display()
+        ))),
+        None => Ok(()),
+    }
 }
 
 /// Creates `dir` and its missing ancestors, returning those it created, outermost first.
@@ -514,6 +603,7 @@ impl OutputDir {
             }
         };
         let parent = target.parent().unwrap_or(Path::new("/")).to_path_buf();
+        check_not_nested(&target, dir)?;
         existing(&target, dir)?;
         let mut reg = registry();
         let created =

@@ -90,3 +90,109 @@ fn a_stale_lock_is_taken_over() {
     assert!(o.status.success(), "{}", stderr(&o));
     assert_eq!(names(d.path()), ["out"]);
 }
+
+/// `dh -q sweep` of two runs, slice `K/2`, into `out`.
+fn shard(dir: &Path, k: usize, out: &str) -> Output {
+    dh(
+        dir,
+        &[
+            "-q",
+            "sweep",
+            "paper-250kg",
+            "--set",
+            "run.duration=0.01",
+            "--vary",
+            "plant.mass=200:300:2",
+            "--no-plots",
+            "--shard",
+            &format!("{k}/2"),
+            "--out",
+            out,
+        ],
+    )
+}
+
+/// `dh merge` refuses an `--out` that is a shard, holds one or is inside one, however it is
+/// spelt: the merged sweep replaces `--out` as a whole, and `dh merge P/shard-1 P/shard-2
+/// --out P` into a dh-made `P` deleted its own inputs (exit 0, `P` holding only the merge).
+#[cfg(unix)]
+#[test]
+fn a_merge_never_replaces_its_own_shards() {
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path().join("P");
+    assert!(simulate(d.path(), "P").status.success());
+    for k in 1..=2 {
+        let o = shard(d.path(), k, &format!("S/shard-{k}"));
+        assert!(o.status.success(), "{}", stderr(&o));
+        std::fs::rename(
+            d.path().join(format!("S/shard-{k}")),
+            p.join(format!("shard-{k}")),
+        )
+        .unwrap();
+    }
+    std::os::unix::fs::symlink(&p, d.path().join("link")).unwrap();
+    let before = names(&p);
+    let cases: [(&[&str], &str, &str); 7] = [
+        (&["P/shard-1", "P/shard-2"], "P", "holds"),
+        (&["P/shard-1", "P/shard-2"], "./P/shard-1/..", "holds"),
+        (&["link/shard-1", "link/shard-2"], "P", "holds"),
+        (&["P/shard-1", "P/shard-2"], "link", "holds"),
+        (&["P/shard-1", "P/shard-2"], "P/shard-2", "is"),
+        (&["P/shard-1", "P/./shard-2"], "P/x/../shard-2/", "is"),
+        (&["P/shard-1", "P/shard-2"], "P/shard-1/merged", "is inside"),
+    ];
+    for (shards, out, how) in cases {
+        let mut args = vec!["-q", "merge"];
+        args.extend_from_slice(shards);
+        args.extend_from_slice(&["--no-plots", "--out", out]);
+        let o = dh(d.path(), &args);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains("--out"), "{err}");
+        assert!(err.contains(&format!("{how} the shard")), "{args:?}: {err}");
+        assert_eq!(names(&p), before, "{args:?}");
+        for k in 1..=2 {
+            assert!(
+                p.join(format!("shard-{k}/sweep.json")).is_file(),
+                "{args:?}"
+            );
+        }
+        assert!(!p.join("x").exists() && !p.join("shard-1/merged").exists());
+    }
+    // Beside the shards it merges.
+    let o = dh(
+        d.path(),
+        &["-q", "merge", "P/shard-1", "P/shard-2", "--out", "merged"],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+}
+
+/// An `--out` inside an output directory of dh's is refused (the next command into that
+/// one replaces it as a whole, deleting this one), and a dh-made directory that holds
+/// another output is not replaced.
+#[test]
+fn an_output_is_never_put_where_replacing_another_deletes_it() {
+    let d = tempfile::tempdir().unwrap();
+    assert!(simulate(d.path(), "P").status.success());
+    let before = names(&d.path().join("P"));
+    for out in ["P/shard-1", "P/a/b"] {
+        let o = shard(d.path(), 1, out);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "--out {out}: {err}");
+        assert!(err.contains("--out") && err.contains("is inside"), "{err}");
+        assert_eq!(names(&d.path().join("P")), before, "--out {out}");
+    }
+    // An output moved into another is kept: the outer one is not replaced.
+    assert!(simulate(d.path(), "inner").status.success());
+    std::fs::create_dir(d.path().join("P/sub")).unwrap();
+    std::fs::rename(d.path().join("inner"), d.path().join("P/sub/inner")).unwrap();
+    let o = simulate(d.path(), "P");
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("--out") && err.contains("P/sub/inner"),
+        "{err}"
+    );
+    assert!(d.path().join("P/sub/inner/summary.json").is_file());
+    assert_eq!(names(d.path()), ["P"]);
+}

@@ -17,6 +17,7 @@ use dh_core::Metrics;
 use crate::cli::MergeArgs;
 use crate::error::bad;
 use crate::output::Outputs;
+use crate::output_dir::resolve_path;
 use crate::ui::{count, counted, grouped, sig, Ui};
 
 use super::sweep::{failed_runs, Shard, ShardFile, SweepFile, MAX_RUNS};
@@ -474,22 +475,37 @@ fn shard_ranges(ks: &[usize], count: usize) -> String {
     parts.join(", ")
 }
 
+/// Refuses (as bad input) an `out` that is one of the shards `dirs`, holds one or is inside
+/// one, in any spelling (paths resolved, [`resolve_path`]): the merged sweep replaces `out`
+/// as a whole, which deleted the shards of `dh merge P/shard-1 P/shard-2 --out P`.
+fn check_out_apart(out: &Path, dirs: &[PathBuf]) -> anyhow::Result<()> {
+    let cannot = |p: &Path, e: std::io::Error| bad(format!("cannot use `{}`: {e}", p.display()));
+    let real_out = resolve_path(out).map_err(|e| cannot(out, e))?;
+    for d in dirs {
+        let real = resolve_path(d).map_err(|e| cannot(d, e))?;
+        let how = if real == real_out {
+            "is"
+        } else if real.starts_with(&real_out) {
+            "holds"
+        } else if real_out.starts_with(&real) {
+            "is inside"
+        } else {
+            continue;
+        };
+        return Err(bad(format!(
+            "invalid value for `--out`: `{}` {how} the shard `{}`, and the merged sweep \
+             replaces --out as a whole, which would delete the shard: write the merged sweep \
+             elsewhere (e.g. beside the shards)",
+            out.display(),
+            d.display()
+        )));
+    }
+    Ok(())
+}
+
 /// Runs `dh merge`.
 pub fn run(args: MergeArgs, ui: &Ui) -> anyhow::Result<()> {
-    // The output may not be one of the shards: they would be overwritten by the whole.
-    if let Ok(out) = args.out.canonicalize() {
-        if let Some(d) = args
-            .dirs
-            .iter()
-            .find(|d| d.canonicalize().is_ok_and(|d| d == out))
-        {
-            return Err(bad(format!(
-                "--out `{}` is the shard `{}`: write the merged sweep elsewhere",
-                args.out.display(),
-                d.display()
-            )));
-        }
-    }
+    check_out_apart(&args.out, &args.dirs)?;
     let t0 = std::time::Instant::now();
     // Before the shards are read: an --out that is not dh's, or that another dh writes, is
     // refused before any work (a bad shard then leaves nothing behind either).
