@@ -196,3 +196,39 @@ fn an_output_is_never_put_where_replacing_another_deletes_it() {
     assert!(d.path().join("P/sub/inner/summary.json").is_file());
     assert_eq!(names(d.path()), ["P"]);
 }
+
+/// The heat maps of `dh faults` are named with a factor's shortest text (`slow=1e308` ran
+/// every run and then failed with exit 1: `heatmap-slow-1000...(309 digits)-none.svg`: File
+/// name too long); the name of each fits in 255 bytes.
+#[test]
+fn a_fault_map_of_any_factor_writes_its_heat_maps() {
+    let d = tempfile::tempdir().unwrap();
+    let o = dh(
+        d.path(),
+        &[
+            "-q",
+            "faults",
+            "binary-4x4-ncand",
+            "--kind",
+            "slow=1e308,degraded=2.2250738585072014e-308",
+            "--handling",
+            "none",
+            "--set",
+            "run.duration=0.02",
+            "--at",
+            "0.01",
+            "--out",
+            "m",
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let files = names(&d.path().join("m"));
+    for heat_map in [
+        "heatmap-slow-1e308-none.svg",
+        "heatmap-degraded-2.2250738585072014e-308-none.svg",
+    ] {
+        assert!(files.iter().any(|f| f == heat_map), "{files:?}");
+    }
+    let json = std::fs::read_to_string(d.path().join("m/faults.json")).unwrap();
+    assert!(json.contains("\"slow=1e308\""), "{json}");
+}

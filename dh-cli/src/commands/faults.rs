@@ -174,15 +174,18 @@ impl MappedKind {
         Ok(Self { kind, factor })
     }
 
-    /// As given: `degraded`, `degraded=0.3`.
+    /// As given: `degraded`, `degraded=0.3`; a factor in its shortest text with an
+    /// exponent where that is much shorter (`slow=1e308`, not 309 digits: [`Number`]).
     pub fn label(&self) -> String {
         match self.factor {
-            Some(f) => format!("{}={f}", self.kind.name()),
+            Some(f) => format!("{}={}", self.kind.name(), Number(f)),
             None => self.kind.name().to_owned(),
         }
     }
 
-    /// Its part of a file name: `degraded`, `degraded-0.3`.
+    /// Its part of a file name: `degraded`, `degraded-0.3`, `slow-1e308`; under 40
+    /// bytes (the longest kind name with a factor, `degraded`, and the longest [`Number`],
+    /// 24 characters), so a heat map's name always fits a file system's 255.
     pub fn file_part(&self) -> String {
         self.label().replace('=', "-")
     }
