@@ -111,8 +111,13 @@ where
         Ok(cli) => cli,
         Err(e) => {
             // clap's own rendering and codes: help and version on stdout with 0, a usage
-            // error on stderr with 2.
-            let _ = e.print();
+            // error on stderr with 2; help that could not be written, exit 1.
+            if let Some(failed) = ui::print_clap(&e) {
+                if e.exit_code() == 0 {
+                    ui::eprint_line(&format!("error: {failed:#}"));
+                    return ExitCode::FAILURE;
+                }
+            }
             return ExitCode::from(u8::try_from(e.exit_code()).unwrap_or(error::EXIT_BAD_INPUT));
         }
     };
@@ -129,7 +134,15 @@ where
         }
     }
     let ui = ui::Ui::new(cli.quiet, cli.no_progress, cli.jobs.map(|j| j.get()));
-    match commands::run(cli.command, &ui) {
+    // A failure of an earlier run in this process is not this one's.
+    let _ = ui::take_stdout_error();
+    let result = commands::run(cli.command, &ui);
+    // Output that could not be written (`> /dev/full`) fails a command that succeeded.
+    let result = match (result, ui::take_stdout_error()) {
+        (Ok(()), Some(e)) => Err(e),
+        (result, _) => result,
+    };
+    match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             ui::eprint_line(&format!("error: {e:#}"));

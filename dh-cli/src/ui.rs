@@ -64,16 +64,55 @@ impl Ui {
 }
 
 /// Prints `text` and a newline to stdout. A closed pipe (`dh ... | head`) is not an error:
-/// the rest of the output is dropped silently.
+/// the rest of the output is dropped silently. Any other failure (`> /dev/full`: no space
+/// left) is kept for [`take_stdout_error`], and the rest of the output dropped.
 pub fn print_line(text: &str) {
     print_text(&format!("{text}\n"));
 }
 
-/// Prints `text` to stdout as it is; a closed pipe is not an error.
+/// The first failure to write stdout other than a closed pipe, since the last
+/// [`take_stdout_error`].
+static STDOUT_ERROR: std::sync::Mutex<Option<std::io::Error>> = std::sync::Mutex::new(None);
+
+/// Prints `text` to stdout as it is; a closed pipe is not an error, any other failure is
+/// kept ([`print_line`]).
 pub fn print_text(text: &str) {
     use std::io::Write;
+    let mut failed = STDOUT_ERROR.lock().unwrap_or_else(|p| p.into_inner());
+    if failed.is_some() {
+        return;
+    }
     let mut out = std::io::stdout().lock();
-    let _ = out.write_all(text.as_bytes()).and_then(|()| out.flush());
+    if let Err(e) = out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+        if e.kind() != std::io::ErrorKind::BrokenPipe {
+            *failed = Some(e);
+        }
+    }
+}
+
+/// The failure to write stdout (other than a closed pipe) since the last call, if any, as
+/// an error naming stdout: [`crate::run_from`] reports it and exits with 1, where the
+/// command itself succeeded (`dh scenario show NAME > /dev/full` exited with 0).
+pub fn take_stdout_error() -> Option<anyhow::Error> {
+    let e = STDOUT_ERROR
+        .lock()
+        .unwrap_or_else(|p| p.into_inner())
+        .take()?;
+    Some(stdout_error(e))
+}
+
+/// `cannot write to stdout: WHY`.
+fn stdout_error(e: std::io::Error) -> anyhow::Error {
+    anyhow::Error::new(e).context("cannot write to stdout")
+}
+
+/// Prints clap's help, version or usage error `e` (help and version on stdout); a failure
+/// to write stdout other than a closed pipe is returned, as by [`take_stdout_error`].
+pub fn print_clap(e: &clap::Error) -> Option<anyhow::Error> {
+    match e.print() {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Some(stdout_error(e)),
+        _ => None,
+    }
 }
 
 /// Prints `text` and a newline to stderr. A closed pipe (`dh ... 2>&1 | head`) is not an

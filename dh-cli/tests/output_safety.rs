@@ -232,3 +232,68 @@ fn a_fault_map_of_any_factor_writes_its_heat_maps() {
     let json = std::fs::read_to_string(d.path().join("m/faults.json")).unwrap();
     assert!(json.contains("\"slow=1e308\""), "{json}");
 }
+
+/// Output that cannot be written to stdout (`> /dev/full`: no space left) is an error, exit 1
+/// and a message naming stdout; it exited with 0. A closed pipe stays quiet (exit 0).
+#[cfg(target_os = "linux")]
+#[test]
+fn a_failure_to_write_stdout_is_exit_1() {
+    use std::process::{Command, Stdio};
+    let d = tempfile::tempdir().unwrap();
+    let run = |args: &[&str], stdout: Stdio| {
+        Command::new(env!("CARGO_BIN_EXE_dh"))
+            .args(args)
+            .current_dir(d.path())
+            .stdout(stdout)
+            .stderr(Stdio::piped())
+            .output()
+            .unwrap()
+    };
+    let full = || Stdio::from(std::fs::File::create("/dev/full").unwrap());
+    for args in [
+        &["scenario", "show", "paper-250kg", "--resolved"][..],
+        &["scenario", "show", "paper-250kg"],
+        &["scenario", "keys"],
+        &["scenario", "list"],
+        &["--help"],
+        &[
+            "simulate",
+            "--set",
+            "run.duration=0.02",
+            "--no-plots",
+            "--out",
+            "o",
+        ],
+    ] {
+        let o = run(args, full());
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {err}");
+        assert!(err.contains("cannot write to stdout"), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{err}");
+    }
+    // Quiet, nothing is printed: nothing fails.
+    let o = run(
+        &[
+            "-q",
+            "simulate",
+            "--set",
+            "run.duration=0.02",
+            "--no-plots",
+            "--out",
+            "o",
+        ],
+        full(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    // A pipe closed by its reader (`dh ... | head`) is not an error.
+    let mut child = Command::new(env!("CARGO_BIN_EXE_dh"))
+        .args(["scenario", "keys"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(o.stderr.is_empty(), "{}", stderr(&o));
+}
