@@ -198,20 +198,30 @@ fn existing(real: &Path, shown: &Path) -> anyhow::Result<Existing> {
     }
 }
 
-/// The output directory dh made at `real` (named `shown`), if replacing it loses nothing:
-/// it holds no other output directory of dh's (written into it by a dh that did not refuse
-/// that, or moved there).
+/// The output directory dh made at `real` (named `shown`), if it can be replaced and
+/// replacing it loses nothing: it holds no other output directory of dh's (written into it
+/// by a dh that did not refuse that, or moved there; bad input), and dh may remove every
+/// file of it (otherwise the old output would stay beside the new one: exit 1).
 fn marked(real: &Path, shown: &Path) -> anyhow::Result<Existing> {
-    match nested_output(real).with_context(|| out_dir_context("cannot read", shown))? {
-        Some(inner) => Err(bad(format!(
+    let inside = |p: &Path| match p.strip_prefix(real) {
+        Ok(rel) if rel.as_os_str().is_empty() => shown.to_path_buf(),
+        Ok(rel) => shown.join(rel),
+        Err(_) => p.to_path_buf(),
+    };
+    match in_the_way(real).with_context(|| out_dir_context("cannot read", shown))? {
+        Some(InTheWay::Output(inner)) => Err(bad(format!(
             "invalid value for `--out`: `{}` holds `{}`, another output directory of dh's \
              (it holds `{MARKER}`); dh replaces --out as a whole, which would delete it: \
              move it out, or choose another --out",
             shown.display(),
-            shown
-                .join(inner.strip_prefix(real).unwrap_or(&inner))
-                .display()
+            inside(&inner).display()
         ))),
+        Some(InTheWay::Fixed(dir, e)) => Err(anyhow::anyhow!(
+            "{}: dh replaces it as a whole and so must remove its files, but `{}` is not \
+             writable ({e}); make it writable (`chmod -R u+w`) or choose another --out",
+            out_dir_context("cannot replace", shown),
+            inside(&dir).display()
+        )),
         None => Ok(Existing::Marked),
     }
 }
@@ -268,23 +278,50 @@ fn is_marked(dir: &Path) -> bool {
     fs::symlink_metadata(dir.join(MARKER)).is_ok_and(|m| m.is_file())
 }
 
-/// The first directory below `root` (at any depth, links not followed) that holds the
-/// [`MARKER`]: another output, which replacing `root` as a whole would delete.
-fn nested_output(root: &Path) -> io::Result<Option<PathBuf>> {
+/// What keeps a dh-made directory from being replaced ([`in_the_way`]).
+enum InTheWay {
+    /// A directory below it holding the [`MARKER`]: another output, which replacing it as a
+    /// whole would delete.
+    Output(PathBuf),
+    /// A directory of it (itself included) whose entries this process may not remove (not
+    /// writable: read-only, immutable, another user's), and why.
+    Fixed(PathBuf, io::Error),
+}
+
+/// The first directory of the tree `root` (at any depth, links not followed) that keeps it
+/// from being replaced, if any.
+fn in_the_way(root: &Path) -> io::Result<Option<InTheWay>> {
     let mut stack = vec![root.to_path_buf()];
     while let Some(dir) = stack.pop() {
+        if let Err(e) = may_remove_entries(&dir) {
+            return Ok(Some(InTheWay::Fixed(dir, e)));
+        }
         for entry in fs::read_dir(&dir)? {
             let entry = entry?;
             if entry.file_type()?.is_dir() {
                 let path = entry.path();
                 if is_marked(&path) {
-                    return Ok(Some(path));
+                    return Ok(Some(InTheWay::Output(path)));
                 }
                 stack.push(path);
             }
         }
     }
     Ok(None)
+}
+
+/// Whether this process may remove the entries of the directory `dir` (write and search
+/// permission, as `access(2)` answers for it, which knows of read-only file systems and
+/// immutable directories too).
+#[cfg(unix)]
+fn may_remove_entries(dir: &Path) -> io::Result<()> {
+    use rustix::fs::{access, Access};
+    access(dir, Access::WRITE_OK | Access::EXEC_OK).map_err(io::Error::from)
+}
+
+#[cfg(not(unix))]
+fn may_remove_entries(_dir: &Path) -> io::Result<()> {
+    Ok(())
 }
 
 /// Refuses (as bad input) an output `real` (the resolved `--out`, named `shown`) inside an
@@ -518,15 +555,31 @@ fn exchange(_a: &Path, _b: &Path) -> io::Result<bool> {
 }
 
 /// Replaces the directory `target` by `new` without an exchange: `target` is renamed to
-/// `aside`, `new` to `target`, and `aside` removed; if the second rename fails, `aside` is
-/// renamed back.
+/// `aside` (which the caller then removes), `new` to `target`; if the second rename fails,
+/// `aside` is renamed back.
 fn replace_by_renames(new: &Path, target: &Path, aside: &Path) -> io::Result<()> {
     fs::rename(target, aside)?;
     if let Err(e) = fs::rename(new, target) {
         let _ = fs::rename(aside, target);
         return Err(e);
     }
-    remove_tree(aside)
+    Ok(())
+}
+
+/// Removes the previous output `old`, set aside once the new one is in place at `shown`;
+/// where it cannot be (a file that appeared in it, or one dh may not remove, though
+/// [`OutputDir::begin`] checked its directories), a warning says where it stays. The next
+/// commit into `shown` tries again ([`remove_stale`]).
+fn remove_previous(old: &Path, shown: &Path) {
+    if let Err(e) = remove_tree(old) {
+        crate::ui::eprint_line(&format!(
+            "warning: the new output is in place at `{}`, but the previous one could not be \
+             removed ({e}): it stays at `{}`; remove it yourself (the next command into \
+             this --out tries again)",
+            shown.display(),
+            old.display()
+        ));
+    }
 }
 
 /// Removes the temporary directories that runs into `target` killed outright (SIGKILL,
@@ -640,8 +693,13 @@ impl OutputDir {
                 Ok(()) => break p,
                 Err(e) if e.kind() == io::ErrorKind::AlreadyExists => continue,
                 Err(e) => {
-                    return Err(e)
-                        .with_context(|| format!("cannot write in `{}`", parent.display()))
+                    return Err(e).with_context(|| {
+                        format!(
+                            "cannot write in `{}` {}",
+                            parent.display(),
+                            out_dir_context("beside", dir)
+                        )
+                    })
                 }
             }
         };
@@ -655,7 +713,13 @@ impl OutputDir {
                 env!("CARGO_PKG_VERSION")
             ),
         )
-        .with_context(|| format!("cannot write in `{}`", parent.display()))?;
+        .with_context(|| {
+            format!(
+                "cannot write in `{}` {}",
+                parent.display(),
+                out_dir_context("beside", dir)
+            )
+        })?;
         Ok(this)
     }
 
@@ -713,18 +777,16 @@ impl OutputDir {
             Existing::Empty | Existing::Marked => {
                 if exchange(&self.staging, &self.target).with_context(context)? {
                     // The old directory is now under the temporary name.
-                    if let Err(e) = remove_tree(&self.staging) {
-                        crate::ui::eprint_line(&format!(
-                            "warning: cannot remove the previous output `{}`: {e}",
-                            self.staging.display()
-                        ));
-                    }
+                    remove_previous(&self.staging, &self.shown);
                 } else {
                     let mut aside = self.staging.clone().into_os_string();
                     aside.push("-old.tmp");
                     let aside = PathBuf::from(aside);
                     reg.dirs.push(aside.clone());
                     let replaced = replace_by_renames(&self.staging, &self.target, &aside);
+                    if replaced.is_ok() {
+                        remove_previous(&aside, &self.shown);
+                    }
                     forget(&mut reg.dirs, &aside);
                     replaced.with_context(context)?;
                 }
@@ -931,7 +993,9 @@ mod tests {
         fs::create_dir(&target).unwrap();
         fs::write(target.join("o"), "").unwrap();
         replace_by_renames(&new, &target, &aside).unwrap();
-        assert_eq!(names(root.path()), ["target"]);
+        assert_eq!(names(root.path()), ["aside", "target"]);
+        assert_eq!(names(&aside), ["o"]);
+        fs::remove_dir_all(&aside).unwrap();
         assert_eq!(names(&target), ["n"]);
         // A failing second rename puts the old directory back.
         fs::create_dir(&new).unwrap();

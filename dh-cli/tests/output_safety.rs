@@ -297,3 +297,89 @@ fn a_failure_to_write_stdout_is_exit_1() {
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     assert!(o.stderr.is_empty(), "{}", stderr(&o));
 }
+
+/// `dh ARGS` in `dir` as a user other than root (as root, read-only directories do not
+/// stop it): as it is if not root, as `nobody` through `setpriv` if root; `None` if root
+/// and `setpriv` or `nobody` is missing.
+#[cfg(target_os = "linux")]
+fn dh_unprivileged(dir: &Path, args: &[&str]) -> Option<Output> {
+    use std::os::unix::fs::MetadataExt;
+    use std::process::Command;
+    let root = std::fs::metadata("/proc/self").is_ok_and(|m| m.uid() == 0);
+    if !root {
+        return Some(dh(dir, args));
+    }
+    let o = Command::new("setpriv")
+        .args(["--reuid=nobody", "--regid=nogroup", "--clear-groups", "--"])
+        .arg(env!("CARGO_BIN_EXE_dh"))
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .ok()?;
+    // setpriv's own failure (no such user), not dh's.
+    let err = stderr(&o);
+    (!err.starts_with("setpriv:")).then_some(o)
+}
+
+/// A read-only output directory is refused before the run (exit 1, naming --out and what
+/// is not writable), and left as it was: it was replaced with exit 0 and a warning, the old
+/// output staying beside it for good as `.dh-NAME-PID-N.tmp`.
+#[cfg(target_os = "linux")]
+#[test]
+fn a_read_only_output_is_refused_and_nothing_is_left_beside_it() {
+    use std::os::unix::fs::PermissionsExt;
+    let d = tempfile::tempdir().unwrap();
+    std::fs::set_permissions(d.path(), std::fs::Permissions::from_mode(0o777)).unwrap();
+    let args = [
+        "-q",
+        "simulate",
+        "--set",
+        "run.duration=0.02",
+        "--no-plots",
+        "--out",
+        "o1",
+    ];
+    let Some(first) = dh_unprivileged(d.path(), &args) else {
+        eprintln!("skipped: root, and no `setpriv` to run as nobody");
+        return;
+    };
+    assert!(first.status.success(), "{}", stderr(&first));
+    let o1 = d.path().join("o1");
+    let files = names(&o1);
+    // The directory itself, and a subdirectory of it.
+    for read_only in [o1.clone(), o1.join("sub")] {
+        if read_only != o1 {
+            std::fs::set_permissions(&o1, std::fs::Permissions::from_mode(0o755)).unwrap();
+            std::fs::create_dir(&read_only).unwrap();
+            std::fs::write(read_only.join("f"), "").unwrap();
+        }
+        std::fs::set_permissions(&read_only, std::fs::Permissions::from_mode(0o555)).unwrap();
+        let o = dh_unprivileged(d.path(), &args).unwrap();
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(1), "{err}");
+        let named = if read_only == o1 {
+            "`o1` is"
+        } else {
+            "`o1/sub` is"
+        };
+        assert!(err.contains("(--out) `o1`") && err.contains(named), "{err}");
+        assert!(err.contains("not writable"), "{err}");
+        assert!(!err.contains("warning"), "{err}");
+        assert_eq!(names(d.path()), ["o1"], "{err}");
+        let mut expected = files.clone();
+        if read_only != o1 {
+            expected.push("sub".into());
+            expected.sort();
+        }
+        assert_eq!(names(&o1), expected);
+    }
+    // Writable again (`sub` for all: the test, perhaps root, made it): replaced, nothing
+    // beside it.
+    for (dir, mode) in [(o1.join("sub"), 0o777), (o1.clone(), 0o755)] {
+        std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(mode)).unwrap();
+    }
+    let o = dh_unprivileged(d.path(), &args).unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(names(&o1), files);
+    assert_eq!(names(d.path()), ["o1"]);
+}
