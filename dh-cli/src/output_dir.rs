@@ -48,6 +48,11 @@ pub const MARKER: &str = ".dh-output";
 /// The suffix of the lock file beside an output directory (`out/simulate.dh-lock`).
 pub const LOCK_SUFFIX: &str = ".dh-lock";
 
+/// The longest last component of `--out`, in bytes: the names dh makes beside it,
+/// `.dh-NAME-PID-N.tmp-old.tmp` (48 bytes more, with the largest process id and counter)
+/// and `NAME.dh-lock`, must fit in a file name's 255 bytes.
+pub const MAX_NAME_BYTES: usize = 200;
+
 /// The temporaries of this process, removed by the signal handler.
 struct Registry {
     /// Directories to remove whole (staging directories, an old directory set aside).
@@ -270,6 +275,22 @@ pub fn resolve_path(path: &Path) -> io::Result<PathBuf> {
         }
     }
     Ok(real)
+}
+
+/// Refuses (as bad input) an output directory's name `name` of more than
+/// [`MAX_NAME_BYTES`].
+fn check_name_length(name: &std::ffi::OsStr) -> anyhow::Result<()> {
+    if name.len() <= MAX_NAME_BYTES {
+        return Ok(());
+    }
+    Err(bad(format!(
+        "invalid value for `--out`: its last name `{}` has {} bytes, more than the \
+         {MAX_NAME_BYTES} an output directory's may have (dh makes `.dh-NAME-PID-N.tmp` and \
+         `NAME.dh-lock` beside it, and a file name has at most 255 bytes): choose a shorter \
+         --out",
+        name.to_string_lossy(),
+        name.len()
+    )))
 }
 
 /// Whether `dir` holds the [`MARKER`] (as a file; links are not followed): an output
@@ -644,9 +665,16 @@ impl OutputDir {
     /// directories, takes the lock beside it (a second run into it is refused as bad input)
     /// and creates the temporary directory with the marker.
     pub fn begin(dir: &Path) -> anyhow::Result<Self> {
+        // As given (a name too long for the system cannot be resolved), and as resolved.
+        if let Some(Component::Normal(n)) = dir.components().next_back() {
+            check_name_length(n)?;
+        }
         let target = resolve(dir)?;
         let name = match target.components().next_back() {
-            Some(Component::Normal(n)) => n.to_string_lossy().into_owned(),
+            Some(Component::Normal(n)) => {
+                check_name_length(n)?;
+                n.to_string_lossy().into_owned()
+            }
             _ => {
                 return Err(bad(format!(
                     "invalid value for `--out`: `{}` cannot be replaced (choose a directory \

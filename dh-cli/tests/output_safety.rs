@@ -383,3 +383,30 @@ fn a_read_only_output_is_refused_and_nothing_is_left_beside_it() {
     assert_eq!(names(&o1), files);
     assert_eq!(names(d.path()), ["o1"]);
 }
+
+/// An `--out` whose last name is longer than 200 bytes is refused at once, with exit 2 and
+/// a message naming `--out` and the limit (names of 236-255 bytes failed with exit 1 and a
+/// message about the lock or the temporary directory); 200 bytes work, and leave nothing
+/// beside the directory.
+#[test]
+fn a_long_out_name_is_refused_at_once_or_works() {
+    let d = tempfile::tempdir().unwrap();
+    for len in [201, 236, 247, 255, 256] {
+        let name = "n".repeat(len);
+        let o = simulate(d.path(), &name);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{len} bytes: {err}");
+        assert!(err.contains("--out") && err.contains("200"), "{err}");
+        assert!(err.contains(&format!("has {len} bytes")), "{err}");
+        assert_eq!(names(d.path()), Vec::<String>::new());
+    }
+    // Counted in bytes: 101 two-byte letters are 202.
+    let o = simulate(d.path(), &"é".repeat(101));
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let name = "n".repeat(200);
+    let o = simulate(d.path(), &name);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = simulate(d.path(), &name);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(names(d.path()), [name]);
+}
