@@ -8,7 +8,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 mod common;
-use common::dh;
+use common::{dh, names};
 
 fn spawn(dir: &Path, args: &[&str]) -> Child {
     Command::new(env!("CARGO_BIN_EXE_dh"))
@@ -24,15 +24,6 @@ fn spawn(dir: &Path, args: &[&str]) -> Child {
 /// without plots, into `out`.
 fn quiet_run(set: &str) -> [&str; 7] {
     ["-q", "simulate", "--set", set, "--no-plots", "--out", "out"]
-}
-
-fn names(dir: &Path) -> Vec<String> {
-    let mut v: Vec<String> = std::fs::read_dir(dir)
-        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .collect();
-    v.sort();
-    v
 }
 
 #[test]

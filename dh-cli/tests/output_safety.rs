@@ -7,35 +7,25 @@ use std::path::Path;
 use std::process::Output;
 
 mod common;
-use common::dh;
-
-fn names(dir: &Path) -> Vec<String> {
-    let mut v: Vec<String> = std::fs::read_dir(dir)
-        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .collect();
-    v.sort();
-    v
-}
+use common::{dh, names, words};
 
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
-/// A short quiet `dh simulate` without plots into `out`.
+/// A short quiet `dh simulate` without plots, to be followed by `--out DIR`.
+const SIMULATE: &str = "-q simulate --set run.duration=0.02 --no-plots";
+
+/// `dh LINE --out OUT` in `dir` (LINE split at white space).
+fn into(dir: &Path, line: &str, out: &str) -> Output {
+    let mut args = words(line);
+    args.extend(["--out", out]);
+    dh(dir, &args)
+}
+
+/// [`SIMULATE`] into `out`.
 fn simulate(dir: &Path, out: &str) -> Output {
-    dh(
-        dir,
-        &[
-            "-q",
-            "simulate",
-            "--set",
-            "run.duration=0.02",
-            "--no-plots",
-            "--out",
-            out,
-        ],
-    )
+    into(dir, SIMULATE, out)
 }
 
 /// A symbolic link, a dangling one or a hard link at `DIR.dh-lock` is refused and left as it
@@ -93,23 +83,11 @@ fn a_stale_lock_is_taken_over() {
 
 /// `dh -q sweep` of two runs, slice `K/2`, into `out`.
 fn shard(dir: &Path, k: usize, out: &str) -> Output {
-    dh(
-        dir,
-        &[
-            "-q",
-            "sweep",
-            "paper-250kg",
-            "--set",
-            "run.duration=0.01",
-            "--vary",
-            "plant.mass=200:300:2",
-            "--no-plots",
-            "--shard",
-            &format!("{k}/2"),
-            "--out",
-            out,
-        ],
-    )
+    let line = format!(
+        "-q sweep paper-250kg --set run.duration=0.01 --vary plant.mass=200:300:2 --no-plots \
+         --shard {k}/2"
+    );
+    into(dir, &line, out)
 }
 
 /// `dh merge` refuses an `--out` that is a shard, holds one or is inside one, however it is
@@ -203,23 +181,11 @@ fn an_output_is_never_put_where_replacing_another_deletes_it() {
 #[test]
 fn a_fault_map_of_any_factor_writes_its_heat_maps() {
     let d = tempfile::tempdir().unwrap();
-    let o = dh(
+    let o = into(
         d.path(),
-        &[
-            "-q",
-            "faults",
-            "binary-4x4-ncand",
-            "--kind",
-            "slow=1e308,degraded=2.2250738585072014e-308",
-            "--handling",
-            "none",
-            "--set",
-            "run.duration=0.02",
-            "--at",
-            "0.01",
-            "--out",
-            "m",
-        ],
+        "-q faults binary-4x4-ncand --kind slow=1e308,degraded=2.2250738585072014e-308 \
+         --handling none --set run.duration=0.02 --at 0.01",
+        "m",
     );
     assert!(o.status.success(), "{}", stderr(&o));
     let files = names(&d.path().join("m"));
@@ -272,18 +238,9 @@ fn a_failure_to_write_stdout_is_exit_1() {
         assert!(!err.contains("panicked"), "{err}");
     }
     // Quiet, nothing is printed: nothing fails.
-    let o = run(
-        &[
-            "-q",
-            "simulate",
-            "--set",
-            "run.duration=0.02",
-            "--no-plots",
-            "--out",
-            "o",
-        ],
-        full(),
-    );
+    let mut quiet = words(SIMULATE);
+    quiet.extend(["--out", "o"]);
+    let o = run(&quiet, full());
     assert!(o.status.success(), "{}", stderr(&o));
     // A pipe closed by its reader (`dh ... | head`) is not an error.
     let mut child = Command::new(env!("CARGO_BIN_EXE_dh"))
@@ -330,15 +287,8 @@ fn a_read_only_output_is_refused_and_nothing_is_left_beside_it() {
     use std::os::unix::fs::PermissionsExt;
     let d = tempfile::tempdir().unwrap();
     std::fs::set_permissions(d.path(), std::fs::Permissions::from_mode(0o777)).unwrap();
-    let args = [
-        "-q",
-        "simulate",
-        "--set",
-        "run.duration=0.02",
-        "--no-plots",
-        "--out",
-        "o1",
-    ];
+    let mut args = words(SIMULATE);
+    args.extend(["--out", "o1"]);
     let Some(first) = dh_unprivileged(d.path(), &args) else {
         eprintln!("skipped: root, and no `setpriv` to run as nobody");
         return;

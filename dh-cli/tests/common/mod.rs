@@ -16,6 +16,16 @@ pub fn dh(dir: &Path, args: &[&str]) -> Output {
         .expect("the dh binary runs")
 }
 
+/// The names in the directory `dir`, sorted.
+pub fn names(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    v.sort();
+    v
+}
+
 /// The words of a command line, split at white space (no argument here contains any).
 pub fn words(line: &str) -> Vec<&str> {
     line.split_whitespace().collect()
