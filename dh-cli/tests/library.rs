@@ -105,7 +105,9 @@ fn every_command_accepts_a_tag_of_the_linking_crate() {
     let filter = &summary["diagnostics"]["velocity_filter"];
     assert_eq!(filter["type"], "test_scaled_difference");
     assert_eq!(filter["updates"], 51.0, "one update per 1 ms sensor sample");
-    let compare_out = format!("{out}/compare");
+    // Beside `out`, not in it: an output inside a dh-made directory is refused.
+    let compare_out = dir.path().join("compare");
+    let compare_out = compare_out.to_str().unwrap();
     ok(&[
         "compare",
         "paper-250kg",
@@ -113,9 +115,10 @@ fn every_command_accepts_a_tag_of_the_linking_crate() {
         "--set",
         "run.duration=0.05",
         "--out",
-        &compare_out,
+        compare_out,
     ]);
-    let sweep_out = format!("{out}/sweep");
+    let sweep_out = dir.path().join("sweep");
+    let sweep_out = sweep_out.to_str().unwrap();
     ok(&[
         "sweep",
         &file,
@@ -124,7 +127,7 @@ fn every_command_accepts_a_tag_of_the_linking_crate() {
         "--set",
         "run.duration=0.02",
         "--out",
-        &sweep_out,
+        sweep_out,
     ]);
 
     // The keys of `--set` and the "did you mean" lists come from the document and the
