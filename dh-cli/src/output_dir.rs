@@ -8,7 +8,10 @@
 //! - **Lock.** While a command runs it holds an advisory lock (`flock`) on `DIR.dh-lock`
 //!   beside the directory (not in it, since the directory is replaced): a second run into
 //!   the same directory is refused at once with a message naming the first one's process.
-//!   The lock file is removed when the run ends.
+//!   The lock file is removed when the run ends. It is always created new (`O_EXCL`,
+//!   `O_NOFOLLOW`): nothing already at its place is written; a stale one (a regular file of
+//!   one link no process holds) is removed and made anew, anything else (a link, a
+//!   directory) refused.
 //! - **Swap.** The result is written to `.dh-NAME-PID-N.tmp` beside `DIR` (the marker
 //!   first), then exchanged with `DIR` by `renameat2(RENAME_EXCHANGE)` on Linux, and the
 //!   old directory, now under the temporary name, is removed. Where the exchange is not
@@ -44,6 +47,11 @@ pub const MARKER: &str = ".dh-output";
 
 /// The suffix of the lock file beside an output directory (`out/simulate.dh-lock`).
 pub const LOCK_SUFFIX: &str = ".dh-lock";
+
+/// The longest last component of `--out`, in bytes: the names dh makes beside it,
+/// `.dh-NAME-PID-N.tmp-old.tmp` (48 bytes more, with the largest process id and counter)
+/// and `NAME.dh-lock`, must fit in a file name's 255 bytes.
+pub const MAX_NAME_BYTES: usize = 200;
 
 /// The temporaries of this process, removed by the signal handler.
 struct Registry {
@@ -179,7 +187,7 @@ fn existing(real: &Path, shown: &Path) -> anyhow::Result<Existing> {
     for entry in fs::read_dir(real).with_context(|| out_dir_context("cannot read", shown))? {
         let entry = entry?;
         if entry.file_name() == MARKER && entry.file_type()?.is_file() {
-            return Ok(Existing::Marked);
+            return marked(real, shown);
         }
         empty = false;
     }
@@ -195,20 +203,162 @@ fn existing(real: &Path, shown: &Path) -> anyhow::Result<Existing> {
     }
 }
 
+/// The output directory dh made at `real` (named `shown`), if it can be replaced and
+/// replacing it loses nothing: it holds no other output directory of dh's (written into it
+/// by a dh that did not refuse that, or moved there; bad input), and dh may remove every
+/// file of it (otherwise the old output would stay beside the new one: exit 1).
+fn marked(real: &Path, shown: &Path) -> anyhow::Result<Existing> {
+    let inside = |p: &Path| match p.strip_prefix(real) {
+        Ok(rel) if rel.as_os_str().is_empty() => shown.to_path_buf(),
+        Ok(rel) => shown.join(rel),
+        Err(_) => p.to_path_buf(),
+    };
+    match in_the_way(real).with_context(|| out_dir_context("cannot read", shown))? {
+        Some(InTheWay::Output(inner)) => Err(bad(format!(
+            "invalid value for `--out`: `{}` holds `{}`, another output directory of dh's \
+             (it holds `{MARKER}`); dh replaces --out as a whole, which would delete it: \
+             move it out, or choose another --out",
+            shown.display(),
+            inside(&inner).display()
+        ))),
+        Some(InTheWay::Fixed(dir, e)) => Err(anyhow::anyhow!(
+            "{}: dh replaces it as a whole and so must remove its files, but `{}` is not \
+             writable ({e}); make it writable (`chmod -R u+w`) or choose another --out",
+            out_dir_context("cannot replace", shown),
+            inside(&dir).display()
+        )),
+        None => Ok(Existing::Marked),
+    }
+}
+
 /// `WHAT the output directory (--out) `DIR``, the context of an error about it
 /// (`what`: "cannot use", "of", ...).
 fn out_dir_context(what: &str, dir: &Path) -> String {
     format!("{what} the output directory (--out) `{}`", dir.display())
 }
 
-/// `dir` made absolute, symbolic links and `..` resolved where it exists, so that the lock
-/// and the temporaries go beside the real directory.
+/// `dir` made absolute, symbolic links and `..` resolved as far as it exists
+/// ([`resolve_path`]), so that the lock and the temporaries go beside the real directory.
 fn resolve(dir: &Path) -> anyhow::Result<PathBuf> {
-    let abs = std::path::absolute(dir).with_context(|| out_dir_context("cannot use", dir))?;
-    if fs::symlink_metadata(&abs).is_ok() {
-        return fs::canonicalize(&abs).with_context(|| out_dir_context("cannot use", dir));
+    resolve_path(dir).with_context(|| out_dir_context("cannot use", dir))
+}
+
+/// `path` made absolute, with symbolic links, `.` and `..` resolved as far as it exists;
+/// the rest, which does not exist yet, is taken as written (a `..` there drops the name
+/// before it). Two spellings of one place (`P/x/../shard-1`, a link to `P`) give the same
+/// path, whether or not the place exists; `dh merge` compares its `--out` with its inputs
+/// so.
+pub fn resolve_path(path: &Path) -> io::Result<PathBuf> {
+    let abs = std::path::absolute(path)?;
+    let mut real = PathBuf::new();
+    let mut exists = true;
+    for c in abs.components() {
+        match c {
+            Component::Prefix(_) | Component::RootDir => real.push(c),
+            Component::CurDir => {}
+            // `real` holds no symbolic link: its parent is the directory above.
+            Component::ParentDir => {
+                real.pop();
+            }
+            Component::Normal(name) => {
+                real.push(name);
+                if exists {
+                    match fs::canonicalize(&real) {
+                        Ok(r) => real = r,
+                        // Absent, or a dangling link (kept as it is, refused as not a
+                        // directory).
+                        Err(e) if e.kind() == io::ErrorKind::NotFound => exists = false,
+                        Err(e) => return Err(e),
+                    }
+                }
+            }
+        }
     }
-    Ok(abs)
+    Ok(real)
+}
+
+/// Refuses (as bad input) an output directory's name `name` of more than
+/// [`MAX_NAME_BYTES`].
+fn check_name_length(name: &std::ffi::OsStr) -> anyhow::Result<()> {
+    if name.len() <= MAX_NAME_BYTES {
+        return Ok(());
+    }
+    Err(bad(format!(
+        "invalid value for `--out`: its last name `{}` has {} bytes, more than the \
+         {MAX_NAME_BYTES} an output directory's may have (dh makes `.dh-NAME-PID-N.tmp` and \
+         `NAME.dh-lock` beside it, and a file name has at most 255 bytes): choose a shorter \
+         --out",
+        name.to_string_lossy(),
+        name.len()
+    )))
+}
+
+/// Whether `dir` holds the [`MARKER`] (as a file; links are not followed): an output
+/// directory of dh's.
+fn is_marked(dir: &Path) -> bool {
+    fs::symlink_metadata(dir.join(MARKER)).is_ok_and(|m| m.is_file())
+}
+
+/// What keeps a dh-made directory from being replaced ([`in_the_way`]).
+enum InTheWay {
+    /// A directory below it holding the [`MARKER`]: another output, which replacing it as a
+    /// whole would delete.
+    Output(PathBuf),
+    /// A directory of it (itself included) whose entries this process may not remove (not
+    /// writable: read-only, immutable, another user's), and why.
+    Fixed(PathBuf, io::Error),
+}
+
+/// The first directory of the tree `root` (at any depth, links not followed) that keeps it
+/// from being replaced, if any.
+fn in_the_way(root: &Path) -> io::Result<Option<InTheWay>> {
+    let mut stack = vec![root.to_path_buf()];
+    while let Some(dir) = stack.pop() {
+        if let Err(e) = may_remove_entries(&dir) {
+            return Ok(Some(InTheWay::Fixed(dir, e)));
+        }
+        for entry in fs::read_dir(&dir)? {
+            let entry = entry?;
+            if entry.file_type()?.is_dir() {
+                let path = entry.path();
+                if is_marked(&path) {
+                    return Ok(Some(InTheWay::Output(path)));
+                }
+                stack.push(path);
+            }
+        }
+    }
+    Ok(None)
+}
+
+/// Whether this process may remove the entries of the directory `dir` (write and search
+/// permission, as `access(2)` answers for it, which knows of read-only file systems and
+/// immutable directories too).
+#[cfg(unix)]
+fn may_remove_entries(dir: &Path) -> io::Result<()> {
+    use rustix::fs::{access, Access};
+    access(dir, Access::WRITE_OK | Access::EXEC_OK).map_err(io::Error::from)
+}
+
+#[cfg(not(unix))]
+fn may_remove_entries(_dir: &Path) -> io::Result<()> {
+    Ok(())
+}
+
+/// Refuses (as bad input) an output `real` (the resolved `--out`, named `shown`) inside an
+/// output directory of dh's: the next command into that one replaces it as a whole and
+/// would delete this output with it.
+fn check_not_nested(real: &Path, shown: &Path) -> anyhow::Result<()> {
+    match real.ancestors().skip(1).find(|a| is_marked(a)) {
+        Some(outer) => Err(bad(format!(
+            "invalid value for `--out`: `{}` is inside `{}`, an output directory of dh's (it \
+             holds `{MARKER}`): the next command into that directory replaces it as a whole \
+             and would delete this output with it; choose an --out outside it",
+            shown.display(),
+            outer.display()
+        ))),
+        None => Ok(()),
+    }
 }
 
 /// Creates `dir` and its missing ancestors, returning those it created, outermost first.
@@ -244,47 +394,135 @@ struct Lock {
     _file: File,
 }
 
+/// The flags that keep an open from following a symbolic link at the lock's place (and from
+/// blocking on a FIFO put there); none where the system has none.
+#[cfg(unix)]
+fn lock_open_flags(options: &mut fs::OpenOptions) -> &mut fs::OpenOptions {
+    use rustix::fs::OFlags;
+    use std::os::unix::fs::OpenOptionsExt;
+    // The system's own bits (rustix takes them from it), as the `i32` of `open`.
+    let flags = (OFlags::NOFOLLOW | OFlags::NONBLOCK | OFlags::CLOEXEC).bits() as i32;
+    options.custom_flags(flags).mode(0o644)
+}
+
+#[cfg(not(unix))]
+fn lock_open_flags(options: &mut fs::OpenOptions) -> &mut fs::OpenOptions {
+    options
+}
+
+/// Whether `meta` is a regular file with one name: what a lock file dh made is. A
+/// symbolic link, a hard link to another file, a directory or a device is not.
+#[cfg(unix)]
+fn is_plain_file(meta: &fs::Metadata) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    meta.file_type().is_file() && meta.nlink() == 1
+}
+
+#[cfg(not(unix))]
+fn is_plain_file(meta: &fs::Metadata) -> bool {
+    meta.file_type().is_file()
+}
+
 impl Lock {
     /// Takes the lock `path` for the output directory `shown`, or refuses: another run
-    /// holds it. The lock file's content is the holder's process id.
+    /// holds it, or something other than a lock file of dh's is at its place. The lock file
+    /// is always a new file (`O_CREAT | O_EXCL`, which never follows a symbolic link) and
+    /// its content is the holder's process id; nothing already at `path` is ever written:
+    /// a stale lock (a regular file of one link that no process holds) is removed and made
+    /// anew, anything else (a symbolic link, dangling or not, a hard link, a directory) is
+    /// refused as bad input and left as it is.
     fn acquire(path: PathBuf, shown: &Path) -> anyhow::Result<Self> {
+        let cannot = |e: io::Error| {
+            anyhow::Error::new(e).context(format!(
+                "cannot create the lock file `{}` {}",
+                path.display(),
+                out_dir_context("of", shown)
+            ))
+        };
+        let not_a_lock = || {
+            bad(format!(
+                "invalid value for `--out`: `{}` is in the way of its lock file: it is not a \
+                 regular file of one link that dh made (a symbolic link, a hard link, a \
+                 directory...), so dh neither writes nor removes it; remove it, or choose \
+                 another --out",
+                path.display()
+            ))
+        };
+        // A stale lock taken: held (locked) until the new one is, so that a run that
+        // opened it meanwhile finds it locked and is refused rather than removing ours.
+        let mut _stale: Option<File> = None;
         loop {
-            let mut file = fs::OpenOptions::new()
-                .read(true)
-                .write(true)
-                .create(true)
-                .truncate(false)
-                .open(&path)
-                .with_context(|| {
-                    format!(
-                        "cannot create the lock file `{}` {}",
-                        path.display(),
-                        out_dir_context("of", shown)
-                    )
-                })?;
-            if !try_lock(&file).with_context(|| format!("cannot lock `{}`", path.display()))? {
-                let holder = fs::read_to_string(&path).unwrap_or_default();
-                let holder = match holder.trim() {
-                    "" => String::new(),
-                    pid => format!(" (process {pid})"),
-                };
-                return Err(bad(format!(
-                    "the output directory `{}` is being written by another dh run{holder} \
-                     (it holds `{}`); wait for it to finish, or choose another --out",
-                    shown.display(),
-                    path.display()
-                )));
+            let mut options = fs::OpenOptions::new();
+            options.read(true).write(true).create_new(true);
+            match lock_open_flags(&mut options).open(&path) {
+                Ok(mut file) => {
+                    if !try_lock(&file).map_err(cannot)? {
+                        // Another run opened it before we locked it: it is that run's.
+                        return Err(held(&path, shown, &file));
+                    }
+                    // A run that took our new file for a stale one removed it: try again.
+                    if same_file(&file, &path) {
+                        let _ = writeln!(file, "{}", std::process::id());
+                        return Ok(Self { path, _file: file });
+                    }
+                    continue;
+                }
+                Err(e) if e.kind() == io::ErrorKind::AlreadyExists => {}
+                Err(e) => return Err(cannot(e)),
             }
-            // The run that held it may have removed the file between our open and our lock:
-            // then the lock is on a file no one else sees; try again.
+            // Something is there: look at it without following it.
+            match fs::symlink_metadata(&path) {
+                Ok(meta) if is_plain_file(&meta) => {}
+                Ok(_) => return Err(not_a_lock()),
+                // Removed meanwhile: try again.
+                Err(e) if e.kind() == io::ErrorKind::NotFound => continue,
+                Err(e) => return Err(cannot(e)),
+            }
+            let mut options = fs::OpenOptions::new();
+            options.read(true);
+            let file = match lock_open_flags(&mut options).open(&path) {
+                Ok(f) => f,
+                Err(e) if e.kind() == io::ErrorKind::NotFound => continue,
+                // A symbolic link put there since (ELOOP), or no permission.
+                Err(_) if !fs::symlink_metadata(&path).is_ok_and(|m| is_plain_file(&m)) => {
+                    return Err(not_a_lock())
+                }
+                Err(e) => return Err(cannot(e)),
+            };
+            if !file.metadata().is_ok_and(|m| is_plain_file(&m)) {
+                return Err(not_a_lock());
+            }
+            if !try_lock(&file).map_err(cannot)? {
+                return Err(held(&path, shown, &file));
+            }
+            // No one holds it: a killed run's. Removed (if it is still the file we hold)
+            // and made anew.
             if same_file(&file, &path) {
-                let _ = file
-                    .set_len(0)
-                    .and_then(|()| writeln!(file, "{}", std::process::id()));
-                return Ok(Self { path, _file: file });
+                fs::remove_file(&path).map_err(cannot)?;
             }
+            _stale = Some(file);
         }
     }
+}
+
+/// The refusal of a second run: `file` at `path` is locked by another run, whose process id
+/// it holds.
+fn held(path: &Path, shown: &Path, file: &File) -> anyhow::Error {
+    use std::io::Read;
+    let mut holder = String::new();
+    // At most a process id: a file put there is not read whole.
+    let _ = file.take(32).read_to_string(&mut holder);
+    let holder = match holder.trim() {
+        "" => String::new(),
+        pid if pid.bytes().all(|b| b.is_ascii_digit()) => format!(" (process {pid})"),
+        _ => String::new(),
+    };
+    bad(format!(
+        "the output directory `{}` is being written by another dh run{holder} (it holds \
+         `{}`); wait for it to finish, or choose another --out",
+        shown.display(),
+        path.display()
+    ))
 }
 
 #[cfg(unix)]
@@ -303,10 +541,11 @@ fn try_lock(_file: &File) -> io::Result<bool> {
     Ok(true)
 }
 
+/// Whether `path` (not followed, if a symbolic link) is the file `file` has open.
 #[cfg(unix)]
 fn same_file(file: &File, path: &Path) -> bool {
     use std::os::unix::fs::MetadataExt;
-    match (file.metadata(), fs::metadata(path)) {
+    match (file.metadata(), fs::symlink_metadata(path)) {
         (Ok(a), Ok(b)) => a.dev() == b.dev() && a.ino() == b.ino(),
         _ => false,
     }
@@ -337,15 +576,31 @@ fn exchange(_a: &Path, _b: &Path) -> io::Result<bool> {
 }
 
 /// Replaces the directory `target` by `new` without an exchange: `target` is renamed to
-/// `aside`, `new` to `target`, and `aside` removed; if the second rename fails, `aside` is
-/// renamed back.
+/// `aside` (which the caller then removes), `new` to `target`; if the second rename fails,
+/// `aside` is renamed back.
 fn replace_by_renames(new: &Path, target: &Path, aside: &Path) -> io::Result<()> {
     fs::rename(target, aside)?;
     if let Err(e) = fs::rename(new, target) {
         let _ = fs::rename(aside, target);
         return Err(e);
     }
-    remove_tree(aside)
+    Ok(())
+}
+
+/// Removes the previous output `old`, set aside once the new one is in place at `shown`;
+/// where it cannot be (a file that appeared in it, or one dh may not remove, though
+/// [`OutputDir::begin`] checked its directories), a warning says where it stays. The next
+/// commit into `shown` tries again ([`remove_stale`]).
+fn remove_previous(old: &Path, shown: &Path) {
+    if let Err(e) = remove_tree(old) {
+        crate::ui::eprint_line(&format!(
+            "warning: the new output is in place at `{}`, but the previous one could not be \
+             removed ({e}): it stays at `{}`; remove it yourself (the next command into \
+             this --out tries again)",
+            shown.display(),
+            old.display()
+        ));
+    }
 }
 
 /// Removes the temporary directories that runs into `target` killed outright (SIGKILL,
@@ -410,9 +665,16 @@ impl OutputDir {
     /// directories, takes the lock beside it (a second run into it is refused as bad input)
     /// and creates the temporary directory with the marker.
     pub fn begin(dir: &Path) -> anyhow::Result<Self> {
+        // As given (a name too long for the system cannot be resolved), and as resolved.
+        if let Some(Component::Normal(n)) = dir.components().next_back() {
+            check_name_length(n)?;
+        }
         let target = resolve(dir)?;
         let name = match target.components().next_back() {
-            Some(Component::Normal(n)) => n.to_string_lossy().into_owned(),
+            Some(Component::Normal(n)) => {
+                check_name_length(n)?;
+                n.to_string_lossy().into_owned()
+            }
             _ => {
                 return Err(bad(format!(
                     "invalid value for `--out`: `{}` cannot be replaced (choose a directory \
@@ -422,6 +684,7 @@ impl OutputDir {
             }
         };
         let parent = target.parent().unwrap_or(Path::new("/")).to_path_buf();
+        check_not_nested(&target, dir)?;
         existing(&target, dir)?;
         let mut reg = registry();
         let created =
@@ -458,8 +721,13 @@ impl OutputDir {
                 Ok(()) => break p,
                 Err(e) if e.kind() == io::ErrorKind::AlreadyExists => continue,
                 Err(e) => {
-                    return Err(e)
-                        .with_context(|| format!("cannot write in `{}`", parent.display()))
+                    return Err(e).with_context(|| {
+                        format!(
+                            "cannot write in `{}` {}",
+                            parent.display(),
+                            out_dir_context("beside", dir)
+                        )
+                    })
                 }
             }
         };
@@ -473,7 +741,13 @@ impl OutputDir {
                 env!("CARGO_PKG_VERSION")
             ),
         )
-        .with_context(|| format!("cannot write in `{}`", parent.display()))?;
+        .with_context(|| {
+            format!(
+                "cannot write in `{}` {}",
+                parent.display(),
+                out_dir_context("beside", dir)
+            )
+        })?;
         Ok(this)
     }
 
@@ -531,18 +805,16 @@ impl OutputDir {
             Existing::Empty | Existing::Marked => {
                 if exchange(&self.staging, &self.target).with_context(context)? {
                     // The old directory is now under the temporary name.
-                    if let Err(e) = remove_tree(&self.staging) {
-                        crate::ui::eprint_line(&format!(
-                            "warning: cannot remove the previous output `{}`: {e}",
-                            self.staging.display()
-                        ));
-                    }
+                    remove_previous(&self.staging, &self.shown);
                 } else {
                     let mut aside = self.staging.clone().into_os_string();
                     aside.push("-old.tmp");
                     let aside = PathBuf::from(aside);
                     reg.dirs.push(aside.clone());
                     let replaced = replace_by_renames(&self.staging, &self.target, &aside);
+                    if replaced.is_ok() {
+                        remove_previous(&aside, &self.shown);
+                    }
                     forget(&mut reg.dirs, &aside);
                     replaced.with_context(context)?;
                 }
@@ -582,8 +854,10 @@ impl OutputDir {
 
     fn release(&mut self, reg: &mut Registry) {
         if let Some(lock) = self.lock.take() {
-            // Removed while still locked, then unlocked by closing it.
-            let _ = fs::remove_file(&lock.path);
+            // Removed while still locked (if it is still ours), then unlocked by closing it.
+            if same_file(&lock._file, &lock.path) {
+                let _ = fs::remove_file(&lock.path);
+            }
             forget(&mut reg.locks, &lock.path);
             drop(lock);
         }
@@ -747,7 +1021,9 @@ mod tests {
         fs::create_dir(&target).unwrap();
         fs::write(target.join("o"), "").unwrap();
         replace_by_renames(&new, &target, &aside).unwrap();
-        assert_eq!(names(root.path()), ["target"]);
+        assert_eq!(names(root.path()), ["aside", "target"]);
+        assert_eq!(names(&aside), ["o"]);
+        fs::remove_dir_all(&aside).unwrap();
         assert_eq!(names(&target), ["n"]);
         // A failing second rename puts the old directory back.
         fs::create_dir(&new).unwrap();
