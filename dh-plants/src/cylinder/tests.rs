@@ -323,6 +323,19 @@ fn friction_can_stop_the_piston_but_never_reverse_or_speed_it_up() {
         speed = v.abs();
     }
     assert!(speed < 1e-3, "{speed}");
+    // The kinetic energy a hold takes is in the account, so the mechanical side closes
+    // (to the integration's error) on the 0.5 m 0.1^2 = 5e-5 J the piston started with.
+    let e = plant.energy_integrals();
+    assert!(plant.sticks > 0);
+    assert!(
+        (e.friction_hold_loss - 0.5 * 0.01 * 0.1 * 0.1).abs() < 1e-15,
+        "{e:?}"
+    );
+    assert_eq!(e.kinetic_change, -e.friction_hold_loss);
+    assert!(
+        e.mechanical_residual().abs() <= 1e-9 * e.friction_hold_loss,
+        "{e:?}"
+    );
     // The paper's plant resolves its friction: no step sticks in a switching second.
     let mut plant = prepared(CylinderConfig::paper(250.0)).unwrap();
     for k in 0..250u64 {
