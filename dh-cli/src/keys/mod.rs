@@ -39,7 +39,8 @@ pub use serde_errors::{
 };
 pub use set::{apply_sets, Alias};
 pub use value::{
-    display_value, is_finite, out_of_range, parse_value, split_key, to_toml_pretty, Assignment,
+    display_value, is_finite, malformed, out_of_range, parse_value, split_key, to_toml_pretty,
+    Assignment,
 };
 pub use wide::{first_wide, from_document, has_wide, parse_json, to_document, wide, Json};
 

@@ -76,6 +76,19 @@ fn values_parse() {
     assert!(Assignment::parse("x=nan").is_err());
     assert!(Assignment::parse("x=-inf").is_err());
     assert!(Assignment::parse("x").is_err());
+    // An array or inline table TOML refuses says why (it was read as a string).
+    let e = Assignment::parse("x=[1,99999999999999999999999]").unwrap_err();
+    assert!(e.to_string().contains("not a valid TOML array"), "{e}");
+    let e = Assignment::parse(r#"f={type="viscous" coefficient=5}"#).unwrap_err();
+    assert!(
+        e.to_string().contains("not a valid TOML inline table"),
+        "{e}"
+    );
+    assert!(!e.to_string().contains('\n'), "{e}");
+    assert_eq!(
+        Assignment::parse(r#"name="[draft]""#).unwrap().value,
+        Value::String("[draft]".into())
+    );
 }
 
 #[test]

@@ -35,11 +35,13 @@ pub fn split_key<'a>(
 impl Assignment {
     /// Parses `KEY=VALUE`. The value is a TOML value (`500`, `1.2e9`, `true`, `"text"`,
     /// `[1, 2]`); anything that does not parse as one is taken as a string, so
-    /// `type=rk4` works without quotes. NaN and infinite numbers are refused, and so is a
-    /// number out of TOML's range ([`out_of_range`]), naming the key.
+    /// `type=rk4` works without quotes, but for a value beginning with `[` or `{`, an array
+    /// or inline table that TOML refuses ([`malformed`]: its message). NaN and infinite
+    /// numbers are refused, and so is a number out of TOML's range ([`out_of_range`]),
+    /// naming the key.
     pub fn parse(text: &str) -> anyhow::Result<Self> {
         let (key, raw) = split_key("--set", text, "KEY=VALUE, e.g. `plant.mass=500`")?;
-        if let Some(why) = out_of_range(raw) {
+        if let Some(why) = out_of_range(raw).or_else(|| malformed(raw)) {
             return Err(bad(format!("--set {key}={raw}: `{key}`: {why}")));
         }
         let value = parse_value(raw);
@@ -68,6 +70,28 @@ pub fn parse_value(raw: &str) -> Value {
         .ok()
         .and_then(|mut t| t.remove("v"))
         .unwrap_or_else(|| Value::String(raw.to_owned()))
+}
+
+/// Why `raw`, an array or inline table as written (it begins with `[` or `{`), is no TOML
+/// value: TOML's own message (a number out of range inside it, a missing comma, ...).
+/// `None` for a valid one and for anything else, which may still be a plain string.
+pub fn malformed(raw: &str) -> Option<String> {
+    let what = match raw.chars().next() {
+        Some('[') => "array",
+        Some('{') => "inline table",
+        _ => return None,
+    };
+    let e = toml::from_str::<toml::Table>(&format!("v = {raw}")).err()?;
+    let why: Vec<&str> = e
+        .message()
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty())
+        .collect();
+    Some(format!(
+        "`{raw}` is not a valid TOML {what}: {} (quote it, `\"...\"`, for a string)",
+        why.join(", ")
+    ))
 }
 
 /// Why `raw`, a number as written, is no TOML number: a whole number beyond a 64-bit

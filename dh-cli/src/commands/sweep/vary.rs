@@ -5,7 +5,7 @@ use serde::Serialize;
 use toml::Value;
 
 use crate::error::bad;
-use crate::keys::{is_finite, out_of_range, parse_value, split_key};
+use crate::keys::{is_finite, malformed, out_of_range, parse_value, split_key};
 use crate::montecarlo::RandomVary;
 
 use crate::ui::{count, grouped};
@@ -127,7 +127,10 @@ impl Vary {
         if raw.iter().any(String::is_empty) {
             return Err(bad(format!("--vary {key}={list}: an empty value")));
         }
-        if let Some(why) = raw.iter().find_map(|r| out_of_range(r)) {
+        if let Some(why) = raw
+            .iter()
+            .find_map(|r| out_of_range(r).or_else(|| malformed(r)))
+        {
             return Err(bad(format!("--vary {key}={list}: `{key}`: {why}")));
         }
         let values: Vec<Value> = raw.iter().map(|r| parse_value(r)).collect();
@@ -235,7 +238,17 @@ mod tests {
         assert_eq!(v.raw, ["[1, 2]", "[3]", r#""a,b""#, "'c,d'", r#""e\",f""#]);
         let v = Vary::parse(r#"name="a:b:c",x"#).unwrap();
         assert_eq!(v.raw.len(), 2);
-        for bad in ["x", "x=", "x=1,,2", "x=1:2:0", "x=a:2:3", "x=1,nan", "=1,2"] {
+        for bad in [
+            "x",
+            "x=",
+            "x=1,,2",
+            "x=1:2:0",
+            "x=a:2:3",
+            "x=1,nan",
+            "=1,2",
+            "x={a=1 b=2}",
+            "x=[1,99999999999999999999999]",
+        ] {
             assert!(Vary::parse(bad).is_err(), "{bad}");
         }
         let g = grid(&[
