@@ -407,7 +407,8 @@ impl Simulated {
                 "warning: {}: the force controller never opened a valve in the whole run, \
                  though the reference asks for motion or force: its costs outweigh the force \
                  error (check controller.force_weight, switch_weight, pressure_weight and \
-                 bulk_modulus_estimate, docs/controllers.md)",
+                 bulk_modulus_estimate, and run.sample_time: over a very short sample a \
+                 valve moves the force little; docs/controllers.md)",
                 self.resolved.what()
             )
         })
