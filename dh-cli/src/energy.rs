@@ -15,33 +15,15 @@ use crate::ui::sig;
 /// (e.g. `plant.bulk_modulus=5e-324`), where a metric that normally has a value would
 /// otherwise be `null` without a word.
 pub fn non_finite_metrics(m: &Metrics) -> Vec<String> {
-    fn walk(prefix: &str, v: &toml::Value, out: &mut Vec<String>) {
-        match v {
-            toml::Value::Float(x) if !x.is_finite() => out.push(prefix.to_owned()),
-            toml::Value::Table(t) => {
-                for (k, v) in t {
-                    let key = if prefix.is_empty() {
-                        k.clone()
-                    } else {
-                        format!("{prefix}.{k}")
-                    };
-                    walk(&key, v, out);
-                }
-            }
-            toml::Value::Array(a) => {
-                for (i, v) in a.iter().enumerate() {
-                    walk(&format!("{prefix}[{i}]"), v, out);
-                }
-            }
-            _ => {}
-        }
-    }
     // TOML keeps NaN and infinities (JSON has no word for them); a `None` is left out.
-    let mut out = Vec::new();
-    if let Ok(v) = toml::Value::try_from(m) {
-        walk("", &v, &mut out);
-    }
-    out
+    let Ok(v) = toml::Value::try_from(m) else {
+        return Vec::new();
+    };
+    crate::keys::leaves(&v)
+        .into_iter()
+        .filter(|(_, x)| !crate::keys::is_finite(x))
+        .map(|(key, _)| key)
+        .collect()
 }
 
 /// The busiest valve: (path, valve index, its switchings), the first on ties; `None`

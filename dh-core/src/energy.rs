@@ -18,9 +18,10 @@
 //! chamber (a fixed mass of oil whose volume the piston changes) it is exactly the change
 //! of that oil's compression energy. Friction and the load are not in the balance: they
 //! act on the mechanical side, where the mechanical work goes (into friction, the load,
-//! kinetic energy and end-stop impacts: [`EnergyIntegrals::mechanical_residual`]). A plant that holds a chamber at a cavitation
-//! floor breaks the chamber equation there; the energy that passes the chamber without
-//! being stored is its own term, [`EnergyIntegrals::cavitation_floor`].
+//! kinetic energy and end-stop impacts: [`EnergyIntegrals::mechanical_residual`]). A plant
+//! that holds a chamber at a cavitation floor breaks the chamber equation there; the energy
+//! that passes the chamber without being stored is its own term,
+//! [`EnergyIntegrals::cavitation_floor`].
 //! See `docs/model.md` (section "Energy").
 
 use serde::{Deserialize, Serialize};

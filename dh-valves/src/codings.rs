@@ -61,47 +61,48 @@ impl ValveSpec {
     /// The flow coefficient `K` (m^3/s per Pa^exponent), validated.
     pub fn coefficient(&self) -> Result<f64> {
         let class = self.class()?;
-        let k = match (
-            self.flow_coefficient,
-            self.nominal_flow_l_per_min,
-            self.nominal_pressure_drop_mpa,
-        ) {
-            (Some(k), None, None) => {
-                check_positive("flow_coefficient", k)?;
-                k
-            }
-            (None, Some(q), Some(dp)) => {
-                check_positive("nominal_flow_l_per_min", q)?;
-                check_positive("nominal_pressure_drop_mpa", dp)?;
-                let k = class.coefficient_for(lpm(q), mpa(dp));
-                if !(k.is_finite() && k > 0.0) {
-                    // Finite, positive inputs whose K under- or overflows: name them, not
-                    // the derived key the file does not have.
-                    return Err(DhError::InvalidParameter {
-                        field: "nominal_flow_l_per_min".to_owned(),
-                        value: q,
-                        reason: format!(
-                            "with nominal_pressure_drop_mpa = {} and exponent = {} the flow \
-                             coefficient K = Q / dp^exponent is {}: it must be finite and > 0",
-                            Number(dp),
-                            Number(self.exponent),
-                            Number(k)
-                        ),
-                    });
+        // Each way of giving K checks it.
+        Ok(
+            match (
+                self.flow_coefficient,
+                self.nominal_flow_l_per_min,
+                self.nominal_pressure_drop_mpa,
+            ) {
+                (Some(k), None, None) => {
+                    check_positive("flow_coefficient", k)?;
+                    k
                 }
-                k
-            }
-            _ => {
-                return Err(DhError::InvalidConfig {
-                    field: String::new(),
-                    reason: "give either `flow_coefficient` or both `nominal_flow_l_per_min` \
+                (None, Some(q), Some(dp)) => {
+                    check_positive("nominal_flow_l_per_min", q)?;
+                    check_positive("nominal_pressure_drop_mpa", dp)?;
+                    let k = class.coefficient_for(lpm(q), mpa(dp));
+                    if !(k.is_finite() && k > 0.0) {
+                        // Finite, positive inputs whose K under- or overflows: name them, not
+                        // the derived key the file does not have.
+                        return Err(DhError::InvalidParameter {
+                            field: "nominal_flow_l_per_min".to_owned(),
+                            value: q,
+                            reason: format!(
+                                "with nominal_pressure_drop_mpa = {} and exponent = {} the flow \
+                             coefficient K = Q / dp^exponent is {}: it must be finite and > 0",
+                                Number(dp),
+                                Number(self.exponent),
+                                Number(k)
+                            ),
+                        });
+                    }
+                    k
+                }
+                _ => {
+                    return Err(DhError::InvalidConfig {
+                        field: String::new(),
+                        reason: "give either `flow_coefficient` or both `nominal_flow_l_per_min` \
                              and `nominal_pressure_drop_mpa`"
-                        .to_owned(),
-                })
-            }
-        };
-        check_positive("flow_coefficient", k)?;
-        Ok(k)
+                            .to_owned(),
+                    })
+                }
+            },
+        )
     }
 
     /// The valve element with coefficient `scale * K` and relative size `size`, validated.

@@ -228,8 +228,11 @@ fn parse_list<T: PartialEq>(
 ) -> anyhow::Result<Vec<T>> {
     let mut out = Vec::new();
     // An empty text is no items (refused below); an empty item among others is refused.
-    let parts = text.split(',').map(str::trim);
-    for part in parts.filter(|_| !text.trim().is_empty()) {
+    let parts: Vec<&str> = match text.trim() {
+        "" => Vec::new(),
+        t => t.split(',').map(str::trim).collect(),
+    };
+    for part in parts {
         if part.is_empty() {
             return Err(bad(format!(
                 "{flag} {text}: an empty item (two commas, or a comma at an end)"

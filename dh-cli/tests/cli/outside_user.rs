@@ -1,6 +1,7 @@
 //! What an outside user (docs only, a crate of their own) reported: each case failed before
 //! its fix.
 
+use crate::common::words;
 use crate::Dir;
 
 /// The identifier's band is open at both ends, and both refusals say so.
@@ -71,17 +72,10 @@ fn a_one_point_range_with_two_ends_is_refused() {
             "N = 1 runs START alone",
         ],
     );
-    d.ok(&[
-        "sweep",
-        "paper-250kg",
-        "--vary",
-        "controller.switch_weight=5:5:1",
-        "--set",
-        "run.duration=0.05",
-        "--no-plots",
-        "--out",
-        "out",
-    ]);
+    d.ok(&words(
+        "sweep paper-250kg --vary controller.switch_weight=5:5:1 --set run.duration=0.05 \
+         --no-plots --out out",
+    ));
 }
 
 /// A run in which the force controller never opens a valve, though the reference moves, is
@@ -118,22 +112,13 @@ fn a_controller_that_never_opens_a_valve_is_warned_of() {
 #[test]
 fn the_fault_map_counts_the_right_valve_of_another_kind() {
     let d = Dir::new();
-    let out = d.ok(&[
-        "faults",
-        "binary-4x4-ncand",
-        "--kind",
-        "degraded=0.2",
-        "--handling",
-        "identify",
-        "--set",
-        "run.duration=1.2",
-        "--out",
-        "out",
-    ]);
-    assert!(
-        out.contains("identified 0 of the 13 that changed the flow (with its kind; 13 more the right valve as another kind)"),
-        "{out}"
-    );
+    let out = d.ok(&words(
+        "faults binary-4x4-ncand --kind degraded=0.2 --handling identify \
+         --set run.duration=1.2 --out out",
+    ));
+    let said = "identified 0 of the 13 that changed the flow (with its kind; 13 more the right \
+                valve as another kind)";
+    assert!(out.contains(said), "{out}");
 }
 
 /// The defaulted factor of a `degraded` or `slow` fault is shown among the resolved keys
@@ -141,15 +126,9 @@ fn the_fault_map_counts_the_right_valve_of_another_kind() {
 #[test]
 fn resolved_faults_show_their_defaulted_factors() {
     let d = Dir::new();
-    let keys = d.ok(&[
-        "scenario",
-        "keys",
-        "paper-250kg",
-        "--fault",
-        "pa:3:degraded@0.5",
-        "--fault",
-        "pb:1:slow@0.5",
-    ]);
+    let keys = d.ok(&words(
+        "scenario keys paper-250kg --fault pa:3:degraded@0.5 --fault pb:1:slow@0.5",
+    ));
     let line = |key: &str| {
         keys.lines()
             .find(|l| l.split_whitespace().next() == Some(key))
@@ -162,26 +141,14 @@ fn resolved_faults_show_their_defaulted_factors() {
     assert_eq!(line("faults[0].flow_factor"), "0.5");
     assert_eq!(line("faults[1].delay_factor"), "3.0");
     assert!(!keys.contains("faults[0].delay_factor"), "{keys}");
-    let shown = d.ok(&[
-        "scenario",
-        "show",
-        "paper-250kg",
-        "--resolved",
-        "--fault",
-        "pa:3:slow@0.5",
-    ]);
+    let shown = d.ok(&words(
+        "scenario show paper-250kg --resolved --fault pa:3:slow@0.5",
+    ));
     assert!(shown.contains("delay_factor = 3.0"), "{shown}");
     // The resolved scenario runs as the one without the factor written.
-    d.ok(&[
-        "simulate",
-        "--fault",
-        "pa:3:degraded@0.02",
-        "--set",
-        "run.duration=0.05",
-        "--no-plots",
-        "--out",
-        "out",
-    ]);
+    d.ok(&words(
+        "simulate --fault pa:3:degraded@0.02 --set run.duration=0.05 --no-plots --out out",
+    ));
     let written = d.text("out/scenario.toml");
     assert!(written.contains("flow_factor = 0.5"), "{written}");
 }
@@ -299,14 +266,7 @@ fn opening_codes_beyond_toml_integers_run_from_json() {
     );
     let resolved = d.ok(&["scenario", "show", "wide.json", "--resolved"]);
 
-    d.ok(&[
-        "simulate",
-        "wide.json",
-        "-q",
-        "--no-plots",
-        "--out",
-        "out/a",
-    ]);
+    d.ok(&words("simulate wide.json -q --no-plots --out out/a"));
     assert!(!d.join("out/a/scenario.toml").exists());
     let written = d.text("out/a/scenario.json");
     assert_eq!(
@@ -332,14 +292,9 @@ fn opening_codes_beyond_toml_integers_run_from_json() {
         "{trace}"
     );
     // The resolved scenario runs again, the same.
-    d.ok(&[
-        "simulate",
-        "out/a/scenario.json",
-        "-q",
-        "--no-plots",
-        "--out",
-        "out/b",
-    ]);
+    d.ok(&words(
+        "simulate out/a/scenario.json -q --no-plots --out out/b",
+    ));
     assert_eq!(d.text("out/b/trace.csv"), trace);
     assert_eq!(d.text("out/b/scenario.json"), written);
 
@@ -352,28 +307,11 @@ fn opening_codes_beyond_toml_integers_run_from_json() {
         csv.lines().skip(1).all(|row| row.ends_with(',')),
         "no run has an error: {csv}"
     );
-    d.ok(&[
-        "compare",
-        "wide.json",
-        "paper-force-700mpa",
-        "--set",
-        "run.duration=0.02",
-        "-q",
-        "--out",
-        "out/compare",
-    ]);
-    d.ok(&[
-        "faults",
-        "wide.json",
-        "--kind",
-        "stuck_closed",
-        "--handling",
-        "none",
-        "--at",
-        "0.01",
-        "-q",
-        "--out",
-        "out/faults",
-    ]);
+    d.ok(&words(
+        "compare wide.json paper-force-700mpa --set run.duration=0.02 -q --out out/compare",
+    ));
+    d.ok(&words(
+        "faults wide.json --kind stuck_closed --handling none --at 0.01 -q --out out/faults",
+    ));
     assert!(d.join("out/faults/faults.json").exists());
 }

@@ -259,20 +259,8 @@ fn grid_table(vary: &[Vary], metric: &str, runs: &[SweepRun]) -> String {
 /// The value of `metric` (a `--metric` name, SI as its key says) in run `r`; `None` if the
 /// run failed or has no finite value of it.
 fn metric_value(metric: &str, r: &SweepRun) -> Option<f64> {
-    let metrics = r.metrics.as_ref()?;
-    let m = serde_json::to_value(metrics).ok()?;
-    match metric {
-        "valve_switches" => Some(metrics.total_switches() as f64),
-        "simulated_s" => r.run.map(|x| x.simulated_s),
-        _ => match metric.strip_prefix("valve_switches_") {
-            Some(p) => m["valve_switches"][p].as_f64(),
-            // The energy columns and the others `Metrics` does not name alike.
-            None => m[metric]
-                .as_f64()
-                .or_else(|| super::files::column_value(metric, r)),
-        },
-    }
-    .filter(|x| x.is_finite())
+    // Every metric is a column of sweep.csv (a test keeps them alike), empty if it failed.
+    super::files::column_value(metric, r).filter(|x| x.is_finite())
 }
 
 /// The Monte Carlo summary: samples, seed, failures and the metric's quantiles (SI units).

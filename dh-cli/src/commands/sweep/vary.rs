@@ -56,6 +56,64 @@ fn split_values(list: &str) -> Vec<String> {
     values
 }
 
+/// The `N` values of the range `list` (`START:STOP:N`) of `--vary KEY=...`, as TOML text.
+fn range_values(key: &str, list: &str) -> anyhow::Result<Vec<String>> {
+    let p: Vec<&str> = list.split(':').collect();
+    let err = |why: &str| bad(format!("--vary {key}={list}: {why} (START:STOP:N)"));
+    let a: f64 = p[0]
+        .trim()
+        .parse()
+        .map_err(|_| err("START is not a number"))?;
+    let b: f64 = p[1]
+        .trim()
+        .parse()
+        .map_err(|_| err("STOP is not a number"))?;
+    // Refused before the values are built: a range alone may not exceed the cap on the runs
+    // of the whole sweep.
+    let n = parse_count(p[2], MAX_RUNS).map_err(|e| match e {
+        BadCount::TooLarge(n) => err(&format!(
+            "N = {n} is more than the {} runs a sweep may have",
+            count(MAX_RUNS)
+        )),
+        BadCount::NotDigits(n) => err(&format!("write N in digits: {n}")),
+        BadCount::NotWhole => err("N is not a whole number"),
+    })?;
+    if !(a.is_finite() && b.is_finite()) {
+        return Err(err("START and STOP must be finite"));
+    }
+    if n == 0 {
+        return Err(err("N must be at least 1"));
+    }
+    // The ends are START and STOP: one point cannot be both (it ran START alone).
+    if n == 1 && a != b {
+        return Err(err(
+            "N = 1 runs START alone, not STOP: give N >= 2 for both ends, or START = STOP (or \
+             list the values V1,V2,...)",
+        ));
+    }
+    Ok((0..n)
+        .map(|i| {
+            // Exact values: the ends are START and STOP as given, the points between them
+            // unrounded (1e-10:4e-10:4 is 1e-10, 2e-10, 3e-10, 4e-10).
+            let x = if n == 1 || i == 0 {
+                a
+            } else if i == n - 1 {
+                b
+            } else {
+                a + (b - a) * i as f64 / (n - 1) as f64
+            };
+            // Whole numbers as integers (counts), others in their shortest exact text.
+            if x.fract() == 0.0 && x.abs() < 1e15 {
+                format!("{}", x as i64)
+            } else {
+                // `1e300`, which TOML reads as a float (`{x}` would be 301 digits, too large
+                // an integer for TOML).
+                dh_core::error::Number(x).to_string()
+            }
+        })
+        .collect())
+}
+
 /// A TOML value as JSON.
 pub fn json_value(v: &Value) -> serde_json::Value {
     serde_json::to_value(v).unwrap_or(serde_json::Value::Null)
@@ -65,65 +123,12 @@ impl Vary {
     /// Parses `KEY=V1,V2,...` or `KEY=START:STOP:N`.
     pub fn parse(text: &str) -> anyhow::Result<Self> {
         let (key, list) = split_key("--vary", text, "KEY=V1,V2,... or KEY=START:STOP:N")?;
-        let raw: Vec<String> =
-            if list.matches(':').count() == 2 && !list.contains([',', '[', '{', '"', '\'']) {
-                let p: Vec<&str> = list.split(':').collect();
-                let err = |why: &str| bad(format!("--vary {key}={list}: {why} (START:STOP:N)"));
-                let a: f64 = p[0]
-                    .trim()
-                    .parse()
-                    .map_err(|_| err("START is not a number"))?;
-                let b: f64 = p[1]
-                    .trim()
-                    .parse()
-                    .map_err(|_| err("STOP is not a number"))?;
-                // Refused before the values are built: a range alone may not exceed the cap on
-                // the runs of the whole sweep.
-                let n = parse_count(p[2], MAX_RUNS).map_err(|e| match e {
-                    BadCount::TooLarge(n) => err(&format!(
-                        "N = {n} is more than the {} runs a sweep may have",
-                        count(MAX_RUNS)
-                    )),
-                    BadCount::NotDigits(n) => err(&format!("write N in digits: {n}")),
-                    BadCount::NotWhole => err("N is not a whole number"),
-                })?;
-                if !(a.is_finite() && b.is_finite()) {
-                    return Err(err("START and STOP must be finite"));
-                }
-                if n == 0 {
-                    return Err(err("N must be at least 1"));
-                }
-                // The ends are START and STOP: one point cannot be both (it ran START alone).
-                if n == 1 && a != b {
-                    return Err(err(
-                        "N = 1 runs START alone, not STOP: give N >= 2 for both ends, or \
-                     START = STOP (or list the values V1,V2,...)",
-                    ));
-                }
-                (0..n)
-                    .map(|i| {
-                        // Exact values: the ends are START and STOP as given, the points
-                        // between them unrounded (1e-10:4e-10:4 is 1e-10, 2e-10, 3e-10, 4e-10).
-                        let x = if n == 1 || i == 0 {
-                            a
-                        } else if i == n - 1 {
-                            b
-                        } else {
-                            a + (b - a) * i as f64 / (n - 1) as f64
-                        };
-                        // Whole numbers as integers (counts), others in their shortest exact text.
-                        if x.fract() == 0.0 && x.abs() < 1e15 {
-                            format!("{}", x as i64)
-                        } else {
-                            // `1e300`, which TOML reads as a float (`{x}` would be 301 digits,
-                            // too large an integer for TOML).
-                            dh_core::error::Number(x).to_string()
-                        }
-                    })
-                    .collect()
-            } else {
-                split_values(list)
-            };
+        // A range is three numbers: anything with a comma, array, table or string is a list.
+        let raw = if list.matches(':').count() == 2 && !list.contains([',', '[', '{', '"', '\'']) {
+            range_values(key, list)?
+        } else {
+            split_values(list)
+        };
         if raw.iter().any(String::is_empty) {
             return Err(bad(format!("--vary {key}={list}: an empty value")));
         }
